@@ -1,0 +1,20 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>heli_control</name>
+  <version>0.1.0</version>
+  <description>Helicopter flight controllers (DOBC, BSMC) and the offline SIL runner.</description>
+  <maintainer email="dev@example.invalid">heli_sil developers</maintainer>
+  <license>MIT</license>
+
+  <exec_depend>heli_sim</exec_depend>
+  <exec_depend>heli_msgs_py</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,96 @@
+# shellcheck shell=bash
+# Common environment for the heli_sil scripts.  Source it, don't run it:
+#
+#     source "$(dirname "${BASH_SOURCE[0]}")/_env.sh"
+#
+# Safe under `set -euo pipefail`.  On first use (or whenever requirements.txt
+# or one of the package setup.py files changed) it creates/updates
+# $REPO/.venv, installs requirements.txt and `pip install -e` of the three
+# ros2_ws packages.  It then exports the ROS / Python environment and puts
+# .venv/bin first on PATH.
+#
+# Variables honoured:
+#   ROS_DOMAIN_ID        kept if already set, else derived from the PID (1..100)
+#   HELI_SIL_PYTHON      interpreter used to create the venv (default: python3)
+
+REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd -P)"
+export REPO
+
+_heli_venv="$REPO/.venv"
+_heli_stamp="$_heli_venv/.requirements.sha"
+_heli_pkgs=(heli_msgs_py heli_sim heli_control)   # install order matters
+
+_heli_log() { printf '[heli_sil] %s\n' "$*" >&2; }
+
+_heli_req_sha() {
+    local files=("$REPO/requirements.txt") p
+    for p in "${_heli_pkgs[@]}"; do
+        files+=("$REPO/ros2_ws/src/$p/setup.py")
+    done
+    cat "${files[@]}" | sha256sum | cut -d' ' -f1
+}
+
+_heli_ensure_venv() {
+    local want have="" lock_fd="" p
+    local -a editable=()
+    want="$(_heli_req_sha)"
+    if [[ -x "$_heli_venv/bin/python" && -f "$_heli_stamp" ]]; then
+        have="$(cat "$_heli_stamp")"
+    fi
+    [[ "$want" == "$have" ]] && return 0
+
+    mkdir -p "$_heli_venv"
+    # Serialise concurrent first runs (e.g. two scripts started together).
+    if command -v flock >/dev/null 2>&1; then
+        exec {lock_fd}>"$_heli_venv/.lock"
+        flock "$lock_fd"
+        # Someone else may have finished the job while we waited.
+        if [[ -x "$_heli_venv/bin/python" && -f "$_heli_stamp" \
+              && "$(cat "$_heli_stamp")" == "$want" ]]; then
+            flock -u "$lock_fd"; exec {lock_fd}>&-
+            return 0
+        fi
+    fi
+
+    if [[ ! -x "$_heli_venv/bin/python" ]]; then
+        _heli_log "creating virtual environment (first run, ~1-2 min)..."
+        "${HELI_SIL_PYTHON:-python3}" -m venv "$_heli_venv" || return 1
+    else
+        _heli_log "requirements changed: updating virtual environment..."
+    fi
+    rm -f "$_heli_stamp"
+
+    local -a pip=("$_heli_venv/bin/python" -m pip --disable-pip-version-check -q)
+    _heli_log "installing requirements.txt..."
+    "${pip[@]}" install -r "$REPO/requirements.txt" || return 1
+    for p in "${_heli_pkgs[@]}"; do
+        editable+=(-e "$REPO/ros2_ws/src/$p")
+    done
+    _heli_log "installing packages (editable): ${_heli_pkgs[*]}..."
+    "${pip[@]}" install "${editable[@]}" || return 1
+
+    printf '%s\n' "$want" >"$_heli_stamp"
+    _heli_log "virtual environment ready."
+    if [[ -n "$lock_fd" ]]; then
+        flock -u "$lock_fd"; exec {lock_fd}>&-
+    fi
+}
+
+if ! _heli_ensure_venv; then
+    _heli_log "ERROR: setting up $REPO/.venv failed (see pip output above)"
+    # shellcheck disable=SC2317  # exit only if executed rather than sourced
+    return 1 2>/dev/null || exit 1
+fi
+
+export VIRTUAL_ENV="$_heli_venv"
+export PATH="$_heli_venv/bin:$PATH"
+unset PYTHONHOME
+# Let the ROS wheels' bootstrapper set LD_LIBRARY_PATH for *this* venv even if
+# we were started from another ROS-wheels Python process.
+unset _ROS_WHEELS_BOOTSTRAP_COMPLETE
+export PYTHONUNBUFFERED=1
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( $$ % 100 + 1 ))}"
+
+unset _heli_venv _heli_stamp _heli_pkgs
+unset -f _heli_log _heli_req_sha _heli_ensure_venv

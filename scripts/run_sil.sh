@@ -1,0 +1,64 @@
+#!/usr/bin/env bash
+# Run one software-in-the-loop helicopter simulation.
+set -euo pipefail
+
+usage() {
+    cat <<'USAGE'
+Usage: scripts/run_sil.sh [OPTIONS]
+
+Run one software-in-the-loop simulation of the helicopter stack.
+
+Options:
+  --mode offline|lockstep|realtime
+                         how plant and controller are run (default: offline;
+                         offline = single process, no ROS graph)
+  --controller dobc|bsmc controller to fly with
+  --variant paper|corrected
+                         controller/model variant: as published, or corrected
+  --scenario slalom|hover
+                         reference trajectory
+  --seed N               random seed (disturbances, noise)
+  --duration S           simulated duration in seconds
+  --control-rate-hz HZ   controller update rate
+  --no-disturbance       disable the external disturbance
+  --out DIR              directory for logs and results
+  -h, --help             show this help and exit
+
+All options except --mode are handled by the Python CLI
+(python -m heli_control.offline_cli); its own --help may list more.
+USAGE
+}
+
+mode=offline
+args=("$@")
+i=0
+while (( i < ${#args[@]} )); do
+    a="${args[i]}"
+    case "$a" in
+        -h|--help) usage; exit 0 ;;
+        --mode=*) mode="${a#--mode=}" ;;
+        --mode)
+            if (( i + 1 >= ${#args[@]} )); then
+                echo "run_sil.sh: --mode needs a value (offline|lockstep|realtime)" >&2
+                exit 2
+            fi
+            mode="${args[i+1]}"; i=$((i + 1)) ;;
+        --) break ;;
+    esac
+    i=$((i + 1))
+done
+
+case "$mode" in
+    offline) ;;
+    lockstep|realtime)
+        echo "mode $mode: not implemented yet" >&2
+        exit 2 ;;
+    *)
+        echo "run_sil.sh: unknown --mode '$mode' (expected offline|lockstep|realtime)" >&2
+        usage >&2
+        exit 2 ;;
+esac
+
+# shellcheck source=scripts/_env.sh
+source "$(dirname "${BASH_SOURCE[0]}")/_env.sh"
+exec python -m heli_control.offline_cli "$@"
