@@ -1,0 +1,144 @@
+"""The offline closed loop: plant, observer, trajectory and controller in one process.
+
+It calls the same objects in the same order as one lockstep step of the node
+graph (plant → odometry → observer and trajectory → controller → plant):
+
+    x_k  = plant state at t_k
+    ref_k = trajectory.sample(t_k)
+    d̂_k  = observer.update(x_k)               (DOBC only; BSMC uses d̂ = 0)
+    u_k  = controller.compute(x_k, ref_k, d̂_k)
+    observer.set_command(u_k)
+    plant integrates [t_k, t_k+1] with u_k held (RK4 substeps)
+
+A run ends when the duration is reached, when the vehicle is lost (attitude
+beyond the divergence limit, non-finite state), or when the manoeuvre becomes
+infeasible: the thrust vector the reference demands, a = P̈_d - g e3 - d_V,
+must point upward (body z down means T < 0) within the tilt limit, and no
+controller that vectors thrust can follow the path once it does not.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from heli_control.config import RunConfig
+from heli_control.disturbance_observer import DisturbanceObserver
+from heli_control.trajectories import Trajectory
+from heli_sim.integrator import HelicopterPlant
+from heli_sim.model import ATT, POS, VEL
+
+SIGNALS = ("t", "x", "u", "d_true", "d_hat", "ref", "ref_paper")
+
+
+@dataclass
+class RunResult:
+    """Time series (one row per control sample) and how the run ended."""
+
+    config: RunConfig
+    t: np.ndarray
+    x: np.ndarray          # (n, 12) state at t_k
+    u: np.ndarray          # (n, 4) command answering x_k
+    d_true: np.ndarray     # (n, 6) d(t_k, x_k)
+    d_hat: np.ndarray      # (n, 6) observer estimate (zeros for BSMC)
+    ref: np.ndarray        # (n, 12) reference given to the controller (ReferenceSample.as_array)
+    ref_paper: np.ndarray  # (n, 12) raw eq. (95) reference at t_k
+    end_reason: str
+    diverged: bool
+    wall_time_s: float
+    saturation_counts: dict[str, int] = field(default_factory=dict)
+
+
+def required_thrust_tilt(ref_acc: np.ndarray, d_v: np.ndarray, g: float) -> tuple[float, float]:
+    """Tilt (rad) and magnitude (m/s²) of the specific thrust the path needs.
+
+    From (13): P̈ = g e3 + R e3 T + d_V, so R e3 T = P̈_d - g e3 - d_V =: a. With
+    T < 0 the body z axis is -a/‖a‖; its angle to the vertical is the tilt.
+    """
+    a = ref_acc - np.array([0.0, 0.0, g]) - d_v
+    n = float(np.linalg.norm(a))
+    if n == 0.0:
+        return math.pi / 2, 0.0
+    return math.acos(max(-1.0, min(1.0, -a[2] / n))), n
+
+
+def simulate(cfg: RunConfig, trajectory: Trajectory | None = None,
+             progress: Callable[[float], None] | None = None) -> RunResult:
+    """Run ``cfg`` and return the time series; ``progress(t)`` is called once per simulated second."""
+    parts = cfg.build()
+    plant: HelicopterPlant = parts.plant
+    observer: DisturbanceObserver | None = parts.observer
+    controller = parts.controller
+    traj = trajectory or parts.trajectory
+    paper_traj = parts.paper_trajectory
+    h = 1.0 / cfg.control_rate_hz
+    n = int(round(cfg.duration_s * cfg.control_rate_hz)) + 1
+    g = plant.params.gravity_m_s2
+    out = {k: [] for k in SIGNALS}
+    end_reason, diverged = "completed", False
+    sat: dict[str, int] = {}
+    max_tilt = cfg.divergence_tilt_rad
+    every = max(1, int(round(cfg.control_rate_hz)))
+    wall0 = time.perf_counter()
+    for k in range(n):
+        t = k * h
+        x = plant.x
+        d_true = plant.disturbance(t, x)
+        ref = traj.sample(t)
+        if observer is not None:
+            d_hat = observer.update(x)
+        else:
+            d_hat = np.zeros(6)
+        u = controller.compute(x, ref, d_hat)
+        for name in controller.status.saturated:
+            sat[name] = sat.get(name, 0) + 1
+        if observer is not None:
+            observer.set_command(u)
+        out["t"].append(t)
+        out["x"].append(x.copy())
+        out["u"].append(u)
+        out["d_true"].append(d_true)
+        out["d_hat"].append(d_hat.copy())
+        out["ref"].append(ref.as_array())
+        out["ref_paper"].append(paper_traj.sample(t).as_array())
+        # End conditions, checked on the sample just recorded.
+        if not np.all(np.isfinite(x)):
+            end_reason, diverged = f"vehicle lost: non-finite state at t={t:.3f} s", True
+            break
+        roll, pitch = abs(x[ATT][0]), abs(x[ATT][1])
+        if roll > max_tilt or pitch > max_tilt:
+            which = "roll" if roll >= pitch else "pitch"
+            end_reason = (f"diverged: |{which}| = {math.degrees(max(roll, pitch)):.1f} deg > "
+                          f"{math.degrees(max_tilt):.0f} deg at t={t:.3f} s")
+            diverged = True
+            break
+        if float(np.linalg.norm(x[POS] - ref.pos)) > cfg.divergence_position_m:
+            end_reason = (f"diverged: position error {np.linalg.norm(x[POS] - ref.pos):.1f} m > "
+                          f"{cfg.divergence_position_m:.0f} m at t={t:.3f} s")
+            diverged = True
+            break
+        if cfg.feasibility_check and cfg.disturbance_enabled:
+            # Disturbance along the path: d at the reference position, velocity
+            # and heading, level and not rotating, so the verdict is a property
+            # of the seed and the path, the same for every controller.
+            x_path = np.zeros(12)
+            x_path[POS], x_path[VEL], x_path[8] = ref.pos, ref.vel, ref.yaw
+            tilt, mag = required_thrust_tilt(ref.acc, plant.disturbance(t, x_path)[:3], g)
+            if tilt > cfg.feasibility_max_tilt_rad:
+                end_reason = (f"infeasible: the path needs thrust tilted {math.degrees(tilt):.0f} deg "
+                              f"(> {math.degrees(cfg.feasibility_max_tilt_rad):.0f} deg) with "
+                              f"|a| = {mag:.2f} m/s^2 at t={t:.3f} s (vertical disturbance "
+                              f"d_w = {plant.disturbance(t, x_path)[2]:.2f} m/s^2 against g = {g:.2f})")
+                break
+        if progress is not None and k % every == 0:
+            progress(t)
+        if k < n - 1:
+            plant.step(u, h)
+    wall = time.perf_counter() - wall0
+    arr = {k: np.asarray(v) for k, v in out.items()}
+    return RunResult(cfg, arr["t"], arr["x"], arr["u"], arr["d_true"], arr["d_hat"], arr["ref"],
+                     arr["ref_paper"], end_reason, diverged, wall, sat)

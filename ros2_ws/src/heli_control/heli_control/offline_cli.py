@@ -1,0 +1,126 @@
+"""``scripts/run_sil.sh --mode offline``: one closed-loop run in one process.
+
+Writes ``DIR/metrics.json`` and ``DIR/timeseries.npz``. Parameters come from
+the packages' YAML files (``--params-file`` adds more, later ones win); the
+command-line options override them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from heli_control.closed_loop import RunResult, simulate
+from heli_control.config import CONTROLLERS, SCENARIOS, VARIANTS, RunConfig, default_parameter_files
+from heli_control.metrics import compute_metrics
+from heli_msgs_py.param_file import ParameterError, merge_parameter_files
+
+STATE_COLUMNS = ("x", "y", "z", "u", "v", "w", "phi", "theta", "psi", "p", "q", "r")
+REF_COLUMNS = ("x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az", "yaw", "yaw_rate", "yaw_acc")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="run_sil.sh --mode offline",
+        description="Fly one scenario with plant, observer, trajectory and controller in one process "
+                    "(paper's NED/FRD frames, SI units). Writes DIR/metrics.json and DIR/timeseries.npz.")
+    p.add_argument("--mode", choices=["offline"], default="offline", help="only 'offline' here")
+    p.add_argument("--controller", choices=CONTROLLERS, help="dobc (default) or the bsmc baseline")
+    p.add_argument("--variant", choices=VARIANTS,
+                   help="paper: equations exactly as written; corrected (default): see README")
+    p.add_argument("--scenario", choices=SCENARIOS, help="slalom (95) (default) or hover")
+    p.add_argument("--seed", type=int, help="seed of the model-uncertainty matrix Delta (default 0)")
+    p.add_argument("--duration", type=float, help="simulated seconds (default 25)")
+    p.add_argument("--control-rate-hz", type=float, help="observer and controller rate (default 1000)")
+    p.add_argument("--integration-step", type=float, help="RK4 step of the plant, s (default 0.001)")
+    p.add_argument("--no-disturbance", action="store_true", help="switch d = Delta x + d_wind off")
+    p.add_argument("--params-file", action="append", default=[], metavar="YAML",
+                   help="extra ROS parameter file(s) applied over the packages' defaults")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    return p
+
+
+def config_from_args(args: argparse.Namespace) -> RunConfig:
+    params = merge_parameter_files([*default_parameter_files(), *args.params_file])
+    overrides = {}
+    for attr, key in (("controller", "controller"), ("variant", "variant"), ("scenario", "scenario"),
+                      ("seed", "seed"), ("duration", "duration_s"), ("control_rate_hz", "control_rate_hz"),
+                      ("integration_step", "integration_step_s")):
+        v = getattr(args, attr)
+        if v is not None:
+            overrides[key] = v
+    if args.no_disturbance:
+        overrides["disturbance_enabled"] = False
+    return RunConfig.from_parameters(params, **overrides)
+
+
+def run_metrics(result: RunResult, mode: str = "offline") -> dict:
+    """metrics.json content for a finished run."""
+    cfg = result.config
+    m = compute_metrics(result.t, result.x, result.u, result.ref, result.ref_paper, result.d_true,
+                        result.d_hat if cfg.controller == "dobc" else None, metrics_from_s=cfg.metrics_from_s)
+    sim_time = float(result.t[-1]) if len(result.t) else 0.0
+    m.update({
+        "variant": cfg.variant, "controller": cfg.controller, "mode": mode, "scenario": cfg.scenario,
+        "seed": cfg.seed, "control_rate_hz": cfg.control_rate_hz, "disturbance": cfg.disturbance_enabled,
+        "diverged": result.diverged, "end_reason": result.end_reason, "t_end_s": sim_time,
+        "sim_time_s": sim_time, "wall_time_s": result.wall_time_s,
+        "real_time_factor": sim_time / result.wall_time_s if result.wall_time_s > 0 else None,
+        "saturation_counts": result.saturation_counts,
+    })
+    return dict(sorted(m.items()))
+
+
+def write_outputs(result: RunResult, out: Path, mode: str = "offline") -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    metrics = run_metrics(result, mode)
+    np.savez_compressed(out / "timeseries.npz", t=result.t, x=result.x, u=result.u, d_true=result.d_true,
+                        d_hat=result.d_hat, ref=result.ref, ref_paper=result.ref_paper,
+                        state_columns=np.array(STATE_COLUMNS), ref_columns=np.array(REF_COLUMNS),
+                        input_columns=np.array(("delta_col", "delta_lon", "delta_lat", "delta_ped")),
+                        frame=np.array("NED world / FRD body (paper frames), SI units"))
+    tmp = out / "metrics.json.tmp"
+    tmp.write_text(json.dumps(metrics, indent=2) + "\n")
+    tmp.replace(out / "metrics.json")  # never leave a half-written metrics.json
+    return metrics
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        cfg = config_from_args(args)
+    except ParameterError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    progress = None
+    if not args.quiet:
+        tty = sys.stderr.isatty()
+
+        def progress(t: float) -> None:
+            if tty:
+                print(f"\r  simulated {t:6.1f} / {cfg.duration_s:.1f} s", end="", file=sys.stderr, flush=True)
+            elif round(t) % 5 == 0:
+                print(f"  simulated {t:6.1f} / {cfg.duration_s:.1f} s", file=sys.stderr, flush=True)
+    print(f"offline run: {cfg.controller} ({cfg.variant}), {cfg.scenario}, seed {cfg.seed}, "
+          f"{cfg.control_rate_hz:g} Hz, disturbance {'on' if cfg.disturbance_enabled else 'off'}",
+          file=sys.stderr)
+    result = simulate(cfg, progress=progress)
+    if progress and sys.stderr.isatty():
+        print(file=sys.stderr)
+    m = write_outputs(result, out)
+    rms = m["rms_pos_error_m"]
+    print(f"{m['end_reason']}; t_end {m['t_end_s']:.2f} s; position RMS "
+          f"{'n/a' if rms is None else f'{rms:.4f} m'}; real-time factor {m['real_time_factor']:.1f}",
+          file=sys.stderr)
+    print(f"wrote {out / 'metrics.json'} and {out / 'timeseries.npz'}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

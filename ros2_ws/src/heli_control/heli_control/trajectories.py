@@ -1,0 +1,216 @@
+"""Reference trajectories in the paper's world frame (NED), with analytic derivatives.
+
+A trajectory answers, at any time t, position/velocity/acceleration (m, m/s,
+m/s²) and yaw/yaw rate/yaw acceleration (rad, rad/s, rad/s²) as a
+:class:`ReferenceSample`; :meth:`Trajectory.derivatives` gives the position and
+yaw derivatives up to order 4 (jerk, snap), which the tests use to check
+smoothness (Assumption 4 asks C⁴ in x, y and C² in z, ψ).
+
+* :class:`PaperSlalom` — eq. (95) exactly as printed. It is only C⁰ in y (the
+  slope jumps by π m/s at t = 3 s and 13 s) and C¹ in x (the acceleration jumps
+  at 6, 11 and 17 s), and it starts at [0 0 0], 8.3 m from P0.
+* :class:`BlendedTrajectory` — joins analytic pieces with C⁴ "smootherstep"
+  blends of a chosen width; :func:`smooth_slalom` builds the corrected slalom
+  with it, starting at the vehicle's initial state.
+* :class:`Hover` — hold a point and a heading.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+
+MAX_ORDER = 4  # derivatives kept: value, 1st ... 4th
+
+
+@dataclass
+class ReferenceSample:
+    """What the controller needs of the reference at one instant (NED, SI units)."""
+
+    t: float
+    pos: np.ndarray        # (3,) m
+    vel: np.ndarray        # (3,) m/s
+    acc: np.ndarray        # (3,) m/s²
+    yaw: float             # rad
+    yaw_rate: float        # rad/s
+    yaw_acc: float         # rad/s²
+
+    def as_array(self) -> np.ndarray:
+        """[pos vel acc yaw yaw_rate yaw_acc] (12,)."""
+        return np.concatenate([self.pos, self.vel, self.acc, [self.yaw, self.yaw_rate, self.yaw_acc]])
+
+    @classmethod
+    def from_array(cls, t: float, a: np.ndarray) -> "ReferenceSample":
+        a = np.asarray(a, dtype=float)
+        return cls(t, a[0:3].copy(), a[3:6].copy(), a[6:9].copy(), float(a[9]), float(a[10]), float(a[11]))
+
+
+class Trajectory:
+    """Base class: subclasses implement :meth:`derivatives`."""
+
+    def derivatives(self, t: float) -> np.ndarray:
+        """(MAX_ORDER+1, 4) array: row k is the k-th time derivative of [x y z ψ]."""
+        raise NotImplementedError
+
+    def sample(self, t: float) -> ReferenceSample:
+        d = self.derivatives(t)
+        return ReferenceSample(t, d[0, :3].copy(), d[1, :3].copy(), d[2, :3].copy(),
+                               float(d[0, 3]), float(d[1, 3]), float(d[2, 3]))
+
+
+# ---------------------------------------------------------------------------
+# Analytic pieces: functions t -> (MAX_ORDER+1,) derivative stacks.
+Piece = Callable[[float], np.ndarray]
+
+
+def polynomial_piece(coeffs_high_first: Sequence[float]) -> Piece:
+    """A polynomial in t (numpy.polyval order) with exact derivatives."""
+    polys = [np.asarray(coeffs_high_first, dtype=float)]
+    for _ in range(MAX_ORDER):
+        polys.append(np.polyder(polys[-1]) if len(polys[-1]) > 1 else np.zeros(1))
+    return lambda t: np.array([np.polyval(p, t) for p in polys])
+
+
+def sine_piece(amplitude: float, omega: float, t0: float) -> Piece:
+    """amplitude · sin(omega (t - t0)) with exact derivatives."""
+    def f(t: float) -> np.ndarray:
+        ph = omega * (t - t0)
+        s, c = math.sin(ph), math.cos(ph)
+        return amplitude * np.array([s, omega * c, -omega ** 2 * s, -omega ** 3 * c, omega ** 4 * s])
+    return f
+
+
+def constant_piece(value: float) -> Piece:
+    return polynomial_piece([value])
+
+
+# ---------------------------------------------------------------------------
+class PaperSlalom(Trajectory):
+    """The slalom of eq. (95), piecewise, as printed; ψ_d = 0, z_d = 0."""
+
+    X_PIECES = ((6.0, polynomial_piece([1.0, 0.0, 0.0])),
+                (11.0, polynomial_piece([12.0, -36.0])),
+                (17.0, polynomial_piece([-1.0, 34.0, -157.0])),
+                (math.inf, constant_piece(132.0)))
+    Y_PIECES = ((3.0, constant_piece(0.0)),
+                (13.0, sine_piece(5.0, math.pi / 5.0, 3.0)),
+                (math.inf, constant_piece(0.0)))
+    #: Times where (95) changes piece (x: 6, 11, 17 s; y: 3, 13 s).
+    BREAKPOINTS_X = (6.0, 11.0, 17.0)
+    BREAKPOINTS_Y = (3.0, 13.0)
+
+    @staticmethod
+    def _eval(pieces, t: float) -> np.ndarray:
+        # (95) uses "t <= b" for the left piece.
+        for end, f in pieces:
+            if t <= end:
+                return f(t)
+        raise AssertionError("unreachable")
+
+    def derivatives(self, t: float) -> np.ndarray:
+        out = np.zeros((MAX_ORDER + 1, 4))
+        out[:, 0] = self._eval(self.X_PIECES, t)
+        out[:, 1] = self._eval(self.Y_PIECES, t)
+        return out
+
+
+def smootherstep(s: float) -> np.ndarray:
+    """σ(s) = s⁵(126 - 420s + 540s² - 315s³ + 70s⁴) and its first 4 derivatives w.r.t. s.
+
+    σ goes 0 → 1 on [0, 1] with its first four derivatives zero at both ends,
+    so a blend built from it is C⁴.
+    """
+    if s <= 0.0:
+        return np.zeros(MAX_ORDER + 1)
+    if s >= 1.0:
+        out = np.zeros(MAX_ORDER + 1)
+        out[0] = 1.0
+        return out
+    return np.array([np.polyval(p, s) for p in _SMOOTHERSTEP_POLYS])
+
+
+_SMOOTHERSTEP_POLYS = [np.array([70.0, -315.0, 540.0, -420.0, 126.0, 0, 0, 0, 0, 0])]
+for _ in range(MAX_ORDER):
+    _SMOOTHERSTEP_POLYS.append(np.polyder(_SMOOTHERSTEP_POLYS[-1]))
+
+_BINOM = [[math.comb(n, k) for k in range(MAX_ORDER + 1)] for n in range(MAX_ORDER + 1)]
+
+
+def _blend(a: np.ndarray, b: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    """Derivative stack of (1-σ) a + σ b = a + σ (b - a), by the Leibniz rule."""
+    diff = b - a
+    out = a.copy()
+    for n in range(MAX_ORDER + 1):
+        out[n] += sum(_BINOM[n][k] * sigma[k] * diff[n - k] for k in range(n + 1))
+    return out
+
+
+class BlendedTrajectory(Trajectory):
+    """Analytic pieces per axis, joined by C⁴ blends.
+
+    Parameters
+    ----------
+    axes : list of 4 lists of (switch_time, piece)
+        For each of x, y, z, ψ: the first piece with switch_time ignored, then
+        each later piece with the time it takes over. Around each switch time
+        the two neighbours are blended over ``width_s`` (centred).
+    width_s : float
+        Blend width, s.
+    start : (4,) array or None
+        If given, the whole reference is blended from this constant [x y z ψ]
+        (the vehicle's initial state) into the pieces over [0, start_blend_s].
+    """
+
+    def __init__(self, axes, width_s: float, start: np.ndarray | None = None, start_blend_s: float = 4.0):
+        if len(axes) != 4:
+            raise ValueError("need pieces for x, y, z and yaw")
+        if not width_s > 0 or not start_blend_s > 0:
+            raise ValueError("blend widths must be > 0")
+        self.axes, self.width_s = axes, width_s
+        self.start = None if start is None else np.asarray(start, dtype=float)
+        self.start_blend_s = start_blend_s
+
+    def _axis(self, pieces, t: float) -> np.ndarray:
+        value = pieces[0][1](t)
+        for t_switch, piece in pieces[1:]:
+            s = (t - t_switch) / self.width_s + 0.5
+            if s <= 0.0:
+                break  # switches are in time order: later ones have not begun
+            sig = smootherstep(s) * (1.0 / self.width_s) ** np.arange(MAX_ORDER + 1)
+            value = _blend(value, piece(t), sig)
+        return value
+
+    def derivatives(self, t: float) -> np.ndarray:
+        out = np.stack([self._axis(p, t) for p in self.axes], axis=1)
+        if self.start is not None:
+            sig = smootherstep(t / self.start_blend_s) * (1.0 / self.start_blend_s) ** np.arange(MAX_ORDER + 1)
+            const = np.zeros_like(out)
+            const[0] = self.start
+            out = np.stack([_blend(const[:, i], out[:, i], sig) for i in range(4)], axis=1)
+        return out
+
+
+def smooth_slalom(start: np.ndarray | None, width_s: float = 2.0, start_blend_s: float = 4.0) -> BlendedTrajectory:
+    """The slalom (95) made C⁴: each breakpoint blended over ``width_s``; if ``start`` = [x y z ψ]
+    of the vehicle is given, the reference begins there at rest and joins (95) by ``start_blend_s``."""
+    x_pieces = [(None, PaperSlalom.X_PIECES[0][1])] + [
+        (PaperSlalom.X_PIECES[i - 1][0], PaperSlalom.X_PIECES[i][1]) for i in range(1, 4)]
+    y_pieces = [(None, PaperSlalom.Y_PIECES[0][1])] + [
+        (PaperSlalom.Y_PIECES[i - 1][0], PaperSlalom.Y_PIECES[i][1]) for i in range(1, 3)]
+    zero = [(None, constant_piece(0.0))]
+    return BlendedTrajectory([x_pieces, y_pieces, zero, zero], width_s, start, start_blend_s)
+
+
+class Hover(Trajectory):
+    """Hold ``point`` (NED, m) at heading ``yaw`` (rad); optionally blended from ``start`` = [x y z ψ]."""
+
+    def __init__(self, point=(0.0, 0.0, 0.0), yaw: float = 0.0, start: np.ndarray | None = None,
+                 start_blend_s: float = 4.0):
+        axes = [[(None, constant_piece(float(v)))] for v in (*point, yaw)]
+        self._inner = BlendedTrajectory(axes, 1.0, start, start_blend_s)
+
+    def derivatives(self, t: float) -> np.ndarray:
+        return self._inner.derivatives(t)

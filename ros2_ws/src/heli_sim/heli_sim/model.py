@@ -1,0 +1,180 @@
+"""Rigid-body model of the small unmanned helicopter, eqs (12)-(15) of Fang et al. (2015).
+
+Frames and units (the paper's, kept inside the core; ROS frames are applied only
+on the wire by ``heli_msgs_py.frames``):
+
+* world frame N: north-east-down (NED), metres;
+* body frame B: forward-right-down (FRD);
+* state ``x = [P V Θ Ω]`` (12,): position P = [x y z] (m, N), velocity
+  V = [u v w] (m/s, N), Euler angles Θ = [φ θ ψ] (rad, Z-Y-X), body rates
+  Ω = [p q r] (rad/s, B);
+* input ``u = [δ_col δ_lon δ_lat δ_ped]`` (rad);
+* compounded disturbance ``d = [d_V d_Ω]`` (6,): d_V in m/s² (N), d_Ω in rad/s² (B).
+
+Nothing here imports ROS.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from heli_msgs_py.param_file import ParameterError, as_float, as_vector, check_unknown
+
+#: Index slices of the state vector.
+POS = slice(0, 3)
+VEL = slice(3, 6)
+ATT = slice(6, 9)
+RATE = slice(9, 12)
+STATE_DIM = 12
+INPUT_DIM = 4
+INPUT_NAMES = ("delta_col", "delta_lon", "delta_lat", "delta_ped")
+
+
+@dataclass(frozen=True)
+class HelicopterParams:
+    """Table 1 of the paper. ``A`` is the diagonal of the coefficient matrix in (9)."""
+
+    mass_kg: float = 8.2
+    gravity_m_s2: float = 9.81
+    z_w: float = -0.7615            # s^-1, Z_w in (13)
+    z_col: float = -131.4125        # m/(rad s^2), Z_col in (13)
+    inertia_kg_m2: tuple[float, float, float] = (0.18, 0.34, 0.28)
+    a_diag: tuple[float, float, float] = (-48.1757, -25.5048, -0.9808)
+    b_matrix: tuple[tuple[float, ...], ...] = (
+        (0.0, 0.0, 1689.5, 0.0),
+        (0.0, 894.5, 0.0, 0.0),
+        (-0.3705, 0.0, 0.0, 135.8),
+    )
+    # Derived matrices, filled in __post_init__ (not parameters).
+    A: np.ndarray = field(init=False, repr=False, compare=False)
+    B: np.ndarray = field(init=False, repr=False, compare=False)
+    J: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "A", np.diag(np.asarray(self.a_diag, dtype=float)))
+        object.__setattr__(self, "B", np.asarray(self.b_matrix, dtype=float).reshape(3, 4))
+        object.__setattr__(self, "J", np.asarray(self.inertia_kg_m2, dtype=float))
+
+    # Names as they appear in the ROS parameter file.
+    PARAMETER_NAMES = ("mass_kg", "gravity_m_s2", "z_w", "z_col", "inertia_kg_m2", "a_diag", "b_matrix")
+
+    @classmethod
+    def from_parameters(cls, params: Mapping[str, Any], prefix: str = "helicopter.") -> "HelicopterParams":
+        """Build from flattened ROS parameters (``helicopter.mass_kg`` ...), checking each value.
+
+        ``b_matrix`` is the row-major 3x4 matrix B of (10) as 12 numbers.
+        """
+        mine = {k[len(prefix):]: v for k, v in params.items() if k.startswith(prefix)}
+        check_unknown(mine, cls.PARAMETER_NAMES, where=f"'{prefix}*': ")
+        kw: dict[str, Any] = {}
+        for name in ("mass_kg", "gravity_m_s2"):
+            if name in mine:
+                kw[name] = as_float(prefix + name, mine[name], positive=True)
+        if "z_w" in mine:
+            kw["z_w"] = as_float(prefix + "z_w", mine["z_w"])
+        if "z_col" in mine:
+            kw["z_col"] = as_float(prefix + "z_col", mine["z_col"], nonzero=True)
+        if "inertia_kg_m2" in mine:
+            kw["inertia_kg_m2"] = tuple(as_vector(prefix + "inertia_kg_m2", mine["inertia_kg_m2"], 3, positive=True))
+        if "a_diag" in mine:
+            kw["a_diag"] = tuple(as_vector(prefix + "a_diag", mine["a_diag"], 3))
+        if "b_matrix" in mine:
+            flat = as_vector(prefix + "b_matrix", mine["b_matrix"], 12)
+            kw["b_matrix"] = tuple(tuple(flat[4 * i:4 * i + 4]) for i in range(3))
+        p = cls(**kw)
+        if abs(np.linalg.det(p.B[:2, 1:3])) < 1e-9:
+            raise ParameterError(f"parameter '{prefix}b_matrix': B1 (rows 1-2, columns lon/lat) is singular")
+        if p.B[2, 3] == 0.0:
+            raise ParameterError(f"parameter '{prefix}b_matrix': N_ped (row 3, column 4) must be non-zero")
+        return p
+
+    def scaled(self, mass_factor: float = 1.0, inertia_factor: float = 1.0) -> "HelicopterParams":
+        """A copy with mass and inertia scaled (model mismatch studies)."""
+        return HelicopterParams(
+            mass_kg=self.mass_kg * mass_factor, gravity_m_s2=self.gravity_m_s2, z_w=self.z_w,
+            z_col=self.z_col, inertia_kg_m2=tuple(j * inertia_factor for j in self.inertia_kg_m2),
+            a_diag=self.a_diag, b_matrix=self.b_matrix)
+
+
+def rotation_matrix(theta: np.ndarray) -> np.ndarray:
+    """R(Θ) of eq. (2): body FRD to world NED, Z-Y-X Euler angles."""
+    phi, th, psi = float(theta[0]), float(theta[1]), float(theta[2])
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(th), math.sin(th)
+    cp, sp = math.cos(psi), math.sin(psi)
+    return np.array([
+        [ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp],
+        [ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp],
+        [-st, sf * ct, cf * ct],
+    ])
+
+
+def euler_rate_matrix(theta: np.ndarray) -> np.ndarray:
+    """Π(Θ) of eq. (3): Θ̇ = Π(Θ) Ω. Singular at |θ| = π/2 (Assumption 5)."""
+    phi, th = float(theta[0]), float(theta[1])
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, tt = math.cos(th), math.tan(th)
+    return np.array([
+        [1.0, sf * tt, cf * tt],
+        [0.0, cf, -sf],
+        [0.0, sf / ct, cf / ct],
+    ])
+
+
+def skew(omega: np.ndarray) -> np.ndarray:
+    """S(Ω) of eq. (17): S(a) b = a × b."""
+    p, q, r = float(omega[0]), float(omega[1]), float(omega[2])
+    return np.array([[0.0, -r, q], [r, 0.0, -p], [-q, p, 0.0]])
+
+
+def specific_thrust(params: HelicopterParams, w: float, delta_col: float) -> float:
+    """T = -g + Z_w w + Z_col δ_col (m/s², along body z; negative means upward), from (13)."""
+    return -params.gravity_m_s2 + params.z_w * w + params.z_col * delta_col
+
+
+def gyroscopic(params: HelicopterParams, omega: np.ndarray) -> np.ndarray:
+    """-J⁻¹ (Ω × JΩ) for diagonal J, the first term of (15)."""
+    jx, jy, jz = params.inertia_kg_m2
+    p, q, r = float(omega[0]), float(omega[1]), float(omega[2])
+    return np.array([
+        -(jz - jy) / jx * q * r,
+        -(jx - jz) / jy * p * r,
+        -(jy - jx) / jz * p * q,
+    ])
+
+
+def translational_accel_nominal(params: HelicopterParams, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """g e3 + R(Θ) e3 T, eq. (13) without d_V."""
+    R = rotation_matrix(x[ATT])
+    thrust = specific_thrust(params, x[5], u[0])
+    acc = R[:, 2] * thrust
+    acc[2] += params.gravity_m_s2
+    return acc
+
+
+def angular_accel_nominal(params: HelicopterParams, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """-J⁻¹ Ω × JΩ + AΩ + Bu, eq. (15) without d_Ω."""
+    omega = x[RATE]
+    return gyroscopic(params, omega) + params.A @ omega + params.B @ u
+
+
+def derivatives(params: HelicopterParams, x: np.ndarray, u: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """ẋ of eqs (12)-(15) for state x (12,), input u (4,) and disturbance d = [d_V d_Ω] (6,)."""
+    xdot = np.empty(STATE_DIM)
+    xdot[POS] = x[VEL]
+    xdot[VEL] = translational_accel_nominal(params, x, u) + d[:3]
+    xdot[ATT] = euler_rate_matrix(x[ATT]) @ x[RATE]
+    xdot[RATE] = angular_accel_nominal(params, x, u) + d[3:]
+    return xdot
+
+
+def initial_state(position_m=(8.0, 2.0, 1.0), euler_rad=(0.0, 0.0, 0.2)) -> np.ndarray:
+    """The paper's initial condition P0 = [8 2 1] m, Θ0 = [0 0 0.2] rad, at rest (Section 5)."""
+    x = np.zeros(STATE_DIM)
+    x[POS] = position_m
+    x[ATT] = euler_rad
+    return x
