@@ -28,7 +28,7 @@
       k1_73: 20.0                    # differentiator (89) on Omega_1d (73)
       k2_73: 30.0
     bsmc:                            # baseline: v = -k sign(s) (- k_lin s in the Omega1 channel when corrected)
-      k_sw_w: 5.0                    # m/s^2
+      k_sw_w: 15.0                   # m/s^2 (above |d_w| <= 13 m/s^2 of seeds 0-9)
       k_sw_r: 5.0                    # rad/s^2
       k_sw_omega1: 20.0              # rad/s^2
     corrections:                     # used only with variant: corrected; each one switchable

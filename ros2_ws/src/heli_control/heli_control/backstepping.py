@@ -82,11 +82,18 @@ class BacksteppingController:
         Sliding laws for (80), (81), (82).
     period_s : float
         Control period h (the differentiators and laws are discretised with it).
+    horizontal_thrust : "commanded" | "equivalent"
+        Which δ_col forms the thrust T of (68)/(73): the full command (paper) or
+        its equivalent part δ_col,equ (for discontinuous sliding laws).
     """
 
     def __init__(self, params: HelicopterParams, gains, altitude_law, yaw_law, omega1_law,
                  period_s: float, corrections: Corrections | None = None,
-                 guards: GuardRails | None = None, actuator_limit_rad: float | None = None):
+                 guards: GuardRails | None = None, actuator_limit_rad: float | None = None,
+                 horizontal_thrust: str = "commanded"):
+        if horizontal_thrust not in ("commanded", "equivalent"):
+            raise ValueError(f"horizontal_thrust must be 'commanded' or 'equivalent', got {horizontal_thrust!r}")
+        self.horizontal_thrust = horizontal_thrust
         self.params = params
         self.h = period_s
         self.k_z = gains.k_z
@@ -144,7 +151,10 @@ class BacksteppingController:
         d_col_equ = (w_d_dot - g - r33 * (-g + p.z_w * w) - d_V[2]) / denom   # (48)
         v_w = self.altitude_law(np.array([e_w]), h)[0]            # (85) on s_w = e_w (50)
         d_col = d_col_equ - v_w / denom                           # (47), (80)
-        thrust = specific_thrust(p, w, d_col)                     # T = -g + Z_w w + Z_col δ_col
+        # T = -g + Z_w w + Z_col δ_col for (56), (68), (73). A discontinuous
+        # switching term (BSMC) would make T, and so R_1d, jump every sample:
+        # such a controller uses the equivalent part of δ_col here instead.
+        thrust = specific_thrust(p, w, d_col if self.horizontal_thrust == "commanded" else d_col_equ)
         if abs(thrust) < self.guards.min_abs_thrust_m_s2:
             status.saturated.append("thrust")
             thrust = math.copysign(self.guards.min_abs_thrust_m_s2, thrust if thrust != 0 else -1.0)

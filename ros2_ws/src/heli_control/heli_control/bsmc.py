@@ -7,7 +7,9 @@ disturbance each channel sees (‖d‖ of the Section 5 scenario reaches a few
 m/s² in w and a few rad/s² in p, q, r); the backstepping gains are Table 2's.
 In the corrected variant the Ω1 channel gets the same linear term as the
 DOBC's (``corrections.omega1_linear_gain``), so both controllers carry the
-same corrections and differ only by observer and sliding law.
+same corrections and differ only by observer and sliding law. The thrust T
+in (68)/(73) is formed with δ_col,equ: with the switching term in it, T would
+jump by ±k_sw_w every sample, and R_1d = (...)/T with it.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from heli_sim.model import HelicopterParams
 class BsmcGains:
     """Switching gains of the baseline; backstepping and differentiator gains as Table 2."""
 
-    k_sw_w: float = 5.0        # m/s², altitude channel (80)
+    k_sw_w: float = 15.0       # m/s², altitude channel (80): above |d_w| <= 13 of seeds 0-9
     k_sw_r: float = 5.0        # rad/s², yaw channel (81)
     k_sw_omega1: float = 20.0  # rad/s², p, q channel (82)
 
@@ -38,4 +40,5 @@ def make_bsmc(params: HelicopterParams, backstepping: DobcGains, gains: BsmcGain
         params, backstepping,
         altitude_law=SignLaw(1, gains.k_sw_w), yaw_law=SignLaw(1, gains.k_sw_r),
         omega1_law=SignLaw(2, gains.k_sw_omega1, corrections.omega1_linear_gain),
-        period_s=period_s, corrections=corrections, guards=guards, actuator_limit_rad=actuator_limit_rad)
+        period_s=period_s, corrections=corrections, guards=guards, actuator_limit_rad=actuator_limit_rad,
+        horizontal_thrust="equivalent")

@@ -32,7 +32,7 @@ from heli_control.trajectories import Trajectory
 from heli_sim.integrator import HelicopterPlant
 from heli_sim.model import ATT, POS, VEL
 
-SIGNALS = ("t", "x", "u", "d_true", "d_hat", "ref", "ref_paper")
+SIGNALS = ("t", "x", "u", "d_true", "d_hat", "ref", "ref_paper", "virtual")
 
 
 @dataclass
@@ -47,6 +47,7 @@ class RunResult:
     d_hat: np.ndarray      # (n, 6) observer estimate (zeros for BSMC)
     ref: np.ndarray        # (n, 12) reference given to the controller (ReferenceSample.as_array)
     ref_paper: np.ndarray  # (n, 12) raw eq. (95) reference at t_k
+    virtual: np.ndarray    # (n, 4) virtual controls [R_1d (68), Ω_1d (73)] (diagnostics)
     end_reason: str
     diverged: bool
     wall_time_s: float
@@ -105,6 +106,7 @@ def simulate(cfg: RunConfig, trajectory: Trajectory | None = None,
         out["d_hat"].append(d_hat.copy())
         out["ref"].append(ref.as_array())
         out["ref_paper"].append(paper_traj.sample(t).as_array())
+        out["virtual"].append(np.concatenate([controller.status.r1d, controller.status.omega1d]))
         # End conditions, checked on the sample just recorded.
         if not np.all(np.isfinite(x)):
             end_reason, diverged = f"vehicle lost: non-finite state at t={t:.3f} s", True
@@ -141,4 +143,4 @@ def simulate(cfg: RunConfig, trajectory: Trajectory | None = None,
     wall = time.perf_counter() - wall0
     arr = {k: np.asarray(v) for k, v in out.items()}
     return RunResult(cfg, arr["t"], arr["x"], arr["u"], arr["d_true"], arr["d_hat"], arr["ref"],
-                     arr["ref_paper"], end_reason, diverged, wall, sat)
+                     arr["ref_paper"], arr["virtual"], end_reason, diverged, wall, sat)

@@ -80,9 +80,10 @@ def write_outputs(result: RunResult, out: Path, mode: str = "offline") -> dict:
     out.mkdir(parents=True, exist_ok=True)
     metrics = run_metrics(result, mode)
     np.savez_compressed(out / "timeseries.npz", t=result.t, x=result.x, u=result.u, d_true=result.d_true,
-                        d_hat=result.d_hat, ref=result.ref, ref_paper=result.ref_paper,
+                        d_hat=result.d_hat, ref=result.ref, ref_paper=result.ref_paper, virtual=result.virtual,
                         state_columns=np.array(STATE_COLUMNS), ref_columns=np.array(REF_COLUMNS),
                         input_columns=np.array(("delta_col", "delta_lon", "delta_lat", "delta_ped")),
+                        virtual_columns=np.array(("r13_d", "r23_d", "p_d", "q_d")),
                         frame=np.array("NED world / FRD body (paper frames), SI units"))
     tmp = out / "metrics.json.tmp"
     tmp.write_text(json.dumps(metrics, indent=2) + "\n")

@@ -62,16 +62,31 @@ class Trajectory:
 
 
 # ---------------------------------------------------------------------------
-# Analytic pieces: functions t -> (MAX_ORDER+1,) derivative stacks.
+# Analytic pieces: functions t -> list of MAX_ORDER+1 derivatives (plain floats:
+# these run several times per control step, where numpy's per-call cost dominates).
 Piece = Callable[[float], np.ndarray]
+
+
+def _poly_derivative_coeffs(coeffs_high_first: Sequence[float]) -> list[list[float]]:
+    polys = [[float(c) for c in coeffs_high_first]]
+    for _ in range(MAX_ORDER):
+        p = polys[-1]
+        deg = len(p) - 1
+        polys.append([c * (deg - i) for i, c in enumerate(p[:-1])] or [0.0])
+    return polys
+
+
+def _horner(p: list[float], t: float) -> float:
+    acc = 0.0
+    for c in p:
+        acc = acc * t + c
+    return acc
 
 
 def polynomial_piece(coeffs_high_first: Sequence[float]) -> Piece:
     """A polynomial in t (numpy.polyval order) with exact derivatives."""
-    polys = [np.asarray(coeffs_high_first, dtype=float)]
-    for _ in range(MAX_ORDER):
-        polys.append(np.polyder(polys[-1]) if len(polys[-1]) > 1 else np.zeros(1))
-    return lambda t: np.array([np.polyval(p, t) for p in polys])
+    polys = _poly_derivative_coeffs(coeffs_high_first)
+    return lambda t: [_horner(p, t) for p in polys]
 
 
 def sine_piece(amplitude: float, omega: float, t0: float) -> Piece:
@@ -79,7 +94,8 @@ def sine_piece(amplitude: float, omega: float, t0: float) -> Piece:
     def f(t: float) -> np.ndarray:
         ph = omega * (t - t0)
         s, c = math.sin(ph), math.cos(ph)
-        return amplitude * np.array([s, omega * c, -omega ** 2 * s, -omega ** 3 * c, omega ** 4 * s])
+        a = amplitude
+        return [a * s, a * omega * c, -a * omega ** 2 * s, -a * omega ** 3 * c, a * omega ** 4 * s]
     return f
 
 
@@ -117,35 +133,35 @@ class PaperSlalom(Trajectory):
         return out
 
 
-def smootherstep(s: float) -> np.ndarray:
+def smootherstep(s: float) -> list[float]:
     """σ(s) = s⁵(126 - 420s + 540s² - 315s³ + 70s⁴) and its first 4 derivatives w.r.t. s.
 
     σ goes 0 → 1 on [0, 1] with its first four derivatives zero at both ends,
     so a blend built from it is C⁴.
     """
     if s <= 0.0:
-        return np.zeros(MAX_ORDER + 1)
+        return [0.0] * (MAX_ORDER + 1)
     if s >= 1.0:
-        out = np.zeros(MAX_ORDER + 1)
-        out[0] = 1.0
-        return out
-    return np.array([np.polyval(p, s) for p in _SMOOTHERSTEP_POLYS])
+        return [1.0] + [0.0] * MAX_ORDER
+    return [_horner(p, s) for p in _SMOOTHERSTEP_POLYS]
 
 
-_SMOOTHERSTEP_POLYS = [np.array([70.0, -315.0, 540.0, -420.0, 126.0, 0, 0, 0, 0, 0])]
-for _ in range(MAX_ORDER):
-    _SMOOTHERSTEP_POLYS.append(np.polyder(_SMOOTHERSTEP_POLYS[-1]))
-
+_SMOOTHERSTEP_POLYS = _poly_derivative_coeffs([70.0, -315.0, 540.0, -420.0, 126.0, 0, 0, 0, 0, 0])
 _BINOM = [[math.comb(n, k) for k in range(MAX_ORDER + 1)] for n in range(MAX_ORDER + 1)]
 
 
-def _blend(a: np.ndarray, b: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+def _scaled_smootherstep(s: float, width: float) -> list[float]:
+    """Derivatives of σ((t - t0)/width + c) with respect to t."""
+    sig = smootherstep(s)
+    inv = 1.0 / width
+    return [v * inv ** k for k, v in enumerate(sig)]
+
+
+def _blend(a: list[float], b: list[float], sigma: list[float]) -> list[float]:
     """Derivative stack of (1-σ) a + σ b = a + σ (b - a), by the Leibniz rule."""
-    diff = b - a
-    out = a.copy()
-    for n in range(MAX_ORDER + 1):
-        out[n] += sum(_BINOM[n][k] * sigma[k] * diff[n - k] for k in range(n + 1))
-    return out
+    diff = [bi - ai for ai, bi in zip(a, b)]
+    return [a[n] + sum(_BINOM[n][k] * sigma[k] * diff[n - k] for k in range(n + 1))
+            for n in range(MAX_ORDER + 1)]
 
 
 class BlendedTrajectory(Trajectory):
@@ -173,24 +189,24 @@ class BlendedTrajectory(Trajectory):
         self.start = None if start is None else np.asarray(start, dtype=float)
         self.start_blend_s = start_blend_s
 
-    def _axis(self, pieces, t: float) -> np.ndarray:
+    def _axis(self, pieces, t: float) -> list[float]:
         value = pieces[0][1](t)
         for t_switch, piece in pieces[1:]:
             s = (t - t_switch) / self.width_s + 0.5
             if s <= 0.0:
                 break  # switches are in time order: later ones have not begun
-            sig = smootherstep(s) * (1.0 / self.width_s) ** np.arange(MAX_ORDER + 1)
-            value = _blend(value, piece(t), sig)
+            if s >= 1.0:
+                value = piece(t)  # blend complete: the new piece alone
+                continue
+            value = _blend(value, piece(t), _scaled_smootherstep(s, self.width_s))
         return value
 
     def derivatives(self, t: float) -> np.ndarray:
-        out = np.stack([self._axis(p, t) for p in self.axes], axis=1)
-        if self.start is not None:
-            sig = smootherstep(t / self.start_blend_s) * (1.0 / self.start_blend_s) ** np.arange(MAX_ORDER + 1)
-            const = np.zeros_like(out)
-            const[0] = self.start
-            out = np.stack([_blend(const[:, i], out[:, i], sig) for i in range(4)], axis=1)
-        return out
+        cols = [self._axis(p, t) for p in self.axes]
+        if self.start is not None and t < self.start_blend_s:
+            sig = _scaled_smootherstep(t / self.start_blend_s, self.start_blend_s)
+            cols = [_blend([float(self.start[i])] + [0.0] * MAX_ORDER, cols[i], sig) for i in range(4)]
+        return np.array(cols).T
 
 
 def smooth_slalom(start: np.ndarray | None, width_s: float = 2.0, start_blend_s: float = 4.0) -> BlendedTrajectory:
