@@ -36,6 +36,11 @@ setup(
     entry_points={
         'console_scripts': [
             'offline_sim = heli_control.offline_cli:main',
+            'observer = heli_control.observer_node:main',
+            'trajectory = heli_control.trajectory_node:main',
+            'controller = heli_control.controller_node:main',
+            'monitor = heli_control.monitor_node:main',
+            'launch_sil = heli_control.launcher:main',
         ],
     },
 )

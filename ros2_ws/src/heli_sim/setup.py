@@ -35,6 +35,7 @@ setup(
     license='MIT',
     entry_points={
         'console_scripts': [
+            'plant = heli_sim.plant_node:main',
         ],
     },
 )

@@ -2,10 +2,9 @@
 # ROS 2 parameter file: pass with  --ros-args --params-file controller.yaml
 /**:
   ros__parameters:
+    controller_type: dobc            # dobc | bsmc
     controller:
-      type: dobc                     # dobc | bsmc
       variant: corrected             # paper (equations exactly as written) | corrected
-      control_rate_hz: 1000.0
       actuator_limit_rad: 0.0        # 0 = no limits (as in the paper)
     dobc:                            # Table 2
       k_z: 1.0                       # (44)
@@ -35,7 +34,7 @@
       smooth_reference: true         # C4 reference that starts at the vehicle's state
       omega1_linear_gain: 100.0      # 1/s, linear term of ref. [23] in the Omega1 law (0 = off)
       tilt_limit_rad: 0.0            # saturate |R_1d| <= sin(limit) (0 = off)
-      cross_term_scale: 1.0          # scale of the e_V1*T term of (73) (1 = paper)
+      cross_term_scale: 0.2          # scale c of the e_V1*T term of (73) (1 = paper): weight 1/c on e_R1 in V3
     reference:
       scenario: slalom               # slalom (95) | hover
       blend_width_s: 2.0             # C4 blend around each breakpoint of (95)

@@ -52,7 +52,11 @@ class Corrections:
         If > 0, R_1d (68) is saturated to ‖R_1d‖ <= sin(tilt_limit): |R_1| <= 1 by
         construction, so a larger demand cannot be met by any attitude.
     cross_term_scale : float
-        Scale c of the e_V1·T cross term of (73) (1 = paper).
+        Scale c of the e_V1·T cross term of (73) (1 = paper). With
+        V3 = ½‖e_P1‖² + ½‖e_V1‖² + (1/2c)‖e_R1‖² in place of (93), the cross
+        term that cancels e_V1ᵀ e_R1 T in V̇ is c·e_V1·T, so any c > 0 keeps the
+        proof of (94); c < 1 slows the e_V1/e_R1 exchange (|T| ≈ 10 rad/s at c = 1)
+        that the differentiator lag otherwise destabilises.
     """
 
     omega1_linear_gain: float = 0.0

@@ -28,9 +28,11 @@ import numpy as np
 
 from heli_control.config import RunConfig
 from heli_control.disturbance_observer import DisturbanceObserver
-from heli_control.trajectories import Trajectory
+from heli_control.trajectories import ReferenceSample, Trajectory
+from heli_msgs_py import frames
 from heli_sim.integrator import HelicopterPlant
-from heli_sim.model import ATT, POS, VEL
+from heli_sim.model import POS, VEL
+from heli_sim.safety import vehicle_lost
 
 SIGNALS = ("t", "x", "u", "d_true", "d_hat", "ref", "ref_paper", "virtual")
 
@@ -67,6 +69,34 @@ def required_thrust_tilt(ref_acc: np.ndarray, d_v: np.ndarray, g: float) -> tupl
     return math.acos(max(-1.0, min(1.0, -a[2] / n))), n
 
 
+def end_condition(cfg: RunConfig, t: float, x: np.ndarray, ref, disturbance) -> tuple[str, bool] | None:
+    """(end_reason, diverged) if the run must end at sample (t, x), else None.
+
+    Used by the offline loop and by the run monitor of the node graph, so both
+    end a run at the same sample for the same reason.
+    """
+    lost = vehicle_lost(x, cfg.divergence_tilt_rad)
+    if lost:
+        return f"diverged: {lost} at t={t:.3f} s", True
+    err = float(np.linalg.norm(x[POS] - ref.pos))
+    if err > cfg.divergence_position_m:
+        return f"diverged: position error {err:.1f} m > {cfg.divergence_position_m:.0f} m at t={t:.3f} s", True
+    if cfg.feasibility_check and cfg.disturbance_enabled:
+        # Disturbance along the path: d at the reference position, velocity
+        # and heading, level and not rotating, so the verdict is a property
+        # of the seed and the path, the same for every controller.
+        x_path = np.zeros(12)
+        x_path[POS], x_path[VEL], x_path[8] = ref.pos, ref.vel, ref.yaw
+        d_path = disturbance(t, x_path)
+        g = cfg.plant_params.gravity_m_s2
+        tilt, mag = required_thrust_tilt(ref.acc, d_path[:3], g)
+        if tilt > cfg.feasibility_max_tilt_rad:
+            return (f"infeasible: the path needs thrust tilted {math.degrees(tilt):.0f} deg "
+                    f"(> {math.degrees(cfg.feasibility_max_tilt_rad):.0f} deg) with |a| = {mag:.2f} m/s^2 "
+                    f"at t={t:.3f} s (vertical disturbance d_w = {d_path[2]:.2f} m/s^2 against g = {g:.2f})"), False
+    return None
+
+
 def simulate(cfg: RunConfig, trajectory: Trajectory | None = None,
              progress: Callable[[float], None] | None = None) -> RunResult:
     """Run ``cfg`` and return the time series; ``progress(t)`` is called once per simulated second."""
@@ -74,27 +104,35 @@ def simulate(cfg: RunConfig, trajectory: Trajectory | None = None,
     plant: HelicopterPlant = parts.plant
     observer: DisturbanceObserver | None = parts.observer
     controller = parts.controller
-    traj = trajectory or parts.trajectory
+    x_meas0 = frames.state_through_wire(plant.x) if cfg.wire_roundtrip else plant.x
+    # The corrected reference starts at the state as the trajectory node decodes it.
+    traj = trajectory or cfg.trajectory(x_meas0)
     paper_traj = parts.paper_trajectory
-    h = 1.0 / cfg.control_rate_hz
-    n = int(round(cfg.duration_s * cfg.control_rate_hz)) + 1
-    g = plant.params.gravity_m_s2
+    period_ns = cfg.control_period_ns
+    h = cfg.control_period_s
+    n = int(round(cfg.duration_s * 1e9 / period_ns)) + 1
     out = {k: [] for k in SIGNALS}
     end_reason, diverged = "completed", False
     sat: dict[str, int] = {}
-    max_tilt = cfg.divergence_tilt_rad
-    every = max(1, int(round(cfg.control_rate_hz)))
+    every = max(1, int(round(1e9 / period_ns)))
     wall0 = time.perf_counter()
     for k in range(n):
-        t = k * h
+        t = (k * period_ns) * 1e-9  # the sample's stamp, as the nodes read it
         x = plant.x
         d_true = plant.disturbance(t, x)
         ref = traj.sample(t)
+        if cfg.wire_roundtrip:
+            # What the nodes decode from Odometry and MultiDOFJointTrajectory
+            # (ENU/FLU on the wire): same numbers, same round-off.
+            x_meas = frames.state_through_wire(x)
+            ref_in = ReferenceSample.from_array(t, frames.reference_through_wire(ref.as_array()))
+        else:
+            x_meas, ref_in = x, ref
         if observer is not None:
-            d_hat = observer.update(x)
+            d_hat = observer.update(x_meas)
         else:
             d_hat = np.zeros(6)
-        u = controller.compute(x, ref, d_hat)
+        u = controller.compute(x_meas, ref_in, d_hat)
         for name in controller.status.saturated:
             sat[name] = sat.get(name, 0) + 1
         if observer is not None:
@@ -107,35 +145,10 @@ def simulate(cfg: RunConfig, trajectory: Trajectory | None = None,
         out["ref"].append(ref.as_array())
         out["ref_paper"].append(paper_traj.sample(t).as_array())
         out["virtual"].append(np.concatenate([controller.status.r1d, controller.status.omega1d]))
-        # End conditions, checked on the sample just recorded.
-        if not np.all(np.isfinite(x)):
-            end_reason, diverged = f"vehicle lost: non-finite state at t={t:.3f} s", True
+        ended = end_condition(cfg, t, x, ref, plant.disturbance)
+        if ended is not None:
+            end_reason, diverged = ended
             break
-        roll, pitch = abs(x[ATT][0]), abs(x[ATT][1])
-        if roll > max_tilt or pitch > max_tilt:
-            which = "roll" if roll >= pitch else "pitch"
-            end_reason = (f"diverged: |{which}| = {math.degrees(max(roll, pitch)):.1f} deg > "
-                          f"{math.degrees(max_tilt):.0f} deg at t={t:.3f} s")
-            diverged = True
-            break
-        if float(np.linalg.norm(x[POS] - ref.pos)) > cfg.divergence_position_m:
-            end_reason = (f"diverged: position error {np.linalg.norm(x[POS] - ref.pos):.1f} m > "
-                          f"{cfg.divergence_position_m:.0f} m at t={t:.3f} s")
-            diverged = True
-            break
-        if cfg.feasibility_check and cfg.disturbance_enabled:
-            # Disturbance along the path: d at the reference position, velocity
-            # and heading, level and not rotating, so the verdict is a property
-            # of the seed and the path, the same for every controller.
-            x_path = np.zeros(12)
-            x_path[POS], x_path[VEL], x_path[8] = ref.pos, ref.vel, ref.yaw
-            tilt, mag = required_thrust_tilt(ref.acc, plant.disturbance(t, x_path)[:3], g)
-            if tilt > cfg.feasibility_max_tilt_rad:
-                end_reason = (f"infeasible: the path needs thrust tilted {math.degrees(tilt):.0f} deg "
-                              f"(> {math.degrees(cfg.feasibility_max_tilt_rad):.0f} deg) with "
-                              f"|a| = {mag:.2f} m/s^2 at t={t:.3f} s (vertical disturbance "
-                              f"d_w = {plant.disturbance(t, x_path)[2]:.2f} m/s^2 against g = {g:.2f})")
-                break
         if progress is not None and k % every == 0:
             progress(t)
         if k < n - 1:

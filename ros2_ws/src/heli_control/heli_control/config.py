@@ -2,6 +2,7 @@
 
 Default files (installed under each package's ``share/<pkg>/config``):
 
+* ``heli_msgs_py/config/timing.yaml`` — ``timing.*`` (mode, rates, duration);
 * ``heli_sim/config/helicopter.yaml`` — ``helicopter.*`` (Table 1), ``plant.*``,
   ``disturbance.*``, ``initial_state.*``;
 * ``heli_control/config/controller.yaml`` — ``controller.*``, ``dobc.*`` (Table 2),
@@ -24,33 +25,23 @@ from heli_control.bsmc import BsmcGains, make_bsmc
 from heli_control.disturbance_observer import DisturbanceObserver
 from heli_control.dobc import DobcGains, make_dobc
 from heli_control.trajectories import Hover, PaperSlalom, Trajectory, smooth_slalom
-from heli_msgs_py.param_file import (ParameterError, as_bool, as_choice, as_float, as_int, as_vector,
-                                     check_unknown, merge_parameter_files)
-from heli_sim.disturbance import CompoundedDisturbance
+from heli_msgs_py.timing import TimingConfig
+from heli_msgs_py.param_file import (ParameterError, config_dir, as_bool, as_choice, as_float, as_int, as_vector,
+                                     merge_parameter_files)
 from heli_sim.integrator import HelicopterPlant
-from heli_sim.model import HelicopterParams, initial_state
+from heli_sim.model import HelicopterParams
+from heli_sim.plant_config import PLANT_PREFIXES, PlantConfig, section
 
 CONTROLLERS = ("dobc", "bsmc")
 VARIANTS = ("paper", "corrected")
 SCENARIOS = ("slalom", "hover")
-
-
-def package_config_dir(package: str) -> Path:
-    """``config/`` of a package: the ament share directory if installed, else the source tree."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        d = Path(get_package_share_directory(package)) / "config"
-        if d.is_dir():
-            return d
-    except Exception:  # not on an ament index (pip -e install): use the source tree
-        pass
-    here = Path(__file__).resolve().parent.parent.parent  # ros2_ws/src
-    return here / package / "config"
+CONTROL_PREFIXES = ("controller.", "dobc.", "bsmc.", "corrections.", "reference.", "safety.")
 
 
 def default_parameter_files() -> list[Path]:
-    return [package_config_dir("heli_sim") / "helicopter.yaml",
-            package_config_dir("heli_control") / "controller.yaml"]
+    return [config_dir("heli_msgs_py") / "timing.yaml",
+            config_dir("heli_sim") / "helicopter.yaml",
+            config_dir("heli_control") / "controller.yaml"]
 
 
 @dataclass
@@ -71,7 +62,7 @@ class RunConfig:
     model_params: HelicopterParams | None = None      # controller's model; None = same as plant
     dobc_gains: DobcGains = field(default_factory=DobcGains)
     bsmc_gains: BsmcGains = field(default_factory=BsmcGains)
-    corrections: Corrections = field(default_factory=lambda: Corrections(omega1_linear_gain=100.0))  # variant corrected
+    corrections: Corrections = field(default_factory=lambda: Corrections(omega1_linear_gain=100.0, cross_term_scale=0.2))
     smooth_reference: bool = True                    # corrected variant: C⁴ slalom from the start state
     reference_blend_width_s: float = 2.0
     reference_start_blend_s: float = 4.0
@@ -84,6 +75,7 @@ class RunConfig:
     feasibility_check: bool = True
     feasibility_max_tilt_rad: float = math.radians(80.0)
     metrics_from_s: float = 5.0
+    wire_roundtrip: bool = True                      # pass signals through the ROS frame conversions
 
     def __post_init__(self) -> None:
         as_choice("controller", self.controller, CONTROLLERS)
@@ -95,6 +87,19 @@ class RunConfig:
         as_float("integration_step_s", self.integration_step_s, positive=True)
 
     @property
+    def control_period_ns(self) -> int:
+        """The control period in integer nanoseconds: sample k is stamped k·period_ns, as on the wire."""
+        return int(round(1e9 / self.control_rate_hz))
+
+    @property
+    def control_period_s(self) -> float:
+        return self.control_period_ns * 1e-9
+
+    def plant_config(self) -> PlantConfig:
+        return PlantConfig(self.plant_params, self.integration_step_s, self.disturbance_enabled, self.seed,
+                           self.uncertainty_scale, self.wind_scale, self.x0_position_m, self.x0_euler_rad)
+
+    @property
     def active_corrections(self) -> Corrections:
         return self.corrections if self.variant == "corrected" else Corrections()
 
@@ -103,11 +108,11 @@ class RunConfig:
         return self.variant == "corrected" and self.smooth_reference
 
     def x0(self) -> np.ndarray:
-        return initial_state(self.x0_position_m, self.x0_euler_rad)
+        return self.plant_config().x0()
 
-    def trajectory(self) -> Trajectory:
-        """The reference the controller is given."""
-        x0 = self.x0()
+    def trajectory(self, x0: np.ndarray | None = None) -> Trajectory:
+        """The reference the controller is given; the corrected one starts at ``x0`` (default: the initial state)."""
+        x0 = self.x0() if x0 is None else x0
         start = np.array([*x0[0:3], x0[8]]) if self.uses_smooth_reference else None
         if self.scenario == "hover":
             return Hover(self.hover_point_m, 0.0, start, self.reference_start_blend_s)
@@ -119,66 +124,55 @@ class RunConfig:
         """The raw reference of the scenario (eq. (95) for the slalom)."""
         return Hover(self.hover_point_m, 0.0) if self.scenario == "hover" else PaperSlalom()
 
-    def build(self) -> "RunParts":
-        h = 1.0 / self.control_rate_hz
+    def build_controller(self):
+        """The DOBC or BSMC of this configuration, discretised at the control period."""
+        h = self.control_period_s
         model = self.model_params or self.plant_params
         limit = self.actuator_limit_rad if self.actuator_limit_rad > 0 else None
         guards = GuardRails(max_abs_tilt_rad=min(self.divergence_tilt_rad, math.radians(85.0)))
         if self.controller == "dobc":
-            ctrl = make_dobc(model, self.dobc_gains, h, self.active_corrections, guards, limit)
-            g = self.dobc_gains
-            obs = DisturbanceObserver(model, g.lam_v, g.alpha_v, g.lam_omega, g.alpha_omega, h)
-        else:
-            ctrl = make_bsmc(model, self.dobc_gains, self.bsmc_gains, h, self.active_corrections, guards, limit)
-            obs = None
-        dist = CompoundedDisturbance.from_seed(self.seed, self.disturbance_enabled,
-                                               self.uncertainty_scale, self.wind_scale)
-        plant = HelicopterPlant(self.plant_params, dist, self.x0(), self.integration_step_s)
-        return RunParts(plant, obs, ctrl, self.trajectory(), self.paper_trajectory())
+            return make_dobc(model, self.dobc_gains, h, self.active_corrections, guards, limit)
+        return make_bsmc(model, self.dobc_gains, self.bsmc_gains, h, self.active_corrections, guards, limit)
+
+    def build_observer(self) -> DisturbanceObserver | None:
+        """The observers (31)-(32) for the DOBC; None for the BSMC (d̂ = 0)."""
+        if self.controller != "dobc":
+            return None
+        g = self.dobc_gains
+        return DisturbanceObserver(self.model_params or self.plant_params, g.lam_v, g.alpha_v, g.lam_omega,
+                                   g.alpha_omega, self.control_period_s)
+
+    def build(self) -> "RunParts":
+        return RunParts(self.plant_config().build(), self.build_observer(), self.build_controller(),
+                        self.paper_trajectory())
 
     # ------------------------------------------------------------------
     @classmethod
     def from_parameters(cls, params: Mapping[str, Any], **overrides: Any) -> "RunConfig":
         """Build from flattened ROS parameters (both YAML files merged), then apply ``overrides``."""
-        known_prefixes = ("helicopter.", "plant.", "disturbance.", "initial_state.", "controller.",
-                          "dobc.", "bsmc.", "corrections.", "reference.", "safety.")
-        stray = [k for k in params if not k.startswith(known_prefixes)]
+        known_prefixes = PLANT_PREFIXES + CONTROL_PREFIXES + ("timing.",)
+        stray = [k for k in params if not k.startswith(known_prefixes) and k != "controller_type"]
         if stray:
             raise ParameterError(f"unknown parameter(s): {', '.join(sorted(stray))}")
-        kw: dict[str, Any] = {"plant_params": HelicopterParams.from_parameters(params, "helicopter.")}
-        sec = _section(params, "plant.", {"integration_step_s"})
-        if "integration_step_s" in sec:
-            kw["integration_step_s"] = as_float("plant.integration_step_s", sec["integration_step_s"], positive=True)
-        sec = _section(params, "disturbance.", {"enabled", "seed", "uncertainty_scale", "wind_scale"})
-        if "enabled" in sec:
-            kw["disturbance_enabled"] = as_bool("disturbance.enabled", sec["enabled"])
-        if "seed" in sec:
-            kw["seed"] = as_int("disturbance.seed", sec["seed"], minimum=0)
-        for k in ("uncertainty_scale", "wind_scale"):
-            if k in sec:
-                kw[k] = as_float("disturbance." + k, sec[k], nonnegative=True)
-        sec = _section(params, "initial_state.", {"position_m", "euler_rad"})
-        if "position_m" in sec:
-            kw["x0_position_m"] = tuple(as_vector("initial_state.position_m", sec["position_m"], 3))
-        if "euler_rad" in sec:
-            e = as_vector("initial_state.euler_rad", sec["euler_rad"], 3)
-            if abs(e[0]) >= math.pi / 2 or abs(e[1]) >= math.pi / 2:
-                raise ParameterError("parameter 'initial_state.euler_rad': |roll|, |pitch| must be < pi/2 "
-                                     "(Assumption 5)")
-            kw["x0_euler_rad"] = tuple(e)
-        sec = _section(params, "controller.", {"type", "variant", "control_rate_hz", "actuator_limit_rad"})
-        if "type" in sec:
-            kw["controller"] = as_choice("controller.type", sec["type"], CONTROLLERS)
+        plant = PlantConfig.from_parameters(params)
+        kw: dict[str, Any] = {
+            "plant_params": plant.params, "integration_step_s": plant.integration_step_s,
+            "disturbance_enabled": plant.disturbance_enabled, "seed": plant.seed,
+            "uncertainty_scale": plant.uncertainty_scale, "wind_scale": plant.wind_scale,
+            "x0_position_m": plant.x0_position_m, "x0_euler_rad": plant.x0_euler_rad}
+        timing = TimingConfig.from_parameters(params)
+        kw["control_rate_hz"], kw["duration_s"] = timing.control_rate_hz, timing.duration_s
+        if "controller_type" in params:
+            kw["controller"] = as_choice("controller_type", params["controller_type"], CONTROLLERS)
+        sec = section(params, "controller.", {"variant", "actuator_limit_rad"})
         if "variant" in sec:
             kw["variant"] = as_choice("controller.variant", sec["variant"], VARIANTS)
-        if "control_rate_hz" in sec:
-            kw["control_rate_hz"] = as_float("controller.control_rate_hz", sec["control_rate_hz"], positive=True)
         if "actuator_limit_rad" in sec:
             kw["actuator_limit_rad"] = as_float("controller.actuator_limit_rad", sec["actuator_limit_rad"],
                                                 nonnegative=True)
         kw["dobc_gains"] = _gains(DobcGains, params, "dobc.")
         kw["bsmc_gains"] = _gains(BsmcGains, params, "bsmc.")
-        sec = _section(params, "corrections.", {"smooth_reference", "omega1_linear_gain", "tilt_limit_rad",
+        sec = section(params, "corrections.", {"smooth_reference", "omega1_linear_gain", "tilt_limit_rad",
                                                 "cross_term_scale"})
         corr = {}
         if "smooth_reference" in sec:
@@ -195,7 +189,7 @@ class RunConfig:
             corr["cross_term_scale"] = as_float("corrections.cross_term_scale", sec["cross_term_scale"],
                                                 nonnegative=True)
         kw["corrections"] = Corrections(**corr)
-        sec = _section(params, "reference.", {"scenario", "blend_width_s", "start_blend_s", "hover_point_m"})
+        sec = section(params, "reference.", {"scenario", "blend_width_s", "start_blend_s", "hover_point_m"})
         if "scenario" in sec:
             kw["scenario"] = as_choice("reference.scenario", sec["scenario"], SCENARIOS)
         if "blend_width_s" in sec:
@@ -204,7 +198,7 @@ class RunConfig:
             kw["reference_start_blend_s"] = as_float("reference.start_blend_s", sec["start_blend_s"], positive=True)
         if "hover_point_m" in sec:
             kw["hover_point_m"] = tuple(as_vector("reference.hover_point_m", sec["hover_point_m"], 3))
-        sec = _section(params, "safety.", {"divergence_tilt_rad", "divergence_position_m", "feasibility_check",
+        sec = section(params, "safety.", {"divergence_tilt_rad", "divergence_position_m", "feasibility_check",
                                            "feasibility_max_tilt_rad"})
         if "divergence_tilt_rad" in sec:
             kw["divergence_tilt_rad"] = as_float("safety.divergence_tilt_rad", sec["divergence_tilt_rad"],
@@ -234,19 +228,12 @@ class RunParts:
     plant: HelicopterPlant
     observer: DisturbanceObserver | None
     controller: Any
-    trajectory: Trajectory
     paper_trajectory: Trajectory
-
-
-def _section(params: Mapping[str, Any], prefix: str, known: set[str]) -> dict[str, Any]:
-    sec = {k[len(prefix):]: v for k, v in params.items() if k.startswith(prefix)}
-    check_unknown(sec, known, where=f"'{prefix}*': ")
-    return sec
 
 
 def _gains(cls, params: Mapping[str, Any], prefix: str):
     """A gains dataclass from ``prefix.*``: every gain must be > 0; vectors have 2 entries."""
-    sec = _section(params, prefix, {f.name for f in fields(cls)})
+    sec = section(params, prefix, {f.name for f in fields(cls)})
     kw = {}
     for f in fields(cls):
         if f.name not in sec:

@@ -76,9 +76,11 @@ def run_metrics(result: RunResult, mode: str = "offline") -> dict:
     return dict(sorted(m.items()))
 
 
-def write_outputs(result: RunResult, out: Path, mode: str = "offline") -> dict:
+def write_outputs(result: RunResult, out: Path, mode: str = "offline", extra: dict | None = None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     metrics = run_metrics(result, mode)
+    if extra:
+        metrics.update(extra)
     np.savez_compressed(out / "timeseries.npz", t=result.t, x=result.x, u=result.u, d_true=result.d_true,
                         d_hat=result.d_hat, ref=result.ref, ref_paper=result.ref_paper, virtual=result.virtual,
                         state_columns=np.array(STATE_COLUMNS), ref_columns=np.array(REF_COLUMNS),

@@ -73,6 +73,18 @@ def load_parameter_file(path: str | Path, node_name: str | None = None) -> dict[
     return params
 
 
+def config_dir(package: str) -> Path:
+    """``share/<package>/config`` when installed with colcon (ament index), else the source tree's ``config``."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        d = Path(get_package_share_directory(package)) / "config"
+        if d.is_dir():
+            return d
+    except Exception:  # no ament index (pip -e install): fall back to the source tree
+        pass
+    return Path(__file__).resolve().parents[2] / package / "config"
+
+
 def merge_parameter_files(paths: Iterable[str | Path], node_name: str | None = None) -> dict[str, Any]:
     """Later files override earlier ones, as repeated ``--params-file`` do."""
     merged: dict[str, Any] = {}

@@ -22,6 +22,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from heli_msgs_py.frames import euler_zyx_to_matrix
 from heli_msgs_py.param_file import ParameterError, as_float, as_vector, check_unknown
 
 #: Index slices of the state vector.
@@ -102,15 +103,7 @@ class HelicopterParams:
 
 def rotation_matrix(theta: np.ndarray) -> np.ndarray:
     """R(Θ) of eq. (2): body FRD to world NED, Z-Y-X Euler angles."""
-    phi, th, psi = float(theta[0]), float(theta[1]), float(theta[2])
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(th), math.sin(th)
-    cp, sp = math.cos(psi), math.sin(psi)
-    return np.array([
-        [ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp],
-        [ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp],
-        [-st, sf * ct, cf * ct],
-    ])
+    return euler_zyx_to_matrix(float(theta[0]), float(theta[1]), float(theta[2]))
 
 
 def euler_rate_matrix(theta: np.ndarray) -> np.ndarray:

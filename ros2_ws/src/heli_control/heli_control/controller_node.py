@@ -1,0 +1,159 @@
+"""``ros2 run heli_control controller``: the DOBC (default) or BSMC (``controller_type: bsmc``).
+
+Subscribes odometry, reference and disturbance/estimate (DOBC), publishes
+command/actuators (sensor_msgs/JointState, names delta_col, delta_lon,
+delta_lat, delta_ped, rad) stamped with the odometry sample it answers, and
+the same four values on command/actuators_array (std_msgs/Float64MultiArray).
+
+Lockstep: the command for t_k is computed when odometry, reference and d̂
+stamped t_k are all in. Realtime: on each odometry, with the reference sample
+for that time (extrapolated from the newest horizon if needed) and the newest
+d̂. Changing a gain (dobc.*, bsmc.*, corrections.*) rebuilds the controller
+at the next sample, which resets its integrators and differentiators.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import AccelStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, String
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from heli_control.config import RunConfig
+from heli_control.node_common import declare_run_parameters
+from heli_control.trajectories import ReferenceSample
+from heli_msgs_py import codecs, topics
+from heli_msgs_py.jitter import period_stats
+from heli_msgs_py.node_runtime import run_node
+
+
+def reference_at(points: list[tuple[int, np.ndarray]], stamp: int) -> np.ndarray:
+    """The reference at ``stamp`` from a horizon of points: exact if present, else a
+    second-order Taylor step from the newest point at or before it (or the first)."""
+    best = points[0]
+    for p in points:
+        if p[0] == stamp:
+            return p[1]
+        if p[0] <= stamp:
+            best = p
+    t0, a = best
+    dt = (stamp - t0) * 1e-9
+    out = a.copy()
+    out[0:3] = a[0:3] + a[3:6] * dt + 0.5 * a[6:9] * dt * dt
+    out[3:6] = a[3:6] + a[6:9] * dt
+    out[9] = a[9] + a[10] * dt + 0.5 * a[11] * dt * dt
+    out[10] = a[10] + a[11] * dt
+    return out
+
+
+class ControllerNode(Node):
+    def __init__(self):
+        super().__init__("controller")
+        self.cfg, self.timing, _ = declare_run_parameters(self, on_accept=self._on_params)
+        self._rebuild = None
+        self.controller = self.cfg.build_controller()
+        self.dobc = self.cfg.controller == "dobc"
+        self.period_ns = self.cfg.control_period_ns
+        self.lockstep = self.timing.mode == "lockstep"
+        qos = topics.data_qos(self.timing.mode)
+        self.pub = self.create_publisher(JointState, topics.COMMAND, qos)
+        self.pub_array = self.create_publisher(Float64MultiArray, topics.COMMAND_ARRAY, qos)
+        self.pub_status = self.create_publisher(String, topics.CONTROLLER_STATUS, topics.STATUS_QOS)
+        self.create_subscription(Odometry, topics.ODOMETRY, self._on_odometry, qos)
+        self.create_subscription(MultiDOFJointTrajectory, topics.REFERENCE, self._on_reference, qos)
+        if self.dobc:
+            self.create_subscription(AccelStamped, topics.DISTURBANCE_ESTIMATE, self._on_estimate, qos)
+        self.odom: dict[int, np.ndarray] = {}
+        self.refs: dict[int, np.ndarray] = {}
+        self.dhat: dict[int, np.ndarray] = {}
+        self.horizon: list[tuple[int, np.ndarray]] = []
+        self.latest_dhat = np.zeros(6)
+        self.next_stamp = 0
+        self.rejected = 0
+        self.ticks: list[float] = []
+        if not self.lockstep:
+            self.create_timer(1.0, self._publish_status)
+        self.get_logger().info(f"controller up: {self.cfg.controller} ({self.cfg.variant}), mode {self.timing.mode}, "
+                               f"{self.cfg.control_rate_hz:g} Hz")
+
+    def _on_params(self, merged: dict) -> None:
+        self._rebuild = RunConfig.from_parameters(merged)
+
+    def _reject(self, what: str, exc: Exception) -> None:
+        self.rejected += 1
+        self.get_logger().warn(f"{what} rejected: {exc}", throttle_duration_sec=1.0)
+
+    def _on_reference(self, msg) -> None:
+        try:
+            points = codecs.decode_reference(msg)
+        except codecs.MessageError as exc:
+            return self._reject("reference", exc)
+        if self.lockstep:
+            for s, a in points:
+                if s >= self.next_stamp:
+                    self.refs[s] = a
+            self._drain()
+        else:
+            self.horizon = points
+
+    def _on_estimate(self, msg) -> None:
+        try:
+            stamp, d = codecs.decode_disturbance(msg)
+        except codecs.MessageError as exc:
+            return self._reject("disturbance estimate", exc)
+        if self.lockstep:
+            if stamp >= self.next_stamp:
+                self.dhat[stamp] = d
+            self._drain()
+        else:
+            self.latest_dhat = d
+
+    def _on_odometry(self, msg) -> None:
+        try:
+            stamp, x = codecs.decode_odometry(msg)
+        except codecs.MessageError as exc:
+            return self._reject("odometry", exc)
+        if self.lockstep:
+            if stamp >= self.next_stamp:
+                self.odom[stamp] = x
+            self._drain()
+        elif self.horizon:
+            self._command(stamp, x, reference_at(self.horizon, stamp), self.latest_dhat)
+
+    def _drain(self) -> None:
+        s = self.next_stamp
+        while s in self.odom and s in self.refs and (not self.dobc or s in self.dhat):
+            self._command(s, self.odom.pop(s), self.refs.pop(s), self.dhat.pop(s) if self.dobc else np.zeros(6))
+            s = self.next_stamp = s + self.period_ns
+
+    def _command(self, stamp: int, x: np.ndarray, ref: np.ndarray, d_hat: np.ndarray) -> None:
+        if self._rebuild is not None:
+            self.cfg, self._rebuild = self._rebuild, None
+            self.controller = self.cfg.build_controller()
+            self.get_logger().info("parameters changed: controller rebuilt")
+        u = self.controller.compute(x, ReferenceSample.from_array(stamp * 1e-9, ref), d_hat)
+        self.ticks.append(time.monotonic())
+        if rclpy.ok():
+            self.pub.publish(codecs.encode_command(u, stamp))
+            self.pub_array.publish(codecs.encode_command_array(u))
+
+    def _publish_status(self) -> None:
+        if rclpy.ok():
+            stats = period_stats(self.ticks[-20000:], self.period_ns * 1e-9)
+            self.pub_status.publish(String(data=json.dumps({"node": "controller", "loop": stats,
+                                                            "rejected": self.rejected})))
+
+
+def main(args=None) -> int:
+    return run_node(ControllerNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

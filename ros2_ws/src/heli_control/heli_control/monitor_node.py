@@ -1,0 +1,177 @@
+"""``ros2 run heli_control monitor``: records what the nodes publish and writes metrics.json at the end.
+
+It is the run supervisor of ``scripts/run_sil.sh``: it announces itself ready
+(monitor/status) once all its subscriptions are matched, records odometry,
+commands, reference and disturbances by stamp, and when the plant reports the
+end (plant/status) writes ``output_dir``/metrics.json and timeseries.npz with
+the same keys and the same end conditions as the offline simulator.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import AccelStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from heli_control.closed_loop import RunResult, end_condition
+from heli_control.node_common import declare_run_parameters
+from heli_control.offline_cli import write_outputs
+from heli_msgs_py import codecs, topics
+from heli_msgs_py.node_runtime import run_node
+
+
+class MonitorNode(Node):
+    def __init__(self):
+        super().__init__("monitor")
+        self.cfg, self.timing, _ = declare_run_parameters(self)
+        self.declare_parameter("output_dir", "", ParameterDescriptor(
+            description="directory for metrics.json and timeseries.npz (required)", read_only=True))
+        out = self.get_parameter("output_dir").value
+        if not out:
+            from heli_msgs_py.param_file import ParameterError
+            raise ParameterError("parameter 'output_dir': required (where metrics.json goes)")
+        self.out = Path(out)
+        qos = topics.data_qos(self.timing.mode)
+        self.x: dict[int, np.ndarray] = {}
+        self.u: dict[int, np.ndarray] = {}
+        self.d_hat: dict[int, np.ndarray] = {}
+        self.d_true: dict[int, np.ndarray] = {}
+        self.ref_rx: dict[int, np.ndarray] = {}
+        self.first_wall = None
+        self.last_wall = None
+        self.plant_final: dict | None = None
+        self.controller_status: dict = {}
+        self.subs = [
+            self.create_subscription(Odometry, topics.ODOMETRY, self._on_odom, qos),
+            self.create_subscription(JointState, topics.COMMAND, self._on_command, qos),
+            self.create_subscription(AccelStamped, topics.DISTURBANCE_TRUE, self._on_dtrue, qos),
+            self.create_subscription(MultiDOFJointTrajectory, topics.REFERENCE, self._on_ref, qos),
+        ]
+        if self.cfg.controller == "dobc":
+            self.subs.append(self.create_subscription(AccelStamped, topics.DISTURBANCE_ESTIMATE, self._on_dhat, qos))
+        self.create_subscription(String, topics.PLANT_STATUS, self._on_plant_status, topics.STATUS_QOS)
+        self.create_subscription(String, topics.CONTROLLER_STATUS, self._on_controller_status, topics.STATUS_QOS)
+        self.pub_status = self.create_publisher(String, topics.MONITOR_STATUS, topics.STATUS_QOS)
+        self.ready = False
+        self.finished = False
+        self.exit_code = 0
+        self._end_seen_at = None
+        self.create_timer(0.05, self._tick)
+
+    # -- recording ---------------------------------------------------------
+    def _on_odom(self, msg):
+        now = time.monotonic()
+        self.first_wall = self.first_wall or now
+        self.last_wall = now
+        try:
+            s, x = codecs.decode_odometry(msg)
+            self.x[s] = x
+        except codecs.MessageError as exc:
+            self.get_logger().warn(f"odometry not recorded: {exc}", throttle_duration_sec=1.0)
+
+    def _on_command(self, msg):
+        try:
+            s, u = codecs.decode_command(msg)
+            self.u[s] = u
+        except codecs.MessageError as exc:
+            self.get_logger().warn(f"command not recorded: {exc}", throttle_duration_sec=1.0)
+
+    def _on_dhat(self, msg):
+        s, d = codecs.decode_disturbance(msg)
+        self.d_hat[s] = d
+
+    def _on_dtrue(self, msg):
+        s, d = codecs.decode_disturbance(msg)
+        self.d_true[s] = d
+
+    def _on_ref(self, msg):
+        for s, a in codecs.decode_reference(msg):
+            self.ref_rx.setdefault(s, a)
+
+    def _on_plant_status(self, msg):
+        info = json.loads(msg.data)
+        if info.get("state") in ("done", "lost", "timeout"):
+            self.plant_final = info
+
+    def _on_controller_status(self, msg):
+        self.controller_status = json.loads(msg.data)
+
+    # -- supervision -------------------------------------------------------
+    def _tick(self):
+        if not self.ready and all(s.get_publisher_count() > 0 for s in self.subs):
+            self.ready = True
+            self.pub_status.publish(String(data=json.dumps({"state": "ready"})))
+            self.get_logger().info("monitor ready: all topics matched")
+        if self.plant_final is None or self.finished:
+            return
+        if self._end_seen_at is None:
+            self._end_seen_at = time.monotonic()
+        # Give in-flight messages a moment: every odometry should have its command.
+        complete = all(s in self.u for s in self.x)
+        if complete or time.monotonic() - self._end_seen_at > 2.0:
+            self._write()
+
+    def _write(self):
+        stamps = sorted(s for s in self.x if s in self.u and s in self.d_true)
+        if not stamps:
+            self.get_logger().error("no complete sample recorded: nothing to write")
+            self.exit_code, self.finished = 4, True
+            return
+        x0 = self.x[stamps[0]]
+        traj, paper = self.cfg.trajectory(x0), self.cfg.paper_trajectory()
+        dist = self.cfg.plant_config().disturbance()
+        rows = {k: [] for k in ("t", "x", "u", "d_true", "d_hat", "ref", "ref_paper")}
+        end_reason, diverged = "completed", False
+        for s in stamps:
+            t = s * 1e-9
+            ref = traj.sample(t)
+            rows["t"].append(t)
+            rows["x"].append(self.x[s])
+            rows["u"].append(self.u[s])
+            rows["d_true"].append(self.d_true[s])
+            rows["d_hat"].append(self.d_hat.get(s, np.full(6, np.nan)))
+            rows["ref"].append(ref.as_array())
+            rows["ref_paper"].append(paper.sample(t).as_array())
+            ended = end_condition(self.cfg, t, self.x[s], ref, dist)
+            if ended is not None:
+                end_reason, diverged = ended
+                break
+        else:
+            state = self.plant_final.get("state")
+            if state == "timeout":
+                end_reason, diverged = f"lockstep timeout: {self.plant_final.get('reason')}", False
+                self.exit_code = 3
+            elif state == "lost":
+                end_reason, diverged = f"diverged: {self.plant_final.get('reason')}", True
+        arr = {k: np.asarray(v) for k, v in rows.items()}
+        wall = (self.last_wall - self.first_wall) if self.first_wall else 0.0
+        result = RunResult(self.cfg, arr["t"], arr["x"], arr["u"], arr["d_true"], arr["d_hat"], arr["ref"],
+                           arr["ref_paper"], np.zeros((len(arr["t"]), 4)), end_reason, diverged, wall)
+        extra = {"samples_recorded": len(stamps), "samples_published": len(self.x)}
+        if self.timing.mode == "realtime":
+            extra["plant_loop"] = self.plant_final.get("plant_loop")
+            extra["odometry_to_command_latency_s"] = self.plant_final.get("odometry_to_command_latency_s")
+            extra["controller_loop"] = self.controller_status.get("loop")
+            extra["stale_ticks"] = self.plant_final.get("stale_ticks")
+        m = write_outputs(result, self.out, self.timing.mode, extra)
+        self.get_logger().info(f"{m['end_reason']}: position RMS {m['rms_pos_error_m']} m; "
+                               f"wrote {self.out / 'metrics.json'}")
+        self.finished = True
+
+
+def main(args=None) -> int:
+    return run_node(MonitorNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

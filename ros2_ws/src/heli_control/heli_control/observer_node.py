@@ -1,0 +1,94 @@
+"""``ros2 run heli_control observer``: the super-twisting disturbance observers (31)-(32).
+
+Subscribes odometry and command/actuators, publishes disturbance/estimate
+(geometry_msgs/AccelStamped: linear d_V in odom ENU, angular d_Ω in base_link
+FLU) stamped with the odometry sample it estimates.
+
+Lockstep: odometry(t_k) is processed once the command answering t_{k-1} has
+arrived (commands and odometry come from different publishers, so their order
+is not guaranteed); that makes the estimates the offline loop's exactly.
+Realtime: each odometry is processed at once with the newest command.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import AccelStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from heli_control.node_common import declare_run_parameters
+from heli_msgs_py import codecs, topics
+from heli_msgs_py.node_runtime import run_node
+
+
+class ObserverNode(Node):
+    def __init__(self):
+        super().__init__("observer")
+        self.cfg, self.timing, _ = declare_run_parameters(self)
+        # The observer runs whatever the controller type (it is cheap and its estimate is informative).
+        self.observer = self.cfg.with_(controller="dobc").build_observer()
+        self.period_ns = self.cfg.control_period_ns
+        self.lockstep = self.timing.mode == "lockstep"
+        qos = topics.data_qos(self.timing.mode)
+        self.pub = self.create_publisher(AccelStamped, topics.DISTURBANCE_ESTIMATE, qos)
+        self.create_subscription(Odometry, topics.ODOMETRY, self._on_odometry, qos)
+        self.create_subscription(JointState, topics.COMMAND, self._on_command, qos)
+        self.pending_odom: dict[int, np.ndarray] = {}
+        self.commands: dict[int, np.ndarray] = {}
+        self.next_stamp = 0
+        self.rejected = 0
+        self.get_logger().info(f"observer up: mode {self.timing.mode}, {self.cfg.control_rate_hz:g} Hz")
+
+    def _reject(self, what: str, exc: Exception) -> None:
+        self.rejected += 1
+        self.get_logger().warn(f"{what} rejected: {exc}", throttle_duration_sec=1.0)
+
+    def _on_command(self, msg: JointState) -> None:
+        try:
+            stamp, u = codecs.decode_command(msg)
+        except codecs.MessageError as exc:
+            return self._reject("command", exc)
+        if self.lockstep:
+            self.commands[stamp] = u
+            self._drain()
+        else:
+            self.observer.set_command(u)
+
+    def _on_odometry(self, msg: Odometry) -> None:
+        try:
+            stamp, x = codecs.decode_odometry(msg)
+        except codecs.MessageError as exc:
+            return self._reject("odometry", exc)
+        if not self.lockstep:
+            self._estimate(stamp, x)
+            return
+        if stamp >= self.next_stamp:
+            self.pending_odom[stamp] = x
+            self._drain()
+
+    def _drain(self) -> None:
+        while self.next_stamp in self.pending_odom:
+            k_stamp = self.next_stamp
+            if k_stamp > 0:
+                prev = k_stamp - self.period_ns
+                if prev not in self.commands:
+                    return  # wait for u_{k-1}
+                self.observer.set_command(self.commands.pop(prev))
+            self._estimate(k_stamp, self.pending_odom.pop(k_stamp))
+            self.next_stamp = k_stamp + self.period_ns
+
+    def _estimate(self, stamp: int, x: np.ndarray) -> None:
+        d_hat = self.observer.update(x)
+        if rclpy.ok():
+            self.pub.publish(codecs.encode_disturbance(d_hat, stamp))
+
+
+def main(args=None) -> int:
+    return run_node(ObserverNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,54 @@
+"""What every node's ``main`` does: init, parameters from the YAML defaults, spin, clean shutdown."""
+
+from __future__ import annotations
+
+import sys
+from typing import Any, Callable
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+from heli_msgs_py.param_file import ParameterError, config_dir, merge_parameter_files
+
+
+def defaults_from(files: list[tuple[str, str]]) -> dict[str, Any]:
+    """Flattened defaults of ``[(package, file.yaml), ...]``."""
+    return merge_parameter_files([config_dir(pkg) / name for pkg, name in files])
+
+
+def make_executor():
+    """EventsExecutor where rclpy has it (lower latency per hop), else SingleThreadedExecutor."""
+    try:
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    except Exception:  # pragma: no cover - older rclpy
+        return SingleThreadedExecutor()
+
+
+def run_node(factory: Callable[[], Any], args=None) -> int:
+    """Create the node, spin until it finishes or Ctrl-C, shut down cleanly; exit code of the node."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        try:
+            node = factory()
+        except ParameterError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        executor = make_executor()
+        executor.add_node(node)
+        while rclpy.ok() and not getattr(node, "finished", False):
+            executor.spin_once(timeout_sec=0.1)
+        code = int(getattr(node, "exit_code", 0))
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 0
+    finally:
+        if node is not None:
+            try:
+                node.destroy_node()
+            except Exception:
+                pass
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code

@@ -1,0 +1,35 @@
+"""Topic names (all relative, so ``-r __ns:=/heli1`` moves a whole vehicle), frames and QoS profiles."""
+
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+ODOMETRY = "odometry"                        # nav_msgs/Odometry, plant → all
+REFERENCE = "reference"                      # trajectory_msgs/MultiDOFJointTrajectory, trajectory → controller
+DISTURBANCE_ESTIMATE = "disturbance/estimate"  # geometry_msgs/AccelStamped, observer → controller
+DISTURBANCE_TRUE = "disturbance/true"        # geometry_msgs/AccelStamped, plant → analysis
+COMMAND = "command/actuators"                # sensor_msgs/JointState (stamped, named), controller → plant
+COMMAND_ARRAY = "command/actuators_array"    # std_msgs/Float64MultiArray (the design card's form)
+PLANT_STATUS = "plant/status"                # std_msgs/String (JSON), plant → run supervisor
+MONITOR_STATUS = "monitor/status"            # std_msgs/String (JSON), run monitor → plant
+CONTROLLER_STATUS = "controller/status"      # std_msgs/String (JSON), controller loop statistics
+CLOCK = "/clock"                             # rosgraph_msgs/Clock (absolute: ROS time source)
+
+WORLD_FRAME = "odom"        # REP 105, ENU
+BODY_FRAME = "base_link"    # REP 103, FLU
+
+#: Lockstep traffic: nothing may be lost, so reliable with a deep history, and
+#: transient-local so a subscription matched late (discovery can take seconds)
+#: still receives what was published before it matched.
+LOCKSTEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: Realtime traffic: reliable, only the newest samples matter.
+REALTIME_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+#: Status messages: late joiners get the last one.
+STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def data_qos(mode: str) -> QoSProfile:
+    return LOCKSTEP_QOS if mode == "lockstep" else REALTIME_QOS

@@ -1,0 +1,273 @@
+"""``ros2 run heli_sim plant``: integrates the helicopter, owns simulated time, publishes odometry and /clock.
+
+Modes (parameter ``timing.mode``):
+
+* lockstep — publishes odometry(t_k), then waits for the command stamped t_k,
+  integrates one control period and publishes odometry(t_k+1). Deterministic;
+  as fast as the graph answers. Gives up with a message naming the silent node
+  after ``timing.lockstep_timeout_s`` of wall time.
+* realtime — integrates on a wall-clock timer (``timing.plant_rate_hz``),
+  publishes odometry at ``timing.control_rate_hz`` and flies on the newest
+  command; a command older than ``timing.command_timeout_s`` is stale (the last
+  one is held, and said so); after ``timing.fallback_after_s`` without commands
+  the plant holds trim (δ = 0).
+
+Topics (relative): odometry (nav_msgs/Odometry), disturbance/true
+(geometry_msgs/AccelStamped), /clock, plant/status (std_msgs/String, JSON);
+subscribes command/actuators (sensor_msgs/JointState).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import numpy as np
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from geometry_msgs.msg import AccelStamped
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+import rclpy
+from heli_msgs_py import codecs, topics
+from heli_msgs_py.node_params import current_values, declare_from_defaults, install_validator
+from heli_msgs_py.node_runtime import defaults_from, run_node
+from heli_msgs_py.timing import TimingConfig
+from heli_sim.plant_config import PlantConfig
+from heli_sim.safety import vehicle_lost
+
+PARAMETER_FILES = [("heli_msgs_py", "timing.yaml"), ("heli_sim", "helicopter.yaml")]
+DOCS = {
+    "mass_kg": ("m, Table 1 (kg)", (0.01, 1000.0)),
+    "gravity_m_s2": ("g (m/s^2)", (0.1, 100.0)),
+    "z_w": ("Z_w, Table 1 (1/s)", None),
+    "z_col": ("Z_col, Table 1 (m/(rad s^2)), non-zero", None),
+    "inertia_kg_m2": ("diag(Jxx, Jyy, Jzz), Table 1 (kg m^2)", None),
+    "a_diag": ("diagonal of A in (9), Table 1 (1/s)", None),
+    "b_matrix": ("B of (9)-(10), row-major 3x4, columns [col lon lat ped] (1/s^2)", None),
+    "integration_step_s": ("RK4 step (s); the command is held between samples", (1e-6, 0.1)),
+    "enabled": ("compounded disturbance d = Delta x + d_wind on/off (Section 5)", None),
+    "seed": ("seed of Delta = default_rng(seed).uniform(-0.1, 0.1, (6, 12))", (0, 2 ** 31 - 1)),
+    "uncertainty_scale": ("scale of Delta x", (0.0, 100.0)),
+    "wind_scale": ("scale of d_wind", (0.0, 100.0)),
+    "position_m": ("initial position NED (m) [north, east, down]", None),
+    "euler_rad": ("initial Euler angles [roll, pitch, yaw] NED/FRD (rad)", None),
+    "mode": ("lockstep | realtime", None),
+    "duration_s": ("simulated duration (s)", (0.001, 1e6)),
+    "control_rate_hz": ("lockstep step rate; realtime odometry and control rate (Hz)", (1.0, 10000.0)),
+    "reference_rate_hz": ("realtime trajectory rate (Hz)", (1.0, 10000.0)),
+    "plant_rate_hz": ("realtime integration rate (Hz)", (1.0, 100000.0)),
+    "command_timeout_s": ("realtime: command age after which it is stale (s)", (1e-4, 100.0)),
+    "fallback_after_s": ("realtime: time without command before holding trim (s)", (1e-3, 1000.0)),
+    "lockstep_timeout_s": ("lockstep: wall time to wait for a command (s)", (0.01, 3600.0)),
+    "expected_subscribers": ("lockstep: odometry subscribers to wait for before t=0", (0, 100)),
+    "wait_for_monitor": ("lockstep: wait for the run monitor's ready signal", None),
+}
+
+
+class PlantNode(Node):
+    def __init__(self):
+        super().__init__("plant")
+        defaults = defaults_from(PARAMETER_FILES)
+        self._names = list(defaults)
+        declare_from_defaults(self, defaults, DOCS, read_only=lambda n: not n.startswith("disturbance."))
+        params = current_values(self, self._names)
+        self.cfg = PlantConfig.from_parameters({k: v for k, v in params.items() if not k.startswith("timing.")})
+        self.timing = TimingConfig.from_parameters(params)
+        install_validator(self, self._names, self._validate, self._apply)
+        self.plant = self.cfg.build()
+        self.period_ns = self.timing.control_period_ns
+        self.n_samples = int(round(self.timing.duration_s * 1e9 / self.period_ns)) + 1
+        mode = self.timing.mode
+        qos = topics.data_qos(mode)
+        self.pub_odom = self.create_publisher(Odometry, topics.ODOMETRY, qos)
+        self.pub_dist = self.create_publisher(AccelStamped, topics.DISTURBANCE_TRUE, qos)
+        self.pub_clock = self.create_publisher(Clock, topics.CLOCK, 10)
+        self.pub_status = self.create_publisher(String, topics.PLANT_STATUS, topics.STATUS_QOS)
+        self.create_subscription(JointState, topics.COMMAND, self._on_command, qos)
+        self.finished = False
+        self.exit_code = 0
+        self.k = 0
+        self.u = np.zeros(4)
+        self.rejected = 0
+        if mode == "lockstep":
+            self._monitor_ready = not self.timing.wait_for_monitor
+            if self.timing.wait_for_monitor:
+                self.create_subscription(String, topics.MONITOR_STATUS, self._on_monitor, topics.STATUS_QOS)
+            self._wait_since = time.monotonic()
+            self._started = False
+            self._start_timer = self.create_timer(0.01, self._try_start)
+        else:
+            self._setup_realtime()
+        self._status({"state": "waiting" if mode == "lockstep" else "running", "mode": mode})
+        self.get_logger().info(
+            f"plant up: mode {mode}, {self.timing.control_rate_hz:g} Hz, {self.timing.duration_s:g} s, "
+            f"seed {self.cfg.seed}, disturbance {'on' if self.cfg.disturbance_enabled else 'off'}")
+
+    # -- parameters ----------------------------------------------------------
+    def _validate(self, merged):
+        PlantConfig.from_parameters({k: v for k, v in merged.items() if not k.startswith("timing.")})
+        TimingConfig.from_parameters(merged)
+
+    def _apply(self, merged):
+        # Only disturbance.* is writable at run time: rebuild d(t, x) in place.
+        self.cfg = PlantConfig.from_parameters({k: v for k, v in merged.items() if not k.startswith("timing.")})
+        self.plant.disturbance = self.cfg.disturbance()
+
+    # -- shared --------------------------------------------------------------
+    def _status(self, info: dict) -> None:
+        if rclpy.ok():
+            self.pub_status.publish(String(data=json.dumps(info)))
+
+    def _publish_sample(self, stamp_ns: int) -> None:
+        x = self.plant.x
+        self.pub_odom.publish(codecs.encode_odometry(x, stamp_ns))
+        self.pub_dist.publish(codecs.encode_disturbance(self.plant.disturbance(stamp_ns * 1e-9, x), stamp_ns))
+        self.pub_clock.publish(codecs.encode_clock(stamp_ns))
+
+    def _finish(self, state: str, reason: str, code: int = 0, **extra) -> None:
+        self._status({"state": state, "reason": reason, "t_s": self.plant.t, "k": self.k,
+                      "rejected_commands": self.rejected, **extra})
+        (self.get_logger().error if code else self.get_logger().info)(reason)
+        self.exit_code = code
+        self.finished = True
+
+    def _decode_command(self, msg):
+        try:
+            return codecs.decode_command(msg)
+        except codecs.MessageError as exc:
+            self.rejected += 1
+            self.get_logger().warn(f"command rejected: {exc}", throttle_duration_sec=1.0)
+            return None
+
+    # -- lockstep ------------------------------------------------------------
+    def _on_monitor(self, msg: String) -> None:
+        try:
+            self._monitor_ready = json.loads(msg.data).get("state") == "ready"
+        except ValueError:
+            pass
+
+    def _try_start(self) -> None:
+        if not self._started:
+            n_sub = self.pub_odom.get_subscription_count()
+            if n_sub >= self.timing.expected_subscribers and self._monitor_ready:
+                self._started = True
+                self._start_timer.cancel()
+                self._status({"state": "running", "mode": "lockstep"})
+                self._wait_since = time.monotonic()
+                self._publish_sample(0)
+                self._watchdog = self.create_timer(0.1, self._check_lockstep_timeout)
+            elif time.monotonic() - self._wait_since > self.timing.lockstep_timeout_s:
+                missing = "the run monitor" if n_sub >= self.timing.expected_subscribers else \
+                    f"{self.timing.expected_subscribers - n_sub} odometry subscriber(s) (observer/trajectory/controller)"
+                self._finish("timeout", f"lockstep: waited {self.timing.lockstep_timeout_s:g} s for {missing}", 3)
+
+    def _check_lockstep_timeout(self) -> None:
+        if self.finished:
+            return
+        waited = time.monotonic() - self._wait_since
+        if waited > self.timing.lockstep_timeout_s:
+            t = self.k * self.period_ns * 1e-9
+            self._finish("timeout", f"lockstep: no command for t={t:.3f} s on '{self.resolve_topic_name(topics.COMMAND)}'"
+                         f" within {waited:.1f} s: the controller is silent (or not running)", 3)
+
+    def _on_command(self, msg: JointState) -> None:
+        got = self._decode_command(msg)
+        if got is None or self.finished:
+            return
+        stamp, u = got
+        if self.timing.mode == "realtime":
+            self._on_command_realtime(stamp, u)
+            return
+        if not self._started:
+            return
+        expected = self.k * self.period_ns
+        if stamp != expected:
+            if stamp > expected:
+                self.get_logger().warn(f"command stamped {stamp} ns ahead of the plant ({expected} ns): ignored",
+                                       throttle_duration_sec=1.0)
+            return  # an old or duplicate command
+        if self.k >= self.n_samples - 1:
+            self._finish("done", f"completed {self.n_samples} samples ({self.timing.duration_s:g} s)")
+            return
+        self.plant.step(u, self.period_ns * 1e-9)
+        self.k += 1
+        lost = vehicle_lost(self.plant.x)
+        self._wait_since = time.monotonic()
+        self._publish_sample(self.k * self.period_ns)
+        if lost:
+            self._finish("lost", f"vehicle lost at t={self.plant.t:.3f} s: {lost}", 0)
+
+    # -- realtime ------------------------------------------------------------
+    def _setup_realtime(self) -> None:
+        self.sub_dt = 1.0 / self.timing.plant_rate_hz
+        self.odom_every = max(1, int(round(self.timing.plant_rate_hz / self.timing.control_rate_hz)))
+        self.u_last_wall = None
+        self.command_state = "none"
+        self.tick = 0
+        self.tick_wall: list[float] = []
+        self.latencies: list[float] = []
+        self.stale_count = 0
+        self.t0_wall = time.monotonic()
+        self._publish_sample(0)
+        self.create_timer(self.sub_dt, self._realtime_tick)
+        self.create_timer(1.0, self._realtime_status)
+
+    def _on_command_realtime(self, stamp_ns: int, u: np.ndarray) -> None:
+        now = time.monotonic()
+        self.latencies.append(now - (self.t0_wall + stamp_ns * 1e-9))
+        self.u = u
+        self.u_last_wall = now
+        if self.command_state != "fresh":
+            self.get_logger().info("commands arriving: flying on them")
+        self.command_state = "fresh"
+
+    def _realtime_tick(self) -> None:
+        if self.finished:
+            return
+        now = time.monotonic()
+        self.tick_wall.append(now)
+        age = math.inf if self.u_last_wall is None else now - self.u_last_wall
+        u = self.u
+        if age > self.timing.fallback_after_s:
+            u = np.zeros(4)
+            if self.command_state != "trim":
+                self.get_logger().warn(f"no command for {age:.2f} s: holding trim (delta = 0)")
+                self.command_state = "trim"
+        elif age > self.timing.command_timeout_s:
+            self.stale_count += 1
+            if self.command_state != "stale":
+                self.get_logger().warn(f"command stale ({age * 1e3:.0f} ms old): holding the last command")
+                self.command_state = "stale"
+        self.plant.step(u, self.sub_dt)
+        self.tick += 1
+        if self.tick % self.odom_every == 0:
+            stamp = int(round(self.tick * self.sub_dt * 1e9))
+            self._publish_sample(stamp)
+        lost = vehicle_lost(self.plant.x)
+        if lost:
+            self._finish("lost", f"vehicle lost at t={self.plant.t:.3f} s: {lost}", 0, **self._timing_stats())
+        elif self.plant.t >= self.timing.duration_s - 1e-12:
+            self._finish("done", f"completed {self.timing.duration_s:g} s in realtime", 0, **self._timing_stats())
+
+    def _timing_stats(self) -> dict:
+        from heli_msgs_py.jitter import period_stats, latency_stats
+        return {"plant_loop": period_stats(self.tick_wall, self.sub_dt),
+                "odometry_to_command_latency_s": latency_stats(self.latencies),
+                "stale_ticks": self.stale_count, "command_state": self.command_state}
+
+    def _realtime_status(self) -> None:
+        if not self.finished:
+            self._status({"state": "running", "mode": "realtime", "t_s": self.plant.t,
+                          "command_state": self.command_state, "stale_ticks": self.stale_count})
+
+
+def main(args=None) -> int:
+    return run_node(PlantNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
