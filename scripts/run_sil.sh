@@ -24,8 +24,13 @@ Options:
   --out DIR              directory for logs and results
   -h, --help             show this help and exit
 
-All options except --mode are handled by the Python CLI
-(python -m heli_control.offline_cli); its own --help may list more.
+  --params-file YAML     extra ROS parameter file for every node (repeatable)
+  --namespace NS         (lockstep/realtime) ROS namespace of the vehicle
+
+offline:  python -m heli_control.offline_cli   (one process, no DDS)
+lockstep: python -m heli_control.launcher      (plant, observer, trajectory,
+realtime:                                       controller, monitor processes)
+Both write DIR/metrics.json and DIR/timeseries.npz.
 USAGE
 }
 
@@ -50,9 +55,7 @@ done
 
 case "$mode" in
     offline) ;;
-    lockstep|realtime)
-        echo "mode $mode: not implemented yet" >&2
-        exit 2 ;;
+    lockstep|realtime) ;;
     *)
         echo "run_sil.sh: unknown --mode '$mode' (expected offline|lockstep|realtime)" >&2
         usage >&2
@@ -61,4 +64,9 @@ esac
 
 # shellcheck source=scripts/_env.sh
 source "$(dirname "${BASH_SOURCE[0]}")/_env.sh"
-exec python -m heli_control.offline_cli "$@"
+if [[ "$mode" == offline ]]; then
+    exec python -m heli_control.offline_cli "$@"
+fi
+# Node graph: separate processes over DDS, kept on this machine (_env.sh sets
+# ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID for this run).
+exec python -m heli_control.launcher "$@"

@@ -31,7 +31,7 @@ from heli_control.node_common import declare_run_parameters
 from heli_control.trajectories import ReferenceSample
 from heli_msgs_py import codecs, topics
 from heli_msgs_py.jitter import period_stats
-from heli_msgs_py.node_runtime import run_node
+from heli_msgs_py.node_runtime import run_node, wall_timer
 
 
 def reference_at(points: list[tuple[int, np.ndarray]], stamp: int) -> np.ndarray:
@@ -79,7 +79,7 @@ class ControllerNode(Node):
         self.rejected = 0
         self.ticks: list[float] = []
         if not self.lockstep:
-            self.create_timer(1.0, self._publish_status)
+            wall_timer(self, 1.0, self._publish_status)
         self.get_logger().info(f"controller up: {self.cfg.controller} ({self.cfg.variant}), mode {self.timing.mode}, "
                                f"{self.cfg.control_rate_hz:g} Hz")
 

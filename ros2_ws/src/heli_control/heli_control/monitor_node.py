@@ -27,7 +27,7 @@ from heli_control.closed_loop import RunResult, end_condition
 from heli_control.node_common import declare_run_parameters
 from heli_control.offline_cli import write_outputs
 from heli_msgs_py import codecs, topics
-from heli_msgs_py.node_runtime import run_node
+from heli_msgs_py.node_runtime import run_node, wall_timer
 
 
 class MonitorNode(Node):
@@ -66,7 +66,7 @@ class MonitorNode(Node):
         self.finished = False
         self.exit_code = 0
         self._end_seen_at = None
-        self.create_timer(0.05, self._tick)
+        wall_timer(self, 0.05, self._tick)
 
     # -- recording ---------------------------------------------------------
     def _on_odom(self, msg):

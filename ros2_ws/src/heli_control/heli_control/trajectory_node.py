@@ -16,7 +16,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from heli_control.node_common import declare_run_parameters
 from heli_msgs_py import codecs, topics
-from heli_msgs_py.node_runtime import run_node
+from heli_msgs_py.node_runtime import run_node, wall_timer
 
 
 class TrajectoryNode(Node):
@@ -33,7 +33,7 @@ class TrajectoryNode(Node):
         self.rejected = 0
         if not self.lockstep:
             self.horizon = max(2, int(round(3 * self.cfg.control_rate_hz / self.timing.reference_rate_hz)))
-            self.create_timer(1.0 / self.timing.reference_rate_hz, self._publish_horizon)
+            wall_timer(self, 1.0 / self.timing.reference_rate_hz, self._publish_horizon)
         self.get_logger().info(f"trajectory up: {self.cfg.scenario} ({self.cfg.variant}), mode {self.timing.mode}")
 
     def _on_odometry(self, msg: Odometry) -> None:

@@ -16,6 +16,13 @@ def defaults_from(files: list[tuple[str, str]]) -> dict[str, Any]:
     return merge_parameter_files([config_dir(pkg) / name for pkg, name in files])
 
 
+def wall_timer(node, period_s: float, callback):
+    """A timer on the steady (wall) clock: with use_sim_time, ROS-time timers would
+    wait for /clock, which the plant only publishes once the loop runs."""
+    from rclpy.clock import Clock, ClockType
+    return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
 def make_executor():
     """EventsExecutor where rclpy has it (lower latency per hop), else SingleThreadedExecutor."""
     try:

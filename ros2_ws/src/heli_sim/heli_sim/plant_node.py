@@ -34,7 +34,7 @@ from std_msgs.msg import String
 import rclpy
 from heli_msgs_py import codecs, topics
 from heli_msgs_py.node_params import current_values, declare_from_defaults, install_validator
-from heli_msgs_py.node_runtime import defaults_from, run_node
+from heli_msgs_py.node_runtime import defaults_from, run_node, wall_timer
 from heli_msgs_py.timing import TimingConfig
 from heli_sim.plant_config import PlantConfig
 from heli_sim.safety import vehicle_lost
@@ -93,16 +93,15 @@ class PlantNode(Node):
         self.k = 0
         self.u = np.zeros(4)
         self.rejected = 0
-        if mode == "lockstep":
-            self._monitor_ready = not self.timing.wait_for_monitor
-            if self.timing.wait_for_monitor:
-                self.create_subscription(String, topics.MONITOR_STATUS, self._on_monitor, topics.STATUS_QOS)
-            self._wait_since = time.monotonic()
-            self._started = False
-            self._start_timer = self.create_timer(0.01, self._try_start)
-        else:
-            self._setup_realtime()
-        self._status({"state": "waiting" if mode == "lockstep" else "running", "mode": mode})
+        # Both modes wait for their subscribers (and the run monitor, if asked)
+        # before t = 0: discovery takes milliseconds to seconds.
+        self._monitor_ready = not self.timing.wait_for_monitor
+        if self.timing.wait_for_monitor:
+            self.create_subscription(String, topics.MONITOR_STATUS, self._on_monitor, topics.STATUS_QOS)
+        self._wait_since = time.monotonic()
+        self._started = False
+        self._start_timer = wall_timer(self, 0.01, self._try_start)
+        self._status({"state": "waiting", "mode": mode})
         self.get_logger().info(
             f"plant up: mode {mode}, {self.timing.control_rate_hz:g} Hz, {self.timing.duration_s:g} s, "
             f"seed {self.cfg.seed}, disturbance {'on' if self.cfg.disturbance_enabled else 'off'}")
@@ -156,14 +155,17 @@ class PlantNode(Node):
             if n_sub >= self.timing.expected_subscribers and self._monitor_ready:
                 self._started = True
                 self._start_timer.cancel()
-                self._status({"state": "running", "mode": "lockstep"})
+                self._status({"state": "running", "mode": self.timing.mode})
                 self._wait_since = time.monotonic()
-                self._publish_sample(0)
-                self._watchdog = self.create_timer(0.1, self._check_lockstep_timeout)
+                if self.timing.mode == "lockstep":
+                    self._publish_sample(0)
+                    self._watchdog = wall_timer(self, 0.1, self._check_lockstep_timeout)
+                else:
+                    self._setup_realtime()
             elif time.monotonic() - self._wait_since > self.timing.lockstep_timeout_s:
                 missing = "the run monitor" if n_sub >= self.timing.expected_subscribers else \
                     f"{self.timing.expected_subscribers - n_sub} odometry subscriber(s) (observer/trajectory/controller)"
-                self._finish("timeout", f"lockstep: waited {self.timing.lockstep_timeout_s:g} s for {missing}", 3)
+                self._finish("timeout", f"waited {self.timing.lockstep_timeout_s:g} s at start for {missing}", 3)
 
     def _check_lockstep_timeout(self) -> None:
         if self.finished:
@@ -179,10 +181,10 @@ class PlantNode(Node):
         if got is None or self.finished:
             return
         stamp, u = got
+        if not self._started:
+            return
         if self.timing.mode == "realtime":
             self._on_command_realtime(stamp, u)
-            return
-        if not self._started:
             return
         expected = self.k * self.period_ns
         if stamp != expected:
@@ -213,8 +215,8 @@ class PlantNode(Node):
         self.stale_count = 0
         self.t0_wall = time.monotonic()
         self._publish_sample(0)
-        self.create_timer(self.sub_dt, self._realtime_tick)
-        self.create_timer(1.0, self._realtime_status)
+        wall_timer(self, self.sub_dt, self._realtime_tick)
+        wall_timer(self, 1.0, self._realtime_status)
 
     def _on_command_realtime(self, stamp_ns: int, u: np.ndarray) -> None:
         now = time.monotonic()

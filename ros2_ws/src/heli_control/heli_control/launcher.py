@@ -1,0 +1,192 @@
+"""``scripts/run_sil.sh --mode lockstep|realtime``: the node graph as separate processes.
+
+Starts plant, observer, trajectory, controller and the run monitor, each in its
+own process group: with ``ros2 run <pkg> <exe>`` when a ROS install providing
+the packages is sourced, else with the executables installed beside this
+Python. Waits for the monitor to write DIR/metrics.json, then stops every
+process (SIGINT, then SIGTERM, then SIGKILL, per process group); Ctrl-C does
+the same. Logs go to DIR/logs/<node>.log.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import yaml
+
+from heli_control.config import CONTROLLERS, SCENARIOS, VARIANTS
+from heli_msgs_py.param_file import config_dir
+
+NODES = [("heli_control", "monitor"), ("heli_control", "observer"), ("heli_control", "trajectory"),
+         ("heli_control", "controller"), ("heli_sim", "plant")]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="run_sil.sh --mode lockstep|realtime",
+                                description="Fly one scenario with the ROS 2 node graph (separate processes).")
+    p.add_argument("--mode", choices=["lockstep", "realtime"], required=True)
+    p.add_argument("--controller", choices=CONTROLLERS)
+    p.add_argument("--variant", choices=VARIANTS)
+    p.add_argument("--scenario", choices=SCENARIOS)
+    p.add_argument("--seed", type=int)
+    p.add_argument("--duration", type=float)
+    p.add_argument("--control-rate-hz", type=float, help="default 1000 (lockstep), 200 (realtime)")
+    p.add_argument("--no-disturbance", action="store_true")
+    p.add_argument("--params-file", action="append", default=[], metavar="YAML",
+                   help="extra ROS parameter file(s) for every node")
+    p.add_argument("--namespace", default="", help="ROS namespace of the vehicle, e.g. /heli1")
+    p.add_argument("--timeout", type=float, default=None, help="wall-clock limit for the whole run (s)")
+    p.add_argument("--out", required=True, metavar="DIR")
+    return p
+
+
+def overrides_from(args) -> dict:
+    o: dict = {}
+    if args.controller:
+        o["controller_type"] = args.controller
+    if args.variant:
+        o["controller"] = {"variant": args.variant}
+    if args.scenario:
+        o["reference"] = {"scenario": args.scenario}
+    dist = {}
+    if args.seed is not None:
+        dist["seed"] = args.seed
+    if args.no_disturbance:
+        dist["enabled"] = False
+    if dist:
+        o["disturbance"] = dist
+    timing: dict = {"mode": args.mode, "expected_subscribers": 4, "wait_for_monitor": True}
+    if args.duration is not None:
+        timing["duration_s"] = float(args.duration)
+    if args.control_rate_hz is not None:
+        timing["control_rate_hz"] = float(args.control_rate_hz)
+    o["timing"] = timing
+    o["use_sim_time"] = args.mode == "lockstep"
+    return {"/**": {"ros__parameters": o}}
+
+
+def ros2_available() -> bool:
+    """``ros2 run`` works only where a ROS install providing our packages is sourced."""
+    if shutil.which("ros2") is None:
+        return False
+    prefixes = os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
+    return any((Path(p) / "share" / "heli_sim" / "package.xml").exists() for p in prefixes if p)
+
+
+def node_command(pkg: str, exe: str) -> list[str]:
+    if ros2_available():
+        return ["ros2", "run", pkg, exe]
+    for candidate in (Path(sys.prefix) / "bin" / exe, Path(sys.prefix) / "lib" / pkg / exe):
+        if candidate.exists():
+            return [str(candidate)]
+    found = shutil.which(exe)
+    if found:
+        return [found]
+    raise FileNotFoundError(f"executable '{exe}' of package '{pkg}' not found (is the workspace installed?)")
+
+
+def stop_all(procs: dict[str, subprocess.Popen], grace_s: float = 5.0) -> None:
+    """SIGINT each process group, then SIGTERM, then SIGKILL: no orphans."""
+    for sig, wait in ((signal.SIGINT, grace_s), (signal.SIGTERM, 2.0), (signal.SIGKILL, 1.0)):
+        alive = [p for p in procs.values() if p.poll() is None]
+        if not alive:
+            return
+        for p in alive:
+            try:
+                os.killpg(p.pid, sig)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + wait
+        while time.monotonic() < deadline and any(p.poll() is None for p in alive):
+            time.sleep(0.05)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.mode == "realtime" and args.control_rate_hz is None:
+        args.control_rate_hz = 200.0
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    out = Path(args.out).resolve()
+    (out / "logs").mkdir(parents=True, exist_ok=True)
+    (out / "metrics.json").unlink(missing_ok=True)
+    overrides = out / "run_params.yaml"
+    overrides.write_text(yaml.safe_dump(overrides_from(args), sort_keys=False))
+    files = [str(Path(f).resolve()) for f in args.params_file]
+    if args.mode == "realtime":
+        files.insert(0, str(config_dir("heli_msgs_py") / "realtime.yaml"))
+    ros_args = ["--ros-args"]
+    for f in [*files, str(overrides)]:
+        ros_args += ["--params-file", f]
+    if args.namespace:
+        ros_args += ["-r", f"__ns:={args.namespace}"]
+    duration = args.duration if args.duration is not None else 25.0
+    timeout = args.timeout or (60.0 + (20.0 if args.mode == "lockstep" else 2.0) * duration)
+    procs: dict[str, subprocess.Popen] = {}
+    interrupted = False
+
+    def on_signal(signum, frame):
+        nonlocal interrupted
+        interrupted = True
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    how = "ros2 run" if ros2_available() else "installed executables"
+    print(f"{args.mode} run ({how}), ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, logs in {out / 'logs'}",
+          file=sys.stderr)
+    code = 1
+    try:
+        for pkg, exe in NODES:
+            cmd = node_command(pkg, exe) + ros_args
+            if exe == "monitor":
+                cmd += ["-p", f"output_dir:={out}"]
+            log = open(out / "logs" / f"{exe}.log", "w")
+            procs[exe] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                          start_new_session=True)
+        t0 = time.monotonic()
+        last = -1
+        while not interrupted:
+            mon, plant = procs["monitor"].poll(), procs["plant"].poll()
+            if mon is not None:
+                code = mon
+                break
+            dead = [n for n, p in procs.items() if n not in ("monitor", "plant") and p.poll() is not None]
+            if dead and args.mode == "lockstep" and plant is None:
+                print(f"node(s) {', '.join(dead)} exited early; see {out / 'logs'}", file=sys.stderr)
+            if time.monotonic() - t0 > timeout:
+                print(f"run exceeded {timeout:.0f} s of wall time: stopping", file=sys.stderr)
+                code = 124
+                break
+            elapsed = int(time.monotonic() - t0)
+            if elapsed != last and elapsed % 5 == 0:
+                print(f"  running... {elapsed} s", file=sys.stderr)
+                last = elapsed
+            time.sleep(0.05)
+        if interrupted:
+            print("interrupted: stopping all nodes", file=sys.stderr)
+            code = 130
+    finally:
+        stop_all(procs)
+        for s, h in old.items():
+            signal.signal(s, h)
+    metrics = out / "metrics.json"
+    if metrics.exists():
+        m = json.loads(metrics.read_text())
+        rms = m.get("rms_pos_error_m")
+        print(f"{m['end_reason']}; position RMS {'n/a' if rms is None else f'{rms:.4f} m'}; "
+              f"wall {m['wall_time_s']:.1f} s", file=sys.stderr)
+        print(f"wrote {metrics} and {out / 'timeseries.npz'}", file=sys.stderr)
+    else:
+        print(f"no metrics written; see {out / 'logs'}", file=sys.stderr)
+        code = code or 1
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
