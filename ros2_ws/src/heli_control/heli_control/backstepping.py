@@ -130,6 +130,12 @@ class BacksteppingController:
     def compute(self, x: np.ndarray, ref: ReferenceSample, d_hat: np.ndarray) -> np.ndarray:
         p, h, g = self.params, self.h, self.params.gravity_m_s2
         status = ControllerStatus()
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(d_hat)) and np.all(np.isfinite(ref.as_array()))):
+            # Never let a NaN into the laws' or differentiators' states (it would stay
+            # there for good): hold the last command and report it.
+            status.saturated.append("non_finite_input")
+            self.status = status
+            return self.u_prev.copy()
         P, V, Theta, Omega = x[POS], x[VEL], x[ATT].copy(), x[RATE]
         # Guard: Assumption 5. Beyond the limit the angles are clipped for the
         # controller's own algebra (Π, 1/cosθ), never for the plant.

@@ -58,7 +58,13 @@ def compute_metrics(t: np.ndarray, x: np.ndarray, u: np.ndarray, ref: np.ndarray
         e = d_hat - d_true
         m["observer_rms_error"] = {"dV": _rms(np.linalg.norm(e[win, 0:3], axis=1)),
                                    "dOmega": _rms(np.linalg.norm(e[win, 3:6], axis=1))}
-    for k, v in list(m.items()):
-        if isinstance(v, float) and not math.isfinite(v):
-            m[k] = None
-    return m
+    return _finite_or_none(m)
+
+
+def _finite_or_none(v):
+    """NaN/inf → None at any depth, so metrics.json is always valid JSON."""
+    if isinstance(v, dict):
+        return {k: _finite_or_none(x) for k, x in v.items()}
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v

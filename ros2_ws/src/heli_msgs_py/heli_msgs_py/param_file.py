@@ -18,6 +18,7 @@ parameter and the reason, so a bad value never reaches the mathematics.
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
@@ -26,6 +27,21 @@ import yaml
 
 class ParameterError(ValueError):
     """A parameter is missing, unknown, of the wrong type or out of range."""
+
+
+class _RosYamlLoader(yaml.SafeLoader):
+    """YAML 1.1 reads ``1e-3`` (no dot in the mantissa) as a string; ROS's
+    ``--params-file`` parser reads it as a double. Read it as ROS does."""
+
+
+_RosYamlLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+                    |\.[0-9_]+(?:[eE][-+][0-9]+)?
+                    |[-+]?\.(?:inf|Inf|INF)
+                    |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."))
 
 
 def _flatten(prefix: str, tree: Mapping[str, Any], out: dict[str, Any]) -> None:
@@ -49,7 +65,7 @@ def load_parameter_file(path: str | Path, node_name: str | None = None) -> dict[
     except OSError as exc:
         raise ParameterError(f"{path}: cannot read parameter file: {exc.strerror}") from exc
     try:
-        doc = yaml.safe_load(text)
+        doc = yaml.load(text, Loader=_RosYamlLoader)
     except yaml.YAMLError as exc:
         raise ParameterError(f"{path}: YAML syntax error: {exc}") from exc
     if not isinstance(doc, Mapping):

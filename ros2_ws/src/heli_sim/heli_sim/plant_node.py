@@ -214,13 +214,16 @@ class PlantNode(Node):
         self.latencies: list[float] = []
         self.stale_count = 0
         self.t0_wall = time.monotonic()
+        self.sent_wall: dict[int, float] = {0: self.t0_wall}
         self._publish_sample(0)
         wall_timer(self, self.sub_dt, self._realtime_tick)
         wall_timer(self, 1.0, self._realtime_status)
 
     def _on_command_realtime(self, stamp_ns: int, u: np.ndarray) -> None:
         now = time.monotonic()
-        self.latencies.append(now - (self.t0_wall + stamp_ns * 1e-9))
+        sent = self.sent_wall.pop(stamp_ns, None)
+        if sent is not None:
+            self.latencies.append(now - sent)
         self.u = u
         self.u_last_wall = now
         if self.command_state != "fresh":
@@ -244,11 +247,18 @@ class PlantNode(Node):
             if self.command_state != "stale":
                 self.get_logger().warn(f"command stale ({age * 1e3:.0f} ms old): holding the last command")
                 self.command_state = "stale"
-        self.plant.step(u, self.sub_dt)
-        self.tick += 1
-        if self.tick % self.odom_every == 0:
-            stamp = int(round(self.tick * self.sub_dt * 1e9))
-            self._publish_sample(stamp)
+        # Simulated time follows the wall clock: do every substep that is due
+        # (a late timer tick catches up, at most 50 substeps at once).
+        due = min(int((now - self.t0_wall) / self.sub_dt), self.tick + 50)
+        while self.tick < due:
+            self.plant.step(u, self.sub_dt)
+            self.tick += 1
+            if self.tick % self.odom_every == 0:
+                stamp = int(round(self.tick * self.sub_dt * 1e9))
+                self.sent_wall[stamp] = time.monotonic()
+                if len(self.sent_wall) > 1000:
+                    self.sent_wall.pop(next(iter(self.sent_wall)))
+                self._publish_sample(stamp)
         lost = vehicle_lost(self.plant.x)
         if lost:
             self._finish("lost", f"vehicle lost at t={self.plant.t:.3f} s: {lost}", 0, **self._timing_stats())
