@@ -10,8 +10,10 @@ Run one software-in-the-loop simulation of the helicopter stack.
 
 Options:
   --mode offline|lockstep|realtime
-                         how plant and controller are run (default: offline;
-                         offline = single process, no ROS graph)
+                         lockstep (default): the ROS 2 node graph, one process
+                         per node, stepping in lockstep (deterministic);
+                         realtime: the same nodes on wall-clock timers;
+                         offline: one process, no DDS (same numbers as lockstep)
   --controller dobc|bsmc controller to fly with
   --variant paper|corrected
                          controller/model variant: as published, or corrected
@@ -21,7 +23,7 @@ Options:
   --duration S           simulated duration in seconds
   --control-rate-hz HZ   controller update rate
   --no-disturbance       disable the external disturbance
-  --out DIR              directory for logs and results
+  --out DIR              directory for results (default runs/<mode>-<controller>-seed<N>)
   -h, --help             show this help and exit
 
   --params-file YAML     extra ROS parameter file for every node (repeatable)
@@ -34,7 +36,7 @@ Both write DIR/metrics.json and DIR/timeseries.npz.
 USAGE
 }
 
-mode=offline
+mode=lockstep
 args=("$@")
 i=0
 while (( i < ${#args[@]} )); do

@@ -32,7 +32,7 @@ NODES = [("heli_control", "monitor"), ("heli_control", "observer"), ("heli_contr
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="run_sil.sh --mode lockstep|realtime",
                                 description="Fly one scenario with the ROS 2 node graph (separate processes).")
-    p.add_argument("--mode", choices=["lockstep", "realtime"], required=True)
+    p.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
     p.add_argument("--controller", choices=CONTROLLERS)
     p.add_argument("--variant", choices=VARIANTS)
     p.add_argument("--scenario", choices=SCENARIOS)
@@ -44,7 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="extra ROS parameter file(s) for every node")
     p.add_argument("--namespace", default="", help="ROS namespace of the vehicle, e.g. /heli1")
     p.add_argument("--timeout", type=float, default=None, help="wall-clock limit for the whole run (s)")
-    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--out", metavar="DIR", help="output directory (default runs/<mode>-<controller>-seed<N>)")
     return p
 
 
@@ -71,6 +71,10 @@ def overrides_from(args) -> dict:
     o["timing"] = timing
     o["use_sim_time"] = args.mode == "lockstep"
     return {"/**": {"ros__parameters": o}}
+
+
+def default_out(args) -> str:
+    return f"runs/{args.mode}-{args.controller or 'dobc'}-seed{args.seed if args.seed is not None else 0}"
 
 
 def ros2_available() -> bool:
@@ -114,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.mode == "realtime" and args.control_rate_hz is None:
         args.control_rate_hz = 200.0
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    out = Path(args.out).resolve()
+    out = Path(args.out or default_out(args)).resolve()
     (out / "logs").mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").unlink(missing_ok=True)
     overrides = out / "run_params.yaml"

@@ -40,7 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-disturbance", action="store_true", help="switch d = Delta x + d_wind off")
     p.add_argument("--params-file", action="append", default=[], metavar="YAML",
                    help="extra ROS parameter file(s) applied over the packages' defaults")
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
+    p.add_argument("--out", metavar="DIR", help="output directory (default runs/offline-<controller>-seed<N>)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     return p
 
@@ -100,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     except ParameterError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    out = Path(args.out)
+    out = Path(args.out or f"runs/offline-{cfg.controller}-seed{cfg.seed}")
     progress = None
     if not args.quiet:
         tty = sys.stderr.isatty()
