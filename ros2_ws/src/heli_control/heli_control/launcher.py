@@ -130,7 +130,8 @@ def main(argv: list[str] | None = None) -> int:
     for f in [*files, str(overrides)]:
         ros_args += ["--params-file", f]
     if args.namespace:
-        ros_args += ["-r", f"__ns:={args.namespace}"]
+        # /clock is absolute by ROS design: give each vehicle its own.
+        ros_args += ["-r", f"__ns:={args.namespace}", "-r", f"/clock:={args.namespace.rstrip('/')}/clock"]
     duration = args.duration if args.duration is not None else 25.0
     timeout = args.timeout or (60.0 + (20.0 if args.mode == "lockstep" else 2.0) * duration)
     procs: dict[str, subprocess.Popen] = {}
@@ -153,6 +154,7 @@ def main(argv: list[str] | None = None) -> int:
             log = open(out / "logs" / f"{exe}.log", "w")
             procs[exe] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                           start_new_session=True)
+        (out / "pids.json").write_text(json.dumps({n: p.pid for n, p in procs.items()}))
         t0 = time.monotonic()
         last = -1
         while not interrupted:

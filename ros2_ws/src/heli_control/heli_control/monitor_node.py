@@ -125,7 +125,7 @@ class MonitorNode(Node):
         stamps = sorted(s for s in self.x if s in self.u and s in self.d_true)
         if not stamps:
             self.get_logger().error("no complete sample recorded: nothing to write")
-            self.exit_code, self.finished = 4, True
+            self.exit_code, self.finished, self._finished_at = 4, True, time.monotonic()
             return
         x0 = self.x[stamps[0]]
         traj, paper = self.cfg.trajectory(x0), self.cfg.paper_trajectory()
@@ -163,10 +163,18 @@ class MonitorNode(Node):
             extra["odometry_to_command_latency_s"] = self.plant_final.get("odometry_to_command_latency_s")
             extra["controller_loop"] = self.controller_status.get("loop")
             extra["stale_ticks"] = self.plant_final.get("stale_ticks")
+            extra["plant_command_state"] = self.plant_final.get("command_state")
+        extra["plant_end"] = {k: self.plant_final.get(k) for k in ("state", "reason", "t_s")}
         m = write_outputs(result, self.out, self.timing.mode, extra)
         self.get_logger().info(f"{m['end_reason']}: position RMS {m['rms_pos_error_m']} m; "
                                f"wrote {self.out / 'metrics.json'}")
+        self.pub_status.publish(String(data=json.dumps({"state": "done"})))
+        self._finished_at = time.monotonic()
         self.finished = True
+
+    def ready_to_exit(self) -> bool:
+        # Linger a moment so the plant receives "done".
+        return self.finished and time.monotonic() - self._finished_at > 0.3
 
 
 def main(args=None) -> int:

@@ -6,6 +6,7 @@ import sys
 from typing import Any, Callable
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
 from heli_msgs_py.param_file import ParameterError, config_dir, merge_parameter_files
@@ -40,13 +41,15 @@ def run_node(factory: Callable[[], Any], args=None) -> int:
     try:
         try:
             node = factory()
-        except ParameterError as exc:
+        except (ParameterError, ParameterException) as exc:
+            # A bad value (ours or rclpy's type/range check): say which and stop.
             print(f"error: {exc}", file=sys.stderr)
             return 2
         executor = make_executor()
         executor.add_node(node)
-        while rclpy.ok() and not getattr(node, "finished", False):
-            executor.spin_once(timeout_sec=0.1)
+        done = getattr(node, "ready_to_exit", None) or (lambda: getattr(node, "finished", False))
+        while rclpy.ok() and not done():
+            executor.spin_once(timeout_sec=0.05)
         code = int(getattr(node, "exit_code", 0))
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0

@@ -96,6 +96,7 @@ class PlantNode(Node):
         # Both modes wait for their subscribers (and the run monitor, if asked)
         # before t = 0: discovery takes milliseconds to seconds.
         self._monitor_ready = not self.timing.wait_for_monitor
+        self._monitor_done = False
         if self.timing.wait_for_monitor:
             self.create_subscription(String, topics.MONITOR_STATUS, self._on_monitor, topics.STATUS_QOS)
         self._wait_since = time.monotonic()
@@ -133,6 +134,7 @@ class PlantNode(Node):
         (self.get_logger().error if code else self.get_logger().info)(reason)
         self.exit_code = code
         self.finished = True
+        self._finished_at = time.monotonic()
 
     def _decode_command(self, msg):
         try:
@@ -145,9 +147,20 @@ class PlantNode(Node):
     # -- lockstep ------------------------------------------------------------
     def _on_monitor(self, msg: String) -> None:
         try:
-            self._monitor_ready = json.loads(msg.data).get("state") == "ready"
+            state = json.loads(msg.data).get("state")
         except ValueError:
-            pass
+            return
+        self._monitor_ready = self._monitor_ready or state in ("ready", "done")
+        self._monitor_done = state == "done"
+
+    def ready_to_exit(self) -> bool:
+        """After the end, stay until the monitor has the final status (or 5 s), so it is delivered."""
+        if not self.finished:
+            return False
+        waited = time.monotonic() - self._finished_at
+        if self.timing.wait_for_monitor:
+            return self._monitor_done or waited > 5.0
+        return waited > 0.5
 
     def _try_start(self) -> None:
         if not self._started:

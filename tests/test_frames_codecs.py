@@ -1,0 +1,159 @@
+"""Frame conventions (REP 103/105) and message codecs: meaning and round trips."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from heli_msgs_py import codecs, frames
+from heli_sim.model import rotation_matrix
+
+angles = st.tuples(st.floats(-1.5, 1.5), st.floats(-1.5, 1.5), st.floats(-math.pi, math.pi))
+vec3 = st.tuples(*[st.floats(-200, 200)] * 3)
+
+
+def test_world_axes_meaning():
+    # North (NED x) is ENU y; down is -up.
+    assert np.array_equal(frames.ned_to_enu(np.array([1.0, 0, 0])), [0, 1, 0])
+    assert np.array_equal(frames.ned_to_enu(np.array([0, 1.0, 0])), [1, 0, 0])
+    assert np.array_equal(frames.ned_to_enu(np.array([0, 0, 1.0])), [0, 0, -1])
+    assert np.array_equal(frames.frd_to_flu(np.array([1.0, 2.0, 3.0])), [1, -2, -3])
+
+
+def test_heading_north_is_enu_yaw_half_pi():
+    # A level helicopter facing north (ψ_NED = 0) has its FLU x axis along ENU y.
+    q = frames.attitude_ned_to_enu_quaternion(np.array([0.0, 0.0, 0.0]))
+    R = frames.quaternion_to_matrix(q)
+    assert np.allclose(R[:, 0], [0, 1, 0], atol=1e-15)   # forward = north
+    assert np.allclose(R[:, 2], [0, 0, 1], atol=1e-15)   # body up = world up
+    assert frames.quaternion_yaw(q) == pytest.approx(math.pi / 2)
+    # Facing east (ψ_NED = π/2): ENU yaw 0.
+    q = frames.attitude_ned_to_enu_quaternion(np.array([0.0, 0.0, math.pi / 2]))
+    assert frames.quaternion_yaw(q) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_positive_roll_lowers_right_side_in_both_conventions():
+    # FRD roll +φ lowers the right side; in FLU the body y axis (left) rises.
+    q = frames.attitude_ned_to_enu_quaternion(np.array([0.3, 0.0, 0.0]))
+    R = frames.quaternion_to_matrix(q)
+    left_axis_world = R[:, 1]
+    assert left_axis_world[2] == pytest.approx(math.sin(0.3))
+
+
+@settings(max_examples=200, deadline=None)
+@given(angles, vec3, vec3, vec3)
+def test_state_round_trip(euler, pos, vel, rates):
+    x = np.array([*pos, *vel, *euler, *rates])
+    back = frames.state_through_wire(x)
+    dyaw = math.remainder(back[8] - x[8], 2 * math.pi)  # ψ = -π comes back as +π
+    assert abs(dyaw) < 1e-12
+    back[8] = x[8]
+    assert np.allclose(back, x, atol=1e-9, rtol=1e-12)
+
+
+@settings(max_examples=100, deadline=None)
+@given(angles, vec3)
+def test_wire_velocity_is_body_frame(euler, vel):
+    # nav_msgs/Odometry: the twist is in child_frame_id (base_link, FLU).
+    x = np.zeros(12)
+    x[3:6], x[6:9] = vel, euler
+    _, q, v_flu, _ = frames.state_to_wire(x)
+    R_enu_flu = frames.quaternion_to_matrix(q)
+    assert np.allclose(R_enu_flu @ v_flu, frames.ned_to_enu(np.array(vel)), atol=1e-9)
+
+
+@settings(max_examples=100, deadline=None)
+@given(angles)
+def test_quaternion_matches_paper_rotation(euler):
+    R_ned = rotation_matrix(np.array(euler))
+    q = frames.attitude_ned_to_enu_quaternion(np.array(euler))
+    assert np.allclose(frames.W @ frames.quaternion_to_matrix(q) @ frames.F, R_ned, atol=1e-12)
+    assert np.linalg.norm(q) == pytest.approx(1.0)
+
+
+def test_reference_and_disturbance_round_trip():
+    ref = np.array([1.0, -2.0, 3.0, 0.1, 0.2, -0.3, 0.5, 0.6, -0.7, 0.2, 0.05, -0.01])
+    assert np.allclose(frames.reference_through_wire(ref), ref, atol=1e-12)
+    d = np.array([0.1, -0.2, 0.3, 1.0, -2.0, 3.0])
+    assert np.array_equal(frames.wire_to_disturbance(*frames.disturbance_to_wire(d)), d)
+
+
+def test_odometry_codec_round_trip_and_frames():
+    x = np.array([8.0, 2.0, 1.0, 0.5, -0.2, 0.1, 0.05, -0.1, 0.2, 0.01, 0.02, -0.03])
+    msg = codecs.encode_odometry(x, 1_500_000_000)
+    assert msg.header.frame_id == "odom" and msg.child_frame_id == "base_link"
+    assert (msg.pose.pose.position.x, msg.pose.pose.position.y, msg.pose.pose.position.z) == (2.0, 8.0, -1.0)
+    stamp, back = codecs.decode_odometry(msg)
+    assert stamp == 1_500_000_000
+    assert np.allclose(back, x, atol=1e-12)
+    assert np.array_equal(back, frames.state_through_wire(x))  # the offline loop sees the same bits
+
+
+def test_odometry_rejects_nan_and_wrong_frame():
+    msg = codecs.encode_odometry(np.zeros(12), 0)
+    msg.pose.pose.position.x = float("nan")
+    with pytest.raises(codecs.MessageError, match="non-finite"):
+        codecs.decode_odometry(msg)
+    msg = codecs.encode_odometry(np.zeros(12), 0)
+    msg.header.frame_id = "map"
+    with pytest.raises(codecs.MessageError, match="frame_id"):
+        codecs.decode_odometry(msg)
+    msg = codecs.encode_odometry(np.zeros(12), 0)
+    msg.pose.pose.orientation.w = 2.0
+    with pytest.raises(codecs.MessageError, match="unit quaternion"):
+        codecs.decode_odometry(msg)
+
+
+def test_command_codec_is_named_and_stamped():
+    u = np.array([0.01, -0.02, 0.03, -0.04])
+    msg = codecs.encode_command(u, 42)
+    assert list(msg.name) == ["delta_col", "delta_lon", "delta_lat", "delta_ped"]
+    stamp, back = codecs.decode_command(msg)
+    assert stamp == 42 and np.array_equal(back, u)
+    msg.name = ["a", "b", "c", "d"]
+    with pytest.raises(codecs.MessageError, match="names"):
+        codecs.decode_command(msg)
+    arr = codecs.encode_command_array(u)
+    assert arr.layout.dim[0].label == "delta_col,delta_lon,delta_lat,delta_ped"
+    assert np.array_equal(codecs.decode_command_array(arr), u)
+    arr.data = [1.0, 2.0]
+    with pytest.raises(codecs.MessageError, match="expected 4"):
+        codecs.decode_command_array(arr)
+
+
+def test_reference_codec_horizon():
+    base = 2_000_000_000
+    samples = [(base + i * 5_000_000, np.arange(12.0) * 0.1 + i) for i in range(3)]
+    msg = codecs.encode_reference(samples, base)
+    assert msg.header.frame_id == "odom" and len(msg.points) == 3
+    back = codecs.decode_reference(msg)
+    for (t0, a0), (t1, a1) in zip(samples, back):
+        assert t0 == t1
+        expected = frames.reference_through_wire(a0)
+        assert np.allclose(a1, expected, atol=1e-12)
+
+
+def test_disturbance_codec():
+    d = np.array([0.1, -0.2, 0.3, 1.0, -2.0, 3.0])
+    msg = codecs.encode_disturbance(d, 7)
+    assert (msg.accel.linear.x, msg.accel.linear.y, msg.accel.linear.z) == (-0.2, 0.1, -0.3)
+    assert (msg.accel.angular.x, msg.accel.angular.y, msg.accel.angular.z) == (1.0, 2.0, -3.0)
+    assert np.array_equal(codecs.decode_disturbance(msg)[1], d)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-1e3, 1e3)),
+                min_size=0, max_size=8),
+       st.lists(st.text(max_size=10), min_size=0, max_size=6))
+def test_malformed_commands_raise_message_error_only(values, names):
+    from sensor_msgs.msg import JointState
+    msg = JointState()
+    msg.name = names
+    msg.position = values
+    try:
+        stamp, u = codecs.decode_command(msg)
+    except codecs.MessageError:
+        return
+    assert u.shape == (4,) and np.all(np.isfinite(u))

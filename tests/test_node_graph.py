@@ -1,0 +1,206 @@
+"""Integration tests: the real nodes as separate processes over DDS (no mocks of rclpy).
+
+Each test runs graphs on loopback only (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST)
+in a ROS_DOMAIN_ID of its own, derived from the pytest session's.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from heli_control.closed_loop import simulate
+from heli_control.config import RunConfig
+
+REPO = Path(__file__).resolve().parents[1]
+BIN = Path(sys.prefix) / "bin"
+
+
+def _domain(offset: int) -> str:
+    base = int(os.environ.get("ROS_DOMAIN_ID", "1"))
+    return str(1 + (base + offset) % 100)
+
+
+def _env(offset: int) -> dict:
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_DOMAIN_ID"] = _domain(offset)
+    return env
+
+
+def _launch(out: Path, *args: str, offset: int = 0) -> subprocess.Popen:
+    cmd = [sys.executable, "-m", "heli_control.launcher", "--out", str(out), *args]
+    if "--no-record" not in args and _launcher_supports("--no-record"):
+        cmd.append("--no-record")
+    return subprocess.Popen(cmd, env=_env(offset), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+
+
+def _launcher_supports(flag: str) -> bool:
+    from heli_control import launcher
+    return any(flag in a.option_strings for a in launcher.build_parser()._actions)
+
+
+def _finish(p: subprocess.Popen, timeout: float) -> str:
+    try:
+        out, _ = p.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGKILL)
+        out, _ = p.communicate()
+        pytest.fail(f"launcher did not finish in {timeout} s:\n{out}")
+    assert p.returncode == 0, out
+    return out
+
+
+def _assert_no_orphans(out_dir: Path) -> None:
+    pids = json.loads((out_dir / "pids.json").read_text())
+    deadline = time.monotonic() + 5
+    alive = list(pids)
+    while alive and time.monotonic() < deadline:
+        alive = [n for n, pid in pids.items() if _alive(pid)]
+        time.sleep(0.1)
+    assert not alive, f"processes left running: {alive}"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # A zombie is not running.
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
+    except OSError:
+        return False
+
+
+def _offline(seed: int, duration: float) -> tuple[dict, np.ndarray]:
+    from heli_control.offline_cli import run_metrics
+    res = simulate(RunConfig.from_files(seed=seed, duration_s=duration))
+    return run_metrics(res), res.x
+
+
+def test_lockstep_equals_offline(tmp_path):
+    out = tmp_path / "ls"
+    text = _finish(_launch(out, "--mode", "lockstep", "--seed", "1", "--duration", "6", offset=11), 240)
+    m = json.loads((out / "metrics.json").read_text())
+    ts = np.load(out / "timeseries.npz")
+    m_off, x_off = _offline(1, 6.0)
+    assert m["end_reason"] == "completed", text
+    assert ts["x"].shape == x_off.shape
+    # The monitor records the state as decoded from Odometry (ENU/FLU on the wire);
+    # the offline loop records the plant's own state: equal up to the conversions' round-off.
+    assert np.max(np.abs(ts["x"] - x_off)) < 1e-9
+    assert m["rms_pos_error_m"] == pytest.approx(m_off["rms_pos_error_m"], abs=1e-6)
+    assert m["rms_pos_error_m"] < 0.01  # and it tracks the slalom
+    for c in ("col", "lon", "lat", "ped"):
+        assert m["control_total_variation"][c] == pytest.approx(m_off["control_total_variation"][c], rel=1e-9)
+    _assert_no_orphans(out)
+
+
+def test_lockstep_deterministic_with_other_core_busy(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    _finish(_launch(a, "--mode", "lockstep", "--seed", "3", "--duration", "2", offset=12), 180)
+    busy = subprocess.Popen([sys.executable, "-c", "import time\nt=time.time()\nwhile time.time()-t<120: pass"])
+    try:
+        _finish(_launch(b, "--mode", "lockstep", "--seed", "3", "--duration", "2", offset=12), 240)
+    finally:
+        busy.kill()
+    xa, xb = np.load(a / "timeseries.npz")["x"], np.load(b / "timeseries.npz")["x"]
+    ua, ub = np.load(a / "timeseries.npz")["u"], np.load(b / "timeseries.npz")["u"]
+    assert xa.shape == xb.shape == (2001, 12)
+    assert np.array_equal(xa, xb) and np.array_equal(ua, ub)
+
+
+def test_two_namespaced_vehicles_do_not_cross_talk(tmp_path):
+    one, two = tmp_path / "heli1", tmp_path / "heli2"
+    p1 = _launch(one, "--mode", "lockstep", "--seed", "1", "--duration", "2", "--namespace", "/heli1", offset=13)
+    p2 = _launch(two, "--mode", "lockstep", "--seed", "2", "--duration", "2", "--namespace", "/heli2", offset=13)
+    _finish(p1, 300)
+    _finish(p2, 300)
+    for out, seed in ((one, 1), (two, 2)):
+        ts = np.load(out / "timeseries.npz")
+        _, x_off = _offline(seed, 2.0)
+        assert ts["x"].shape == x_off.shape
+        assert np.max(np.abs(ts["x"] - x_off)) < 1e-9, f"vehicle {out.name} saw the other vehicle's traffic"
+    # The two seeds give different flights: had the graphs mixed, one would match the other.
+    assert not np.allclose(np.load(one / "timeseries.npz")["x"], np.load(two / "timeseries.npz")["x"])
+
+
+def test_realtime_killed_controller_leaves_plant_flying_on_stale_command(tmp_path):
+    out = tmp_path / "rt"
+    p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "6", offset=14)
+    pids = out / "pids.json"
+    deadline = time.monotonic() + 60
+    while not pids.exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    # Let the graph fly for a while (the plant waits for discovery first), then kill the controller.
+    time.sleep(4.0)
+    os.killpg(json.loads(pids.read_text())["controller"], signal.SIGKILL)
+    text = _finish(p, 120)
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["plant_end"]["state"] in ("done", "lost"), text
+    assert m["stale_ticks"] > 0                      # the plant noticed and held the last command
+    assert m["plant_command_state"] == "trim"        # then fell back to trim after timing.fallback_after_s
+    log = (out / "logs" / "plant.log").read_text()
+    assert "command stale" in log and "holding trim" in log
+    assert m["samples_published"] > m["samples_recorded"]  # odometry went on without commands
+    _assert_no_orphans(out)
+
+
+def test_invalid_parameters_refused(tmp_path):
+    env = _env(15)
+    # At start: the node exits with a message naming the parameter.
+    r = subprocess.run([str(BIN / "controller"), "--ros-args", "-p", "dobc.k_z:=-1.0"], env=env,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert "dobc.k_z" in r.stderr and ("> 0" in r.stderr or "out of range" in r.stderr)
+    r = subprocess.run([str(BIN / "plant"), "--ros-args", "-p", "helicopter.inertia_kg_m2:=[0.1, 0.2]"], env=env,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "helicopter.inertia_kg_m2" in r.stderr
+    # At run time: set_parameters is refused with the reason, a valid change accepted.
+    node = subprocess.Popen([str(BIN / "controller")], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        results = _set_parameters(env, "/controller", [("dobc.k_z", -1.0), ("dobc.k_z", 2.0),
+                                                       ("timing.mode", "realtime")])
+    finally:
+        os.killpg(node.pid, signal.SIGINT)
+        node.wait(10)
+    (bad_ok, bad_reason), (good_ok, _), (ro_ok, _) = results
+    assert not bad_ok and "dobc.k_z" in bad_reason
+    assert good_ok
+    assert not ro_ok  # structure is read-only for a run
+
+
+def _set_parameters(env: dict, node_name: str, changes) -> list[tuple[bool, str]]:
+    code = f"""
+import json, rclpy, sys
+from rclpy.parameter import Parameter
+from rcl_interfaces.srv import SetParameters
+rclpy.init()
+n = rclpy.create_node('param_probe')
+cli = n.create_client(SetParameters, '{node_name}/set_parameters')
+if not cli.wait_for_service(timeout_sec=30):
+    print(json.dumps('no service')); sys.exit(1)
+out = []
+for name, value in {changes!r}:
+    req = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
+    fut = cli.call_async(req)
+    rclpy.spin_until_future_complete(n, fut, timeout_sec=30)
+    r = fut.result().results[0]
+    out.append([r.successful, r.reason])
+print(json.dumps(out))
+n.destroy_node(); rclpy.shutdown()
+"""
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=90)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return [tuple(x) for x in json.loads(r.stdout.strip().splitlines()[-1])]
