@@ -239,3 +239,25 @@ def test_paper_initial_state():
     np.testing.assert_array_equal(x[ATT], [0, 0, 0.2])
     np.testing.assert_array_equal(x[VEL], 0)
     np.testing.assert_array_equal(x[RATE], 0)
+
+
+def test_scalar_derivatives_equal_matrix_forms():
+    """derivatives() is written out in floats: it must equal (12)-(15) built from R (2), Π (3), A, B (9)-(10)."""
+    import numpy as np
+    from heli_sim import model
+    rng = np.random.default_rng(7)
+    P = model.HelicopterParams()
+    for _ in range(300):
+        x = rng.uniform(-2, 2, 12)
+        x[6:8] = rng.uniform(-1.4, 1.4, 2)
+        u, d = rng.uniform(-0.2, 0.2, 4), rng.uniform(-3, 3, 6)
+        R = model.rotation_matrix(x[6:9])
+        J = np.diag(P.inertia_kg_m2)
+        om = x[9:12]
+        expected = np.concatenate([
+            x[3:6],
+            np.array([0, 0, P.gravity_m_s2]) + R[:, 2] * (-P.gravity_m_s2 + P.z_w * x[5] + P.z_col * u[0]) + d[:3],
+            model.euler_rate_matrix(x[6:9]) @ om,
+            -np.linalg.solve(J, np.cross(om, J @ om)) + P.A @ om + P.B @ u + d[3:],
+        ])
+        assert np.allclose(model.derivatives(P, x, u, d), expected, rtol=1e-12, atol=1e-12)

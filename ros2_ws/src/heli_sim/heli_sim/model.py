@@ -156,13 +156,36 @@ def angular_accel_nominal(params: HelicopterParams, x: np.ndarray, u: np.ndarray
 
 
 def derivatives(params: HelicopterParams, x: np.ndarray, u: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """ẋ of eqs (12)-(15) for state x (12,), input u (4,) and disturbance d = [d_V d_Ω] (6,)."""
-    xdot = np.empty(STATE_DIM)
-    xdot[POS] = x[VEL]
-    xdot[VEL] = translational_accel_nominal(params, x, u) + d[:3]
-    xdot[ATT] = euler_rate_matrix(x[ATT]) @ x[RATE]
-    xdot[RATE] = angular_accel_nominal(params, x, u) + d[3:]
-    return xdot
+    """ẋ of eqs (12)-(15) for state x (12,), input u (4,) and disturbance d = [d_V d_Ω] (6,).
+
+    Written out in floats (it runs four times per RK4 step, where numpy's
+    per-call cost on 3-vectors would dominate); the tests check it against the
+    matrix forms R(Θ) (2), Π(Θ) (3), A and B (9)-(10).
+    """
+    _, _, _, vn, ve, vd, phi, th, psi, p, q, r = x.tolist()
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(th), math.sin(th)
+    cp, sp = math.cos(psi), math.sin(psi)
+    d_col, d_lon, d_lat, d_ped = u.tolist()
+    du, dv, dw, dp, dq, dr = d.tolist()
+    g = params.gravity_m_s2
+    thrust = -g + params.z_w * vd + params.z_col * d_col          # T of (13)
+    jx, jy, jz = params.inertia_kg_m2
+    a1, a2, a3 = params.a_diag
+    (b10, b11, b12, b13), (b20, b21, b22, b23), (b30, b31, b32, b33) = params.b_matrix
+    tt = st / ct
+    return np.array([
+        vn, ve, vd,                                                   # (12)
+        (cf * st * cp + sf * sp) * thrust + du,                      # (13): R e3 T + d_V
+        (cf * st * sp - sf * cp) * thrust + dv,
+        g + cf * ct * thrust + dw,
+        p + (sf * q + cf * r) * tt,                                    # (14): Π(Θ) Ω
+        cf * q - sf * r,
+        (sf * q + cf * r) / ct,
+        -(jz - jy) / jx * q * r + a1 * p + b10 * d_col + b11 * d_lon + b12 * d_lat + b13 * d_ped + dp,  # (15)
+        -(jx - jz) / jy * p * r + a2 * q + b20 * d_col + b21 * d_lon + b22 * d_lat + b23 * d_ped + dq,
+        -(jy - jx) / jz * p * q + a3 * r + b30 * d_col + b31 * d_lon + b32 * d_lat + b33 * d_ped + dr,
+    ])
 
 
 def initial_state(position_m=(8.0, 2.0, 1.0), euler_rad=(0.0, 0.0, 0.2)) -> np.ndarray:
