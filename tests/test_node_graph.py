@@ -70,6 +70,14 @@ def _assert_no_orphans(out_dir: Path) -> None:
     assert not alive, f"processes left running: {alive}"
 
 
+def _wait_for_pids(out: Path) -> Path:
+    pids = out / "pids.json"
+    deadline = time.monotonic() + 60
+    while not pids.exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return pids
+
+
 def _alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -138,10 +146,7 @@ def test_two_namespaced_vehicles_do_not_cross_talk(tmp_path):
 def test_realtime_killed_controller_leaves_plant_flying_on_stale_command(tmp_path):
     out = tmp_path / "rt"
     p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "6", offset=14)
-    pids = out / "pids.json"
-    deadline = time.monotonic() + 60
-    while not pids.exists() and time.monotonic() < deadline:
-        time.sleep(0.1)
+    pids = _wait_for_pids(out)
     # Let the graph fly for a while (the plant waits for discovery first), then kill the controller.
     time.sleep(4.0)
     os.killpg(json.loads(pids.read_text())["controller"], signal.SIGKILL)
@@ -204,3 +209,18 @@ n.destroy_node(); rclpy.shutdown()
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=90)
     assert r.returncode == 0, r.stdout + r.stderr
     return [tuple(x) for x in json.loads(r.stdout.strip().splitlines()[-1])]
+
+
+def test_ctrl_c_stops_every_process(tmp_path):
+    out = tmp_path / "int"
+    p = _launch(out, "--mode", "lockstep", "--seed", "0", "--duration", "25", offset=16)
+    assert _wait_for_pids(out).exists()
+    time.sleep(3.0)
+    os.killpg(p.pid, signal.SIGINT)  # what Ctrl-C in a terminal sends to the foreground group
+    try:
+        text, _ = p.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGKILL)
+        pytest.fail("launcher did not stop on SIGINT")
+    assert p.returncode in (0, 130), text
+    _assert_no_orphans(out)

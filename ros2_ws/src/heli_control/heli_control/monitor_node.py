@@ -62,6 +62,8 @@ class MonitorNode(Node):
         self.create_subscription(String, topics.PLANT_STATUS, self._on_plant_status, topics.STATUS_QOS)
         self.create_subscription(String, topics.CONTROLLER_STATUS, self._on_controller_status, topics.STATUS_QOS)
         self.pub_status = self.create_publisher(String, topics.MONITOR_STATUS, topics.STATUS_QOS)
+        self.pub_progress = self.create_publisher(String, topics.RUN_PROGRESS, topics.LOCKSTEP_QOS)
+        self._acked = -1
         self.ready = False
         self.finished = False
         self.exit_code = 0
@@ -85,6 +87,11 @@ class MonitorNode(Node):
             self.u[s] = u
         except codecs.MessageError as exc:
             self.get_logger().warn(f"command not recorded: {exc}", throttle_duration_sec=1.0)
+            return
+        # Lockstep flow control: tell the plant how far we have received (every 10 steps).
+        if s >= self._acked + 10 * self.cfg.control_period_ns and rclpy.ok():
+            self._acked = s
+            self.pub_progress.publish(String(data=json.dumps({"node": "monitor", "stamp_ns": s})))
 
     def _on_dhat(self, msg):
         s, d = codecs.decode_disturbance(msg)

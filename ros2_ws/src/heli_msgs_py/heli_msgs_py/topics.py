@@ -13,6 +13,12 @@ COMMAND_ARRAY = "command/actuators_array"    # std_msgs/Float64MultiArray (the d
 PLANT_STATUS = "plant/status"                # std_msgs/String (JSON), plant → run supervisor
 MONITOR_STATUS = "monitor/status"            # std_msgs/String (JSON), run monitor → plant
 CONTROLLER_STATUS = "controller/status"      # std_msgs/String (JSON), controller loop statistics
+RUN_PROGRESS = "run/progress"                # std_msgs/String (JSON), recording consumers → plant (lockstep flow control)
+
+#: Lockstep flow control: the plant stays at most this many steps ahead of the
+#: slowest recording consumer (monitor, recorder), well inside the history depth
+#: of LOCKSTEP_QOS, so nothing is overwritten before it was received.
+LOCKSTEP_WINDOW = 50
 CLOCK = "/clock"                             # rosgraph_msgs/Clock (absolute: ROS time source)
 
 WORLD_FRAME = "odom"        # REP 105, ENU

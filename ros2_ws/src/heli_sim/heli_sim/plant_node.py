@@ -97,8 +97,12 @@ class PlantNode(Node):
         # before t = 0: discovery takes milliseconds to seconds.
         self._monitor_ready = not self.timing.wait_for_monitor
         self._monitor_done = False
+        # Lockstep flow control: consumers that must not fall behind (by name) and their progress.
+        self._progress: dict[str, int] = {"monitor": -1} if self.timing.wait_for_monitor else {}
+        self._held_command = None
         if self.timing.wait_for_monitor:
             self.create_subscription(String, topics.MONITOR_STATUS, self._on_monitor, topics.STATUS_QOS)
+            self.create_subscription(String, topics.RUN_PROGRESS, self._on_progress, topics.LOCKSTEP_QOS)
         self._wait_since = time.monotonic()
         self._started = False
         self._start_timer = wall_timer(self, 0.01, self._try_start)
@@ -152,6 +156,23 @@ class PlantNode(Node):
             return
         self._monitor_ready = self._monitor_ready or state in ("ready", "done")
         self._monitor_done = state == "done"
+
+    def _on_progress(self, msg: String) -> None:
+        try:
+            info = json.loads(msg.data)
+            name, stamp = str(info["node"]), int(info["stamp_ns"])
+        except (ValueError, KeyError, TypeError):
+            return
+        if name in self._progress or name == "recorder":
+            self._progress[name] = max(self._progress.get(name, -1), stamp)
+        if self._held_command is not None and self._consumers_keep_up():
+            u, self._held_command = self._held_command, None
+            self._lockstep_step(u)
+
+    def _consumers_keep_up(self) -> bool:
+        """True if every recording consumer has received up to W steps behind the current sample."""
+        horizon = (self.k - topics.LOCKSTEP_WINDOW) * self.period_ns
+        return all(p >= horizon for p in self._progress.values())
 
     def ready_to_exit(self) -> bool:
         """After the end, stay until the monitor has the final status (or 5 s), so it is delivered."""
@@ -208,6 +229,12 @@ class PlantNode(Node):
         if self.k >= self.n_samples - 1:
             self._finish("done", f"completed {self.n_samples} samples ({self.timing.duration_s:g} s)")
             return
+        if not self._consumers_keep_up():
+            self._held_command = u  # step when the slowest consumer has caught up (see _on_progress)
+            return
+        self._lockstep_step(u)
+
+    def _lockstep_step(self, u: np.ndarray) -> None:
         self.plant.step(u, self.period_ns * 1e-9)
         self.k += 1
         lost = vehicle_lost(self.plant.x)
