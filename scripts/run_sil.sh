@@ -28,6 +28,8 @@ Options:
 
   --params-file YAML     extra ROS parameter file for every node (repeatable)
   --namespace NS         (lockstep/realtime) ROS namespace of the vehicle
+  --no-record            (lockstep/realtime) do not record the run to DIR/bag (MCAP)
+  --no-analysis          (lockstep/realtime) do not analyse the bag into DIR/analysis
 
 offline:  python -m heli_control.offline_cli   (one process, no DDS)
 lockstep: python -m heli_control.launcher      (plant, observer, trajectory,

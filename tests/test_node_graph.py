@@ -145,10 +145,14 @@ def test_two_namespaced_vehicles_do_not_cross_talk(tmp_path):
 
 def test_realtime_killed_controller_leaves_plant_flying_on_stale_command(tmp_path):
     out = tmp_path / "rt"
-    p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "6", offset=14)
+    p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "8", offset=14)
     pids = _wait_for_pids(out)
-    # Let the graph fly for a while (the plant waits for discovery first), then kill the controller.
-    time.sleep(4.0)
+    # Let the graph fly (the plant first waits for discovery), then kill the controller.
+    plant_log = out / "logs" / "plant.log"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and "commands arriving" not in plant_log.read_text():
+        time.sleep(0.1)
+    time.sleep(1.0)
     os.killpg(json.loads(pids.read_text())["controller"], signal.SIGKILL)
     text = _finish(p, 120)
     m = json.loads((out / "metrics.json").read_text())

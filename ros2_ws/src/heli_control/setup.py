@@ -41,6 +41,10 @@ setup(
             'controller = heli_control.controller_node:main',
             'monitor = heli_control.monitor_node:main',
             'launch_sil = heli_control.launcher:main',
+            'recorder = heli_control.recorder_node:main',
+            'player = heli_control.player_node:main',
+            'heli_bag = heli_control.bag_io:main',
+            'heli_analyze = heli_control.analysis:main',
         ],
     },
 )

@@ -6,6 +6,12 @@ the packages is sourced, else with the executables installed beside this
 Python. Waits for the monitor to write DIR/metrics.json, then stops every
 process (SIGINT, then SIGTERM, then SIGKILL, per process group); Ctrl-C does
 the same. Logs go to DIR/logs/<node>.log.
+
+Unless ``--no-record``, the recorder (heli_control.recorder_node) records every
+topic to the bag DIR/bag (the plant waits for it as a fifth odometry
+subscriber); it is stopped last, with SIGINT, so it finishes the bag. Unless
+``--no-analysis``, the bag is then analysed (heli_control.analysis) into
+DIR/analysis: report.md, figures and metrics recomputed from the bag.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ from heli_msgs_py.param_file import config_dir
 
 NODES = [("heli_control", "monitor"), ("heli_control", "observer"), ("heli_control", "trajectory"),
          ("heli_control", "controller"), ("heli_sim", "plant")]
+RECORDER = ("heli_control", "recorder")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -45,6 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--namespace", default="", help="ROS namespace of the vehicle, e.g. /heli1")
     p.add_argument("--timeout", type=float, default=None, help="wall-clock limit for the whole run (s)")
     p.add_argument("--out", metavar="DIR", help="output directory (default runs/<mode>-<controller>-seed<N>)")
+    p.add_argument("--no-record", action="store_true", help="do not record the run to DIR/bag")
+    p.add_argument("--no-analysis", action="store_true", help="do not analyse the bag into DIR/analysis")
     return p
 
 
@@ -63,7 +72,9 @@ def overrides_from(args) -> dict:
         dist["enabled"] = False
     if dist:
         o["disturbance"] = dist
-    timing: dict = {"mode": args.mode, "expected_subscribers": 4, "wait_for_monitor": True}
+    # observer, trajectory, controller, monitor (+ the recorder, which subscribes odometry last)
+    recording = not getattr(args, "no_record", False)
+    timing: dict = {"mode": args.mode, "expected_subscribers": 5 if recording else 4, "wait_for_monitor": True}
     if args.duration is not None:
         timing["duration_s"] = float(args.duration)
     if args.control_rate_hz is not None:
@@ -146,11 +157,16 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{args.mode} run ({how}), ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, logs in {out / 'logs'}",
           file=sys.stderr)
     code = 1
+    bag = out / "bag"
+    nodes = NODES if args.no_record else [*NODES[:-1], RECORDER, NODES[-1]]
+    recorder_reported = False
     try:
-        for pkg, exe in NODES:
+        for pkg, exe in nodes:
             cmd = node_command(pkg, exe) + ros_args
             if exe == "monitor":
                 cmd += ["-p", f"output_dir:={out}"]
+            if exe == "recorder":
+                cmd += ["-p", f"bag_path:={bag}", "-p", "overwrite:=true"]
             log = open(out / "logs" / f"{exe}.log", "w")
             procs[exe] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                           start_new_session=True)
@@ -162,7 +178,17 @@ def main(argv: list[str] | None = None) -> int:
             if mon is not None:
                 code = mon
                 break
-            dead = [n for n, p in procs.items() if n not in ("monitor", "plant") and p.poll() is not None]
+            dead = [n for n, p in procs.items() if n not in ("monitor", "plant", "recorder") and p.poll() is not None]
+            if "recorder" in procs and procs["recorder"].poll() is not None and not recorder_reported:
+                recorder_reported = True
+                if procs["recorder"].returncode == 2:  # could not start recording (e.g. unwritable bag path)
+                    tail = (out / "logs" / "recorder.log").read_text().strip().splitlines()[-1:]
+                    print(f"recorder failed at start: {' '.join(tail)}; stopping the run "
+                          f"(--no-record runs without it)", file=sys.stderr)
+                    code = 2
+                    break
+                print(f"recorder exited early (code {procs['recorder'].returncode}): the run goes on unrecorded; "
+                      f"see {out / 'logs' / 'recorder.log'}", file=sys.stderr)
             if dead and args.mode == "lockstep" and plant is None:
                 print(f"node(s) {', '.join(dead)} exited early; see {out / 'logs'}", file=sys.stderr)
             if time.monotonic() - t0 > timeout:
@@ -178,7 +204,9 @@ def main(argv: list[str] | None = None) -> int:
             print("interrupted: stopping all nodes", file=sys.stderr)
             code = 130
     finally:
-        stop_all(procs)
+        # The recorder last: on SIGINT it takes what is still queued and finishes the bag.
+        stop_all({n: p for n, p in procs.items() if n != "recorder"})
+        stop_all({n: p for n, p in procs.items() if n == "recorder"}, grace_s=15.0)
         for s, h in old.items():
             signal.signal(s, h)
     metrics = out / "metrics.json"
@@ -191,6 +219,30 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(f"no metrics written; see {out / 'logs'}", file=sys.stderr)
         code = code or 1
+    if "recorder" in procs:
+        code = _after_recording(procs["recorder"].returncode, bag, out, args, code)
+    return code
+
+
+def _after_recording(rec_code, bag: Path, out: Path, args, code: int) -> int:
+    """Say where the bag is; analyse it (unless --no-analysis). The exit code."""
+    if rec_code == 2:  # never started recording: already said
+        return code or 2
+    if rec_code != 0 or not (bag / "metadata.yaml").exists():
+        print(f"the recording is incomplete (recorder exit code {rec_code}); "
+              f"'heli_bag repair {bag}' recovers it; see {out / 'logs' / 'recorder.log'}", file=sys.stderr)
+        return code or 1
+    print(f"bag: {bag}", file=sys.stderr)
+    if args.no_analysis or code == 130:  # not asked for, or interrupted (Ctrl-C): no analysis
+        return code
+    from heli_control import analysis
+    try:
+        res = analysis.analyze([bag], out / "analysis")
+    except Exception as exc:  # the run itself is done: report, don't hide it
+        print(f"analysis of {bag} failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return code or 1
+    print(f"report: {res.report}", file=sys.stderr)
+    print(f"figures: {', '.join(str(f) for f in res.figures)}", file=sys.stderr)
     return code
 
 

@@ -85,7 +85,7 @@ class PlantNode(Node):
         qos = topics.data_qos(mode)
         self.pub_odom = self.create_publisher(Odometry, topics.ODOMETRY, qos)
         self.pub_dist = self.create_publisher(AccelStamped, topics.DISTURBANCE_TRUE, qos)
-        self.pub_clock = self.create_publisher(Clock, topics.CLOCK, 10)
+        self.pub_clock = self.create_publisher(Clock, topics.CLOCK, topics.CLOCK_QOS)
         self.pub_status = self.create_publisher(String, topics.PLANT_STATUS, topics.STATUS_QOS)
         self.create_subscription(JointState, topics.COMMAND, self._on_command, qos)
         self.finished = False

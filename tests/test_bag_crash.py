@@ -1,0 +1,111 @@
+"""SIGKILL of the recorder in the middle of a real run, then ``heli_bag repair``.
+
+The recorder's fault-injection parameter ``fault.kill_after_messages`` makes it
+SIGKILL itself right after writing its N-th message, so the test knows exactly
+what it had recorded when it died (an external kill cannot know that). The
+repaired bag must open in both readers and hold the recorded messages up to
+the last closed chunk: at most one chunk's worth lost.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from collections import Counter
+
+import numpy as np
+import pytest
+import yaml
+
+from heli_control import bag_io
+
+KILL_AFTER = 1500
+RATE_HZ = 200.0
+
+
+def _env(offset: int) -> dict:
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_DOMAIN_ID"] = str(1 + (int(os.environ.get("ROS_DOMAIN_ID", "1")) + offset) % 100)
+    return env
+
+
+def test_sigkill_mid_run_then_repair(tmp_path):
+    fault = tmp_path / "fault.yaml"
+    fault.write_text(yaml.safe_dump({"/recorder": {"ros__parameters": {"fault": {"kill_after_messages": KILL_AFTER}}}}))
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "heli_control.launcher", "--duration", "3", "--control-rate-hz", str(RATE_HZ),
+           "--out", str(out), "--params-file", str(fault)]
+    p = subprocess.Popen(cmd, env=_env(63), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         start_new_session=True)
+    try:
+        log, _ = p.communicate(timeout=180)
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGKILL)
+        log, _ = p.communicate()
+        pytest.fail(log)
+    bag = out / "bag"
+    # The flight went on and finished; the launcher says the recording is incomplete and how to repair it.
+    assert (out / "metrics.json").is_file(), log
+    assert "recorder exited early (code -9)" in log, log
+    assert f"heli_bag repair {bag}" in log and p.returncode == 1, log
+    mcap = bag / "bag_0.mcap"
+    assert mcap.is_file() and not (bag / "metadata.yaml").exists()
+    with pytest.raises(bag_io.BagError, match="repair"):
+        bag_io.read_summary(mcap)
+
+    rep = subprocess.run([sys.executable, "-m", "heli_control.bag_io", "repair", str(bag)], capture_output=True,
+                         text=True, timeout=120)
+    assert rep.returncode == 0, rep.stdout + rep.stderr
+    assert "recovered" in rep.stdout and (bag / "bag_0.mcap.broken").is_file()
+
+    # Both readers open the repaired bag and agree.
+    from rosbags.rosbag2 import Reader
+    with Reader(bag) as r:
+        a = Counter(c.topic for c, _, _ in r.messages())
+        assert r.message_count == sum(a.values())
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    with open(mcap, "rb") as f:
+        dec = make_reader(f, decoder_factories=[DecoderFactory()])
+        b = Counter()
+        odom = []
+        for _, ch, m, msg in dec.iter_decoded_messages(log_time_order=False):
+            b[ch.topic] += 1
+            if ch.topic == "/odometry":
+                odom.append(msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec)
+    assert a == b
+    recovered = sum(a.values())
+    # Lost: what was written after the last closed chunk; never more than one chunk's worth
+    # (a chunk closes at chunk_size uncompressed bytes, or earlier on the flush timer).
+    *_, chunk_sizes, bad, dropped, _ = bag_io._scan(bag / "bag_0.mcap.broken")
+    summary = bag_io.read_summary(mcap)
+    bytes_per_msg = sum(c.uncompressed_size for c in summary.chunk_indexes) / recovered
+    one_chunk = bag_io.DEFAULT_CHUNK_SIZE / bytes_per_msg
+    lost = KILL_AFTER - recovered
+    print(f"recovered {recovered} of {KILL_AFTER} messages in {len(chunk_sizes)} chunk(s) {chunk_sizes}; lost {lost} "
+          f"(one chunk holds ~{one_chunk:.0f} messages of {bytes_per_msg:.0f} B); {dropped} bytes dropped")
+    assert bad == 0 and recovered > 0
+    assert 0 <= lost <= one_chunk + 1
+    # What is kept is the start of the run, without holes.
+    period = int(1e9 / RATE_HZ)
+    assert odom and odom[0] == 0 and np.array_equal(np.diff(odom), np.full(len(odom) - 1, period))
+    assert a["/run/params"] == 1
+    # metadata.yaml describes the repaired file.
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["message_count"] == recovered
+    assert sum(t["message_count"] for t in meta["topics_with_message_count"]) == recovered
+
+
+def test_unwritable_bag_path_stops_the_run_at_start(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "bag").write_text("not a directory")
+    cmd = [sys.executable, "-m", "heli_control.launcher", "--duration", "1", "--control-rate-hz", str(RATE_HZ),
+           "--out", str(out), "--no-analysis"]
+    p = subprocess.run(cmd, env=_env(64), capture_output=True, text=True, timeout=120, start_new_session=True)
+    assert p.returncode == 2, p.stderr
+    assert "recorder failed at start" in p.stderr and "is not a directory" in p.stderr, p.stderr
+    assert not (out / "metrics.json").exists()

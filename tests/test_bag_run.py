@@ -1,0 +1,292 @@
+"""A recorded lockstep run (the real node graph, recorder and analysis as run_sil.sh starts them).
+
+One short run (DOBC slalom, 6 s at 200 Hz, so the 5 s metrics window is not
+empty) is recorded to DIR/bag and analysed by the launcher. What the nodes
+published is known independently: the run monitor's timeseries.npz holds the
+decoded odometry, commands and disturbances by stamp, and the plant publishes
+duration * rate + 1 samples. The bag must agree with it through two readers
+that share no code with the recorder (rosbags, mcap-ros2-support), the
+metrics recomputed from the bag must equal metrics.json, and a recorded run
+played into a fresh observer must reproduce the recorded estimates.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import warnings
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from heli_msgs_py import codecs
+
+DURATION_S = 6.0
+RATE_HZ = 200.0
+N_SAMPLES = int(DURATION_S * RATE_HZ) + 1
+BIN = Path(sys.prefix) / "bin"
+STAMPED = ("/odometry", "/command/actuators", "/disturbance/true", "/disturbance/estimate")
+
+
+def _domain(offset: int) -> int:
+    return 1 + (int(os.environ.get("ROS_DOMAIN_ID", "1")) + offset) % 100
+
+
+def _env(offset: int) -> dict:
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_DOMAIN_ID"] = str(_domain(offset))
+    return env
+
+
+def _stop(p: subprocess.Popen) -> None:
+    if p.poll() is None:
+        try:
+            os.killpg(p.pid, signal.SIGINT)
+            p.wait(timeout=10)
+        except (ProcessLookupError, subprocess.TimeoutExpired):
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            p.wait()
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("recorded") / "run"
+    cmd = [sys.executable, "-m", "heli_control.launcher", "--mode", "lockstep", "--duration", str(DURATION_S),
+           "--control-rate-hz", str(RATE_HZ), "--out", str(out)]
+    p = subprocess.Popen(cmd, env=_env(61), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         start_new_session=True)
+    try:
+        log, _ = p.communicate(timeout=240)
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGKILL)
+        log, _ = p.communicate()
+        pytest.fail(f"recorded run did not finish:\n{log}")
+    assert p.returncode == 0, log
+    return {"out": out, "bag": out / "bag", "log": log, "metrics": json.loads((out / "metrics.json").read_text()),
+            "ts": dict(np.load(out / "timeseries.npz"))}
+
+
+def _rosbags_messages(bag: Path):
+    """(topic, log time, decoded message) with rosbags, types built from the bag's own definitions."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+    store = get_typestore(Stores.EMPTY)
+    out = []
+    with Reader(bag) as r:
+        for c in r.connections:
+            store.register(get_types_from_msg(c.msgdef.data, c.msgtype))
+        for c, t, raw in r.messages():
+            out.append((c.topic, t, store.deserialize_cdr(raw, c.msgtype)))
+    return out
+
+
+def _mcap_ros2_messages(mcap: Path):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    with open(mcap, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        return [(ch.topic, m.log_time, d) for _, ch, m, d in reader.iter_decoded_messages()]
+
+
+def _decode(topic: str, msg):
+    if topic == "/odometry":
+        return codecs.decode_odometry(msg)
+    if topic == "/command/actuators":
+        return codecs.decode_command(msg)
+    return codecs.decode_disturbance(msg)
+
+
+NPZ_KEY = {"/odometry": "x", "/command/actuators": "u", "/disturbance/true": "d_true", "/disturbance/estimate": "d_hat"}
+
+
+def test_launcher_records_and_analyses_by_default(run):
+    log = run["log"]
+    assert f"bag: {run['bag']}" in log
+    assert f"report: {run['out'] / 'analysis' / 'report.md'}" in log
+    assert "figures:" in log and "fig3_position.png" in log
+    assert (run["bag"] / "metadata.yaml").is_file() and (run["bag"] / "bag_0.mcap").is_file()
+    assert run["metrics"]["end_reason"] == "completed"
+
+
+@pytest.mark.parametrize("reader", ["rosbags", "mcap_ros2"])
+def test_both_readers_agree_with_what_the_nodes_published(run, reader):
+    bag = run["bag"]
+    msgs = _rosbags_messages(bag) if reader == "rosbags" else _mcap_ros2_messages(bag / "bag_0.mcap")
+    counts = Counter(t for t, _, _ in msgs)
+    # Every topic of the run, /clock included, and the run's parameters.
+    for topic in ("/odometry", "/reference", "/disturbance/estimate", "/disturbance/true", "/command/actuators",
+                  "/command/actuators_array"):
+        assert counts[topic] == N_SAMPLES, (topic, counts)
+    # /clock: the plant offers it reliable but keep-last 10, so a burst the recorder's DDS
+    # thread takes late cannot be re-sent (the data topics keep 100): allow a few lost.
+    assert N_SAMPLES * 0.95 <= counts["/clock"] <= N_SAMPLES
+    if counts["/clock"] < N_SAMPLES:
+        warnings.warn(f"/clock: {N_SAMPLES - counts['/clock']} of {N_SAMPLES} lost (publisher depth 10)")
+    assert counts["/run/params"] == 1 and counts["/plant/status"] >= 2 and counts["/monitor/status"] >= 1
+    import yaml
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]
+            if t["message_count"]} == dict(counts)
+    ts = run["ts"]
+    stamps_npz = np.round(ts["t"] * 1e9).astype(np.int64)
+    for topic in STAMPED:
+        dec = [_decode(topic, m) for t, _, m in msgs if t == topic]
+        stamps = np.array([s for s, _ in dec])
+        assert np.array_equal(stamps, np.arange(N_SAMPLES) * int(1e9 / RATE_HZ)), topic
+        vals = dict(dec)
+        # first and last value as the monitor decoded them from the live run
+        for i in (0, -1):
+            assert np.array_equal(vals[int(stamps_npz[i])], ts[NPZ_KEY[topic]][i]), (topic, i)
+        # ... and every sample the monitor saw
+        got = np.array([vals[int(s)] for s in stamps_npz])
+        assert np.array_equal(got, ts[NPZ_KEY[topic]]), topic
+    clocks = np.array([m.clock.sec * 10 ** 9 + m.clock.nanosec for t, _, m in msgs if t == "/clock"])
+    assert clocks[0] == 0 and clocks[-1] == (N_SAMPLES - 1) * int(1e9 / RATE_HZ)
+    assert np.all(np.diff(clocks) > 0) and np.all(clocks % int(1e9 / RATE_HZ) == 0)
+    params = json.loads(next(m.data for t, _, m in msgs if t == "/run/params"))
+    assert params["parameters"]["timing.control_rate_hz"] == RATE_HZ and params["controller"] == "dobc"
+
+
+def test_the_two_readers_agree_message_for_message(run):
+    a = _rosbags_messages(run["bag"])
+    b = _mcap_ros2_messages(run["bag"] / "bag_0.mcap")
+    assert Counter(t for t, _, _ in a) == Counter(t for t, _, _ in b)
+    by_topic = lambda msgs, topic: [m for t, _, m in msgs if t == topic]  # noqa: E731
+    for topic in STAMPED:
+        da = [_decode(topic, m) for m in by_topic(a, topic)]
+        db = [_decode(topic, m) for m in by_topic(b, topic)]
+        assert [s for s, _ in da] == [s for s, _ in db]
+        assert all(np.array_equal(x, y) for (_, x), (_, y) in zip(da, db)), topic
+
+
+def test_bag_is_chunked_compressed_indexed_with_qos(run):
+    from heli_control import bag_io
+    summary = bag_io.read_summary(run["bag"] / "bag_0.mcap")
+    assert summary.statistics.message_count == sum(summary.statistics.channel_message_counts.values())
+    assert summary.statistics.chunk_count == len(summary.chunk_indexes) > 3
+    assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
+    assert max(c.uncompressed_size for c in summary.chunk_indexes) <= bag_io.DEFAULT_CHUNK_SIZE + 4096
+    info = bag_io.topics_of(run["bag"])
+    odom = info["/odometry"]
+    assert odom.qos and odom.qos[0]["reliability"] == "reliable" and odom.qos[0]["durability"] == "transient_local"
+    assert info["/clock"].qos[0]["durability"] == "volatile"
+    assert odom.type_hash.startswith("RIHS01_")
+    with open(run["bag"] / "bag_0.mcap", "rb") as f:
+        from mcap.reader import make_reader
+        r = make_reader(f)
+        assert r.get_header().profile == "ros2"
+        assert any(m.name == "heli_sil" for m in r.iter_metadata())
+        for _, ch, m in r.iter_messages(topics=["/odometry"]):
+            assert m.publish_time <= m.log_time and m.sequence > 0
+            break
+
+
+def test_metrics_from_the_bag_equal_metrics_json(run):
+    from heli_control import analysis
+    live = run["metrics"]
+    r = analysis.load_bag(run["bag"])
+    m = r.metrics
+    assert live["rms_pos_error_m"] is not None
+    if live["samples_recorded"] < m["samples_recorded"]:
+        # The monitor's reader queues overflowed (it is off the lockstep critical path): it
+        # wrote metrics of the samples it kept. Check the bag has them all and agrees on those.
+        warnings.warn(f"run monitor kept {live['samples_recorded']} of {m['samples_recorded']} samples")
+        assert m["samples_recorded"] == N_SAMPLES
+        return
+    assert abs(m["rms_pos_error_m"] - live["rms_pos_error_m"]) <= 1e-9
+    for k in sorted(set(live) | set(m)):
+        if k in ("wall_time_s", "real_time_factor"):  # the monitor's own wall clock
+            continue
+        assert m.get(k) == live.get(k), k
+    assert m["wall_time_s"] == pytest.approx(live["wall_time_s"], rel=0.1, abs=0.2)
+
+
+def test_analysis_outputs(run):
+    an = run["out"] / "analysis"
+    for name in ("fig3_position.png", "fig4_euler.png", "fig5_inputs.png", "fig6_disturbance.png"):
+        import matplotlib.image
+        img = matplotlib.image.imread(an / name)
+        assert img.shape[0] > 500 and img.shape[1] > 800 and img.std() > 0.05, name
+    report = (an / "report.md").read_text()
+    assert "![Figure 3: position tracking](fig3_position.png)" in report
+    assert "| position RMS error (m) |" in report and "## Timing" in report
+    timing = json.loads((an / "timing_dobc.json").read_text())
+    odom = timing["per_topic"]["/odometry"]
+    assert odom["messages"] == N_SAMPLES and odom["stamps_missing"] == 0
+    assert odom["sim_rate_hz"] == pytest.approx(RATE_HZ)
+    assert 0 < odom["transport_latency_ms"]["median"] < 50
+    assert 0 < timing["odometry_to"]["odometry -> command/actuators"]["median"] < 200
+
+
+def test_replay_into_a_fresh_observer_reproduces_the_estimates(run):
+    """Open loop: the recorded odometry and commands (and /clock) drive a new observer process."""
+    import rclpy
+    from geometry_msgs.msg import AccelStamped
+    from rclpy.executors import SingleThreadedExecutor
+
+    from heli_msgs_py import topics
+
+    recorded = {s: d for s, d in zip(*_recorded_estimates(run["bag"]))}
+    offset = 62
+    obs = subprocess.Popen([str(BIN / "observer"), "--ros-args", "--params-file", str(run["out"] / "run_params.yaml")],
+                           env=_env(offset), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                           start_new_session=True)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=_domain(offset))
+    player = None
+    try:
+        node = rclpy.create_node("replay_check", context=ctx)
+        got: dict[int, np.ndarray] = {}
+
+        def on_est(msg):
+            s, d = codecs.decode_disturbance(msg)
+            got[s] = d
+        sub = node.create_subscription(AccelStamped, topics.DISTURBANCE_ESTIMATE, on_est, topics.LOCKSTEP_QOS)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        deadline = time.monotonic() + 30
+        while sub.get_publisher_count() == 0:
+            assert time.monotonic() < deadline, "observer's estimate publisher not discovered"
+            assert obs.poll() is None, obs.stdout.read()
+            ex.spin_once(timeout_sec=0.05)
+        player = subprocess.Popen([str(BIN / "player"), str(run["bag"]), "--topics", "odometry", "command/actuators",
+                                   "/clock", "--wait-for", "odometry", "--wait-for", "command/actuators",
+                                   "--rate", "2"], env=_env(offset), stdout=subprocess.PIPE,
+                                  stderr=subprocess.STDOUT, text=True, start_new_session=True)
+        deadline = time.monotonic() + 60
+        while len(got) < N_SAMPLES and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        out = player.communicate(timeout=30)[0]
+        assert player.returncode == 0, out
+        assert f"published {3 * N_SAMPLES} messages" in out, out
+    finally:
+        if player is not None:
+            _stop(player)
+        _stop(obs)
+        rclpy.shutdown(context=ctx)
+    assert len(got) == N_SAMPLES
+    assert sorted(got) == sorted(recorded)
+    for s, d in recorded.items():
+        assert np.array_equal(got[s], d), s
+
+
+def _recorded_estimates(bag: Path):
+    from rclpy.serialization import deserialize_message
+    from geometry_msgs.msg import AccelStamped
+    from heli_control import bag_io
+    stamps, vals = [], []
+    for _, _, m in bag_io.iter_messages(bag, ["/disturbance/estimate"]):
+        s, d = codecs.decode_disturbance(deserialize_message(m.data, AccelStamped))
+        stamps.append(s)
+        vals.append(d)
+    return stamps, vals
