@@ -83,7 +83,9 @@ if ! _heli_ensure_venv; then
 fi
 
 export VIRTUAL_ENV="$_heli_venv"
-export PATH="$_heli_venv/bin:$PATH"
+# pip -e honours the packages' setup.cfg (ament layout): the nodes' executables
+# land in .venv/lib/<pkg>/, as colcon puts them in install/<pkg>/lib/<pkg>/.
+export PATH="$_heli_venv/bin:$_heli_venv/lib/heli_control:$_heli_venv/lib/heli_sim:$PATH"
 unset PYTHONHOME
 # Let the ROS wheels' bootstrapper set LD_LIBRARY_PATH for *this* venv even if
 # we were started from another ROS-wheels Python process.

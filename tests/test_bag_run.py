@@ -30,7 +30,12 @@ from heli_msgs_py import codecs
 DURATION_S = 6.0
 RATE_HZ = 200.0
 N_SAMPLES = int(DURATION_S * RATE_HZ) + 1
-BIN = Path(sys.prefix) / "bin"
+
+
+def _exe(pkg: str, name: str) -> list[str]:
+    """The installed executable, where the launcher finds it (.venv/bin, or lib/<pkg>/ as colcon lays it out)."""
+    from heli_control.launcher import node_command
+    return node_command(pkg, name)
 STAMPED = ("/odometry", "/command/actuators", "/disturbance/true", "/disturbance/estimate")
 
 
@@ -238,7 +243,7 @@ def test_replay_into_a_fresh_observer_reproduces_the_estimates(run):
 
     recorded = {s: d for s, d in zip(*_recorded_estimates(run["bag"]))}
     offset = 62
-    obs = subprocess.Popen([str(BIN / "observer"), "--ros-args", "--params-file", str(run["out"] / "run_params.yaml")],
+    obs = subprocess.Popen([*_exe("heli_control", "observer"), "--ros-args", "--params-file", str(run["out"] / "run_params.yaml")],
                            env=_env(offset), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                            start_new_session=True)
     ctx = rclpy.Context()
@@ -259,7 +264,7 @@ def test_replay_into_a_fresh_observer_reproduces_the_estimates(run):
             assert time.monotonic() < deadline, "observer's estimate publisher not discovered"
             assert obs.poll() is None, obs.stdout.read()
             ex.spin_once(timeout_sec=0.05)
-        player = subprocess.Popen([str(BIN / "player"), str(run["bag"]), "--topics", "odometry", "command/actuators",
+        player = subprocess.Popen([*_exe("heli_control", "player"), str(run["bag"]), "--topics", "odometry", "command/actuators",
                                    "/clock", "--wait-for", "odometry", "--wait-for", "command/actuators",
                                    "--rate", "2"], env=_env(offset), stdout=subprocess.PIPE,
                                   stderr=subprocess.STDOUT, text=True, start_new_session=True)

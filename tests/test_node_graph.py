@@ -21,7 +21,12 @@ from heli_control.closed_loop import simulate
 from heli_control.config import RunConfig
 
 REPO = Path(__file__).resolve().parents[1]
-BIN = Path(sys.prefix) / "bin"
+
+
+def _exe(pkg: str, name: str) -> list[str]:
+    """The installed executable, where the launcher finds it (.venv/bin, or lib/<pkg>/ as colcon lays it out)."""
+    from heli_control.launcher import node_command
+    return node_command(pkg, name)
 
 
 def _domain(offset: int) -> str:
@@ -168,15 +173,15 @@ def test_realtime_killed_controller_leaves_plant_flying_on_stale_command(tmp_pat
 def test_invalid_parameters_refused(tmp_path):
     env = _env(15)
     # At start: the node exits with a message naming the parameter.
-    r = subprocess.run([str(BIN / "controller"), "--ros-args", "-p", "dobc.k_z:=-1.0"], env=env,
+    r = subprocess.run([*_exe("heli_control", "controller"), "--ros-args", "-p", "dobc.k_z:=-1.0"], env=env,
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
     assert "dobc.k_z" in r.stderr and ("> 0" in r.stderr or "out of range" in r.stderr)
-    r = subprocess.run([str(BIN / "plant"), "--ros-args", "-p", "helicopter.inertia_kg_m2:=[0.1, 0.2]"], env=env,
+    r = subprocess.run([*_exe("heli_sim", "plant"), "--ros-args", "-p", "helicopter.inertia_kg_m2:=[0.1, 0.2]"], env=env,
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "helicopter.inertia_kg_m2" in r.stderr
     # At run time: set_parameters is refused with the reason, a valid change accepted.
-    node = subprocess.Popen([str(BIN / "controller")], env=env, stdout=subprocess.DEVNULL,
+    node = subprocess.Popen(_exe("heli_control", "controller"), env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         results = _set_parameters(env, "/controller", [("dobc.k_z", -1.0), ("dobc.k_z", 2.0),

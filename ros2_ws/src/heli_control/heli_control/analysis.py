@@ -39,9 +39,10 @@ from typing import Any
 import numpy as np
 
 from heli_control import bag_io
-from heli_control.closed_loop import RunResult, end_condition
+from heli_control.closed_loop import RunResult
 from heli_control.config import RunConfig, default_parameter_files
 from heli_control.offline_cli import run_metrics
+from heli_control.run_record import NoCompleteSample, rebuild_run
 from heli_msgs_py import codecs, topics
 from heli_msgs_py.param_file import merge_parameter_files
 
@@ -195,8 +196,12 @@ def load_bag(bag: str | Path, label: str | None = None) -> BagRun:
             if errors[topic] == 1:
                 print(f"warning: {topic}: message not used: {exc}", file=sys.stderr)
         tt.stamp.append(stamp)
-    result, extra = rebuild_run(cfg, mode, x, u, d_true, d_hat, plant_final, controller_status,
-                                times[names[topics.ODOMETRY]].log)
+    odom_log = times[names[topics.ODOMETRY]].log
+    wall = (odom_log[-1] - odom_log[0]) * 1e-9 if len(odom_log) > 1 else 0.0
+    try:
+        result, extra = rebuild_run(cfg, mode, x, u, d_true, d_hat, plant_final, controller_status, wall)
+    except NoCompleteSample as exc:
+        raise bag_io.BagError(f"{exc} in {bag}") from exc
     metrics = run_metrics(result, mode)
     metrics.update(extra)
     rx = np.array([ref_rx.get(s, np.full(12, np.nan)) for s in _stamps_of(result, cfg)]).reshape(-1, 12)
@@ -208,52 +213,6 @@ def load_bag(bag: str | Path, label: str | None = None) -> BagRun:
 def _stamps_of(result: RunResult, cfg: RunConfig) -> list[int]:
     period = cfg.control_period_ns
     return [int(round(t * 1e9 / period)) * period for t in result.t]
-
-
-def rebuild_run(cfg: RunConfig, mode: str, x: dict, u: dict, d_true: dict, d_hat: dict, plant_final: dict | None,
-                controller_status: dict, odom_log: list[int]) -> tuple[RunResult, dict]:
-    """The run monitor's series and end conditions, from decoded samples keyed by stamp (ns)."""
-    stamps = sorted(s for s in x if s in u and s in d_true)
-    if not stamps:
-        raise bag_io.BagError("no complete sample (odometry + command + true disturbance) in the bag")
-    traj, paper = cfg.trajectory(x[stamps[0]]), cfg.paper_trajectory()
-    dist = cfg.plant_config().disturbance()
-    rows = {k: [] for k in ("t", "x", "u", "d_true", "d_hat", "ref", "ref_paper")}
-    end_reason, diverged = "completed", False
-    for s in stamps:
-        t = s * 1e-9
-        ref = traj.sample(t)
-        rows["t"].append(t)
-        rows["x"].append(x[s])
-        rows["u"].append(u[s])
-        rows["d_true"].append(d_true[s])
-        rows["d_hat"].append(d_hat.get(s, np.full(6, np.nan)))
-        rows["ref"].append(ref.as_array())
-        rows["ref_paper"].append(paper.sample(t).as_array())
-        ended = end_condition(cfg, t, x[s], ref, dist)
-        if ended is not None:
-            end_reason, diverged = ended
-            break
-    else:
-        state = (plant_final or {}).get("state")
-        if state == "timeout":
-            end_reason, diverged = f"lockstep timeout: {plant_final.get('reason')}", False
-        elif state == "lost":
-            end_reason, diverged = f"diverged: {plant_final.get('reason')}", True
-    arr = {k: np.asarray(v) for k, v in rows.items()}
-    wall = (odom_log[-1] - odom_log[0]) * 1e-9 if len(odom_log) > 1 else 0.0
-    result = RunResult(cfg, arr["t"], arr["x"], arr["u"], arr["d_true"], arr["d_hat"], arr["ref"], arr["ref_paper"],
-                       np.zeros((len(arr["t"]), 4)), end_reason, diverged, wall)
-    extra: dict[str, Any] = {"samples_recorded": len(stamps), "samples_published": len(x)}
-    pf = plant_final or {}
-    if mode == "realtime":
-        extra["plant_loop"] = pf.get("plant_loop")
-        extra["odometry_to_command_latency_s"] = pf.get("odometry_to_command_latency_s")
-        extra["controller_loop"] = controller_status.get("loop")
-        extra["stale_ticks"] = pf.get("stale_ticks")
-        extra["plant_command_state"] = pf.get("command_state")
-    extra["plant_end"] = {k: pf.get(k) for k in ("state", "reason", "t_s")}
-    return result, extra
 
 
 # --------------------------------------------------------------------------

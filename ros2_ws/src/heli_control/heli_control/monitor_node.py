@@ -23,9 +23,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from heli_control.closed_loop import RunResult, end_condition
 from heli_control.node_common import declare_run_parameters
 from heli_control.offline_cli import write_outputs
+from heli_control.run_record import NoCompleteSample, rebuild_run
 from heli_msgs_py import codecs, topics
 from heli_msgs_py.node_runtime import run_node, wall_timer
 
@@ -129,49 +129,16 @@ class MonitorNode(Node):
             self._write()
 
     def _write(self):
-        stamps = sorted(s for s in self.x if s in self.u and s in self.d_true)
-        if not stamps:
-            self.get_logger().error("no complete sample recorded: nothing to write")
+        wall = (self.last_wall - self.first_wall) if self.first_wall else 0.0
+        try:
+            result, extra = rebuild_run(self.cfg, self.timing.mode, self.x, self.u, self.d_true, self.d_hat,
+                                        self.plant_final, self.controller_status, wall)
+        except NoCompleteSample as exc:
+            self.get_logger().error(f"{exc}: nothing to write")
             self.exit_code, self.finished, self._finished_at = 4, True, time.monotonic()
             return
-        x0 = self.x[stamps[0]]
-        traj, paper = self.cfg.trajectory(x0), self.cfg.paper_trajectory()
-        dist = self.cfg.plant_config().disturbance()
-        rows = {k: [] for k in ("t", "x", "u", "d_true", "d_hat", "ref", "ref_paper")}
-        end_reason, diverged = "completed", False
-        for s in stamps:
-            t = s * 1e-9
-            ref = traj.sample(t)
-            rows["t"].append(t)
-            rows["x"].append(self.x[s])
-            rows["u"].append(self.u[s])
-            rows["d_true"].append(self.d_true[s])
-            rows["d_hat"].append(self.d_hat.get(s, np.full(6, np.nan)))
-            rows["ref"].append(ref.as_array())
-            rows["ref_paper"].append(paper.sample(t).as_array())
-            ended = end_condition(self.cfg, t, self.x[s], ref, dist)
-            if ended is not None:
-                end_reason, diverged = ended
-                break
-        else:
-            state = self.plant_final.get("state")
-            if state == "timeout":
-                end_reason, diverged = f"lockstep timeout: {self.plant_final.get('reason')}", False
-                self.exit_code = 3
-            elif state == "lost":
-                end_reason, diverged = f"diverged: {self.plant_final.get('reason')}", True
-        arr = {k: np.asarray(v) for k, v in rows.items()}
-        wall = (self.last_wall - self.first_wall) if self.first_wall else 0.0
-        result = RunResult(self.cfg, arr["t"], arr["x"], arr["u"], arr["d_true"], arr["d_hat"], arr["ref"],
-                           arr["ref_paper"], np.zeros((len(arr["t"]), 4)), end_reason, diverged, wall)
-        extra = {"samples_recorded": len(stamps), "samples_published": len(self.x)}
-        if self.timing.mode == "realtime":
-            extra["plant_loop"] = self.plant_final.get("plant_loop")
-            extra["odometry_to_command_latency_s"] = self.plant_final.get("odometry_to_command_latency_s")
-            extra["controller_loop"] = self.controller_status.get("loop")
-            extra["stale_ticks"] = self.plant_final.get("stale_ticks")
-            extra["plant_command_state"] = self.plant_final.get("command_state")
-        extra["plant_end"] = {k: self.plant_final.get(k) for k in ("state", "reason", "t_s")}
+        if (self.plant_final or {}).get("state") == "timeout":
+            self.exit_code = 3
         m = write_outputs(result, self.out, self.timing.mode, extra)
         self.get_logger().info(f"{m['end_reason']}: position RMS {m['rms_pos_error_m']} m; "
                                f"wrote {self.out / 'metrics.json'}")

@@ -101,15 +101,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     out = Path(args.out or f"runs/offline-{cfg.controller}-seed{cfg.seed}")
-    progress = None
-    if not args.quiet:
-        tty = sys.stderr.isatty()
+    tty = sys.stderr.isatty()
 
-        def progress(t: float) -> None:
-            if tty:
-                print(f"\r  simulated {t:6.1f} / {cfg.duration_s:.1f} s", end="", file=sys.stderr, flush=True)
-            elif round(t) % 5 == 0:
-                print(f"  simulated {t:6.1f} / {cfg.duration_s:.1f} s", file=sys.stderr, flush=True)
+    def show_progress(t: float) -> None:
+        if tty:
+            print(f"\r  simulated {t:6.1f} / {cfg.duration_s:.1f} s", end="", file=sys.stderr, flush=True)
+        elif round(t) % 5 == 0:
+            print(f"  simulated {t:6.1f} / {cfg.duration_s:.1f} s", file=sys.stderr, flush=True)
+
+    progress = None if args.quiet else show_progress
     print(f"offline run: {cfg.controller} ({cfg.variant}), {cfg.scenario}, seed {cfg.seed}, "
           f"{cfg.control_rate_hz:g} Hz, disturbance {'on' if cfg.disturbance_enabled else 'off'}",
           file=sys.stderr)

@@ -15,7 +15,6 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 
-from heli_control.backstepping import Corrections
 from heli_control.closed_loop import simulate
 from heli_control.config import RunConfig
 from heli_control.offline_cli import run_metrics
