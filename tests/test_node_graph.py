@@ -233,3 +233,24 @@ def test_ctrl_c_stops_every_process(tmp_path):
         pytest.fail("launcher did not stop on SIGINT")
     assert p.returncode in (0, 130), text
     _assert_no_orphans(out)
+
+
+def test_realtime_silent_observer_degrades_to_backstepping(tmp_path):
+    out = tmp_path / "rt_obs"
+    p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "8", offset=17)
+    pids = _wait_for_pids(out)
+    plant_log = out / "logs" / "plant.log"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and "commands arriving" not in plant_log.read_text():
+        time.sleep(0.1)
+    time.sleep(1.0)
+    os.killpg(json.loads(pids.read_text())["observer"], signal.SIGKILL)
+    text = _finish(p, 120)
+    m = json.loads((out / "metrics.json").read_text())
+    log = (out / "logs" / "controller.log").read_text()
+    assert "observer silent" in log, log
+    assert m["plant_end"]["state"] == "done", text       # the run went on to the end
+    assert m["plant_command_state"] == "fresh"            # the controller kept answering to the end
+    # Without d̂ the backstepping alone drifts under this seed's large Δx (metres, not millimetres), but flies.
+    assert not m["diverged"]
+    _assert_no_orphans(out)

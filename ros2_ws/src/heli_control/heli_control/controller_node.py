@@ -6,9 +6,12 @@ delta_lat, delta_ped, rad) stamped with the odometry sample it answers, and
 the same four values on command/actuators_array (std_msgs/Float64MultiArray).
 
 Lockstep: the command for t_k is computed when odometry, reference and d̂
-stamped t_k are all in. Realtime: on each odometry, with the reference sample
-for that time (extrapolated from the newest horizon if needed) and the newest
-d̂. Changing a gain (dobc.*, bsmc.*, corrections.*) rebuilds the controller
+stamped t_k are all in (after 2 s without one, it logs which input is missing).
+Realtime: on each odometry, with the reference sample for that time
+(extrapolated from the newest horizon if needed) and the newest d̂; if the
+observer is silent for longer than ``timing.command_timeout_s`` it flies with
+d̂ = 0 (pure backstepping) and says so, and uses the estimates again when they
+come back. Changing a gain (dobc.*, bsmc.*, corrections.*) rebuilds the controller
 at the next sample, which resets its integrators and differentiators.
 """
 
@@ -75,10 +78,15 @@ class ControllerNode(Node):
         self.dhat: dict[int, np.ndarray] = {}
         self.horizon: list[tuple[int, np.ndarray]] = []
         self.latest_dhat = np.zeros(6)
+        self.latest_dhat_wall = None
+        self.degraded = False  # realtime: observer silent, flying with d̂ = 0 (pure backstepping)
+        self._waiting_since = None
         self.next_stamp = 0
         self.rejected = 0
         self.ticks: list[float] = []
-        if not self.lockstep:
+        if self.lockstep:
+            wall_timer(self, 0.5, self._check_inputs)
+        else:
             wall_timer(self, 1.0, self._publish_status)
         self.get_logger().info(f"controller up: {self.cfg.controller} ({self.cfg.variant}), mode {self.timing.mode}, "
                                f"{self.cfg.control_rate_hz:g} Hz")
@@ -114,6 +122,7 @@ class ControllerNode(Node):
             self._drain()
         else:
             self.latest_dhat = d
+            self.latest_dhat_wall = time.monotonic()
 
     def _on_odometry(self, msg) -> None:
         try:
@@ -125,13 +134,42 @@ class ControllerNode(Node):
                 self.odom[stamp] = x
             self._drain()
         elif self.horizon:
-            self._command(stamp, x, reference_at(self.horizon, stamp), self.latest_dhat)
+            self._command(stamp, x, reference_at(self.horizon, stamp), self._realtime_estimate())
+
+    def _realtime_estimate(self) -> np.ndarray:
+        """The newest d̂, or 0 (pure backstepping) while the observer is silent; says when the mode changes."""
+        if not self.dobc:
+            return np.zeros(6)
+        age = np.inf if self.latest_dhat_wall is None else time.monotonic() - self.latest_dhat_wall
+        silent = age > self.timing.command_timeout_s
+        if silent != self.degraded:
+            self.degraded = silent
+            if silent:
+                self.get_logger().warn(f"observer silent ({age:.2f} s): flying with d_hat = 0 (backstepping only)")
+            else:
+                self.get_logger().info("observer back: using its estimates again")
+        return np.zeros(6) if silent else self.latest_dhat
 
     def _drain(self) -> None:
         s = self.next_stamp
         while s in self.odom and s in self.refs and (not self.dobc or s in self.dhat):
             self._command(s, self.odom.pop(s), self.refs.pop(s), self.dhat.pop(s) if self.dobc else np.zeros(6))
             s = self.next_stamp = s + self.period_ns
+            self._waiting_since = None
+        if s in self.odom and self._waiting_since is None:
+            self._waiting_since = time.monotonic()
+
+    def _check_inputs(self) -> None:
+        """Lockstep: name the input that keeps the controller from answering (the plant only sees silence)."""
+        if self._waiting_since is None or time.monotonic() - self._waiting_since < 2.0:
+            return
+        s = self.next_stamp
+        missing = [name for name, have in ((topics.REFERENCE, s in self.refs),
+                                           (topics.DISTURBANCE_ESTIMATE, not self.dobc or s in self.dhat)) if not have]
+        if missing:
+            self.get_logger().warn(f"t={s * 1e-9:.3f} s: waiting for {', '.join(missing)} "
+                                   f"({'trajectory' if topics.REFERENCE in missing else 'observer'} silent?)",
+                                   throttle_duration_sec=2.0)
 
     def _command(self, stamp: int, x: np.ndarray, ref: np.ndarray, d_hat: np.ndarray) -> None:
         if self._rebuild is not None:
@@ -148,7 +186,8 @@ class ControllerNode(Node):
         if rclpy.ok():
             stats = period_stats(self.ticks[-20000:], self.period_ns * 1e-9)
             self.pub_status.publish(String(data=json.dumps({"node": "controller", "loop": stats,
-                                                            "rejected": self.rejected})))
+                                                            "rejected": self.rejected,
+                                                            "observer_silent": self.degraded})))
 
 
 def main(args=None) -> int:

@@ -208,7 +208,8 @@ class PlantNode(Node):
         if waited > self.timing.lockstep_timeout_s:
             t = self.k * self.period_ns * 1e-9
             self._finish("timeout", f"lockstep: no command for t={t:.3f} s on '{self.resolve_topic_name(topics.COMMAND)}'"
-                         f" within {waited:.1f} s: the controller is silent (or not running)", 3)
+                         f" within {waited:.1f} s: the controller is silent, not running, or waiting for one of its inputs"
+                         f" (its log names the missing one)", 3)
 
     def _on_command(self, msg: JointState) -> None:
         got = self._decode_command(msg)
