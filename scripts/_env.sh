@@ -9,9 +9,17 @@
 # ros2_ws packages.  It then exports the ROS / Python environment and puts
 # .venv/bin first on PATH.
 #
+# DDS stays on this machine: FASTRTPS_DEFAULT_PROFILES_FILE points at the Fast DDS
+# profile ros2_ws/src/heli_msgs_py/config/fastdds_localhost.xml (every transport on
+# loopback or shared memory) and ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT lets
+# it decide (LOCALHOST would make rmw_fastrtps add a transport on every interface).
+#
 # Variables honoured:
 #   ROS_DOMAIN_ID        kept if already set, else derived from the PID (1..100)
 #   HELI_SIL_PYTHON      interpreter used to create the venv (default: python3)
+#   HELI_SIL_MULTI_HOST  1: the one switch for multi-host use: no loopback profile;
+#                        discovery as ROS_AUTOMATIC_DISCOVERY_RANGE says (default
+#                        LOCALHOST: other hosts via ROS_STATIC_PEERS; or SUBNET)
 
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd -P)"
 export REPO
@@ -91,8 +99,26 @@ unset PYTHONHOME
 # we were started from another ROS-wheels Python process.
 unset _ROS_WHEELS_BOOTSTRAP_COMPLETE
 export PYTHONUNBUFFERED=1
-export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+_heli_dds_profile="$REPO/ros2_ws/src/heli_msgs_py/config/fastdds_localhost.xml"
+if [[ "${HELI_SIL_MULTI_HOST:-}" == 1 ]]; then
+    if [[ "${FASTRTPS_DEFAULT_PROFILES_FILE:-}" == "$_heli_dds_profile" ]]; then
+        # inherited from an earlier `source _env.sh`: back to the range without profile
+        unset FASTRTPS_DEFAULT_PROFILES_FILE
+        if [[ "${ROS_AUTOMATIC_DISCOVERY_RANGE:-}" == SYSTEM_DEFAULT ]]; then
+            unset ROS_AUTOMATIC_DISCOVERY_RANGE
+        fi
+    fi
+    export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+    _heli_log "HELI_SIL_MULTI_HOST=1: DDS not restricted to loopback (no Fast DDS profile of ours; ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE, ROS_STATIC_PEERS=${ROS_STATIC_PEERS:-})"
+elif [[ -f "$_heli_dds_profile" ]]; then
+    export FASTRTPS_DEFAULT_PROFILES_FILE="$_heli_dds_profile"   # Fast DDS 2.x reads this one
+    export ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT
+else    # never SYSTEM_DEFAULT without the profile: that is Fast DDS' multicast on every interface
+    _heli_log "WARNING: $_heli_dds_profile missing; DDS falls back to ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST"
+    unset FASTRTPS_DEFAULT_PROFILES_FILE
+    export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+fi
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( $$ % 100 + 1 ))}"
 
-unset _heli_venv _heli_stamp _heli_pkgs
+unset _heli_venv _heli_stamp _heli_pkgs _heli_dds_profile
 unset -f _heli_log _heli_req_sha _heli_ensure_venv

@@ -72,5 +72,5 @@ if [[ "$mode" == offline ]]; then
     exec python -m heli_control.offline_cli "$@"
 fi
 # Node graph: separate processes over DDS, kept on this machine (_env.sh sets
-# ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID for this run).
+# the loopback-only Fast DDS profile and a ROS_DOMAIN_ID for this run).
 exec python -m heli_control.launcher "$@"

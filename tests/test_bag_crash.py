@@ -16,6 +16,7 @@ import sys
 from collections import Counter
 
 import numpy as np
+from ros_env import isolated_env
 import pytest
 import yaml
 
@@ -26,10 +27,7 @@ RATE_HZ = 200.0
 
 
 def _env(offset: int) -> dict:
-    env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["ROS_DOMAIN_ID"] = str(1 + (int(os.environ.get("ROS_DOMAIN_ID", "1")) + offset) % 100)
-    return env
+    return isolated_env(offset)
 
 
 def test_sigkill_mid_run_then_repair(tmp_path):

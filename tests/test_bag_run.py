@@ -23,6 +23,7 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
+from ros_env import isolated_env
 import pytest
 
 from heli_msgs_py import codecs
@@ -44,10 +45,7 @@ def _domain(offset: int) -> int:
 
 
 def _env(offset: int) -> dict:
-    env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["ROS_DOMAIN_ID"] = str(_domain(offset))
-    return env
+    return isolated_env(offset)
 
 
 def _stop(p: subprocess.Popen) -> None:

@@ -1,7 +1,7 @@
 """Integration tests: the real nodes as separate processes over DDS (no mocks of rclpy).
 
-Each test runs graphs on loopback only (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST)
-in a ROS_DOMAIN_ID of its own, derived from the pytest session's.
+Each test runs graphs on loopback only (the Fast DDS profile of scripts/_env.sh,
+see tests/ros_env.py) in a ROS_DOMAIN_ID of its own, derived from the pytest session's.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from ros_env import isolated_env
 import pytest
 
 from heli_control.closed_loop import simulate
@@ -29,16 +30,8 @@ def _exe(pkg: str, name: str) -> list[str]:
     return node_command(pkg, name)
 
 
-def _domain(offset: int) -> str:
-    base = int(os.environ.get("ROS_DOMAIN_ID", "1"))
-    return str(1 + (base + offset) % 100)
-
-
 def _env(offset: int) -> dict:
-    env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["ROS_DOMAIN_ID"] = _domain(offset)
-    return env
+    return isolated_env(offset)
 
 
 def _launch(out: Path, *args: str, offset: int = 0) -> subprocess.Popen:

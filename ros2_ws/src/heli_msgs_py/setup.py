@@ -25,7 +25,7 @@ setup(
         ('share/ament_index/resource_index/packages',
             ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', _rel_glob('config/*.yaml')),
+        ('share/' + package_name + '/config', _rel_glob('config/*.yaml') + _rel_glob('config/*.xml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -124,11 +124,32 @@ def stop_all(procs: dict[str, subprocess.Popen], grace_s: float = 5.0) -> None:
             time.sleep(0.05)
 
 
+def keep_dds_local(env=os.environ) -> None:
+    """DDS on loopback and shared memory only: the Fast DDS profile heli_msgs_py/config/fastdds_localhost.xml.
+
+    Unless ``HELI_SIL_MULTI_HOST=1`` (then no profile of ours, discovery range as set, default LOCALHOST).
+    With our profile the range is SYSTEM_DEFAULT: under LOCALHOST, rmw_fastrtps adds a UDP transport of its
+    own that binds every interface. A profile of someone else's is kept, with the range as before.
+    """
+    profile = config_dir("heli_msgs_py") / "fastdds_localhost.xml"
+    var = "FASTRTPS_DEFAULT_PROFILES_FILE"  # what Fast DDS 2.x reads
+    ours = env.get(var) and Path(env[var]).resolve() == profile.resolve()
+    if env.get("HELI_SIL_MULTI_HOST") == "1":
+        if ours:  # inherited from a shell that sourced _env.sh
+            del env[var]
+            if env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "SYSTEM_DEFAULT":
+                env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    elif ours or (var not in env and profile.is_file()):
+        env[var] = str(profile)
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.mode == "realtime" and args.control_rate_hz is None:
         args.control_rate_hz = 200.0
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    keep_dds_local()  # for the child processes, as scripts/_env.sh does
     out = Path(args.out or default_out(args)).resolve()
     (out / "logs").mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").unlink(missing_ok=True)

@@ -1,0 +1,20 @@
+"""The environment for ROS processes a test starts: loopback only, a domain of its own."""
+
+from __future__ import annotations
+
+import os
+
+from heli_control.launcher import keep_dds_local
+
+
+def domain(offset: int) -> int:
+    """A ROS_DOMAIN_ID derived from the session's (tests/conftest.py) and an offset per test."""
+    return 1 + (int(os.environ.get("ROS_DOMAIN_ID", "1")) + offset) % 100
+
+
+def isolated_env(offset: int) -> dict:
+    """os.environ with the loopback-only Fast DDS profile (as scripts/_env.sh) and domain(offset)."""
+    env = dict(os.environ)
+    keep_dds_local(env)
+    env["ROS_DOMAIN_ID"] = str(domain(offset))
+    return env
