@@ -36,10 +36,13 @@
       tilt_limit_rad: 0.0            # saturate |R_1d| <= sin(limit) (0 = off)
       cross_term_scale: 0.2          # scale c of the e_V1*T term of (73) (1 = paper): weight 1/c on e_R1 in V3
     reference:
-      scenario: slalom               # slalom (95) | hover
+      scenario: slalom               # slalom (95) | hover | step | circle | figure8 | waypoints
       blend_width_s: 2.0             # C4 blend around each breakpoint of (95)
       start_blend_s: 4.0             # from the initial state into (95)
-      hover_point_m: [0.0, 0.0, 0.0]
+      hover_point_m: [0.0, 0.0, 0.0] # NED; also the centre of circle/figure8 and the origin of step
+      size_m: 5.0                    # circle radius, figure-eight half-width, step length (north)
+      period_s: 20.0                 # circle/figure8 period; step at period/4 lasting period/4
+      waypoints_file: ""             # scenario waypoints: YAML 'waypoints: [[t, east, north, up, yaw], ...]' (ENU)
     safety:
       divergence_tilt_rad: 1.4835    # 85 deg: beyond it the vehicle is lost (Assumption 5)
       divergence_position_m: 50.0

@@ -24,6 +24,7 @@ from heli_control.backstepping import Corrections, GuardRails
 from heli_control.bsmc import BsmcGains, make_bsmc
 from heli_control.disturbance_observer import DisturbanceObserver
 from heli_control.dobc import DobcGains, make_dobc
+from heli_control import trajectories
 from heli_control.trajectories import Hover, PaperSlalom, Trajectory, smooth_slalom
 from heli_msgs_py.timing import TimingConfig
 from heli_msgs_py.param_file import (ParameterError, config_dir, as_bool, as_choice, as_float, as_int, as_vector,
@@ -34,7 +35,7 @@ from heli_sim.plant_config import PLANT_PREFIXES, PlantConfig, section
 
 CONTROLLERS = ("dobc", "bsmc")
 VARIANTS = ("paper", "corrected")
-SCENARIOS = ("slalom", "hover")
+SCENARIOS = ("slalom", "hover", "step", "circle", "figure8", "waypoints")
 CONTROL_PREFIXES = ("controller.", "dobc.", "bsmc.", "corrections.", "reference.", "safety.")
 
 
@@ -66,7 +67,10 @@ class RunConfig:
     smooth_reference: bool = True                    # corrected variant: C⁴ slalom from the start state
     reference_blend_width_s: float = 2.0
     reference_start_blend_s: float = 4.0
-    hover_point_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    hover_point_m: tuple[float, float, float] = (0.0, 0.0, 0.0)   # also the centre of circle/figure8, step origin
+    scenario_size_m: float = 5.0                     # circle radius, figure-eight half-width, step length (north)
+    scenario_period_s: float = 20.0                  # circle/figure-eight period; step: start time / duration
+    waypoints_file: str = ""                         # YAML mission for scenario waypoints (ENU, see README)
     x0_position_m: tuple[float, float, float] = (8.0, 2.0, 1.0)
     x0_euler_rad: tuple[float, float, float] = (0.0, 0.0, 0.2)
     actuator_limit_rad: float = 0.0                  # 0 = no limit (the paper has none)
@@ -114,15 +118,27 @@ class RunConfig:
         """The reference the controller is given; the corrected one starts at ``x0`` (default: the initial state)."""
         x0 = self.x0() if x0 is None else x0
         start = np.array([*x0[0:3], x0[8]]) if self.uses_smooth_reference else None
+        sb = self.reference_start_blend_s
+        c, size, period = self.hover_point_m, self.scenario_size_m, self.scenario_period_s
         if self.scenario == "hover":
-            return Hover(self.hover_point_m, 0.0, start, self.reference_start_blend_s)
+            return Hover(c, 0.0, start, sb)
+        if self.scenario == "circle":
+            return trajectories.circle(c, size, period, start, sb)
+        if self.scenario == "figure8":
+            return trajectories.figure_eight(c, size, period, start, sb)
+        if self.scenario == "step":
+            return trajectories.step(c, (c[0] + size, c[1], c[2]), max(period / 4, sb), period / 4, start, sb)
+        if self.scenario == "waypoints":
+            return trajectories.waypoints(load_waypoints(self.waypoints_file), start, sb)
         if self.uses_smooth_reference:
             return smooth_slalom(start, self.reference_blend_width_s, self.reference_start_blend_s)
         return PaperSlalom()
 
     def paper_trajectory(self) -> Trajectory:
-        """The raw reference of the scenario (eq. (95) for the slalom)."""
-        return Hover(self.hover_point_m, 0.0) if self.scenario == "hover" else PaperSlalom()
+        """The raw reference of the scenario (eq. (95) for the slalom; the manoeuvre without start blend)."""
+        if self.scenario == "slalom":
+            return PaperSlalom()
+        return replace(self, variant="paper").trajectory()
 
     def build_controller(self):
         """The DOBC or BSMC of this configuration, discretised at the control period."""
@@ -189,7 +205,16 @@ class RunConfig:
             corr["cross_term_scale"] = as_float("corrections.cross_term_scale", sec["cross_term_scale"],
                                                 nonnegative=True)
         kw["corrections"] = Corrections(**corr)
-        sec = section(params, "reference.", {"scenario", "blend_width_s", "start_blend_s", "hover_point_m"})
+        sec = section(params, "reference.", {"scenario", "blend_width_s", "start_blend_s", "hover_point_m",
+                                             "size_m", "period_s", "waypoints_file"})
+        if "size_m" in sec:
+            kw["scenario_size_m"] = as_float("reference.size_m", sec["size_m"], positive=True)
+        if "period_s" in sec:
+            kw["scenario_period_s"] = as_float("reference.period_s", sec["period_s"], positive=True)
+        if "waypoints_file" in sec:
+            if not isinstance(sec["waypoints_file"], str):
+                raise ParameterError("parameter 'reference.waypoints_file': expected a path")
+            kw["waypoints_file"] = sec["waypoints_file"]
         if "scenario" in sec:
             kw["scenario"] = as_choice("reference.scenario", sec["scenario"], SCENARIOS)
         if "blend_width_s" in sec:
@@ -221,6 +246,30 @@ class RunConfig:
 
     def with_(self, **changes: Any) -> "RunConfig":
         return replace(self, **changes)
+
+
+def load_waypoints(path: str) -> list[tuple[float, float, float, float, float]]:
+    """A waypoint mission: YAML ``waypoints: [[t, east, north, up, yaw_enu], ...]`` (REP 103 ENU, s, m, rad),
+    returned as (t, x, y, z, ψ) in the core's NED."""
+    import yaml
+    if not path:
+        raise ParameterError("parameter 'reference.waypoints_file': required for scenario 'waypoints'")
+    try:
+        doc = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ParameterError(f"parameter 'reference.waypoints_file': cannot read {path}: {exc}") from exc
+    pts = doc.get("waypoints") if isinstance(doc, dict) else None
+    if not isinstance(pts, list) or not pts:
+        raise ParameterError(f"{path}: expected 'waypoints: [[t, east, north, up, yaw], ...]'")
+    out = []
+    for i, p in enumerate(pts):
+        v = as_vector(f"{path}: waypoints[{i}]", p, 5)
+        out.append((v[0], v[2], v[1], -v[3], math.pi / 2 - v[4]))
+    try:
+        trajectories.waypoints(out)
+    except ValueError as exc:
+        raise ParameterError(f"{path}: {exc}") from exc
+    return out
 
 
 @dataclass

@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 
 from heli_control.closed_loop import RunResult, simulate
-from heli_control.config import CONTROLLERS, SCENARIOS, VARIANTS, RunConfig, default_parameter_files
+from heli_control.config import CONTROLLERS, SCENARIOS, VARIANTS, RunConfig
 from heli_control.metrics import compute_metrics
-from heli_msgs_py.param_file import ParameterError, merge_parameter_files
+from heli_msgs_py.param_file import ParameterError
 
 STATE_COLUMNS = ("x", "y", "z", "u", "v", "w", "phi", "theta", "psi", "p", "q", "r")
 REF_COLUMNS = ("x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az", "yaw", "yaw_rate", "yaw_acc")
@@ -46,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def config_from_args(args: argparse.Namespace) -> RunConfig:
-    params = merge_parameter_files([*default_parameter_files(), *args.params_file])
+    from heli_control.api import make_config
     overrides = {}
     for attr, key in (("controller", "controller"), ("variant", "variant"), ("scenario", "scenario"),
                       ("seed", "seed"), ("duration", "duration_s"), ("control_rate_hz", "control_rate_hz"),
@@ -56,7 +56,7 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
             overrides[key] = v
     if args.no_disturbance:
         overrides["disturbance_enabled"] = False
-    return RunConfig.from_parameters(params, **overrides)
+    return make_config(args.params_file, **overrides)
 
 
 def run_metrics(result: RunResult, mode: str = "offline") -> dict:

@@ -103,6 +103,11 @@ def constant_piece(value: float) -> Piece:
     return polynomial_piece([value])
 
 
+def sum_piece(*pieces: Piece) -> Piece:
+    """The sum of pieces (derivatives add)."""
+    return lambda t: [sum(vals) for vals in zip(*(p(t) for p in pieces))]
+
+
 # ---------------------------------------------------------------------------
 class PaperSlalom(Trajectory):
     """The slalom of eq. (95), piecewise, as printed; ψ_d = 0, z_d = 0."""
@@ -169,10 +174,10 @@ class BlendedTrajectory(Trajectory):
 
     Parameters
     ----------
-    axes : list of 4 lists of (switch_time, piece)
+    axes : list of 4 lists of (switch_time, piece[, width])
         For each of x, y, z, ψ: the first piece with switch_time ignored, then
         each later piece with the time it takes over. Around each switch time
-        the two neighbours are blended over ``width_s`` (centred).
+        the two neighbours are blended over ``width`` (default ``width_s``), centred.
     width_s : float
         Blend width, s.
     start : (4,) array or None
@@ -191,14 +196,16 @@ class BlendedTrajectory(Trajectory):
 
     def _axis(self, pieces, t: float) -> list[float]:
         value = pieces[0][1](t)
-        for t_switch, piece in pieces[1:]:
-            s = (t - t_switch) / self.width_s + 0.5
+        for entry in pieces[1:]:
+            t_switch, piece = entry[0], entry[1]
+            width = entry[2] if len(entry) > 2 else self.width_s  # optional per-switch width
+            s = (t - t_switch) / width + 0.5
             if s <= 0.0:
                 break  # switches are in time order: later ones have not begun
             if s >= 1.0:
                 value = piece(t)  # blend complete: the new piece alone
                 continue
-            value = _blend(value, piece(t), _scaled_smootherstep(s, self.width_s))
+            value = _blend(value, piece(t), _scaled_smootherstep(s, width))
         return value
 
     def derivatives(self, t: float) -> np.ndarray:
@@ -230,3 +237,56 @@ class Hover(Trajectory):
 
     def derivatives(self, t: float) -> np.ndarray:
         return self._inner.derivatives(t)
+
+
+# ---------------------------------------------------------------------------
+# More standard manoeuvres (NED, m, rad). Each is C⁴; given ``start`` = [x y z ψ]
+# of the vehicle, it begins there at rest and joins the manoeuvre by start_blend_s.
+
+def circle(center=(0.0, 0.0, 0.0), radius_m: float = 5.0, period_s: float = 20.0, start=None,
+           start_blend_s: float = 4.0) -> BlendedTrajectory:
+    """x = cx + R cos(ωt), y = cy + R sin(ωt), z = cz, ψ = 0."""
+    w = 2 * math.pi / period_s
+    x = sum_piece(constant_piece(center[0]), sine_piece(radius_m, w, -math.pi / (2 * w)))
+    y = sum_piece(constant_piece(center[1]), sine_piece(radius_m, w, 0.0))
+    axes = [[(None, x)], [(None, y)], [(None, constant_piece(center[2]))], [(None, constant_piece(0.0))]]
+    return BlendedTrajectory(axes, 1.0, start, start_blend_s)
+
+
+def figure_eight(center=(0.0, 0.0, 0.0), size_m: float = 6.0, period_s: float = 20.0, start=None,
+                 start_blend_s: float = 4.0) -> BlendedTrajectory:
+    """Lissajous 1:2: x = cx + A sin(ωt), y = cy + (A/2) sin(2ωt), z = cz, ψ = 0."""
+    w = 2 * math.pi / period_s
+    x = sum_piece(constant_piece(center[0]), sine_piece(size_m, w, 0.0))
+    y = sum_piece(constant_piece(center[1]), sine_piece(size_m / 2, 2 * w, 0.0))
+    axes = [[(None, x)], [(None, y)], [(None, constant_piece(center[2]))], [(None, constant_piece(0.0))]]
+    return BlendedTrajectory(axes, 1.0, start, start_blend_s)
+
+
+def waypoints(points, start=None, start_blend_s: float = 4.0) -> BlendedTrajectory:
+    """Waypoints [(t_i, x, y, z, ψ), ...] in time order: hold each, move C⁴ to the next so as to arrive at t_i.
+
+    The move to waypoint i is a smootherstep over [t_{i-1}, t_i] (the first one from t = 0). A step is
+    two waypoints.
+    """
+    pts = [tuple(float(v) for v in p) for p in points]
+    if not pts:
+        raise ValueError("waypoints: need at least one point")
+    if any(len(p) != 5 for p in pts):
+        raise ValueError("waypoints: each point is [t, x, y, z, yaw]")
+    times = [p[0] for p in pts]
+    if any(b <= a for a, b in zip(times, times[1:])) or times[0] < 0:
+        raise ValueError("waypoints: times must be >= 0 and strictly increasing")
+    axes = []
+    for axis in range(4):
+        pieces = [(None, constant_piece(pts[0][axis + 1]))]
+        for (t0, *_), (t1, *rest) in zip(pts, pts[1:]):
+            pieces.append(((t0 + t1) / 2, constant_piece(rest[axis]), t1 - t0))
+        axes.append(pieces)
+    return BlendedTrajectory(axes, 1.0, start, start_blend_s)
+
+
+def step(from_m=(0.0, 0.0, 0.0), to_m=(5.0, 0.0, 0.0), t_step_s: float = 5.0, duration_s: float = 3.0,
+         start=None, start_blend_s: float = 4.0) -> BlendedTrajectory:
+    """Hold ``from_m``, then a C⁴ step of ``duration_s`` to ``to_m`` that ends at t_step_s + duration_s."""
+    return waypoints([(t_step_s, *from_m, 0.0), (t_step_s + duration_s, *to_m, 0.0)], start, start_blend_s)
