@@ -76,6 +76,17 @@ def _wait_for_pids(out: Path) -> Path:
     return pids
 
 
+def _kill_once_flying(out: Path, node: str) -> None:
+    """SIGKILL ``node``'s process group 1 s after the plant flies on commands (it first waits for discovery)."""
+    pids = _wait_for_pids(out)
+    plant_log = out / "logs" / "plant.log"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and "commands arriving" not in plant_log.read_text():
+        time.sleep(0.1)
+    time.sleep(1.0)
+    os.killpg(json.loads(pids.read_text())[node], signal.SIGKILL)
+
+
 def _alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -144,14 +155,7 @@ def test_two_namespaced_vehicles_do_not_cross_talk(tmp_path):
 def test_realtime_killed_controller_leaves_plant_flying_on_stale_command(tmp_path):
     out = tmp_path / "rt"
     p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "8", offset=14)
-    pids = _wait_for_pids(out)
-    # Let the graph fly (the plant first waits for discovery), then kill the controller.
-    plant_log = out / "logs" / "plant.log"
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and "commands arriving" not in plant_log.read_text():
-        time.sleep(0.1)
-    time.sleep(1.0)
-    os.killpg(json.loads(pids.read_text())["controller"], signal.SIGKILL)
+    _kill_once_flying(out, "controller")
     text = _finish(p, 120)
     m = json.loads((out / "metrics.json").read_text())
     assert m["plant_end"]["state"] in ("done", "lost"), text
@@ -231,13 +235,7 @@ def test_ctrl_c_stops_every_process(tmp_path):
 def test_realtime_silent_observer_degrades_to_backstepping(tmp_path):
     out = tmp_path / "rt_obs"
     p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "8", offset=17)
-    pids = _wait_for_pids(out)
-    plant_log = out / "logs" / "plant.log"
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and "commands arriving" not in plant_log.read_text():
-        time.sleep(0.1)
-    time.sleep(1.0)
-    os.killpg(json.loads(pids.read_text())["observer"], signal.SIGKILL)
+    _kill_once_flying(out, "observer")
     text = _finish(p, 120)
     m = json.loads((out / "metrics.json").read_text())
     log = (out / "logs" / "controller.log").read_text()
