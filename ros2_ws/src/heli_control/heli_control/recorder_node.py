@@ -54,7 +54,7 @@ from heli_control import bag_io
 from heli_control.node_common import declare_run_parameters
 from heli_msgs_py import codecs, topics
 from heli_msgs_py.node_params import current_values
-from heli_msgs_py.node_runtime import wall_timer
+from heli_msgs_py.node_runtime import shutdown, wall_timer
 from heli_msgs_py.param_file import ParameterError
 
 RUN_PARAMS = "run/params"   # std_msgs/String (JSON), latched: the run's parameters
@@ -328,13 +328,7 @@ def main(args=None) -> int:
             pass
         code = node.close()
     finally:
-        if node is not None:
-            try:
-                node.destroy_node()
-            except Exception:
-                pass
-        if rclpy.ok():
-            rclpy.shutdown()
+        shutdown(node)
     return code
 
 

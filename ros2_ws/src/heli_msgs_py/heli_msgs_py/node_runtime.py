@@ -54,11 +54,16 @@ def run_node(factory: Callable[[], Any], args=None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     finally:
-        if node is not None:
-            try:
-                node.destroy_node()
-            except Exception:
-                pass
-        if rclpy.ok():
-            rclpy.shutdown()
+        shutdown(node)
     return code
+
+
+def shutdown(node) -> None:
+    """Destroy the node (if any) and shut rclpy down, tolerating a context already shut down by a signal."""
+    if node is not None:
+        try:
+            node.destroy_node()
+        except Exception:
+            pass
+    if rclpy.ok():
+        rclpy.shutdown()
