@@ -138,7 +138,7 @@ def load_bag(bag: str | Path, label: str | None = None) -> BagRun:
     cfg = RunConfig.from_parameters(params)
     mode = str(params.get("timing.mode", "lockstep"))
     names = {rel: _find(info, namespace, rel) for rel in
-             (topics.ODOMETRY, topics.COMMAND, topics.DISTURBANCE_TRUE, topics.DISTURBANCE_ESTIMATE,
+             (topics.ODOMETRY, topics.ODOMETRY_TRUE, topics.COMMAND, topics.DISTURBANCE_TRUE, topics.DISTURBANCE_ESTIMATE,
               topics.REFERENCE, topics.PLANT_STATUS, topics.CONTROLLER_STATUS, topics.CLOCK)}
     if names[topics.ODOMETRY] is None or names[topics.COMMAND] is None:
         raise bag_io.BagError(f"{bag}: no odometry/command topics (it has {', '.join(sorted(info))})")
@@ -166,6 +166,10 @@ def load_bag(bag: str | Path, label: str | None = None) -> BagRun:
         stamp = None
         try:
             if rel == topics.ODOMETRY:
+                stamp, v = codecs.decode_odometry(msg)
+                if names[topics.ODOMETRY_TRUE] is None:
+                    x[stamp] = v
+            elif rel == topics.ODOMETRY_TRUE:   # sensor faults on: metrics on the truth
                 stamp, v = codecs.decode_odometry(msg)
                 x[stamp] = v
             elif rel == topics.COMMAND:

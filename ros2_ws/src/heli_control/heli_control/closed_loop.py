@@ -30,6 +30,7 @@ from heli_control.config import RunConfig
 from heli_control.disturbance_observer import DisturbanceObserver
 from heli_control.trajectories import ReferenceSample, Trajectory
 from heli_msgs_py import frames
+from heli_sim.faults import FaultInjector, clamp_to_limits
 from heli_sim.integrator import HelicopterPlant
 from heli_sim.model import POS, VEL
 from heli_sim.safety import vehicle_lost
@@ -54,6 +55,7 @@ class RunResult:
     diverged: bool
     wall_time_s: float
     saturation_counts: dict[str, int] = field(default_factory=dict)
+    fault_counts: dict[str, object] = field(default_factory=dict)   # plant: dropped, clamped (see heli_sim.faults)
 
 
 def required_thrust_tilt(ref_acc: np.ndarray, d_v: np.ndarray, g: float) -> tuple[float, float]:
@@ -75,7 +77,7 @@ def end_condition(cfg: RunConfig, t: float, x: np.ndarray, ref, disturbance) -> 
     Used by the offline loop and by the run monitor of the node graph, so both
     end a run at the same sample for the same reason.
     """
-    lost = vehicle_lost(x, cfg.divergence_tilt_rad)
+    lost = vehicle_lost(x, cfg.divergence_tilt_rad, cfg.lost_speed_m_s, cfg.lost_distance_m)
     if lost:
         return f"diverged: {lost} at t={t:.3f} s", True
     err = float(np.linalg.norm(x[POS] - ref.pos))
@@ -104,7 +106,14 @@ def simulate(cfg: RunConfig, trajectory: Trajectory | None = None,
     plant: HelicopterPlant = parts.plant
     observer: DisturbanceObserver | None = parts.observer
     controller = parts.controller
-    x_meas0 = frames.state_through_wire(plant.x) if cfg.wire_roundtrip else plant.x
+    # Faults act where the plant node applies them: on the odometry it
+    # publishes and on the command it integrates (heli_sim.faults).
+    pcfg = cfg.plant_config()
+    injector = FaultInjector(cfg.faults, cfg.control_period_s)
+    limits = pcfg.actuator_limits
+    clamped: dict[str, int] = {}
+    x_first = injector.measure(plant.x)
+    x_meas0 = frames.state_through_wire(x_first) if cfg.wire_roundtrip else x_first
     # The corrected reference starts at the state as the trajectory node decodes it.
     traj = trajectory or cfg.trajectory(x_meas0)
     paper_traj = parts.paper_trajectory
@@ -121,13 +130,14 @@ def simulate(cfg: RunConfig, trajectory: Trajectory | None = None,
         x = plant.x
         d_true = plant.disturbance(t, x)
         ref = traj.sample(t)
+        x_out = x_first if k == 0 else injector.measure(x)
         if cfg.wire_roundtrip:
             # What the nodes decode from Odometry and MultiDOFJointTrajectory
             # (ENU/FLU on the wire): same numbers, same round-off.
-            x_meas = frames.state_through_wire(x)
+            x_meas = frames.state_through_wire(x_out)
             ref_in = ReferenceSample.from_array(t, frames.reference_through_wire(ref.as_array()))
         else:
-            x_meas, ref_in = x, ref
+            x_meas, ref_in = x_out, ref
         if observer is not None:
             d_hat = observer.update(x_meas)
         else:
@@ -152,8 +162,16 @@ def simulate(cfg: RunConfig, trajectory: Trajectory | None = None,
         if progress is not None and k % every == 0:
             progress(t)
         if k < n - 1:
-            plant.step(u, h)
+            plant.step(clamp_to_limits(injector.actuate(t, u), limits, clamped), h)
     wall = time.perf_counter() - wall0
     arr = {k: np.asarray(v) for k, v in out.items()}
     return RunResult(cfg, arr["t"], arr["x"], arr["u"], arr["d_true"], arr["d_hat"], arr["ref"],
-                     arr["ref_paper"], arr["virtual"], end_reason, diverged, wall, sat)
+                     arr["ref_paper"], arr["virtual"], end_reason, diverged, wall, sat,
+                     fault_counts(injector, clamped))
+
+
+def fault_counts(injector: FaultInjector, clamped: dict[str, int]) -> dict[str, object]:
+    """What the faults and the plant's limits did in a run (the plant node reports the same)."""
+    c = injector.counters
+    return {"active": injector.cfg.active(), "odometry_dropped": c.odometry_dropped,
+            "commands_dropped": c.commands_dropped, "commands_clamped": dict(clamped)}

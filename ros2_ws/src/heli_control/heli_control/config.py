@@ -31,7 +31,9 @@ from heli_msgs_py.param_file import (ParameterError, config_dir, as_bool, as_cho
                                      merge_parameter_files)
 from heli_sim.integrator import HelicopterPlant
 from heli_sim.model import HelicopterParams
-from heli_sim.plant_config import PLANT_PREFIXES, PlantConfig, section
+from heli_sim.faults import FaultConfig
+from heli_sim.safety import DEFAULT_MAX_DISTANCE_M, DEFAULT_MAX_SPEED_M_S
+from heli_sim.plant_config import DEFAULT_ACTUATOR_LIMITS_RAD, PLANT_PREFIXES, PlantConfig, section
 
 CONTROLLERS = ("dobc", "bsmc")
 VARIANTS = ("paper", "corrected")
@@ -42,6 +44,7 @@ CONTROL_PREFIXES = ("controller.", "dobc.", "bsmc.", "corrections.", "reference.
 def default_parameter_files() -> list[Path]:
     return [config_dir("heli_msgs_py") / "timing.yaml",
             config_dir("heli_sim") / "helicopter.yaml",
+            config_dir("heli_sim") / "faults.yaml",
             config_dir("heli_control") / "controller.yaml"]
 
 
@@ -80,6 +83,11 @@ class RunConfig:
     feasibility_max_tilt_rad: float = math.radians(80.0)
     metrics_from_s: float = 5.0
     wire_roundtrip: bool = True                      # pass signals through the ROS frame conversions
+    plant_actuator_limits_enabled: bool = False      # the plant clamps commands (heli_sim plant.*)
+    plant_actuator_limits_rad: tuple[float, float, float, float] = DEFAULT_ACTUATOR_LIMITS_RAD
+    faults: FaultConfig = field(default_factory=FaultConfig)   # heli_sim/config/faults.yaml
+    lost_speed_m_s: float = DEFAULT_MAX_SPEED_M_S
+    lost_distance_m: float = DEFAULT_MAX_DISTANCE_M
 
     def __post_init__(self) -> None:
         as_choice("controller", self.controller, CONTROLLERS)
@@ -101,7 +109,9 @@ class RunConfig:
 
     def plant_config(self) -> PlantConfig:
         return PlantConfig(self.plant_params, self.integration_step_s, self.disturbance_enabled, self.seed,
-                           self.uncertainty_scale, self.wind_scale, self.x0_position_m, self.x0_euler_rad)
+                           self.uncertainty_scale, self.wind_scale, self.x0_position_m, self.x0_euler_rad,
+                           self.plant_actuator_limits_enabled, self.plant_actuator_limits_rad, self.faults,
+                           self.lost_speed_m_s, self.lost_distance_m)
 
     @property
     def active_corrections(self) -> Corrections:
@@ -175,7 +185,10 @@ class RunConfig:
             "plant_params": plant.params, "integration_step_s": plant.integration_step_s,
             "disturbance_enabled": plant.disturbance_enabled, "seed": plant.seed,
             "uncertainty_scale": plant.uncertainty_scale, "wind_scale": plant.wind_scale,
-            "x0_position_m": plant.x0_position_m, "x0_euler_rad": plant.x0_euler_rad}
+            "x0_position_m": plant.x0_position_m, "x0_euler_rad": plant.x0_euler_rad,
+            "plant_actuator_limits_enabled": plant.actuator_limits_enabled,
+            "plant_actuator_limits_rad": plant.actuator_limits_rad, "faults": plant.faults,
+            "lost_speed_m_s": plant.lost_speed_m_s, "lost_distance_m": plant.lost_distance_m}
         timing = TimingConfig.from_parameters(params)
         kw["control_rate_hz"], kw["duration_s"] = timing.control_rate_hz, timing.duration_s
         if "controller_type" in params:

@@ -33,6 +33,7 @@ from heli_control.config import RunConfig
 from heli_control.node_common import declare_run_parameters
 from heli_control.trajectories import ReferenceSample
 from heli_msgs_py import codecs, topics
+from heli_msgs_py.health import ERROR, OK, WARN, NodeHealth, StampGuard
 from heli_msgs_py.jitter import period_stats
 from heli_msgs_py.node_runtime import run_node, wall_timer
 
@@ -82,7 +83,10 @@ class ControllerNode(Node):
         self.degraded = False  # realtime: observer silent, flying with d̂ = 0 (pure backstepping)
         self._waiting_since = None
         self.next_stamp = 0
-        self.rejected = 0
+        self.health = NodeHealth(self)
+        self.health.set(controller=self.cfg.controller, variant=self.cfg.variant, mode=self.timing.mode)
+        self._odom_guard = StampGuard()
+        self.u_last = None
         self.ticks: list[float] = []
         if self.lockstep:
             wall_timer(self, 0.5, self._check_inputs)
@@ -94,15 +98,14 @@ class ControllerNode(Node):
     def _on_params(self, merged: dict) -> None:
         self._rebuild = RunConfig.from_parameters(merged)
 
-    def _reject(self, what: str, exc: Exception) -> None:
-        self.rejected += 1
-        self.get_logger().warn(f"{what} rejected: {exc}", throttle_duration_sec=1.0)
+    def _reject(self, topic: str, exc: Exception | str) -> None:
+        self.health.reject(topic, str(exc))
 
     def _on_reference(self, msg) -> None:
         try:
             points = codecs.decode_reference(msg)
         except codecs.MessageError as exc:
-            return self._reject("reference", exc)
+            return self._reject(topics.REFERENCE, exc)
         if self.lockstep:
             for s, a in points:
                 if s >= self.next_stamp:
@@ -115,7 +118,7 @@ class ControllerNode(Node):
         try:
             stamp, d = codecs.decode_disturbance(msg)
         except codecs.MessageError as exc:
-            return self._reject("disturbance estimate", exc)
+            return self._reject(topics.DISTURBANCE_ESTIMATE, exc)
         if self.lockstep:
             if stamp >= self.next_stamp:
                 self.dhat[stamp] = d
@@ -128,7 +131,11 @@ class ControllerNode(Node):
         try:
             stamp, x = codecs.decode_odometry(msg)
         except codecs.MessageError as exc:
-            return self._reject("odometry", exc)
+            return self._reject(topics.ODOMETRY, exc)
+        if not self.lockstep:
+            bad = self._odom_guard.check(stamp)
+            if bad:
+                return self._reject(topics.ODOMETRY, bad)
         if self.lockstep:
             if stamp >= self.next_stamp:
                 self.odom[stamp] = x
@@ -146,8 +153,11 @@ class ControllerNode(Node):
             self.degraded = silent
             if silent:
                 self.get_logger().warn(f"observer silent ({age:.2f} s): flying with d_hat = 0 (backstepping only)")
+                self.health.set_level(WARN, "observer silent: flying with d_hat = 0 (backstepping only)")
             else:
                 self.get_logger().info("observer back: using its estimates again")
+                self.health.set_level(OK, "observer estimates in use")
+            self.health.set(observer_silent=silent)
         return np.zeros(6) if silent else self.latest_dhat
 
     def _drain(self) -> None:
@@ -178,6 +188,12 @@ class ControllerNode(Node):
             self.get_logger().info("parameters changed: controller rebuilt")
         u = self.controller.compute(x, ReferenceSample.from_array(stamp * 1e-9, ref), d_hat)
         self.ticks.append(time.monotonic())
+        if not np.all(np.isfinite(u)):
+            # Never send a NaN to the plant: say so and stay silent (the plant holds, then trims).
+            self.get_logger().error(f"t={stamp * 1e-9:.3f} s: the control law gave a non-finite command {u}: "
+                                    "not sent", throttle_duration_sec=1.0)
+            self.health.set_level(ERROR, "non-finite command computed (not sent)")
+            return
         if rclpy.ok():
             self.pub.publish(codecs.encode_command(u, stamp))
             self.pub_array.publish(codecs.encode_command_array(u))
@@ -186,7 +202,7 @@ class ControllerNode(Node):
         if rclpy.ok():
             stats = period_stats(self.ticks[-20000:], self.period_ns * 1e-9)
             self.pub_status.publish(String(data=json.dumps({"node": "controller", "loop": stats,
-                                                            "rejected": self.rejected,
+                                                            "rejected": self.health.total_rejected,
                                                             "observer_silent": self.degraded})))
 
 

@@ -52,7 +52,9 @@ class MonitorNode(Node):
         self.plant_final: dict | None = None
         self.controller_status: dict = {}
         self.subs = [
-            self.create_subscription(Odometry, topics.ODOMETRY, self._on_odom, qos),
+            # With sensor faults the odometry is what the controller sees; metrics are on the truth.
+            self.create_subscription(Odometry, topics.ODOMETRY_TRUE if self.cfg.faults.affects_measurement
+                                     else topics.ODOMETRY, self._on_odom, qos),
             self.create_subscription(JointState, topics.COMMAND, self._on_command, qos),
             self.create_subscription(AccelStamped, topics.DISTURBANCE_TRUE, self._on_dtrue, qos),
             self.create_subscription(MultiDOFJointTrajectory, topics.REFERENCE, self._on_ref, qos),

@@ -13,7 +13,7 @@ from heli_msgs_py.node_runtime import defaults_from
 from heli_msgs_py.timing import TimingConfig
 from heli_sim.plant_node import DOCS as PLANT_DOCS
 
-PARAMETER_FILES = [("heli_msgs_py", "timing.yaml"), ("heli_sim", "helicopter.yaml"),
+PARAMETER_FILES = [("heli_msgs_py", "timing.yaml"), ("heli_sim", "helicopter.yaml"), ("heli_sim", "faults.yaml"),
                    ("heli_control", "controller.yaml")]
 
 _GAIN = (1e-9, 1e6)

@@ -21,6 +21,7 @@ from sensor_msgs.msg import JointState
 
 from heli_control.node_common import declare_run_parameters
 from heli_msgs_py import codecs, topics
+from heli_msgs_py.health import NodeHealth, StampGuard
 from heli_msgs_py.node_runtime import run_node
 
 
@@ -39,18 +40,18 @@ class ObserverNode(Node):
         self.pending_odom: dict[int, np.ndarray] = {}
         self.commands: dict[int, np.ndarray] = {}
         self.next_stamp = 0
-        self.rejected = 0
+        self.health = NodeHealth(self)
+        self._odom_guard = StampGuard()
         self.get_logger().info(f"observer up: mode {self.timing.mode}, {self.cfg.control_rate_hz:g} Hz")
 
-    def _reject(self, what: str, exc: Exception) -> None:
-        self.rejected += 1
-        self.get_logger().warn(f"{what} rejected: {exc}", throttle_duration_sec=1.0)
+    def _reject(self, topic: str, exc: Exception | str) -> None:
+        self.health.reject(topic, str(exc))
 
     def _on_command(self, msg: JointState) -> None:
         try:
             stamp, u = codecs.decode_command(msg)
         except codecs.MessageError as exc:
-            return self._reject("command", exc)
+            return self._reject(topics.COMMAND, exc)
         if self.lockstep:
             self.commands[stamp] = u
             self._drain()
@@ -61,8 +62,11 @@ class ObserverNode(Node):
         try:
             stamp, x = codecs.decode_odometry(msg)
         except codecs.MessageError as exc:
-            return self._reject("odometry", exc)
+            return self._reject(topics.ODOMETRY, exc)
         if not self.lockstep:
+            bad = self._odom_guard.check(stamp)
+            if bad:
+                return self._reject(topics.ODOMETRY, bad)
             self._estimate(stamp, x)
             return
         if stamp >= self.next_stamp:

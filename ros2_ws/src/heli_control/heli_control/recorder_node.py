@@ -52,6 +52,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from heli_control import bag_io
 from heli_control.node_common import declare_run_parameters
+from diagnostic_msgs.msg import DiagnosticArray
 from heli_msgs_py import codecs, topics
 from heli_msgs_py.node_params import current_values
 from heli_msgs_py.node_runtime import shutdown, wall_timer
@@ -71,6 +72,7 @@ RECORDED = [
     (topics.MONITOR_STATUS, String, "status"),
     (topics.CONTROLLER_STATUS, String, "status"),
     (topics.RUN_PROGRESS, String, "status"),
+    (topics.DIAGNOSTICS, DiagnosticArray, "status"),
     (topics.CLOCK, Clock, "clock"),
     (RUN_PARAMS, String, "status"),
 ]
@@ -160,7 +162,10 @@ class RecorderNode(Node):
             self.pub_progress = self.create_publisher(String, topics.RUN_PROGRESS, topics.LOCKSTEP_QOS)
         self.pub_params = self.create_publisher(String, RUN_PARAMS, topics.STATUS_QOS)
         self.pub_params.publish(String(data=info_json))
-        for name, cls, kind in RECORDED:
+        recorded = list(RECORDED)
+        if self.cfg.faults.affects_measurement:
+            recorded.append((topics.ODOMETRY_TRUE, Odometry, "data"))
+        for name, cls, kind in recorded:
             full = self.resolve_topic_name(name)
             self.types[full] = (bag_io.type_name_of(cls), cls, kind)
             if name != topics.ODOMETRY:

@@ -134,13 +134,14 @@ def as_float(name: str, value: Any, *, positive: bool = False, nonnegative: bool
     return v
 
 
-def as_vector(name: str, value: Any, length: int, *, positive: bool = False) -> list[float]:
+def as_vector(name: str, value: Any, length: int, *, positive: bool = False,
+              nonnegative: bool = False) -> list[float]:
     """A list of ``length`` finite floats (ROS double_array)."""
     if not isinstance(value, (list, tuple)):
         raise ParameterError(f"parameter '{name}': expected a list of {length} numbers, got {value!r}")
     if len(value) != length:
         raise ParameterError(f"parameter '{name}': expected {length} values, got {len(value)}")
-    return [as_float(f"{name}[{i}]", v, positive=positive) for i, v in enumerate(value)]
+    return [as_float(f"{name}[{i}]", v, positive=positive, nonnegative=nonnegative) for i, v in enumerate(value)]
 
 
 def as_bool(name: str, value: Any) -> bool:

@@ -5,6 +5,7 @@ from __future__ import annotations
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 ODOMETRY = "odometry"                        # nav_msgs/Odometry, plant → all
+ODOMETRY_TRUE = "ground_truth/odometry"      # nav_msgs/Odometry, plant → monitor/analysis (only when sensor faults are on)
 REFERENCE = "reference"                      # trajectory_msgs/MultiDOFJointTrajectory, trajectory → controller
 DISTURBANCE_ESTIMATE = "disturbance/estimate"  # geometry_msgs/AccelStamped, observer → controller
 DISTURBANCE_TRUE = "disturbance/true"        # geometry_msgs/AccelStamped, plant → analysis
@@ -13,6 +14,7 @@ COMMAND_ARRAY = "command/actuators_array"    # std_msgs/Float64MultiArray (the d
 PLANT_STATUS = "plant/status"                # std_msgs/String (JSON), plant → run supervisor
 MONITOR_STATUS = "monitor/status"            # std_msgs/String (JSON), run monitor → plant
 CONTROLLER_STATUS = "controller/status"      # std_msgs/String (JSON), controller loop statistics
+DIAGNOSTICS = "diagnostics"                  # diagnostic_msgs/DiagnosticArray, every node: rejections, modes, faults
 RUN_PROGRESS = "run/progress"                # std_msgs/String (JSON), recording consumers → plant (lockstep flow control)
 
 #: Lockstep flow control: the plant stays at most this many steps ahead of the

@@ -14,6 +14,10 @@
                  -0.3705, 0.0,   0.0,    135.8]
     plant:
       integration_step_s: 0.001      # RK4 step; the command is held between control samples
+      actuator_limits_enabled: false # clamp commands to actuator_limits_rad (the paper has no limits)
+      actuator_limits_rad: [0.35, 0.26, 0.26, 0.26]  # |delta| limits [col lon lat ped] (rad)
+      lost_speed_m_s: 50.0           # the run ends "vehicle lost" beyond this speed,
+      lost_distance_m: 1000.0        # this distance from the origin, or |roll|, |pitch| > 85 deg
     disturbance:                     # d = uncertainty_scale*Delta*x + wind_scale*d_wind(t), Section 5
       enabled: true
       seed: 0                        # Delta = default_rng(seed).uniform(-0.1, 0.1, (6, 12))

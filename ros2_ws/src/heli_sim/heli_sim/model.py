@@ -94,11 +94,20 @@ class HelicopterParams:
         return p
 
     def scaled(self, mass_factor: float = 1.0, inertia_factor: float = 1.0) -> "HelicopterParams":
-        """A copy with mass and inertia scaled (model mismatch studies)."""
+        """The same rotor on a vehicle whose mass and inertia are scaled (model mismatch).
+
+        Table 1 holds specific coefficients: Z_w, Z_col of (13) are force
+        derivatives divided by the mass, A and B of (9) are moment derivatives
+        divided by the inertia. The rotor's forces and moments stay, so Z_w, Z_col
+        scale by 1/mass_factor and A, B by 1/inertia_factor (J⁻¹ Ω × JΩ is
+        unchanged by a uniform inertia scale).
+        """
+        fm, fj = 1.0 / mass_factor, 1.0 / inertia_factor
         return HelicopterParams(
-            mass_kg=self.mass_kg * mass_factor, gravity_m_s2=self.gravity_m_s2, z_w=self.z_w,
-            z_col=self.z_col, inertia_kg_m2=tuple(j * inertia_factor for j in self.inertia_kg_m2),
-            a_diag=self.a_diag, b_matrix=self.b_matrix)
+            mass_kg=self.mass_kg * mass_factor, gravity_m_s2=self.gravity_m_s2, z_w=self.z_w * fm,
+            z_col=self.z_col * fm, inertia_kg_m2=tuple(j * inertia_factor for j in self.inertia_kg_m2),
+            a_diag=tuple(a * fj for a in self.a_diag),
+            b_matrix=tuple(tuple(b * fj for b in row) for row in self.b_matrix))
 
 
 def rotation_matrix(theta: np.ndarray) -> np.ndarray:

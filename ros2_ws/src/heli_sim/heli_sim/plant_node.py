@@ -35,11 +35,15 @@ import rclpy
 from heli_msgs_py import codecs, topics
 from heli_msgs_py.node_params import current_values, declare_from_defaults, install_validator
 from heli_msgs_py.node_runtime import defaults_from, run_node, wall_timer
+from heli_msgs_py.health import ERROR, OK, WARN, NodeHealth, StampGuard
 from heli_msgs_py.timing import TimingConfig
+from heli_sim.faults import FaultInjector, clamp_to_limits
 from heli_sim.plant_config import PlantConfig
-from heli_sim.safety import vehicle_lost
 
-PARAMETER_FILES = [("heli_msgs_py", "timing.yaml"), ("heli_sim", "helicopter.yaml")]
+#: A command beyond this is not a blade pitch (rad): refused as out of range, whatever the limits.
+MAX_ABS_COMMAND_RAD = math.pi / 2
+
+PARAMETER_FILES = [("heli_msgs_py", "timing.yaml"), ("heli_sim", "helicopter.yaml"), ("heli_sim", "faults.yaml")]
 DOCS = {
     "mass_kg": ("m, Table 1 (kg)", (0.01, 1000.0)),
     "gravity_m_s2": ("g (m/s^2)", (0.1, 100.0)),
@@ -49,6 +53,29 @@ DOCS = {
     "a_diag": ("diagonal of A in (9), Table 1 (1/s)", None),
     "b_matrix": ("B of (9)-(10), row-major 3x4, columns [col lon lat ped] (1/s^2)", None),
     "integration_step_s": ("RK4 step (s); the command is held between samples", (1e-6, 0.1)),
+    "lost_speed_m_s": ("vehicle lost beyond this speed (m/s)", (0.1, 1e4)),
+    "lost_distance_m": ("vehicle lost beyond this distance from the origin (m)", (1.0, 1e7)),
+    "actuator_limits_enabled": ("clamp commands to plant.actuator_limits_rad (the paper has none)", None),
+    "actuator_limits_rad": ("|delta| limits [col lon lat ped] (rad)", None),
+    "faults.seed": ("seed of every random fault draw", (0, 2 ** 31 - 1)),
+    "odometry_noise_std": ("odometry white noise std [pos m, vel m/s, att rad, rate rad/s]", None),
+    "odometry_bias": ("odometry bias, 12 values in state order [P V Theta Omega] NED/FRD", None),
+    "odometry_drop_rate": ("probability an odometry sample is lost", (0.0, 0.999)),
+    "odometry_delay_s": ("odometry transport delay (s, rounded to control periods)", (0.0, 10.0)),
+    "command_drop_rate": ("probability a command is lost (the plant keeps the last one)", (0.0, 0.999)),
+    "command_delay_s": ("command transport delay (s, rounded to control periods)", (0.0, 10.0)),
+    "actuator_stuck_channel": ("none | delta_col | delta_lon | delta_lat | delta_ped", None),
+    "actuator_stuck_at_s": ("time the stuck channel freezes (s)", (0.0, 1e6)),
+    "actuator_saturated_channel": ("none | delta_col | delta_lon | delta_lat | delta_ped", None),
+    "actuator_saturation_rad": ("limit of the saturated channel (rad)", (0.0, 10.0)),
+    "gust_type": ("none | step | one_minus_cos | dryden (adds to d_V)", None),
+    "gust_start_s": ("gust start (s)", (0.0, 1e6)),
+    "gust_duration_s": ("gust duration (s)", (1e-3, 1e6)),
+    "gust_amplitude_m_s2": ("gust amplitude NED (m/s^2); dryden: RMS per axis", None),
+    "gust_length_scale_m": ("dryden: length scale L (m)", (1e-3, 1e6)),
+    "gust_airspeed_m_s": ("dryden: airspeed V (m/s)", (1e-3, 1e4)),
+    "plant_mass_factor": ("plant mass = factor x Table 1; the controller keeps Table 1", (0.01, 100.0)),
+    "plant_inertia_factor": ("plant inertia = factor x Table 1", (0.01, 100.0)),
     "enabled": ("compounded disturbance d = Delta x + d_wind on/off (Section 5)", None),
     "seed": ("seed of Delta = default_rng(seed).uniform(-0.1, 0.1, (6, 12))", (0, 2 ** 31 - 1)),
     "uncertainty_scale": ("scale of Delta x", (0.0, 100.0)),
@@ -80,10 +107,20 @@ class PlantNode(Node):
         install_validator(self, self._names, self._validate, self._apply)
         self.plant = self.cfg.build()
         self.period_ns = self.timing.control_period_ns
+        self.faults = FaultInjector(self.cfg.faults, self.period_ns * 1e-9)
+        self.limits = self.cfg.actuator_limits
+        self.clamped: dict[str, int] = {}
+        self.health = NodeHealth(self)
+        self.health.set(faults=json.dumps(self.cfg.faults.active()),
+                        actuator_limits=str(list(self.limits)) if self.limits is not None else "off")
+        self._command_guard = StampGuard(max_ahead_ns=0)
+        self._newest_odom_ns = 0
         self.n_samples = int(round(self.timing.duration_s * 1e9 / self.period_ns)) + 1
         mode = self.timing.mode
         qos = topics.data_qos(mode)
         self.pub_odom = self.create_publisher(Odometry, topics.ODOMETRY, qos)
+        self.pub_truth = (self.create_publisher(Odometry, topics.ODOMETRY_TRUE, qos)
+                          if self.cfg.faults.affects_measurement else None)
         self.pub_dist = self.create_publisher(AccelStamped, topics.DISTURBANCE_TRUE, qos)
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK, topics.CLOCK_QOS)
         self.pub_status = self.create_publisher(String, topics.PLANT_STATUS, topics.STATUS_QOS)
@@ -92,7 +129,6 @@ class PlantNode(Node):
         self.exit_code = 0
         self.k = 0
         self.u = np.zeros(4)
-        self.rejected = 0
         # Both modes wait for their subscribers (and the run monitor, if asked)
         # before t = 0: discovery takes milliseconds to seconds.
         self._monitor_ready = not self.timing.wait_for_monitor
@@ -110,6 +146,8 @@ class PlantNode(Node):
         self.get_logger().info(
             f"plant up: mode {mode}, {self.timing.control_rate_hz:g} Hz, {self.timing.duration_s:g} s, "
             f"seed {self.cfg.seed}, disturbance {'on' if self.cfg.disturbance_enabled else 'off'}")
+        for name, what in self.cfg.faults.active().items():
+            self.get_logger().warn(f"fault injected: {name}: {what}")
 
     # -- parameters ----------------------------------------------------------
     def _validate(self, merged):
@@ -128,13 +166,39 @@ class PlantNode(Node):
 
     def _publish_sample(self, stamp_ns: int) -> None:
         x = self.plant.x
-        self.pub_odom.publish(codecs.encode_odometry(x, stamp_ns))
+        # Sensor and odometry-link faults act on what is published, not on the truth.
+        self.pub_odom.publish(codecs.encode_odometry(self.faults.measure(x), stamp_ns))
+        if self.pub_truth is not None:
+            self.pub_truth.publish(codecs.encode_odometry(x, stamp_ns))
+        self._newest_odom_ns = stamp_ns
         self.pub_dist.publish(codecs.encode_disturbance(self.plant.disturbance(stamp_ns * 1e-9, x), stamp_ns))
         self.pub_clock.publish(codecs.encode_clock(stamp_ns))
 
+    def _fault_report(self) -> dict:
+        c = self.faults.counters
+        return {"faults": self.cfg.faults.active(), "odometry_dropped": c.odometry_dropped,
+                "commands_dropped": c.commands_dropped, "commands_clamped": dict(self.clamped)}
+
+    def _apply_faults(self, t: float, u: np.ndarray) -> np.ndarray:
+        """Command-link and actuator faults, then the actuator limits (counted, reported once per channel)."""
+        u = self.faults.actuate(t, u)
+        before = set(self.clamped)
+        u = clamp_to_limits(u, self.limits, self.clamped)
+        for name in set(self.clamped) - before:
+            self.get_logger().warn(f"command {name} clamped to the actuator limit (first at t={t:.3f} s)")
+        self.health.set(commands_clamped=json.dumps(self.clamped))
+        return u
+
     def _finish(self, state: str, reason: str, code: int = 0, **extra) -> None:
         self._status({"state": state, "reason": reason, "t_s": self.plant.t, "k": self.k,
-                      "rejected_commands": self.rejected, **extra})
+                      "rejected_commands": self.health.total_rejected, **self._fault_report(), **extra})
+        self.health.set(state=state, end_reason=reason, **{k: json.dumps(v) if isinstance(v, dict) else v
+                                                           for k, v in self._fault_report().items()})
+        if state == "lost":
+            self.health.set_level(ERROR, reason)
+        elif code:
+            self.health.set_level(ERROR, reason)
+        self.health.publish()
         (self.get_logger().error if code else self.get_logger().info)(reason)
         self.exit_code = code
         self.finished = True
@@ -142,11 +206,15 @@ class PlantNode(Node):
 
     def _decode_command(self, msg):
         try:
-            return codecs.decode_command(msg)
+            stamp, u = codecs.decode_command(msg)
         except codecs.MessageError as exc:
-            self.rejected += 1
-            self.get_logger().warn(f"command rejected: {exc}", throttle_duration_sec=1.0)
+            self.health.reject(topics.COMMAND, str(exc))
             return None
+        worst = float(np.max(np.abs(u)))
+        if worst > MAX_ABS_COMMAND_RAD:
+            self.health.reject(topics.COMMAND, f"out of range: |delta| = {worst:.3g} rad > {MAX_ABS_COMMAND_RAD:.3g}")
+            return None
+        return stamp, u
 
     # -- lockstep ------------------------------------------------------------
     def _on_monitor(self, msg: String) -> None:
@@ -224,9 +292,9 @@ class PlantNode(Node):
         expected = self.k * self.period_ns
         if stamp != expected:
             if stamp > expected:
-                self.get_logger().warn(f"command stamped {stamp} ns ahead of the plant ({expected} ns): ignored",
-                                       throttle_duration_sec=1.0)
-            return  # an old or duplicate command
+                self.health.reject(topics.COMMAND, f"stamp from the future: {stamp * 1e-9:.6f} s, the plant is at "
+                                                   f"{expected * 1e-9:.6f} s")
+            return  # an old or duplicate command (transient-local replay): not an error
         if self.k >= self.n_samples - 1:
             self._finish("done", f"completed {self.n_samples} samples ({self.timing.duration_s:g} s)")
             return
@@ -236,9 +304,9 @@ class PlantNode(Node):
         self._lockstep_step(u)
 
     def _lockstep_step(self, u: np.ndarray) -> None:
-        self.plant.step(u, self.period_ns * 1e-9)
+        self.plant.step(self._apply_faults(self.plant.t, u), self.period_ns * 1e-9)
         self.k += 1
-        lost = vehicle_lost(self.plant.x)
+        lost = self.cfg.lost(self.plant.x)
         self._wait_since = time.monotonic()
         self._publish_sample(self.k * self.period_ns)
         if lost:
@@ -261,6 +329,11 @@ class PlantNode(Node):
         wall_timer(self, 1.0, self._realtime_status)
 
     def _on_command_realtime(self, stamp_ns: int, u: np.ndarray) -> None:
+        bad = self._command_guard.check(stamp_ns, self._newest_odom_ns)
+        if bad:
+            self.health.reject(topics.COMMAND, bad)
+            return
+        u = self._apply_faults(stamp_ns * 1e-9, u)
         now = time.monotonic()
         sent = self.sent_wall.pop(stamp_ns, None)
         if sent is not None:
@@ -300,7 +373,7 @@ class PlantNode(Node):
                 if len(self.sent_wall) > 1000:
                     self.sent_wall.pop(next(iter(self.sent_wall)))
                 self._publish_sample(stamp)
-        lost = vehicle_lost(self.plant.x)
+        lost = self.cfg.lost(self.plant.x)
         if lost:
             self._finish("lost", f"vehicle lost at t={self.plant.t:.3f} s: {lost}", 0, **self._timing_stats())
         elif self.plant.t >= self.timing.duration_s - 1e-12:
@@ -316,6 +389,11 @@ class PlantNode(Node):
         if not self.finished:
             self._status({"state": "running", "mode": "realtime", "t_s": self.plant.t,
                           "command_state": self.command_state, "stale_ticks": self.stale_count})
+            self.health.set(command_state=self.command_state, stale_ticks=self.stale_count, t_s=self.plant.t)
+            if self.command_state == "fresh":
+                self.health.set_level(OK, "flying on fresh commands")
+            else:
+                self.health.set_level(WARN, f"command {self.command_state}")
 
 
 def main(args=None) -> int:

@@ -10,10 +10,23 @@ import numpy as np
 DEFAULT_MAX_TILT_RAD = math.radians(85.0)
 
 
-def vehicle_lost(x: np.ndarray, max_tilt_rad: float = DEFAULT_MAX_TILT_RAD) -> str | None:
+#: Beyond these the numbers mean nothing any more (the vehicle left the test area).
+DEFAULT_MAX_SPEED_M_S = 50.0
+DEFAULT_MAX_DISTANCE_M = 1000.0
+
+
+def vehicle_lost(x: np.ndarray, max_tilt_rad: float = DEFAULT_MAX_TILT_RAD,
+                 max_speed_m_s: float = DEFAULT_MAX_SPEED_M_S,
+                 max_distance_m: float = DEFAULT_MAX_DISTANCE_M) -> str | None:
     """The reason the state x (12,) means a lost vehicle, or None."""
     if not np.all(np.isfinite(x)):
         return "non-finite state"
+    speed = math.sqrt(float(x[3]) ** 2 + float(x[4]) ** 2 + float(x[5]) ** 2)
+    if speed > max_speed_m_s:
+        return f"speed {speed:.1f} m/s > {max_speed_m_s:g} m/s"
+    dist = math.sqrt(float(x[0]) ** 2 + float(x[1]) ** 2 + float(x[2]) ** 2)
+    if dist > max_distance_m:
+        return f"distance from the origin {dist:.0f} m > {max_distance_m:g} m"
     roll, pitch = abs(float(x[6])), abs(float(x[7]))
     if roll > max_tilt_rad or pitch > max_tilt_rad:
         which = "roll" if roll >= pitch else "pitch"
