@@ -72,6 +72,7 @@ def run_metrics(result: RunResult, mode: str = "offline") -> dict:
         "sim_time_s": sim_time, "wall_time_s": result.wall_time_s,
         "real_time_factor": sim_time / result.wall_time_s if result.wall_time_s > 0 else None,
         "saturation_counts": result.saturation_counts,
+        "faults": result.fault_counts,
     })
     return dict(sorted(m.items()))
 

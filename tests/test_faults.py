@@ -1,0 +1,216 @@
+"""Fault injection core (heli_sim.faults): each fault checked against its definition, and in the closed loop."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from heli_control.closed_loop import simulate
+from heli_control.config import RunConfig
+from heli_control.fault_study import FAULTS, config_for
+from heli_msgs_py.param_file import ParameterError
+from heli_sim.faults import FaultConfig, FaultInjector, Gust, clamp_to_limits
+from heli_sim.model import HelicopterParams, derivatives, initial_state
+from heli_sim.plant_config import PlantConfig
+from heli_sim.safety import vehicle_lost
+
+
+def faults(**kw) -> FaultConfig:
+    return FaultConfig.from_parameters({f"faults.{k}": v for k, v in kw.items()})
+
+
+# --- configuration ----------------------------------------------------------
+@pytest.mark.parametrize("key,value,needle", [
+    ("odometry_drop_rate", 1.0, "[0, 1)"),
+    ("odometry_noise_std", [0.1, 0.1, 0.1], "expected 4 values"),
+    ("odometry_noise_std", [0.1, -0.1, 0.1, 0.1], ">= 0"),
+    ("actuator_stuck_channel", "rotor", "one of"),
+    ("gust_type", "hurricane", "one of"),
+    ("plant_mass_factor", 0.0, "> 0"),
+    ("odometry_delay_s", float("nan"), "finite"),
+])
+def test_bad_fault_parameter_names_key_and_reason(key, value, needle):
+    with pytest.raises(ParameterError) as e:
+        faults(**{key: value})
+    assert f"faults.{key}" in str(e.value) and needle in str(e.value)
+
+
+def test_unknown_fault_key_refused():
+    with pytest.raises(ParameterError, match="odometry_nosie"):
+        FaultConfig.from_parameters({"faults.odometry_nosie": 1.0})
+
+
+def test_defaults_file_has_every_fault_off():
+    cfg = RunConfig.from_files()
+    assert cfg.faults == FaultConfig() and cfg.faults.active() == {}
+    assert not cfg.plant_actuator_limits_enabled
+
+
+# --- gusts ------------------------------------------------------------------
+def test_step_and_one_minus_cos_gust_shapes():
+    step = Gust(faults(gust_type="step", gust_start_s=2.0, gust_duration_s=1.0, gust_amplitude_m_s2=[1.0, -2.0, 0.5]))
+    assert np.all(step(1.999) == 0) and np.all(step(3.0) == 0)
+    np.testing.assert_array_equal(step(2.0), [1.0, -2.0, 0.5])
+    np.testing.assert_array_equal(step(2.9), [1.0, -2.0, 0.5])
+    g = Gust(faults(gust_type="one_minus_cos", gust_start_s=1.0, gust_duration_s=2.0, gust_amplitude_m_s2=[0, 3, 0]))
+    assert g(1.0)[1] == 0.0 and g(0.5)[1] == 0.0
+    assert g(2.0)[1] == pytest.approx(3.0)                       # peak at mid-gust
+    assert g(1.5)[1] == pytest.approx(1.5)                       # (A/2)(1 - cos(pi/2))
+    assert g(2.999)[1] == pytest.approx(0.0, abs=1e-4)          # back to zero, continuously
+
+
+def test_dryden_turbulence_rms_and_correlation_time():
+    # tau = L/V = 2 s; 2000 s of samples: RMS and lag-tau autocorrelation (e^-1) within sampling error.
+    g = Gust(faults(gust_type="dryden", gust_duration_s=2000.0, gust_amplitude_m_s2=[1.5, 1.0, 0.5],
+                    gust_length_scale_m=10.0, gust_airspeed_m_s=5.0, seed=3))
+    t = np.arange(0.0, 2000.0, 0.01)
+    s = np.array([g(ti) for ti in t[::10]])
+    rms = np.sqrt(np.mean(s ** 2, axis=0))
+    np.testing.assert_allclose(rms, [1.5, 1.0, 0.5], rtol=0.15)
+    x = s[:, 0] / 1.5
+    lag = 20  # samples of 0.1 s: 2 s
+    rho = np.mean(x[:-lag] * x[lag:]) / np.mean(x * x)
+    assert rho == pytest.approx(math.exp(-1.0), abs=0.1)
+    # Continuous between grid points (RK4 evaluates mid-step).
+    assert np.linalg.norm(g(10.005) - 0.5 * (g(10.0) + g(10.01))) < 1e-12
+
+
+def test_gust_enters_the_plant_as_d_v():
+    pc = PlantConfig(faults=faults(gust_type="step", gust_start_s=0.0, gust_duration_s=5.0,
+                                   gust_amplitude_m_s2=[1.0, 0.0, 0.0]), disturbance_enabled=False)
+    d = pc.disturbance()(1.0, initial_state())
+    np.testing.assert_array_equal(d, [1.0, 0, 0, 0, 0, 0])
+
+
+# --- model mismatch -----------------------------------------------------------
+def test_mass_and_inertia_scaling_keeps_rotor_forces_and_moments():
+    p = HelicopterParams()
+    q = p.scaled(1.25, 2.0)
+    x = initial_state()
+    x[5], x[9:12] = 0.3, [0.1, -0.2, 0.05]
+    u = np.array([0.05, 0.01, -0.02, 0.03])
+    zero = np.zeros(6)
+    xd_p, xd_q = derivatives(p, x, u, zero), derivatives(q, x, u, zero)
+    # Level attitude (cos(phi) cos(theta) = 1): w_dot = g + T, T + g = Z_w w + Z_col delta_col.
+    # The same rotor force on 1.25 x the mass gives 1/1.25 the specific force.
+    assert x[6] == 0 and x[7] == 0
+    thrust_p = xd_p[5] - p.gravity_m_s2 - (-p.gravity_m_s2)   # cos(phi)cos(theta) = 1: w_dot = g + T
+    thrust_q = xd_q[5] - p.gravity_m_s2 - (-p.gravity_m_s2)
+    assert thrust_q * 1.25 == pytest.approx(thrust_p, rel=1e-12)
+    # Moments A Omega + B u are the same, the inertia doubled: half the angular acceleration
+    # (the gyroscopic term depends only on inertia ratios).
+    gyro = lambda prm: derivatives(prm, x, np.zeros(4), zero)[9:12] - np.asarray(prm.a_diag) * x[9:12]  # noqa: E731
+    np.testing.assert_allclose(gyro(q), gyro(p), rtol=1e-12)
+    np.testing.assert_allclose((xd_q[9:12] - gyro(q)) * 2.0, xd_p[9:12] - gyro(p), rtol=1e-12)
+
+
+# --- sensor, link and actuator faults --------------------------------------------
+def _states(n):
+    return [np.full(12, float(k)) for k in range(n)]
+
+
+def test_odometry_delay_delivers_the_state_n_samples_old():
+    inj = FaultInjector(faults(odometry_delay_s=0.003), 0.001)
+    out = [inj.measure(x)[0] for x in _states(8)]
+    assert out == [0, 0, 0, 0, 1, 2, 3, 4]
+
+
+def test_odometry_drop_repeats_the_last_delivered_sample_at_the_drop_rate():
+    inj = FaultInjector(faults(odometry_drop_rate=0.3, seed=5), 0.001)
+    out = np.array([inj.measure(x)[0] for x in _states(20000)])
+    repeated = np.sum(out[1:] != np.arange(1, 20000))
+    assert repeated == inj.counters.odometry_dropped
+    assert repeated / 20000 == pytest.approx(0.3, abs=0.015)
+    # A dropped sample is the last delivered one, never a future or invented one.
+    assert np.all(np.diff(out) >= 0) and np.all(out <= np.arange(20000))
+
+
+def test_odometry_noise_and_bias_statistics():
+    std = [0.02, 0.05, 0.005, 0.01]
+    bias = np.arange(12) * 0.01
+    inj = FaultInjector(faults(odometry_noise_std=std, odometry_bias=bias.tolist(), seed=2), 0.001)
+    x = np.ones(12)
+    e = np.array([inj.measure(x) - x for _ in range(20000)])
+    np.testing.assert_allclose(e.mean(axis=0), bias, atol=4 * 0.05 / math.sqrt(20000))
+    np.testing.assert_allclose(e.std(axis=0), np.repeat(std, 3), rtol=0.03)
+
+
+def test_fault_streams_are_independent_and_seeded():
+    a = FaultInjector(faults(odometry_noise_std=[0.1, 0, 0, 0], seed=1), 0.001)
+    b = FaultInjector(faults(odometry_noise_std=[0.1, 0, 0, 0], command_drop_rate=0.5, seed=1), 0.001)
+    c = FaultInjector(faults(odometry_noise_std=[0.1, 0, 0, 0], seed=2), 0.001)
+    x = np.zeros(12)
+    na = [a.measure(x)[0] for _ in range(50)]
+    nb = []
+    for _ in range(50):
+        nb.append(b.measure(x)[0])
+        b.actuate(0.0, np.ones(4))
+    assert na == nb                                   # another fault on: same noise draws
+    assert na != [c.measure(x)[0] for _ in range(50)]  # another seed: other draws
+
+
+def test_command_delay_drop_stuck_and_saturation():
+    inj = FaultInjector(faults(command_delay_s=0.002), 0.001)
+    got = [inj.actuate(k * 1e-3, np.full(4, k + 1.0))[0] for k in range(5)]
+    assert got == [0.0, 0.0, 1.0, 2.0, 3.0]          # trim before the first delayed command
+    inj = FaultInjector(faults(command_drop_rate=0.5, seed=4), 0.001)
+    got = np.array([inj.actuate(0.0, np.full(4, k + 1.0))[0] for k in range(2000)])
+    held = np.sum(got != np.arange(1, 2001))
+    assert held == inj.counters.commands_dropped and 0.45 < held / 2000 < 0.55
+    inj = FaultInjector(faults(actuator_stuck_channel="delta_lat", actuator_stuck_at_s=0.5,
+                               actuator_saturated_channel="delta_col", actuator_saturation_rad=0.1), 0.01)
+    u = [inj.actuate(t, np.array([0.3 * math.sin(t), 0.0, t, -1.0])) for t in np.arange(0.0, 1.0, 0.01)]
+    lat = np.array([v[2] for v in u])
+    col = np.array([v[0] for v in u])
+    assert np.all(lat[50:] == pytest.approx(0.5)) and lat[49] == pytest.approx(0.49)
+    assert np.max(np.abs(col)) == pytest.approx(0.1) and np.all(np.array([v[3] for v in u]) == -1.0)
+
+
+def test_plant_actuator_limits_clamp_and_count():
+    counts: dict[str, int] = {}
+    lim = np.array([0.35, 0.26, 0.26, 0.26])
+    out = clamp_to_limits(np.array([0.5, -0.3, 0.1, 0.0]), lim, counts)
+    np.testing.assert_array_equal(out, [0.35, -0.26, 0.1, 0.0])
+    assert counts == {"delta_col": 1, "delta_lon": 1}
+    assert clamp_to_limits(np.array([9.0, 0, 0, 0]), None, counts)[0] == 9.0
+
+
+def test_vehicle_lost_on_speed_and_distance_bounds():
+    x = initial_state()
+    assert vehicle_lost(x) is None
+    x[3] = 60.0
+    assert "speed 60.0 m/s > 50" in vehicle_lost(x)
+    x = initial_state()
+    x[0] = 2000.0
+    assert "distance" in vehicle_lost(x)
+
+
+# --- closed loop ---------------------------------------------------------------------
+@pytest.mark.parametrize("fault", [f for f in FAULTS if f != "none"])
+def test_every_fault_runs_offline_with_finite_commands_and_an_effect(fault):
+    base = simulate(config_for("none", "dobc", seed=1, duration_s=3.0, control_rate_hz=500.0,
+                               metrics_from_s=0.0))
+    cfg = config_for(fault, "dobc", seed=1, duration_s=3.0, control_rate_hz=500.0, metrics_from_s=0.0)
+    if cfg.faults.gust_start_s > 1.0:   # move the gust into the short run
+        cfg = cfg.with_(faults=FaultConfig(**{**cfg.faults.__dict__, "gust_start_s": 1.0}))
+    if cfg.faults.actuator_saturated_channel != "none":   # |delta_col| stays below 0.06 rad for the first 3 s
+        cfg = cfg.with_(faults=FaultConfig(**{**cfg.faults.__dict__, "actuator_saturation_rad": 0.005}))
+    if cfg.faults.actuator_stuck_at_s > 1.0:
+        cfg = cfg.with_(faults=FaultConfig(**{**cfg.faults.__dict__, "actuator_stuck_at_s": 1.0}))
+    res = simulate(cfg)
+    assert np.all(np.isfinite(res.u)), "a NaN command reached the plant"
+    assert np.all(np.isfinite(res.x))
+    assert res.fault_counts["active"], "the fault is not reported as active"
+    n = min(len(res.x), len(base.x))
+    assert np.max(np.abs(res.x[:n] - base.x[:n])) > 1e-6, "the fault changed nothing"
+
+
+def test_violent_gust_ends_the_run_with_a_report_not_nan():
+    cfg = RunConfig.from_files(seed=0, duration_s=5.0, control_rate_hz=500.0, disturbance_enabled=False,
+                               faults=faults(gust_type="step", gust_start_s=1.0, gust_duration_s=4.0,
+                                             gust_amplitude_m_s2=[0.0, 0.0, -40.0]))
+    res = simulate(cfg)
+    assert res.end_reason.startswith(("diverged", "infeasible")), res.end_reason
+    assert res.t[-1] < 5.0 and np.all(np.isfinite(res.u))
