@@ -23,7 +23,7 @@ FAULTS: dict[str, tuple[dict, str]] = {
     "none": ({}, "-"),
     "odometry_noise": ({"odometry_noise_std": [0.02, 0.05, 0.005, 0.02]},
                        "published odometry noisy; truth on ground_truth/odometry; metrics on the truth"),
-    "odometry_bias": ({"odometry_bias": [0.1, -0.1, 0.05, 0, 0, 0, 0.01, 0.01, 0, 0, 0, 0]},
+    "odometry_bias": ({"odometry_bias": [0.1, -0.1, 0.05, 0.0, 0.0, 0.0, 0.01, 0.01, 0.0, 0.0, 0.0, 0.0]},
                       "constant offset in the odometry; the controller tracks the biased estimate"),
     "odometry_drop_20pct": ({"odometry_drop_rate": 0.2},
                             "a lost sample: consumers keep the last one delivered (counted)"),

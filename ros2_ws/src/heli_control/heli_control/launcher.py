@@ -28,6 +28,7 @@ from pathlib import Path
 
 import yaml
 
+from heli_control.fault_study import FAULTS
 from heli_control.config import CONTROLLERS, SCENARIOS, VARIANTS
 from heli_msgs_py.param_file import config_dir
 
@@ -49,6 +50,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-disturbance", action="store_true")
     p.add_argument("--params-file", action="append", default=[], metavar="YAML",
                    help="extra ROS parameter file(s) for every node")
+    p.add_argument("--fault", choices=[f for f in FAULTS if f != "none"], metavar="NAME",
+                   help="inject one fault of the catalogue (heli_control/fault_study.py): "
+                        + ", ".join(f for f in FAULTS if f != "none")
+                        + "; any faults.* parameter can also be set with --params-file")
     p.add_argument("--namespace", default="", help="ROS namespace of the vehicle, e.g. /heli1")
     p.add_argument("--timeout", type=float, default=None, help="wall-clock limit for the whole run (s)")
     p.add_argument("--out", metavar="DIR", help="output directory (default runs/<mode>-<controller>-seed<N>)")
@@ -72,6 +77,8 @@ def overrides_from(args) -> dict:
         dist["enabled"] = False
     if dist:
         o["disturbance"] = dist
+    if getattr(args, "fault", None):
+        o["faults"] = dict(FAULTS[args.fault][0])
     # observer, trajectory, controller, monitor (+ the recorder, which subscribes odometry last)
     recording = not getattr(args, "no_record", False)
     timing: dict = {"mode": args.mode, "expected_subscribers": 5 if recording else 4, "wait_for_monitor": True}
@@ -192,6 +199,8 @@ def main(argv: list[str] | None = None) -> int:
             procs[exe] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                           start_new_session=True)
         (out / "pids.json").write_text(json.dumps({n: p.pid for n, p in procs.items()}))
+        # How each node was started: restart one by hand (or from a test) exactly as it was.
+        (out / "commands.json").write_text(json.dumps({n: p.args for n, p in procs.items()}, indent=1))
         t0 = time.monotonic()
         last = -1
         while not interrupted:

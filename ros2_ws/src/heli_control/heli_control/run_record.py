@@ -49,15 +49,19 @@ def rebuild_run(cfg: RunConfig, mode: str, x: dict, u: dict, d_true: dict, d_hat
         elif state == "lost":
             end_reason, diverged = f"diverged: {plant_final.get('reason')}", True
     arr = {k: np.asarray(v) for k, v in rows.items()}
-    result = RunResult(cfg, arr["t"], arr["x"], arr["u"], arr["d_true"], arr["d_hat"], arr["ref"], arr["ref_paper"],
-                       np.zeros((len(arr["t"]), 4)), end_reason, diverged, wall_s)
-    extra: dict[str, Any] = {"samples_recorded": len(stamps), "samples_published": len(x)}
     pf = plant_final or {}
+    # What the faults did, as the plant reported it (the offline loop counts the same).
+    faults = {"active": pf.get("faults", cfg.faults.active()), "odometry_dropped": pf.get("odometry_dropped"),
+              "commands_dropped": pf.get("commands_dropped"), "commands_clamped": pf.get("commands_clamped")}
+    result = RunResult(cfg, arr["t"], arr["x"], arr["u"], arr["d_true"], arr["d_hat"], arr["ref"], arr["ref_paper"],
+                       np.zeros((len(arr["t"]), 4)), end_reason, diverged, wall_s, fault_counts=faults)
+    extra: dict[str, Any] = {"samples_recorded": len(stamps), "samples_published": len(x)}
     if mode == "realtime":
         extra["plant_loop"] = pf.get("plant_loop")
         extra["odometry_to_command_latency_s"] = pf.get("odometry_to_command_latency_s")
         extra["controller_loop"] = controller_status.get("loop")
         extra["stale_ticks"] = pf.get("stale_ticks")
         extra["plant_command_state"] = pf.get("command_state")
-    extra["plant_end"] = {k: pf.get(k) for k in ("state", "reason", "t_s")}
+    extra["plant_end"] = {k: pf.get(k) for k in ("state", "reason", "t_s", "faults", "odometry_dropped",
+                                                 "commands_dropped", "commands_clamped", "rejected_commands")}
     return result, extra

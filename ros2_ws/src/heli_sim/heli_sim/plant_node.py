@@ -252,8 +252,13 @@ class PlantNode(Node):
         return waited > 0.5
 
     def _try_start(self) -> None:
+        if self.finished:
+            self._start_timer.cancel()
+            return
         if not self._started:
-            n_sub = self.pub_odom.get_subscription_count()
+            # With sensor faults the run monitor listens to the truth instead of the odometry.
+            n_sub = self.pub_odom.get_subscription_count() + (
+                self.pub_truth.get_subscription_count() if self.pub_truth is not None else 0)
             if n_sub >= self.timing.expected_subscribers and self._monitor_ready:
                 self._started = True
                 self._start_timer.cancel()

@@ -1,0 +1,261 @@
+"""Fault injection over DDS: the real nodes as processes, each fault of the catalogue injected, the documented
+behaviour asserted (run survives or ends with its report, nothing non-finite published, no process left, the
+bag readable by an independent reader), plus malformed input, restarts and bad parameter files."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from ros_env import isolated_env
+
+from heli_control.closed_loop import simulate
+from heli_control.config import RunConfig
+from heli_control.fault_study import FAULTS
+from heli_sim.faults import FaultConfig
+
+pytestmark = pytest.mark.timeout(600)
+
+
+def _launch(out: Path, *args: str, offset: int, faults: dict | None = None, record: bool = True):
+    cmd = [sys.executable, "-m", "heli_control.launcher", "--out", str(out), "--no-analysis", *args]
+    if not record:
+        cmd.append("--no-record")
+    if faults is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        f = out.parent / f"{out.name}_faults.yaml"
+        f.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"faults": faults}}}))
+        cmd += ["--params-file", str(f)]
+    return subprocess.Popen(cmd, env=isolated_env(offset), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, start_new_session=True)
+
+
+def _finish(p, timeout: float) -> str:
+    try:
+        out, _ = p.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGKILL)
+        out, _ = p.communicate()
+        pytest.fail(f"launcher did not finish in {timeout} s:\n{out}")
+    assert p.returncode == 0, out
+    return out
+
+
+def _no_process_left(out: Path) -> None:
+    pids = json.loads((out / "pids.json").read_text())
+    deadline = time.monotonic() + 5
+    alive = list(pids)
+    while alive and time.monotonic() < deadline:
+        alive = [n for n, pid in pids.items() if Path(f"/proc/{pid}").exists()
+                 and Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"]
+        time.sleep(0.1)
+    assert not alive, f"processes left running: {alive}"
+
+
+def _read_bag(bag: Path) -> dict[str, list]:
+    """Every message of the bag, deserialised by rosbags (an implementation independent of rclpy)."""
+    from rosbags.highlevel import AnyReader
+    got: dict[str, list] = {}
+    with AnyReader([bag]) as reader:
+        for conn, _, raw in reader.messages():
+            got.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))
+    return got
+
+
+def _assert_bag_finite(msgs: dict[str, list]) -> None:
+    for m in msgs["/odometry"]:
+        p, o, v, w = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist.linear, m.twist.twist.angular
+        assert all(math.isfinite(a) for a in (p.x, p.y, p.z, o.x, o.y, o.z, o.w, v.x, v.y, v.z, w.x, w.y, w.z))
+    for m in msgs["/command/actuators"]:
+        assert np.all(np.isfinite(m.position)), "a non-finite command was published"
+
+
+def _diagnostics(msgs: dict[str, list], node: str) -> dict[str, str]:
+    """The key/values of the last DiagnosticStatus ``node`` published."""
+    last = [s for a in msgs.get("/diagnostics", []) for s in a.status if s.name == node]
+    assert last, f"no diagnostics from {node}"
+    return {kv.key: kv.value for kv in last[-1].values}
+
+
+def _short(fault: str) -> dict:
+    """The catalogue's fault, with its onset moved into a 3 s run."""
+    f = dict(FAULTS[fault][0])
+    if "gust_start_s" in f and f["gust_type"] != "dryden":
+        f["gust_start_s"] = 1.0
+    if "actuator_stuck_at_s" in f:
+        f["actuator_stuck_at_s"] = 1.0
+    if "actuator_saturation_rad" in f:
+        f["actuator_saturation_rad"] = 0.005   # |delta_col| < 0.06 rad in the first seconds
+    return f
+
+
+def test_lockstep_with_faults_equals_offline(tmp_path):
+    """The plant node applies the faults exactly as the offline loop: same true states to round-off."""
+    faults = {"seed": 7, "odometry_noise_std": [0.01, 0.02, 0.002, 0.01], "odometry_delay_s": 0.004,
+              "odometry_drop_rate": 0.1, "command_drop_rate": 0.1, "command_delay_s": 0.002,
+              "gust_type": "one_minus_cos", "gust_start_s": 0.5, "gust_duration_s": 1.0,
+              "gust_amplitude_m_s2": [1.0, 2.0, 0.5], "plant_mass_factor": 1.1, "plant_inertia_factor": 0.9}
+    out = tmp_path / "ls"
+    text = _finish(_launch(out, "--seed", "1", "--duration", "2", offset=41, faults=faults, record=False), 300)
+    ts = np.load(out / "timeseries.npz")
+    cfg = RunConfig.from_files(seed=1, duration_s=2.0,
+                               faults=FaultConfig.from_parameters({f"faults.{k}": v for k, v in faults.items()}))
+    off = simulate(cfg)
+    assert off.end_reason == "completed"
+    assert ts["x"].shape == off.x.shape, text
+    assert np.max(np.abs(ts["x"] - off.x)) < 1e-9
+    assert np.max(np.abs(ts["u"] - off.u)) < 1e-9
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["plant_end"]["odometry_dropped"] == off.fault_counts["odometry_dropped"] > 0
+    assert m["plant_end"]["commands_dropped"] == off.fault_counts["commands_dropped"] > 0
+    _no_process_left(out)
+
+
+@pytest.mark.parametrize("fault", [f for f in FAULTS if f != "none"])
+def test_each_fault_over_dds(tmp_path, fault):
+    out = tmp_path / fault
+    offset = 42 + list(FAULTS).index(fault)
+    text = _finish(_launch(out, "--seed", "1", "--duration", "3", "--control-rate-hz", "200", offset=offset,
+                           faults=_short(fault)), 300)
+    m = json.loads((out / "metrics.json").read_text())
+    # Documented behaviour: every fault of the catalogue is survived over 3 s (README table: 25 s).
+    assert m["plant_end"]["state"] == "done", text
+    assert m["end_reason"] == "completed", m["end_reason"]
+    assert fault.split("_")[0] in " ".join(m["plant_end"]["faults"]) or m["plant_end"]["faults"], m["plant_end"]
+    msgs = _read_bag(out / "bag")
+    _assert_bag_finite(msgs)
+    diag = _diagnostics(msgs, "/plant")
+    assert json.loads(diag["faults"]) == FaultConfig.from_parameters(
+        {f"faults.{k}": v for k, v in _short(fault).items()}).active()   # the fault is in the bag
+    if FaultConfig.from_parameters({f"faults.{k}": v for k, v in _short(fault).items()}).affects_measurement:
+        assert "/ground_truth/odometry" in msgs and len(msgs["/ground_truth/odometry"]) == len(msgs["/odometry"])
+    _no_process_left(out)
+
+
+def test_violent_gust_ends_with_vehicle_lost_report(tmp_path):
+    out = tmp_path / "lost"
+    faults = {"gust_type": "step", "gust_start_s": 0.5, "gust_duration_s": 10.0,
+              "gust_amplitude_m_s2": [0.0, 60.0, 0.0]}
+    text = _finish(_launch(out, "--seed", "1", "--duration", "6", "--control-rate-hz", "200", "--no-disturbance",
+                           offset=60, faults=faults), 300)
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["diverged"] or m["end_reason"].startswith("infeasible"), text
+    assert m["t_end_s"] < 6.0
+    msgs = _read_bag(out / "bag")
+    _assert_bag_finite(msgs)
+    _no_process_left(out)
+
+
+ROGUE = r"""
+import math, sys, time, rclpy
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import JointState
+from heli_msgs_py import topics
+rclpy.init()
+n = rclpy.create_node('rogue')
+po = n.create_publisher(Odometry, topics.ODOMETRY, topics.REALTIME_QOS)
+pc = n.create_publisher(JointState, topics.COMMAND, topics.REALTIME_QOS)
+t_end = time.monotonic() + float(sys.argv[1])
+i = 0
+while time.monotonic() < t_end:
+    o = Odometry(); o.header.frame_id = 'odom'; o.pose.pose.position.x = math.nan; o.pose.pose.orientation.w = 1.0
+    pc.publish(JointState(name=['delta_col', 'delta_lon', 'delta_lat', 'delta_ped'], position=[math.nan, 0.0, 0.0, 0.0]))
+    pc.publish(JointState(name=['delta_col', 'delta_lon', 'delta_lat', 'delta_ped'], position=[5.0, 0.0, 0.0, 0.0]))
+    pc.publish(JointState(name=['a', 'b'], position=[0.0, 0.0]))
+    po.publish(o)
+    rclpy.spin_once(n, timeout_sec=0.05)
+    i += 1
+n.destroy_node(); rclpy.shutdown()
+"""
+
+
+def test_malformed_messages_rejected_counted_and_the_run_goes_on(tmp_path):
+    out = tmp_path / "rogue"
+    p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "6", offset=61)
+    pids = out / "pids.json"
+    deadline = time.monotonic() + 60
+    while not pids.exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    rogue = subprocess.run([sys.executable, "-c", ROGUE, "5"], env=isolated_env(61), capture_output=True,
+                           text=True, timeout=120)
+    assert rogue.returncode == 0, rogue.stderr
+    _finish(p, 180)
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["plant_end"]["state"] == "done" and not m["diverged"]
+    msgs = _read_bag(out / "bag")
+    plant = _diagnostics(msgs, "/plant")
+    assert int(plant["rejected/command/actuators"]) > 0
+    reasons = " ".join(k for k in plant if k.startswith("reason/"))
+    assert "non-finite" in reasons or "finite" in reasons
+    assert "out of range" in reasons
+    assert int(_diagnostics(msgs, "/controller")["rejected/odometry"]) > 0
+    assert int(_diagnostics(msgs, "/observer")["rejected/odometry"]) > 0
+    # The good commands (the controller's) kept the vehicle on the slalom.
+    assert m["rms_pos_error_m"] < 0.5
+    _no_process_left(out)
+
+
+def test_realtime_controller_killed_and_restarted_rejoins(tmp_path):
+    out = tmp_path / "restart"
+    p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "14", offset=62, record=False)
+    pids = out / "pids.json"
+    deadline = time.monotonic() + 60
+    while not pids.exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    plant_log = out / "logs" / "plant.log"
+    while time.monotonic() < deadline and "commands arriving" not in plant_log.read_text():
+        time.sleep(0.1)
+    time.sleep(2.0)
+    os.killpg(json.loads(pids.read_text())["controller"], signal.SIGKILL)
+    cmd = json.loads((out / "commands.json").read_text())["controller"]
+    with open(out / "logs" / "controller_restart.log", "w") as log:
+        again = subprocess.Popen(cmd, env=isolated_env(62), stdout=log, stderr=subprocess.STDOUT,
+                                 start_new_session=True)
+    try:
+        _finish(p, 180)
+    finally:
+        if again.poll() is None:
+            os.killpg(again.pid, signal.SIGINT)
+            again.wait(15)
+    m = json.loads((out / "metrics.json").read_text())
+    log = plant_log.read_text()
+    assert m["plant_end"]["state"] == "done"
+    # The plant saw the controller go, held the last command, and flew on the new one's commands.
+    assert "command stale" in log
+    assert log.count("commands arriving") >= 2, log
+    assert m["plant_command_state"] == "fresh"
+    assert "controller up" in (out / "logs" / "controller_restart.log").read_text()
+    assert m["final_pos_error_m"] < 0.3, m["final_pos_error_m"]   # back on the slalom by the end
+    _no_process_left(out)
+
+
+BAD_FILES = {
+    "syntax": ("/**:\n  ros__parameters:\n    dobc: [\n", "invalid parameter file"),
+    "unknown_key": ("/**:\n  ros__parameters:\n    faults:\n      odometry_nosie_std: [0.1, 0.1, 0.1, 0.1]\n",
+                    "'faults.odometry_nosie_std'"),
+    "wrong_type": ("/**:\n  ros__parameters:\n    timing:\n      duration_s: fast\n", "timing.duration_s"),
+    "bad_value": ("/**:\n  ros__parameters:\n    faults:\n      odometry_drop_rate: 2.0\n", "faults.odometry_drop_rate"),
+}
+
+
+@pytest.mark.parametrize("exe", [("heli_sim", "plant"), ("heli_control", "observer"), ("heli_control", "trajectory"),
+                                 ("heli_control", "controller"), ("heli_control", "monitor")])
+def test_bad_parameter_file_stops_each_node_naming_file_key_and_reason(tmp_path, exe):
+    from heli_control.launcher import node_command
+    for name, (text, needle) in BAD_FILES.items():
+        f = tmp_path / f"{name}.yaml"
+        f.write_text(text)
+        extra = ["-p", f"output_dir:={tmp_path}"] if exe[1] == "monitor" else []
+        r = subprocess.run([*node_command(*exe), "--ros-args", "--params-file", str(f), *extra],
+                           env=isolated_env(70), capture_output=True, text=True, timeout=60)
+        assert r.returncode == 2, (name, r.stdout, r.stderr)
+        assert needle in r.stderr and str(f.name) in r.stderr, (name, r.stderr)
