@@ -33,7 +33,7 @@ from heli_msgs_py import frames
 from heli_sim.faults import FaultInjector, clamp_to_limits
 from heli_sim.integrator import HelicopterPlant
 from heli_sim.model import POS, VEL
-from heli_sim.safety import vehicle_lost
+from heli_sim.safety import command_problem, vehicle_lost
 
 SIGNALS = ("t", "x", "u", "d_true", "d_hat", "ref", "ref_paper", "virtual")
 
@@ -112,6 +112,7 @@ def simulate(cfg: RunConfig, trajectory: Trajectory | None = None,
     injector = FaultInjector(cfg.faults, cfg.control_period_s)
     limits = pcfg.actuator_limits
     clamped: dict[str, int] = {}
+    u_valid, rejected = np.zeros(4), 0
     x_first = injector.measure(plant.x)
     x_meas0 = frames.state_through_wire(x_first) if cfg.wire_roundtrip else x_first
     # The corrected reference starts at the state as the trajectory node decodes it.
@@ -161,17 +162,23 @@ def simulate(cfg: RunConfig, trajectory: Trajectory | None = None,
             break
         if progress is not None and k % every == 0:
             progress(t)
+        if command_problem(u):          # as the plant node: refused, the last valid command kept
+            rejected += 1
+            u_plant = u_valid
+        else:
+            u_plant = u_valid = u
         if k < n - 1:
-            plant.step(clamp_to_limits(injector.actuate(t, u), limits, clamped), h)
+            plant.step(clamp_to_limits(injector.actuate(t, u_plant), limits, clamped), h)
     wall = time.perf_counter() - wall0
     arr = {k: np.asarray(v) for k, v in out.items()}
     return RunResult(cfg, arr["t"], arr["x"], arr["u"], arr["d_true"], arr["d_hat"], arr["ref"],
                      arr["ref_paper"], arr["virtual"], end_reason, diverged, wall, sat,
-                     fault_counts(injector, clamped))
+                     fault_counts(injector, clamped, rejected))
 
 
-def fault_counts(injector: FaultInjector, clamped: dict[str, int]) -> dict[str, object]:
+def fault_counts(injector: FaultInjector, clamped: dict[str, int], rejected: int) -> dict[str, object]:
     """What the faults and the plant's limits did in a run (the plant node reports the same)."""
     c = injector.counters
     return {"active": injector.cfg.active(), "odometry_dropped": c.odometry_dropped,
-            "commands_dropped": c.commands_dropped, "commands_clamped": dict(clamped)}
+            "commands_dropped": c.commands_dropped, "commands_clamped": dict(clamped),
+            "rejected_commands": rejected}

@@ -12,6 +12,8 @@ Realtime: each odometry is processed at once with the newest command.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import rclpy
 from geometry_msgs.msg import AccelStamped
@@ -22,6 +24,7 @@ from sensor_msgs.msg import JointState
 from heli_control.node_common import declare_run_parameters
 from heli_msgs_py import codecs, topics
 from heli_msgs_py.health import NodeHealth, StampGuard
+from heli_sim.safety import command_problem
 from heli_msgs_py.node_runtime import run_node
 
 
@@ -42,6 +45,8 @@ class ObserverNode(Node):
         self.next_stamp = 0
         self.health = NodeHealth(self)
         self._odom_guard = StampGuard()
+        self._command_wall: float | None = None
+        self._on_trim = False
         self.get_logger().info(f"observer up: mode {self.timing.mode}, {self.cfg.control_rate_hz:g} Hz")
 
     def _reject(self, topic: str, exc: Exception | str) -> None:
@@ -52,11 +57,16 @@ class ObserverNode(Node):
             stamp, u = codecs.decode_command(msg)
         except codecs.MessageError as exc:
             return self._reject(topics.COMMAND, exc)
+        bad = command_problem(u)
+        if bad:  # the plant refuses it too: the rotor never saw it
+            return self._reject(topics.COMMAND, bad)
         if self.lockstep:
             self.commands[stamp] = u
             self._drain()
         else:
             self.observer.set_command(u)
+            self._command_wall = time.monotonic()
+            self._on_trim = False
 
     def _on_odometry(self, msg: Odometry) -> None:
         try:
@@ -67,11 +77,23 @@ class ObserverNode(Node):
             bad = self._odom_guard.check(stamp)
             if bad:
                 return self._reject(topics.ODOMETRY, bad)
+            self._follow_plant_fallback()
             self._estimate(stamp, x)
             return
         if stamp >= self.next_stamp:
             self.pending_odom[stamp] = x
             self._drain()
+
+    def _follow_plant_fallback(self) -> None:
+        """Realtime: without commands the plant holds trim after timing.fallback_after_s; so does the
+        observer's model of the input. Otherwise (31)-(32) would take the missing command for a
+        disturbance, and unwinding it at the rate alpha takes seconds once a controller is back."""
+        if self._on_trim or self._command_wall is None:
+            return
+        if time.monotonic() - self._command_wall > self.timing.fallback_after_s:
+            self.observer.set_command(np.zeros(4))
+            self._on_trim = True
+            self.get_logger().warn("no command: the plant holds trim, so does the observer's input model")
 
     def _drain(self) -> None:
         while self.next_stamp in self.pending_odom:

@@ -8,7 +8,8 @@
       reference_rate_hz: 100.0       # realtime trajectory rate
       plant_rate_hz: 1000.0          # realtime plant integration rate
       command_timeout_s: 0.05        # realtime: older commands are stale (the plant holds the last one)
-      fallback_after_s: 1.0          # realtime: after this long without a command, hold trim (zero)
+      fallback_after_s: 0.1          # realtime: after this long without a command, hold trim (zero): a held
+                                     # cyclic command of 0.05 rad spins the rotor disc at ~1.7 rad/s (B/A, Table 1)
       lockstep_timeout_s: 10.0       # lockstep: wall time to wait for a command before giving up
       expected_subscribers: 3        # lockstep: odometry subscribers to wait for (observer, trajectory, controller)
       wait_for_monitor: false        # lockstep: wait for the run monitor too

@@ -39,9 +39,7 @@ from heli_msgs_py.health import ERROR, OK, WARN, NodeHealth, StampGuard
 from heli_msgs_py.timing import TimingConfig
 from heli_sim.faults import FaultInjector, clamp_to_limits
 from heli_sim.plant_config import PlantConfig
-
-#: A command beyond this is not a blade pitch (rad): refused as out of range, whatever the limits.
-MAX_ABS_COMMAND_RAD = math.pi / 2
+from heli_sim.safety import command_problem
 
 PARAMETER_FILES = [("heli_msgs_py", "timing.yaml"), ("heli_sim", "helicopter.yaml"), ("heli_sim", "faults.yaml")]
 DOCS = {
@@ -129,6 +127,7 @@ class PlantNode(Node):
         self.exit_code = 0
         self.k = 0
         self.u = np.zeros(4)
+        self.u_valid = np.zeros(4)   # the last command that passed the checks (trim before the first)
         # Both modes wait for their subscribers (and the run monitor, if asked)
         # before t = 0: discovery takes milliseconds to seconds.
         self._monitor_ready = not self.timing.wait_for_monitor
@@ -210,10 +209,14 @@ class PlantNode(Node):
         except codecs.MessageError as exc:
             self.health.reject(topics.COMMAND, str(exc))
             return None
-        worst = float(np.max(np.abs(u)))
-        if worst > MAX_ABS_COMMAND_RAD:
-            self.health.reject(topics.COMMAND, f"out of range: |delta| = {worst:.3g} rad > {MAX_ABS_COMMAND_RAD:.3g}")
+        bad = command_problem(u)
+        if bad:
+            self.health.reject(topics.COMMAND, bad)
+            if self.timing.mode == "lockstep" and self._started and stamp == self.k * self.period_ns:
+                # Lockstep must not stall on it: the plant keeps the last valid command (as the offline loop).
+                return stamp, self.u_valid
             return None
+        self.u_valid = u
         return stamp, u
 
     # -- lockstep ------------------------------------------------------------

@@ -10,6 +10,20 @@ import numpy as np
 DEFAULT_MAX_TILT_RAD = math.radians(85.0)
 
 
+#: A command beyond this is not a blade pitch (rad): the plant refuses it and keeps the last valid one.
+MAX_ABS_COMMAND_RAD = math.pi / 2
+
+
+def command_problem(u: np.ndarray) -> str | None:
+    """Why the command u (4,) must not reach the rotor (non-finite or out of range), or None."""
+    if not np.all(np.isfinite(u)):
+        return "non-finite command"
+    worst = float(np.max(np.abs(u)))
+    if worst > MAX_ABS_COMMAND_RAD:
+        return f"out of range: |delta| = {worst:.3g} rad > {MAX_ABS_COMMAND_RAD:.3g} rad"
+    return None
+
+
 #: Beyond these the numbers mean nothing any more (the vehicle left the test area).
 DEFAULT_MAX_SPEED_M_S = 50.0
 DEFAULT_MAX_DISTANCE_M = 1000.0
