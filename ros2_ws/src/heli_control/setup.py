@@ -45,6 +45,7 @@ setup(
             'player = heli_control.player_node:main',
             'heli_bag = heli_control.bag_io:main',
             'heli_analyze = heli_control.analysis:main',
+            'visualization = heli_control.visualization_node:main',
         ],
     },
 )

@@ -36,7 +36,7 @@
       tilt_limit_rad: 0.0            # saturate |R_1d| <= sin(limit) (0 = off)
       cross_term_scale: 0.2          # scale c of the e_V1*T term of (73) (1 = paper): weight 1/c on e_R1 in V3
     reference:
-      scenario: slalom               # slalom (95) | hover | step | circle | figure8 | waypoints
+      scenario: slalom               # slalom (95) | hover | step | circle | figure8 | waypoints | external
       blend_width_s: 2.0             # C4 blend around each breakpoint of (95)
       start_blend_s: 4.0             # from the initial state into (95)
       hover_point_m: [0.0, 0.0, 0.0] # NED; also the centre of circle/figure8 and the origin of step
@@ -48,3 +48,10 @@
       divergence_position_m: 50.0
       feasibility_check: true
       feasibility_max_tilt_rad: 1.3963   # 80 deg of required thrust tilt along the path
+    setpoints:                       # external setpoints (command/pose, command/path, command/trajectory)
+      max_speed_m_s: 2.0             # |V| of the planned reference
+      max_vertical_speed_m_s: 1.0    # |w|
+      max_acceleration_m_s2: 1.0     # |dV/dt|
+      max_tilt_rad: 0.35             # thrust tilt atan2(|a_xy|, g - a_z) the reference may ask (20 deg)
+      max_yaw_rate_rad_s: 0.5
+      min_segment_s: 1.0             # shortest segment (and settle) duration

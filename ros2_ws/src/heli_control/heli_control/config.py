@@ -24,6 +24,7 @@ from heli_control.backstepping import Corrections, GuardRails
 from heli_control.bsmc import BsmcGains, make_bsmc
 from heli_control.disturbance_observer import DisturbanceObserver
 from heli_control.dobc import DobcGains, make_dobc
+from heli_control.setpoint_planner import SetpointLimits
 from heli_control import trajectories
 from heli_control.trajectories import Hover, PaperSlalom, Trajectory, smooth_slalom
 from heli_msgs_py.timing import TimingConfig
@@ -35,8 +36,8 @@ from heli_sim.plant_config import PLANT_PREFIXES, PlantConfig, section
 
 CONTROLLERS = ("dobc", "bsmc")
 VARIANTS = ("paper", "corrected")
-SCENARIOS = ("slalom", "hover", "step", "circle", "figure8", "waypoints")
-CONTROL_PREFIXES = ("controller.", "dobc.", "bsmc.", "corrections.", "reference.", "safety.")
+SCENARIOS = ("slalom", "hover", "step", "circle", "figure8", "waypoints", "external")
+CONTROL_PREFIXES = ("controller.", "dobc.", "bsmc.", "corrections.", "reference.", "safety.", "setpoints.")
 
 
 def default_parameter_files() -> list[Path]:
@@ -79,6 +80,7 @@ class RunConfig:
     feasibility_check: bool = True
     feasibility_max_tilt_rad: float = math.radians(80.0)
     metrics_from_s: float = 5.0
+    setpoint_limits: SetpointLimits = field(default_factory=SetpointLimits)   # external setpoints (setpoints.*)
     wire_roundtrip: bool = True                      # pass signals through the ROS frame conversions
 
     def __post_init__(self) -> None:
@@ -122,6 +124,8 @@ class RunConfig:
         c, size, period = self.hover_point_m, self.scenario_size_m, self.scenario_period_s
         if self.scenario == "hover":
             return Hover(c, 0.0, start, sb)
+        if self.scenario == "external":  # hold where the vehicle starts until an external setpoint arrives
+            return Hover(tuple(x0[0:3]), float(x0[8]))
         if self.scenario == "circle":
             return trajectories.circle(c, size, period, start, sb)
         if self.scenario == "figure8":
@@ -236,6 +240,7 @@ class RunConfig:
         if "feasibility_max_tilt_rad" in sec:
             kw["feasibility_max_tilt_rad"] = as_float("safety.feasibility_max_tilt_rad",
                                                       sec["feasibility_max_tilt_rad"], positive=True)
+        kw["setpoint_limits"] = SetpointLimits.from_parameters(section(params, "setpoints.", SetpointLimits.NAMES))
         kw.update(overrides)
         return cls(**kw)
 
