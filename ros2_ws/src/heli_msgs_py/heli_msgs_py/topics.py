@@ -14,6 +14,12 @@ PLANT_STATUS = "plant/status"                # std_msgs/String (JSON), plant →
 MONITOR_STATUS = "monitor/status"            # std_msgs/String (JSON), run monitor → plant
 CONTROLLER_STATUS = "controller/status"      # std_msgs/String (JSON), controller loop statistics
 RUN_PROGRESS = "run/progress"                # std_msgs/String (JSON), recording consumers → plant (lockstep flow control)
+# External setpoints (REP 147 names; another stack → trajectory node), frame ``odom`` (ENU):
+SETPOINT_POSE = "command/pose"               # geometry_msgs/PoseStamped: go there, stop
+SETPOINT_PATH = "command/path"               # nav_msgs/Path: visit the poses in order, stopping at each
+SETPOINT_TRAJECTORY = "command/trajectory"   # trajectory_msgs/MultiDOFJointTrajectory: timed points
+SETPOINT_STATUS = "setpoint/status"          # std_msgs/String (JSON), trajectory node: accepted/refused, plan
+MARKERS = "visualization/markers"            # visualization_msgs/MarkerArray in ``odom``: vehicle, paths
 
 #: Lockstep flow control: the plant stays at most this many steps ahead of the
 #: slowest recording consumer (monitor, recorder), well inside the history depth
@@ -38,6 +44,12 @@ CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 #: Status messages: late joiners get the last one.
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+#: External setpoints: reliable and volatile, which matches the default QoS of rclpy/rclcpp publishers
+#: and ``ros2 topic pub`` (a volatile subscription also matches transient-local publishers).
+SETPOINT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
 def data_qos(mode: str) -> QoSProfile:
