@@ -33,6 +33,7 @@ from heli_msgs_py.param_file import config_dir
 
 NODES = [("heli_control", "monitor"), ("heli_control", "observer"), ("heli_control", "trajectory"),
          ("heli_control", "controller"), ("heli_sim", "plant")]
+VISUALIZATION = ("heli_control", "visualization")   # issue 7: markers (an odometry subscriber too)
 RECORDER = ("heli_control", "recorder")
 
 
@@ -54,6 +55,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="output directory (default runs/<mode>-<controller>-seed<N>)")
     p.add_argument("--no-record", action="store_true", help="do not record the run to DIR/bag")
     p.add_argument("--no-analysis", action="store_true", help="do not analyse the bag into DIR/analysis")
+    p.add_argument("--no-visualization", action="store_true",
+                   help="do not start the visualization node (markers on visualization/markers)")
     return p
 
 
@@ -75,6 +78,8 @@ def overrides_from(args) -> dict:
     # observer, trajectory, controller, monitor (+ the recorder, which subscribes odometry last)
     recording = not getattr(args, "no_record", False)
     timing: dict = {"mode": args.mode, "expected_subscribers": 5 if recording else 4, "wait_for_monitor": True}
+    if not getattr(args, "no_visualization", False):
+        timing["expected_subscribers"] += 1   # the visualization node
     if args.duration is not None:
         timing["duration_s"] = float(args.duration)
     if args.control_rate_hz is not None:
@@ -180,6 +185,8 @@ def main(argv: list[str] | None = None) -> int:
     code = 1
     bag = out / "bag"
     nodes = NODES if args.no_record else [*NODES[:-1], RECORDER, NODES[-1]]
+    if not args.no_visualization:
+        nodes = [VISUALIZATION, *nodes]
     recorder_reported = False
     try:
         for pkg, exe in nodes:
@@ -199,7 +206,8 @@ def main(argv: list[str] | None = None) -> int:
             if mon is not None:
                 code = mon
                 break
-            dead = [n for n, p in procs.items() if n not in ("monitor", "plant", "recorder") and p.poll() is not None]
+            dead = [n for n, p in procs.items()
+                    if n not in ("monitor", "plant", "recorder", "visualization") and p.poll() is not None]
             if "recorder" in procs and procs["recorder"].poll() is not None and not recorder_reported:
                 recorder_reported = True
                 if procs["recorder"].returncode == 2:  # could not start recording (e.g. unwritable bag path)

@@ -49,6 +49,9 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
+from visualization_msgs.msg import MarkerArray
 
 from heli_control import bag_io
 from heli_control.node_common import declare_run_parameters
@@ -73,6 +76,13 @@ RECORDED = [
     (topics.RUN_PROGRESS, String, "status"),
     (topics.CLOCK, Clock, "clock"),
     (RUN_PARAMS, String, "status"),
+    # issue 7: markers and setpoint decisions; external setpoints ("setpoint": recorded when someone
+    # publishes them, not waited for, as they come from outside the stack)
+    (topics.MARKERS, MarkerArray, "data"),
+    (topics.SETPOINT_STATUS, String, "status"),
+    (topics.SETPOINT_POSE, PoseStamped, "setpoint"),
+    (topics.SETPOINT_PATH, Path, "setpoint"),
+    (topics.SETPOINT_TRAJECTORY, MultiDOFJointTrajectory, "setpoint"),
 ]
 
 #: Deep reader histories: the recorder must not lose a sample while it is busy.
@@ -85,6 +95,8 @@ def subscription_qos(kind: str, mode: str) -> QoSProfile:
     """Compatible with what the stack's publishers offer, with a deep history."""
     if kind == "data":
         durability = topics.data_qos(mode).durability
+    elif kind == "setpoint":
+        durability = topics.SETPOINT_QOS.durability
     elif kind == "status":
         durability = DurabilityPolicy.TRANSIENT_LOCAL
     else:  # /clock: the plant's default publisher QoS
@@ -183,7 +195,7 @@ class RecorderNode(Node):
                                                     raw=True)
 
     def _check_ready(self) -> None:
-        missing = [t for t, s in self.subs.items() if s.get_publisher_count() == 0]
+        missing = [t for t, s in self.subs.items() if s.get_publisher_count() == 0 and self.types[t][2] != "setpoint"]
         waited = time.monotonic() - self._t0
         if missing and waited < self.ready_timeout_s:
             return

@@ -5,18 +5,40 @@ the corrected reference starts at the vehicle's state, taken from the first
 odometry. Lockstep: one point stamped t_k per odometry(t_k). Realtime: at
 ``timing.reference_rate_hz``, a horizon of points on the control grid from the
 newest odometry time, so the controller finds the sample for its own stamp.
+
+External setpoints (another stack flies the vehicle): ``command/pose``
+(geometry_msgs/PoseStamped), ``command/path`` (nav_msgs/Path) and
+``command/trajectory`` (trajectory_msgs/MultiDOFJointTrajectory), frame
+``odom``. A valid one replaces the running reference by a plan of
+:mod:`heli_control.setpoint_planner` from the running reference's state at the
+newest odometry time: in lockstep it is applied at the next odometry sample
+(so a run is deterministic given the step at which the setpoint arrived), in
+realtime at once. A refused setpoint (unknown frame, NaN, ...) is logged
+(throttled) with the reason and the count; every decision is published as
+JSON on ``setpoint/status``. The built-in scenario flies until the first
+setpoint (``reference.scenario: external`` holds the start point).
 """
 
 from __future__ import annotations
 
+import json
+import math
+
+import numpy as np
 import rclpy
-from nav_msgs.msg import Odometry
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
+from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from heli_control.node_common import declare_run_parameters
-from heli_msgs_py import codecs, topics
+from heli_control.setpoint_planner import SetpointPlanner, Waypoint
+from heli_msgs_py import codecs, frames, topics
 from heli_msgs_py.node_runtime import run_node, wall_timer
+
+DECODERS = {"pose": codecs.decode_pose_setpoint, "path": codecs.decode_path_setpoint,
+            "trajectory": codecs.decode_trajectory_setpoint}
 
 
 class TrajectoryNode(Node):
@@ -27,14 +49,27 @@ class TrajectoryNode(Node):
         self.lockstep = self.timing.mode == "lockstep"
         qos = topics.data_qos(self.timing.mode)
         self.pub = self.create_publisher(MultiDOFJointTrajectory, topics.REFERENCE, qos)
+        self.pub_status = self.create_publisher(String, topics.SETPOINT_STATUS, topics.STATUS_QOS)
         self.create_subscription(Odometry, topics.ODOMETRY, self._on_odometry, qos)
-        self.trajectory = None
+        for kind, cls, name in (("pose", PoseStamped, topics.SETPOINT_POSE), ("path", Path, topics.SETPOINT_PATH),
+                                ("trajectory", MultiDOFJointTrajectory, topics.SETPOINT_TRAJECTORY)):
+            self.create_subscription(cls, name, lambda msg, k=kind: self._on_setpoint(k, msg), topics.SETPOINT_QOS)
+        self.planner: SetpointPlanner | None = None
         self.last_stamp = None
         self.rejected = 0
+        self.accepted = 0
+        self.refused = 0
+        self.pending = None           # (kind, stamp ns, [SetpointPoint]) waiting for the next odometry sample
         if not self.lockstep:
             self.horizon = max(2, int(round(3 * self.cfg.control_rate_hz / self.timing.reference_rate_hz)))
             wall_timer(self, 1.0 / self.timing.reference_rate_hz, self._publish_horizon)
-        self.get_logger().info(f"trajectory up: {self.cfg.scenario} ({self.cfg.variant}), mode {self.timing.mode}")
+        self._status({"state": "scenario", "scenario": self.cfg.scenario})
+        self.get_logger().info(f"trajectory up: {self.cfg.scenario} ({self.cfg.variant}), mode {self.timing.mode}; "
+                               f"setpoints on {', '.join(self.resolve_topic_name(n) for n in (topics.SETPOINT_POSE, topics.SETPOINT_PATH, topics.SETPOINT_TRAJECTORY))}")
+
+    @property
+    def trajectory(self):
+        return None if self.planner is None else self.planner.current
 
     def _on_odometry(self, msg: Odometry) -> None:
         try:
@@ -43,24 +78,78 @@ class TrajectoryNode(Node):
             self.rejected += 1
             self.get_logger().warn(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
             return
-        if self.trajectory is None:
-            self.trajectory = self.cfg.trajectory(x)
+        if self.planner is None:
+            self.planner = SetpointPlanner(self.cfg.setpoint_limits, self.cfg.trajectory(x))
         if self.last_stamp is not None and stamp <= self.last_stamp:
             return
         self.last_stamp = stamp
+        if self.pending is not None:
+            self._apply(stamp)
         if self.lockstep:
             self._publish([stamp], stamp)
 
+    # -- external setpoints ------------------------------------------------
+    def _on_setpoint(self, kind: str, msg) -> None:
+        try:
+            stamp, points = DECODERS[kind](msg)
+        except codecs.MessageError as exc:
+            self.refused += 1
+            self.get_logger().warn(f"{kind} setpoint refused ({self.refused} so far): {exc}",
+                                   throttle_duration_sec=1.0)
+            self._status({"state": "refused", "kind": kind, "reason": str(exc)})
+            return
+        self.pending = (kind, stamp, points if isinstance(points, list) else [points])
+        if not self.lockstep and self.planner is not None and self.last_stamp is not None:
+            self._apply(self.last_stamp)  # realtime: from the newest odometry time, now
+
+    def _apply(self, t_ns: int) -> None:
+        kind, stamp, points = self.pending
+        self.pending = None
+        t0 = t_ns * 1e-9
+        # A timed trajectory's time_from_start counts from its stamp, or from now if that is past (or zero).
+        origin = max(stamp * 1e-9, t0)
+        previous = self.planner.current
+        try:
+            plan = self.planner.replan(t0, [Waypoint(*p) for p in points], origin)
+            if not np.all(np.isfinite([plan.derivatives(t) for t in (*plan.arrival_times, plan.t_start)])):
+                raise ValueError("the plan is not finite")
+        except ValueError as exc:
+            self.planner.current = previous
+            self.refused += 1
+            self.get_logger().warn(f"{kind} setpoint refused ({self.refused} so far): {exc}")
+            self._status({"state": "refused", "kind": kind, "reason": str(exc)})
+            return
+        self.accepted += 1
+        goals = [[float(v) for v in frames.ned_to_enu(np.array(p.pos))] for p in points]
+        self._status({"state": "planned", "kind": kind, "applied_at_s": t0, "time_origin_s": origin,
+                      "arrival_s": plan.arrival_times, "goals_enu": goals,
+                      "goal_yaw_enu": [None if p.yaw is None else frames.yaw_ned_to_enu(p.yaw) for p in points],
+                      "within_limits": plan.within_limits})
+        note = "" if plan.within_limits else " (start state beyond the limits: the plan exceeds them)"
+        self.get_logger().info(f"{kind} setpoint accepted at t={t0:.3f} s: {len(points)} goal(s), "
+                               f"arrival at t={plan.t_end:.3f} s{note}")
+
+    def _status(self, doc: dict) -> None:
+        doc = {**doc, "accepted": self.accepted, "refused": self.refused}
+        if rclpy.ok():
+            self.pub_status.publish(String(data=json.dumps(doc, allow_nan=False, default=_jsonable)))
+
+    # -- reference -----------------------------------------------------------
     def _publish(self, stamps: list[int], header_stamp: int) -> None:
-        samples = [(s, self.trajectory.sample(s * 1e-9).as_array()) for s in stamps]
+        samples = [(s, self.planner.sample(s * 1e-9).as_array()) for s in stamps]
         if rclpy.ok():
             self.pub.publish(codecs.encode_reference(samples, header_stamp))
 
     def _publish_horizon(self) -> None:
-        if self.trajectory is None or self.last_stamp is None:
+        if self.planner is None or self.last_stamp is None:
             return
         stamps = [self.last_stamp + i * self.period_ns for i in range(self.horizon)]
         self._publish(stamps, self.last_stamp)
+
+
+def _jsonable(v):
+    f = float(v)
+    return f if math.isfinite(f) else None
 
 
 def main(args=None) -> int:
