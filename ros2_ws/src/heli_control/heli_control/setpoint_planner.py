@@ -27,9 +27,14 @@ with a_max the smaller of the acceleration limit and g·tan(tilt limit). A
 moving start state adds its own velocity/acceleration terms, so each
 candidate is checked by sampling and T grows by 15 % until every limit holds
 (at ``DESIGN_MARGIN`` of the limit, so a denser sample still finds it within).
-If no duration up to ``MAX_STRETCH`` × the first candidate satisfies them (a
-start state already beyond the limits, e.g. pre-empting the fast slalom),
-the least-violating duration is kept and the plan says so (``within_limits``).
+From a moving start (pre-emption), if no single segment up to
+``DIRECT_STRETCH`` × the first candidate does, a short segment first brings
+acceleration, jerk and snap to zero (:func:`settle_segment`): in a long
+degree-9 segment they weigh on the velocity as T, T², T³, while the start
+velocity's weight stays <= 1. If no duration up to ``MAX_STRETCH`` × the first
+candidate satisfies the limits (a start state already beyond them, e.g.
+pre-empting the 12 m/s slalom), the least-violating duration is kept and the
+plan says so (``within_limits``).
 
 Tilt: the thrust must supply m(a - g e₃) (NED), so the required tilt from
 vertical is atan2(|a_xy|, g - a_z) (the feasibility check of the closed loop
