@@ -118,7 +118,7 @@ def test_preempting_a_fast_scenario_says_it_exceeds_the_limits_but_stays_continu
     np.testing.assert_allclose(p.derivatives(p.t_end)[0], [0.0, 0.0, 0.0, 0.0], atol=1e-9)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(st.lists(st.floats(-30, 30), min_size=3, max_size=3), st.floats(-math.pi, math.pi),
        st.floats(0.05, 0.95))
 def test_random_goals_and_preemption_times_keep_limits(goal, yaw, frac):

@@ -59,6 +59,7 @@ DEGREE = 2 * ORDER - 1         # 9
 PEAK_SPEED = 315.0 / 128.0     # max σ' of the degree-9 rest-to-rest profile
 PEAK_ACC = 9.371976            # max |σ''| of it
 DESIGN_MARGIN = 0.98           # plan to 98 % of each limit
+ACCEPT = 0.999                 # a plan whose sampled peaks stay below this fraction of the limits is within them
 GROWTH = 1.15                  # duration step while a limit is exceeded
 MAX_STRETCH = 200.0            # give up growing T beyond this factor of the first candidate
 N_CHECK = 257                  # samples per segment for the limit check
@@ -259,7 +260,9 @@ class PlannedTrajectory(Trajectory):
 
     @property
     def within_limits(self) -> bool:
-        return all(s.violation <= DESIGN_MARGIN * (1 + 1e-9) for s in self.segments)
+        """Every sampled peak within its limit (the planner aims at DESIGN_MARGIN; a settle segment from a start
+        at that margin may pass it by a little, still within the limit; ACCEPT keeps room for the sampling)."""
+        return all(s.violation <= ACCEPT for s in self.segments)
 
     @property
     def arrival_times(self) -> list[float]:
@@ -274,12 +277,20 @@ class PlannedTrajectory(Trajectory):
         return self.segments[i].derivatives(t)
 
 
-def settled_state(state: np.ndarray, duration: float) -> np.ndarray:
+def settled_state(state: np.ndarray, duration: float, lim: SetpointLimits | None = None) -> np.ndarray:
     """Where ``state`` gets in ``duration`` if its acceleration ramps linearly to 0 (jerk and snap dropped):
-    v + a τ/2, p + v τ + a τ²/3, at zero acceleration, jerk and snap."""
+    velocity v + a τ/2 (scaled down to DESIGN_MARGIN of the speed limits if ``lim`` is given), position
+    p + τ (v + 2 v_end)/3 (= p + v τ + a τ²/3 without the scaling), at zero acceleration, jerk and snap."""
     end = np.zeros((ORDER, 4))
-    end[1] = state[1] + state[2] * duration / 2
-    end[0] = state[0] + state[1] * duration + state[2] * duration ** 2 / 3
+    v_end = state[1] + state[2] * duration / 2
+    if lim is not None:
+        scale = min(1.0, DESIGN_MARGIN * lim.max_speed_m_s / max(float(np.linalg.norm(v_end[:3])), 1e-12),
+                    DESIGN_MARGIN * lim.max_vertical_speed_m_s / max(abs(float(v_end[2])), 1e-12))
+        v_end[:3] *= scale
+        yaw_scale = DESIGN_MARGIN * lim.max_yaw_rate_rad_s / max(abs(float(v_end[3])), 1e-12)
+        v_end[3] *= min(1.0, yaw_scale)
+    end[1] = v_end
+    end[0] = state[0] + duration * (state[1] + 2 * v_end) / 3
     return end
 
 
@@ -292,7 +303,7 @@ def settle_segment(t0: float, state: np.ndarray, lim: SetpointLimits) -> tuple[S
     <= 1 for any T (max of the velocity basis), so a long enough segment meets the limits."""
     best = None
     for tau in (lim.min_segment_s * 1.25 ** k for k in range(SETTLE_STEPS)):
-        end = settled_state(state, tau)
+        end = settled_state(state, tau, lim)
         c = _coefficients(state, end, tau)
         v = _violation(segment_peaks(c, tau), lim)
         if best is None or v < best[2]:

@@ -108,7 +108,7 @@ class VisualizationNode(Node):
         self.goals: list = []
         self.next_ns = 0
         self.published = 0
-        self.get_logger().info(f"markers on {self.resolve_topic_name(topics.MARKERS)} every {period:g} s (sim)")
+        self.get_logger().info(f"visualization up: markers on {self.resolve_topic_name(topics.MARKERS)} every {period:g} s (sim)")
 
     def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
         try:
