@@ -35,6 +35,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from heli_control.node_common import declare_run_parameters
 from heli_control.setpoint_planner import SetpointPlanner, Waypoint
 from heli_msgs_py import codecs, frames, topics
+from heli_msgs_py.health import NodeHealth
 from heli_msgs_py.node_runtime import run_node, wall_timer
 
 DECODERS = {"pose": codecs.decode_pose_setpoint, "path": codecs.decode_path_setpoint,
@@ -56,7 +57,7 @@ class TrajectoryNode(Node):
             self.create_subscription(cls, name, lambda msg, k=kind: self._on_setpoint(k, msg), topics.SETPOINT_QOS)
         self.planner: SetpointPlanner | None = None
         self.last_stamp = None
-        self.rejected = 0
+        self.health = NodeHealth(self)
         self.accepted = 0
         self.refused = 0
         self.pending = None           # (kind, stamp ns, [SetpointPoint]) waiting for the next odometry sample
@@ -75,8 +76,7 @@ class TrajectoryNode(Node):
         try:
             stamp, x = codecs.decode_odometry(msg)
         except codecs.MessageError as exc:
-            self.rejected += 1
-            self.get_logger().warn(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
+            self.health.reject(topics.ODOMETRY, str(exc))
             return
         if self.planner is None:
             self.planner = SetpointPlanner(self.cfg.setpoint_limits, self.cfg.trajectory(x))
@@ -94,8 +94,7 @@ class TrajectoryNode(Node):
             stamp, points = DECODERS[kind](msg)
         except codecs.MessageError as exc:
             self.refused += 1
-            self.get_logger().warn(f"{kind} setpoint refused ({self.refused} so far): {exc}",
-                                   throttle_duration_sec=1.0)
+            self.health.reject(f"setpoint/{kind}", str(exc))
             self._status({"state": "refused", "kind": kind, "reason": str(exc)})
             return
         self.pending = (kind, stamp, points if isinstance(points, list) else [points])

@@ -36,7 +36,7 @@ def make_executor():
 #: Sections of the stack's parameter files: a key in one of them that no file
 #: declares is a typo, refused at start whichever node reads it.
 STACK_SECTIONS = ("timing", "helicopter", "plant", "disturbance", "initial_state", "faults", "controller",
-                  "dobc", "bsmc", "corrections", "reference", "safety")
+                  "dobc", "bsmc", "corrections", "reference", "safety", "setpoints")
 STACK_FILES = [("heli_msgs_py", "timing.yaml"), ("heli_sim", "helicopter.yaml"), ("heli_sim", "faults.yaml"),
                ("heli_control", "controller.yaml")]
 
