@@ -37,6 +37,14 @@ def _params(controller: str) -> dict:
     return p
 
 
+def _plant_fault_report(result) -> dict:
+    """What the plant node adds to its final status (heli_sim.plant_node._fault_report)."""
+    f = result.fault_counts
+    return {"faults": f["active"], "odometry_dropped": f["odometry_dropped"],
+            "commands_dropped": f["commands_dropped"], "commands_clamped": f["commands_clamped"],
+            "rejected_commands": f["rejected_commands"]}
+
+
 def write_bag(result, params: dict, bag: Path) -> None:
     """The messages the node graph publishes for ``result``, into a bag (log time = 1 ms after the stamp)."""
     q = [bag_io.qos_to_dict(topics.LOCKSTEP_QOS)]
@@ -59,7 +67,8 @@ def write_bag(result, params: dict, bag: Path) -> None:
         w.write("/disturbance/estimate", serialize_message(codecs.encode_disturbance(result.d_hat[k], s)),
                 log + 40_000)
         w.write("/command/actuators", serialize_message(codecs.encode_command(result.u[k], s)), log + 50_000)
-    w.write("/plant/status", serialize_message(String(data=json.dumps({"state": "done", "reason": "completed"}))),
+    w.write("/plant/status", serialize_message(String(data=json.dumps({"state": "done", "reason": "completed",
+                                                                              **_plant_fault_report(result)}))),
             T0 + len(result.t) * period + 2_000_000)
     w.close()
 

@@ -52,7 +52,8 @@ def rebuild_run(cfg: RunConfig, mode: str, x: dict, u: dict, d_true: dict, d_hat
     pf = plant_final or {}
     # What the faults did, as the plant reported it (the offline loop counts the same).
     faults = {"active": pf.get("faults", cfg.faults.active()), "odometry_dropped": pf.get("odometry_dropped"),
-              "commands_dropped": pf.get("commands_dropped"), "commands_clamped": pf.get("commands_clamped")}
+              "commands_dropped": pf.get("commands_dropped"), "commands_clamped": pf.get("commands_clamped"),
+              "rejected_commands": pf.get("rejected_commands")}
     result = RunResult(cfg, arr["t"], arr["x"], arr["u"], arr["d_true"], arr["d_hat"], arr["ref"], arr["ref_paper"],
                        np.zeros((len(arr["t"]), 4)), end_reason, diverged, wall_s, fault_counts=faults)
     extra: dict[str, Any] = {"samples_recorded": len(stamps), "samples_published": len(x)}
