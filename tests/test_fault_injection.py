@@ -250,6 +250,41 @@ def test_realtime_observer_killed_and_restarted_rejoins(tmp_path):
     _no_process_left(out)
 
 
+def test_realtime_controller_killed_and_restarted_rejoins(tmp_path):
+    """Realtime: the controller dies mid-slalom; the plant holds, then trims; the controller started again as the
+    launcher started it rejoins the reference smoothly (trajectories.Rejoin) and flies the run to the end."""
+    out = tmp_path / "restart_ctrl"
+    p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "14", offset=63, record=False)
+    pids = out / "pids.json"
+    deadline = time.monotonic() + 60
+    while not pids.exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    plant_log = out / "logs" / "plant.log"
+    while time.monotonic() < deadline and "commands arriving" not in plant_log.read_text():
+        time.sleep(0.1)
+    time.sleep(2.0)
+    os.killpg(json.loads(pids.read_text())["controller"], signal.SIGKILL)
+    cmd = json.loads((out / "commands.json").read_text())["controller"]
+    with open(out / "logs" / "controller_restart.log", "w") as log:
+        again = subprocess.Popen(cmd, env=isolated_env(63), stdout=log, stderr=subprocess.STDOUT,
+                                 start_new_session=True)
+    try:
+        _finish(p, 180)
+    finally:
+        if again.poll() is None:
+            os.killpg(again.pid, signal.SIGINT)
+            again.wait(15)
+    m = json.loads((out / "metrics.json").read_text())
+    log = plant_log.read_text()
+    assert m["plant_end"]["state"] == "done", log
+    assert "command stale" in log and "holding trim" in log
+    assert log.count("commands arriving") >= 2, log     # the restarted controller's commands fly the vehicle
+    assert "rejoining" in (out / "logs" / "controller_restart.log").read_text()
+    assert m["plant_command_state"] == "fresh"
+    assert m["final_pos_error_m"] < 0.1, m["final_pos_error_m"]   # back on the slalom by the end
+    _no_process_left(out)
+
+
 BAD_FILES = {
     "syntax": ("/**:\n  ros__parameters:\n    dobc: [\n", "invalid parameter file"),
     "unknown_key": ("/**:\n  ros__parameters:\n    faults:\n      odometry_nosie_std: [0.1, 0.1, 0.1, 0.1]\n",

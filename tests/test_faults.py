@@ -214,3 +214,38 @@ def test_violent_gust_ends_the_run_with_a_report_not_nan():
     res = simulate(cfg)
     assert res.end_reason.startswith(("diverged", "infeasible")), res.end_reason
     assert res.t[-1] < 5.0 and np.all(np.isfinite(res.u))
+
+
+# --- property: the validators never fail with anything but ParameterError -------------
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+from heli_sim.faults import PARAMETER_NAMES  # noqa: E402
+from heli_sim.safety import command_problem  # noqa: E402
+
+_values = st.one_of(st.none(), st.booleans(), st.integers(-10, 10), st.floats(allow_nan=True, allow_infinity=True),
+                    st.text(max_size=8), st.lists(st.floats(allow_nan=True), max_size=13),
+                    st.sampled_from(["none", "delta_col", "step", "dryden", "one_minus_cos"]))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.dictionaries(st.sampled_from(PARAMETER_NAMES + ("typo_key",)), _values, max_size=6))
+def test_fault_validator_accepts_or_names_the_problem(params):
+    try:
+        cfg = FaultConfig.from_parameters({f"faults.{k}": v for k, v in params.items()})
+    except ParameterError as exc:
+        assert "faults." in str(exc)
+        return
+    # Accepted: every number finite and in its documented range, and the injector runs on it.
+    assert 0.0 <= cfg.odometry_drop_rate < 1.0 and 0.0 <= cfg.command_drop_rate < 1.0
+    assert all(math.isfinite(v) for v in (*cfg.odometry_noise_std, *cfg.odometry_bias, *cfg.gust_amplitude_m_s2))
+    inj = FaultInjector(cfg, 0.01)
+    assert np.all(np.isfinite(inj.measure(np.zeros(12))))
+    assert np.all(np.isfinite(inj.actuate(0.0, np.zeros(4))))
+
+
+@given(st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=4, max_size=4))
+def test_command_check_refuses_exactly_the_non_finite_and_out_of_range(u):
+    u = np.array(u)
+    bad = command_problem(u)
+    ok = bool(np.all(np.isfinite(u)) and np.max(np.abs(u)) <= math.pi / 2)
+    assert (bad is None) == ok

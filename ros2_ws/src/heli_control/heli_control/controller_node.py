@@ -31,7 +31,10 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from heli_control.config import RunConfig
 from heli_control.node_common import declare_run_parameters
-from heli_control.trajectories import ReferenceSample
+from heli_control.trajectories import ReferenceSample, Rejoin
+
+#: Realtime: a first odometry later than this means the controller (re)started mid-run: it rejoins smoothly.
+REJOIN_AFTER_S = 0.5
 from heli_msgs_py import codecs, topics
 from heli_msgs_py.health import ERROR, OK, WARN, NodeHealth, StampGuard
 from heli_msgs_py.jitter import period_stats
@@ -87,6 +90,8 @@ class ControllerNode(Node):
         self.health.set(controller=self.cfg.controller, variant=self.cfg.variant, mode=self.timing.mode)
         self._odom_guard = StampGuard()
         self.u_last = None
+        self.rejoin: Rejoin | None = None
+        self._first_sample = True
         self.ticks: list[float] = []
         if self.lockstep:
             wall_timer(self, 0.5, self._check_inputs)
@@ -186,7 +191,18 @@ class ControllerNode(Node):
             self.cfg, self._rebuild = self._rebuild, None
             self.controller = self.cfg.build_controller()
             self.get_logger().info("parameters changed: controller rebuilt")
-        u = self.controller.compute(x, ReferenceSample.from_array(stamp * 1e-9, ref), d_hat)
+        sample = ReferenceSample.from_array(stamp * 1e-9, ref)
+        if self._first_sample:
+            self._first_sample = False
+            if not self.lockstep and stamp * 1e-9 > REJOIN_AFTER_S:
+                self.rejoin = Rejoin(stamp * 1e-9, x, self.cfg.reference_start_blend_s)
+                err = float(np.linalg.norm(x[0:3] - sample.pos))
+                self.get_logger().warn(f"started mid-run at t={stamp * 1e-9:.3f} s ({err:.2f} m from the reference): "
+                                       f"rejoining it over {self.cfg.reference_start_blend_s:g} s")
+                self.health.set(rejoined_at_s=stamp * 1e-9)
+        if self.rejoin is not None:
+            sample = self.rejoin(sample)
+        u = self.controller.compute(x, sample, d_hat)
         self.ticks.append(time.monotonic())
         if not np.all(np.isfinite(u)):
             # Never send a NaN to the plant: say so and stay silent (the plant holds, then trims).

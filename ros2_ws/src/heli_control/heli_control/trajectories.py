@@ -290,3 +290,37 @@ def step(from_m=(0.0, 0.0, 0.0), to_m=(5.0, 0.0, 0.0), t_step_s: float = 5.0, du
          start=None, start_blend_s: float = 4.0) -> BlendedTrajectory:
     """Hold ``from_m``, then a C⁴ step of ``duration_s`` to ``to_m`` that ends at t_step_s + duration_s."""
     return waypoints([(t_step_s, *from_m, 0.0), (t_step_s + duration_s, *to_m, 0.0)], start, start_blend_s)
+
+
+class Rejoin:
+    """A controller that starts mid-run (a restart) rejoins the reference it is given smoothly.
+
+    The reference handed to the controller is blended, over ``width_s`` from the
+    first sample t0, from the vehicle's own motion at t0 (constant velocity from
+    its position, heading held) into the received reference, with the C⁴
+    smootherstep σ((t - t0)/width) and the Leibniz rule up to the order the
+    sample carries (position, velocity, acceleration; yaw, rate, acceleration):
+    the same construction as the corrected start at t = 0. Without it, a fresh
+    controller meets metres of tracking error at once and its virtual controls
+    (68)/(73) demand |R_1d| > 1 and commands of radians.
+    """
+
+    def __init__(self, t0: float, state: np.ndarray, width_s: float = 4.0):
+        self.t0, self.width = float(t0), float(width_s)
+        self.p0, self.v0 = np.array(state[0:3], dtype=float), np.array(state[3:6], dtype=float)
+        self.yaw0 = float(state[8])
+
+    def __call__(self, ref: ReferenceSample) -> ReferenceSample:
+        dt = ref.t - self.t0
+        if dt >= self.width:
+            return ref
+        sig = _scaled_smootherstep(max(0.0, dt) / self.width, self.width)
+        own = [self.p0 + self.v0 * dt, self.v0, np.zeros(3)]
+        theirs = [ref.pos, ref.vel, ref.acc]
+        # yaw: the received yaw unwrapped next to the held heading, so the blend turns the short way
+        yaw_ref = self.yaw0 + math.remainder(ref.yaw - self.yaw0, 2.0 * math.pi)
+        own_yaw, their_yaw = [self.yaw0, 0.0, 0.0], [yaw_ref, ref.yaw_rate, ref.yaw_acc]
+        blend = lambda a, b: [a[n] + sum(_BINOM[n][k] * sig[k] * (b[n - k] - a[n - k]) for k in range(n + 1))  # noqa: E731
+                              for n in range(3)]
+        p, y = blend(own, theirs), blend(own_yaw, their_yaw)
+        return ReferenceSample(ref.t, p[0], p[1], p[2], y[0], y[1], y[2])
