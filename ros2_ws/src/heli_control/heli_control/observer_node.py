@@ -46,6 +46,7 @@ class ObserverNode(Node):
         self.health = NodeHealth(self)
         self._odom_guard = StampGuard()
         self._command_wall: float | None = None
+        self._u_valid = np.zeros(4)
         self._on_trim = False
         self.get_logger().info(f"observer up: mode {self.timing.mode}, {self.cfg.control_rate_hz:g} Hz")
 
@@ -58,8 +59,12 @@ class ObserverNode(Node):
         except codecs.MessageError as exc:
             return self._reject(topics.COMMAND, exc)
         bad = command_problem(u)
-        if bad:  # the plant refuses it too: the rotor never saw it
-            return self._reject(topics.COMMAND, bad)
+        if bad:  # the plant refuses it too and keeps its last valid command: so does the observer's model
+            self._reject(topics.COMMAND, bad)
+            if not self.lockstep:
+                return
+            u = self._u_valid
+        self._u_valid = u
         if self.lockstep:
             self.commands[stamp] = u
             self._drain()
