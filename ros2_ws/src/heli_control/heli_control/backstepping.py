@@ -24,13 +24,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any, NamedTuple, Sequence
 
 import numpy as np
 
 from heli_control.super_twisting import StaDifferentiator
 from heli_control.trajectories import ReferenceSample
-from heli_sim.model import (ATT, POS, RATE, VEL, HelicopterParams, euler_rate_matrix, gyroscopic,
-                            rotation_matrix, specific_thrust)
+from heli_sim.columns import SCALAR
+from heli_sim.model import (HelicopterParams, ModelCoefficients, angular_accel_columns, euler_rate_columns,
+                            rotation_columns)
 
 
 @dataclass
@@ -73,6 +75,30 @@ class ControllerStatus:
     omega1d: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
 
+class BacksteppingCoefficients(NamedTuple):
+    """The controller's model (Table 1) as its column equations use it: floats, or (N,) arrays for a batch."""
+
+    model: ModelCoefficients
+    b1_inv: tuple          # B_1⁻¹ (2x2, rows) of (77), (82)
+    n_col: Any             # B[2, 0]
+    n_ped: Any             # B[2, 3], N_ped of (56), (81)
+    n_r: Any               # A[2, 2], N_r of (56)
+
+    @classmethod
+    def of(cls, params: HelicopterParams) -> "BacksteppingCoefficients":
+        b1_inv = np.linalg.inv(params.B[:2, 1:3])
+        return cls(params.coefficients, tuple(tuple(float(v) for v in row) for row in b1_inv),
+                   float(params.B[2, 0]), float(params.B[2, 3]), float(params.A[2, 2]))
+
+    @classmethod
+    def stack(cls, params: Sequence[HelicopterParams]) -> "BacksteppingCoefficients":
+        each = [cls.of(p) for p in params]
+        col = lambda get: np.array([get(c) for c in each])  # noqa: E731
+        return cls(ModelCoefficients.stack(params),
+                   tuple(tuple(col(lambda c, i=i, j=j: c.b1_inv[i][j]) for j in range(2)) for i in range(2)),
+                   col(lambda c: c.n_col), col(lambda c: c.n_ped), col(lambda c: c.n_r))
+
+
 class BacksteppingController:
     """u = u_equ + u_smc (88) for the state x, reference ``ref`` and disturbance estimate ``d_hat``.
 
@@ -82,13 +108,17 @@ class BacksteppingController:
         The controller's model (Table 1).
     gains : mapping
         k_z, k_psi, k_p1 (2,), k_v1 (2,), k_r1 (2,), k1_68, k2_68, k1_73, k2_73.
-    altitude_law, yaw_law, omega1_law : callables (s, h) -> v
+    altitude_law, yaw_law, omega1_law : laws with ``advance(xp, s, z, h)``
         Sliding laws for (80), (81), (82).
     period_s : float
         Control period h (the differentiators and laws are discretised with it).
     horizontal_thrust : "commanded" | "equivalent"
         Which δ_col forms the thrust T of (68)/(73): the full command (paper) or
         its equivalent part δ_col,equ (for discontinuous sliding laws).
+
+    The law itself is :meth:`compute_columns`, written once on columns: the
+    scalar :meth:`compute` calls it on floats, :mod:`heli_control.batch` on
+    (N,) arrays of N runs.
     """
 
     def __init__(self, params: HelicopterParams, gains, altitude_law, yaw_law, omega1_law,
@@ -100,8 +130,8 @@ class BacksteppingController:
         self.horizontal_thrust = horizontal_thrust
         self.params = params
         self.h = period_s
-        self.k_z = gains.k_z
-        self.k_psi = gains.k_psi
+        self.k_z = float(gains.k_z)
+        self.k_psi = float(gains.k_psi)
         self.k_p1 = np.asarray(gains.k_p1, dtype=float)
         self.k_v1 = np.asarray(gains.k_v1, dtype=float)
         self.k_r1 = np.asarray(gains.k_r1, dtype=float)
@@ -117,126 +147,146 @@ class BacksteppingController:
         self.A1 = params.A[:2, :2]
         self.n_col, self.n_ped = B[2, 0], B[2, 3]
         self.n_r = params.A[2, 2]
+        self.coefficients = BacksteppingCoefficients.of(params)
         self.u_prev = np.zeros(4)
         self.status = ControllerStatus()
+        self._state = self.initial_state(0.0)
+
+    def initial_state(self, zero):
+        """States of the three laws and the two differentiators, as columns (``zero``: 0.0 or (N,) zeros)."""
+        return (self.altitude_law.initial_state(zero), self.yaw_law.initial_state(zero),
+                self.omega1_law.initial_state(zero), None, None)
 
     def reset(self) -> None:
         for law in (self.altitude_law, self.yaw_law, self.omega1_law):
             law.reset()
         self.diff_r1d.reset()
         self.diff_omega1d.reset()
+        self._state = self.initial_state(0.0)
         self.u_prev = np.zeros(4)
 
     def compute(self, x: np.ndarray, ref: ReferenceSample, d_hat: np.ndarray) -> np.ndarray:
-        p, h, g = self.params, self.h, self.params.gravity_m_s2
-        status = ControllerStatus()
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(d_hat)) and np.all(np.isfinite(ref.as_array()))):
+        ref_a = ref.as_array()
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(d_hat)) and np.all(np.isfinite(ref_a))):
             # Never let a NaN into the laws' or differentiators' states (it would stay
             # there for good): hold the last command and report it.
-            status.saturated.append("non_finite_input")
-            self.status = status
+            self.status = ControllerStatus(saturated=["non_finite_input"])
             return self.u_prev.copy()
-        P, V, Theta, Omega = x[POS], x[VEL], x[ATT].copy(), x[RATE]
+        u, self._state, flags, r1d, omega1d = self.compute_columns(
+            SCALAR, self.coefficients, self._state, np.asarray(x, dtype=float).tolist(), ref_a.tolist(),
+            np.asarray(d_hat, dtype=float).tolist(), self.u_prev.tolist())
+        self.status = ControllerStatus([name for name, f in flags if f], np.array(r1d), np.array(omega1d))
+        self.u_prev = np.array(u)
+        return self.u_prev.copy()
+
+    def compute_columns(self, xp, c: BacksteppingCoefficients, state, x, ref, d_hat, u_prev):
+        """One control step on columns: (u (4), state', [(guard name, flag)], R_1d (2), Ω_1d (2)).
+
+        ``x``: 12 state columns; ``ref``: the 12 entries of ReferenceSample.as_array (floats);
+        ``d_hat``: 6 columns; ``u_prev``: the last command (4 columns); ``state``: from
+        :meth:`initial_state` or the previous call.
+        """
+        m, h, g = c.model, self.h, c.model.g
+        z_alt, z_yaw, z_om1, s_r1d, s_om1d = state
+        flags = []
+        P, V, Omega = x[0:3], x[3:6], x[9:12]
         # Guard: Assumption 5. Beyond the limit the angles are clipped for the
         # controller's own algebra (Π, 1/cosθ), never for the plant.
         lim = self.guards.max_abs_tilt_rad
-        if abs(Theta[0]) > lim or abs(Theta[1]) > lim:
-            status.saturated.append("attitude_beyond_assumption_5")
-            Theta[0:2] = np.clip(Theta[0:2], -lim, lim)
-        R = rotation_matrix(Theta)
-        Pi = euler_rate_matrix(Theta)
-        r33 = R[2, 2]
-        if abs(r33) < self.guards.min_abs_r33:
-            status.saturated.append("r33")
-            r33 = math.copysign(self.guards.min_abs_r33, r33)
+        phi, th, psi = x[6], x[7], x[8]
+        flags.append(("attitude_beyond_assumption_5", (xp.abs(phi) > lim) | (xp.abs(th) > lim)))
+        phi, th = xp.clip(phi, -lim, lim), xp.clip(th, -lim, lim)
+        x_c = [*x[0:6], phi, th, psi, *Omega]
+        cf, sf, ct, st = xp.cos(phi), xp.sin(phi), xp.cos(th), xp.sin(th)
+        R00, R01, R02, R10, R11, R12, _, _, r33 = rotation_columns(xp, phi, th, psi)   # R(Θ) of (2)
+        min_r33 = self.guards.min_abs_r33
+        low = xp.abs(r33) < min_r33
+        flags.append(("r33", low))
+        r33 = xp.where(low, xp.copysign(min_r33, r33), r33)
         w = V[2]
-        d_V, d_Om = d_hat[:3], d_hat[3:]
+        d_V, d_Om = d_hat[0:3], d_hat[3:6]
+        ref_pos, ref_vel, ref_acc = ref[0:3], ref[3:6], ref[6:9]
+        ref_yaw, ref_yaw_rate, ref_yaw_acc = ref[9], ref[10], ref[11]
 
         # --- Altitude subsystem (40)-(50) ---------------------------------
-        e_z = ref.pos[2] - P[2]                                   # (40)
-        w_d = ref.vel[2] + self.k_z * e_z                         # (44)
+        e_z = ref_pos[2] - P[2]                                   # (40)
+        w_d = ref_vel[2] + self.k_z * e_z                         # (44)
         e_w = w_d - w                                             # (41)
-        w_d_dot = ref.acc[2] + self.k_z * (ref.vel[2] - w)        # d/dt of (44)
-        denom = r33 * p.z_col
-        d_col_equ = (w_d_dot - g - r33 * (-g + p.z_w * w) - d_V[2]) / denom   # (48)
-        v_w = self.altitude_law(np.array([e_w]), h)[0]            # (85) on s_w = e_w (50)
-        d_col = d_col_equ - v_w / denom                           # (47), (80)
-        # T = -g + Z_w w + Z_col δ_col for (56), (68), (73). A discontinuous
+        w_d_dot = ref_acc[2] + self.k_z * (ref_vel[2] - w)        # d/dt of (44)
+        denom = r33 * m.z_col
+        d_col_equ = (w_d_dot - g - r33 * (-g + m.z_w * w) - d_V[2]) / denom   # (48)
+        v_w, z_alt = self.altitude_law.advance(xp, [e_w], z_alt, h)  # (85) on s_w = e_w (50)
+        d_col = d_col_equ - v_w[0] / denom                        # (47), (80)
+        # T = -g + Z_w w + Z_col δ_col (13) for (56), (68), (73). A discontinuous
         # switching term (BSMC) would make T, and so R_1d, jump every sample:
         # such a controller uses the equivalent part of δ_col here instead.
-        thrust = specific_thrust(p, w, d_col if self.horizontal_thrust == "commanded" else d_col_equ)
-        if abs(thrust) < self.guards.min_abs_thrust_m_s2:
-            status.saturated.append("thrust")
-            thrust = math.copysign(self.guards.min_abs_thrust_m_s2, thrust if thrust != 0 else -1.0)
+        thrust = -g + m.z_w * w + m.z_col * (d_col if self.horizontal_thrust == "commanded" else d_col_equ)
+        min_t = self.guards.min_abs_thrust_m_s2
+        low = xp.abs(thrust) < min_t
+        flags.append(("thrust", low))
+        thrust = xp.where(low, xp.copysign(min_t, xp.where(thrust != 0.0, thrust, -1.0)), thrust)
 
         # --- Horizontal subsystem (59)-(79) ----------------------------------
-        e_p1 = ref.pos[:2] - P[:2]                                # (59)
-        v1d = ref.vel[:2] + self.k_p1 * e_p1                      # (63)
-        e_v1 = v1d - V[:2]                                        # (60)
-        v1d_dot = ref.acc[:2] + self.k_p1 * (ref.vel[:2] - V[:2])
-        r1d = (v1d_dot - d_V[:2] + self.k_v1 * e_v1 + e_p1) / thrust          # (68)
+        k_p1, k_v1, k_r1 = self.k_p1.tolist(), self.k_v1.tolist(), self.k_r1.tolist()
+        e_p1 = [ref_pos[i] - P[i] for i in (0, 1)]                                # (59)
+        v1d = [ref_vel[i] + k_p1[i] * e_p1[i] for i in (0, 1)]                    # (63)
+        e_v1 = [v1d[i] - V[i] for i in (0, 1)]                                    # (60)
+        v1d_dot = [ref_acc[i] + k_p1[i] * (ref_vel[i] - V[i]) for i in (0, 1)]
+        r1d = [(v1d_dot[i] - d_V[i] + k_v1[i] * e_v1[i] + e_p1[i]) / thrust for i in (0, 1)]   # (68)
         tl = self.corrections.tilt_limit_rad
         if tl > 0.0:
-            n = float(np.hypot(r1d[0], r1d[1]))
-            if n > math.sin(tl):
-                status.saturated.append("r1d")
-                r1d = r1d * (math.sin(tl) / n)
-        r1 = R[:2, 2]                                             # [r13 r23]
-        e_r1 = r1d - r1                                           # (66)
-        r1d_dot = self.diff_r1d(r1d, h)                           # (89) on (68)
-        Pi1 = np.array([[-R[0, 1], R[0, 0]], [-R[1, 1], R[1, 0]]])
-        det = Pi1[0, 0] * Pi1[1, 1] - Pi1[0, 1] * Pi1[1, 0]       # equals r33
-        if abs(det) < self.guards.min_abs_r33:
-            status.saturated.append("pi1")
-            det = math.copysign(self.guards.min_abs_r33, det if det != 0 else 1.0)
-        Pi1_inv = np.array([[Pi1[1, 1], -Pi1[0, 1]], [-Pi1[1, 0], Pi1[0, 0]]]) / det
-        omega1d = Pi1_inv @ (r1d_dot + self.corrections.cross_term_scale * e_v1 * thrust
-                             + self.k_r1 * e_r1)                  # (73)
-        omega1d_dot = self.diff_omega1d(omega1d, h)               # (89) on (73)
-        omega1 = Omega[:2]
-        e_om1 = omega1d - omega1                                  # (71)
-        f1 = gyroscopic(p, Omega)[:2]
-        u1_equ = self.B1_inv @ (omega1d_dot - f1 - self.A1 @ omega1 - d_Om[:2])   # (77)
-        v_om1 = self.omega1_law(e_om1, h)                         # (85) on s_Ω1 = e_Ω1 (79)
-        u1 = u1_equ - self.B1_inv @ v_om1                         # (76), (82)
+            n = xp.sqrt(r1d[0] * r1d[0] + r1d[1] * r1d[1])
+            over = n > math.sin(tl)
+            flags.append(("r1d", over))
+            scale = math.sin(tl) / xp.where(over, n, 1.0)
+            r1d = [xp.where(over, v * scale, v) for v in r1d]
+        e_r1 = [r1d[0] - R02, r1d[1] - R12]                      # (66), r1 = [r13 r23]
+        r1d_dot, s_r1d = self.diff_r1d.advance(xp, r1d, s_r1d, h)    # (89) on (68)
+        # Π1 = [[-r12, r11], [-r22, r21]]; det Π1 = r33 (up to round-off)
+        det = (-R01) * R10 - R00 * (-R11)
+        low = xp.abs(det) < min_r33
+        flags.append(("pi1", low))
+        det = xp.where(low, xp.copysign(min_r33, xp.where(det != 0.0, det, 1.0)), det)
+        cts = self.corrections.cross_term_scale
+        rhs = [r1d_dot[i] + cts * e_v1[i] * thrust + k_r1[i] * e_r1[i] for i in (0, 1)]
+        omega1d = [R10 / det * rhs[0] + (-R00) / det * rhs[1],   # (73): Π1⁻¹ (...)
+                   R11 / det * rhs[0] + (-R01) / det * rhs[1]]
+        omega1d_dot, s_om1d = self.diff_omega1d.advance(xp, omega1d, s_om1d, h)   # (89) on (73)
+        e_om1 = [omega1d[0] - Omega[0], omega1d[1] - Omega[1]]   # (71)
+        f1 = angular_accel_columns(m, x, (0.0, 0.0, 0.0, 0.0))   # -J⁻¹ Ω × JΩ + AΩ of (15)
+        inner = [omega1d_dot[i] - f1[i] - d_Om[i] for i in (0, 1)]
+        (bi00, bi01), (bi10, bi11) = c.b1_inv
+        v_om1, z_om1 = self.omega1_law.advance(xp, e_om1, z_om1, h)   # (85) on s_Ω1 = e_Ω1 (79)
+        u_lon = (bi00 * inner[0] + bi01 * inner[1]) - (bi00 * v_om1[0] + bi01 * v_om1[1])   # (77), (76), (82)
+        u_lat = (bi10 * inner[0] + bi11 * inner[1]) - (bi10 * v_om1[0] + bi11 * v_om1[1])
 
         # --- Yaw subsystem (51)-(58) ---------------------------------------
-        phi, th = Theta[0], Theta[1]
-        cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(th), math.sin(th)
-        theta_dot = Pi @ Omega
-        q, r = Omega[1], Omega[2]
-        e_psi = _wrap(ref.yaw - Theta[2])
-        a_yaw = ref.yaw_rate + self.k_psi * e_psi
+        theta_dot = euler_rate_columns(xp, x_c)                   # Π(Θ) Ω, (14)
+        p_, q, r = Omega
+        e_psi = xp.atan2(xp.sin(ref_yaw - psi), xp.cos(ref_yaw - psi))   # wrapped to (-π, π]
+        a_yaw = ref_yaw_rate + self.k_psi * e_psi
         r_d = (ct / cf) * a_yaw - (sf / cf) * q                   # (52)
         e_r = r_d - r
         # ṙ_d, analytic; its q̇ is taken as Ω̇_1d,q, the rate the horizontal
         # channel has just commanded (the inner loop makes q follow q_d).
-        a_yaw_dot = ref.yaw_acc + self.k_psi * (ref.yaw_rate - theta_dot[2])
+        a_yaw_dot = ref_yaw_acc + self.k_psi * (ref_yaw_rate - theta_dot[2])
         ct_cf_dot = (-st * theta_dot[1] * cf + ct * sf * theta_dot[0]) / (cf * cf)
         r_d_dot = (ct_cf_dot * a_yaw + (ct / cf) * a_yaw_dot
                    - theta_dot[0] / (cf * cf) * q - (sf / cf) * omega1d_dot[1])
-        jx, jy, jz = p.inertia_kg_m2
-        coupling = (jy - jx) / jz * Omega[0] * q
-        d_ped_equ = (r_d_dot + coupling - self.n_r * r - self.n_col * d_col - d_Om[2]) / self.n_ped  # (56)
-        v_r = self.yaw_law(np.array([e_r]), h)[0]                 # (85) on s_r = e_r (58)
-        d_ped = d_ped_equ - v_r / self.n_ped                      # (55), (81)
+        coupling = (m.jy - m.jx) / m.jz * p_ * q
+        d_ped_equ = (r_d_dot + coupling - c.n_r * r - c.n_col * d_col - d_Om[2]) / c.n_ped   # (56)
+        v_r, z_yaw = self.yaw_law.advance(xp, [e_r], z_yaw, h)   # (85) on s_r = e_r (58)
+        d_ped = d_ped_equ - v_r[0] / c.n_ped                      # (55), (81)
 
-        u = np.array([d_col, u1[0], u1[1], d_ped])                # (88): [δ_col δ_lon δ_lat δ_ped]
-        if not np.all(np.isfinite(u)):
-            # Never hand a NaN to the plant: hold the last command and say so.
-            status.saturated.append("non_finite_command")
-            u = self.u_prev.copy()
-        if self.actuator_limit_rad is not None:
-            clipped = np.clip(u, -self.actuator_limit_rad, self.actuator_limit_rad)
-            if np.any(clipped != u):
-                status.saturated.append("actuator")
+        u = [d_col, u_lon, u_lat, d_ped]                          # (88): [δ_col δ_lon δ_lat δ_ped]
+        # Never hand a NaN to the plant: hold the last command and say so.
+        bad = xp.nonfinite(d_col) | xp.nonfinite(u_lon) | xp.nonfinite(u_lat) | xp.nonfinite(d_ped)
+        flags.append(("non_finite_command", bad))
+        u = [xp.where(bad, a, b) for a, b in zip(u_prev, u)]
+        lim_u = self.actuator_limit_rad
+        if lim_u is not None:
+            clipped = [xp.clip(v, -lim_u, lim_u) for v in u]
+            flags.append(("actuator", (clipped[0] != u[0]) | (clipped[1] != u[1]) | (clipped[2] != u[2])
+                          | (clipped[3] != u[3])))
             u = clipped
-        status.r1d, status.omega1d = r1d, omega1d
-        self.status = status
-        self.u_prev = u
-        return u
-
-
-def _wrap(angle: float) -> float:
-    """Angle to (-π, π]."""
-    return math.atan2(math.sin(angle), math.cos(angle))
+        return u, (z_alt, z_yaw, z_om1, s_r1d, s_om1d), flags, r1d, omega1d

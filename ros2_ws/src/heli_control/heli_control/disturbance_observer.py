@@ -13,8 +13,8 @@ from __future__ import annotations
 import numpy as np
 
 from heli_control.super_twisting import SuperTwistingObserver
-from heli_sim.model import (RATE, VEL, HelicopterParams, angular_accel_nominal,
-                            translational_accel_nominal)
+from heli_sim.columns import SCALAR
+from heli_sim.model import HelicopterParams, ModelCoefficients, angular_accel_columns, translational_accel_columns
 
 
 class DisturbanceObserver:
@@ -28,19 +28,39 @@ class DisturbanceObserver:
         self.h = period_s
         self.obs_v = SuperTwistingObserver(3, lam_v, alpha_v)
         self.obs_omega = SuperTwistingObserver(3, lam_omega, alpha_omega)
-        self._x_prev: np.ndarray | None = None
+        self._state = self.initial_state()
         self._u = np.zeros(4)
 
     def set_command(self, u: np.ndarray) -> None:
         self._u = np.array(u, dtype=float)
 
+    def initial_state(self):
+        """Nothing seen yet: the first update initialises x̂ = x (no propagation)."""
+        return None
+
+    def update_columns(self, xp, c: ModelCoefficients, state, x, u_prev):
+        """(d̂ columns (6), state') for the measured state columns x(t_k).
+
+        ``state`` is None before the first sample, else (x(t_{k-1}), V̂, z_V, e_V, d̂_V, Ω̂, z_Ω, e_Ω, d̂_Ω);
+        ``u_prev`` is the command held over [t_{k-1}, t_k].
+        """
+        ov, oo = self.obs_v, self.obs_omega
+        if state is None:
+            xv_hat, zv = list(x[3:6]), [0.0 * v for v in x[3:6]]
+            xo_hat, zo = list(x[9:12]), [0.0 * v for v in x[9:12]]
+        else:
+            x_prev, xv_hat, zv, ev, dv, xo_hat, zo, eo, do = state
+            # Known part of (29)/(30) at the previous sample, held over the period.
+            xv_hat, zv = ov.propagate_columns(xp, translational_accel_columns(xp, c, x_prev, u_prev),
+                                              xv_hat, zv, ev, dv, self.h)
+            xo_hat, zo = oo.propagate_columns(xp, angular_accel_columns(c, x_prev, u_prev),
+                                              xo_hat, zo, eo, do, self.h)
+        ev, dv = ov.estimate_columns(xp, x[3:6], xv_hat, zv)
+        eo, do = oo.estimate_columns(xp, x[9:12], xo_hat, zo)
+        return [*dv, *do], (list(x), xv_hat, zv, ev, dv, xo_hat, zo, eo, do)
+
     def update(self, x: np.ndarray) -> np.ndarray:
         """d̂(t_k) (6,) for the measured state x(t_k)."""
-        if self._x_prev is not None:
-            # Known part of (29)/(30) at the previous sample, held over the period.
-            self.obs_v.propagate(translational_accel_nominal(self.params, self._x_prev, self._u), self.h)
-            self.obs_omega.propagate(angular_accel_nominal(self.params, self._x_prev, self._u), self.h)
-        self._x_prev = np.array(x, dtype=float)
-        d_v = self.obs_v.estimate(x[VEL])
-        d_omega = self.obs_omega.estimate(x[RATE])
-        return np.concatenate([d_v, d_omega])
+        d_hat, self._state = self.update_columns(SCALAR, self.params.coefficients, self._state,
+                                                 np.asarray(x, dtype=float).tolist(), self._u.tolist())
+        return np.array(d_hat)

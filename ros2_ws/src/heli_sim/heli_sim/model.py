@@ -18,11 +18,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
 from heli_msgs_py.frames import euler_zyx_to_matrix
+from heli_sim.columns import SCALAR
 from heli_msgs_py.param_file import ParameterError, as_float, as_vector, check_unknown
 
 #: Index slices of the state vector.
@@ -54,11 +55,13 @@ class HelicopterParams:
     A: np.ndarray = field(init=False, repr=False, compare=False)
     B: np.ndarray = field(init=False, repr=False, compare=False)
     J: np.ndarray = field(init=False, repr=False, compare=False)
+    coefficients: "ModelCoefficients" = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "A", np.diag(np.asarray(self.a_diag, dtype=float)))
         object.__setattr__(self, "B", np.asarray(self.b_matrix, dtype=float).reshape(3, 4))
         object.__setattr__(self, "J", np.asarray(self.inertia_kg_m2, dtype=float))
+        object.__setattr__(self, "coefficients", ModelCoefficients.of(self))
 
     # Names as they appear in the ROS parameter file.
     PARAMETER_NAMES = ("mass_kg", "gravity_m_s2", "z_w", "z_col", "inertia_kg_m2", "a_diag", "b_matrix")
@@ -100,6 +103,23 @@ class HelicopterParams:
             z_col=self.z_col, inertia_kg_m2=tuple(j * inertia_factor for j in self.inertia_kg_m2),
             a_diag=self.a_diag, b_matrix=self.b_matrix)
 
+    def with_mass_factor(self, factor: float) -> "HelicopterParams":
+        """The same rotor on an airframe ``factor`` times as heavy (mass and inertia scaled alike).
+
+        Forces and moments stay, so what (13) and (15) divide by mass or inertia
+        scales by 1/factor: Z_w, Z_col (specific thrust) and A, B (moments per
+        inertia). The Monte Carlo campaign varies the plant this way while the
+        controller keeps the nominal model.
+        """
+        if not factor > 0.0:
+            raise ValueError(f"mass factor must be > 0, got {factor}")
+        inv = 1.0 / factor
+        return HelicopterParams(
+            mass_kg=self.mass_kg * factor, gravity_m_s2=self.gravity_m_s2, z_w=self.z_w * inv,
+            z_col=self.z_col * inv, inertia_kg_m2=tuple(j * factor for j in self.inertia_kg_m2),
+            a_diag=tuple(a * inv for a in self.a_diag),
+            b_matrix=tuple(tuple(b * inv for b in row) for row in self.b_matrix))
+
 
 def rotation_matrix(theta: np.ndarray) -> np.ndarray:
     """R(Θ) of eq. (2): body FRD to world NED, Z-Y-X Euler angles."""
@@ -140,52 +160,106 @@ def gyroscopic(params: HelicopterParams, omega: np.ndarray) -> np.ndarray:
     ])
 
 
+class ModelCoefficients(NamedTuple):
+    """The numbers of Table 1 as the column equations use them: floats for one run, (N,) arrays for a batch."""
+
+    g: Any
+    z_w: Any
+    z_col: Any
+    jx: Any
+    jy: Any
+    jz: Any
+    a1: Any
+    a2: Any
+    a3: Any
+    b: Any          # 3 rows of 4 (B of (10), row-major)
+
+    @classmethod
+    def of(cls, params: "HelicopterParams") -> "ModelCoefficients":
+        jx, jy, jz = (float(v) for v in params.inertia_kg_m2)
+        a1, a2, a3 = (float(v) for v in params.a_diag)
+        return cls(float(params.gravity_m_s2), float(params.z_w), float(params.z_col), jx, jy, jz, a1, a2, a3,
+                   tuple(tuple(float(v) for v in row) for row in params.b_matrix))
+
+    @classmethod
+    def stack(cls, params: "Sequence[HelicopterParams]") -> "ModelCoefficients":
+        """One (N,) array per coefficient, for N runs."""
+        each = [cls.of(p) for p in params]
+        cols = [np.array([getattr(c, f) for c in each]) for f in cls._fields[:-1]]
+        b = tuple(tuple(np.array([c.b[i][j] for c in each]) for j in range(4)) for i in range(3))
+        return cls(*cols, b)
+
+
+def rotation_columns(xp, phi, th, psi):
+    """R(Θ) of eq. (2), Z-Y-X, as its 9 entries row by row (r11 r12 r13 r21 ... r33)."""
+    cf, sf = xp.cos(phi), xp.sin(phi)
+    ct, st = xp.cos(th), xp.sin(th)
+    cp, sp = xp.cos(psi), xp.sin(psi)
+    return (ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp,
+            ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp,
+            -st, sf * ct, cf * ct)
+
+
+def translational_accel_columns(xp, c: ModelCoefficients, x, u):
+    """g e3 + R(Θ) e3 T, eq. (13) without d_V, with T = -g + Z_w w + Z_col δ_col; returns 3 columns.
+
+    ``x`` is a sequence of the 12 state columns, ``u`` of the 4 input columns.
+    """
+    _, _, r13, _, _, r23, _, _, r33 = rotation_columns(xp, x[6], x[7], x[8])
+    thrust = -c.g + c.z_w * x[5] + c.z_col * u[0]                    # T of (13)
+    return r13 * thrust, r23 * thrust, c.g + r33 * thrust            # g e3 + R e3 T
+
+
+def euler_rate_columns(xp, x):
+    """Θ̇ = Π(Θ) Ω, eq. (14) with Π of (3); returns 3 columns."""
+    phi, th, p, q, r = x[6], x[7], x[9], x[10], x[11]
+    cf, sf = xp.cos(phi), xp.sin(phi)
+    ct, st = xp.cos(th), xp.sin(th)
+    return (p + (sf * q + cf * r) * (st / ct),
+            cf * q - sf * r,
+            (sf * q + cf * r) / ct)
+
+
+def angular_accel_columns(c: ModelCoefficients, x, u):
+    """-J⁻¹ Ω × JΩ + AΩ + Bu, eq. (15) without d_Ω (J diagonal); returns 3 columns."""
+    p, q, r = x[9], x[10], x[11]
+    d_col, d_lon, d_lat, d_ped = u
+    (b10, b11, b12, b13), (b20, b21, b22, b23), (b30, b31, b32, b33) = c.b
+    return (-(c.jz - c.jy) / c.jx * q * r + c.a1 * p + b10 * d_col + b11 * d_lon + b12 * d_lat + b13 * d_ped,
+            -(c.jx - c.jz) / c.jy * p * r + c.a2 * q + b20 * d_col + b21 * d_lon + b22 * d_lat + b23 * d_ped,
+            -(c.jy - c.jx) / c.jz * p * q + c.a3 * r + b30 * d_col + b31 * d_lon + b32 * d_lat + b33 * d_ped)
+
+
+def derivative_columns(xp, c: ModelCoefficients, x, u, d):
+    """ẋ of eqs (12)-(15) as 12 columns: d = [d_V d_Ω] enters (13) and (15) additively."""
+    av = translational_accel_columns(xp, c, x, u)
+    ew = euler_rate_columns(xp, x)
+    aw = angular_accel_columns(c, x, u)
+    return (x[3], x[4], x[5],                                        # (12)
+            av[0] + d[0], av[1] + d[1], av[2] + d[2],                # (13)
+            ew[0], ew[1], ew[2],                                     # (14)
+            aw[0] + d[3], aw[1] + d[4], aw[2] + d[5])                # (15)
+
+
 def translational_accel_nominal(params: HelicopterParams, x: np.ndarray, u: np.ndarray) -> np.ndarray:
     """g e3 + R(Θ) e3 T, eq. (13) without d_V."""
-    R = rotation_matrix(x[ATT])
-    thrust = specific_thrust(params, x[5], u[0])
-    acc = R[:, 2] * thrust
-    acc[2] += params.gravity_m_s2
-    return acc
+    return np.array(translational_accel_columns(SCALAR, params.coefficients, x.tolist(), u.tolist()))
 
 
 def angular_accel_nominal(params: HelicopterParams, x: np.ndarray, u: np.ndarray) -> np.ndarray:
     """-J⁻¹ Ω × JΩ + AΩ + Bu, eq. (15) without d_Ω."""
-    omega = x[RATE]
-    return gyroscopic(params, omega) + params.A @ omega + params.B @ u
+    return np.array(angular_accel_columns(params.coefficients, x.tolist(), u.tolist()))
 
 
 def derivatives(params: HelicopterParams, x: np.ndarray, u: np.ndarray, d: np.ndarray) -> np.ndarray:
     """ẋ of eqs (12)-(15) for state x (12,), input u (4,) and disturbance d = [d_V d_Ω] (6,).
 
-    Written out in floats (it runs four times per RK4 step, where numpy's
-    per-call cost on 3-vectors would dominate); the tests check it against the
-    matrix forms R(Θ) (2), Π(Θ) (3), A and B (9)-(10).
+    Evaluated on floats through :func:`derivative_columns` (it runs four times
+    per RK4 step, where numpy's per-call cost on 3-vectors would dominate);
+    the batch engine calls the same function on (N,) columns. The tests check
+    it against the matrix forms R(Θ) (2), Π(Θ) (3), A and B (9)-(10).
     """
-    _, _, _, vn, ve, vd, phi, th, psi, p, q, r = x.tolist()
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(th), math.sin(th)
-    cp, sp = math.cos(psi), math.sin(psi)
-    d_col, d_lon, d_lat, d_ped = u.tolist()
-    du, dv, dw, dp, dq, dr = d.tolist()
-    g = params.gravity_m_s2
-    thrust = -g + params.z_w * vd + params.z_col * d_col          # T of (13)
-    jx, jy, jz = params.inertia_kg_m2
-    a1, a2, a3 = params.a_diag
-    (b10, b11, b12, b13), (b20, b21, b22, b23), (b30, b31, b32, b33) = params.b_matrix
-    tt = st / ct
-    return np.array([
-        vn, ve, vd,                                                   # (12)
-        (cf * st * cp + sf * sp) * thrust + du,                      # (13): R e3 T + d_V
-        (cf * st * sp - sf * cp) * thrust + dv,
-        g + cf * ct * thrust + dw,
-        p + (sf * q + cf * r) * tt,                                    # (14): Π(Θ) Ω
-        cf * q - sf * r,
-        (sf * q + cf * r) / ct,
-        -(jz - jy) / jx * q * r + a1 * p + b10 * d_col + b11 * d_lon + b12 * d_lat + b13 * d_ped + dp,  # (15)
-        -(jx - jz) / jy * p * r + a2 * q + b20 * d_col + b21 * d_lon + b22 * d_lat + b23 * d_ped + dq,
-        -(jy - jx) / jz * p * q + a3 * r + b30 * d_col + b31 * d_lon + b32 * d_lat + b33 * d_ped + dr,
-    ])
+    return np.array(derivative_columns(SCALAR, params.coefficients, x.tolist(), u.tolist(), d.tolist()))
 
 
 def initial_state(position_m=(8.0, 2.0, 1.0), euler_rad=(0.0, 0.0, 0.2)) -> np.ndarray:
