@@ -12,7 +12,7 @@ function of *columns* and an operations namespace ``xp``:
 Branches of a guard are written as ``xp.where(cond, a, b)`` with both sides
 finite, so the same source serves both. Only functions that give the same
 bits on floats and on float64 arrays are used where it matters (sin, cos,
-sqrt; no tan, no hypot: numpy's differ from libm's in the last bit).
+sqrt; no tan, no hypot: numpy's differ from libm's in the last bit; atan2 is libm's in both).
 """
 
 from __future__ import annotations
@@ -59,7 +59,6 @@ class BatchOps:
     sin = staticmethod(np.sin)
     cos = staticmethod(np.cos)
     sqrt = staticmethod(np.sqrt)
-    atan2 = staticmethod(np.arctan2)
     copysign = staticmethod(np.copysign)
     isfinite = staticmethod(np.isfinite)
     abs = staticmethod(np.abs)
@@ -70,6 +69,14 @@ class BatchOps:
     @staticmethod
     def nonfinite(v: np.ndarray) -> np.ndarray:
         return ~np.isfinite(v)
+
+    @staticmethod
+    def atan2(y: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """libm's atan2 per entry: numpy's differs from math.atan2 in the last bit for some inputs."""
+        return _ATAN2(y, x).astype(float)
+
+
+_ATAN2 = np.frompyfunc(math.atan2, 2, 1)
 
 
 SCALAR = ScalarOps()

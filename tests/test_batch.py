@@ -1,0 +1,114 @@
+"""The vectorised batch engine against N single runs of the offline closed loop.
+
+The batch calls the same column equations as the scalar classes, on (N,)
+arrays; each of its runs must equal ``closed_loop.simulate`` of the same
+configuration (without the wire round trip, which the batch does not do) to
+1e-9 on the state and command series, and end at the same sample for the
+same reason.
+"""
+
+import numpy as np
+import pytest
+
+from heli_control.batch import group_key, simulate_batch
+from heli_control.closed_loop import simulate
+from heli_control.config import RunConfig
+from heli_control.metrics import compute_metrics
+from heli_sim.columns import BATCH, SCALAR
+from heli_sim.model import HelicopterParams, ModelCoefficients, derivative_columns, derivatives
+
+DURATION_S = 4.0
+
+
+def _configs():
+    base = RunConfig.from_files(duration_s=DURATION_S, wire_roundtrip=False, metrics_from_s=1.0)
+    nom = base.plant_params
+    return [
+        base.with_(seed=0),
+        base.with_(seed=3, wind_scale=2.0),
+        base.with_(controller="bsmc", seed=1),
+        base.with_(controller="bsmc", seed=2, plant_params=nom.with_mass_factor(1.2), model_params=nom),
+        base.with_(seed=4, plant_params=nom.with_mass_factor(0.8), model_params=nom),
+        base.with_(seed=5, wind_scale=100.0),      # diverges (roll) at t ≈ 3.3 s
+    ]
+
+
+@pytest.fixture(scope="module")
+def batch_and_single():
+    cfgs = _configs()
+    return cfgs, simulate_batch(cfgs), [simulate(c) for c in cfgs]
+
+
+def test_batch_equals_single_runs(batch_and_single):
+    _, batch, single = batch_and_single
+    for b, s in zip(batch, single):
+        assert b.end_reason == s.end_reason and b.diverged == s.diverged
+        assert b.t.shape == s.t.shape
+        np.testing.assert_array_equal(b.t, s.t)
+        for name in ("x", "u", "d_true", "d_hat", "virtual", "ref", "ref_paper"):
+            np.testing.assert_allclose(getattr(b, name), getattr(s, name), rtol=1e-9, atol=1e-9, err_msg=name)
+        assert b.saturation_counts == s.saturation_counts
+
+
+def test_batch_covers_both_controllers_and_an_early_end(batch_and_single):
+    cfgs, batch, _ = batch_and_single
+    assert {c.controller for c in cfgs} == {"dobc", "bsmc"}
+    ended = [r for r in batch if r.end_reason != "completed"]
+    assert len(ended) == 1 and ended[0].end_reason.startswith("diverged")
+    assert ended[0].t[-1] < DURATION_S - 0.5
+    # the others ran the full duration
+    assert all(len(r.t) == int(DURATION_S * 1000) + 1 for r in batch if r.end_reason == "completed")
+    # mass and wind really change the runs
+    assert not np.allclose(batch[0].x, batch[4].x, atol=1e-3)
+
+
+def test_streaming_metrics_equal_compute_metrics(batch_and_single):
+    cfgs, batch, _ = batch_and_single
+    streamed = simulate_batch(cfgs, record=False)
+    for r, o in zip(batch, streamed):
+        m = compute_metrics(r.t, r.x, r.u, r.ref, r.ref_paper, r.d_true,
+                            r.d_hat if r.config.controller == "dobc" else None, metrics_from_s=r.config.metrics_from_s)
+        assert o.end_reason == r.end_reason and o.t_end_s == pytest.approx(r.t[-1])
+        assert m.keys() == o.metrics.keys()
+        for k, v in m.items():
+            for kk, vv in (v.items() if isinstance(v, dict) else [(None, v)]):
+                got = o.metrics[k][kk] if kk is not None else o.metrics[k]
+                if vv is None:
+                    assert got is None, (k, kk)
+                else:
+                    assert got == pytest.approx(vv, rel=1e-9, abs=1e-12), (k, kk)
+        assert (o.metrics["observer_rms_error"] is None) == (r.config.controller == "bsmc")
+
+
+def test_group_key_separates_what_cannot_share_a_batch():
+    base = RunConfig()
+    assert group_key(base.with_(seed=1, wind_scale=3.0)) == group_key(base)
+    assert group_key(base.with_(plant_params=HelicopterParams().with_mass_factor(1.3))) == group_key(base)
+    assert group_key(base.with_(controller="bsmc")) != group_key(base)
+    assert group_key(base.with_(control_rate_hz=200.0)) != group_key(base)
+
+
+def test_column_model_on_batches_equals_scalar_model():
+    rng = np.random.default_rng(7)
+    params = [HelicopterParams().with_mass_factor(f) for f in (0.7, 1.0, 1.6)]
+    x, u, d = rng.normal(size=(12, 3)) * 0.3, rng.normal(size=(4, 3)) * 0.01, rng.normal(size=(6, 3))
+    cols = np.array(derivative_columns(BATCH, ModelCoefficients.stack(params), list(x), list(u), list(d)))
+    for i, p in enumerate(params):
+        np.testing.assert_array_equal(cols[:, i], derivatives(p, x[:, i], u[:, i], d[:, i]))
+        np.testing.assert_array_equal(
+            cols[:, i], derivative_columns(SCALAR, p.coefficients, x[:, i].tolist(), u[:, i].tolist(),
+                                           d[:, i].tolist()))
+
+
+def test_mass_factor_scales_per_unit_mass_coefficients():
+    p = HelicopterParams()
+    q = p.with_mass_factor(2.0)
+    assert q.mass_kg == pytest.approx(2 * p.mass_kg)
+    assert q.z_col == pytest.approx(p.z_col / 2) and q.z_w == pytest.approx(p.z_w / 2)
+    np.testing.assert_allclose(q.J, 2 * p.J)
+    np.testing.assert_allclose(q.B, p.B / 2)
+    np.testing.assert_allclose(q.A, p.A / 2)
+    # the hover collective doubles: Z_col δ = g with half the gain
+    assert q.gravity_m_s2 / -q.z_col == pytest.approx(2 * p.gravity_m_s2 / -p.z_col)
+    with pytest.raises(ValueError, match="mass factor"):
+        p.with_mass_factor(0.0)
