@@ -1,0 +1,261 @@
+"""Monte Carlo campaigns: many offline runs, vectorised (:mod:`heli_control.batch`), on all cores or on Dask.
+
+``scripts/campaign.sh --runs N --controller dobc,bsmc --vary seed,wind,mass --out DIR``
+
+Run i of the campaign is flown by every listed controller with the same
+draw, so DOBC and BSMC are compared run by run. What ``--vary`` draws, from
+``numpy.random.default_rng(campaign_seed)``:
+
+* ``seed``: the disturbance seed (Δ of Section 5) is ``i`` (else 0 for all);
+* ``wind``: the wind scale, uniform in [0.5, 2.0] (else 1);
+* ``mass``: the plant's mass factor, uniform in [0.8, 1.2]
+  (:meth:`HelicopterParams.with_mass_factor`; the controller keeps the nominal
+  model, so this is model mismatch) (else 1).
+
+Outputs in DIR: ``results.csv`` (one row per run), ``summary.json``
+(distribution figures per controller, throughput) and ``errors.png`` (position
+RMS distributions, DOBC vs BSMC run by run, control total variation).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from heli_control.batch import simulate_batch
+from heli_control.config import CONTROLLERS, RunConfig
+from heli_msgs_py.param_file import ParameterError
+
+VARY = ("seed", "wind", "mass")
+WIND_RANGE = (0.5, 2.0)
+MASS_RANGE = (0.8, 1.2)
+COLUMNS = ("run", "controller", "seed", "wind_scale", "mass_factor", "end_reason", "diverged", "t_end_s",
+           "rms_pos_error_m", "max_pos_error_m", "final_pos_error_m", "rms_pos_error_vs_paper_m",
+           "rms_yaw_error_rad", "max_abs_roll_rad", "max_abs_pitch_rad",
+           "tv_col", "tv_lon", "tv_lat", "tv_ped", "observer_rms_dV", "observer_rms_dOmega")
+
+
+def draws(runs: int, vary: Sequence[str], campaign_seed: int = 0) -> list[dict]:
+    """The per-run variations (the same for every controller)."""
+    bad = set(vary) - set(VARY)
+    if bad:
+        raise ParameterError(f"--vary: unknown {', '.join(sorted(bad))} (choose from {', '.join(VARY)})")
+    if runs < 1:
+        raise ParameterError(f"--runs must be >= 1, got {runs}")
+    rng = np.random.default_rng(campaign_seed)
+    wind = rng.uniform(*WIND_RANGE, size=runs)
+    mass = rng.uniform(*MASS_RANGE, size=runs)
+    return [{"run": i, "seed": i if "seed" in vary else 0,
+             "wind_scale": float(wind[i]) if "wind" in vary else 1.0,
+             "mass_factor": float(mass[i]) if "mass" in vary else 1.0} for i in range(runs)]
+
+
+def _configs(base: RunConfig, controller: str, rows: list[dict]) -> list[RunConfig]:
+    nominal = base.plant_params
+    return [base.with_(controller=controller, seed=r["seed"], wind_scale=r["wind_scale"],
+                       plant_params=nominal.with_mass_factor(r["mass_factor"]), model_params=nominal)
+            for r in rows]
+
+
+def run_chunk(base: RunConfig, controller: str, rows: list[dict]) -> list[dict]:
+    """One vectorised batch: the table rows of ``rows`` flown by ``controller`` (a worker's job)."""
+    out = []
+    for r, o in zip(rows, simulate_batch(_configs(base, controller, rows), record=False)):
+        m = o.metrics
+        tv, obs = m["control_total_variation"], m["observer_rms_error"] or {}
+        out.append({**r, "controller": controller, "end_reason": o.end_reason, "diverged": o.diverged,
+                    "t_end_s": o.t_end_s, **{k: m[k] for k in COLUMNS if k in m},
+                    **{f"tv_{c}": tv[c] for c in ("col", "lon", "lat", "ped")},
+                    "observer_rms_dV": obs.get("dV"), "observer_rms_dOmega": obs.get("dOmega")})
+    return out
+
+
+def _chunks(rows: list[dict], n: int) -> list[list[dict]]:
+    size = max(1, math.ceil(len(rows) / n))
+    return [rows[i:i + size] for i in range(0, len(rows), size)]
+
+
+class _Bar:
+    """tqdm progress bar over runs (stderr), or nothing."""
+
+    def __init__(self, total: int, enabled: bool):
+        self.bar = None
+        if enabled:
+            from tqdm import tqdm
+            self.bar = tqdm(total=total, unit="run", desc="campaign", file=sys.stderr, smoothing=0.0)
+
+    def update(self, n: int) -> None:
+        if self.bar is not None:
+            self.bar.update(n)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def run_campaign(runs: int, controllers: Sequence[str] = CONTROLLERS, vary: Sequence[str] = VARY,
+                 duration_s: float = 25.0, control_rate_hz: float = 1000.0, workers: int | None = None,
+                 scheduler: str | None = None, out: str | Path | None = None, campaign_seed: int = 0,
+                 chunks_per_worker: int = 2, progress: bool = True, base: RunConfig | None = None
+                 ) -> list[dict]:
+    """Run the campaign and return the results table (one dict per run, keys :data:`COLUMNS`).
+
+    ``workers``: processes on this machine (default: all cores); ``scheduler``: a Dask distributed
+    scheduler address (``tcp://host:8786``) to run the chunks on instead. With ``out``, writes
+    results.csv, summary.json and errors.png there.
+    """
+    for c in controllers:
+        if c not in CONTROLLERS:
+            raise ParameterError(f"--controller: unknown '{c}' (choose from {', '.join(CONTROLLERS)})")
+    base = base or RunConfig.from_files(duration_s=duration_s, control_rate_hz=control_rate_hz)
+    rows = draws(runs, vary, campaign_seed)
+    workers = workers or os.cpu_count() or 1
+    jobs = [(c, ch) for c in controllers for ch in _chunks(rows, workers * chunks_per_worker)]
+    bar = _Bar(runs * len(controllers), progress)
+    wall0 = time.perf_counter()
+    table: list[dict] = []
+    try:
+        if scheduler:
+            from dask.distributed import Client, as_completed as dask_completed
+            with Client(scheduler) as client:
+                futures = [client.submit(run_chunk, base, c, ch, pure=False) for c, ch in jobs]
+                for fut in dask_completed(futures):
+                    res = fut.result()
+                    table += res
+                    bar.update(len(res))
+        elif workers == 1:
+            for c, ch in jobs:
+                res = run_chunk(base, c, ch)
+                table += res
+                bar.update(len(res))
+        else:
+            with ProcessPoolExecutor(workers) as pool:
+                futures = [pool.submit(run_chunk, base, c, ch) for c, ch in jobs]
+                for fut in as_completed(futures):
+                    res = fut.result()
+                    table += res
+                    bar.update(len(res))
+    finally:
+        bar.close()
+    wall = time.perf_counter() - wall0
+    table.sort(key=lambda r: (controllers.index(r["controller"]), r["run"]))
+    if out is not None:
+        write_outputs(table, Path(out), {"runs": runs, "controllers": list(controllers), "vary": list(vary),
+                                         "duration_s": base.duration_s, "control_rate_hz": base.control_rate_hz,
+                                         "workers": workers, "scheduler": scheduler, "wall_time_s": wall,
+                                         "runs_per_s": len(table) / wall if wall > 0 else None})
+    return table
+
+
+def summary(table: list[dict]) -> dict[str, Any]:
+    """Per controller: completed/diverged/infeasible counts and position-RMS percentiles."""
+    out = {}
+    for c in sorted({r["controller"] for r in table}):
+        rows = [r for r in table if r["controller"] == c]
+        rms = np.array([r["rms_pos_error_m"] for r in rows if r["rms_pos_error_m"] is not None], dtype=float)
+        out[c] = {"runs": len(rows),
+                  "completed": sum(r["end_reason"] == "completed" for r in rows),
+                  "diverged": sum(bool(r["diverged"]) for r in rows),
+                  "infeasible": sum(r["end_reason"].startswith("infeasible") for r in rows),
+                  "rms_pos_error_m": ({f"p{q}": float(np.percentile(rms, q)) for q in (5, 50, 95)}
+                                      | {"mean": float(rms.mean())}) if rms.size else None}
+    return out
+
+
+def write_outputs(table: list[dict], out: Path, meta: dict) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "results.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=COLUMNS)
+        w.writeheader()
+        for r in table:
+            w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in COLUMNS})
+    (out / "summary.json").write_text(json.dumps({**meta, "summary": summary(table)}, indent=1) + "\n")
+    plot_summary(table, out / "errors.png")
+
+
+def plot_summary(table: list[dict], path: Path) -> None:
+    """Position RMS histograms per controller, DOBC vs BSMC run by run, and control total variation."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ctrls = sorted({r["controller"] for r in table})
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    for c in ctrls:
+        v = [r["rms_pos_error_m"] for r in table if r["controller"] == c and r["rms_pos_error_m"] is not None]
+        axes[0].hist(v, bins=40, alpha=0.6, label=f"{c.upper()} (n={len(v)})")
+    axes[0].set(xlabel="position RMS error (m), t >= 5 s", ylabel="runs", title="Error distributions")
+    axes[0].legend()
+    by = {c: {r["run"]: r for r in table if r["controller"] == c} for c in ctrls}
+    if {"dobc", "bsmc"} <= set(ctrls):
+        common = [i for i in by["dobc"] if i in by["bsmc"] and by["dobc"][i]["rms_pos_error_m"] is not None
+                  and by["bsmc"][i]["rms_pos_error_m"] is not None]
+        d = [by["dobc"][i]["rms_pos_error_m"] for i in common]
+        b = [by["bsmc"][i]["rms_pos_error_m"] for i in common]
+        axes[1].scatter(b, d, s=6)
+        hi = max(d + b) if common else 1.0
+        axes[1].plot([0, hi], [0, hi], "k--", lw=0.8)
+        axes[1].set(xlabel="BSMC position RMS (m)", ylabel="DOBC position RMS (m)", title="DOBC vs BSMC, same draw")
+    else:
+        axes[1].set_axis_off()
+    chans = ("col", "lon", "lat", "ped")
+    for k, c in enumerate(ctrls):
+        med = [np.nanmedian([r[f"tv_{ch}"] if r[f"tv_{ch}"] is not None else np.nan
+                             for r in table if r["controller"] == c]) for ch in chans]
+        axes[2].bar(np.arange(4) + 0.4 * k, med, width=0.4, label=c.upper())
+    axes[2].set_xticks(np.arange(4) + 0.2, chans)
+    axes[2].set(yscale="log", ylabel="median total variation (rad)", title="Control activity (chattering)")
+    axes[2].legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        description="Monte Carlo campaign of offline runs, vectorised over runs (numpy), on all cores or Dask.",
+        epilog=f"--vary draws: seed = run index (Δ of Section 5); wind scale uniform in {list(WIND_RANGE)}; "
+               f"plant mass factor uniform in {list(MASS_RANGE)} (controller keeps the nominal model).")
+    ap.add_argument("--runs", type=int, required=True, help="number of draws; each is flown by every controller")
+    ap.add_argument("--controller", default="dobc,bsmc", help="comma list of: dobc, bsmc (default both)")
+    ap.add_argument("--vary", default="seed,wind,mass", help="comma list of: seed, wind, mass ('' for none)")
+    ap.add_argument("--out", required=True, help="output directory (results.csv, summary.json, errors.png)")
+    ap.add_argument("--duration", type=float, default=25.0, help="simulated seconds per run (default 25)")
+    ap.add_argument("--rate", type=float, default=1000.0, help="control rate, Hz (default 1000)")
+    ap.add_argument("--workers", type=int, default=None, help="local processes (default: all cores)")
+    ap.add_argument("--scheduler", default=None, help="Dask distributed scheduler address, e.g. tcp://host:8786")
+    ap.add_argument("--campaign-seed", type=int, default=0, help="seed of the draws of wind and mass")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = ap.parse_args(argv)
+    try:
+        controllers = [c for c in args.controller.split(",") if c]
+        vary = [v for v in args.vary.split(",") if v]
+        t0 = time.perf_counter()
+        table = run_campaign(args.runs, controllers, vary, args.duration, args.rate, args.workers, args.scheduler,
+                             args.out, args.campaign_seed, progress=not args.no_progress)
+        wall = time.perf_counter() - t0
+    except ParameterError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"{len(table)} runs in {wall:.1f} s ({len(table) / wall:.2f} runs/s); wrote {args.out}/results.csv, "
+          f"summary.json, errors.png")
+    for c, s in summary(table).items():
+        r = s["rms_pos_error_m"] or {}
+        print(f"  {c.upper()}: {s['completed']}/{s['runs']} completed, {s['diverged']} diverged, "
+              f"{s['infeasible']} infeasible; position RMS median {r.get('p50', float('nan')):.3f} m, "
+              f"p95 {r.get('p95', float('nan')):.3f} m")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,71 @@
+"""Monte Carlo campaign: the draws, the table against single runs, the outputs, the Dask path."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from heli_control.campaign import MASS_RANGE, WIND_RANGE, draws, main, run_campaign, run_chunk
+from heli_control.closed_loop import simulate
+from heli_control.config import RunConfig
+from heli_control.offline_cli import run_metrics
+from heli_msgs_py.param_file import ParameterError
+
+
+def test_draws_ranges_and_switches():
+    rows = draws(200, ["seed", "wind", "mass"], campaign_seed=3)
+    assert [r["seed"] for r in rows] == list(range(200))
+    w = np.array([r["wind_scale"] for r in rows])
+    m = np.array([r["mass_factor"] for r in rows])
+    assert WIND_RANGE[0] <= w.min() < w.max() <= WIND_RANGE[1] and w.std() > 0.3
+    assert MASS_RANGE[0] <= m.min() < m.max() <= MASS_RANGE[1]
+    fixed = draws(5, ["wind"])
+    assert all(r["seed"] == 0 and r["mass_factor"] == 1.0 for r in fixed)
+    with pytest.raises(ParameterError, match="unknown"):
+        draws(3, ["gusts"])
+    with pytest.raises(ParameterError, match="runs"):
+        draws(0, ["seed"])
+
+
+def test_table_rows_equal_single_runs():
+    base = RunConfig.from_files(duration_s=6.0, wire_roundtrip=False)
+    rows = draws(3, ["seed", "wind", "mass"], campaign_seed=1)
+    for controller in ("dobc", "bsmc"):
+        table = run_chunk(base, controller, rows)
+        for r, t in zip(rows, table):
+            nom = base.plant_params
+            cfg = base.with_(controller=controller, seed=r["seed"], wind_scale=r["wind_scale"],
+                             plant_params=nom.with_mass_factor(r["mass_factor"]), model_params=nom)
+            m = run_metrics(simulate(cfg))
+            assert t["end_reason"] == m["end_reason"]
+            assert t["rms_pos_error_m"] == pytest.approx(m["rms_pos_error_m"], rel=1e-9)
+            assert t["tv_lon"] == pytest.approx(m["control_total_variation"]["lon"], rel=1e-9)
+
+
+def test_cli_writes_table_summary_and_plot(tmp_path, capsys):
+    assert main(["--runs", "4", "--duration", "6", "--workers", "2", "--out", str(tmp_path), "--no-progress"]) == 0
+    with open(tmp_path / "results.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 8 and {r["controller"] for r in rows} == {"dobc", "bsmc"}
+    assert all(float(r["rms_pos_error_m"]) > 0 for r in rows)
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["summary"]["dobc"]["runs"] == 4 and s["runs_per_s"] > 0
+    assert (tmp_path / "errors.png").stat().st_size > 10_000
+    assert "8 runs" in capsys.readouterr().out
+
+
+def test_cli_rejects_bad_input(tmp_path, capsys):
+    assert main(["--runs", "2", "--controller", "pid", "--out", str(tmp_path)]) == 2
+    assert "unknown 'pid'" in capsys.readouterr().err
+
+
+def test_dask_local_cluster_gives_the_same_table():
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, host="127.0.0.1", dashboard_address=None,
+                                  processes=True, worker_dashboard_address=None) as cluster:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        via_dask = run_campaign(2, ["dobc"], ["seed", "mass"], duration_s=2.0, scheduler=cluster.scheduler_address,
+                                progress=False)
+    local = run_campaign(2, ["dobc"], ["seed", "mass"], duration_s=2.0, workers=1, progress=False)
+    assert [r["final_pos_error_m"] for r in via_dask] == [r["final_pos_error_m"] for r in local]
