@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pytest
 
+from heli_control import campaign
 from heli_control.campaign import MASS_RANGE, WIND_RANGE, draws, main, run_campaign, run_chunk
 from heli_control.closed_loop import simulate
 from heli_control.config import RunConfig
@@ -28,7 +29,9 @@ def test_draws_ranges_and_switches():
         draws(0, ["seed"])
 
 
-def test_table_rows_equal_single_runs():
+@pytest.mark.parametrize("min_batch", [1, 100])   # vectorised chunk / one by one
+def test_table_rows_equal_single_runs(monkeypatch, min_batch):
+    monkeypatch.setattr(campaign, "MIN_BATCH", min_batch)
     base = RunConfig.from_files(duration_s=6.0, wire_roundtrip=False)
     rows = draws(3, ["seed", "wind", "mass"], campaign_seed=1)
     for controller in ("dobc", "bsmc"):

@@ -2,8 +2,10 @@
 
 * offline simulator: wall time per simulated second and real-time factor, at
   1 kHz and 200 Hz control (DOBC, slalom, disturbance on);
-* lockstep node graph (``--graph``): wall time per step against the floor,
-  a bare rclpy round-trip chain with the same number of serial hops.
+* Monte Carlo throughput (runs per second) of :func:`heli_control.campaign.run_campaign`
+  at N = 1, 100, 1000 runs (DOBC slalom, seed/wind/mass varied, all cores);
+* not measured yet (keys present, value null): the lockstep node graph against
+  a bare rclpy round-trip floor, and realtime CPU per node / loop jitter.
 
 Not a test: nothing here passes or fails, it prints what it measured.
 """
@@ -37,6 +39,18 @@ def offline_figures(duration_s: float, repeats: int) -> dict:
     return out
 
 
+def campaign_figures(sizes: list[int], duration_s: float) -> dict:
+    from heli_control.campaign import run_campaign
+    out = {}
+    for n in sizes:
+        t0 = time.perf_counter()
+        table = run_campaign(n, ["dobc"], ["seed", "wind", "mass"], duration_s=duration_s, progress=False)
+        wall = time.perf_counter() - t0
+        out[str(n)] = {"runs": len(table), "wall_s": wall, "runs_per_s": len(table) / wall,
+                       "completed": sum(r["end_reason"] == "completed" for r in table)}
+    return out
+
+
 def machine() -> dict:
     return {"python": platform.python_version(), "cpus": os.cpu_count(), "platform": platform.platform(),
             "processor": platform.processor() or platform.machine()}
@@ -47,6 +61,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=25.0, help="simulated seconds per offline run")
     ap.add_argument("--repeats", type=int, default=2, help="best of N offline runs")
     ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
+    ap.add_argument("--campaign-sizes", default="1,100,1000", help="Monte Carlo N values ('' to skip)")
+    ap.add_argument("--campaign-duration", type=float, default=25.0, help="simulated seconds per campaign run")
     args = ap.parse_args(argv)
     figures: dict = {"machine": machine()}
     print(f"offline simulator, DOBC slalom {args.duration:g} s, best of {args.repeats}:")
@@ -56,6 +72,21 @@ def main(argv: list[str] | None = None) -> int:
               f"(real-time factor {f['rtf']:.1f}x, {f['us_per_step']:.0f} us per control step)")
     figures["offline"] = off
     figures["offline_rtf_1khz"] = off["1000"]["rtf"]
+    sizes = [int(v) for v in args.campaign_sizes.split(",") if v]
+    if sizes:
+        print(f"Monte Carlo campaign, DOBC slalom {args.campaign_duration:g} s at 1 kHz, "
+              f"{os.cpu_count()} cores, vectorised batches:")
+        camp = campaign_figures(sizes, args.campaign_duration)
+        for n, f in camp.items():
+            print(f"  N = {n:>5}: {f['wall_s']:7.1f} s wall, {f['runs_per_s']:7.2f} runs/s "
+                  f"({f['runs_per_s'] / camp[str(sizes[0])]['runs_per_s']:.1f}x the N = {sizes[0]} rate)")
+        figures["campaign"] = camp
+        figures["campaign_runs_per_s"] = {n: f["runs_per_s"] for n, f in camp.items()}
+    # Not measured by this version (see README, Performance): kept as null so consumers see the gap.
+    for key in ("lockstep_rtf", "lockstep_step_us", "floor_step_us", "lockstep_over_floor",
+                "realtime_jitter_p99_frac"):
+        figures.setdefault(key, None)
+    print("  lockstep graph vs rclpy floor, realtime CPU/jitter: not measured by this version")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(figures, fh, indent=2)

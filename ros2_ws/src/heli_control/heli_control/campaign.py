@@ -33,6 +33,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from heli_control.batch import simulate_batch
+from heli_control.closed_loop import simulate
+from heli_control.offline_cli import run_metrics
 from heli_control.config import CONTROLLERS, RunConfig
 from heli_msgs_py.param_file import ParameterError
 
@@ -67,14 +69,29 @@ def _configs(base: RunConfig, controller: str, rows: list[dict]) -> list[RunConf
             for r in rows]
 
 
+#: Below this many runs a chunk runs them one by one on the scalar path (numpy's per-call cost makes a
+#: batch of 1 slower than a float run); the results are the same (test_batch).
+MIN_BATCH = 8
+
+
+def _outcomes(cfgs: list[RunConfig]):
+    if len(cfgs) >= MIN_BATCH:
+        for o in simulate_batch(cfgs, record=False):
+            yield o.end_reason, o.diverged, o.t_end_s, o.metrics
+        return
+    for cfg in cfgs:
+        res = simulate(cfg.with_(wire_roundtrip=False))
+        m = run_metrics(res)
+        yield res.end_reason, res.diverged, float(res.t[-1]), m
+
+
 def run_chunk(base: RunConfig, controller: str, rows: list[dict]) -> list[dict]:
     """One vectorised batch: the table rows of ``rows`` flown by ``controller`` (a worker's job)."""
     out = []
-    for r, o in zip(rows, simulate_batch(_configs(base, controller, rows), record=False)):
-        m = o.metrics
+    for r, (end_reason, diverged, t_end, m) in zip(rows, _outcomes(_configs(base, controller, rows))):
         tv, obs = m["control_total_variation"], m["observer_rms_error"] or {}
-        out.append({**r, "controller": controller, "end_reason": o.end_reason, "diverged": o.diverged,
-                    "t_end_s": o.t_end_s, **{k: m[k] for k in COLUMNS if k in m},
+        out.append({**r, **{k: m[k] for k in COLUMNS if k in m}, "controller": controller,
+                    "end_reason": end_reason, "diverged": diverged, "t_end_s": t_end,
                     **{f"tv_{c}": tv[c] for c in ("col", "lon", "lat", "ped")},
                     "observer_rms_dV": obs.get("dV"), "observer_rms_dOmega": obs.get("dOmega")})
     return out
