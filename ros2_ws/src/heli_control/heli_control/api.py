@@ -1,10 +1,13 @@
-"""Python API for notebooks and scripts: one offline run, the same as ``run_sil.sh --mode offline``.
+"""Python API for notebooks and scripts: one offline run (``run``, the same as ``run_sil.sh --mode offline``)
+and a Monte Carlo campaign (``campaign``, the same as ``scripts/campaign.sh``).
 
 Example::
 
-    from heli_control.api import run
+    from heli_control.api import campaign, run
     r = run(controller="dobc", scenario="slalom", seed=1, duration_s=10.0)
     print(r.metrics["rms_pos_error_m"], r.result.x.shape)   # metrics.json content, time series
+    table = campaign(runs=20, controllers=("dobc", "bsmc"), vary=("seed", "wind"), duration_s=5.0)
+    print(table[0]["controller"], table[0]["rms_pos_error_m"])  # one dict per run (results.csv row)
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
+from heli_control.campaign import run_campaign as campaign  # noqa: F401  (the campaign entry point)
 from heli_control.closed_loop import RunResult, simulate
 from heli_control.config import RunConfig, default_parameter_files
 from heli_control.offline_cli import run_metrics, write_outputs

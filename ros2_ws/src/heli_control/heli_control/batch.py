@@ -33,6 +33,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from heli_sim.safety import MAX_ABS_COMMAND_RAD
 from heli_control.closed_loop import RunResult, end_condition
 from heli_control.config import RunConfig
 from heli_control.backstepping import BacksteppingCoefficients
@@ -150,6 +151,11 @@ def simulate_batch(cfgs: Sequence[RunConfig], record: bool = True,
     """Run every configuration (without the wire round trip); returns, in input order, a :class:`RunResult` per run (``record=True``,
     the time series as ``simulate`` gives them) or a :class:`BatchOutcome` (``record=False``: metrics only,
     memory independent of the duration). ``progress(k)`` is called with the number of runs just finished."""
+    for c in cfgs:
+        if c.faults.active() or c.plant_actuator_limits_enabled:
+            raise ValueError("simulate_batch runs the fault-free plant without actuator limits; for faults "
+                             f"({', '.join(c.faults.active()) or 'plant.actuator_limits_enabled'}) use "
+                             "closed_loop.simulate")
     cfgs = [c.with_(wire_roundtrip=False) for c in cfgs]
     groups: dict[str, list[int]] = {}
     for i, c in enumerate(cfgs):
@@ -182,6 +188,7 @@ def _run_group(cfgs: list[RunConfig], record: bool, progress) -> list:
     X = np.repeat(x0[:, None], n_runs, axis=1)
     t_plant = plant0.t
     u_prev = [zeros] * 4
+    u_valid = [zeros] * 4          # what the plant applies: the last command that passed safety.command_problem
     c_state = controller.initial_state(zeros)
     o_state = observer.initial_state() if observer is not None else None
     active = np.ones(n_runs, dtype=bool)
@@ -204,7 +211,7 @@ def _run_group(cfgs: list[RunConfig], record: bool, progress) -> list:
             xs = list(X)
             d_true = dist(t, X)
             if observer is not None:
-                d_hat, o_state = observer.update_columns(BATCH, cc.model, o_state, xs, u_prev)
+                d_hat, o_state = observer.update_columns(BATCH, cc.model, o_state, xs, u_valid)
             else:
                 d_hat = [zeros] * 6
             u, c_state, flags, r1d, om1d = controller.compute_columns(BATCH, cc, c_state, xs, ref_in, d_hat, u_prev)
@@ -236,8 +243,12 @@ def _run_group(cfgs: list[RunConfig], record: bool, progress) -> list:
                         progress(1)
             if not active.any():
                 break
+            # The plant refuses non-finite or out-of-range commands and keeps the last valid one.
+            U = np.array(u)
+            refused = ~(np.isfinite(U).all(axis=0) & (np.abs(U) <= MAX_ABS_COMMAND_RAD).all(axis=0))
+            u_valid = [np.where(refused, a, b) for a, b in zip(u_valid, u)]
             if k < n - 1:
-                u_held = u
+                u_held = u_valid
 
                 def f(tt, xx, u_held=u_held):
                     return np.array(derivative_columns(BATCH, pc, list(xx), u_held, dist(tt, xx)))
@@ -270,6 +281,8 @@ def _maybe_ended(cfg: RunConfig, X: np.ndarray, ref: ReferenceSample, d_true, di
     cand = ~np.isfinite(X).all(axis=0) | (np.abs(X[6]) > tilt) | (np.abs(X[7]) > tilt)
     err = np.sqrt(sum((X[i] - ref.pos[i]) ** 2 for i in range(3)))
     cand |= err > cfg.divergence_position_m
+    cand |= np.sqrt(X[3] ** 2 + X[4] ** 2 + X[5] ** 2) > cfg.lost_speed_m_s
+    cand |= np.sqrt(X[0] ** 2 + X[1] ** 2 + X[2] ** 2) > cfg.lost_distance_m
     if feasibility:
         x_path = np.zeros((12, 1))
         x_path[0:3, 0], x_path[3:6, 0], x_path[8, 0] = ref.pos, ref.vel, ref.yaw

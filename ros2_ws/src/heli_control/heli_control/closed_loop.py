@@ -146,8 +146,6 @@ def simulate(cfg: RunConfig, trajectory: Trajectory | None = None,
         u = controller.compute(x_meas, ref_in, d_hat)
         for name in controller.status.saturated:
             sat[name] = sat.get(name, 0) + 1
-        if observer is not None:
-            observer.set_command(u)
         out["t"].append(t)
         out["x"].append(x.copy())
         out["u"].append(u)
@@ -167,6 +165,8 @@ def simulate(cfg: RunConfig, trajectory: Trajectory | None = None,
             u_plant = u_valid
         else:
             u_plant = u_valid = u
+        if observer is not None:        # the observer's model of the input: what the plant applies
+            observer.set_command(u_plant)
         if k < n - 1:
             plant.step(clamp_to_limits(injector.actuate(t, u_plant), limits, clamped), h)
     wall = time.perf_counter() - wall0

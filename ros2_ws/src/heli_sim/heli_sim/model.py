@@ -122,12 +122,7 @@ class HelicopterParams:
         """
         if not factor > 0.0:
             raise ValueError(f"mass factor must be > 0, got {factor}")
-        inv = 1.0 / factor
-        return HelicopterParams(
-            mass_kg=self.mass_kg * factor, gravity_m_s2=self.gravity_m_s2, z_w=self.z_w * inv,
-            z_col=self.z_col * inv, inertia_kg_m2=tuple(j * factor for j in self.inertia_kg_m2),
-            a_diag=tuple(a * inv for a in self.a_diag),
-            b_matrix=tuple(tuple(b * inv for b in row) for row in self.b_matrix))
+        return self.scaled(factor, factor)
 
 
 def rotation_matrix(theta: np.ndarray) -> np.ndarray:
