@@ -72,3 +72,17 @@ def test_dask_local_cluster_gives_the_same_table():
                                 progress=False)
     local = run_campaign(2, ["dobc"], ["seed", "mass"], duration_s=2.0, workers=1, progress=False)
     assert [r["final_pos_error_m"] for r in via_dask] == [r["final_pos_error_m"] for r in local]
+
+
+def test_api_campaign_equals_the_command_line(tmp_path):
+    from heli_control.api import campaign
+    assert main(["--runs", "3", "--duration", "6", "--vary", "seed,wind", "--workers", "1", "--out",
+                 str(tmp_path / "cli"), "--no-progress"]) == 0
+    with open(tmp_path / "cli" / "results.csv") as fh:
+        cli = list(csv.DictReader(fh))
+    api = campaign(runs=3, duration_s=6.0, vary=("seed", "wind"), workers=1, progress=False)
+    assert len(api) == len(cli) == 6
+    for a, c in zip(api, cli):
+        assert (a["controller"], str(a["seed"]), a["end_reason"]) == (c["controller"], c["seed"], c["end_reason"])
+        assert float(c["rms_pos_error_m"]) == pytest.approx(a["rms_pos_error_m"], rel=1e-9)
+        assert float(c["wind_scale"]) == pytest.approx(a["wind_scale"], rel=1e-12)
