@@ -23,6 +23,7 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
+from graph_run import stop
 from ros_env import isolated_env
 import pytest
 
@@ -46,19 +47,6 @@ def _domain(offset: int) -> int:
 
 def _env(offset: int) -> dict:
     return isolated_env(offset)
-
-
-def _stop(p: subprocess.Popen) -> None:
-    if p.poll() is None:
-        try:
-            os.killpg(p.pid, signal.SIGINT)
-            p.wait(timeout=10)
-        except (ProcessLookupError, subprocess.TimeoutExpired):
-            try:
-                os.killpg(p.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-            p.wait()
 
 
 @pytest.fixture(scope="module")
@@ -274,8 +262,8 @@ def test_replay_into_a_fresh_observer_reproduces_the_estimates(run):
         assert f"published {3 * N_SAMPLES} messages" in out, out
     finally:
         if player is not None:
-            _stop(player)
-        _stop(obs)
+            stop(player)
+        stop(obs)
         rclpy.shutdown(context=ctx)
     assert len(got) == N_SAMPLES
     assert sorted(got) == sorted(recorded)

@@ -22,16 +22,14 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
-import signal
 import subprocess
 import sys
-from collections import Counter
 from pathlib import Path
 
 import numpy as np
 import pytest
+from graph_run import stop
 from ros_env import isolated_env
 
 from heli_control.config import RunConfig
@@ -54,19 +52,6 @@ POSE_GOAL = [4.0, 9.0, 0.0, math.pi / 2]
 PATH_GOALS = [[4.0, 11.0, 0.0, math.pi / 2], [2.0, 11.0, 0.5, math.pi]]
 
 
-def _stop(p: subprocess.Popen) -> None:
-    if p.poll() is None:
-        try:
-            os.killpg(p.pid, signal.SIGINT)
-            p.wait(timeout=20)
-        except (ProcessLookupError, subprocess.TimeoutExpired):
-            try:
-                os.killpg(p.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-            p.wait()
-
-
 @pytest.fixture(scope="module")
 def flight(tmp_path_factory):
     out = tmp_path_factory.mktemp("external") / "run"
@@ -83,12 +68,12 @@ def flight(tmp_path_factory):
         stack_out, _ = stack.communicate(timeout=150)
         log, _ = launcher.communicate(timeout=150)
     except subprocess.TimeoutExpired:
-        _stop(stack)
-        _stop(launcher)
+        stop(stack, 20.0)
+        stop(launcher, 20.0)
         pytest.fail("the external stack or the run did not finish")
     finally:
-        _stop(stack)
-        _stop(launcher)
+        stop(stack, 20.0)
+        stop(launcher, 20.0)
     assert launcher.returncode == 0, log
     assert stack.returncode == 0, stack_out + "\n" + (out / "logs" / "trajectory.log").read_text()
     report = json.loads(stack_out.strip().splitlines()[-1])

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from graph_run import assert_no_orphans, finish, wait_for_pids, wait_until_flying
 from ros_env import isolated_env
 
 from heli_control.closed_loop import simulate
@@ -37,28 +38,6 @@ def _launch(out: Path, *args: str, offset: int, faults: dict | None = None, reco
         cmd += ["--params-file", str(f)]
     return subprocess.Popen(cmd, env=isolated_env(offset), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True, start_new_session=True)
-
-
-def _finish(p, timeout: float) -> str:
-    try:
-        out, _ = p.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(p.pid, signal.SIGKILL)
-        out, _ = p.communicate()
-        pytest.fail(f"launcher did not finish in {timeout} s:\n{out}")
-    assert p.returncode == 0, out
-    return out
-
-
-def _no_process_left(out: Path) -> None:
-    pids = json.loads((out / "pids.json").read_text())
-    deadline = time.monotonic() + 5
-    alive = list(pids)
-    while alive and time.monotonic() < deadline:
-        alive = [n for n, pid in pids.items() if Path(f"/proc/{pid}").exists()
-                 and Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"]
-        time.sleep(0.1)
-    assert not alive, f"processes left running: {alive}"
 
 
 def _read_bag(bag: Path) -> dict[str, list]:
@@ -105,7 +84,7 @@ def test_lockstep_with_faults_equals_offline(tmp_path):
               "gust_type": "one_minus_cos", "gust_start_s": 0.5, "gust_duration_s": 1.0,
               "gust_amplitude_m_s2": [1.0, 2.0, 0.5], "plant_mass_factor": 1.1, "plant_inertia_factor": 0.9}
     out = tmp_path / "ls"
-    text = _finish(_launch(out, "--seed", "1", "--duration", "2", offset=41, faults=faults, record=False), 300)
+    text = finish(_launch(out, "--seed", "1", "--duration", "2", offset=41, faults=faults, record=False), 300)
     ts = np.load(out / "timeseries.npz")
     cfg = RunConfig.from_files(seed=1, duration_s=2.0,
                                faults=FaultConfig.from_parameters({f"faults.{k}": v for k, v in faults.items()}))
@@ -117,14 +96,14 @@ def test_lockstep_with_faults_equals_offline(tmp_path):
     m = json.loads((out / "metrics.json").read_text())
     assert m["plant_end"]["odometry_dropped"] == off.fault_counts["odometry_dropped"] > 0
     assert m["plant_end"]["commands_dropped"] == off.fault_counts["commands_dropped"] > 0
-    _no_process_left(out)
+    assert_no_orphans(out)
 
 
 @pytest.mark.parametrize("fault", [f for f in FAULTS if f != "none"])
 def test_each_fault_over_dds(tmp_path, fault):
     out = tmp_path / fault
     offset = 42 + list(FAULTS).index(fault)
-    text = _finish(_launch(out, "--seed", "1", "--duration", "3", "--control-rate-hz", "200", offset=offset,
+    text = finish(_launch(out, "--seed", "1", "--duration", "3", "--control-rate-hz", "200", offset=offset,
                            faults=_short(fault)), 300)
     m = json.loads((out / "metrics.json").read_text())
     # Documented behaviour (README fault table): a stuck cyclic loses the vehicle, reported as such;
@@ -144,21 +123,21 @@ def test_each_fault_over_dds(tmp_path, fault):
         {f"faults.{k}": v for k, v in _short(fault).items()}).active()   # the fault is in the bag
     if FaultConfig.from_parameters({f"faults.{k}": v for k, v in _short(fault).items()}).affects_measurement:
         assert "/ground_truth/odometry" in msgs and len(msgs["/ground_truth/odometry"]) == len(msgs["/odometry"])
-    _no_process_left(out)
+    assert_no_orphans(out)
 
 
 def test_violent_gust_ends_with_vehicle_lost_report(tmp_path):
     out = tmp_path / "lost"
     faults = {"gust_type": "step", "gust_start_s": 0.5, "gust_duration_s": 10.0,
               "gust_amplitude_m_s2": [0.0, 60.0, 0.0]}
-    text = _finish(_launch(out, "--seed", "1", "--duration", "6", "--control-rate-hz", "200", "--no-disturbance",
+    text = finish(_launch(out, "--seed", "1", "--duration", "6", "--control-rate-hz", "200", "--no-disturbance",
                            offset=60, faults=faults), 300)
     m = json.loads((out / "metrics.json").read_text())
     assert m["diverged"] or m["end_reason"].startswith("infeasible"), text
     assert m["t_end_s"] < 6.0
     msgs = _read_bag(out / "bag")
     _assert_bag_finite(msgs)
-    _no_process_left(out)
+    assert_no_orphans(out)
 
 
 ROGUE = r"""
@@ -187,14 +166,11 @@ n.destroy_node(); rclpy.shutdown()
 def test_malformed_messages_rejected_counted_and_the_run_goes_on(tmp_path):
     out = tmp_path / "rogue"
     p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "6", offset=61)
-    pids = out / "pids.json"
-    deadline = time.monotonic() + 60
-    while not pids.exists() and time.monotonic() < deadline:
-        time.sleep(0.1)
+    wait_for_pids(out)
     rogue = subprocess.run([sys.executable, "-c", ROGUE, "5"], env=isolated_env(61), capture_output=True,
                            text=True, timeout=120)
     assert rogue.returncode == 0, rogue.stderr
-    _finish(p, 180)
+    finish(p, 180)
     m = json.loads((out / "metrics.json").read_text())
     assert m["plant_end"]["state"] == "done" and not m["diverged"]
     msgs = _read_bag(out / "bag")
@@ -207,7 +183,7 @@ def test_malformed_messages_rejected_counted_and_the_run_goes_on(tmp_path):
     assert int(_diagnostics(msgs, "/observer")["rejected/odometry"]) > 0
     # The good commands (the controller's) kept the vehicle on the slalom.
     assert m["rms_pos_error_m"] < 0.5
-    _no_process_left(out)
+    assert_no_orphans(out)
 
 
 def test_realtime_observer_killed_and_restarted_rejoins(tmp_path):
@@ -215,22 +191,16 @@ def test_realtime_observer_killed_and_restarted_rejoins(tmp_path):
     started again as the launcher started it, rejoins, and its estimates are used again to the end."""
     out = tmp_path / "restart"
     p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "12", offset=62, record=False)
-    pids = out / "pids.json"
-    deadline = time.monotonic() + 60
-    while not pids.exists() and time.monotonic() < deadline:
-        time.sleep(0.1)
-    plant_log = out / "logs" / "plant.log"
-    while time.monotonic() < deadline and "commands arriving" not in plant_log.read_text():
-        time.sleep(0.1)
+    pids = wait_until_flying(out)
     time.sleep(2.0)
-    os.killpg(json.loads(pids.read_text())["observer"], signal.SIGKILL)
+    os.killpg(pids["observer"], signal.SIGKILL)
     time.sleep(1.0)
     cmd = json.loads((out / "commands.json").read_text())["observer"]
     with open(out / "logs" / "observer_restart.log", "w") as log:
         again = subprocess.Popen(cmd, env=isolated_env(62), stdout=log, stderr=subprocess.STDOUT,
                                  start_new_session=True)
     try:
-        _finish(p, 180)
+        finish(p, 180)
     finally:
         if again.poll() is None:
             os.killpg(again.pid, signal.SIGINT)
@@ -247,7 +217,7 @@ def test_realtime_observer_killed_and_restarted_rejoins(tmp_path):
     ts = np.load(out / "timeseries.npz")
     err = np.linalg.norm(ts["x"][:, 0:3] - ts["ref"][:, 0:3], axis=1)
     assert err[-1] < 0.5 * err.max(), (err[-1], err.max())
-    _no_process_left(out)
+    assert_no_orphans(out)
 
 
 def test_realtime_controller_killed_and_restarted_rejoins(tmp_path):
@@ -255,21 +225,16 @@ def test_realtime_controller_killed_and_restarted_rejoins(tmp_path):
     launcher started it rejoins the reference smoothly (trajectories.Rejoin) and flies the run to the end."""
     out = tmp_path / "restart_ctrl"
     p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "14", offset=63, record=False)
-    pids = out / "pids.json"
-    deadline = time.monotonic() + 60
-    while not pids.exists() and time.monotonic() < deadline:
-        time.sleep(0.1)
+    pids = wait_until_flying(out)
     plant_log = out / "logs" / "plant.log"
-    while time.monotonic() < deadline and "commands arriving" not in plant_log.read_text():
-        time.sleep(0.1)
     time.sleep(2.0)
-    os.killpg(json.loads(pids.read_text())["controller"], signal.SIGKILL)
+    os.killpg(pids["controller"], signal.SIGKILL)
     cmd = json.loads((out / "commands.json").read_text())["controller"]
     with open(out / "logs" / "controller_restart.log", "w") as log:
         again = subprocess.Popen(cmd, env=isolated_env(63), stdout=log, stderr=subprocess.STDOUT,
                                  start_new_session=True)
     try:
-        _finish(p, 180)
+        finish(p, 180)
     finally:
         if again.poll() is None:
             os.killpg(again.pid, signal.SIGINT)
@@ -282,7 +247,7 @@ def test_realtime_controller_killed_and_restarted_rejoins(tmp_path):
     assert "rejoining" in (out / "logs" / "controller_restart.log").read_text()
     assert m["plant_command_state"] == "fresh"
     assert m["final_pos_error_m"] < 0.1, m["final_pos_error_m"]   # back on the slalom by the end
-    _no_process_left(out)
+    assert_no_orphans(out)
 
 
 BAD_FILES = {

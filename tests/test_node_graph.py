@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from graph_run import assert_no_orphans, finish, wait_for_pids
 from ros_env import isolated_env
 import pytest
 
@@ -47,56 +48,15 @@ def _launcher_supports(flag: str) -> bool:
     return any(flag in a.option_strings for a in launcher.build_parser()._actions)
 
 
-def _finish(p: subprocess.Popen, timeout: float) -> str:
-    try:
-        out, _ = p.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(p.pid, signal.SIGKILL)
-        out, _ = p.communicate()
-        pytest.fail(f"launcher did not finish in {timeout} s:\n{out}")
-    assert p.returncode == 0, out
-    return out
-
-
-def _assert_no_orphans(out_dir: Path) -> None:
-    pids = json.loads((out_dir / "pids.json").read_text())
-    deadline = time.monotonic() + 5
-    alive = list(pids)
-    while alive and time.monotonic() < deadline:
-        alive = [n for n, pid in pids.items() if _alive(pid)]
-        time.sleep(0.1)
-    assert not alive, f"processes left running: {alive}"
-
-
-def _wait_for_pids(out: Path) -> Path:
-    pids = out / "pids.json"
-    deadline = time.monotonic() + 60
-    while not pids.exists() and time.monotonic() < deadline:
-        time.sleep(0.1)
-    return pids
-
-
 def _kill_once_flying(out: Path, node: str) -> None:
     """SIGKILL ``node``'s process group 1 s after the plant flies on commands (it first waits for discovery)."""
-    pids = _wait_for_pids(out)
+    pids = wait_for_pids(out)
     plant_log = out / "logs" / "plant.log"
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and "commands arriving" not in plant_log.read_text():
         time.sleep(0.1)
     time.sleep(1.0)
     os.killpg(json.loads(pids.read_text())[node], signal.SIGKILL)
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    # A zombie is not running.
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
-    except OSError:
-        return False
 
 
 def _offline(seed: int, duration: float) -> tuple[dict, np.ndarray]:
@@ -107,7 +67,7 @@ def _offline(seed: int, duration: float) -> tuple[dict, np.ndarray]:
 
 def test_lockstep_equals_offline(tmp_path):
     out = tmp_path / "ls"
-    text = _finish(_launch(out, "--mode", "lockstep", "--seed", "1", "--duration", "6", offset=11), 240)
+    text = finish(_launch(out, "--mode", "lockstep", "--seed", "1", "--duration", "6", offset=11), 240)
     m = json.loads((out / "metrics.json").read_text())
     ts = np.load(out / "timeseries.npz")
     m_off, x_off = _offline(1, 6.0)
@@ -120,15 +80,15 @@ def test_lockstep_equals_offline(tmp_path):
     assert m["rms_pos_error_m"] < 0.01  # and it tracks the slalom
     for c in ("col", "lon", "lat", "ped"):
         assert m["control_total_variation"][c] == pytest.approx(m_off["control_total_variation"][c], rel=1e-9)
-    _assert_no_orphans(out)
+    assert_no_orphans(out)
 
 
 def test_lockstep_deterministic_with_other_core_busy(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
-    _finish(_launch(a, "--mode", "lockstep", "--seed", "3", "--duration", "2", offset=12), 180)
+    finish(_launch(a, "--mode", "lockstep", "--seed", "3", "--duration", "2", offset=12), 180)
     busy = subprocess.Popen([sys.executable, "-c", "import time\nt=time.time()\nwhile time.time()-t<120: pass"])
     try:
-        _finish(_launch(b, "--mode", "lockstep", "--seed", "3", "--duration", "2", offset=12), 240)
+        finish(_launch(b, "--mode", "lockstep", "--seed", "3", "--duration", "2", offset=12), 240)
     finally:
         busy.kill()
     xa, xb = np.load(a / "timeseries.npz")["x"], np.load(b / "timeseries.npz")["x"]
@@ -141,8 +101,8 @@ def test_two_namespaced_vehicles_do_not_cross_talk(tmp_path):
     one, two = tmp_path / "heli1", tmp_path / "heli2"
     p1 = _launch(one, "--mode", "lockstep", "--seed", "1", "--duration", "2", "--namespace", "/heli1", offset=13)
     p2 = _launch(two, "--mode", "lockstep", "--seed", "2", "--duration", "2", "--namespace", "/heli2", offset=13)
-    _finish(p1, 300)
-    _finish(p2, 300)
+    finish(p1, 300)
+    finish(p2, 300)
     for out, seed in ((one, 1), (two, 2)):
         ts = np.load(out / "timeseries.npz")
         _, x_off = _offline(seed, 2.0)
@@ -156,7 +116,7 @@ def test_realtime_killed_controller_leaves_plant_flying_on_stale_command(tmp_pat
     out = tmp_path / "rt"
     p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "8", offset=14)
     _kill_once_flying(out, "controller")
-    text = _finish(p, 120)
+    text = finish(p, 120)
     m = json.loads((out / "metrics.json").read_text())
     assert m["plant_end"]["state"] in ("done", "lost"), text
     assert m["stale_ticks"] > 0                      # the plant noticed and held the last command
@@ -164,7 +124,7 @@ def test_realtime_killed_controller_leaves_plant_flying_on_stale_command(tmp_pat
     log = (out / "logs" / "plant.log").read_text()
     assert "command stale" in log and "holding trim" in log
     assert m["samples_published"] > m["samples_recorded"]  # odometry went on without commands
-    _assert_no_orphans(out)
+    assert_no_orphans(out)
 
 
 def test_invalid_parameters_refused(tmp_path):
@@ -220,7 +180,7 @@ n.destroy_node(); rclpy.shutdown()
 def test_ctrl_c_stops_every_process(tmp_path):
     out = tmp_path / "int"
     p = _launch(out, "--mode", "lockstep", "--seed", "0", "--duration", "25", offset=16)
-    assert _wait_for_pids(out).exists()
+    assert wait_for_pids(out).exists()
     time.sleep(3.0)
     os.killpg(p.pid, signal.SIGINT)  # what Ctrl-C in a terminal sends to the foreground group
     try:
@@ -229,14 +189,14 @@ def test_ctrl_c_stops_every_process(tmp_path):
         os.killpg(p.pid, signal.SIGKILL)
         pytest.fail("launcher did not stop on SIGINT")
     assert p.returncode in (0, 130), text
-    _assert_no_orphans(out)
+    assert_no_orphans(out)
 
 
 def test_realtime_silent_observer_degrades_to_backstepping(tmp_path):
     out = tmp_path / "rt_obs"
     p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "8", offset=17)
     _kill_once_flying(out, "observer")
-    text = _finish(p, 120)
+    text = finish(p, 120)
     m = json.loads((out / "metrics.json").read_text())
     log = (out / "logs" / "controller.log").read_text()
     assert "observer silent" in log, log
@@ -244,4 +204,4 @@ def test_realtime_silent_observer_degrades_to_backstepping(tmp_path):
     assert m["plant_command_state"] == "fresh"            # the controller kept answering to the end
     # Without d̂ the backstepping alone drifts under this seed's large Δx (metres, not millimetres), but flies.
     assert not m["diverged"]
-    _assert_no_orphans(out)
+    assert_no_orphans(out)
