@@ -73,7 +73,7 @@ class ControllerNode(Node):
         self.pub = self.create_publisher(JointState, topics.COMMAND, qos)
         self.pub_array = self.create_publisher(Float64MultiArray, topics.COMMAND_ARRAY, qos)
         self.pub_status = self.create_publisher(String, topics.CONTROLLER_STATUS, topics.STATUS_QOS)
-        self.create_subscription(Odometry, topics.ODOMETRY, self._on_odometry, qos)
+        self.create_subscription(Odometry, topics.ODOMETRY, self._on_odometry, qos, raw=True)
         self.create_subscription(MultiDOFJointTrajectory, topics.REFERENCE, self._on_reference, qos)
         if self.dobc:
             self.create_subscription(AccelStamped, topics.DISTURBANCE_ESTIMATE, self._on_estimate, qos)
@@ -134,7 +134,7 @@ class ControllerNode(Node):
 
     def _on_odometry(self, msg) -> None:
         try:
-            stamp, x = codecs.decode_odometry(msg)
+            stamp, x = codecs.decode_odometry_any(msg)
         except codecs.MessageError as exc:
             return self._reject(topics.ODOMETRY, exc)
         if not self.lockstep:

@@ -54,7 +54,7 @@ class MonitorNode(Node):
         self.subs = [
             # With sensor faults the odometry is what the controller sees; metrics are on the truth.
             self.create_subscription(Odometry, topics.ODOMETRY_TRUE if self.cfg.faults.affects_measurement
-                                     else topics.ODOMETRY, self._on_odom, qos),
+                                     else topics.ODOMETRY, self._on_odom, qos, raw=True),
             self.create_subscription(JointState, topics.COMMAND, self._on_command, qos),
             self.create_subscription(AccelStamped, topics.DISTURBANCE_TRUE, self._on_dtrue, qos),
             self.create_subscription(MultiDOFJointTrajectory, topics.REFERENCE, self._on_ref, qos),
@@ -78,7 +78,7 @@ class MonitorNode(Node):
         self.first_wall = self.first_wall or now
         self.last_wall = now
         try:
-            s, x = codecs.decode_odometry(msg)
+            s, x = codecs.decode_odometry_any(msg)
             self.x[s] = x
         except codecs.MessageError as exc:
             self.get_logger().warn(f"odometry not recorded: {exc}", throttle_duration_sec=1.0)

@@ -38,7 +38,7 @@ class ObserverNode(Node):
         self.lockstep = self.timing.mode == "lockstep"
         qos = topics.data_qos(self.timing.mode)
         self.pub = self.create_publisher(AccelStamped, topics.DISTURBANCE_ESTIMATE, qos)
-        self.create_subscription(Odometry, topics.ODOMETRY, self._on_odometry, qos)
+        self.create_subscription(Odometry, topics.ODOMETRY, self._on_odometry, qos, raw=True)
         self.create_subscription(JointState, topics.COMMAND, self._on_command, qos)
         self.pending_odom: dict[int, np.ndarray] = {}
         self.commands: dict[int, np.ndarray] = {}
@@ -73,9 +73,9 @@ class ObserverNode(Node):
             self._command_wall = time.monotonic()
             self._on_trim = False
 
-    def _on_odometry(self, msg: Odometry) -> None:
+    def _on_odometry(self, msg: bytes) -> None:  # raw: codecs.decode_odometry_cdr
         try:
-            stamp, x = codecs.decode_odometry(msg)
+            stamp, x = codecs.decode_odometry_any(msg)
         except codecs.MessageError as exc:
             return self._reject(topics.ODOMETRY, exc)
         if not self.lockstep:

@@ -51,7 +51,7 @@ class TrajectoryNode(Node):
         qos = topics.data_qos(self.timing.mode)
         self.pub = self.create_publisher(MultiDOFJointTrajectory, topics.REFERENCE, qos)
         self.pub_status = self.create_publisher(String, topics.SETPOINT_STATUS, topics.STATUS_QOS)
-        self.create_subscription(Odometry, topics.ODOMETRY, self._on_odometry, qos)
+        self.create_subscription(Odometry, topics.ODOMETRY, self._on_odometry, qos, raw=True)
         for kind, cls, name in (("pose", PoseStamped, topics.SETPOINT_POSE), ("path", Path, topics.SETPOINT_PATH),
                                 ("trajectory", MultiDOFJointTrajectory, topics.SETPOINT_TRAJECTORY)):
             self.create_subscription(cls, name, lambda msg, k=kind: self._on_setpoint(k, msg), topics.SETPOINT_QOS)
@@ -72,9 +72,9 @@ class TrajectoryNode(Node):
     def trajectory(self):
         return None if self.planner is None else self.planner.current
 
-    def _on_odometry(self, msg: Odometry) -> None:
+    def _on_odometry(self, msg: bytes) -> None:  # raw: codecs.decode_odometry_cdr
         try:
-            stamp, x = codecs.decode_odometry(msg)
+            stamp, x = codecs.decode_odometry_any(msg)
         except codecs.MessageError as exc:
             self.health.reject(topics.ODOMETRY, str(exc))
             return

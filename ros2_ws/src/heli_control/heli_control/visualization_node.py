@@ -99,7 +99,7 @@ class VisualizationNode(Node):
         self.period_ns = int(round(period * 1e9))
         qos = topics.data_qos(self.timing.mode)
         self.pub = self.create_publisher(MarkerArray, topics.MARKERS, qos)
-        self.create_subscription(Odometry, topics.ODOMETRY, self._on_odometry, qos)
+        self.create_subscription(Odometry, topics.ODOMETRY, self._on_odometry, qos, raw=True)
         self.create_subscription(MultiDOFJointTrajectory, topics.REFERENCE, self._on_reference, qos)
         self.create_subscription(String, topics.SETPOINT_STATUS, self._on_status, topics.STATUS_QOS)
         self.flown: deque = deque(maxlen=keep)
@@ -125,12 +125,12 @@ class VisualizationNode(Node):
         if doc.get("state") == "planned" and isinstance(doc.get("goals_enu"), list):
             self.goals = doc["goals_enu"]
 
-    def _on_odometry(self, msg: Odometry) -> None:
+    def _on_odometry(self, msg: bytes) -> None:  # raw: codecs.decode_odometry_cdr
         stamp = codecs.ns_from_stamp(msg.header.stamp)
         if stamp < self.next_ns:  # most samples: only the stamp is read
             return
         try:
-            _, x = codecs.decode_odometry(msg)
+            _, x = codecs.decode_odometry_any(msg)
         except codecs.MessageError:
             return
         self.next_ns = stamp + self.period_ns

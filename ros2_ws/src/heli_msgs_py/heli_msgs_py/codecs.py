@@ -8,6 +8,7 @@ can reject a message without an exception escaping its callback.
 from __future__ import annotations
 
 import math
+import struct
 from typing import NamedTuple
 
 import numpy as np
@@ -24,6 +25,12 @@ from heli_msgs_py.topics import BODY_FRAME, WORLD_FRAME
 
 INPUT_NAMES = ("delta_col", "delta_lon", "delta_lat", "delta_ped")
 JOINT_NAME = "heli_reference"
+
+
+_U32 = struct.Struct("<I")
+_STAMP = struct.Struct("<iI")
+_POSE = struct.Struct("<7d")
+_TWIST = struct.Struct("<6d")
 
 
 class MessageError(ValueError):
@@ -72,17 +79,71 @@ def encode_odometry(x: np.ndarray, stamp_ns: int, world_frame: str = WORLD_FRAME
 
 def decode_odometry(msg: Odometry, world_frame: str = WORLD_FRAME) -> tuple[int, np.ndarray]:
     """nav_msgs/Odometry → (stamp ns, core state NED/FRD)."""
-    if msg.header.frame_id.lstrip("/") != world_frame.lstrip("/"):
-        raise MessageError(f"odometry frame_id '{msg.header.frame_id}' is not '{world_frame}'")
-    pos = _finite("odometry position", _vec3(msg.pose.pose.position))
     o = msg.pose.pose.orientation
-    q = _finite("odometry orientation", [o.x, o.y, o.z, o.w])
+    p, v, w = msg.pose.pose.position, msg.twist.twist.linear, msg.twist.twist.angular
+    return _odometry_state(msg.header.frame_id, ns_from_stamp(msg.header.stamp), (p.x, p.y, p.z),
+                           (o.x, o.y, o.z, o.w), (v.x, v.y, v.z), (w.x, w.y, w.z), world_frame)
+
+
+def _odometry_state(frame_id: str, stamp_ns: int, pos, q, vel, rates, world_frame: str) -> tuple[int, np.ndarray]:
+    """The checks and the conversion shared by both odometry decoders."""
+    if frame_id.lstrip("/") != world_frame.lstrip("/"):
+        raise MessageError(f"odometry frame_id '{frame_id}' is not '{world_frame}'")
+    pos = _finite("odometry position", pos)
+    q = _finite("odometry orientation", q)
     n = float(np.linalg.norm(q))
     if abs(n - 1.0) > 1e-6:
         raise MessageError(f"odometry orientation is not a unit quaternion (norm {n:.6g})")
-    vel = _finite("odometry linear velocity", _vec3(msg.twist.twist.linear))
-    rates = _finite("odometry angular velocity", _vec3(msg.twist.twist.angular))
-    return ns_from_stamp(msg.header.stamp), frames.wire_to_state(pos, q, vel, rates)
+    vel = _finite("odometry linear velocity", vel)
+    rates = _finite("odometry angular velocity", rates)
+    return stamp_ns, frames.wire_to_state(pos, q, vel, rates)
+
+
+def decode_odometry_any(msg, world_frame: str = WORLD_FRAME) -> tuple[int, np.ndarray]:
+    """Either decoder: bytes from a raw subscription (fast path) or an Odometry message."""
+    if isinstance(msg, (bytes, bytearray, memoryview)):
+        return decode_odometry_cdr(msg, world_frame)
+    return decode_odometry(msg, world_frame)
+
+
+_CDR_LE = b"\x00\x01"   # encapsulation: plain CDR, little endian (what rmw_fastrtps writes here)
+
+
+def _cdr_string(data: bytes, off: int) -> tuple[str, int]:
+    """A CDR string at payload offset ``off`` (aligned to 4): (text, offset after it)."""
+    off = (off + 3) & ~3
+    if 4 + off + 4 > len(data):
+        raise MessageError("odometry: truncated serialized message")
+    (n,) = _U32.unpack_from(data, 4 + off)
+    start = 4 + off + 4
+    if n == 0 or start + n > len(data):
+        raise MessageError("odometry: truncated string in the serialized message")
+    return data[start:start + n - 1].decode("utf-8", "replace"), off + 4 + n
+
+
+def decode_odometry_cdr(data: bytes, world_frame: str = WORLD_FRAME) -> tuple[int, np.ndarray]:
+    """Serialized nav_msgs/Odometry (a raw subscription's bytes) → (stamp ns, core state NED/FRD).
+
+    The same checks and conversion as :func:`decode_odometry`, without building
+    the Python message: rclpy's deserialisation of an Odometry (two 36-double
+    covariances) costs ~170 µs, this ~10 µs, and every node receives one per
+    control step. Reads plain little-endian CDR (alignment relative to the payload
+    after the 4-byte encapsulation header); anything else raises MessageError.
+    """
+    data = bytes(data)
+    if len(data) < 4 + 8 + 8 or data[0:2] != _CDR_LE:
+        raise MessageError("odometry: not little-endian plain CDR (or truncated)")
+    sec, nsec = _STAMP.unpack_from(data, 4)
+    frame_id, off = _cdr_string(data, 8)
+    _, off = _cdr_string(data, off)                       # child_frame_id (twist frame: FLU base_link)
+    off = (off + 7) & ~7
+    need = 4 + off + 8 * (7 + 36 + 6)
+    if len(data) < need:
+        raise MessageError("odometry: truncated serialized message")
+    pose = _POSE.unpack_from(data, 4 + off)               # position (3), orientation xyzw (4)
+    twist = _TWIST.unpack_from(data, 4 + off + 8 * (7 + 36))
+    return _odometry_state(frame_id, int(sec) * 1_000_000_000 + int(nsec), pose[0:3], pose[3:7], twist[0:3],
+                           twist[3:6], world_frame)
 
 
 # --- Disturbance ------------------------------------------------------------
