@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from graph_run import assert_no_orphans, finish, wait_for_pids, wait_until_flying
+from graph_run import assert_no_orphans, finish, wait_until_flying
 from ros_env import isolated_env
 
 from heli_control.closed_loop import simulate
