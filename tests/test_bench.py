@@ -1,0 +1,70 @@
+"""scripts/bench.sh (heli_control.bench): the measurements run and report what the issue asks for.
+
+No speed thresholds here (the machine is shared; speed goals are read from the
+bench's printed ratios): these tests check that every figure is measured, is a
+number, and agrees with an independent measure where one exists.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+
+from heli_control import bench
+
+ISSUE_KEYS = ("lockstep_rtf", "lockstep_step_us", "floor_step_us", "lockstep_over_floor", "offline_rtf_1khz",
+              "campaign_runs_per_s", "realtime_jitter_p99_frac", "machine")
+
+
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def test_cpu_seconds_agrees_with_process_time():
+    # /proc/<pid>/stat, read as the bench reads the nodes', against Python's own count (10 ms ticks).
+    before, t0 = bench.cpu_seconds(os.getpid()), time.process_time()
+    end = time.perf_counter() + 0.3
+    while time.perf_counter() < end:
+        pass
+    used = time.process_time() - t0
+    assert abs((bench.cpu_seconds(os.getpid()) - before) - used) < 0.05
+    assert bench.cpu_seconds(2 ** 22 + 12345) is None   # no such process: None, not an error
+
+
+def test_floor_chain_round_trips(tmp_path):
+    f = bench.floor_figures(steps=300, warmup=50, workdir=tmp_path, timeout_s=30.0)
+    assert f["steps"] == 300
+    assert _number(f["step_us"]) and f["step_us"] > 0
+    assert math.isclose(f["wall_s"], 300 * f["step_us"] * 1e-6, rel_tol=1e-9)
+    # each of the three processes of the chain worked during the timed window
+    assert set(f["cpu_us_per_step"]) == {"plant", "observer", "controller"}
+
+
+def test_bench_json_has_every_key_of_the_issue(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    code = bench.main(["--lockstep-duration", "0.5", "--floor-steps", "300", "--floor-warmup", "50",
+                       "--realtime-duration", "3", "--duration", "0.5", "--repeats", "1",
+                       "--campaign-sizes", "1,2", "--campaign-duration", "0.2", "--json", str(out),
+                       "--workdir", str(tmp_path / "runs")])
+    printed = capsys.readouterr().out
+    assert code == 0, printed
+    fig = json.loads(out.read_text())
+    for key in ISSUE_KEYS:
+        assert fig.get(key) is not None, f"{key} missing or null"
+    for key in ("lockstep_rtf", "lockstep_step_us", "floor_step_us", "lockstep_over_floor", "offline_rtf_1khz"):
+        assert _number(fig[key]) and fig[key] > 0, key
+    assert math.isclose(fig["lockstep_over_floor"], fig["lockstep_step_us"] / fig["floor_step_us"])
+    # 0.5 s at 1 kHz: 500 control steps between the first and the last odometry
+    assert fig["lockstep"]["steps"] == 500
+    assert math.isclose(fig["lockstep_rtf"], 0.5 / (500 * fig["lockstep_step_us"] * 1e-6), rel_tol=1e-9)
+    assert set(fig["campaign_runs_per_s"]) == {"1", "2"}
+    assert all(_number(v) and v > 0 for v in fig["campaign_runs_per_s"].values())
+    assert set(fig["realtime_jitter_p99_frac"]) == {"plant_loop", "controller_loop"}
+    assert all(_number(v) and v >= 0 for v in fig["realtime_jitter_p99_frac"].values())
+    for node in ("plant", "observer", "controller", "trajectory", "monitor"):
+        assert _number(fig["realtime"]["cpu_share_per_node"][node]), node
+        assert _number(fig["lockstep"]["cpu_us_per_step"][node]), node
+    assert len(fig["machine"]["load_average"]) == 3
+    assert "lockstep / floor" in printed and "p99" in printed
