@@ -126,7 +126,10 @@ class VisualizationNode(Node):
             self.goals = doc["goals_enu"]
 
     def _on_odometry(self, msg: bytes) -> None:  # raw: codecs.decode_odometry_cdr
-        stamp = codecs.ns_from_stamp(msg.header.stamp)
+        try:
+            stamp = codecs.odometry_stamp(msg)
+        except codecs.MessageError:
+            return
         if stamp < self.next_ns:  # most samples: only the stamp is read
             return
         try:

@@ -106,6 +106,16 @@ def decode_odometry_any(msg, world_frame: str = WORLD_FRAME) -> tuple[int, np.nd
     return decode_odometry(msg, world_frame)
 
 
+def odometry_stamp(msg) -> int:
+    """The header stamp (ns) of an Odometry, message or serialized bytes, without decoding the rest."""
+    if isinstance(msg, (bytes, bytearray, memoryview)):
+        if len(msg) < 12:
+            raise MessageError("odometry: truncated serialized message")
+        sec, nsec = _STAMP.unpack_from(bytes(msg[:12]), 4)
+        return int(sec) * 1_000_000_000 + int(nsec)
+    return ns_from_stamp(msg.header.stamp)
+
+
 _CDR_LE = b"\x00\x01"   # encapsulation: plain CDR, little endian (what rmw_fastrtps writes here)
 
 

@@ -259,9 +259,12 @@ class PlantNode(Node):
             self._start_timer.cancel()
             return
         if not self._started:
-            # With sensor faults the run monitor listens to the truth instead of the odometry.
-            n_sub = self.pub_odom.get_subscription_count() + (
-                self.pub_truth.get_subscription_count() if self.pub_truth is not None else 0)
+            # With sensor faults the run monitor listens to the truth instead of the odometry:
+            # one odometry subscriber fewer, and the truth must have one.
+            n_sub = self.pub_odom.get_subscription_count()
+            monitor_on_truth = self.pub_truth is not None and self.timing.wait_for_monitor
+            if monitor_on_truth:
+                n_sub += min(1, self.pub_truth.get_subscription_count())
             if n_sub >= self.timing.expected_subscribers and self._monitor_ready:
                 self._started = True
                 self._start_timer.cancel()
