@@ -227,7 +227,11 @@ def test_realtime_controller_killed_and_restarted_rejoins(tmp_path):
     """Realtime: the controller dies mid-slalom; the plant holds, then trims; the controller started again as the
     launcher started it rejoins the reference smoothly (trajectories.Rejoin) and flies the run to the end."""
     out = tmp_path / "restart_ctrl"
-    p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "14", offset=63, record=False)
+    # Without the compounded disturbance: under seed 1's Delta x the helicopter on trim is lost about 2 s after
+    # its controller dies, about what a Python node takes to start again on a cold machine; the rejoin under
+    # the disturbance is tested offline (tests/test_faults.py), where the outage is exact.
+    p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "14", "--no-disturbance", offset=63,
+                record=False)
     pids = wait_until_flying(out)
     plant_log = out / "logs" / "plant.log"
     time.sleep(2.0)

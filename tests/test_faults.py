@@ -249,3 +249,43 @@ def test_command_check_refuses_exactly_the_non_finite_and_out_of_range(u):
     bad = command_problem(u)
     ok = bool(np.all(np.isfinite(u)) and np.max(np.abs(u)) <= math.pi / 2)
     assert (bad is None) == ok
+
+
+# --- a controller restarted mid-run: trajectories.Rejoin ------------------------------------
+def _restart_run(outage_s: float, rejoin: bool, seed: int = 1):
+    """Slalom at 200 Hz; the controller dies at 2 s, the plant holds trim (delta = 0) for ``outage_s``, and a
+    fresh controller takes over (the observer goes on, its input model on trim, as the nodes do)."""
+    from heli_control.trajectories import Rejoin
+    cfg = RunConfig.from_files(seed=seed, duration_s=12.0, control_rate_hz=200.0)
+    parts = cfg.build()
+    plant, obs, ctrl = parts.plant, parts.observer, parts.controller
+    traj = cfg.trajectory(plant.x)
+    h, kill, back = cfg.control_period_s, 2.0, 2.0 + outage_s
+    rj, u = None, np.zeros(4)
+    for k in range(int(round(12.0 / h)) + 1):
+        t, x = k * h, plant.x
+        if vehicle_lost(x):
+            return None
+        d_hat = obs.update(x)
+        if kill <= t < back - 1e-9:
+            u = np.zeros(4)
+        else:
+            if rj is None and t >= back - 1e-9:
+                ctrl = cfg.build_controller()
+                rj = Rejoin(t, x, cfg.reference_start_blend_s) if rejoin else (lambda r: r)
+            ref = traj.sample(t)
+            u = ctrl.compute(x, rj(ref) if rj is not None else ref, d_hat)
+            if not np.all(np.isfinite(u)) or np.max(np.abs(u)) > math.pi / 2:
+                return None                      # the plant would refuse it: as good as lost
+        obs.set_command(u)
+        plant.step(u, h)
+    return float(np.linalg.norm(plant.x[0:3] - traj.sample(12.0).pos))
+
+
+def test_restarted_controller_rejoins_under_the_disturbance():
+    # Measured: a fresh controller 2-5 m off the reference demands commands of radians at once and the vehicle
+    # is lost; blending its reference from its own motion (Rejoin) brings it back to centimetres.
+    for outage in (1.5, 2.0):
+        assert _restart_run(outage, rejoin=False) is None
+        final = _restart_run(outage, rejoin=True)
+        assert final is not None and final < 0.1, (outage, final)   # 10 cm 8 s after the restart (lost without)

@@ -362,13 +362,14 @@ class PlantNode(Node):
         self.tick_wall.append(now)
         age = math.inf if self.u_last_wall is None else now - self.u_last_wall
         u = self.u
+        if age > self.timing.command_timeout_s:
+            self.stale_count += 1   # ticks flown without a fresh command (held or trim)
         if age > self.timing.fallback_after_s:
             u = np.zeros(4)
             if self.command_state != "trim":
                 self.get_logger().warn(f"no command for {age:.2f} s: holding trim (delta = 0)")
                 self.command_state = "trim"
         elif age > self.timing.command_timeout_s:
-            self.stale_count += 1
             if self.command_state != "stale":
                 self.get_logger().warn(f"command stale ({age * 1e3:.0f} ms old): holding the last command")
                 self.command_state = "stale"
