@@ -189,25 +189,31 @@ def test_malformed_messages_rejected_counted_and_the_run_goes_on(tmp_path):
     assert_no_orphans(out)
 
 
+def _kill_and_restart(launcher, out: Path, node: str, offset: int, down_s: float) -> None:
+    """2 s after the plant flies, SIGKILL ``node``; after ``down_s`` start it again exactly as the launcher did
+    (DIR/commands.json, log in logs/<node>_restart.log); wait for the run to finish, then stop the restarted node."""
+    pids = wait_until_flying(out)
+    time.sleep(2.0)
+    os.killpg(pids[node], signal.SIGKILL)
+    time.sleep(down_s)
+    cmd = json.loads((out / "commands.json").read_text())[node]
+    with open(out / "logs" / f"{node}_restart.log", "w") as log:
+        again = subprocess.Popen(cmd, env=isolated_env(offset), stdout=log, stderr=subprocess.STDOUT,
+                                 start_new_session=True)
+    try:
+        finish(launcher, 180)
+    finally:
+        if again.poll() is None:
+            os.killpg(again.pid, signal.SIGINT)
+            again.wait(15)
+
+
 def test_realtime_observer_killed_and_restarted_rejoins(tmp_path):
     """Realtime: the observer dies mid-run; the controller flies on with d_hat = 0 and says so; the observer is
     started again as the launcher started it, rejoins, and its estimates are used again to the end."""
     out = tmp_path / "restart"
     p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "12", offset=62, record=False)
-    pids = wait_until_flying(out)
-    time.sleep(2.0)
-    os.killpg(pids["observer"], signal.SIGKILL)
-    time.sleep(1.0)
-    cmd = json.loads((out / "commands.json").read_text())["observer"]
-    with open(out / "logs" / "observer_restart.log", "w") as log:
-        again = subprocess.Popen(cmd, env=isolated_env(62), stdout=log, stderr=subprocess.STDOUT,
-                                 start_new_session=True)
-    try:
-        finish(p, 180)
-    finally:
-        if again.poll() is None:
-            os.killpg(again.pid, signal.SIGINT)
-            again.wait(15)
+    _kill_and_restart(p, out, "observer", offset=62, down_s=1.0)
     m = json.loads((out / "metrics.json").read_text())
     ctrl = (out / "logs" / "controller.log").read_text()
     assert m["plant_end"]["state"] == "done" and not m["diverged"]
@@ -232,20 +238,8 @@ def test_realtime_controller_killed_and_restarted_rejoins(tmp_path):
     # the disturbance is tested offline (tests/test_faults.py), where the outage is exact.
     p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "14", "--no-disturbance", offset=63,
                 record=False)
-    pids = wait_until_flying(out)
     plant_log = out / "logs" / "plant.log"
-    time.sleep(2.0)
-    os.killpg(pids["controller"], signal.SIGKILL)
-    cmd = json.loads((out / "commands.json").read_text())["controller"]
-    with open(out / "logs" / "controller_restart.log", "w") as log:
-        again = subprocess.Popen(cmd, env=isolated_env(63), stdout=log, stderr=subprocess.STDOUT,
-                                 start_new_session=True)
-    try:
-        finish(p, 180)
-    finally:
-        if again.poll() is None:
-            os.killpg(again.pid, signal.SIGINT)
-            again.wait(15)
+    _kill_and_restart(p, out, "controller", offset=63, down_s=0.0)
     m = json.loads((out / "metrics.json").read_text())
     log = plant_log.read_text()
     assert m["plant_end"]["state"] == "done", log
