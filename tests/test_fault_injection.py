@@ -121,6 +121,12 @@ def test_each_fault_over_dds(tmp_path, fault):
     diag = _diagnostics(msgs, "/plant")
     assert json.loads(diag["faults"]) == FaultConfig.from_parameters(
         {f"faults.{k}": v for k, v in _short(fault).items()}).active()   # the fault is in the bag
+    if fault == "gust_1_cos":   # the analysis of the bag alone shows the fault
+        from heli_control import analysis
+        report = analysis.analyze([out / "bag"], out / "analysis")
+        text = (out / "analysis" / "report.md").read_text()
+        assert "## Faults injected" in text and "| gust | one_minus_cos" in text, text[:2000]
+        assert report.runs[0].metrics["faults"]["active"] == m["plant_end"]["faults"]
     if FaultConfig.from_parameters({f"faults.{k}": v for k, v in _short(fault).items()}).affects_measurement:
         # The truth is in the bag next to what the sensors gave, sample for sample at the end of the run.
         truth = [m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec for m in msgs["/ground_truth/odometry"]]

@@ -346,6 +346,16 @@ def write_report(runs: list[BagRun], out: Path, figures: list[Path], seconds: fl
         m = r.metrics
         lines.append(f"| {r.label} (`{r.path}`) | {m['controller']} | {m['variant']} | {m['mode']} | {m['scenario']} "
                      f"| {m['seed']} | {m['end_reason']} |")
+    faulty = [r for r in runs if (r.metrics.get("faults") or {}).get("active")]
+    if faulty:
+        # What was injected (heli_sim/faults.py), as the plant reported it in the bag.
+        lines += ["", "## Faults injected", "", "| bag | fault | what | odometry dropped | commands dropped | "
+                  "commands clamped |", "|---|---|---|---|---|---|"]
+        for r in faulty:
+            f = r.metrics["faults"]
+            for name, what in f["active"].items():
+                lines.append(f"| {r.label} | {name} | {what} | {f.get('odometry_dropped')} | "
+                             f"{f.get('commands_dropped')} | {f.get('commands_clamped') or '-'} |")
     lines += ["", "## Metrics", "", f"Errors over t ≥ {runs[0].cfg.metrics_from_s:g} s "
               "(the keys of metrics.json; per bag also in `metrics_<label>.json`).", "",
               "| metric | " + " | ".join(r.label for r in runs) + " |",
