@@ -132,15 +132,11 @@ class ControllerNode(Node):
             self.latest_dhat = d
             self.latest_dhat_wall = time.monotonic()
 
-    def _on_odometry(self, msg) -> None:
-        try:
-            stamp, x = codecs.decode_odometry_any(msg)
-        except codecs.MessageError as exc:
-            return self._reject(topics.ODOMETRY, exc)
-        if not self.lockstep:
-            bad = self._odom_guard.check(stamp)
-            if bad:
-                return self._reject(topics.ODOMETRY, bad)
+    def _on_odometry(self, msg) -> None:  # raw bytes: codecs.decode_odometry_cdr
+        got = self.health.accept_odometry(msg, None if self.lockstep else self._odom_guard)
+        if got is None:
+            return
+        stamp, x = got
         if self.lockstep:
             if stamp >= self.next_stamp:
                 self.odom[stamp] = x

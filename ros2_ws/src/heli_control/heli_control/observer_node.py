@@ -74,14 +74,11 @@ class ObserverNode(Node):
             self._on_trim = False
 
     def _on_odometry(self, msg: bytes) -> None:  # raw: codecs.decode_odometry_cdr
-        try:
-            stamp, x = codecs.decode_odometry_any(msg)
-        except codecs.MessageError as exc:
-            return self._reject(topics.ODOMETRY, exc)
+        got = self.health.accept_odometry(msg, None if self.lockstep else self._odom_guard)
+        if got is None:
+            return
+        stamp, x = got
         if not self.lockstep:
-            bad = self._odom_guard.check(stamp)
-            if bad:
-                return self._reject(topics.ODOMETRY, bad)
             self._follow_plant_fallback()
             self._estimate(stamp, x)
             return

@@ -73,11 +73,10 @@ class TrajectoryNode(Node):
         return None if self.planner is None else self.planner.current
 
     def _on_odometry(self, msg: bytes) -> None:  # raw: codecs.decode_odometry_cdr
-        try:
-            stamp, x = codecs.decode_odometry_any(msg)
-        except codecs.MessageError as exc:
-            self.health.reject(topics.ODOMETRY, str(exc))
+        got = self.health.accept_odometry(msg)
+        if got is None:
             return
+        stamp, x = got
         if self.planner is None:
             self.planner = SetpointPlanner(self.cfg.setpoint_limits, self.cfg.trajectory(x))
         if self.last_stamp is not None and stamp <= self.last_stamp:

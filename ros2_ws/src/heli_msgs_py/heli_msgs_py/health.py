@@ -65,6 +65,21 @@ class NodeHealth:
         self.node.get_logger().warn(f"{topic} rejected ({self.rejected[topic]} so far): {reason}",
                                     throttle_duration_sec=1.0)
 
+    def accept_odometry(self, msg, guard: StampGuard | None = None):
+        """(stamp ns, state) of an odometry message or raw bytes, or None if it is rejected (counted and
+        logged): undecodable, or refused by the stamp ``guard`` (realtime)."""
+        from heli_msgs_py import codecs, topics
+        try:
+            stamp, x = codecs.decode_odometry_any(msg)
+        except codecs.MessageError as exc:
+            self.reject(topics.ODOMETRY, str(exc))
+            return None
+        bad = guard.check(stamp) if guard is not None else None
+        if bad:
+            self.reject(topics.ODOMETRY, bad)
+            return None
+        return stamp, x
+
     def set(self, **values: Any) -> None:
         self.values.update(values)
 
