@@ -364,15 +364,15 @@ class PlantNode(Node):
         u = self.u
         if age > self.timing.command_timeout_s:
             self.stale_count += 1   # ticks flown without a fresh command (held or trim)
+            if self.command_state == "fresh":
+                # Said even when a late tick goes straight past the hold into trim.
+                self.get_logger().warn(f"command stale ({age * 1e3:.0f} ms old): holding the last command")
+                self.command_state = "stale"
         if age > self.timing.fallback_after_s:
             u = np.zeros(4)
             if self.command_state != "trim":
                 self.get_logger().warn(f"no command for {age:.2f} s: holding trim (delta = 0)")
                 self.command_state = "trim"
-        elif age > self.timing.command_timeout_s:
-            if self.command_state != "stale":
-                self.get_logger().warn(f"command stale ({age * 1e3:.0f} ms old): holding the last command")
-                self.command_state = "stale"
         # Simulated time follows the wall clock: do every substep that is due
         # (a late timer tick catches up, at most 50 substeps at once).
         due = min(int((now - self.t0_wall) / self.sub_dt), self.tick + 50)
