@@ -76,3 +76,18 @@ def wait_until_flying(out: Path, timeout: float = 60.0) -> dict:
     while time.monotonic() < deadline and "commands arriving" not in plant_log.read_text():
         time.sleep(0.1)
     return json.loads(pids.read_text())
+
+
+def rosbags_messages(bag: Path) -> list[tuple]:
+    """(topic, log time ns, decoded message) of every message, read with rosbags (independent of rclpy),
+    types built from the bag's own definitions."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+    store = get_typestore(Stores.EMPTY)
+    out = []
+    with Reader(bag) as r:
+        for c in r.connections:
+            store.register(get_types_from_msg(c.msgdef.data, c.msgtype))
+        for c, t, raw in r.messages():
+            out.append((c.topic, t, store.deserialize_cdr(raw, c.msgtype)))
+    return out

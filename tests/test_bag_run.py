@@ -23,7 +23,7 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
-from graph_run import stop
+from graph_run import rosbags_messages as _rosbags_messages, stop
 from ros_env import isolated_env
 import pytest
 
@@ -65,20 +65,6 @@ def run(tmp_path_factory):
     assert p.returncode == 0, log
     return {"out": out, "bag": out / "bag", "log": log, "metrics": json.loads((out / "metrics.json").read_text()),
             "ts": dict(np.load(out / "timeseries.npz"))}
-
-
-def _rosbags_messages(bag: Path):
-    """(topic, log time, decoded message) with rosbags, types built from the bag's own definitions."""
-    from rosbags.rosbag2 import Reader
-    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
-    store = get_typestore(Stores.EMPTY)
-    out = []
-    with Reader(bag) as r:
-        for c in r.connections:
-            store.register(get_types_from_msg(c.msgdef.data, c.msgtype))
-        for c, t, raw in r.messages():
-            out.append((c.topic, t, store.deserialize_cdr(raw, c.msgtype)))
-    return out
 
 
 def _mcap_ros2_messages(mcap: Path):

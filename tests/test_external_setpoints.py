@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from graph_run import stop
+from graph_run import rosbags_messages, stop
 from ros_env import isolated_env
 
 from heli_control.config import RunConfig
@@ -81,17 +81,8 @@ def flight(tmp_path_factory):
 
 
 def _rosbags_messages(bag: Path):
-    """(topic, decoded message) with rosbags, types built from the bag's own definitions."""
-    from rosbags.rosbag2 import Reader
-    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
-    store = get_typestore(Stores.EMPTY)
-    out = []
-    with Reader(bag) as r:
-        for c in r.connections:
-            store.register(get_types_from_msg(c.msgdef.data, c.msgtype))
-        for c, _, raw in r.messages():
-            out.append((c.topic, store.deserialize_cdr(raw, c.msgtype)))
-    return out
+    """(topic, decoded message) with rosbags."""
+    return [(topic, m) for topic, _, m in rosbags_messages(bag)]
 
 
 def _stamp(msg) -> float:

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from graph_run import assert_no_orphans, finish, wait_until_flying
+from graph_run import assert_no_orphans, finish, rosbags_messages, wait_until_flying
 from ros_env import isolated_env
 
 from heli_control.closed_loop import simulate
@@ -41,12 +41,10 @@ def _launch(out: Path, *args: str, offset: int, faults: dict | None = None, reco
 
 
 def _read_bag(bag: Path) -> dict[str, list]:
-    """Every message of the bag, deserialised by rosbags (an implementation independent of rclpy)."""
-    from rosbags.highlevel import AnyReader
+    """Every message of the bag by topic, deserialised by rosbags (an implementation independent of rclpy)."""
     got: dict[str, list] = {}
-    with AnyReader([bag]) as reader:
-        for conn, _, raw in reader.messages():
-            got.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))
+    for topic, _, m in rosbags_messages(bag):
+        got.setdefault(topic, []).append(m)
     return got
 
 

@@ -165,13 +165,11 @@ def load_bag(bag: str | Path, label: str | None = None) -> BagRun:
         msg = deserialize_message(m.data, classes[topic])
         stamp = None
         try:
-            if rel == topics.ODOMETRY:
+            if rel in (topics.ODOMETRY, topics.ODOMETRY_TRUE):
                 stamp, v = codecs.decode_odometry(msg)
-                if names[topics.ODOMETRY_TRUE] is None:
+                # With sensor faults the bag has the truth too: metrics on it, not on what the sensors gave.
+                if rel == topics.ODOMETRY_TRUE or names[topics.ODOMETRY_TRUE] is None:
                     x[stamp] = v
-            elif rel == topics.ODOMETRY_TRUE:   # sensor faults on: metrics on the truth
-                stamp, v = codecs.decode_odometry(msg)
-                x[stamp] = v
             elif rel == topics.COMMAND:
                 stamp, v = codecs.decode_command(msg)
                 u[stamp] = v
