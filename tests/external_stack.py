@@ -94,8 +94,18 @@ def main() -> int:
                    pub_pose.get_subscription_count() >= 1 and pub_path.get_subscription_count() >= 1,
                    "the vehicle to fly")
         n0 = len(state["status"])
-        pub_pose.publish(pose_msg(*spec["pose"], frame="map"))  # unknown frame: must be refused
-        spin_until(lambda: any(s.get("state") == "refused" for s in state["status"][n0:]), "the refusal")
+        # Unknown frame: must be refused. Our side matching first does not mean the trajectory node's reader
+        # has matched too (volatile QoS: a sample sent before is lost), so it is sent again until refused;
+        # a refusal changes nothing, and once one came back the node's reader of command/pose is matched.
+        last_sent = 0.0
+
+        def refused():
+            nonlocal last_sent
+            if time.monotonic() - last_sent > 0.5:
+                pub_pose.publish(pose_msg(*spec["pose"], frame="map"))
+                last_sent = time.monotonic()
+            return any(s.get("state") == "refused" for s in state["status"][n0:])
+        spin_until(refused, "the refusal")
         report["refused"] = [s for s in state["status"][n0:] if s.get("state") == "refused"][0]
         fly("pose", lambda: pub_pose.publish(pose_msg(*spec["pose"])), spec["pose"])
 
