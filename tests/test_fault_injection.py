@@ -172,7 +172,9 @@ n.destroy_node(); rclpy.shutdown()
 
 def test_malformed_messages_rejected_counted_and_the_run_goes_on(tmp_path):
     out = tmp_path / "rogue"
-    p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "8", offset=61)
+    # Without the compounded disturbance: what is tested is the rejection, not the slalom under seed 1 in
+    # realtime, which a busy machine can lose on its own (late timer ticks).
+    p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "8", "--no-disturbance", offset=61)
     wait_until_flying(out)
     rogue = subprocess.run([sys.executable, "-c", ROGUE, "5"], env=isolated_env(61), capture_output=True,
                            text=True, timeout=120)
