@@ -119,6 +119,9 @@ else    # never SYSTEM_DEFAULT without the profile: that is Fast DDS' multicast 
     export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 fi
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( $$ % 100 + 1 ))}"
+# Fast DDS publishes in the caller's thread (no sender thread per sample): lower latency and CPU
+# per hop (launcher.keep_dds_local says the same, with the measurement).
+export RMW_FASTRTPS_PUBLICATION_MODE="${RMW_FASTRTPS_PUBLICATION_MODE:-SYNCHRONOUS}"
 
 unset _heli_venv _heli_stamp _heli_pkgs _heli_dds_profile
 unset -f _heli_log _heli_req_sha _heli_ensure_venv

@@ -101,9 +101,14 @@ def test_both_readers_agree_with_what_the_nodes_published(run, reader):
     msgs = _rosbags_messages(bag) if reader == "rosbags" else _mcap_ros2_messages(bag / "bag_0.mcap")
     counts = Counter(t for t, _, _ in msgs)
     # Every topic of the run, /clock included, and the run's parameters.
-    for topic in ("/odometry", "/reference", "/disturbance/estimate", "/disturbance/true", "/command/actuators",
+    for topic in ("/odometry", "/disturbance/estimate", "/disturbance/true", "/command/actuators",
                   "/command/actuators_array"):
         assert counts[topic] == N_SAMPLES, (topic, counts)
+    # The reference in chunks of LOCKSTEP_REFERENCE_CHUNK points covering every control step once.
+    from heli_msgs_py.topics import LOCKSTEP_REFERENCE_CHUNK
+    assert counts["/reference"] == -(-N_SAMPLES // LOCKSTEP_REFERENCE_CHUNK), counts
+    ref_stamps = [s for t, _, m in msgs if t == "/reference" for s, _ in codecs.decode_reference(m)]
+    assert np.array_equal(np.sort(ref_stamps)[:N_SAMPLES], np.arange(N_SAMPLES) * int(1e9 / RATE_HZ))
     # /clock: the plant offers it reliable but keep-last 10, so a burst the recorder's DDS
     # thread takes late cannot be re-sent (the data topics keep 100): allow a few lost.
     assert N_SAMPLES * 0.95 <= counts["/clock"] <= N_SAMPLES

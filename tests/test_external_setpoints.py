@@ -57,7 +57,7 @@ def flight(tmp_path_factory):
     out = tmp_path_factory.mktemp("external") / "run"
     env = isolated_env(71)
     launcher = subprocess.Popen(
-        [sys.executable, "-m", "heli_control.launcher", "--mode", "lockstep", "--scenario", "external",
+        [sys.executable, "-m", "heli_control.launcher", "--mode", "lockstep", "--visualization", "--scenario", "external",
          "--duration", str(DURATION_S), "--control-rate-hz", str(RATE_HZ), "--out", str(out), "--no-analysis"],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
     spec = {"pose": POSE_GOAL, "path": PATH_GOALS, "tol_m": TOL_M, "settle_s": SETTLE_S,
@@ -131,13 +131,20 @@ def test_the_other_stack_reaches_each_goal(flight):
 
 def test_reference_within_limits_and_without_jumps(flight):
     lim = RunConfig.from_files().setpoint_limits
-    refs = _series(flight, "/reference")
-    pos = np.array([[r.points[0].transforms[0].translation.x, r.points[0].transforms[0].translation.y,
-                     r.points[0].transforms[0].translation.z] for r in refs])
-    vel = np.array([[r.points[0].velocities[0].linear.x, r.points[0].velocities[0].linear.y,
-                     r.points[0].velocities[0].linear.z] for r in refs])
-    acc = np.array([[r.points[0].accelerations[0].linear.x, r.points[0].accelerations[0].linear.y,
-                     r.points[0].accelerations[0].linear.z] for r in refs])
+    # Lockstep publishes the reference in chunks of points: the series is every point, by its time.
+    points = {}
+    for r in _series(flight, "/reference"):
+        for p in r.points:
+            t_ns = (r.header.stamp.sec + p.time_from_start.sec) * 10 ** 9 + r.header.stamp.nanosec + p.time_from_start.nanosec
+            points.setdefault(t_ns, p)
+    stamps = sorted(points)
+    assert np.all(np.diff(stamps) == round(DT * 1e9))   # every control step, once
+    pts = [points[s] for s in stamps]
+    pos = np.array([[p.transforms[0].translation.x, p.transforms[0].translation.y,
+                     p.transforms[0].translation.z] for p in pts])
+    vel = np.array([[p.velocities[0].linear.x, p.velocities[0].linear.y, p.velocities[0].linear.z] for p in pts])
+    acc = np.array([[p.accelerations[0].linear.x, p.accelerations[0].linear.y,
+                     p.accelerations[0].linear.z] for p in pts])
     tol = 1 + 1e-6
     assert np.max(np.linalg.norm(vel, axis=1)) <= lim.max_speed_m_s * tol
     assert np.max(np.abs(vel[:, 2])) <= lim.max_vertical_speed_m_s * tol

@@ -187,7 +187,7 @@ def load_bag(bag: str | Path, label: str | None = None) -> BagRun:
                 stamp = codecs.ns_from_stamp(msg.clock)
             elif rel == topics.PLANT_STATUS:
                 st = json.loads(msg.data)
-                if st.get("state") in ("done", "lost", "timeout"):
+                if st.get("state") in topics.PLANT_FINAL_STATES:
                     plant_final = st
             elif rel == topics.CONTROLLER_STATUS:
                 controller_status = json.loads(msg.data)

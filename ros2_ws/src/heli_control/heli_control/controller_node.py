@@ -31,7 +31,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from heli_control.config import RunConfig
 from heli_control.node_common import declare_run_parameters
-from heli_control.trajectories import ReferenceSample, Rejoin
+from heli_control.trajectories import ReferenceSample, Rejoin, reference_at
 
 #: Realtime: a first odometry later than this means the controller (re)started mid-run: it rejoins smoothly.
 REJOIN_AFTER_S = 0.5
@@ -39,25 +39,6 @@ from heli_msgs_py import codecs, topics
 from heli_msgs_py.health import ERROR, OK, WARN, NodeHealth, StampGuard
 from heli_msgs_py.jitter import period_stats
 from heli_msgs_py.node_runtime import run_node, wall_timer
-
-
-def reference_at(points: list[tuple[int, np.ndarray]], stamp: int) -> np.ndarray:
-    """The reference at ``stamp`` from a horizon of points: exact if present, else a
-    second-order Taylor step from the newest point at or before it (or the first)."""
-    best = points[0]
-    for p in points:
-        if p[0] == stamp:
-            return p[1]
-        if p[0] <= stamp:
-            best = p
-    t0, a = best
-    dt = (stamp - t0) * 1e-9
-    out = a.copy()
-    out[0:3] = a[0:3] + a[3:6] * dt + 0.5 * a[6:9] * dt * dt
-    out[3:6] = a[3:6] + a[6:9] * dt
-    out[9] = a[9] + a[10] * dt + 0.5 * a[11] * dt * dt
-    out[10] = a[10] + a[11] * dt
-    return out
 
 
 class ControllerNode(Node):
@@ -74,9 +55,9 @@ class ControllerNode(Node):
         self.pub_array = self.create_publisher(Float64MultiArray, topics.COMMAND_ARRAY, qos)
         self.pub_status = self.create_publisher(String, topics.CONTROLLER_STATUS, topics.STATUS_QOS)
         self.create_subscription(Odometry, topics.ODOMETRY, self._on_odometry, qos, raw=True)
-        self.create_subscription(MultiDOFJointTrajectory, topics.REFERENCE, self._on_reference, qos)
+        self.create_subscription(MultiDOFJointTrajectory, topics.REFERENCE, self._on_reference, qos, raw=True)
         if self.dobc:
-            self.create_subscription(AccelStamped, topics.DISTURBANCE_ESTIMATE, self._on_estimate, qos)
+            self.create_subscription(AccelStamped, topics.DISTURBANCE_ESTIMATE, self._on_estimate, qos, raw=True)
         self.odom: dict[int, np.ndarray] = {}
         self.refs: dict[int, np.ndarray] = {}
         self.dhat: dict[int, np.ndarray] = {}
@@ -207,8 +188,8 @@ class ControllerNode(Node):
             self.health.set_level(ERROR, "non-finite command computed (not sent)")
             return
         if rclpy.ok():
-            self.pub.publish(codecs.encode_command(u, stamp))
-            self.pub_array.publish(codecs.encode_command_array(u))
+            self.pub.publish(codecs.encode_command_cdr(u, stamp))
+            self.pub_array.publish(codecs.encode_command_array_cdr(u))
 
     def _publish_status(self) -> None:
         if rclpy.ok():

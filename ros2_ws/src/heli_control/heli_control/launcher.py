@@ -61,7 +61,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-record", action="store_true", help="do not record the run to DIR/bag")
     p.add_argument("--no-analysis", action="store_true", help="do not analyse the bag into DIR/analysis")
     p.add_argument("--no-visualization", action="store_true",
-                   help="do not start the visualization node (markers on visualization/markers)")
+                   help="do not start the visualization node (markers on visualization/markers); "
+                        "realtime starts it by default")
+    p.add_argument("--visualization", action="store_true",
+                   help="start the visualization node in lockstep too (off by default there: markers are for "
+                        "watching a run live, and its two subscriptions cost every lockstep step ~0.45 ms of CPU)")
     return p
 
 
@@ -85,7 +89,7 @@ def overrides_from(args) -> dict:
     # observer, trajectory, controller, monitor (+ the recorder, which subscribes odometry last)
     recording = not getattr(args, "no_record", False)
     timing: dict = {"mode": args.mode, "expected_subscribers": 5 if recording else 4, "wait_for_monitor": True}
-    if not getattr(args, "no_visualization", False):
+    if visualization_wanted(args):
         timing["expected_subscribers"] += 1   # the visualization node
     if args.duration is not None:
         timing["duration_s"] = float(args.duration)
@@ -136,6 +140,21 @@ def stop_all(procs: dict[str, subprocess.Popen], grace_s: float = 5.0) -> None:
             time.sleep(0.05)
 
 
+#: Nodes off the step's critical path (plant -> observer -> controller -> plant): the monitor and the
+#: recorder may lag the plant by up to topics.LOCKSTEP_WINDOW steps, the trajectory runs a chunk ahead,
+#: the markers are for viewing. On a 2-core machine they would otherwise take the CPU from the chain
+#: whenever an odometry sample wakes them all at once; niceness 10 gives the chain ~10x their CPU weight.
+OFF_CRITICAL_PATH = ("monitor", "recorder", "trajectory", "visualization")
+BACKGROUND_NICENESS = 10
+
+
+def visualization_wanted(args) -> bool:
+    """Realtime: unless --no-visualization. Lockstep: only with --visualization."""
+    if getattr(args, "no_visualization", False):
+        return False
+    return getattr(args, "visualization", False) or args.mode == "realtime"
+
+
 def keep_dds_local(env=os.environ) -> None:
     """DDS on loopback and shared memory only: the Fast DDS profile heli_msgs_py/config/fastdds_localhost.xml.
 
@@ -155,6 +174,10 @@ def keep_dds_local(env=os.environ) -> None:
         env[var] = str(profile)
         env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    # Publish in the caller's thread: rmw_fastrtps' asynchronous default hands every sample to a
+    # sender thread (a context switch per message). Measured with the bare 3-hop floor: 823 -> 664 us
+    # per round trip, CPU per hop 300 -> 240 us. A value already set is kept.
+    env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -192,7 +215,7 @@ def main(argv: list[str] | None = None) -> int:
     code = 1
     bag = out / "bag"
     nodes = NODES if args.no_record else [*NODES[:-1], RECORDER, NODES[-1]]
-    if not args.no_visualization:
+    if visualization_wanted(args):
         nodes = [VISUALIZATION, *nodes]
     recorder_reported = False
     try:
@@ -203,8 +226,9 @@ def main(argv: list[str] | None = None) -> int:
             if exe == "recorder":
                 cmd += ["-p", f"bag_path:={bag}", "-p", "overwrite:=true"]
             log = open(out / "logs" / f"{exe}.log", "w")
+            nice = BACKGROUND_NICENESS if exe in OFF_CRITICAL_PATH else 0
             procs[exe] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                          start_new_session=True)
+                                          start_new_session=True, preexec_fn=(lambda n=nice: os.nice(n)) if nice else None)
         (out / "pids.json").write_text(json.dumps({n: p.pid for n, p in procs.items()}))
         # How each node was started: restart one by hand (or from a test) exactly as it was.
         (out / "commands.json").write_text(json.dumps({n: p.args for n, p in procs.items()}, indent=1))

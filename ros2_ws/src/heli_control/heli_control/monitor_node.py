@@ -55,12 +55,13 @@ class MonitorNode(Node):
             # With sensor faults the odometry is what the controller sees; metrics are on the truth.
             self.create_subscription(Odometry, topics.ODOMETRY_TRUE if self.cfg.faults.affects_measurement
                                      else topics.ODOMETRY, self._on_odom, qos, raw=True),
-            self.create_subscription(JointState, topics.COMMAND, self._on_command, qos),
-            self.create_subscription(AccelStamped, topics.DISTURBANCE_TRUE, self._on_dtrue, qos),
-            self.create_subscription(MultiDOFJointTrajectory, topics.REFERENCE, self._on_ref, qos),
+            self.create_subscription(JointState, topics.COMMAND, self._on_command, qos, raw=True),
+            self.create_subscription(AccelStamped, topics.DISTURBANCE_TRUE, self._on_dtrue, qos, raw=True),
+            self.create_subscription(MultiDOFJointTrajectory, topics.REFERENCE, self._on_ref, qos, raw=True),
         ]
         if self.cfg.controller == "dobc":
-            self.subs.append(self.create_subscription(AccelStamped, topics.DISTURBANCE_ESTIMATE, self._on_dhat, qos))
+            self.subs.append(self.create_subscription(AccelStamped, topics.DISTURBANCE_ESTIMATE, self._on_dhat, qos,
+                                                          raw=True))
         self.create_subscription(String, topics.PLANT_STATUS, self._on_plant_status, topics.STATUS_QOS)
         self.create_subscription(String, topics.CONTROLLER_STATUS, self._on_controller_status, topics.STATUS_QOS)
         self.pub_status = self.create_publisher(String, topics.MONITOR_STATUS, topics.STATUS_QOS)
@@ -96,20 +97,31 @@ class MonitorNode(Node):
             self.pub_progress.publish(String(data=json.dumps({"node": "monitor", "stamp_ns": s})))
 
     def _on_dhat(self, msg):
-        s, d = codecs.decode_disturbance(msg)
-        self.d_hat[s] = d
+        self._record(self.d_hat, codecs.decode_disturbance, msg, "disturbance estimate")
 
     def _on_dtrue(self, msg):
-        s, d = codecs.decode_disturbance(msg)
-        self.d_true[s] = d
+        self._record(self.d_true, codecs.decode_disturbance, msg, "true disturbance")
+
+    def _record(self, into: dict, decode, msg, what: str) -> None:
+        try:
+            s, v = decode(msg)
+        except codecs.MessageError as exc:
+            self.get_logger().warn(f"{what} not recorded: {exc}", throttle_duration_sec=1.0)
+            return
+        into[s] = v
 
     def _on_ref(self, msg):
-        for s, a in codecs.decode_reference(msg):
+        try:
+            points = codecs.decode_reference(msg)
+        except codecs.MessageError as exc:
+            self.get_logger().warn(f"reference not recorded: {exc}", throttle_duration_sec=1.0)
+            return
+        for s, a in points:
             self.ref_rx.setdefault(s, a)
 
     def _on_plant_status(self, msg):
         info = json.loads(msg.data)
-        if info.get("state") in ("done", "lost", "timeout"):
+        if info.get("state") in topics.PLANT_FINAL_STATES:
             self.plant_final = info
 
     def _on_controller_status(self, msg):

@@ -39,7 +39,7 @@ class ObserverNode(Node):
         qos = topics.data_qos(self.timing.mode)
         self.pub = self.create_publisher(AccelStamped, topics.DISTURBANCE_ESTIMATE, qos)
         self.create_subscription(Odometry, topics.ODOMETRY, self._on_odometry, qos, raw=True)
-        self.create_subscription(JointState, topics.COMMAND, self._on_command, qos)
+        self.create_subscription(JointState, topics.COMMAND, self._on_command, qos, raw=True)
         self.pending_odom: dict[int, np.ndarray] = {}
         self.commands: dict[int, np.ndarray] = {}
         self.next_stamp = 0
@@ -111,7 +111,7 @@ class ObserverNode(Node):
     def _estimate(self, stamp: int, x: np.ndarray) -> None:
         d_hat = self.observer.update(x)
         if rclpy.ok():
-            self.pub.publish(codecs.encode_disturbance(d_hat, stamp))
+            self.pub.publish(codecs.encode_disturbance_cdr(d_hat, stamp))
 
 
 def main(args=None) -> int:

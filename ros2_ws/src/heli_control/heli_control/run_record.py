@@ -48,6 +48,8 @@ def rebuild_run(cfg: RunConfig, mode: str, x: dict, u: dict, d_true: dict, d_hat
             end_reason, diverged = f"lockstep timeout: {plant_final.get('reason')}", False
         elif state == "lost":
             end_reason, diverged = f"diverged: {plant_final.get('reason')}", True
+        elif state == "error":
+            end_reason, diverged = f"plant error: {plant_final.get('reason')}", False
     arr = {k: np.asarray(v) for k, v in rows.items()}
     pf = plant_final or {}
     # What the faults did, as the plant reported it (the offline loop counts the same).

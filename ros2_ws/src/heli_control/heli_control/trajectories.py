@@ -324,3 +324,22 @@ class Rejoin:
                               for n in range(3)]
         p, y = blend(own, theirs), blend(own_yaw, their_yaw)
         return ReferenceSample(ref.t, p[0], p[1], p[2], y[0], y[1], y[2])
+
+
+def reference_at(points: list[tuple[int, np.ndarray]], stamp: int) -> np.ndarray:
+    """The reference at ``stamp`` from a horizon of points: exact if present, else a
+    second-order Taylor step from the newest point at or before it (or the first)."""
+    best = points[0]
+    for p in points:
+        if p[0] == stamp:
+            return p[1]
+        if p[0] <= stamp:
+            best = p
+    t0, a = best
+    dt = (stamp - t0) * 1e-9
+    out = a.copy()
+    out[0:3] = a[0:3] + a[3:6] * dt + 0.5 * a[6:9] * dt * dt
+    out[3:6] = a[3:6] + a[6:9] * dt
+    out[9] = a[9] + a[10] * dt + 0.5 * a[11] * dt * dt
+    out[10] = a[10] + a[11] * dt
+    return out

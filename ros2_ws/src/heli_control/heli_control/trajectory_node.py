@@ -2,7 +2,10 @@
 
 The scenario (``reference.scenario``) and variant come from the parameters;
 the corrected reference starts at the vehicle's state, taken from the first
-odometry. Lockstep: one point stamped t_k per odometry(t_k). Realtime: at
+odometry. Lockstep: chunks of ``topics.LOCKSTEP_REFERENCE_CHUNK`` points on
+the control grid, each published one chunk ahead (the message stamped with the
+odometry t_k that triggered it): one reference message per 50 steps instead of
+one per step, the controller buffering by stamp. Realtime: at
 ``timing.reference_rate_hz``, a horizon of points on the control grid from the
 newest odometry time, so the controller finds the sample for its own stamp.
 
@@ -11,9 +14,9 @@ External setpoints (another stack flies the vehicle): ``command/pose``
 ``command/trajectory`` (trajectory_msgs/MultiDOFJointTrajectory), frame
 ``odom``. A valid one replaces the running reference by a plan of
 :mod:`heli_control.setpoint_planner` from the running reference's state at the
-newest odometry time: in lockstep it is applied at the next odometry sample
-(so a run is deterministic given the step at which the setpoint arrived), in
-realtime at once. A refused setpoint (unknown frame, NaN, ...) is logged
+newest odometry time: in lockstep it is applied at the first stamp not yet
+published, at the next odometry sample (so a run is deterministic given the step at
+which the setpoint arrived; the plan starts 50-100 steps later), in realtime at once. A refused setpoint (unknown frame, NaN, ...) is logged
 (throttled) with the reason and the count; every decision is published as
 JSON on ``setpoint/status``. The built-in scenario flies until the first
 setpoint (``reference.scenario: external`` holds the start point).
@@ -61,6 +64,8 @@ class TrajectoryNode(Node):
         self.accepted = 0
         self.refused = 0
         self.pending = None           # (kind, stamp ns, [SetpointPoint]) waiting for the next odometry sample
+        self.published_until = 0      # lockstep: the reference is published for stamps below this
+        self.end_ns = int(round(self.timing.duration_s * 1e9))
         if not self.lockstep:
             self.horizon = max(2, int(round(3 * self.cfg.control_rate_hz / self.timing.reference_rate_hz)))
             wall_timer(self, 1.0 / self.timing.reference_rate_hz, self._publish_horizon)
@@ -82,10 +87,12 @@ class TrajectoryNode(Node):
         if self.last_stamp is not None and stamp <= self.last_stamp:
             return
         self.last_stamp = stamp
-        if self.pending is not None:
-            self._apply(stamp)
         if self.lockstep:
-            self._publish([stamp], stamp)
+            if self.pending is not None:
+                self._apply(max(stamp, self.published_until))   # what is published stays as it was
+            self._publish_ahead(stamp)
+        elif self.pending is not None:
+            self._apply(stamp)
 
     # -- external setpoints ------------------------------------------------
     def _on_setpoint(self, kind: str, msg) -> None:
@@ -136,7 +143,15 @@ class TrajectoryNode(Node):
     def _publish(self, stamps: list[int], header_stamp: int) -> None:
         samples = [(s, self.planner.sample(s * 1e-9).as_array()) for s in stamps]
         if rclpy.ok():
-            self.pub.publish(codecs.encode_reference(samples, header_stamp))
+            self.pub.publish(codecs.encode_reference_cdr(samples, header_stamp))
+
+    def _publish_ahead(self, stamp: int) -> None:
+        """Lockstep: keep the reference published one chunk beyond the chunk of ``stamp``."""
+        chunk = topics.LOCKSTEP_REFERENCE_CHUNK * self.period_ns
+        while self.published_until <= min(stamp + chunk, self.end_ns):
+            first = self.published_until
+            self._publish(list(range(first, first + chunk, self.period_ns)), stamp)
+            self.published_until = first + chunk
 
     def _publish_horizon(self) -> None:
         if self.planner is None or self.last_stamp is None:

@@ -30,6 +30,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from heli_control.node_common import declare_run_parameters
+from heli_control.trajectories import reference_at
 from heli_msgs_py import codecs, frames, topics
 from heli_msgs_py.node_runtime import run_node
 from heli_msgs_py.param_file import ParameterError
@@ -100,7 +101,7 @@ class VisualizationNode(Node):
         qos = topics.data_qos(self.timing.mode)
         self.pub = self.create_publisher(MarkerArray, topics.MARKERS, qos)
         self.create_subscription(Odometry, topics.ODOMETRY, self._on_odometry, qos, raw=True)
-        self.create_subscription(MultiDOFJointTrajectory, topics.REFERENCE, self._on_reference, qos)
+        self.create_subscription(MultiDOFJointTrajectory, topics.REFERENCE, self._on_reference, qos, raw=True)
         self.create_subscription(String, topics.SETPOINT_STATUS, self._on_status, topics.STATUS_QOS)
         self.flown: deque = deque(maxlen=keep)
         self.reference: deque = deque(maxlen=keep)
@@ -115,7 +116,7 @@ class VisualizationNode(Node):
             samples = codecs.decode_reference(msg)
         except codecs.MessageError:
             return
-        self.latest_reference = frames.ned_to_enu(samples[0][1][0:3])
+        self.latest_reference = samples   # lockstep: a chunk ahead of the odometry; the marker takes its stamp's point
 
     def _on_status(self, msg: String) -> None:
         try:
@@ -140,7 +141,7 @@ class VisualizationNode(Node):
         pos, q, _, _ = frames.state_to_wire(x)
         self.flown.append(pos)
         if self.latest_reference is not None:
-            self.reference.append(self.latest_reference)
+            self.reference.append(frames.ned_to_enu(reference_at(self.latest_reference, stamp)[0:3]))
         if rclpy.ok():
             self.pub.publish(build_markers(stamp, pos, q, list(self.flown), list(self.reference), self.goals))
             self.published += 1

@@ -8,7 +8,6 @@ can reject a message without an exception escaping its callback.
 from __future__ import annotations
 
 import math
-import struct
 from typing import NamedTuple
 
 import numpy as np
@@ -20,17 +19,13 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 from rosgraph_msgs.msg import Clock
 
-from heli_msgs_py import frames
+from heli_msgs_py import cdr, frames
 from heli_msgs_py.topics import BODY_FRAME, WORLD_FRAME
 
 INPUT_NAMES = ("delta_col", "delta_lon", "delta_lat", "delta_ped")
 JOINT_NAME = "heli_reference"
 
 
-_U32 = struct.Struct("<I")
-_STAMP = struct.Struct("<iI")
-_POSE = struct.Struct("<7d")
-_TWIST = struct.Struct("<6d")
 
 
 class MessageError(ValueError):
@@ -101,34 +96,37 @@ def _odometry_state(frame_id: str, stamp_ns: int, pos, q, vel, rates, world_fram
 
 def decode_odometry_any(msg, world_frame: str = WORLD_FRAME) -> tuple[int, np.ndarray]:
     """Either decoder: bytes from a raw subscription (fast path) or an Odometry message."""
-    if isinstance(msg, (bytes, bytearray, memoryview)):
+    if _is_raw(msg):
         return decode_odometry_cdr(msg, world_frame)
     return decode_odometry(msg, world_frame)
 
 
 def odometry_stamp(msg) -> int:
     """The header stamp (ns) of an Odometry, message or serialized bytes, without decoding the rest."""
-    if isinstance(msg, (bytes, bytearray, memoryview)):
-        if len(msg) < 12:
-            raise MessageError("odometry: truncated serialized message")
-        sec, nsec = _STAMP.unpack_from(bytes(msg[:12]), 4)
-        return int(sec) * 1_000_000_000 + int(nsec)
+    if _is_raw(msg):
+        try:
+            return cdr.Reader(msg[:12], "odometry").time()
+        except cdr.CdrError as exc:
+            raise MessageError(str(exc)) from None
     return ns_from_stamp(msg.header.stamp)
 
 
-_CDR_LE = b"\x00\x01"   # encapsulation: plain CDR, little endian (what rmw_fastrtps writes here)
+def encode_odometry_cdr(x: np.ndarray, stamp_ns: int, world_frame: str = WORLD_FRAME,
+                        body_frame: str = BODY_FRAME) -> bytes:
+    """:func:`encode_odometry`, serialized (``Publisher.publish`` takes the bytes): no Python message."""
+    pos, q, vel, rates = frames.state_to_wire(x)
+    w = cdr.Writer()
+    w.time(stamp_ns)
+    w.string(world_frame)
+    w.string(body_frame)
+    w.doubles((*pos, *q))
+    w.raw(_ZERO_COVARIANCE)
+    w.doubles((*vel, *rates))
+    w.raw(_ZERO_COVARIANCE)
+    return w.bytes()
 
 
-def _cdr_string(data: bytes, off: int) -> tuple[str, int]:
-    """A CDR string at payload offset ``off`` (aligned to 4): (text, offset after it)."""
-    off = (off + 3) & ~3
-    if 4 + off + 4 > len(data):
-        raise MessageError("odometry: truncated serialized message")
-    (n,) = _U32.unpack_from(data, 4 + off)
-    start = 4 + off + 4
-    if n == 0 or start + n > len(data):
-        raise MessageError("odometry: truncated string in the serialized message")
-    return data[start:start + n - 1].decode("utf-8", "replace"), off + 4 + n
+_ZERO_COVARIANCE = bytes(8 * 36)   # follows 8-aligned doubles: stays aligned
 
 
 def decode_odometry_cdr(data: bytes, world_frame: str = WORLD_FRAME) -> tuple[int, np.ndarray]:
@@ -137,23 +135,23 @@ def decode_odometry_cdr(data: bytes, world_frame: str = WORLD_FRAME) -> tuple[in
     The same checks and conversion as :func:`decode_odometry`, without building
     the Python message: rclpy's deserialisation of an Odometry (two 36-double
     covariances) costs ~170 µs, this ~10 µs, and every node receives one per
-    control step. Reads plain little-endian CDR (alignment relative to the payload
-    after the 4-byte encapsulation header); anything else raises MessageError.
+    control step. Reads plain little-endian CDR (:mod:`heli_msgs_py.cdr`);
+    anything else raises MessageError.
     """
-    data = bytes(data)
-    if len(data) < 4 + 8 + 8 or data[0:2] != _CDR_LE:
-        raise MessageError("odometry: not little-endian plain CDR (or truncated)")
-    sec, nsec = _STAMP.unpack_from(data, 4)
-    frame_id, off = _cdr_string(data, 8)
-    _, off = _cdr_string(data, off)                       # child_frame_id (twist frame: FLU base_link)
-    off = (off + 7) & ~7
-    need = 4 + off + 8 * (7 + 36 + 6)
-    if len(data) < need:
-        raise MessageError("odometry: truncated serialized message")
-    pose = _POSE.unpack_from(data, 4 + off)               # position (3), orientation xyzw (4)
-    twist = _TWIST.unpack_from(data, 4 + off + 8 * (7 + 36))
-    return _odometry_state(frame_id, int(sec) * 1_000_000_000 + int(nsec), pose[0:3], pose[3:7], twist[0:3],
-                           twist[3:6], world_frame)
+    try:
+        r = cdr.Reader(data, "odometry")
+        stamp = r.time()
+        frame_id = r.string()
+        r.string()                                         # child_frame_id (twist frame: FLU base_link)
+        pose = r.doubles(7 + 36)                           # position (3), orientation xyzw (4), covariance
+        twist = r.doubles(6 + 36)                          # linear, angular, covariance
+    except cdr.CdrError as exc:
+        raise MessageError(str(exc)) from None
+    return _odometry_state(frame_id, stamp, pose[0:3], pose[3:7], twist[0:3], twist[3:6], world_frame)
+
+
+def _is_raw(msg) -> bool:
+    return isinstance(msg, (bytes, bytearray, memoryview))
 
 
 # --- Disturbance ------------------------------------------------------------
@@ -168,13 +166,46 @@ def encode_disturbance(d: np.ndarray, stamp_ns: int, frame: str = WORLD_FRAME) -
     return msg
 
 
-def decode_disturbance(msg: AccelStamped) -> tuple[int, np.ndarray]:
-    lin = _finite("disturbance linear", _vec3(msg.accel.linear))
-    ang = _finite("disturbance angular", _vec3(msg.accel.angular))
-    return ns_from_stamp(msg.header.stamp), frames.wire_to_disturbance(lin, ang)
+def encode_disturbance_cdr(d: np.ndarray, stamp_ns: int, frame: str = WORLD_FRAME) -> bytes:
+    """:func:`encode_disturbance`, serialized."""
+    lin, ang = frames.disturbance_to_wire(d)
+    w = cdr.Writer()
+    w.time(stamp_ns)
+    w.string(frame)
+    w.doubles((*lin, *ang))
+    return w.bytes()
+
+
+def decode_disturbance(msg) -> tuple[int, np.ndarray]:
+    """AccelStamped, message or serialized bytes (raw subscription) → (stamp ns, [d_V d_Ω] NED/FRD)."""
+    if _is_raw(msg):
+        try:
+            r = cdr.Reader(msg, "disturbance")
+            stamp = r.time()
+            r.string()
+            a = r.doubles(6)
+        except cdr.CdrError as exc:
+            raise MessageError(str(exc)) from None
+        lin, ang = a[0:3], a[3:6]
+    else:
+        stamp = ns_from_stamp(msg.header.stamp)
+        lin, ang = _vec3(msg.accel.linear), _vec3(msg.accel.angular)
+    lin = _finite("disturbance linear", lin)
+    ang = _finite("disturbance angular", ang)
+    return stamp, frames.wire_to_disturbance(lin, ang)
 
 
 # --- Reference ----------------------------------------------------------------
+def _reference_points(samples: list[tuple[int, np.ndarray]]):
+    """Per sample: (t_ns, translation + rotation xyzw (7), velocity twist (6), acceleration twist (6))."""
+    for t_ns, ref in samples:
+        pos, vel, acc, yaw, yaw_rate, yaw_acc = frames.reference_to_wire(ref)
+        q = frames.yaw_quaternion(yaw)
+        yield (t_ns, (*(float(v) for v in pos), *(float(c) for c in q)),
+               (*(float(v) for v in vel), 0.0, 0.0, float(yaw_rate)),
+               (*(float(v) for v in acc), 0.0, 0.0, float(yaw_acc)))
+
+
 def encode_reference(samples: list[tuple[int, np.ndarray]], stamp_ns: int,
                      frame: str = WORLD_FRAME) -> MultiDOFJointTrajectory:
     """[(t_ns, ReferenceSample array NED)] → MultiDOFJointTrajectory in ``odom`` (ENU).
@@ -187,17 +218,15 @@ def encode_reference(samples: list[tuple[int, np.ndarray]], stamp_ns: int,
     msg.header.stamp = stamp_from_ns(stamp_ns)
     msg.header.frame_id = frame
     msg.joint_names = [JOINT_NAME]
-    for t_ns, ref in samples:
-        pos, vel, acc, yaw, yaw_rate, yaw_acc = frames.reference_to_wire(ref)
+    for t_ns, tf7, tw6, ac6 in _reference_points(samples):
         pt = MultiDOFJointTrajectoryPoint()
         tf, tw, ac = Transform(), Twist(), Twist()
-        _set3(tf.translation, pos)
-        q = frames.yaw_quaternion(yaw)
-        tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = (float(c) for c in q)
-        _set3(tw.linear, vel)
-        tw.angular.z = float(yaw_rate)
-        _set3(ac.linear, acc)
-        ac.angular.z = float(yaw_acc)
+        _set3(tf.translation, tf7[0:3])
+        tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = tf7[3:7]
+        _set3(tw.linear, tw6[0:3])
+        _set3(tw.angular, tw6[3:6])
+        _set3(ac.linear, ac6[0:3])
+        _set3(ac.angular, ac6[3:6])
         pt.transforms, pt.velocities, pt.accelerations = [tf], [tw], [ac]
         dt = int(t_ns - stamp_ns)
         pt.time_from_start.sec, pt.time_from_start.nanosec = dt // 1_000_000_000, dt % 1_000_000_000
@@ -205,27 +234,66 @@ def encode_reference(samples: list[tuple[int, np.ndarray]], stamp_ns: int,
     return msg
 
 
-def decode_reference(msg: MultiDOFJointTrajectory, world_frame: str = WORLD_FRAME) -> list[tuple[int, np.ndarray]]:
-    """MultiDOFJointTrajectory → [(t_ns, ReferenceSample array NED)], in time order."""
-    if msg.header.frame_id.lstrip("/") != world_frame.lstrip("/"):
-        raise MessageError(f"reference frame_id '{msg.header.frame_id}' is not '{world_frame}'")
-    if not msg.points:
+def encode_reference_cdr(samples: list[tuple[int, np.ndarray]], stamp_ns: int, frame: str = WORLD_FRAME) -> bytes:
+    """:func:`encode_reference`, serialized."""
+    w = cdr.Writer()
+    w.time(stamp_ns)
+    w.string(frame)
+    w.strings((JOINT_NAME,))
+    w.u32(len(samples))
+    for t_ns, tf7, tw6, ac6 in _reference_points(samples):
+        for values in (tf7, tw6, ac6):
+            w.u32(1)
+            w.doubles(values)
+        w.time(int(t_ns - stamp_ns))
+    return w.bytes()
+
+
+def _reference_cdr_points(data) -> tuple[str, int, list]:
+    r = cdr.Reader(data, "reference")
+    stamp = r.time()
+    frame_id = r.string()
+    r.strings()                                           # joint_names
+    points = []
+    for _ in range(r.count(SETPOINT_MAX_POINTS)):
+        parts = []
+        for size in (7, 6, 6):                            # transforms, velocities, accelerations
+            parts.append([r.doubles(size) for _ in range(r.count(16))])
+        points.append((*parts, r.time()))
+    return frame_id, stamp, points
+
+
+def decode_reference(msg, world_frame: str = WORLD_FRAME) -> list[tuple[int, np.ndarray]]:
+    """MultiDOFJointTrajectory, message or serialized bytes → [(t_ns, ReferenceSample array NED)], in time order."""
+    if _is_raw(msg):
+        try:
+            frame_id, base, points = _reference_cdr_points(msg)
+        except cdr.CdrError as exc:
+            raise MessageError(str(exc)) from None
+    else:
+        frame_id, base = msg.header.frame_id, ns_from_stamp(msg.header.stamp)
+        points = [([(*_vec3(t.translation), t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w)
+                    for t in pt.transforms],
+                   [(*_vec3(v.linear), *_vec3(v.angular)) for v in pt.velocities],
+                   [(*_vec3(a.linear), *_vec3(a.angular)) for a in pt.accelerations],
+                   ns_from_stamp(pt.time_from_start)) for pt in msg.points]
+    if frame_id.lstrip("/") != world_frame.lstrip("/"):
+        raise MessageError(f"reference frame_id '{frame_id}' is not '{world_frame}'")
+    if not points:
         raise MessageError("reference has no points")
-    base = ns_from_stamp(msg.header.stamp)
     out = []
-    for i, pt in enumerate(msg.points):
-        if len(pt.transforms) != 1 or len(pt.velocities) != 1 or len(pt.accelerations) != 1:
+    for i, (tfs, tws, acs, dt_ns) in enumerate(points):
+        if len(tfs) != 1 or len(tws) != 1 or len(acs) != 1:
             raise MessageError(f"reference point {i} must have one transform, velocity and acceleration")
-        tf, tw, ac = pt.transforms[0], pt.velocities[0], pt.accelerations[0]
-        pos = _finite(f"reference point {i} position", _vec3(tf.translation))
-        q = _finite(f"reference point {i} rotation", [tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w])
+        tf, tw, ac = tfs[0], tws[0], acs[0]
+        pos = _finite(f"reference point {i} position", tf[0:3])
+        q = _finite(f"reference point {i} rotation", tf[3:7])
         if not np.linalg.norm(q) > 0.5:
             raise MessageError(f"reference point {i} rotation is not a unit quaternion")
-        vel = _finite(f"reference point {i} velocity", _vec3(tw.linear))
-        acc = _finite(f"reference point {i} acceleration", _vec3(ac.linear))
-        yr, ya = _finite(f"reference point {i} yaw rate/acc", [tw.angular.z, ac.angular.z])
-        t_ns = base + ns_from_stamp(pt.time_from_start)
-        out.append((t_ns, frames.wire_to_reference(pos, vel, acc, q, float(yr), float(ya))))
+        vel = _finite(f"reference point {i} velocity", tw[0:3])
+        acc = _finite(f"reference point {i} acceleration", ac[0:3])
+        yr, ya = _finite(f"reference point {i} yaw rate/acc", [tw[5], ac[5]])
+        out.append((base + dt_ns, frames.wire_to_reference(pos, vel, acc, q, float(yr), float(ya))))
     if any(b[0] < a[0] for a, b in zip(out, out[1:])):
         raise MessageError("reference points are not in time order")
     return out
@@ -242,12 +310,38 @@ def encode_command(u: np.ndarray, stamp_ns: int, frame: str = BODY_FRAME) -> Joi
     return msg
 
 
-def decode_command(msg: JointState) -> tuple[int, np.ndarray]:
-    if tuple(msg.name) != INPUT_NAMES:
-        raise MessageError(f"command names {list(msg.name)} are not {list(INPUT_NAMES)}")
-    if len(msg.position) != 4:
-        raise MessageError(f"command has {len(msg.position)} positions, expected 4")
-    return ns_from_stamp(msg.header.stamp), _finite("command", msg.position)
+def encode_command_cdr(u: np.ndarray, stamp_ns: int, frame: str = BODY_FRAME) -> bytes:
+    """:func:`encode_command`, serialized."""
+    w = cdr.Writer()
+    w.time(stamp_ns)
+    w.string(frame)
+    w.strings(INPUT_NAMES)
+    w.double_seq([float(v) for v in u])
+    w.u32(0)                                             # velocity
+    w.u32(0)                                             # effort
+    return w.bytes()
+
+
+def decode_command(msg) -> tuple[int, np.ndarray]:
+    """JointState, message or serialized bytes → (stamp ns, [δ_col δ_lon δ_lat δ_ped])."""
+    if _is_raw(msg):
+        try:
+            r = cdr.Reader(msg, "command")
+            stamp = r.time()
+            r.string()
+            names = tuple(r.strings())
+            position = r.double_seq()
+            r.double_seq()                               # velocity
+            r.double_seq()                               # effort
+        except cdr.CdrError as exc:
+            raise MessageError(str(exc)) from None
+    else:
+        stamp, names, position = ns_from_stamp(msg.header.stamp), tuple(msg.name), msg.position
+    if names != INPUT_NAMES:
+        raise MessageError(f"command names {list(names)} are not {list(INPUT_NAMES)}")
+    if len(position) != 4:
+        raise MessageError(f"command has {len(position)} positions, expected 4")
+    return stamp, _finite("command", position)
 
 
 def encode_command_array(u: np.ndarray) -> Float64MultiArray:
@@ -256,6 +350,18 @@ def encode_command_array(u: np.ndarray) -> Float64MultiArray:
     msg.layout.dim = [MultiArrayDimension(label=",".join(INPUT_NAMES), size=4, stride=4)]
     msg.data = [float(v) for v in u]
     return msg
+
+
+def encode_command_array_cdr(u: np.ndarray) -> bytes:
+    """:func:`encode_command_array`, serialized."""
+    w = cdr.Writer()
+    w.u32(1)                                             # layout.dim: one dimension
+    w.string(",".join(INPUT_NAMES))
+    w.u32(4)                                             # size
+    w.u32(4)                                             # stride
+    w.u32(0)                                             # data_offset
+    w.double_seq([float(v) for v in u])
+    return w.bytes()
 
 
 def decode_command_array(msg: Float64MultiArray) -> np.ndarray:
@@ -268,6 +374,13 @@ def decode_command_array(msg: Float64MultiArray) -> np.ndarray:
 
 def encode_clock(stamp_ns: int) -> Clock:
     return Clock(clock=stamp_from_ns(stamp_ns))
+
+
+def encode_clock_cdr(stamp_ns: int) -> bytes:
+    """:func:`encode_clock`, serialized."""
+    w = cdr.Writer()
+    w.time(stamp_ns)
+    return w.bytes()
 
 
 # --- External setpoints (command/pose, command/path, command/trajectory) ---------

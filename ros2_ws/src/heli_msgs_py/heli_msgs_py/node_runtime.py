@@ -110,14 +110,38 @@ def run_node(factory: Callable[[], Any], args=None) -> int:
         executor = make_executor()
         executor.add_node(node)
         done = getattr(node, "ready_to_exit", None) or (lambda: getattr(node, "finished", False))
-        while rclpy.ok() and not done():
-            executor.spin_once(timeout_sec=0.05)
+        profile = _profiler(node)
+        try:
+            while rclpy.ok() and not done():
+                executor.spin_once(timeout_sec=0.05)
+        finally:
+            if profile is not None:
+                profile()
         code = int(getattr(node, "exit_code", 0))
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     finally:
         shutdown(node)
     return code
+
+
+def _profiler(node):
+    """With HELI_PROFILE_DIR set, profile the spin loop (cProfile, callbacks included) and write
+    DIR/<node name>.prof at the end: ``python -m pstats DIR/controller.prof``. None otherwise."""
+    import os
+    out = os.environ.get("HELI_PROFILE_DIR")
+    if not out:
+        return None
+    import cProfile
+    from pathlib import Path
+    prof = cProfile.Profile()
+    prof.enable()
+
+    def stop():
+        prof.disable()
+        Path(out).mkdir(parents=True, exist_ok=True)
+        prof.dump_stats(str(Path(out) / f"{node.get_name()}.prof"))
+    return stop
 
 
 def shutdown(node) -> None:

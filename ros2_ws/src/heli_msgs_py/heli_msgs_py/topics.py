@@ -12,6 +12,8 @@ DISTURBANCE_TRUE = "disturbance/true"        # geometry_msgs/AccelStamped, plant
 COMMAND = "command/actuators"                # sensor_msgs/JointState (stamped, named), controller → plant
 COMMAND_ARRAY = "command/actuators_array"    # std_msgs/Float64MultiArray (the design card's form)
 PLANT_STATUS = "plant/status"                # std_msgs/String (JSON), plant → run supervisor
+#: plant/status "state" values that end a run (the plant says why in "reason").
+PLANT_FINAL_STATES = ("done", "lost", "timeout", "error")
 MONITOR_STATUS = "monitor/status"            # std_msgs/String (JSON), run monitor → plant
 CONTROLLER_STATUS = "controller/status"      # std_msgs/String (JSON), controller loop statistics
 DIAGNOSTICS = "diagnostics"                  # diagnostic_msgs/DiagnosticArray, every node: rejections, modes, faults
@@ -27,6 +29,9 @@ MARKERS = "visualization/markers"            # visualization_msgs/MarkerArray in
 #: slowest recording consumer (monitor, recorder), well inside the history depth
 #: of LOCKSTEP_QOS, so nothing is overwritten before it was received.
 LOCKSTEP_WINDOW = 50
+#: Lockstep reference: points per MultiDOFJointTrajectory message, published one chunk ahead of the
+#: plant (so at most two chunks, 100 steps, are in flight: inside LOCKSTEP_QOS's depth).
+LOCKSTEP_REFERENCE_CHUNK = 50
 CLOCK = "/clock"                             # rosgraph_msgs/Clock (absolute: ROS time source)
 
 WORLD_FRAME = "odom"        # REP 105, ENU

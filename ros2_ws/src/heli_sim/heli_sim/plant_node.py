@@ -36,6 +36,7 @@ from heli_msgs_py import codecs, topics
 from heli_msgs_py.node_params import current_values, declare_from_defaults, install_validator
 from heli_msgs_py.node_runtime import defaults_from, run_node, wall_timer
 from heli_msgs_py.health import ERROR, OK, WARN, NodeHealth, StampGuard
+from heli_msgs_py.periodic_loop import PeriodicLoop
 from heli_msgs_py.timing import TimingConfig
 from heli_sim.faults import FaultInjector, clamp_to_limits
 from heli_sim.plant_config import PlantConfig
@@ -122,7 +123,7 @@ class PlantNode(Node):
         self.pub_dist = self.create_publisher(AccelStamped, topics.DISTURBANCE_TRUE, qos)
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK, topics.CLOCK_QOS)
         self.pub_status = self.create_publisher(String, topics.PLANT_STATUS, topics.STATUS_QOS)
-        self.create_subscription(JointState, topics.COMMAND, self._on_command, qos)
+        self.create_subscription(JointState, topics.COMMAND, self._on_command, qos, raw=True)
         self.finished = False
         self.exit_code = 0
         self.k = 0
@@ -166,12 +167,12 @@ class PlantNode(Node):
     def _publish_sample(self, stamp_ns: int) -> None:
         x = self.plant.x
         # Sensor and odometry-link faults act on what is published, not on the truth.
-        self.pub_odom.publish(codecs.encode_odometry(self.faults.measure(x), stamp_ns))
+        self.pub_odom.publish(codecs.encode_odometry_cdr(self.faults.measure(x), stamp_ns))
         if self.pub_truth is not None:
-            self.pub_truth.publish(codecs.encode_odometry(x, stamp_ns))
+            self.pub_truth.publish(codecs.encode_odometry_cdr(x, stamp_ns))
         self._newest_odom_ns = stamp_ns
-        self.pub_dist.publish(codecs.encode_disturbance(self.plant.disturbance(stamp_ns * 1e-9, x), stamp_ns))
-        self.pub_clock.publish(codecs.encode_clock(stamp_ns))
+        self.pub_dist.publish(codecs.encode_disturbance_cdr(self.plant.disturbance(stamp_ns * 1e-9, x), stamp_ns))
+        self.pub_clock.publish(codecs.encode_clock_cdr(stamp_ns))
 
     def _fault_report(self) -> dict:
         c = self.faults.counters
@@ -333,10 +334,15 @@ class PlantNode(Node):
         self.tick_wall: list[float] = []
         self.latencies: list[float] = []
         self.stale_count = 0
+        self.sent_wall: dict[int, float] = {}
+        # The integration clock: a thread on absolute deadlines (heli_msgs_py.periodic_loop), not an
+        # rclpy timer sharing the executor with the command subscription.
+        self.loop = PeriodicLoop(self.sub_dt, self._realtime_tick, "plant-loop")
+        self.tick_wall = self.loop.ticks
         self.t0_wall = time.monotonic()
-        self.sent_wall: dict[int, float] = {0: self.t0_wall}
+        self.sent_wall[0] = self.t0_wall
         self._publish_sample(0)
-        wall_timer(self, self.sub_dt, self._realtime_tick)
+        self.loop.start(self.t0_wall)
         wall_timer(self, 1.0, self._realtime_status)
 
     def _on_command_realtime(self, stamp_ns: int, u: np.ndarray) -> None:
@@ -355,11 +361,10 @@ class PlantNode(Node):
             self.get_logger().info("commands arriving: flying on them")
         self.command_state = "fresh"
 
-    def _realtime_tick(self) -> None:
+    def _realtime_tick(self, now: float) -> bool:
+        """One tick of the realtime loop (its thread); False ends the loop."""
         if self.finished:
-            return
-        now = time.monotonic()
-        self.tick_wall.append(now)
+            return False
         age = math.inf if self.u_last_wall is None else now - self.u_last_wall
         u = self.u
         if age > self.timing.command_timeout_s:
@@ -390,6 +395,7 @@ class PlantNode(Node):
             self._finish("lost", f"vehicle lost at t={self.plant.t:.3f} s: {lost}", 0, **self._timing_stats())
         elif self.plant.t >= self.timing.duration_s - 1e-12:
             self._finish("done", f"completed {self.timing.duration_s:g} s in realtime", 0, **self._timing_stats())
+        return not self.finished
 
     def _timing_stats(self) -> dict:
         from heli_msgs_py.jitter import period_stats, latency_stats
@@ -398,6 +404,9 @@ class PlantNode(Node):
                 "stale_ticks": self.stale_count, "command_state": self.command_state}
 
     def _realtime_status(self) -> None:
+        loop = getattr(self, "loop", None)
+        if loop is not None and loop.error is not None and not self.finished:
+            self._finish("error", f"realtime loop failed: {loop.error!r}", 1)
         if not self.finished:
             self._status({"state": "running", "mode": "realtime", "t_s": self.plant.t,
                           "command_state": self.command_state, "stale_ticks": self.stale_count})
@@ -406,6 +415,13 @@ class PlantNode(Node):
                 self.health.set_level(OK, "flying on fresh commands")
             else:
                 self.health.set_level(WARN, f"command {self.command_state}")
+
+
+    def destroy_node(self):
+        loop = getattr(self, "loop", None)
+        if loop is not None:
+            loop.stop()
+        return super().destroy_node()
 
 
 def main(args=None) -> int:

@@ -1,0 +1,102 @@
+"""A fixed-rate loop on absolute deadlines, in its own thread: the realtime plant's clock.
+
+Why not an rclpy wall timer: measured here, a 1 kHz rclpy timer in an
+EventsExecutor ticked at ~830-880 Hz with a p99 period error of 2-3 ms (over
+200 % of the period): its callback shares the executor with every
+subscription, and each late tick shifts the next one. This loop sleeps to the
+absolute deadline t0 + k T (``time.sleep`` is ``clock_nanosleep`` on Linux), so
+a late tick does not move the following ones; the thread's timer slack is set
+to 1 µs (Linux' default of 50 µs is added to every wake-up); and the
+interpreter's GIL switch interval is shortened so a waking loop thread waits at
+most ~0.1 ms for a callback running in the executor thread. A tick that
+overruns by whole periods is not replayed here: the callback is told the tick
+time and catches up itself (the plant integrates every substep that is due).
+
+Plain threading, no rclpy: the callback may publish (rclpy publishers are
+thread-safe).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import sys
+import threading
+import time
+from typing import Callable
+
+_PR_SET_TIMERSLACK = 29
+#: GIL switch interval for a process that runs a periodic loop (s); Python's default is 5 ms.
+SWITCH_INTERVAL_S = 1e-4
+
+
+def set_timer_slack(ns: int) -> bool:
+    """prctl(PR_SET_TIMERSLACK) for the calling thread; False where it is not available."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(_PR_SET_TIMERSLACK, ctypes.c_ulong(ns), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+class PeriodicLoop:
+    """Calls ``callback(now_monotonic_s)`` every ``period_s`` on absolute deadlines until stopped.
+
+    ``ticks`` holds the wake-up times (monotonic s) for the jitter statistics.
+    ``callback`` returning False stops the loop.
+    """
+
+    def __init__(self, period_s: float, callback: Callable[[float], bool | None], name: str = "periodic-loop",
+                 max_ticks_kept: int = 1_000_000) -> None:
+        if not period_s > 0.0:
+            raise ValueError(f"period must be positive, got {period_s!r}")
+        self.period_s = float(period_s)
+        self.callback = callback
+        self.ticks: list[float] = []
+        self._max = max_ticks_kept
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self.error: BaseException | None = None
+        self.t0: float | None = None
+
+    def start(self, t0: float | None = None) -> "PeriodicLoop":
+        """Start ticking at t0 + T, t0 + 2T, ... (t0: a time.monotonic() value, default now)."""
+        sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL_S))
+        self.t0 = time.monotonic() if t0 is None else float(t0)
+        self._thread.start()
+        return self
+
+    def stop(self, timeout_s: float = 2.0) -> None:
+        self._stop.set()
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(timeout_s)
+
+    @property
+    def running(self) -> bool:
+        return self._thread.is_alive() and not self._stop.is_set()
+
+    def _run(self) -> None:
+        set_timer_slack(1000)
+        k = 0
+        t0 = self.t0
+        try:
+            while not self._stop.is_set():
+                k += 1
+                deadline = t0 + k * self.period_s
+                delay = deadline - time.monotonic()
+                if delay > 0.0:
+                    time.sleep(delay)
+                else:
+                    # Overrun by whole periods: skip the missed deadlines (the callback catches up from
+                    # the time it is given), keep the grid.
+                    k = max(k, int((time.monotonic() - t0) / self.period_s))
+                now = time.monotonic()
+                if self._stop.is_set():
+                    break
+                if len(self.ticks) < self._max:
+                    self.ticks.append(now)
+                if self.callback(now) is False:
+                    break
+        except BaseException as exc:  # reported by the owner (a node logs it and ends the run)
+            self.error = exc
+        finally:
+            self._stop.set()

@@ -1,0 +1,162 @@
+"""The serialized (CDR) codecs of the hot path against rclpy's own serialisation.
+
+Encoders: rclpy deserialises our bytes into exactly the message the
+message-building encoder gives. Decoders: our bytes decoder gives exactly what
+the message decoder gives on rclpy's serialisation of the same message, errors
+included; garbage raises MessageError and nothing else.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import AccelStamped
+from hypothesis import given, settings, strategies as st
+from nav_msgs.msg import Odometry
+from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from heli_msgs_py import codecs
+
+finite = st.floats(-1e6, 1e6, allow_nan=False, width=64)
+any_float = st.floats(allow_nan=True, allow_infinity=True, width=64)
+stamps = st.integers(0, (2 ** 31 - 1) * 10 ** 9)   # builtin_interfaces/Time: int32 seconds
+
+
+def states():
+    # attitude inside the Euler range the frames module converts ([-pi, pi], pitch away from +-pi/2)
+    return st.tuples(st.lists(finite, min_size=3, max_size=3), st.lists(finite, min_size=3, max_size=3),
+                     st.tuples(st.floats(-3.1, 3.1), st.floats(-1.5, 1.5), st.floats(-3.1, 3.1)),
+                     st.lists(finite, min_size=3, max_size=3)).map(lambda t: np.array([*t[0], *t[1], *t[2], *t[3]]))
+
+
+@settings(max_examples=200, deadline=None)
+@given(x=states(), stamp=stamps, frame=st.sampled_from(["odom", "map", "o" * 7, ""]),
+       child=st.sampled_from(["base_link", "b", "bl"]))
+def test_odometry_bytes_are_rclpy_serialisation_of_the_message(x, stamp, frame, child):
+    got = deserialize_message(codecs.encode_odometry_cdr(x, stamp, frame, child), Odometry)
+    assert got == codecs.encode_odometry(x, stamp, frame, child)
+
+
+@settings(max_examples=200, deadline=None)
+@given(d=st.lists(finite, min_size=6, max_size=6).map(np.array), stamp=stamps,
+       frame=st.sampled_from(["odom", "x", "abc", "abcd"]))
+def test_disturbance_bytes_round_trip_both_ways(d, stamp, frame):
+    raw = codecs.encode_disturbance_cdr(d, stamp, frame)
+    assert deserialize_message(raw, AccelStamped) == codecs.encode_disturbance(d, stamp, frame)
+    s, back = codecs.decode_disturbance(serialize_message(codecs.encode_disturbance(d, stamp, frame)))
+    want = codecs.decode_disturbance(codecs.encode_disturbance(d, stamp, frame))
+    assert s == want[0] == stamp and np.array_equal(back, want[1])
+
+
+@settings(max_examples=200, deadline=None)
+@given(u=st.lists(finite, min_size=4, max_size=4).map(np.array), stamp=stamps,
+       frame=st.sampled_from(["base_link", "b", "bl", "odom"]))
+def test_command_bytes_round_trip_both_ways(u, stamp, frame):
+    raw = codecs.encode_command_cdr(u, stamp, frame)
+    assert deserialize_message(raw, JointState) == codecs.encode_command(u, stamp, frame)
+    s, back = codecs.decode_command(raw)
+    assert s == stamp and np.array_equal(back, u)
+    arr = codecs.encode_command_array_cdr(u)
+    assert deserialize_message(arr, Float64MultiArray) == codecs.encode_command_array(u)
+
+
+@given(stamp=stamps)
+def test_clock_bytes(stamp):
+    assert deserialize_message(codecs.encode_clock_cdr(stamp), Clock) == codecs.encode_clock(stamp)
+
+
+def test_a_time_beyond_int32_seconds_is_refused_by_name():
+    from heli_msgs_py.cdr import CdrError
+    with pytest.raises(CdrError, match="int32 seconds"):
+        codecs.encode_clock_cdr(2 ** 31 * 10 ** 9)
+
+
+def references():
+    sample = st.tuples(st.integers(0, 10 ** 6), st.lists(finite, min_size=9, max_size=9),
+                       st.floats(-3.1, 3.1), st.lists(finite, min_size=2, max_size=2))
+    return st.lists(sample, min_size=1, max_size=5).map(
+        lambda pts: [(1000 * i + dt, np.array([*a, yaw, *yr])) for i, (dt, a, yaw, yr) in enumerate(pts)])
+
+
+@settings(max_examples=150, deadline=None)
+@given(samples=references(), stamp=st.integers(0, 2 ** 40))
+def test_reference_bytes_round_trip_both_ways(samples, stamp):
+    samples = sorted(((stamp + t, a) for t, a in samples), key=lambda p: p[0])
+    msg = codecs.encode_reference(samples, stamp)
+    raw = codecs.encode_reference_cdr(samples, stamp)
+    assert deserialize_message(raw, MultiDOFJointTrajectory) == msg
+    want = codecs.decode_reference(msg)
+    got = codecs.decode_reference(serialize_message(msg))
+    assert [s for s, _ in got] == [s for s, _ in want]
+    assert all(np.array_equal(a, b) for (_, a), (_, b) in zip(got, want))
+
+
+@settings(max_examples=200, deadline=None)
+@given(names=st.lists(st.sampled_from(list(codecs.INPUT_NAMES) + ["x", ""]), max_size=5),
+       values=st.lists(any_float, max_size=6), frame=st.sampled_from(["odom", "base_link"]))
+def test_malformed_joint_states_give_the_same_error_from_bytes(names, values, frame):
+    m = JointState()
+    m.header.frame_id, m.name, m.position = frame, names, values
+    try:
+        want = codecs.decode_command(m)
+    except codecs.MessageError as exc:
+        with pytest.raises(codecs.MessageError) as got:
+            codecs.decode_command(serialize_message(m))
+        assert str(got.value) == str(exc)
+        return
+    got = codecs.decode_command(serialize_message(m))
+    assert got[0] == want[0] and np.array_equal(got[1], want[1])
+
+
+@settings(max_examples=200, deadline=None)
+@given(vals=st.lists(any_float, min_size=19, max_size=19), frame=st.sampled_from(["odom", "map"]),
+       n_tf=st.integers(0, 2))
+def test_malformed_references_give_the_same_error_from_bytes(vals, frame, n_tf):
+    from geometry_msgs.msg import Transform, Twist
+    from trajectory_msgs.msg import MultiDOFJointTrajectoryPoint
+    m = MultiDOFJointTrajectory()
+    m.header.frame_id = frame
+    pt = MultiDOFJointTrajectoryPoint()
+    tf, tw, ac = Transform(), Twist(), Twist()
+    (tf.translation.x, tf.translation.y, tf.translation.z, tf.rotation.x, tf.rotation.y, tf.rotation.z,
+     tf.rotation.w, tw.linear.x, tw.linear.y, tw.linear.z, tw.angular.x, tw.angular.y, tw.angular.z,
+     ac.linear.x, ac.linear.y, ac.linear.z, ac.angular.x, ac.angular.y, ac.angular.z) = vals
+    pt.transforms, pt.velocities, pt.accelerations = [tf] * n_tf, [tw], [ac]
+    m.points = [pt]
+    try:
+        want = codecs.decode_reference(m)
+    except codecs.MessageError as exc:
+        with pytest.raises(codecs.MessageError) as got:
+            codecs.decode_reference(serialize_message(m))
+        assert str(got.value) == str(exc)
+        return
+    got = codecs.decode_reference(serialize_message(m))
+    assert np.array_equal(got[0][1], want[0][1]) and got[0][0] == want[0][0]
+
+
+@given(st.binary(max_size=400), st.booleans(),
+       st.sampled_from([codecs.decode_command, codecs.decode_disturbance, codecs.decode_reference,
+                        codecs.decode_odometry_cdr]))
+def test_garbage_bytes_raise_message_error_only(data, with_header, decoder):
+    try:
+        decoder(b"\x00\x01\x00\x00" + data if with_header else data)
+    except codecs.MessageError:
+        pass
+
+
+def test_truncated_messages_are_refused_at_every_length():
+    raws = [codecs.encode_odometry_cdr(np.zeros(12), 7), codecs.encode_command_cdr(np.ones(4), 7),
+            codecs.encode_disturbance_cdr(np.ones(6), 7),
+            codecs.encode_reference_cdr([(7, np.zeros(12)), (8, np.zeros(12))], 7)]
+    decoders = [codecs.decode_odometry_cdr, codecs.decode_command, codecs.decode_disturbance, codecs.decode_reference]
+    for raw, dec in zip(raws, decoders):
+        dec(raw)   # whole: fine
+        for n in range(len(raw) - 1):
+            with pytest.raises(codecs.MessageError):
+                dec(raw[:n])
