@@ -63,6 +63,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-visualization", action="store_true",
                    help="do not start the visualization node (markers on visualization/markers); "
                         "realtime starts it by default")
+    p.add_argument("--realtime-priority", type=int, default=50, metavar="N",
+                   help="realtime mode: run plant, observer and controller under SCHED_FIFO priority N (1-99; all "
+                        "their threads, DDS ones included), as `chrt -f N ros2 run ...` would; 0: normal scheduling. "
+                        "Needs CAP_SYS_NICE or an rtprio limit; without it the run goes on with normal scheduling "
+                        "(and says so). Default 50")
     p.add_argument("--visualization", action="store_true",
                    help="start the visualization node in lockstep too (off by default there: markers are for "
                         "watching a run live, and its two subscriptions cost every lockstep step ~0.45 ms of CPU)")
@@ -148,6 +153,39 @@ OFF_CRITICAL_PATH = ("monitor", "recorder", "trajectory", "visualization")
 BACKGROUND_NICENESS = 10
 
 
+#: The step's critical path, run under SCHED_FIFO in realtime mode (--realtime-priority).
+CRITICAL_PATH = ("plant", "observer", "controller")
+
+
+def realtime_priority_allowed(priority: int) -> int:
+    """``priority`` if this process may use SCHED_FIFO at it (tried on itself, then undone), else 0 (said why)."""
+    if priority <= 0:
+        return 0
+    if not 1 <= priority <= 99:
+        raise SystemExit(f"error: --realtime-priority must be 0 or 1-99, got {priority}")
+    try:
+        before = os.sched_getscheduler(0), os.sched_getparam(0)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        os.sched_setscheduler(0, before[0], before[1])
+        return priority
+    except (OSError, AttributeError) as exc:
+        print(f"realtime priority {priority} not permitted ({exc}): plant, observer and controller run with normal "
+              f"scheduling, so expect more jitter (grant CAP_SYS_NICE or an rtprio limit, or --realtime-priority 0)",
+              file=sys.stderr)
+        return 0
+
+
+def scheduling(exe: str, mode: str, rt_priority: int):
+    """The child's preexec_fn: SCHED_FIFO for the critical path in realtime, niceness for the background nodes."""
+    if mode == "realtime" and rt_priority and exe in CRITICAL_PATH:
+        # The plant one level above: it is the clock the other two follow.
+        prio = min(99, rt_priority + 1) if exe == "plant" else rt_priority
+        return lambda: os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+    if exe in OFF_CRITICAL_PATH:
+        return lambda: os.nice(BACKGROUND_NICENESS)
+    return None
+
+
 def visualization_wanted(args) -> bool:
     """Realtime: unless --no-visualization. Lockstep: only with --visualization."""
     if getattr(args, "no_visualization", False):
@@ -218,6 +256,7 @@ def main(argv: list[str] | None = None) -> int:
     if visualization_wanted(args):
         nodes = [VISUALIZATION, *nodes]
     recorder_reported = False
+    rt_priority = realtime_priority_allowed(args.realtime_priority) if args.mode == "realtime" else 0
     try:
         for pkg, exe in nodes:
             cmd = node_command(pkg, exe) + ros_args
@@ -226,9 +265,8 @@ def main(argv: list[str] | None = None) -> int:
             if exe == "recorder":
                 cmd += ["-p", f"bag_path:={bag}", "-p", "overwrite:=true"]
             log = open(out / "logs" / f"{exe}.log", "w")
-            nice = BACKGROUND_NICENESS if exe in OFF_CRITICAL_PATH else 0
             procs[exe] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                          start_new_session=True, preexec_fn=(lambda n=nice: os.nice(n)) if nice else None)
+                                          start_new_session=True, preexec_fn=scheduling(exe, args.mode, rt_priority))
         (out / "pids.json").write_text(json.dumps({n: p.pid for n, p in procs.items()}))
         # How each node was started: restart one by hand (or from a test) exactly as it was.
         (out / "commands.json").write_text(json.dumps({n: p.args for n, p in procs.items()}, indent=1))

@@ -19,6 +19,7 @@ thread-safe).
 from __future__ import annotations
 
 import ctypes
+import gc
 import sys
 import threading
 import time
@@ -26,7 +27,7 @@ from typing import Callable
 
 _PR_SET_TIMERSLACK = 29
 #: GIL switch interval for a process that runs a periodic loop (s); Python's default is 5 ms.
-SWITCH_INTERVAL_S = 1e-4
+SWITCH_INTERVAL_S = 5e-5
 
 
 def set_timer_slack(ns: int) -> bool:
@@ -61,6 +62,9 @@ class PeriodicLoop:
     def start(self, t0: float | None = None) -> "PeriodicLoop":
         """Start ticking at t0 + T, t0 + 2T, ... (t0: a time.monotonic() value, default now)."""
         sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL_S))
+        # What exists now (modules, parameters, the model) is never garbage: keep it out of the
+        # collector's full passes, which otherwise pause the interpreter for milliseconds.
+        gc.freeze()
         self.t0 = time.monotonic() if t0 is None else float(t0)
         self._thread.start()
         return self
