@@ -48,7 +48,9 @@ from heli_msgs_py.param_file import merge_parameter_files
 
 RUN_PARAMS = "run/params"
 #: Topics whose messages are stamped with the odometry sample they answer.
-ANSWERS = (topics.REFERENCE, topics.DISTURBANCE_ESTIMATE, topics.COMMAND, topics.DISTURBANCE_TRUE)
+#: Topics stamped with the odometry sample they answer. Not the reference: it is a horizon of future
+#: points (chunks ahead in lockstep, a rolling horizon in realtime), published ahead of the odometry.
+ANSWERS = (topics.DISTURBANCE_ESTIMATE, topics.COMMAND, topics.DISTURBANCE_TRUE)
 
 
 @dataclass
@@ -257,7 +259,7 @@ def timing_analysis(run: BagRun, names: dict[str, str | None]) -> dict[str, Any]
             d["sim_span_s"] = sim_span
             d["sim_rate_hz"] = (sst.size - 1) / sim_span if sim_span > 0 else None
             on_grid = bool(np.all(sst % period == 0))
-            horizon = topic == names.get(topics.REFERENCE) and run.mode != "lockstep"
+            horizon = topic == names.get(topics.REFERENCE)
             if on_grid and not horizon:
                 d["stamps_missing"] = int((sst[-1] - sst[0]) // period + 1 - sst.size)
             lg_st = np.array([lg for s, lg in zip(tt.stamp, tt.log) if s is not None], dtype=np.int64)

@@ -4,7 +4,7 @@ The scenario (``reference.scenario``) and variant come from the parameters;
 the corrected reference starts at the vehicle's state, taken from the first
 odometry. Lockstep: chunks of ``topics.LOCKSTEP_REFERENCE_CHUNK`` points on
 the control grid, each published one chunk ahead (the message stamped with the
-odometry t_k that triggered it): one reference message per 50 steps instead of
+time of its first point): one reference message per 50 steps instead of
 one per step, the controller buffering by stamp. Realtime: at
 ``timing.reference_rate_hz``, a horizon of points on the control grid from the
 newest odometry time, so the controller finds the sample for its own stamp.
@@ -150,7 +150,8 @@ class TrajectoryNode(Node):
         chunk = topics.LOCKSTEP_REFERENCE_CHUNK * self.period_ns
         while self.published_until <= min(stamp + chunk, self.end_ns):
             first = self.published_until
-            self._publish(list(range(first, first + chunk, self.period_ns)), stamp)
+            # Stamped at its first point (time_from_start 0), as a trajectory message starts at its header.
+            self._publish(list(range(first, first + chunk, self.period_ns)), first)
             self.published_until = first + chunk
 
     def _publish_horizon(self) -> None:

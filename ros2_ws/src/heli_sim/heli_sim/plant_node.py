@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections import deque
 
 import numpy as np
 from rclpy.node import Node
@@ -136,6 +137,7 @@ class PlantNode(Node):
         # Lockstep flow control: consumers that must not fall behind (by name) and their progress.
         self._progress: dict[str, int] = {"monitor": -1} if self.timing.wait_for_monitor else {}
         self._held_command = None
+        self._inbox: deque = deque()     # realtime: (arrival time, raw command) from the executor thread
         if self.timing.wait_for_monitor:
             self.create_subscription(String, topics.MONITOR_STATUS, self._on_monitor, topics.STATUS_QOS)
             self.create_subscription(String, topics.RUN_PROGRESS, self._on_progress, topics.LOCKSTEP_QOS)
@@ -292,6 +294,11 @@ class PlantNode(Node):
                          f" (its log names the missing one)", 3)
 
     def _on_command(self, msg: JointState) -> None:
+        if self.timing.mode == "realtime" and self._started and not self.finished:
+            # Only note it: the loop thread decodes and applies it at its next tick, so this
+            # (executor-thread) callback holds the GIL as briefly as possible.
+            self._inbox.append((time.monotonic(), msg))
+            return
         got = self._decode_command(msg)
         if got is None or self.finished:
             return
@@ -345,13 +352,20 @@ class PlantNode(Node):
         self.loop.start(self.t0_wall)
         wall_timer(self, 1.0, self._realtime_status)
 
-    def _on_command_realtime(self, stamp_ns: int, u: np.ndarray) -> None:
+    def _take_commands(self) -> None:
+        """Realtime, loop thread: the commands received since the last tick, in arrival order."""
+        while self._inbox:
+            arrived, msg = self._inbox.popleft()
+            got = self._decode_command(msg)
+            if got is not None:
+                self._on_command_realtime(*got, arrived)
+
+    def _on_command_realtime(self, stamp_ns: int, u: np.ndarray, now: float) -> None:
         bad = self._command_guard.check(stamp_ns, self._newest_odom_ns)
         if bad:
             self.health.reject(topics.COMMAND, bad)
             return
         u = self._apply_faults(stamp_ns * 1e-9, u)
-        now = time.monotonic()
         sent = self.sent_wall.pop(stamp_ns, None)
         if sent is not None:
             self.latencies.append(now - sent)
@@ -365,6 +379,7 @@ class PlantNode(Node):
         """One tick of the realtime loop (its thread); False ends the loop."""
         if self.finished:
             return False
+        self._take_commands()
         age = math.inf if self.u_last_wall is None else now - self.u_last_wall
         u = self.u
         if age > self.timing.command_timeout_s:
