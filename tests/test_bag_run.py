@@ -157,7 +157,11 @@ def test_bag_is_chunked_compressed_indexed_with_qos(run):
     assert summary.statistics.message_count == sum(summary.statistics.channel_message_counts.values())
     assert summary.statistics.chunk_count == len(summary.chunk_indexes) > 3
     assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
-    assert max(c.uncompressed_size for c in summary.chunk_indexes) <= bag_io.DEFAULT_CHUNK_SIZE + 4096
+    # A chunk closes after the message that crosses its size: over it by one message at most, the largest
+    # being a reference chunk of LOCKSTEP_REFERENCE_CHUNK points (~9 KB serialized).
+    from heli_msgs_py.topics import LOCKSTEP_REFERENCE_CHUNK
+    largest = len(codecs.encode_reference_cdr([(k, np.zeros(12)) for k in range(LOCKSTEP_REFERENCE_CHUNK)], 0))
+    assert max(c.uncompressed_size for c in summary.chunk_indexes) <= bag_io.DEFAULT_CHUNK_SIZE + largest + 512
     info = bag_io.topics_of(run["bag"])
     odom = info["/odometry"]
     assert odom.qos and odom.qos[0]["reliability"] == "reliable" and odom.qos[0]["durability"] == "transient_local"
