@@ -97,21 +97,46 @@ def test_reference_bytes_round_trip_both_ways(samples, stamp):
     assert all(np.array_equal(a, b) for (_, a), (_, b) in zip(got, want))
 
 
+def assert_same_outcome(decode_message, decode_bytes, msg, equal) -> None:
+    """decode_bytes(rclpy's serialisation of msg) gives what decode_message(msg) gives: the value, or the error."""
+    try:
+        want = decode_message(msg)
+    except codecs.MessageError as exc:
+        with pytest.raises(codecs.MessageError) as got:
+            decode_bytes(serialize_message(msg))
+        assert str(got.value) == str(exc)
+        return
+    assert equal(decode_bytes(serialize_message(msg)), want)
+
+
+def _same_stamped(a, b) -> bool:
+    return a[0] == b[0] and np.array_equal(a[1], b[1])
+
+
+@settings(max_examples=300, deadline=None)
+@given(frame=st.sampled_from(["odom", "/odom", "map", "", "o" * 7]), child=st.text(max_size=9),
+       vals=st.lists(any_float, min_size=13, max_size=13),
+       sec=st.integers(0, 2 ** 31 - 1), nsec=st.integers(0, 999_999_999), unit=st.booleans())
+def test_cdr_odometry_decoder_equals_the_message_decoder(frame, child, vals, sec, nsec, unit):
+    m = Odometry()
+    m.header.frame_id, m.child_frame_id = frame, child
+    m.header.stamp.sec, m.header.stamp.nanosec = sec, nsec
+    p, o, v, w = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist.linear, m.twist.twist.angular
+    p.x, p.y, p.z, o.x, o.y, o.z, o.w, v.x, v.y, v.z, w.x, w.y, w.z = vals
+    if unit and all(math.isfinite(c) for c in vals[3:7]) and any(vals[3:7]):
+        n = math.sqrt(sum(c * c for c in vals[3:7]))
+        if n > 0 and math.isfinite(n):
+            o.x, o.y, o.z, o.w = (c / n for c in vals[3:7])
+    assert_same_outcome(codecs.decode_odometry, codecs.decode_odometry_cdr, m, _same_stamped)
+
+
 @settings(max_examples=200, deadline=None)
 @given(names=st.lists(st.sampled_from(list(codecs.INPUT_NAMES) + ["x", ""]), max_size=5),
        values=st.lists(any_float, max_size=6), frame=st.sampled_from(["odom", "base_link"]))
 def test_malformed_joint_states_give_the_same_error_from_bytes(names, values, frame):
     m = JointState()
     m.header.frame_id, m.name, m.position = frame, names, values
-    try:
-        want = codecs.decode_command(m)
-    except codecs.MessageError as exc:
-        with pytest.raises(codecs.MessageError) as got:
-            codecs.decode_command(serialize_message(m))
-        assert str(got.value) == str(exc)
-        return
-    got = codecs.decode_command(serialize_message(m))
-    assert got[0] == want[0] and np.array_equal(got[1], want[1])
+    assert_same_outcome(codecs.decode_command, codecs.decode_command, m, _same_stamped)
 
 
 @settings(max_examples=200, deadline=None)
@@ -129,15 +154,7 @@ def test_malformed_references_give_the_same_error_from_bytes(vals, frame, n_tf):
      ac.linear.x, ac.linear.y, ac.linear.z, ac.angular.x, ac.angular.y, ac.angular.z) = vals
     pt.transforms, pt.velocities, pt.accelerations = [tf] * n_tf, [tw], [ac]
     m.points = [pt]
-    try:
-        want = codecs.decode_reference(m)
-    except codecs.MessageError as exc:
-        with pytest.raises(codecs.MessageError) as got:
-            codecs.decode_reference(serialize_message(m))
-        assert str(got.value) == str(exc)
-        return
-    got = codecs.decode_reference(serialize_message(m))
-    assert np.array_equal(got[0][1], want[0][1]) and got[0][0] == want[0][0]
+    assert_same_outcome(codecs.decode_reference, codecs.decode_reference, m, lambda a, b: _same_stamped(a[0], b[0]))
 
 
 @given(st.binary(max_size=400), st.booleans(),

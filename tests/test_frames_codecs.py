@@ -164,30 +164,7 @@ from hypothesis import given, settings, strategies as st  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
 
 
-@settings(max_examples=300, deadline=None)
-@given(frame=st.sampled_from(["odom", "/odom", "map", "", "o" * 7]), child=st.text(max_size=9),
-       vals=st.lists(st.floats(allow_nan=True, allow_infinity=True, width=64), min_size=13, max_size=13),
-       sec=st.integers(0, 2 ** 31 - 1), nsec=st.integers(0, 999_999_999), unit=st.booleans())
-def test_cdr_odometry_decoder_equals_the_message_decoder(frame, child, vals, sec, nsec, unit):
-    from nav_msgs.msg import Odometry
-    m = Odometry()
-    m.header.frame_id, m.child_frame_id = frame, child
-    m.header.stamp.sec, m.header.stamp.nanosec = sec, nsec
-    p, o, v, w = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist.linear, m.twist.twist.angular
-    p.x, p.y, p.z, o.x, o.y, o.z, o.w, v.x, v.y, v.z, w.x, w.y, w.z = vals
-    if unit and all(math.isfinite(c) for c in vals[3:7]) and any(vals[3:7]):
-        n = math.sqrt(sum(c * c for c in vals[3:7]))
-        if n > 0 and math.isfinite(n):
-            o.x, o.y, o.z, o.w = (c / n for c in vals[3:7])
-    try:
-        want = codecs.decode_odometry(m)
-    except codecs.MessageError as exc:
-        with pytest.raises(codecs.MessageError) as got:
-            codecs.decode_odometry_cdr(serialize_message(m))
-        assert str(got.value) == str(exc)
-        return
-    stamp, x = codecs.decode_odometry_cdr(serialize_message(m))
-    assert stamp == want[0] and np.array_equal(x, want[1])
+# (the CDR odometry decoder against the message decoder: tests/test_cdr.py)
 
 
 @given(st.binary(max_size=600), st.booleans())
