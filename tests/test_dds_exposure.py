@@ -268,7 +268,11 @@ def test_multi_host_switch():
     assert child["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
     child = {PROFILE_VAR: "/elsewhere/own.xml"}  # someone's own profile: kept, range as before
     keep_dds_local(child)
-    assert child == {PROFILE_VAR: "/elsewhere/own.xml", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    assert child == {PROFILE_VAR: "/elsewhere/own.xml", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+                     "RMW_FASTRTPS_PUBLICATION_MODE": "SYNCHRONOUS"}
+    child = {"RMW_FASTRTPS_PUBLICATION_MODE": "ASYNCHRONOUS"}   # a user's choice is kept
+    keep_dds_local(child)
+    assert child["RMW_FASTRTPS_PUBLICATION_MODE"] == "ASYNCHRONOUS"
 
 
 def test_conftest_default():
