@@ -104,9 +104,9 @@ def test_both_readers_agree_with_what_the_nodes_published(run, reader):
     for topic in ("/odometry", "/disturbance/estimate", "/disturbance/true", "/command/actuators",
                   "/command/actuators_array"):
         assert counts[topic] == N_SAMPLES, (topic, counts)
-    # The reference in chunks of LOCKSTEP_REFERENCE_CHUNK points covering every control step once.
-    from heli_msgs_py.topics import LOCKSTEP_REFERENCE_CHUNK
-    assert counts["/reference"] == -(-N_SAMPLES // LOCKSTEP_REFERENCE_CHUNK), counts
+    # The reference in chunks of 0.05 s of points (topics.lockstep_reference_chunk) covering every step once.
+    from heli_msgs_py.topics import lockstep_reference_chunk
+    assert counts["/reference"] == -(-N_SAMPLES // lockstep_reference_chunk(int(1e9 / RATE_HZ))), counts
     ref_stamps = [s for t, _, m in msgs if t == "/reference" for s, _ in codecs.decode_reference(m)]
     assert np.array_equal(np.sort(ref_stamps)[:N_SAMPLES], np.arange(N_SAMPLES) * int(1e9 / RATE_HZ))
     # /clock: the plant offers it reliable but keep-last 10, so a burst the recorder's DDS
@@ -158,9 +158,10 @@ def test_bag_is_chunked_compressed_indexed_with_qos(run):
     assert summary.statistics.chunk_count == len(summary.chunk_indexes) > 3
     assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
     # A chunk closes after the message that crosses its size: over it by one message at most, the largest
-    # being a reference chunk of LOCKSTEP_REFERENCE_CHUNK points (~9 KB serialized).
-    from heli_msgs_py.topics import LOCKSTEP_REFERENCE_CHUNK
-    largest = len(codecs.encode_reference_cdr([(k, np.zeros(12)) for k in range(LOCKSTEP_REFERENCE_CHUNK)], 0))
+    # being a reference chunk (lockstep_reference_chunk points, ~9 KB serialized at 1 kHz).
+    from heli_msgs_py.topics import lockstep_reference_chunk
+    largest = len(codecs.encode_reference_cdr(
+        [(k, np.zeros(12)) for k in range(lockstep_reference_chunk(int(1e9 / RATE_HZ)))], 0))
     assert max(c.uncompressed_size for c in summary.chunk_indexes) <= bag_io.DEFAULT_CHUNK_SIZE + largest + 512
     info = bag_io.topics_of(run["bag"])
     odom = info["/odometry"]

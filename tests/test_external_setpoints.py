@@ -38,7 +38,7 @@ REPO = Path(__file__).resolve().parents[1]
 LAYOUT = REPO / "docs" / "foxglove" / "heli_sil_layout.json"
 RATE_HZ = 200.0
 DT = 1.0 / RATE_HZ
-DURATION_S = 24.0
+DURATION_S = 30.0   # sim time for both goals: the other stack waits in wall time (resends, settling)
 TOL_M = 0.1
 SETTLE_S = 1.0
 #: Around a setpoint's application (± SWITCH_WINDOW_S) the command may step between two samples by at most

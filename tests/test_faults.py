@@ -255,14 +255,14 @@ def test_command_check_refuses_exactly_the_non_finite_and_out_of_range(u):
 def _restart_run(outage_s: float, rejoin: bool, seed: int = 1):
     """Slalom at 200 Hz; the controller dies at 2 s, the plant holds trim (delta = 0) for ``outage_s``, and a
     fresh controller takes over (the observer goes on, its input model on trim, as the nodes do)."""
-    from heli_control.trajectories import Rejoin
-    cfg = RunConfig.from_files(seed=seed, duration_s=12.0, control_rate_hz=200.0)
+    from heli_control.trajectories import Rejoin, rejoin_width_s
+    cfg = RunConfig.from_files(seed=seed, duration_s=20.0, control_rate_hz=200.0)
     parts = cfg.build()
     plant, obs, ctrl = parts.plant, parts.observer, parts.controller
     traj = cfg.trajectory(plant.x)
     h, kill, back = cfg.control_period_s, 2.0, 2.0 + outage_s
     rj, u = None, np.zeros(4)
-    for k in range(int(round(12.0 / h)) + 1):
+    for k in range(int(round(20.0 / h)) + 1):
         t, x = k * h, plant.x
         if vehicle_lost(x):
             return None
@@ -272,14 +272,14 @@ def _restart_run(outage_s: float, rejoin: bool, seed: int = 1):
         else:
             if rj is None and t >= back - 1e-9:
                 ctrl = cfg.build_controller()
-                rj = Rejoin(t, x, cfg.reference_start_blend_s) if rejoin else (lambda r: r)
+                rj = Rejoin(t, x, rejoin_width_s(x, traj.sample(t), cfg.reference_start_blend_s)) if rejoin else (lambda r: r)
             ref = traj.sample(t)
             u = ctrl.compute(x, rj(ref) if rj is not None else ref, d_hat)
             if not np.all(np.isfinite(u)) or np.max(np.abs(u)) > math.pi / 2:
                 return None                      # the plant would refuse it: as good as lost
         obs.set_command(u)
         plant.step(u, h)
-    return float(np.linalg.norm(plant.x[0:3] - traj.sample(12.0).pos))
+    return float(np.linalg.norm(plant.x[0:3] - traj.sample(20.0).pos))
 
 
 def test_restarted_controller_rejoins_under_the_disturbance():
@@ -288,4 +288,25 @@ def test_restarted_controller_rejoins_under_the_disturbance():
     for outage in (1.5, 2.0):
         assert _restart_run(outage, rejoin=False) is None
         final = _restart_run(outage, rejoin=True)
-        assert final is not None and final < 0.1, (outage, final)   # 10 cm 8 s after the restart (lost without)
+        assert final is not None and final < 0.1, (outage, final)   # 10 cm by t = 20 s, the rejoin done (lost without)
+
+
+def test_rejoin_width_keeps_the_blend_within_its_acceleration():
+    """The width from trajectories.rejoin_width_s scales the blend's acceleration to REJOIN_MAX_ACCEL_M_S2
+    (checked by sampling the blended reference), and a short gap keeps the configured minimum."""
+    from heli_control.trajectories import REJOIN_MAX_ACCEL_M_S2, ReferenceSample, Rejoin, rejoin_width_s
+    hover = ReferenceSample(0.0, np.array([0.0, 0.0, -1.0]), np.zeros(3), np.zeros(3), 0.0, 0.0, 0.0)
+    for gap, speed in ((30.0, 0.0), (0.0, 6.0), (20.0, 5.0), (0.5, 0.2)):
+        state = np.zeros(12)
+        state[0:3] = hover.pos + np.array([gap, 0.0, 0.0])
+        state[3] = speed
+        width = rejoin_width_s(state, hover, minimum_s=4.0)
+        rj = Rejoin(0.0, state, width)
+        acc = [np.linalg.norm(rj(ReferenceSample(t, hover.pos, hover.vel, hover.acc, 0.0, 0.0, 0.0)).acc)
+               for t in np.linspace(0.0, width, 4001)]
+        # each term is sized at the start; the gap grows while the velocities differ (docstring): 2.2x at most here
+        assert max(acc) <= 2.5 * REJOIN_MAX_ACCEL_M_S2, (gap, speed, width, max(acc))
+        if gap > 5 or speed > 2:
+            assert width > 4.0 and max(acc) >= 0.3 * REJOIN_MAX_ACCEL_M_S2, (gap, speed, width, max(acc))
+        else:
+            assert width == 4.0

@@ -63,6 +63,7 @@ def test_scheduling_of_the_nodes():
         assert launcher.scheduling(exe, "realtime", 0) is None
     for exe in launcher.OFF_CRITICAL_PATH:
         assert launcher.scheduling(exe, "lockstep", 50) is not None
+    assert launcher.scheduling("trajectory", "realtime", 50) is None   # its horizon feeds every command
     assert launcher.realtime_priority_allowed(0) == 0
     with pytest.raises(SystemExit, match="1-99"):
         launcher.realtime_priority_allowed(120)

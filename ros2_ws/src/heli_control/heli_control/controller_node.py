@@ -31,7 +31,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from heli_control.config import RunConfig
 from heli_control.node_common import declare_run_parameters
-from heli_control.trajectories import ReferenceSample, Rejoin, reference_at
+from heli_control.trajectories import ReferenceSample, Rejoin, reference_at, rejoin_width_s
 
 #: Realtime: a first odometry later than this means the controller (re)started mid-run: it rejoins smoothly.
 REJOIN_AFTER_S = 0.5
@@ -172,10 +172,11 @@ class ControllerNode(Node):
         if self._first_sample:
             self._first_sample = False
             if not self.lockstep and stamp * 1e-9 > REJOIN_AFTER_S:
-                self.rejoin = Rejoin(stamp * 1e-9, x, self.cfg.reference_start_blend_s)
+                width = rejoin_width_s(x, sample, self.cfg.reference_start_blend_s)
+                self.rejoin = Rejoin(stamp * 1e-9, x, width)
                 err = float(np.linalg.norm(x[0:3] - sample.pos))
                 self.get_logger().warn(f"started mid-run at t={stamp * 1e-9:.3f} s ({err:.2f} m from the reference): "
-                                       f"rejoining it over {self.cfg.reference_start_blend_s:g} s")
+                                       f"rejoining it over {width:.1f} s")
                 self.health.set(rejoined_at_s=stamp * 1e-9)
         if self.rejoin is not None:
             sample = self.rejoin(sample)

@@ -31,6 +31,10 @@ class DisturbanceObserver:
         self._state = self.initial_state()
         self._u = np.zeros(4)
 
+    def reset(self) -> None:
+        """Forget the estimate: the next update starts again from x̂ = x, z = 0 (as the first one)."""
+        self._state = self.initial_state()
+
     def set_command(self, u: np.ndarray) -> None:
         self._u = np.array(u, dtype=float)
 

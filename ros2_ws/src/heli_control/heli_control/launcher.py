@@ -181,7 +181,10 @@ def scheduling(exe: str, mode: str, rt_priority: int):
         # The plant one level above: it is the clock the other two follow.
         prio = min(99, rt_priority + 1) if exe == "plant" else rt_priority
         return lambda: os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
-    if exe in OFF_CRITICAL_PATH:
+    # Realtime: the trajectory's horizon is an input of every command (and a niced process also answers
+    # discovery slowly: measured, a restarted controller waited ~3 s for its reference), so only lockstep
+    # nices it.
+    if exe in OFF_CRITICAL_PATH and not (exe == "trajectory" and mode == "realtime"):
         return lambda: os.nice(BACKGROUND_NICENESS)
     return None
 

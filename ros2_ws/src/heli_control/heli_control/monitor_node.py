@@ -74,41 +74,51 @@ class MonitorNode(Node):
         wall_timer(self, 0.05, self._tick)
 
     # -- recording ---------------------------------------------------------
+    # The per-step topics are kept as received (raw bytes by stamp) and decoded once, at the end: the
+    # monitor reads nothing of them during the run but their stamps, and decoding four messages per
+    # lockstep step was most of its CPU time.
+    def _keep(self, into: dict, msg, what: str):
+        """Store ``msg`` by its header stamp; the stamp, or None (said) if it has none."""
+        try:
+            s = codecs.header_stamp(msg, what)
+        except codecs.MessageError as exc:
+            self.get_logger().warn(f"{what} not recorded: {exc}", throttle_duration_sec=1.0)
+            return None
+        into[s] = msg
+        return s
+
     def _on_odom(self, msg):
         now = time.monotonic()
         self.first_wall = self.first_wall or now
         self.last_wall = now
-        try:
-            s, x = codecs.decode_odometry_any(msg)
-            self.x[s] = x
-        except codecs.MessageError as exc:
-            self.get_logger().warn(f"odometry not recorded: {exc}", throttle_duration_sec=1.0)
+        self._keep(self.x, msg, "odometry")
 
     def _on_command(self, msg):
-        try:
-            s, u = codecs.decode_command(msg)
-            self.u[s] = u
-        except codecs.MessageError as exc:
-            self.get_logger().warn(f"command not recorded: {exc}", throttle_duration_sec=1.0)
-            return
+        s = self._keep(self.u, msg, "command")
         # Lockstep flow control: tell the plant how far we have received (every 10 steps).
-        if s >= self._acked + 10 * self.cfg.control_period_ns and rclpy.ok():
+        if s is not None and s >= self._acked + 10 * self.cfg.control_period_ns and rclpy.ok():
             self._acked = s
             self.pub_progress.publish(String(data=json.dumps({"node": "monitor", "stamp_ns": s})))
 
     def _on_dhat(self, msg):
-        self._record(self.d_hat, codecs.decode_disturbance, msg, "disturbance estimate")
+        self._keep(self.d_hat, msg, "disturbance estimate")
 
     def _on_dtrue(self, msg):
-        self._record(self.d_true, codecs.decode_disturbance, msg, "true disturbance")
+        self._keep(self.d_true, msg, "true disturbance")
 
-    def _record(self, into: dict, decode, msg, what: str) -> None:
-        try:
-            s, v = decode(msg)
-        except codecs.MessageError as exc:
-            self.get_logger().warn(f"{what} not recorded: {exc}", throttle_duration_sec=1.0)
-            return
-        into[s] = v
+    def _decoded(self, raw: dict, decode, what: str) -> dict:
+        """{stamp: value} of the messages kept raw; the undecodable ones are left out (and said)."""
+        out, bad, reason = {}, 0, ""
+        for s, msg in raw.items():
+            try:
+                stamp, v = decode(msg)
+            except codecs.MessageError as exc:
+                bad, reason = bad + 1, str(exc)
+                continue
+            out[stamp] = v
+        if bad:
+            self.get_logger().warn(f"{bad} {what} message(s) not used: {reason}")
+        return out
 
     def _on_ref(self, msg):
         try:
@@ -145,8 +155,12 @@ class MonitorNode(Node):
     def _write(self):
         wall = (self.last_wall - self.first_wall) if self.first_wall else 0.0
         try:
-            result, extra = rebuild_run(self.cfg, self.timing.mode, self.x, self.u, self.d_true, self.d_hat,
-                                        self.plant_final, self.controller_status, wall)
+            result, extra = rebuild_run(
+                self.cfg, self.timing.mode, self._decoded(self.x, codecs.decode_odometry_any, "odometry"),
+                self._decoded(self.u, codecs.decode_command, "command"),
+                self._decoded(self.d_true, codecs.decode_disturbance, "true disturbance"),
+                self._decoded(self.d_hat, codecs.decode_disturbance, "disturbance estimate"),
+                self.plant_final, self.controller_status, wall)
         except NoCompleteSample as exc:
             self.get_logger().error(f"{exc}: nothing to write")
             self.exit_code, self.finished, self._finished_at = 4, True, time.monotonic()

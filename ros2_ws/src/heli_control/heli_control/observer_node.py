@@ -69,6 +69,14 @@ class ObserverNode(Node):
             self.commands[stamp] = u
             self._drain()
         else:
+            if self._on_trim:
+                # Back from the trim fallback. While a (re)started controller's commands were flying the
+                # plant but had not yet reached us (discovery takes up to seconds), (31)-(32) ran on trim
+                # and took the difference for a disturbance: measured, d̂_Ω of 12-15 rad/s² that took the
+                # rest of the run to unwind. Start again from the measured state instead.
+                self.observer.reset()
+                self.get_logger().info("commands back after the trim fallback: estimate restarted from the "
+                                       "measured state")
             self.observer.set_command(u)
             self._command_wall = time.monotonic()
             self._on_trim = False

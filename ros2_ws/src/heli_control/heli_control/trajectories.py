@@ -326,6 +326,30 @@ class Rejoin:
         return ReferenceSample(ref.t, p[0], p[1], p[2], y[0], y[1], y[2])
 
 
+#: Peaks of the smootherstep's derivatives on [0, 1]: max |σ'| = 2.4609, max |σ''| = 9.3720.
+_SIGMA1_MAX, _SIGMA2_MAX = 2.4609375, 9.3720
+#: A rejoin is planned to need at most this acceleration from the blend (m/s²): about 17° of thrust tilt.
+REJOIN_MAX_ACCEL_M_S2 = 3.0
+REJOIN_MAX_WIDTH_S = 10.0
+
+
+def rejoin_width_s(state: np.ndarray, ref: ReferenceSample, minimum_s: float,
+                   max_accel_m_s2: float = REJOIN_MAX_ACCEL_M_S2) -> float:
+    """Blend width T for :class:`Rejoin` from ``state`` into ``ref``: at least ``minimum_s``, and long
+    enough that each of the blend's own terms at the start, σ'' gap / T² and 2 σ' |ė| / T (position gap,
+    velocity gap ė), is within ``max_accel_m_s2``. The gap grows while the velocities differ, so the
+    blend's peak can exceed that (up to 2.2x in tests/test_faults.py); it is a scale, not a limit. A
+    fixed width fails a long outage: after 4.5 s on trim a vehicle coasting at the slalom's speed was
+    27 m off, and a 4 s rejoin pitched it past 85° (measured)."""
+    gap = float(np.linalg.norm(np.asarray(ref.pos) - state[0:3]))
+    dv = float(np.linalg.norm(np.asarray(ref.vel) - state[3:6]))
+    width = max(float(minimum_s), math.sqrt(_SIGMA2_MAX * gap / max_accel_m_s2),
+                2.0 * _SIGMA1_MAX * dv / max_accel_m_s2)
+    # The blend starts from the vehicle's own motion extrapolated at constant velocity: over a long
+    # blend that runs away, so no longer than REJOIN_MAX_WIDTH_S.
+    return min(width, max(float(minimum_s), REJOIN_MAX_WIDTH_S))
+
+
 def reference_at(points: list[tuple[int, np.ndarray]], stamp: int) -> np.ndarray:
     """The reference at ``stamp`` from a horizon of points: exact if present, else a
     second-order Taylor step from the newest point at or before it (or the first)."""

@@ -2,10 +2,10 @@
 
 The scenario (``reference.scenario``) and variant come from the parameters;
 the corrected reference starts at the vehicle's state, taken from the first
-odometry. Lockstep: chunks of ``topics.LOCKSTEP_REFERENCE_CHUNK`` points on
+odometry. Lockstep: chunks of ``topics.LOCKSTEP_REFERENCE_CHUNK_S`` (0.05 s) of points on
 the control grid, each published one chunk ahead (the message stamped with the
-time of its first point): one reference message per 50 steps instead of
-one per step, the controller buffering by stamp. Realtime: at
+time of its first point): one reference message per 50 steps at 1 kHz instead
+of one per step, the controller buffering by stamp. Realtime: at
 ``timing.reference_rate_hz``, a horizon of points on the control grid from the
 newest odometry time, so the controller finds the sample for its own stamp.
 
@@ -16,7 +16,7 @@ External setpoints (another stack flies the vehicle): ``command/pose``
 :mod:`heli_control.setpoint_planner` from the running reference's state at the
 newest odometry time: in lockstep it is applied at the first stamp not yet
 published, at the next odometry sample (so a run is deterministic given the step at
-which the setpoint arrived; the plan starts 50-100 steps later), in realtime at once. A refused setpoint (unknown frame, NaN, ...) is logged
+which the setpoint arrived; the plan starts 0.05-0.1 s later), in realtime at once. A refused setpoint (unknown frame, NaN, ...) is logged
 (throttled) with the reason and the count; every decision is published as
 JSON on ``setpoint/status``. The built-in scenario flies until the first
 setpoint (``reference.scenario: external`` holds the start point).
@@ -78,12 +78,19 @@ class TrajectoryNode(Node):
         return None if self.planner is None else self.planner.current
 
     def _on_odometry(self, msg: bytes) -> None:  # raw: codecs.decode_odometry_cdr
-        got = self.health.accept_odometry(msg)
-        if got is None:
-            return
-        stamp, x = got
         if self.planner is None:
+            got = self.health.accept_odometry(msg)
+            if got is None:
+                return
+            stamp, x = got
             self.planner = SetpointPlanner(self.cfg.setpoint_limits, self.cfg.trajectory(x))
+        else:
+            # After the first sample only the time matters (the plan starts from the running reference).
+            try:
+                stamp = codecs.odometry_stamp(msg)
+            except codecs.MessageError as exc:
+                self.health.reject(topics.ODOMETRY, str(exc))
+                return
         if self.last_stamp is not None and stamp <= self.last_stamp:
             return
         self.last_stamp = stamp
@@ -147,7 +154,7 @@ class TrajectoryNode(Node):
 
     def _publish_ahead(self, stamp: int) -> None:
         """Lockstep: keep the reference published one chunk beyond the chunk of ``stamp``."""
-        chunk = topics.LOCKSTEP_REFERENCE_CHUNK * self.period_ns
+        chunk = topics.lockstep_reference_chunk(self.period_ns) * self.period_ns
         while self.published_until <= min(stamp + chunk, self.end_ns):
             first = self.published_until
             # Stamped at its first point (time_from_start 0), as a trajectory message starts at its header.

@@ -101,14 +101,20 @@ def decode_odometry_any(msg, world_frame: str = WORLD_FRAME) -> tuple[int, np.nd
     return decode_odometry(msg, world_frame)
 
 
-def odometry_stamp(msg) -> int:
-    """The header stamp (ns) of an Odometry, message or serialized bytes, without decoding the rest."""
+def header_stamp(msg, what: str = "message") -> int:
+    """The header stamp (ns) of a message that starts with std_msgs/Header (Odometry, JointState,
+    AccelStamped, MultiDOFJointTrajectory), message or serialized bytes, without decoding the rest."""
     if _is_raw(msg):
         try:
-            return cdr.Reader(msg[:12], "odometry").time()
+            return cdr.Reader(msg[:12], what).time()
         except cdr.CdrError as exc:
             raise MessageError(str(exc)) from None
     return ns_from_stamp(msg.header.stamp)
+
+
+def odometry_stamp(msg) -> int:
+    """:func:`header_stamp` of an Odometry."""
+    return header_stamp(msg, "odometry")
 
 
 def encode_odometry_cdr(x: np.ndarray, stamp_ns: int, world_frame: str = WORLD_FRAME,

@@ -29,9 +29,15 @@ MARKERS = "visualization/markers"            # visualization_msgs/MarkerArray in
 #: slowest recording consumer (monitor, recorder), well inside the history depth
 #: of LOCKSTEP_QOS, so nothing is overwritten before it was received.
 LOCKSTEP_WINDOW = 50
-#: Lockstep reference: points per MultiDOFJointTrajectory message, published one chunk ahead of the
-#: plant (so at most two chunks, 100 steps, are in flight: inside LOCKSTEP_QOS's depth).
-LOCKSTEP_REFERENCE_CHUNK = 50
+#: Lockstep reference: each MultiDOFJointTrajectory message holds this much of simulated time (one point
+#: per control step), published one chunk ahead of the plant: at most two messages in flight (inside
+#: LOCKSTEP_QOS's depth), and an external setpoint takes effect within two chunks (0.1 s).
+LOCKSTEP_REFERENCE_CHUNK_S = 0.05
+
+
+def lockstep_reference_chunk(period_ns: int) -> int:
+    """Points per lockstep reference message at control period ``period_ns`` (50 at 1 kHz, 10 at 200 Hz)."""
+    return max(1, int(round(LOCKSTEP_REFERENCE_CHUNK_S * 1e9 / period_ns)))
 CLOCK = "/clock"                             # rosgraph_msgs/Clock (absolute: ROS time source)
 
 WORLD_FRAME = "odom"        # REP 105, ENU

@@ -124,7 +124,7 @@ class PlantNode(Node):
         self.pub_dist = self.create_publisher(AccelStamped, topics.DISTURBANCE_TRUE, qos)
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK, topics.CLOCK_QOS)
         self.pub_status = self.create_publisher(String, topics.PLANT_STATUS, topics.STATUS_QOS)
-        self.create_subscription(JointState, topics.COMMAND, self._on_command, qos, raw=True)
+        self.sub_command = self.create_subscription(JointState, topics.COMMAND, self._on_command, qos, raw=True)
         self.finished = False
         self.exit_code = 0
         self.k = 0
@@ -174,7 +174,10 @@ class PlantNode(Node):
             self.pub_truth.publish(codecs.encode_odometry_cdr(x, stamp_ns))
         self._newest_odom_ns = stamp_ns
         self.pub_dist.publish(codecs.encode_disturbance_cdr(self.plant.disturbance(stamp_ns * 1e-9, x), stamp_ns))
-        self.pub_clock.publish(codecs.encode_clock_cdr(stamp_ns))
+        # /clock is volatile: a subscriber matched later never gets earlier samples, so skipping them while
+        # nobody listens changes nothing for anyone (and saves ~50 us of CPU per sample).
+        if self.pub_clock.get_subscription_count():
+            self.pub_clock.publish(codecs.encode_clock_cdr(stamp_ns))
 
     def _fault_report(self) -> dict:
         c = self.faults.counters
@@ -268,7 +271,11 @@ class PlantNode(Node):
             monitor_on_truth = self.pub_truth is not None and self.timing.wait_for_monitor
             if monitor_on_truth:
                 n_sub += min(1, self.pub_truth.get_subscription_count())
-            if n_sub >= self.timing.expected_subscribers and self._monitor_ready:
+            # Realtime: the clock runs from t = 0 whether commands come or not, so wait for the controller's
+            # command publisher too (discovery of one endpoint can take seconds; meanwhile the vehicle would
+            # be on trim, falling).
+            commander = self.timing.mode == "lockstep" or self.sub_command.get_publisher_count() > 0
+            if n_sub >= self.timing.expected_subscribers and self._monitor_ready and commander:
                 self._started = True
                 self._start_timer.cancel()
                 self._status({"state": "running", "mode": self.timing.mode})
@@ -279,8 +286,10 @@ class PlantNode(Node):
                 else:
                     self._setup_realtime()
             elif time.monotonic() - self._wait_since > self.timing.lockstep_timeout_s:
-                missing = "the run monitor" if n_sub >= self.timing.expected_subscribers else \
-                    f"{self.timing.expected_subscribers - n_sub} odometry subscriber(s) (observer/trajectory/controller)"
+                missing = ("the run monitor" if not self._monitor_ready else
+                           f"a publisher of '{self.resolve_topic_name(topics.COMMAND)}' (the controller)")
+                if n_sub < self.timing.expected_subscribers:
+                    missing = f"{self.timing.expected_subscribers - n_sub} odometry subscriber(s) (observer/trajectory/controller)"
                 self._finish("timeout", f"waited {self.timing.lockstep_timeout_s:g} s at start for {missing}", 3)
 
     def _check_lockstep_timeout(self) -> None:
@@ -391,7 +400,8 @@ class PlantNode(Node):
         if age > self.timing.fallback_after_s:
             u = np.zeros(4)
             if self.command_state != "trim":
-                self.get_logger().warn(f"no command for {age:.2f} s: holding trim (delta = 0)")
+                self.get_logger().warn("no command yet: holding trim (delta = 0)" if self.u_last_wall is None
+                                       else f"no command for {age:.2f} s: holding trim (delta = 0)")
                 self.command_state = "trim"
         # Simulated time follows the wall clock: do every substep that is due
         # (a late timer tick catches up, at most 50 substeps at once).
