@@ -56,10 +56,10 @@ def test_a_non_positive_period_is_refused():
 
 
 def test_scheduling_of_the_nodes():
-    # realtime: the chain under SCHED_FIFO (the plant one level higher), the rest niced; lockstep: only niceness.
+    # the chain under SCHED_FIFO in both modes (the plant one level higher in realtime), the rest niced.
     for exe in launcher.CRITICAL_PATH:
         assert launcher.scheduling(exe, "realtime", 50) is not None
-        assert launcher.scheduling(exe, "lockstep", 50) is None
+        assert launcher.scheduling(exe, "lockstep", 50) is not None
         assert launcher.scheduling(exe, "realtime", 0) is None
     for exe in launcher.OFF_CRITICAL_PATH:
         assert launcher.scheduling(exe, "lockstep", 50) is not None
@@ -67,6 +67,21 @@ def test_scheduling_of_the_nodes():
     assert launcher.realtime_priority_allowed(0) == 0
     with pytest.raises(SystemExit, match="1-99"):
         launcher.realtime_priority_allowed(120)
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="Linux scheduling API")
+def test_the_chain_gets_its_priorities_in_a_child():
+    import subprocess
+    import sys
+    if launcher.realtime_priority_allowed(10) == 0:
+        pytest.skip("SCHED_FIFO not permitted here")
+    probe = [sys.executable, "-c", "import os; print(os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)"]
+    for exe, mode, want in (("plant", "realtime", 11), ("plant", "lockstep", 10), ("controller", "realtime", 10)):
+        out = subprocess.run(probe, preexec_fn=launcher.scheduling(exe, mode, 10), capture_output=True, text=True)
+        assert out.stdout.split() == [str(os.SCHED_FIFO), str(want)], (exe, mode, out.stdout, out.stderr)
+    out = subprocess.run([sys.executable, "-c", "import os; print(os.nice(0))"],
+                         preexec_fn=launcher.scheduling("monitor", "lockstep", 10), capture_output=True, text=True)
+    assert int(out.stdout) == os.nice(0) + launcher.BACKGROUND_NICENESS
 
 
 @pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="Linux scheduling API")

@@ -190,8 +190,11 @@ def lockstep_figures(duration_s: float, workdir: Path) -> dict:
 
 def floor_figures(steps: int, warmup: int, workdir: Path, timeout_s: float = 30.0) -> dict:
     """The bare rclpy round-trip chain (heli_control.rclpy_floor): wall and CPU time per step."""
-    from heli_control.launcher import stop_all
+    from heli_control.launcher import DEFAULT_RT_PRIORITY, realtime_priority_allowed, scheduling, stop_all
     env = ros_env(83)
+    # The same scheduling as the graph's chain (plant, observer, controller: SCHED_FIFO where permitted),
+    # so the ratio compares like with like.
+    prio = realtime_priority_allowed(DEFAULT_RT_PRIORITY)
     out = workdir / "floor"
     out.mkdir(parents=True, exist_ok=True)
     result = out / "result.json"
@@ -206,7 +209,8 @@ def floor_figures(steps: int, warmup: int, workdir: Path, timeout_s: float = 30.
                                       "--timeout", f"{timeout_s:g}"])):
             log = open(out / f"{role}.log", "w")
             procs[role] = subprocess.Popen([*base, role, *more], env=env, stdout=log, stderr=subprocess.STDOUT,
-                                           stdin=subprocess.DEVNULL, start_new_session=True)
+                                           stdin=subprocess.DEVNULL, start_new_session=True,
+                                           preexec_fn=scheduling(role, "lockstep", prio))
         try:
             code = procs["plant"].wait(timeout=timeout_s + 60.0 + steps * 0.05)
         except subprocess.TimeoutExpired:
@@ -219,7 +223,7 @@ def floor_figures(steps: int, warmup: int, workdir: Path, timeout_s: float = 30.
     r = json.loads(result.read_text())
     cpu_rate = sampler.rates(*r["window_time_s"])
     return {"steps": r["steps"], "warmup": r["warmup"], "wall_s": r["wall_s"], "step_us": r["step_us"],
-            "cpu_us_per_step": {n: v * r["step_us"] for n, v in cpu_rate.items()}}
+            "cpu_us_per_step": {n: v * r["step_us"] for n, v in cpu_rate.items()}, "sched_fifo_priority": prio}
 
 
 def realtime_figures(duration_s: float, workdir: Path) -> dict:
@@ -282,7 +286,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Benchmarks (printed as ratios; not a test). Default run: a few minutes on 2 cores; "
                     "shorter: --lockstep-duration 5 --campaign-sizes 1,100 --duration 5 --repeats 1.")
     ap.add_argument("--duration", type=float, default=25.0, help="simulated seconds per offline run")
-    ap.add_argument("--repeats", type=int, default=2, help="best of N offline runs")
+    ap.add_argument("--repeats", type=int, default=2,
+                    help="best of N: offline runs, and lockstep graph and floor runs (alternating)")
     ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     ap.add_argument("--campaign-sizes", default="1,100,1000", help="Monte Carlo N values ('' to skip)")
     ap.add_argument("--campaign-duration", type=float, default=25.0, help="simulated seconds per campaign run")
@@ -327,18 +332,32 @@ def measure(args, workdir: Path, figures: dict) -> int:
     """Every figure asked for, into ``figures``; 1 if a ROS run failed (the others are still measured)."""
     code = 0
     ls = fl = None
-    if args.lockstep_duration > 0:
-        try:
-            ls = figures["lockstep"] = lockstep_figures(args.lockstep_duration, workdir)
-        except RuntimeError as exc:
-            print(f"lockstep: {exc}", file=sys.stderr)
-            code = 1
-    if args.floor_steps > 0:
-        try:
-            fl = figures["floor"] = floor_figures(args.floor_steps, args.floor_warmup, workdir)
-        except RuntimeError as exc:
-            print(f"floor: {exc}", file=sys.stderr)
-            code = 1
+    lruns, fruns = [], []
+    # Graph and floor alternate, best of --repeats each: on a shared machine the least disturbed run is
+    # the one that says what the code costs; every run is kept in the JSON.
+    for _ in range(args.repeats):
+        if args.lockstep_duration > 0:
+            try:
+                lruns.append(lockstep_figures(args.lockstep_duration, workdir))
+            except RuntimeError as exc:
+                print(f"lockstep: {exc}", file=sys.stderr)
+                code = 1
+        if args.floor_steps > 0:
+            try:
+                fruns.append(floor_figures(args.floor_steps, args.floor_warmup, workdir))
+            except RuntimeError as exc:
+                print(f"floor: {exc}", file=sys.stderr)
+                code = 1
+    if lruns:
+        ls = figures["lockstep"] = min(lruns, key=lambda r: r["step_us"])
+        figures["lockstep_runs_step_us"] = [r["step_us"] for r in lruns]
+    if fruns:
+        fl = figures["floor"] = min(fruns, key=lambda r: r["step_us"])
+        figures["floor_runs_step_us"] = [r["step_us"] for r in fruns]
+    if len(lruns) > 1 or len(fruns) > 1:
+        def us(runs):
+            return ", ".join(f"{r['step_us']:.0f}" for r in runs)
+        print(f"best of {args.repeats}: lockstep runs {us(lruns)} us per step; floor runs {us(fruns)} us per step")
     print_lockstep(ls, fl)
     figures["lockstep_rtf"] = ls["rtf"] if ls else None
     figures["lockstep_step_us"] = ls["step_us"] if ls else None

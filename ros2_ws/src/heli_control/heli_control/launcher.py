@@ -63,11 +63,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-visualization", action="store_true",
                    help="do not start the visualization node (markers on visualization/markers); "
                         "realtime starts it by default")
-    p.add_argument("--realtime-priority", type=int, default=50, metavar="N",
-                   help="realtime mode: run plant, observer and controller under SCHED_FIFO priority N (1-99; all "
-                        "their threads, DDS ones included), as `chrt -f N ros2 run ...` would; 0: normal scheduling. "
-                        "Needs CAP_SYS_NICE or an rtprio limit; without it the run goes on with normal scheduling "
-                        "(and says so). Default 50")
+    p.add_argument("--realtime-priority", type=int, default=DEFAULT_RT_PRIORITY, metavar="N",
+                   help="run plant, observer and controller (the step's chain) under SCHED_FIFO priority N (1-99; "
+                        "all their threads, DDS ones included; the plant N+1), as `chrt -f N ros2 run ...` would, "
+                        "in both modes; 0: normal scheduling. Needs CAP_SYS_NICE or an rtprio limit; without it the "
+                        f"run goes on with normal scheduling (and says so). Default {DEFAULT_RT_PRIORITY}")
     p.add_argument("--visualization", action="store_true",
                    help="start the visualization node in lockstep too (off by default there: markers are for "
                         "watching a run live, and its two subscriptions cost every lockstep step ~0.45 ms of CPU)")
@@ -153,8 +153,11 @@ OFF_CRITICAL_PATH = ("monitor", "recorder", "trajectory", "visualization")
 BACKGROUND_NICENESS = 10
 
 
-#: The step's critical path, run under SCHED_FIFO in realtime mode (--realtime-priority).
+#: The step's critical path, run under SCHED_FIFO (--realtime-priority): in realtime it holds the rates
+#: (p99 period error 116 % -> 33 % of the plant's, before the other changes); in lockstep the chain no
+#: longer waits for a core behind the monitor and the trajectory (1760 -> 1141 us per step, measured).
 CRITICAL_PATH = ("plant", "observer", "controller")
+DEFAULT_RT_PRIORITY = 50
 
 
 def realtime_priority_allowed(priority: int) -> int:
@@ -176,10 +179,11 @@ def realtime_priority_allowed(priority: int) -> int:
 
 
 def scheduling(exe: str, mode: str, rt_priority: int):
-    """The child's preexec_fn: SCHED_FIFO for the critical path in realtime, niceness for the background nodes."""
-    if mode == "realtime" and rt_priority and exe in CRITICAL_PATH:
-        # The plant one level above: it is the clock the other two follow.
-        prio = min(99, rt_priority + 1) if exe == "plant" else rt_priority
+    """The child's preexec_fn: SCHED_FIFO for the critical path, niceness for the background nodes."""
+    if rt_priority and exe in CRITICAL_PATH:
+        # Realtime: the plant one level above, it is the clock the other two follow. Lockstep: all three
+        # equal, each is on the path in turn.
+        prio = min(99, rt_priority + 1) if exe == "plant" and mode == "realtime" else rt_priority
         return lambda: os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
     # Realtime: the trajectory's horizon is an input of every command (and a niced process also answers
     # discovery slowly: measured, a restarted controller waited ~3 s for its reference), so only lockstep
@@ -259,7 +263,7 @@ def main(argv: list[str] | None = None) -> int:
     if visualization_wanted(args):
         nodes = [VISUALIZATION, *nodes]
     recorder_reported = False
-    rt_priority = realtime_priority_allowed(args.realtime_priority) if args.mode == "realtime" else 0
+    rt_priority = realtime_priority_allowed(args.realtime_priority)
     try:
         for pkg, exe in nodes:
             cmd = node_command(pkg, exe) + ros_args

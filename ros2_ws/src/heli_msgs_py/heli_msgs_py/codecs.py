@@ -84,13 +84,16 @@ def _odometry_state(frame_id: str, stamp_ns: int, pos, q, vel, rates, world_fram
     """The checks and the conversion shared by both odometry decoders."""
     if frame_id.lstrip("/") != world_frame.lstrip("/"):
         raise MessageError(f"odometry frame_id '{frame_id}' is not '{world_frame}'")
-    pos = _finite("odometry position", pos)
-    q = _finite("odometry orientation", q)
-    n = float(np.linalg.norm(q))
+    finite = all(map(math.isfinite, (*pos, *q, *vel, *rates)))   # every node decodes one per step: no numpy here
+    if not finite:
+        pos = _finite("odometry position", pos)
+        q = _finite("odometry orientation", q)
+    n = math.sqrt(sum(float(c) * float(c) for c in q))
     if abs(n - 1.0) > 1e-6:
         raise MessageError(f"odometry orientation is not a unit quaternion (norm {n:.6g})")
-    vel = _finite("odometry linear velocity", vel)
-    rates = _finite("odometry angular velocity", rates)
+    if not finite:
+        _finite("odometry linear velocity", vel)
+        _finite("odometry angular velocity", rates)
     return stamp_ns, frames.wire_to_state(pos, q, vel, rates)
 
 
