@@ -76,7 +76,8 @@ def test_the_chain_gets_its_priorities_in_a_child():
     if launcher.realtime_priority_allowed(10) == 0:
         pytest.skip("SCHED_FIFO not permitted here")
     probe = [sys.executable, "-c", "import os; print(os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)"]
-    for exe, mode, want in (("plant", "realtime", 11), ("plant", "lockstep", 10), ("controller", "realtime", 10)):
+    for exe, mode, want in (("plant", "realtime", 11), ("plant", "lockstep", 10), ("controller", "realtime", 10),
+                            ("recorder", "lockstep", 1)):
         out = subprocess.run(probe, preexec_fn=launcher.scheduling(exe, mode, 10), capture_output=True, text=True)
         assert out.stdout.split() == [str(os.SCHED_FIFO), str(want)], (exe, mode, out.stdout, out.stderr)
     out = subprocess.run([sys.executable, "-c", "import os; print(os.nice(0))"],

@@ -145,11 +145,18 @@ def stop_all(procs: dict[str, subprocess.Popen], grace_s: float = 5.0) -> None:
             time.sleep(0.05)
 
 
-#: Nodes off the step's critical path (plant -> observer -> controller -> plant): the monitor and the
-#: recorder may lag the plant by up to topics.LOCKSTEP_WINDOW steps, the trajectory runs a chunk ahead,
-#: the markers are for viewing. On a 2-core machine they would otherwise take the CPU from the chain
-#: whenever an odometry sample wakes them all at once; niceness 10 gives the chain ~10x their CPU weight.
-OFF_CRITICAL_PATH = ("monitor", "recorder", "trajectory", "visualization")
+#: Nodes off the step's critical path (plant -> observer -> controller -> plant) that cannot lose data by
+#: lagging: the monitor is flow-controlled (the plant stays within topics.LOCKSTEP_WINDOW steps of it), the
+#: trajectory runs a chunk ahead and needs only the newest stamp. On a 2-core machine they would otherwise
+#: take the CPU from the chain whenever an odometry sample wakes them all; niceness 10 gives the chain ~10x
+#: their CPU weight. (Not the recorder nor the visualization node: EVERY_SAMPLE, below.)
+OFF_CRITICAL_PATH = ("monitor", "trajectory")
+#: Consumers that must see every sample and are not flow-controlled, so must not fall behind the writers'
+#: history (LOCKSTEP_QOS keeps 100 samples): with the chain under SCHED_FIFO, a niced recorder got too little
+#: CPU and lost 3 % of a fast lockstep run's commands, the visualization node 7 % of its markers (measured).
+#: They run under SCHED_FIFO too, below the chain: they take what the chain leaves first.
+EVERY_SAMPLE = ("recorder", "visualization")
+RECORDER_PRIORITY_BELOW_CHAIN = 10
 BACKGROUND_NICENESS = 10
 
 
@@ -180,14 +187,15 @@ def realtime_priority_allowed(priority: int) -> int:
 
 def scheduling(exe: str, mode: str, rt_priority: int):
     """The child's preexec_fn: SCHED_FIFO for the critical path, niceness for the background nodes."""
+    if rt_priority and exe in EVERY_SAMPLE:
+        prio = max(1, rt_priority - RECORDER_PRIORITY_BELOW_CHAIN)
+        return lambda: os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
     if rt_priority and exe in CRITICAL_PATH:
         # Realtime: the plant one level above, it is the clock the other two follow. Lockstep: all three
         # equal, each is on the path in turn.
         prio = min(99, rt_priority + 1) if exe == "plant" and mode == "realtime" else rt_priority
         return lambda: os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
-    # Realtime: the trajectory's horizon is an input of every command (and a niced process also answers
-    # discovery slowly: measured, a restarted controller waited ~3 s for its reference), so only lockstep
-    # nices it.
+    # Realtime: the trajectory's horizon is an input of every command, so only lockstep nices it.
     if exe in OFF_CRITICAL_PATH and not (exe == "trajectory" and mode == "realtime"):
         return lambda: os.nice(BACKGROUND_NICENESS)
     return None
