@@ -176,7 +176,9 @@ def test_malformed_messages_rejected_counted_and_the_run_goes_on(tmp_path):
     out = tmp_path / "rogue"
     # Without the compounded disturbance: what is tested is the rejection, not the slalom under seed 1 in
     # realtime, which a busy machine can lose on its own (late timer ticks).
-    p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "8", "--no-disturbance", offset=61)
+    # 16 s: if discovery is slow at the start (seconds, now and then), the controller's first odometry comes
+    # late and it rejoins the slalom (up to 10 s); the rejections are tested, and that the vehicle flies on.
+    p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "16", "--no-disturbance", offset=61)
     wait_until_flying(out)
     rogue = subprocess.run([sys.executable, "-c", ROGUE, "5"], env=isolated_env(61), capture_output=True,
                            text=True, timeout=120)
@@ -192,8 +194,8 @@ def test_malformed_messages_rejected_counted_and_the_run_goes_on(tmp_path):
     assert "out of range" in reasons
     assert int(_diagnostics(msgs, "/controller")["rejected/odometry"]) > 0
     assert int(_diagnostics(msgs, "/observer")["rejected/odometry"]) > 0
-    # The good commands (the controller's) kept the vehicle on the slalom.
-    assert m["rms_pos_error_m"] < 0.5
+    # The good commands (the controller's) kept the vehicle on the slalom: on it at the end.
+    assert m["final_pos_error_m"] < 0.3, m["final_pos_error_m"]
     assert_no_orphans(out)
 
 
