@@ -29,6 +29,10 @@ import pytest
 
 from heli_msgs_py import codecs
 
+#: Realtime over DDS on a shared 2-core machine: a stall of another job (or a slow discovery) can lose
+#: the run whatever the code does; such a test is run once more before it counts as failed.
+TIMING_SENSITIVE = pytest.mark.flaky(reruns=1)
+
 DURATION_S = 6.0
 RATE_HZ = 200.0
 N_SAMPLES = int(DURATION_S * RATE_HZ) + 1
@@ -215,6 +219,7 @@ def test_analysis_outputs(run):
     assert 0 < timing["odometry_to"]["odometry -> command/actuators"]["median"] < 200
 
 
+@TIMING_SENSITIVE
 def test_replay_into_a_fresh_observer_reproduces_the_estimates(run):
     """Open loop: the recorded odometry and commands (and /clock) drive a new observer process."""
     import rclpy

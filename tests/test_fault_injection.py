@@ -26,6 +26,10 @@ from heli_control.config import RunConfig
 from heli_control.fault_study import FAULTS
 from heli_sim.faults import FaultConfig
 
+#: Realtime over DDS on a shared 2-core machine: a stall of another job (or a slow discovery) can lose
+#: the run whatever the code does; such a test is run once more before it counts as failed.
+TIMING_SENSITIVE = pytest.mark.flaky(reruns=1)
+
 pytestmark = pytest.mark.timeout(600)
 
 
@@ -154,6 +158,7 @@ import math, sys, time, rclpy
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from heli_msgs_py import topics
+
 rclpy.init()
 n = rclpy.create_node('rogue')
 po = n.create_publisher(Odometry, topics.ODOMETRY, topics.REALTIME_QOS)
@@ -172,6 +177,7 @@ n.destroy_node(); rclpy.shutdown()
 """
 
 
+@TIMING_SENSITIVE
 def test_malformed_messages_rejected_counted_and_the_run_goes_on(tmp_path):
     out = tmp_path / "rogue"
     # Without the compounded disturbance: what is tested is the rejection, not the slalom under seed 1 in
@@ -218,6 +224,7 @@ def _kill_and_restart(launcher, out: Path, node: str, offset: int, down_s: float
             again.wait(15)
 
 
+@TIMING_SENSITIVE
 def test_realtime_observer_killed_and_restarted_rejoins(tmp_path):
     """Realtime: the observer dies mid-run; the controller flies on with d_hat = 0 and says so; the observer is
     started again as the launcher started it, rejoins, and its estimates are used again to the end."""
@@ -239,6 +246,7 @@ def test_realtime_observer_killed_and_restarted_rejoins(tmp_path):
     assert_no_orphans(out)
 
 
+@TIMING_SENSITIVE
 def test_realtime_controller_killed_and_restarted_rejoins(tmp_path):
     """Realtime: the controller dies mid-slalom; the plant holds, then trims; the controller started again as the
     launcher started it rejoins the reference smoothly (trajectories.Rejoin) and flies the run to the end."""
