@@ -347,16 +347,14 @@ class PlantNode(Node):
         self.u_last_wall = None
         self.command_state = "none"
         self.tick = 0
-        self.tick_wall: list[float] = []
         self.latencies: list[float] = []
         self.stale_count = 0
-        self.sent_wall: dict[int, float] = {}
         # The integration clock: a thread on absolute deadlines (heli_msgs_py.periodic_loop), not an
         # rclpy timer sharing the executor with the command subscription.
         self.loop = PeriodicLoop(self.sub_dt, self._realtime_tick, "plant-loop")
-        self.tick_wall = self.loop.ticks
+        self.tick_wall = self.loop.ticks   # its wake-up times, for the jitter statistics
         self.t0_wall = time.monotonic()
-        self.sent_wall[0] = self.t0_wall
+        self.sent_wall: dict[int, float] = {0: self.t0_wall}
         self._publish_sample(0)
         self.loop.start(self.t0_wall)
         wall_timer(self, 1.0, self._realtime_status)
