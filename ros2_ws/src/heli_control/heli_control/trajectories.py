@@ -60,6 +60,19 @@ class Trajectory:
         return ReferenceSample(t, d[0, :3].copy(), d[1, :3].copy(), d[2, :3].copy(),
                                float(d[0, 3]), float(d[1, 3]), float(d[2, 3]))
 
+    def sample_array(self, ts: np.ndarray) -> np.ndarray:
+        """(n, 12): row k is ``sample(ts[k]).as_array()``. Trajectories whose derivatives take an array of
+        times (the analytic ones here) evaluate all rows at once, with the same arithmetic per entry."""
+        ts = np.asarray(ts, dtype=float)
+        if not self.vectorised:
+            return np.array([self.sample(float(t)).as_array() for t in ts]).reshape(len(ts), 12)
+        d = self.derivatives(ts)            # (MAX_ORDER+1, 4, n)
+        return np.stack([d[0, 0], d[0, 1], d[0, 2], d[1, 0], d[1, 1], d[1, 2], d[2, 0], d[2, 1], d[2, 2],
+                         d[0, 3], d[1, 3], d[2, 3]], axis=1)
+
+    #: derivatives() also takes an array of times (giving (MAX_ORDER+1, 4, n)).
+    vectorised = False
+
 
 # ---------------------------------------------------------------------------
 # Analytic pieces: functions t -> list of MAX_ORDER+1 derivatives (plain floats:
@@ -93,7 +106,10 @@ def sine_piece(amplitude: float, omega: float, t0: float) -> Piece:
     """amplitude · sin(omega (t - t0)) with exact derivatives."""
     def f(t: float) -> np.ndarray:
         ph = omega * (t - t0)
-        s, c = math.sin(ph), math.cos(ph)
+        if isinstance(ph, np.ndarray):      # many times at once: numpy's sin/cos give libm's bits
+            s, c = np.sin(ph), np.cos(ph)
+        else:
+            s, c = math.sin(ph), math.cos(ph)
         a = amplitude
         return [a * s, a * omega * c, -a * omega ** 2 * s, -a * omega ** 3 * c, a * omega ** 4 * s]
     return f
@@ -122,17 +138,23 @@ class PaperSlalom(Trajectory):
     #: Times where (95) changes piece (x: 6, 11, 17 s; y: 3, 13 s).
     BREAKPOINTS_X = (6.0, 11.0, 17.0)
     BREAKPOINTS_Y = (3.0, 13.0)
+    vectorised = True
 
     @staticmethod
     def _eval(pieces, t: float) -> np.ndarray:
         # (95) uses "t <= b" for the left piece.
+        if isinstance(t, np.ndarray):       # the first piece whose end is not passed, per entry
+            value = np.array(pieces[-1][1](t))
+            for end, f in reversed(pieces[:-1]):
+                value = np.where(t <= end, np.array(f(t)), value)
+            return value
         for end, f in pieces:
             if t <= end:
                 return f(t)
         raise AssertionError("unreachable")
 
     def derivatives(self, t: float) -> np.ndarray:
-        out = np.zeros((MAX_ORDER + 1, 4))
+        out = np.zeros((MAX_ORDER + 1, 4, *np.shape(t)))
         out[:, 0] = self._eval(self.X_PIECES, t)
         out[:, 1] = self._eval(self.Y_PIECES, t)
         return out
@@ -144,6 +166,9 @@ def smootherstep(s: float) -> list[float]:
     σ goes 0 → 1 on [0, 1] with its first four derivatives zero at both ends,
     so a blend built from it is C⁴.
     """
+    if isinstance(s, np.ndarray):           # many at once, each entry as the float branches below
+        return [np.where(s <= 0.0, 0.0, np.where(s >= 1.0, 1.0 if k == 0 else 0.0, _horner(p, s)))
+                for k, p in enumerate(_SMOOTHERSTEP_POLYS)]
     if s <= 0.0:
         return [0.0] * (MAX_ORDER + 1)
     if s >= 1.0:
@@ -194,7 +219,11 @@ class BlendedTrajectory(Trajectory):
         self.start = None if start is None else np.asarray(start, dtype=float)
         self.start_blend_s = start_blend_s
 
+    vectorised = True
+
     def _axis(self, pieces, t: float) -> list[float]:
+        if isinstance(t, np.ndarray):
+            return self._axis_array(pieces, t)
         value = pieces[0][1](t)
         for entry in pieces[1:]:
             t_switch, piece = entry[0], entry[1]
@@ -208,11 +237,33 @@ class BlendedTrajectory(Trajectory):
             value = _blend(value, piece(t), _scaled_smootherstep(s, width))
         return value
 
+    def _axis_array(self, pieces, t: np.ndarray) -> list[np.ndarray]:
+        """:meth:`_axis` for many times: each entry takes the branch the float code takes."""
+        value = [np.broadcast_to(v, t.shape) for v in pieces[0][1](t)]
+        stopped = np.zeros(t.shape, dtype=bool)
+        for entry in pieces[1:]:
+            t_switch, piece = entry[0], entry[1]
+            width = entry[2] if len(entry) > 2 else self.width_s
+            s = (t - t_switch) / width + 0.5
+            stopped = stopped | (s <= 0.0)                       # the float code's break
+            new = piece(t)
+            blended = _blend(value, new, _scaled_smootherstep(s, width))
+            value = [np.where(stopped, v, np.where(s >= 1.0, nv, b)) for v, nv, b in zip(value, new, blended)]
+        return value
+
     def derivatives(self, t: float) -> np.ndarray:
         cols = [self._axis(p, t) for p in self.axes]
-        if self.start is not None and t < self.start_blend_s:
-            sig = _scaled_smootherstep(t / self.start_blend_s, self.start_blend_s)
-            cols = [_blend([float(self.start[i])] + [0.0] * MAX_ORDER, cols[i], sig) for i in range(4)]
+        if self.start is not None:
+            if isinstance(t, np.ndarray):
+                sig = _scaled_smootherstep(t / self.start_blend_s, self.start_blend_s)
+                blended = [_blend([float(self.start[i])] + [0.0] * MAX_ORDER, cols[i], sig) for i in range(4)]
+                early = t < self.start_blend_s
+                cols = [[np.where(early, b, c) for b, c in zip(blended[i], cols[i])] for i in range(4)]
+            elif t < self.start_blend_s:
+                sig = _scaled_smootherstep(t / self.start_blend_s, self.start_blend_s)
+                cols = [_blend([float(self.start[i])] + [0.0] * MAX_ORDER, cols[i], sig) for i in range(4)]
+        if isinstance(t, np.ndarray):
+            return np.array([[np.broadcast_to(v, t.shape) for v in c] for c in cols]).transpose(1, 0, 2)
         return np.array(cols).T
 
 
@@ -234,6 +285,8 @@ class Hover(Trajectory):
                  start_blend_s: float = 4.0):
         axes = [[(None, constant_piece(float(v)))] for v in (*point, yaw)]
         self._inner = BlendedTrajectory(axes, 1.0, start, start_blend_s)
+
+    vectorised = True
 
     def derivatives(self, t: float) -> np.ndarray:
         return self._inner.derivatives(t)

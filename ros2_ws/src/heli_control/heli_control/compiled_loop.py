@@ -1,0 +1,345 @@
+"""The offline closed loop compiled: one run at native speed, the same equations and the same bits.
+
+:func:`simulate_compiled` runs what :func:`heli_control.closed_loop.simulate`
+runs, in the same order, with the loop itself in machine code:
+
+* the observer (31)-(32), the DOBC/BSMC step (40)-(89) and the plant's
+  right-hand side (12)-(15) are the core's own column functions
+  (:meth:`DisturbanceObserver.update_columns`,
+  :meth:`BacksteppingController.compute_columns`,
+  :func:`heli_sim.model.derivative_columns`), traced into straight-line
+  programs by :mod:`heli_sim.column_compiler`;
+* the loop below (:func:`run_steps`) and its RK4 (:func:`rk4_held`) are the
+  closed loop's and :mod:`heli_sim.integrator`'s, written on arrays; numba
+  compiles them together with the traced programs in one cached module;
+* the disturbance d = Δx + d_wind is :class:`CompoundedDisturbance`'s
+  expression (numba's ``np.dot`` calls the same BLAS gemv as numpy's ``@``);
+* the reference and the paper's reference are sampled by the trajectory
+  objects before the loop (they depend on time only);
+* the end of the run is decided by :func:`closed_loop.end_condition` itself:
+  the loop stops at every sample where it may fire (the checks of
+  :func:`heli_control.batch._maybe_ended`) and resumes if it does not.
+
+A run equals ``simulate(cfg.with_(wire_roundtrip=False))`` to the last bit
+(the test), like the batch engine: the ROS wire's round-off is not modelled.
+Faults and the plant's actuator limits are not compiled: such a run raises
+and ``closed_loop.simulate`` runs it. The first run of a configuration
+compiles its module (about 10 s, cached on disk for later processes: see
+:func:`heli_sim.column_compiler.kernel_cache_dir`).
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from heli_control.closed_loop import RunResult, end_condition, fault_counts
+from heli_control.config import RunConfig
+from heli_control.trajectories import ReferenceSample
+from heli_sim import column_compiler
+from heli_sim.disturbance import WIND_AMPLITUDE, WIND_OMEGA_RAD_S
+from heli_sim.faults import FaultInjector
+from heli_sim.model import derivative_columns
+from heli_sim.safety import MAX_ABS_COMMAND_RAD
+
+# Index of the scalars the loop keeps between calls (array ``scal``).
+T_PLANT, REJECTED = 0, 1
+# What stopped run_steps.
+DONE, MAY_END = 0, 1
+
+
+# -- the loop: compiled by numba together with the traced programs ---------------
+# These functions are copied into the generated module (inspect.getsource), where
+# observer_first/next, controller_first/next and plant_rhs are the traced programs.
+
+
+def _traced(name: str):
+    def placeholder(*args):
+        raise RuntimeError(f"{name} is a traced program: it exists in the module compiled_loop.build generates")
+    return placeholder
+
+
+observer_first, observer_next = _traced("observer_first"), _traced("observer_next")
+controller_first, controller_next = _traced("controller_first"), _traced("controller_next")
+plant_rhs = _traced("plant_rhs")
+
+
+def disturbance(t, x, delta, us, ws, amp, omega):
+    """d(t, x) = us·Δx + ws·d_wind(t), CompoundedDisturbance.__call__'s expression; ``amp`` is None when off."""
+    if amp is None:
+        return np.zeros(6)
+    return us * np.dot(delta, x) + ws * (amp * math.sin(omega * t))
+
+
+def plant_f(t, x, u, delta, us, ws, amp, omega):
+    """ẋ of (12)-(15) with d(t, x) inside, as HelicopterPlant.rhs."""
+    d = disturbance(t, x, delta, us, ws, amp, omega)
+    out = np.empty(12)
+    plant_rhs(x, u, d, out)
+    return out
+
+
+def rk4_held(t0, x, u, period_s, substeps, delta, us, ws, amp, omega):
+    """integrator.integrate_held of integrator.rk4_step on plant_f: (x, t)."""
+    dt = period_s / substeps
+    t = t0
+    for i in range(substeps):
+        k1 = plant_f(t, x, u, delta, us, ws, amp, omega)
+        k2 = plant_f(t + 0.5 * dt, x + (0.5 * dt) * k1, u, delta, us, ws, amp, omega)
+        k3 = plant_f(t + 0.5 * dt, x + (0.5 * dt) * k2, u, delta, us, ws, amp, omega)
+        k4 = plant_f(t + dt, x + dt * k3, u, delta, us, ws, amp, omega)
+        x = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        t = t0 + (i + 1) * dt
+    return x, t
+
+
+def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_prev, o_state, c_state, scal,
+              ref_tab, delta, us, ws, amp, omega, has_observer, limits, feas, g, feas_cos,
+              out_x, out_u, out_d, out_dhat, out_virt, flag_counts):
+    """Samples k0 .. k_stop-1 of closed_loop.simulate's loop; returns (status, k).
+
+    ``resume``: sample k0's control part was done by the previous call (it stopped
+    there with MAY_END and end_condition said no): only its plant step is left.
+    ``limits`` = [tilt, position error, speed, distance] of end_condition.
+    """
+    n_flags = flag_counts.shape[0] - 1          # the last entry counts non_finite_input
+    d_hat = np.zeros(6)
+    flags = np.zeros(max(n_flags, 1))
+    virt = np.zeros(4)
+    x_path = np.zeros(12)
+    for k in range(k0, k_stop):
+        if not (resume and k == k0):
+            t = (k * period_ns) * 1e-9
+            ref = ref_tab[k]
+            out_d[k] = disturbance(t, x, delta, us, ws, amp, omega)
+            if has_observer:
+                if k == 0:
+                    observer_first(x, u_valid, d_hat, o_state)
+                else:
+                    observer_next(o_state, x, u_valid, d_hat, o_state)
+            finite = True
+            for i in range(12):
+                finite = finite and math.isfinite(x[i])
+            for i in range(6):
+                finite = finite and math.isfinite(d_hat[i])
+            for i in range(12):
+                finite = finite and math.isfinite(ref[i])
+            if finite:
+                if k == 0:
+                    controller_first(x, ref, d_hat, u_prev, u, c_state, flags, virt)
+                else:
+                    controller_next(c_state, x, ref, d_hat, u_prev, u, c_state, flags, virt)
+                for i in range(n_flags):
+                    if flags[i] != 0.0:
+                        flag_counts[i] += 1
+                u_prev[:] = u
+            else:   # BacksteppingController.compute's guard: hold the last command
+                flag_counts[n_flags] += 1
+                u[:] = u_prev
+                virt[:] = 0.0
+            out_x[k] = x
+            out_u[k] = u
+            out_dhat[k] = d_hat
+            out_virt[k] = virt
+            # closed_loop.end_condition may fire here (batch._maybe_ended's checks): let it decide
+            may = not finite or abs(x[6]) > limits[0] or abs(x[7]) > limits[0]
+            for i in range(12):
+                may = may or not math.isfinite(x[i])
+            ex, ey, ez = x[0] - ref[0], x[1] - ref[1], x[2] - ref[2]
+            may = may or math.sqrt(ex * ex + ey * ey + ez * ez) > limits[1]
+            may = may or math.sqrt(x[3] ** 2 + x[4] ** 2 + x[5] ** 2) > limits[2]
+            may = may or math.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2) > limits[3]
+            if feas:
+                x_path[0:6] = ref[0:6]
+                x_path[8] = ref[9]
+                dp = disturbance(t, x_path, delta, us, ws, amp, omega)
+                ax, ay, az = ref[6] - dp[0], ref[7] - dp[1], ref[8] - g - dp[2]
+                na = math.sqrt(ax * ax + ay * ay + az * az)
+                may = may or na == 0.0 or -az / (na if na > 0.0 else 1.0) < feas_cos + 1e-9
+            if may:
+                return MAY_END, k
+        # the plant refuses a non-finite or out-of-range command and keeps the last valid one
+        ok = True
+        for i in range(4):
+            ok = ok and math.isfinite(u[i]) and abs(u[i]) <= MAX_ABS_COMMAND_RAD
+        if ok:
+            u_valid[:] = u
+        else:
+            scal[REJECTED] += 1.0
+        if k < n - 1:
+            x_new, t_new = rk4_held(scal[T_PLANT], x, u_valid, h, substeps, delta, us, ws, amp, omega)
+            x[:] = x_new
+            scal[T_PLANT] = t_new
+    return DONE, k_stop
+
+
+LOOP_FUNCTIONS = (disturbance, plant_f, rk4_held, run_steps)
+LOOP_CONSTANTS = {"T_PLANT": T_PLANT, "REJECTED": REJECTED, "DONE": DONE, "MAY_END": MAY_END,
+                  "MAX_ABS_COMMAND_RAD": MAX_ABS_COMMAND_RAD}
+
+
+# -- building the module for a configuration -----------------------------------------
+
+@dataclass
+class CompiledLoop:
+    """The generated module of one configuration and what the loop needs to know of it."""
+
+    module: object
+    flag_names: list[str]
+    o_state_size: int
+    c_state_size: int
+    has_observer: bool
+    compile_s: float
+
+
+_CACHE: dict[str, CompiledLoop] = {}
+
+
+def _controller_tracers(controller, coefficients, zero_state):
+    names: list[str] = []
+
+    def step(xp, state, x, ref, d_hat, u_prev):
+        u, state2, flags, r1d, om1d = controller.compute_columns(xp, coefficients, state, list(x), list(ref),
+                                                                 list(d_hat), list(u_prev))
+        names[:] = [nm for nm, _ in flags]
+        return u, state2, [f for _, f in flags], [*r1d, *om1d]
+
+    def first(xp, x, ref, d_hat, u_prev):
+        return step(xp, zero_state, x, ref, d_hat, u_prev)
+
+    return step, first, names
+
+
+def build(cfg: RunConfig, jit: bool = True) -> CompiledLoop:
+    """The compiled loop of ``cfg``'s controller, observer and plant (cached per process and on disk)."""
+    controller = cfg.build_controller()
+    observer = cfg.build_observer()
+    plant = cfg.plant_config().build()
+    key = repr((controller.__class__.__name__, cfg.controller, cfg.variant, cfg.control_period_ns,
+                cfg.dobc_gains, cfg.bsmc_gains, cfg.active_corrections, cfg.actuator_limit_rad,
+                cfg.divergence_tilt_rad, cfg.model_params or cfg.plant_params, cfg.plant_params, jit))
+    if key in _CACHE:
+        return _CACHE[key]
+    t0 = time.perf_counter()
+    x12, r12, d6, u4 = [0.0] * 12, [0.0] * 12, [0.0] * 6, [0.0] * 4
+    step, first, names = _controller_tracers(controller, controller.coefficients, controller.initial_state(0.0))
+    c_first = column_compiler.trace(first, (x12, r12, d6, u4), "controller_first", flag_results=(2,))
+    c_state_t = c_first.result_templates[1]
+    c_state0 = column_compiler.rebuild(c_state_t, [0.0] * len(column_compiler.flatten(c_state_t)))[0]
+    c_next = column_compiler.trace(step, (c_state0, x12, r12, d6, u4), "controller_next", flag_results=(2,))
+    sources = [c_first.source, c_next.source]
+    if observer is not None:
+        coeff = observer.params.coefficients
+
+        def o_first(xp, x, u_prev):
+            return observer.update_columns(xp, coeff, None, list(x), list(u_prev))
+
+        o1 = column_compiler.trace(o_first, (x12, u4), "observer_first")
+        o_state_t = o1.result_templates[1]
+        o_state0 = column_compiler.rebuild(o_state_t, [0.0] * len(column_compiler.flatten(o_state_t)))[0]
+
+        def o_next(xp, state, x, u_prev):
+            return observer.update_columns(xp, coeff, state, list(x), list(u_prev))
+
+        o2 = column_compiler.trace(o_next, (o_state0, x12, u4), "observer_next")
+        sources += [o1.source, o2.source]
+        o_size = o1.result_sizes[1]
+    else:   # BSMC: d̂ = 0; the loop never calls these
+        sources += ["def observer_first(a0, a1, o0, o1):\n    return 0\n",
+                    "def observer_next(a0, a1, a2, o0, o1):\n    return 0\n"]
+        o_size = 1
+    pc = plant.params.coefficients
+
+    def rhs(xp, x, u, d):
+        return (list(derivative_columns(xp, pc, list(x), list(u), list(d))),)
+
+    sources.append(column_compiler.trace(rhs, (x12, u4, d6), "plant_rhs").source)
+    sources.append("\n".join(f"{k} = {v!r}" for k, v in LOOP_CONSTANTS.items()) + "\n")
+    sources += [inspect.getsource(f) for f in LOOP_FUNCTIONS]
+    jit_names = ["controller_first", "controller_next", "observer_first", "observer_next", "plant_rhs",
+                 *(f.__name__ for f in LOOP_FUNCTIONS)]
+    module = column_compiler.load_module(cfg.controller, sources, jit_names, jit=jit)
+    out = CompiledLoop(module, list(names), o_size, c_first.result_sizes[1], observer is not None,
+                       time.perf_counter() - t0)
+    _CACHE[key] = out
+    return out
+
+
+def compiled_eligible(cfg: RunConfig) -> str | None:
+    """Why ``cfg`` cannot run compiled (faults, plant actuator limits), or None."""
+    if cfg.faults.active():
+        return f"faults ({', '.join(cfg.faults.active())})"
+    if cfg.plant_actuator_limits_enabled:
+        return "plant.actuator_limits_enabled"
+    return None
+
+
+def simulate_compiled(cfg: RunConfig, trajectory=None, progress: Callable[[float], None] | None = None,
+                      jit: bool = True) -> RunResult:
+    """``closed_loop.simulate(cfg.with_(wire_roundtrip=False))``, compiled; the same RunResult, the same bits.
+
+    ``jit=False`` runs the generated module uncompiled (slow; for tests of the generator itself).
+    """
+    why = compiled_eligible(cfg)
+    if why is not None:
+        raise ValueError(f"the compiled loop runs the fault-free plant without actuator limits; for {why} "
+                         "use closed_loop.simulate")
+    cfg = cfg.with_(wire_roundtrip=False)
+    loop = build(cfg, jit)
+    m = loop.module
+    wall0 = time.perf_counter()
+    pcfg = cfg.plant_config()
+    plant = pcfg.build()
+    dist = plant.disturbance
+    traj = trajectory or cfg.trajectory(plant.x)
+    paper = cfg.paper_trajectory()
+    period_ns, h = cfg.control_period_ns, cfg.control_period_s
+    n = int(round(cfg.duration_s * 1e9 / period_ns)) + 1
+    ts = (np.arange(n, dtype=np.int64) * period_ns) * 1e-9     # the stamps as closed_loop.simulate forms them
+    ref_tab = traj.sample_array(ts)
+    paper_tab = paper.sample_array(ts)
+    delta = np.ascontiguousarray(dist.delta, dtype=float)
+    us, ws = float(dist.uncertainty_scale), float(dist.wind_scale)
+    amp = np.array(WIND_AMPLITUDE, dtype=float) if dist.enabled else None
+    x = plant.x.copy()
+    u, u_valid, u_prev = np.zeros(4), np.zeros(4), np.zeros(4)
+    o_state, c_state = np.zeros(loop.o_state_size), np.zeros(loop.c_state_size)
+    scal = np.array([plant.t, 0.0])
+    feas = bool(cfg.feasibility_check and cfg.disturbance_enabled)
+    limits = np.array([cfg.divergence_tilt_rad, cfg.divergence_position_m, cfg.lost_speed_m_s,
+                       cfg.lost_distance_m])
+    g = cfg.plant_params.gravity_m_s2
+    out_x, out_u, out_d = np.zeros((n, 12)), np.zeros((n, 4)), np.zeros((n, 6))
+    out_dhat, out_virt = np.zeros((n, 6)), np.zeros((n, 4))
+    flag_counts = np.zeros(len(loop.flag_names) + 1, dtype=np.int64)
+    substeps = plant.substeps_for(h)
+    every = max(1, int(round(1e9 / period_ns)))
+    end_reason, diverged, k_end = "completed", False, n - 1
+    k, resume = 0, False
+    while k < n:
+        k_stop = min(n, (k // every + 1) * every) if progress is not None else n
+        status, k = m.run_steps(k, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_prev, o_state, c_state,
+                                scal, ref_tab, delta, us, ws, amp, WIND_OMEGA_RAD_S, loop.has_observer,
+                                limits, feas, g, math.cos(cfg.feasibility_max_tilt_rad), out_x, out_u, out_d,
+                                out_dhat, out_virt, flag_counts)
+        resume = False
+        if status == MAY_END:
+            why = end_condition(cfg, float(ts[k]), out_x[k].copy(), ReferenceSample.from_array(ts[k], ref_tab[k]), dist)
+            if why is not None:
+                (end_reason, diverged), k_end = why, k
+                break
+            resume = True      # the control part of sample k is done; its plant step is not
+            continue
+        if progress is not None and k < n:
+            progress(float(ts[k - 1]))
+    m_ = k_end + 1
+    wall = time.perf_counter() - wall0
+    sat = {name: int(c) for name, c in zip([*loop.flag_names, "non_finite_input"], flag_counts) if c}
+    return RunResult(cfg, ts[:m_].copy(), out_x[:m_], out_u[:m_], out_d[:m_], out_dhat[:m_], ref_tab[:m_],
+                     paper_tab[:m_], out_virt[:m_], end_reason, diverged, wall, sat,
+                     fault_counts(FaultInjector(cfg.faults, h), {}, int(scal[REJECTED])))
