@@ -7,6 +7,7 @@ CORE = ["heli_sim.model", "heli_sim.disturbance", "heli_sim.integrator", "heli_s
         "heli_control.super_twisting", "heli_control.disturbance_observer", "heli_control.backstepping",
         "heli_control.dobc", "heli_control.bsmc", "heli_control.trajectories", "heli_control.config",
         "heli_control.closed_loop", "heli_control.metrics", "heli_control.offline_cli",
+        "heli_sim.column_compiler", "heli_control.compiled_loop",
         "heli_msgs_py.frames", "heli_msgs_py.param_file", "heli_msgs_py.timing"]
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from heli_control.trajectories import (MAX_ORDER, Hover, PaperSlalom, ReferenceSample, smooth_slalom,
-                                       smootherstep)
+                                       smootherstep, waypoints)
 
 START = np.array([8.0, 2.0, 1.0, 0.2])  # P0 and ψ0 of Section 5
 WIDTH, START_BLEND = 2.0, 4.0
@@ -225,3 +225,29 @@ def test_sample_matches_derivatives(smooth):
     d = smooth.derivatives(t)
     s = smooth.sample(t)
     np.testing.assert_array_equal(s.as_array(), np.concatenate([d[0, :3], d[1, :3], d[2, :3], d[:3, 3]]))
+
+
+def _all_references():
+    from heli_control.config import RunConfig
+    base = RunConfig.from_files()
+    out = []
+    for scenario in ("slalom", "hover", "circle", "figure8", "step"):
+        for variant in ("corrected", "paper"):
+            cfg = base.with_(scenario=scenario, variant=variant)
+            out += [(f"{scenario}-{variant}", cfg.trajectory()), (f"{scenario}-{variant}-raw", cfg.paper_trajectory())]
+    wp = waypoints([(2.0, 0.0, 0.0, -1.0, 0.0), (5.0, 3.0, 1.0, -2.0, 0.5), (6.0, 3.0, 4.0, -2.0, -0.5)],
+                   start=np.array([1.0, 1.0, 0.0, 0.2]))
+    return out + [("waypoints", wp)]
+
+
+@pytest.mark.parametrize("name,traj", _all_references(), ids=lambda v: v if isinstance(v, str) else "")
+def test_sample_array_equals_sample_bit_for_bit(name, traj):
+    # every millisecond of 30 s, every breakpoint of (95) and every blend edge, and times around them
+    edges = [0.0, 3.0, 4.0, 6.0, 11.0, 13.0, 17.0, 2.0, 5.0, 7.0, 10.0, 12.0, 14.0, 16.0, 18.0]
+    ts = np.concatenate([np.arange(30001) * 1e-3, edges, np.nextafter(edges, 40.0), np.nextafter(edges, -1.0)])
+    ts = ts[ts >= 0.0]
+    rows = traj.sample_array(ts)
+    want = np.array([traj.sample(float(t)).as_array() for t in ts])
+    assert rows.shape == (len(ts), 12)
+    np.testing.assert_array_equal(rows, want)
+    assert traj.vectorised

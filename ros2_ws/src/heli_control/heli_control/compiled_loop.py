@@ -322,7 +322,8 @@ def simulate_compiled(cfg: RunConfig, trajectory=None, progress: Callable[[float
     end_reason, diverged, k_end = "completed", False, n - 1
     k, resume = 0, False
     while k < n:
-        k_stop = min(n, (k // every + 1) * every) if progress is not None else n
+        # with progress: stop after each sample k % every == 0, where closed_loop.simulate reports
+        k_stop = min(n, -(-k // every) * every + 1) if progress is not None else n
         status, k = m.run_steps(k, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_prev, o_state, c_state,
                                 scal, ref_tab, delta, us, ws, amp, WIND_OMEGA_RAD_S, loop.has_observer,
                                 limits, feas, g, math.cos(cfg.feasibility_max_tilt_rad), out_x, out_u, out_d,
@@ -335,7 +336,7 @@ def simulate_compiled(cfg: RunConfig, trajectory=None, progress: Callable[[float
                 break
             resume = True      # the control part of sample k is done; its plant step is not
             continue
-        if progress is not None and k < n:
+        if progress is not None and (k - 1) % every == 0:
             progress(float(ts[k - 1]))
     m_ = k_end + 1
     wall = time.perf_counter() - wall0

@@ -1,0 +1,81 @@
+"""The compiled offline loop against the Python one: the same run, to the last bit.
+
+``compiled_loop.simulate_compiled(cfg)`` traces the core's column equations
+and compiles them with the loop; it must equal
+``closed_loop.simulate(cfg.with_(wire_roundtrip=False))`` exactly: every
+series, the end sample and reason, the guard counts and the plant's counters,
+for both controllers, other rates (RK4 substeps), early ends (divergence,
+infeasible path), disturbance off, a heavier plant than the model, and the
+controller's actuator limit.
+"""
+
+import numpy as np
+import pytest
+
+from heli_control.closed_loop import SIGNALS, simulate
+from heli_control.compiled_loop import simulate_compiled
+from heli_control.config import RunConfig
+from heli_sim.faults import FaultConfig
+
+BASE = RunConfig.from_files()
+NOMINAL = BASE.plant_params
+
+CASES = {
+    "dobc-slalom-25s": BASE.with_(seed=0),
+    "bsmc": BASE.with_(controller="bsmc", seed=1, duration_s=8.0),
+    "dobc-200Hz": BASE.with_(seed=2, control_rate_hz=200.0, duration_s=8.0),
+    "hover-no-disturbance": BASE.with_(scenario="hover", disturbance_enabled=False, duration_s=5.0),
+    "paper-diverges": BASE.with_(variant="paper", duration_s=3.0),
+    "infeasible-seed7": BASE.with_(seed=7, duration_s=13.0),
+    "heavier-plant-actuator-limit": BASE.with_(seed=4, wind_scale=2.0, duration_s=8.0, actuator_limit_rad=0.08,
+                                               plant_params=NOMINAL.with_mass_factor(1.2), model_params=NOMINAL),
+}
+
+
+@pytest.fixture(scope="module", params=list(CASES), ids=list(CASES))
+def pair(request):
+    cfg = CASES[request.param]
+    return request.param, simulate(cfg.with_(wire_roundtrip=False)), simulate_compiled(cfg)
+
+
+def test_compiled_run_equals_python_run_bit_for_bit(pair):
+    name, py, jit = pair
+    assert jit.end_reason == py.end_reason and jit.diverged == py.diverged
+    for signal in SIGNALS:
+        a, b = getattr(py, signal), getattr(jit, signal)
+        assert a.shape == b.shape, (signal, a.shape, b.shape)
+        np.testing.assert_array_equal(b, a, err_msg=f"{name}: {signal}")
+    assert jit.saturation_counts == py.saturation_counts
+    assert jit.fault_counts == py.fault_counts
+    assert jit.config == py.config
+
+
+def test_the_cases_cover_what_they_claim(pair):
+    name, py, _ = pair
+    if name == "paper-diverges":
+        assert py.diverged and py.t[-1] < 2.0
+    elif name == "infeasible-seed7":
+        assert py.end_reason.startswith("infeasible") and 11.0 < py.t[-1] < 13.0
+    elif name == "heavier-plant-actuator-limit":
+        assert py.saturation_counts.get("actuator", 0) > 0
+    else:
+        assert py.end_reason == "completed"
+
+
+def test_progress_is_reported_each_simulated_second_without_changing_the_run():
+    cfg = BASE.with_(seed=3, duration_s=4.0)
+    seen, seen_python = [], []
+    with_progress = simulate_compiled(cfg, progress=seen.append)
+    plain = simulate_compiled(cfg)
+    simulate(cfg.with_(wire_roundtrip=False, duration_s=4.0), progress=seen_python.append)
+    assert seen == seen_python == [0.0, 1.0, 2.0, 3.0, 4.0]
+    for signal in SIGNALS:
+        np.testing.assert_array_equal(getattr(with_progress, signal), getattr(plain, signal))
+
+
+def test_faults_are_refused_by_name():
+    cfg = BASE.with_(duration_s=1.0, faults=FaultConfig(odometry_drop_rate=0.1))
+    with pytest.raises(ValueError, match=r"faults \(odometry.*closed_loop.simulate"):
+        simulate_compiled(cfg)
+    with pytest.raises(ValueError, match="actuator_limits_enabled"):
+        simulate_compiled(BASE.with_(duration_s=1.0, plant_actuator_limits_enabled=True))
