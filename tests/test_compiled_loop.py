@@ -1,12 +1,12 @@
 """The compiled offline loop against the Python one: the same run, to the last bit.
 
 ``compiled_loop.simulate_compiled(cfg)`` traces the core's column equations
-and compiles them with the loop; it must equal
-``closed_loop.simulate(cfg.with_(wire_roundtrip=False))`` exactly: every
-series, the end sample and reason, the guard counts and the plant's counters,
-for both controllers, other rates (RK4 substeps), early ends (divergence,
-infeasible path), disturbance off, a heavier plant than the model, and the
-controller's actuator limit.
+and compiles them with the loop; it must equal ``closed_loop.simulate(cfg)``
+exactly: every series, the end sample and reason, the guard counts and the
+plant's counters, for both controllers, other rates (RK4 substeps), early
+ends (divergence, infeasible path), disturbance off, a heavier plant than the
+model, the controller's actuator limit, and with and without the ROS wire's
+frame conversions.
 """
 
 import numpy as np
@@ -29,13 +29,15 @@ CASES = {
     "infeasible-seed7": BASE.with_(seed=7, duration_s=13.0),
     "heavier-plant-actuator-limit": BASE.with_(seed=4, wind_scale=2.0, duration_s=8.0, actuator_limit_rad=0.08,
                                                plant_params=NOMINAL.with_mass_factor(1.2), model_params=NOMINAL),
+    "no-wire-slalom-25s": BASE.with_(seed=0, wire_roundtrip=False),
+    "no-wire-bsmc": BASE.with_(controller="bsmc", seed=1, duration_s=8.0, wire_roundtrip=False),
 }
 
 
 @pytest.fixture(scope="module", params=list(CASES), ids=list(CASES))
 def pair(request):
     cfg = CASES[request.param]
-    return request.param, simulate(cfg.with_(wire_roundtrip=False)), simulate_compiled(cfg)
+    return request.param, simulate(cfg), simulate_compiled(cfg)
 
 
 def test_compiled_run_equals_python_run_bit_for_bit(pair):
@@ -67,7 +69,7 @@ def test_progress_is_reported_each_simulated_second_without_changing_the_run():
     seen, seen_python = [], []
     with_progress = simulate_compiled(cfg, progress=seen.append)
     plain = simulate_compiled(cfg)
-    simulate(cfg.with_(wire_roundtrip=False, duration_s=4.0), progress=seen_python.append)
+    simulate(cfg, progress=seen_python.append)
     assert seen == seen_python == [0.0, 1.0, 2.0, 3.0, 4.0]
     for signal in SIGNALS:
         np.testing.assert_array_equal(getattr(with_progress, signal), getattr(plain, signal))

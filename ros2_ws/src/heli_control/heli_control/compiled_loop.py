@@ -20,8 +20,11 @@ runs, in the same order, with the loop itself in machine code:
   the loop stops at every sample where it may fire (the checks of
   :func:`heli_control.batch._maybe_ended`) and resumes if it does not.
 
-A run equals ``simulate(cfg.with_(wire_roundtrip=False))`` to the last bit
-(the test), like the batch engine: the ROS wire's round-off is not modelled.
+* with ``wire_roundtrip`` (the default) the observer and controller see the
+  state and reference through :mod:`heli_msgs_py.frames`' conversions, those
+  functions compiled from their own source.
+
+A run equals ``closed_loop.simulate(cfg)`` to the last bit (the tests).
 Faults and the plant's actuator limits are not compiled: such a run raises
 and ``closed_loop.simulate`` runs it. The first run of a configuration
 compiles its module (about 10 s, cached on disk for later processes: see
@@ -41,6 +44,7 @@ import numpy as np
 from heli_control.closed_loop import RunResult, end_condition, fault_counts
 from heli_control.config import RunConfig
 from heli_control.trajectories import ReferenceSample
+from heli_msgs_py import frames
 from heli_sim import column_compiler
 from heli_sim.disturbance import WIND_AMPLITUDE, WIND_OMEGA_RAD_S
 from heli_sim.faults import FaultInjector
@@ -99,13 +103,14 @@ def rk4_held(t0, x, u, period_s, substeps, delta, us, ws, amp, omega):
 
 
 def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_prev, o_state, c_state, scal,
-              ref_tab, delta, us, ws, amp, omega, has_observer, limits, feas, g, feas_cos,
+              wire, ref_tab, delta, us, ws, amp, omega, has_observer, limits, feas, g, feas_cos,
               out_x, out_u, out_d, out_dhat, out_virt, flag_counts):
     """Samples k0 .. k_stop-1 of closed_loop.simulate's loop; returns (status, k).
 
     ``resume``: sample k0's control part was done by the previous call (it stopped
     there with MAY_END and end_condition said no): only its plant step is left.
-    ``limits`` = [tilt, position error, speed, distance] of end_condition.
+    ``limits`` = [tilt, position error, speed, distance] of end_condition; ``wire``: observer and
+    controller see the state and reference through the ROS frame conversions (heli_msgs_py.frames).
     """
     n_flags = flag_counts.shape[0] - 1          # the last entry counts non_finite_input
     d_hat = np.zeros(6)
@@ -117,23 +122,27 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
             t = (k * period_ns) * 1e-9
             ref = ref_tab[k]
             out_d[k] = disturbance(t, x, delta, us, ws, amp, omega)
+            if wire:    # what the nodes decode from Odometry and MultiDOFJointTrajectory
+                x_in, ref_in = state_through_wire(x), reference_through_wire(ref)
+            else:
+                x_in, ref_in = x, ref
             if has_observer:
                 if k == 0:
-                    observer_first(x, u_valid, d_hat, o_state)
+                    observer_first(x_in, u_valid, d_hat, o_state)
                 else:
-                    observer_next(o_state, x, u_valid, d_hat, o_state)
+                    observer_next(o_state, x_in, u_valid, d_hat, o_state)
             finite = True
             for i in range(12):
-                finite = finite and math.isfinite(x[i])
+                finite = finite and math.isfinite(x_in[i])
             for i in range(6):
                 finite = finite and math.isfinite(d_hat[i])
             for i in range(12):
-                finite = finite and math.isfinite(ref[i])
+                finite = finite and math.isfinite(ref_in[i])
             if finite:
                 if k == 0:
-                    controller_first(x, ref, d_hat, u_prev, u, c_state, flags, virt)
+                    controller_first(x_in, ref_in, d_hat, u_prev, u, c_state, flags, virt)
                 else:
-                    controller_next(c_state, x, ref, d_hat, u_prev, u, c_state, flags, virt)
+                    controller_next(c_state, x_in, ref_in, d_hat, u_prev, u, c_state, flags, virt)
                 for i in range(n_flags):
                     if flags[i] != 0.0:
                         flag_counts[i] += 1
@@ -179,6 +188,20 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
 
 
 LOOP_FUNCTIONS = (disturbance, plant_f, rk4_held, run_steps)
+#: The ROS wire conversions the loop calls, heli_msgs_py.frames' own functions (copied into the module).
+FRAME_FUNCTIONS = ("ned_to_enu", "frd_to_flu", "euler_zyx_to_matrix", "matrix_to_euler_zyx", "matrix_to_quaternion",
+                   "quaternion_to_matrix", "enu_quaternion_to_attitude_ned", "state_to_wire", "wire_to_state",
+                   "state_through_wire", "yaw_ned_to_enu", "yaw_quaternion", "quaternion_yaw", "reference_to_wire",
+                   "wire_to_reference", "reference_through_wire")
+FRAME_ALIASES = {"enu_to_ned": "ned_to_enu", "flu_to_frd": "frd_to_flu", "yaw_enu_to_ned": "yaw_ned_to_enu"}
+
+
+def _frames_source() -> list[str]:
+    consts = (f"W = np.array({frames.W.tolist()!r})\nF = np.array({frames.F.tolist()!r})\n")
+    for alias, name in FRAME_ALIASES.items():
+        assert getattr(frames, alias) is getattr(frames, name)
+    return [consts, *(inspect.getsource(getattr(frames, f)) for f in FRAME_FUNCTIONS),
+            "".join(f"{a} = {n}\n" for a, n in FRAME_ALIASES.items())]
 LOOP_CONSTANTS = {"T_PLANT": T_PLANT, "REJECTED": REJECTED, "DONE": DONE, "MAY_END": MAY_END,
                   "MAX_ABS_COMMAND_RAD": MAX_ABS_COMMAND_RAD}
 
@@ -260,9 +283,9 @@ def build(cfg: RunConfig, jit: bool = True) -> CompiledLoop:
 
     sources.append(column_compiler.trace(rhs, (x12, u4, d6), "plant_rhs").source)
     sources.append("\n".join(f"{k} = {v!r}" for k, v in LOOP_CONSTANTS.items()) + "\n")
-    sources += [inspect.getsource(f) for f in LOOP_FUNCTIONS]
+    sources += [inspect.getsource(f) for f in LOOP_FUNCTIONS] + _frames_source()
     jit_names = ["controller_first", "controller_next", "observer_first", "observer_next", "plant_rhs",
-                 *(f.__name__ for f in LOOP_FUNCTIONS)]
+                 *(f.__name__ for f in LOOP_FUNCTIONS), *FRAME_FUNCTIONS, *FRAME_ALIASES]
     module = column_compiler.load_module(cfg.controller, sources, jit_names, jit=jit)
     out = CompiledLoop(module, list(names), o_size, c_first.result_sizes[1], observer is not None,
                        time.perf_counter() - t0)
@@ -281,7 +304,7 @@ def compiled_eligible(cfg: RunConfig) -> str | None:
 
 def simulate_compiled(cfg: RunConfig, trajectory=None, progress: Callable[[float], None] | None = None,
                       jit: bool = True) -> RunResult:
-    """``closed_loop.simulate(cfg.with_(wire_roundtrip=False))``, compiled; the same RunResult, the same bits.
+    """``closed_loop.simulate(cfg)``, compiled; the same RunResult, the same bits.
 
     ``jit=False`` runs the generated module uncompiled (slow; for tests of the generator itself).
     """
@@ -289,14 +312,14 @@ def simulate_compiled(cfg: RunConfig, trajectory=None, progress: Callable[[float
     if why is not None:
         raise ValueError(f"the compiled loop runs the fault-free plant without actuator limits; for {why} "
                          "use closed_loop.simulate")
-    cfg = cfg.with_(wire_roundtrip=False)
     loop = build(cfg, jit)
     m = loop.module
     wall0 = time.perf_counter()
     pcfg = cfg.plant_config()
     plant = pcfg.build()
     dist = plant.disturbance
-    traj = trajectory or cfg.trajectory(plant.x)
+    # The corrected reference starts at the state as the trajectory node decodes it.
+    traj = trajectory or cfg.trajectory(frames.state_through_wire(plant.x) if cfg.wire_roundtrip else plant.x)
     paper = cfg.paper_trajectory()
     period_ns, h = cfg.control_period_ns, cfg.control_period_s
     n = int(round(cfg.duration_s * 1e9 / period_ns)) + 1
@@ -325,7 +348,8 @@ def simulate_compiled(cfg: RunConfig, trajectory=None, progress: Callable[[float
         # with progress: stop after each sample k % every == 0, where closed_loop.simulate reports
         k_stop = min(n, -(-k // every) * every + 1) if progress is not None else n
         status, k = m.run_steps(k, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_prev, o_state, c_state,
-                                scal, ref_tab, delta, us, ws, amp, WIND_OMEGA_RAD_S, loop.has_observer,
+                                scal, cfg.wire_roundtrip, ref_tab, delta, us, ws, amp,
+                                WIND_OMEGA_RAD_S, loop.has_observer,
                                 limits, feas, g, math.cos(cfg.feasibility_max_tilt_rad), out_x, out_u, out_d,
                                 out_dhat, out_virt, flag_counts)
         resume = False

@@ -28,7 +28,7 @@ F = np.diag([1.0, -1.0, -1.0])
 
 def ned_to_enu(v: np.ndarray) -> np.ndarray:
     """A world-frame vector NED → ENU (exact: a permutation and a sign)."""
-    return np.array([v[1], v[0], -v[2]], dtype=float)
+    return np.array([v[1], v[0], -v[2]], dtype=np.float64)
 
 
 enu_to_ned = ned_to_enu  # the permutation is an involution
@@ -36,7 +36,7 @@ enu_to_ned = ned_to_enu  # the permutation is an involution
 
 def frd_to_flu(v: np.ndarray) -> np.ndarray:
     """A body-frame vector FRD → FLU (exact)."""
-    return np.array([v[0], -v[1], -v[2]], dtype=float)
+    return np.array([v[0], -v[1], -v[2]], dtype=np.float64)
 
 
 flu_to_frd = frd_to_flu
@@ -82,10 +82,10 @@ def matrix_to_quaternion(R: np.ndarray) -> np.ndarray:
 
 def quaternion_to_matrix(q: np.ndarray) -> np.ndarray:
     """Rotation matrix of a (x, y, z, w) quaternion (normalised first)."""
-    x, y, z, w = (float(c) for c in q)
+    x, y, z, w = float(q[0]), float(q[1]), float(q[2]), float(q[3])
     n = math.sqrt(x * x + y * y + z * z + w * w)
     if not n > 0.0 or not math.isfinite(n):
-        raise ValueError(f"quaternion {q!r} cannot be normalised")
+        raise ValueError("quaternion cannot be normalised: its norm is zero or not finite")
     x, y, z, w = x / n, y / n, z / n, w / n
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
@@ -121,7 +121,7 @@ def yaw_quaternion(yaw_enu: float) -> np.ndarray:
 
 def quaternion_yaw(q: np.ndarray) -> float:
     """ENU yaw of a quaternion (the Z of a Z-Y-X decomposition)."""
-    x, y, z, w = (float(c) for c in q)
+    x, y, z, w = float(q[0]), float(q[1]), float(q[2]), float(q[3])
     return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
@@ -159,8 +159,8 @@ def reference_to_wire(ref_array: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
 
 def wire_to_reference(pos, vel, acc, yaw_q: np.ndarray, yaw_rate: float, yaw_acc: float) -> np.ndarray:
     """Inverse of :func:`reference_to_wire`, with yaw carried as a quaternion as on the wire."""
-    return np.concatenate([enu_to_ned(pos), enu_to_ned(vel), enu_to_ned(acc),
-                           [yaw_enu_to_ned(quaternion_yaw(yaw_q)), -yaw_rate, -yaw_acc]])
+    return np.concatenate((enu_to_ned(pos), enu_to_ned(vel), enu_to_ned(acc),
+                           np.array([yaw_enu_to_ned(quaternion_yaw(yaw_q)), -yaw_rate, -yaw_acc])))
 
 
 def reference_through_wire(ref_array: np.ndarray) -> np.ndarray:
