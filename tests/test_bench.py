@@ -68,3 +68,8 @@ def test_bench_json_has_every_key_of_the_issue(tmp_path, capsys):
         assert _number(fig["lockstep"]["cpu_us_per_step"][node]), node
     assert len(fig["machine"]["load_average"]) == 3
     assert "lockstep / floor" in printed and "p99" in printed
+    # offline: both engines at both rates, 0.5 s = 501 samples at 1 kHz, 101 at 200 Hz
+    for engine in ("compiled", "python"):
+        assert fig["offline"][engine]["1000"]["steps"] == 501 and fig["offline"][engine]["200"]["steps"] == 101
+    assert fig["offline_rtf_1khz"] == fig["offline"]["compiled"]["1000"]["rtf"]
+    assert "compiled / python at 1 kHz" in printed

@@ -37,7 +37,7 @@ CASES = {
 @pytest.fixture(scope="module", params=list(CASES), ids=list(CASES))
 def pair(request):
     cfg = CASES[request.param]
-    return request.param, simulate(cfg), simulate_compiled(cfg)
+    return request.param, simulate(cfg, engine="python"), simulate_compiled(cfg)
 
 
 def test_compiled_run_equals_python_run_bit_for_bit(pair):
@@ -69,7 +69,7 @@ def test_progress_is_reported_each_simulated_second_without_changing_the_run():
     seen, seen_python = [], []
     with_progress = simulate_compiled(cfg, progress=seen.append)
     plain = simulate_compiled(cfg)
-    simulate(cfg, progress=seen_python.append)
+    simulate(cfg, progress=seen_python.append, engine="python")
     assert seen == seen_python == [0.0, 1.0, 2.0, 3.0, 4.0]
     for signal in SIGNALS:
         np.testing.assert_array_equal(getattr(with_progress, signal), getattr(plain, signal))
@@ -81,3 +81,17 @@ def test_faults_are_refused_by_name():
         simulate_compiled(cfg)
     with pytest.raises(ValueError, match="actuator_limits_enabled"):
         simulate_compiled(BASE.with_(duration_s=1.0, plant_actuator_limits_enabled=True))
+
+
+def test_simulate_takes_the_compiled_engine_unless_the_run_has_faults(monkeypatch):
+    from heli_control import closed_loop, compiled_loop
+    calls = []
+    monkeypatch.setattr(compiled_loop, "simulate_compiled", lambda *a, **k: calls.append("compiled"))
+    monkeypatch.setattr(closed_loop, "simulate_python", lambda *a, **k: calls.append("python"))
+    faulty = BASE.with_(duration_s=1.0, faults=FaultConfig(odometry_drop_rate=0.1))
+    simulate(BASE)
+    simulate(faulty)
+    simulate(BASE, engine="python")
+    assert calls == ["compiled", "python", "python"]
+    with pytest.raises(ValueError, match="engine must be one of auto, compiled, python"):
+        simulate(BASE, engine="fast")

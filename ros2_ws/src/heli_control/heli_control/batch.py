@@ -268,7 +268,7 @@ def _run_group(cfgs: list[RunConfig], record: bool, progress) -> list:
                 np.array([a[i] for a in series["u"][:m]]), np.array([a[i] for a in series["d_true"][:m]]),
                 np.array([a[i] for a in series["d_hat"][:m]]), np.asarray(shared["ref"][:m]),
                 np.asarray(shared["ref_paper"][:m]), np.array([a[i] for a in series["virtual"][:m]]),
-                reason, diverged, wall / n_runs, sat[i]))
+                reason, diverged, wall / n_runs, sat[i], engine="batch"))
         else:
             results.append(BatchOutcome(cfg, reason, diverged, float(shared["t"][m - 1]), stream.result(i), sat[i]))
     return results

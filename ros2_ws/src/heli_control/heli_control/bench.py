@@ -38,18 +38,27 @@ from heli_control.config import RunConfig
 
 
 def offline_figures(duration_s: float, repeats: int) -> dict:
-    out = {}
-    for rate in (1000.0, 200.0):
-        walls = []
-        for _ in range(repeats):
-            cfg = RunConfig.from_files(seed=0, duration_s=duration_s, control_rate_hz=rate)
-            t0 = time.perf_counter()
-            res = simulate(cfg)
-            walls.append(time.perf_counter() - t0)
-        wall = min(walls)
-        sim = float(res.t[-1])
-        out[f"{rate:g}"] = {"sim_s": sim, "wall_s": wall, "wall_per_sim_s": wall / sim, "rtf": sim / wall,
-                            "steps": len(res.t), "us_per_step": 1e6 * wall / len(res.t)}
+    """Wall time of ``simulate`` (the default configuration, wire round trip included) per engine and rate,
+    best of ``repeats``; the compiled engine's first call in this process (module load or compile) apart."""
+    from heli_control import compiled_loop
+    out: dict = {}
+    cfg0 = RunConfig.from_files(seed=0, duration_s=duration_s)
+    t0 = time.perf_counter()
+    compiled_loop.build(cfg0)
+    out["compiled_first_call_s"] = time.perf_counter() - t0
+    for engine in ("compiled", "python"):
+        for rate in (1000.0, 200.0):
+            walls = []
+            for _ in range(repeats):
+                cfg = cfg0.with_(control_rate_hz=rate)
+                t0 = time.perf_counter()
+                res = simulate(cfg, engine=engine)
+                walls.append(time.perf_counter() - t0)
+            wall = min(walls)
+            sim = float(res.t[-1])
+            out.setdefault(engine, {})[f"{rate:g}"] = {
+                "sim_s": sim, "wall_s": wall, "wall_per_sim_s": wall / sim, "rtf": sim / wall, "steps": len(res.t),
+                "us_per_step": 1e6 * wall / len(res.t)}
     return out
 
 
@@ -74,6 +83,7 @@ def machine() -> dict:
 
 #: The issue's targets.
 FLOOR_RATIO_TARGET = 1.5        # lockstep step cost within 1.5x of the bare round-trip floor
+OFFLINE_RTF_TARGET = 50.0       # one offline run at 1 kHz at least 50x faster than real time
 JITTER_P99_TARGET = 0.20        # realtime p99 period error under 20 % of the period
 RATE_TOLERANCE = 0.02           # "holds its rates": achieved within 2 % of nominal
 
@@ -366,11 +376,18 @@ def measure(args, workdir: Path, figures: dict) -> int:
     if not args.skip_offline:
         print(f"offline simulator, DOBC slalom {args.duration:g} s, best of {args.repeats}:")
         off = offline_figures(args.duration, args.repeats)
-        for rate, f in off.items():
-            print(f"  {rate:>5} Hz control: {f['wall_per_sim_s'] * 1e3:7.1f} ms wall per simulated s "
-                  f"(real-time factor {f['rtf']:.1f}x, {f['us_per_step']:.0f} us per control step)")
+        for engine in ("compiled", "python"):
+            for rate, f in off[engine].items():
+                print(f"  {engine:>8} loop, {rate:>5} Hz control: {f['wall_per_sim_s'] * 1e3:7.1f} ms wall per "
+                      f"simulated s (real-time factor {f['rtf']:6.1f}x, {f['us_per_step']:6.1f} us per control step)")
+        c, p = off["compiled"]["1000"], off["python"]["1000"]
+        print(f"  compiled / python at 1 kHz: {p['wall_s'] / c['wall_s']:.0f}x faster, the same numbers "
+              f"(tests/test_compiled_loop.py); first call in this process (load or compile the module): "
+              f"{off['compiled_first_call_s']:.2f} s; target >= 50x real time: "
+              f"{'met' if c['rtf'] >= OFFLINE_RTF_TARGET else 'NOT met'}")
         figures["offline"] = off
-        figures["offline_rtf_1khz"] = off["1000"]["rtf"]
+        figures["offline_rtf_1khz"] = c["rtf"]     # simulate()'s default engine
+        figures["offline_rtf_1khz_python"] = p["rtf"]
     figures.setdefault("offline_rtf_1khz", None)
     rt = None
     if args.realtime_duration > 0:

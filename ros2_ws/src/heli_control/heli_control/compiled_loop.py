@@ -27,7 +27,7 @@ runs, in the same order, with the loop itself in machine code:
 A run equals ``closed_loop.simulate(cfg)`` to the last bit (the tests).
 Faults and the plant's actuator limits are not compiled: such a run raises
 and ``closed_loop.simulate`` runs it. The first run of a configuration
-compiles its module (about 10 s, cached on disk for later processes: see
+compiles its module (about 15 s for the DOBC, 9 s for the BSMC on this machine; cached on disk for later processes, see
 :func:`heli_sim.column_compiler.kernel_cache_dir`).
 """
 
@@ -45,6 +45,7 @@ from heli_control.closed_loop import RunResult, end_condition, fault_counts
 from heli_control.config import RunConfig
 from heli_control.trajectories import ReferenceSample
 from heli_msgs_py import frames
+from heli_msgs_py.frames import reference_through_wire, state_through_wire  # the loop calls them (compiled copies)
 from heli_sim import column_compiler
 from heli_sim.disturbance import WIND_AMPLITUDE, WIND_OMEGA_RAD_S
 from heli_sim.faults import FaultInjector
@@ -80,30 +81,30 @@ def disturbance(t, x, delta, us, ws, amp, omega):
     return us * np.dot(delta, x) + ws * (amp * math.sin(omega * t))
 
 
-def plant_f(t, x, u, delta, us, ws, amp, omega):
-    """ẋ of (12)-(15) with d(t, x) inside, as HelicopterPlant.rhs."""
+def plant_f(t, x, u, p, delta, us, ws, amp, omega):
+    """ẋ of (12)-(15) with d(t, x) inside, as HelicopterPlant.rhs; ``p``: the plant's coefficients."""
     d = disturbance(t, x, delta, us, ws, amp, omega)
     out = np.empty(12)
-    plant_rhs(x, u, d, out)
+    plant_rhs(p, x, u, d, out)
     return out
 
 
-def rk4_held(t0, x, u, period_s, substeps, delta, us, ws, amp, omega):
+def rk4_held(t0, x, u, period_s, substeps, p, delta, us, ws, amp, omega):
     """integrator.integrate_held of integrator.rk4_step on plant_f: (x, t)."""
     dt = period_s / substeps
     t = t0
     for i in range(substeps):
-        k1 = plant_f(t, x, u, delta, us, ws, amp, omega)
-        k2 = plant_f(t + 0.5 * dt, x + (0.5 * dt) * k1, u, delta, us, ws, amp, omega)
-        k3 = plant_f(t + 0.5 * dt, x + (0.5 * dt) * k2, u, delta, us, ws, amp, omega)
-        k4 = plant_f(t + dt, x + dt * k3, u, delta, us, ws, amp, omega)
+        k1 = plant_f(t, x, u, p, delta, us, ws, amp, omega)
+        k2 = plant_f(t + 0.5 * dt, x + (0.5 * dt) * k1, u, p, delta, us, ws, amp, omega)
+        k3 = plant_f(t + 0.5 * dt, x + (0.5 * dt) * k2, u, p, delta, us, ws, amp, omega)
+        k4 = plant_f(t + dt, x + dt * k3, u, p, delta, us, ws, amp, omega)
         x = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         t = t0 + (i + 1) * dt
     return x, t
 
 
 def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_prev, o_state, c_state, scal,
-              wire, ref_tab, delta, us, ws, amp, omega, has_observer, limits, feas, g, feas_cos,
+              p_ctrl, p_obs, p_plant, wire, ref_tab, delta, us, ws, amp, omega, has_observer, limits, feas, g, feas_cos,
               out_x, out_u, out_d, out_dhat, out_virt, flag_counts):
     """Samples k0 .. k_stop-1 of closed_loop.simulate's loop; returns (status, k).
 
@@ -128,9 +129,9 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
                 x_in, ref_in = x, ref
             if has_observer:
                 if k == 0:
-                    observer_first(x_in, u_valid, d_hat, o_state)
+                    observer_first(p_obs, x_in, u_valid, d_hat, o_state)
                 else:
-                    observer_next(o_state, x_in, u_valid, d_hat, o_state)
+                    observer_next(p_obs, o_state, x_in, u_valid, d_hat, o_state)
             finite = True
             for i in range(12):
                 finite = finite and math.isfinite(x_in[i])
@@ -140,9 +141,9 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
                 finite = finite and math.isfinite(ref_in[i])
             if finite:
                 if k == 0:
-                    controller_first(x_in, ref_in, d_hat, u_prev, u, c_state, flags, virt)
+                    controller_first(p_ctrl, x_in, ref_in, d_hat, u_prev, u, c_state, flags, virt)
                 else:
-                    controller_next(c_state, x_in, ref_in, d_hat, u_prev, u, c_state, flags, virt)
+                    controller_next(p_ctrl, c_state, x_in, ref_in, d_hat, u_prev, u, c_state, flags, virt)
                 for i in range(n_flags):
                     if flags[i] != 0.0:
                         flag_counts[i] += 1
@@ -181,7 +182,7 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
         else:
             scal[REJECTED] += 1.0
         if k < n - 1:
-            x_new, t_new = rk4_held(scal[T_PLANT], x, u_valid, h, substeps, delta, us, ws, amp, omega)
+            x_new, t_new = rk4_held(scal[T_PLANT], x, u_valid, h, substeps, p_plant, delta, us, ws, amp, omega)
             x[:] = x_new
             scal[T_PLANT] = t_new
     return DONE, k_stop
@@ -202,93 +203,163 @@ def _frames_source() -> list[str]:
         assert getattr(frames, alias) is getattr(frames, name)
     return [consts, *(inspect.getsource(getattr(frames, f)) for f in FRAME_FUNCTIONS),
             "".join(f"{a} = {n}\n" for a, n in FRAME_ALIASES.items())]
+
+
 LOOP_CONSTANTS = {"T_PLANT": T_PLANT, "REJECTED": REJECTED, "DONE": DONE, "MAY_END": MAY_END,
                   "MAX_ABS_COMMAND_RAD": MAX_ABS_COMMAND_RAD}
 
 
 # -- building the module for a configuration -----------------------------------------
+# Gains, periods, guard values and Table 1 coefficients are *inputs* of the traced
+# programs (array p), read at run time from the very attributes the Python classes
+# use: a module depends only on the structure of the controller (law types, which
+# guards exist), so it is compiled once per machine and serves every gain, rate and
+# mass. A number left out of these lists would be traced as a constant: still
+# right (the module's text, and so its name, would hold the value), only compiled again.
+
+LAW_PARAMETERS = {"SuperTwistingLaw": ("lam", "alpha", "k_lin"), "SignLaw": ("k", "k_lin")}
+CONTROLLER_PARAMETERS = ("h", "k_z", "k_psi", "k_p1", "k_v1", "k_r1", "guards.max_abs_tilt_rad",
+                         "guards.min_abs_r33", "guards.min_abs_thrust_m_s2", "corrections.cross_term_scale",
+                         "diff_r1d.k1", "diff_r1d.k2", "diff_omega1d.k1", "diff_omega1d.k2")
+OBSERVER_PARAMETERS = ("h", "obs_v.lam", "obs_v.alpha", "obs_omega.lam", "obs_omega.alpha")
+
+
+def controller_parameter_paths(controller) -> tuple[str, ...]:
+    laws = tuple(f"{name}.{p}" for name in ("altitude_law", "yaw_law", "omega1_law")
+                 for p in LAW_PARAMETERS[type(getattr(controller, name)).__name__])
+    limit = ("actuator_limit_rad",) if controller.actuator_limit_rad is not None else ()
+    return CONTROLLER_PARAMETERS + laws + limit
+
+
+def _owner(obj, path: str):
+    *parents, name = path.split(".")
+    for p in parents:
+        obj = getattr(obj, p)
+    return obj, name
+
+
+def parameter_values(obj, paths) -> list[float]:
+    """The numbers at ``paths`` of ``obj`` (vectors expanded), in order."""
+    out: list[float] = []
+    for path in paths:
+        owner, name = _owner(obj, path)
+        v = getattr(owner, name)
+        out += [float(a) for a in v.tolist()] if isinstance(v, np.ndarray) else [float(v)]
+    return out
+
+
+class _Listed(list):
+    """A traced vector where the code calls ``.tolist()`` on a gain array."""
+
+    def tolist(self):
+        return list(self)
+
+
+def with_symbols(obj, paths, symbols):
+    """A deep copy of ``obj`` with the numbers at ``paths`` replaced by ``symbols`` (in order)."""
+    import copy
+    c = copy.deepcopy(obj)
+    it = iter(symbols)
+    for path in paths:
+        owner, name = _owner(c, path)
+        v = getattr(owner, name)
+        setattr(owner, name, _Listed(next(it) for _ in v.tolist()) if isinstance(v, np.ndarray) else next(it))
+    return c
+
 
 @dataclass
 class CompiledLoop:
-    """The generated module of one configuration and what the loop needs to know of it."""
+    """The generated module of one configuration and the run-time inputs of its programs."""
 
     module: object
     flag_names: list[str]
     o_state_size: int
     c_state_size: int
     has_observer: bool
-    compile_s: float
+    p_controller: np.ndarray
+    p_observer: np.ndarray
+    p_plant: np.ndarray
+    build_s: float
 
 
 _CACHE: dict[str, CompiledLoop] = {}
 
 
-def _controller_tracers(controller, coefficients, zero_state):
-    names: list[str] = []
-
-    def step(xp, state, x, ref, d_hat, u_prev):
-        u, state2, flags, r1d, om1d = controller.compute_columns(xp, coefficients, state, list(x), list(ref),
-                                                                 list(d_hat), list(u_prev))
-        names[:] = [nm for nm, _ in flags]
-        return u, state2, [f for _, f in flags], [*r1d, *om1d]
-
-    def first(xp, x, ref, d_hat, u_prev):
-        return step(xp, zero_state, x, ref, d_hat, u_prev)
-
-    return step, first, names
+def _zeros_like(template):
+    return column_compiler.rebuild(template, [0.0] * len(column_compiler.flatten(template)))[0]
 
 
 def build(cfg: RunConfig, jit: bool = True) -> CompiledLoop:
     """The compiled loop of ``cfg``'s controller, observer and plant (cached per process and on disk)."""
-    controller = cfg.build_controller()
-    observer = cfg.build_observer()
-    plant = cfg.plant_config().build()
-    key = repr((controller.__class__.__name__, cfg.controller, cfg.variant, cfg.control_period_ns,
-                cfg.dobc_gains, cfg.bsmc_gains, cfg.active_corrections, cfg.actuator_limit_rad,
-                cfg.divergence_tilt_rad, cfg.model_params or cfg.plant_params, cfg.plant_params, jit))
+    key = repr((cfg.controller, cfg.variant, cfg.control_period_ns, cfg.dobc_gains, cfg.bsmc_gains,
+                cfg.active_corrections, cfg.actuator_limit_rad, cfg.divergence_tilt_rad,
+                cfg.model_params or cfg.plant_params, cfg.plant_params, jit))
     if key in _CACHE:
         return _CACHE[key]
     t0 = time.perf_counter()
+    trace, flatten, rebuild = column_compiler.trace, column_compiler.flatten, column_compiler.rebuild
+    controller, observer = cfg.build_controller(), cfg.build_observer()
+    plant = cfg.plant_config().build()
     x12, r12, d6, u4 = [0.0] * 12, [0.0] * 12, [0.0] * 6, [0.0] * 4
-    step, first, names = _controller_tracers(controller, controller.coefficients, controller.initial_state(0.0))
-    c_first = column_compiler.trace(first, (x12, r12, d6, u4), "controller_first", flag_results=(2,))
-    c_state_t = c_first.result_templates[1]
-    c_state0 = column_compiler.rebuild(c_state_t, [0.0] * len(column_compiler.flatten(c_state_t)))[0]
-    c_next = column_compiler.trace(step, (c_state0, x12, r12, d6, u4), "controller_next", flag_results=(2,))
+
+    # controller (40)-(89): p = [gains..., BacksteppingCoefficients...]
+    c_paths = controller_parameter_paths(controller)
+    c_coeff = controller.coefficients
+    p_controller = parameter_values(controller, c_paths) + flatten(c_coeff)
+    n_c = len(p_controller) - len(flatten(c_coeff))
+    names: list[str] = []
+
+    def c_step(xp, p, state, x, ref, d_hat, u_prev):
+        ctrl = with_symbols(controller, c_paths, p[:n_c])
+        coeff = rebuild(c_coeff, p[n_c:])[0]
+        state = ctrl.initial_state(0.0) if state is None else state
+        u, state2, flags, r1d, om1d = ctrl.compute_columns(xp, coeff, state, list(x), list(ref), list(d_hat),
+                                                           list(u_prev))
+        names[:] = [nm for nm, _ in flags]
+        return u, state2, [f for _, f in flags], [*r1d, *om1d]
+
+    c_first = trace(lambda xp, p, x, ref, d_hat, u_prev: c_step(xp, p, None, x, ref, d_hat, u_prev),
+                    (p_controller, x12, r12, d6, u4), "controller_first", flag_results=(2,))
+    c_state0 = _zeros_like(c_first.result_templates[1])
+    c_next = trace(c_step, (p_controller, c_state0, x12, r12, d6, u4), "controller_next", flag_results=(2,))
     sources = [c_first.source, c_next.source]
+
+    # observer (31)-(32): p = [h, gains..., ModelCoefficients...]
+    p_observer = [0.0]
+    o_size = 1
     if observer is not None:
-        coeff = observer.params.coefficients
+        o_coeff = observer.params.coefficients
+        p_observer = parameter_values(observer, OBSERVER_PARAMETERS) + flatten(o_coeff)
+        n_o = len(OBSERVER_PARAMETERS)
 
-        def o_first(xp, x, u_prev):
-            return observer.update_columns(xp, coeff, None, list(x), list(u_prev))
+        def o_step(xp, p, state, x, u_prev):
+            obs = with_symbols(observer, OBSERVER_PARAMETERS, p[:n_o])
+            return obs.update_columns(xp, rebuild(o_coeff, p[n_o:])[0], state, list(x), list(u_prev))
 
-        o1 = column_compiler.trace(o_first, (x12, u4), "observer_first")
-        o_state_t = o1.result_templates[1]
-        o_state0 = column_compiler.rebuild(o_state_t, [0.0] * len(column_compiler.flatten(o_state_t)))[0]
-
-        def o_next(xp, state, x, u_prev):
-            return observer.update_columns(xp, coeff, state, list(x), list(u_prev))
-
-        o2 = column_compiler.trace(o_next, (o_state0, x12, u4), "observer_next")
-        sources += [o1.source, o2.source]
-        o_size = o1.result_sizes[1]
+        o_first = trace(lambda xp, p, x, u_prev: o_step(xp, p, None, x, u_prev), (p_observer, x12, u4),
+                        "observer_first")
+        o_next = trace(o_step, (p_observer, _zeros_like(o_first.result_templates[1]), x12, u4), "observer_next")
+        sources += [o_first.source, o_next.source]
+        o_size = o_first.result_sizes[1]
     else:   # BSMC: d̂ = 0; the loop never calls these
-        sources += ["def observer_first(a0, a1, o0, o1):\n    return 0\n",
-                    "def observer_next(a0, a1, a2, o0, o1):\n    return 0\n"]
-        o_size = 1
-    pc = plant.params.coefficients
+        sources += ["def observer_first(a0, a1, a2, o0, o1):\n    return 0\n",
+                    "def observer_next(a0, a1, a2, a3, o0, o1):\n    return 0\n"]
 
-    def rhs(xp, x, u, d):
-        return (list(derivative_columns(xp, pc, list(x), list(u), list(d))),)
+    # plant (12)-(15): p = the plant's ModelCoefficients
+    p_coeff = plant.params.coefficients
+    p_plant = flatten(p_coeff)
 
-    sources.append(column_compiler.trace(rhs, (x12, u4, d6), "plant_rhs").source)
+    def rhs(xp, p, x, u, d):
+        return (list(derivative_columns(xp, rebuild(p_coeff, p)[0], list(x), list(u), list(d))),)
+
+    sources.append(trace(rhs, (p_plant, x12, u4, d6), "plant_rhs").source)
     sources.append("\n".join(f"{k} = {v!r}" for k, v in LOOP_CONSTANTS.items()) + "\n")
     sources += [inspect.getsource(f) for f in LOOP_FUNCTIONS] + _frames_source()
     jit_names = ["controller_first", "controller_next", "observer_first", "observer_next", "plant_rhs",
                  *(f.__name__ for f in LOOP_FUNCTIONS), *FRAME_FUNCTIONS, *FRAME_ALIASES]
     module = column_compiler.load_module(cfg.controller, sources, jit_names, jit=jit)
     out = CompiledLoop(module, list(names), o_size, c_first.result_sizes[1], observer is not None,
-                       time.perf_counter() - t0)
+                       np.array(p_controller), np.array(p_observer), np.array(p_plant), time.perf_counter() - t0)
     _CACHE[key] = out
     return out
 
@@ -348,7 +419,7 @@ def simulate_compiled(cfg: RunConfig, trajectory=None, progress: Callable[[float
         # with progress: stop after each sample k % every == 0, where closed_loop.simulate reports
         k_stop = min(n, -(-k // every) * every + 1) if progress is not None else n
         status, k = m.run_steps(k, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_prev, o_state, c_state,
-                                scal, cfg.wire_roundtrip, ref_tab, delta, us, ws, amp,
+                                scal, loop.p_controller, loop.p_observer, loop.p_plant, cfg.wire_roundtrip, ref_tab, delta, us, ws, amp,
                                 WIND_OMEGA_RAD_S, loop.has_observer,
                                 limits, feas, g, math.cos(cfg.feasibility_max_tilt_rad), out_x, out_u, out_d,
                                 out_dhat, out_virt, flag_counts)
@@ -367,4 +438,4 @@ def simulate_compiled(cfg: RunConfig, trajectory=None, progress: Callable[[float
     sat = {name: int(c) for name, c in zip([*loop.flag_names, "non_finite_input"], flag_counts) if c}
     return RunResult(cfg, ts[:m_].copy(), out_x[:m_], out_u[:m_], out_d[:m_], out_dhat[:m_], ref_tab[:m_],
                      paper_tab[:m_], out_virt[:m_], end_reason, diverged, wall, sat,
-                     fault_counts(FaultInjector(cfg.faults, h), {}, int(scal[REJECTED])))
+                     fault_counts(FaultInjector(cfg.faults, h), {}, int(scal[REJECTED])), engine="compiled")

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from heli_control.closed_loop import RunResult, simulate
+from heli_control.closed_loop import ENGINES, RunResult, simulate
 from heli_control.config import CONTROLLERS, SCENARIOS, VARIANTS, RunConfig
 from heli_control.metrics import compute_metrics
 from heli_msgs_py.param_file import ParameterError
@@ -41,6 +41,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--params-file", action="append", default=[], metavar="YAML",
                    help="extra ROS parameter file(s) applied over the packages' defaults")
     p.add_argument("--out", metavar="DIR", help="output directory (default runs/offline-<controller>-seed<N>)")
+    p.add_argument("--engine", choices=ENGINES, default="auto",
+                   help="compiled: the loop compiled with numba (the same numbers to the last bit, ~40x faster; "
+                        "its first run on a machine compiles it, ~15 s, cached in ~/.cache/heli_sil/kernels); "
+                        "python: the loop in Python; auto (default): compiled unless faults or plant actuator "
+                        "limits are on")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     return p
 
@@ -72,7 +77,7 @@ def run_metrics(result: RunResult, mode: str = "offline") -> dict:
         "sim_time_s": sim_time, "wall_time_s": result.wall_time_s,
         "real_time_factor": sim_time / result.wall_time_s if result.wall_time_s > 0 else None,
         "saturation_counts": result.saturation_counts,
-        "faults": result.fault_counts,
+        "faults": result.fault_counts, "engine": result.engine,
     })
     return dict(sorted(m.items()))
 
@@ -114,14 +119,14 @@ def main(argv: list[str] | None = None) -> int:
     print(f"offline run: {cfg.controller} ({cfg.variant}), {cfg.scenario}, seed {cfg.seed}, "
           f"{cfg.control_rate_hz:g} Hz, disturbance {'on' if cfg.disturbance_enabled else 'off'}",
           file=sys.stderr)
-    result = simulate(cfg, progress=progress)
+    result = simulate(cfg, progress=progress, engine=args.engine)
     if progress and sys.stderr.isatty():
         print(file=sys.stderr)
     m = write_outputs(result, out)
     rms = m["rms_pos_error_m"]
     print(f"{m['end_reason']}; t_end {m['t_end_s']:.2f} s; position RMS "
-          f"{'n/a' if rms is None else f'{rms:.4f} m'}; real-time factor {m['real_time_factor']:.1f}",
-          file=sys.stderr)
+          f"{'n/a' if rms is None else f'{rms:.4f} m'}; real-time factor {m['real_time_factor']:.1f} "
+          f"({result.engine} loop)", file=sys.stderr)
     print(f"wrote {out / 'metrics.json'} and {out / 'timeseries.npz'}", file=sys.stderr)
     return 0
 

@@ -57,7 +57,8 @@ def rebuild_run(cfg: RunConfig, mode: str, x: dict, u: dict, d_true: dict, d_hat
               "commands_dropped": pf.get("commands_dropped"), "commands_clamped": pf.get("commands_clamped"),
               "rejected_commands": pf.get("rejected_commands")}
     result = RunResult(cfg, arr["t"], arr["x"], arr["u"], arr["d_true"], arr["d_hat"], arr["ref"], arr["ref_paper"],
-                       np.zeros((len(arr["t"]), 4)), end_reason, diverged, wall_s, fault_counts=faults)
+                       np.zeros((len(arr["t"]), 4)), end_reason, diverged, wall_s, fault_counts=faults,
+                       engine="graph")
     extra: dict[str, Any] = {"samples_recorded": len(stamps), "samples_published": len(x)}
     if mode == "realtime":
         extra["plant_loop"] = pf.get("plant_loop")
