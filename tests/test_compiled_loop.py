@@ -9,6 +9,8 @@ model, the controller's actuator limit, and with and without the ROS wire's
 frame conversions.
 """
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -29,6 +31,9 @@ CASES = {
     "infeasible-seed7": BASE.with_(seed=7, duration_s=13.0),
     "heavier-plant-actuator-limit": BASE.with_(seed=4, wind_scale=2.0, duration_s=8.0, actuator_limit_rad=0.08,
                                                plant_params=NOMINAL.with_mass_factor(1.2), model_params=NOMINAL),
+    "other-gains-and-guards": BASE.with_(seed=5, duration_s=6.0, divergence_tilt_rad=1.2,
+                                         dobc_gains=replace(BASE.dobc_gains, k_z=2.0, lam_omega1=0.8, k1_68=25.0,
+                                                            alpha_v=4.0)),
     "no-wire-slalom-25s": BASE.with_(seed=0, wire_roundtrip=False),
     "no-wire-bsmc": BASE.with_(controller="bsmc", seed=1, duration_s=8.0, wire_roundtrip=False),
 }
@@ -95,3 +100,13 @@ def test_simulate_takes_the_compiled_engine_unless_the_run_has_faults(monkeypatc
     assert calls == ["compiled", "python", "python"]
     with pytest.raises(ValueError, match="engine must be one of auto, compiled, python"):
         simulate(BASE, engine="fast")
+
+
+def test_one_module_serves_every_gain_rate_and_mass():
+    from heli_control.compiled_loop import build
+    same = [BASE, CASES["dobc-200Hz"], CASES["other-gains-and-guards"], CASES["paper-diverges"],
+            BASE.with_(plant_params=NOMINAL.with_mass_factor(1.3))]
+    assert len({id(build(c).module) for c in same}) == 1
+    # the structure decides: another law (BSMC) or an extra guard (actuator limit) is another module
+    others = [CASES["bsmc"], CASES["heavier-plant-actuator-limit"]]
+    assert len({id(build(c).module) for c in others + same[:1]}) == 3
