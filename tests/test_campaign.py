@@ -29,18 +29,17 @@ def test_draws_ranges_and_switches():
         draws(0, ["seed"])
 
 
-@pytest.mark.parametrize("min_batch", [1, 100])   # vectorised chunk / one by one
-def test_table_rows_equal_single_runs(monkeypatch, min_batch):
-    monkeypatch.setattr(campaign, "MIN_BATCH", min_batch)
+@pytest.mark.parametrize("engine", ["batch", "compiled"])   # vectorised chunk / compiled one by one
+def test_table_rows_equal_single_runs(engine):
     base = RunConfig.from_files(duration_s=6.0, wire_roundtrip=False)
     rows = draws(3, ["seed", "wind", "mass"], campaign_seed=1)
     for controller in ("dobc", "bsmc"):
-        table = run_chunk(base, controller, rows)
+        table = run_chunk(base, controller, rows, engine)
         for r, t in zip(rows, table):
             nom = base.plant_params
             cfg = base.with_(controller=controller, seed=r["seed"], wind_scale=r["wind_scale"],
                              plant_params=nom.with_mass_factor(r["mass_factor"]), model_params=nom)
-            m = run_metrics(simulate(cfg))
+            m = run_metrics(simulate(cfg, engine="python"))
             assert t["end_reason"] == m["end_reason"]
             assert t["rms_pos_error_m"] == pytest.approx(m["rms_pos_error_m"], rel=1e-9)
             assert t["tv_lon"] == pytest.approx(m["control_total_variation"]["lon"], rel=1e-9)

@@ -33,6 +33,7 @@ import threading
 import time
 from pathlib import Path
 
+from heli_control import campaign
 from heli_control.closed_loop import simulate
 from heli_control.config import RunConfig
 
@@ -64,7 +65,7 @@ def offline_figures(duration_s: float, repeats: int) -> dict:
 
 def campaign_figures(sizes: list[int], duration_s: float) -> dict:
     from heli_control.campaign import run_campaign
-    out = {}
+    out: dict = {}
     for n in sizes:
         t0 = time.perf_counter()
         table = run_campaign(n, ["dobc"], ["seed", "wind", "mass"], duration_s=duration_s, progress=False)
@@ -403,7 +404,8 @@ def measure(args, workdir: Path, figures: dict) -> int:
     sizes = [int(v) for v in args.campaign_sizes.split(",") if v]
     if sizes:
         print(f"Monte Carlo campaign, DOBC slalom {args.campaign_duration:g} s at 1 kHz, "
-              f"{os.cpu_count()} cores, vectorised batches:")
+              f"{os.cpu_count()} cores (engine auto: the vectorised batch for chunks of "
+              f"{campaign.MIN_BATCH}+ runs, else the compiled loop run by run):")
         camp = campaign_figures(sizes, args.campaign_duration)
         for n, f in camp.items():
             print(f"  N = {n:>5}: {f['wall_s']:7.1f} s wall, {f['runs_per_s']:7.2f} runs/s "

@@ -1,4 +1,4 @@
-"""Monte Carlo campaigns: many offline runs, vectorised (:mod:`heli_control.batch`), on all cores or on Dask.
+"""Monte Carlo campaigns: many offline runs, vectorised or compiled, on all cores or on Dask.
 
 ``scripts/campaign.sh --runs N --controller dobc,bsmc --vary seed,wind,mass --out DIR``
 
@@ -11,6 +11,12 @@ draw, so DOBC and BSMC are compared run by run. What ``--vary`` draws, from
 * ``mass``: the plant's mass factor, uniform in [0.8, 1.2]
   (:meth:`HelicopterParams.with_mass_factor`; the controller keeps the nominal
   model, so this is model mismatch) (else 1).
+
+Each chunk of runs (a worker's job) runs on one of two engines that compute the
+same numbers (tests/test_batch.py, tests/test_compiled_loop.py): the vectorised
+batch (:mod:`heli_control.batch`, numpy across the runs) or the compiled loop
+one run after another (:mod:`heli_control.compiled_loop`). ``engine="auto"``
+takes the batch from :data:`MIN_BATCH` runs per chunk, where it is the faster.
 
 Outputs in DIR: ``results.csv`` (one row per run), ``summary.json``
 (distribution figures per controller, throughput) and ``errors.png`` (position
@@ -69,26 +75,30 @@ def _configs(base: RunConfig, controller: str, rows: list[dict]) -> list[RunConf
             for r in rows]
 
 
-#: Below this many runs a chunk runs them one by one on the scalar path (numpy's per-call cost makes a
-#: batch of 1 slower than a float run); the results are the same (test_batch).
-MIN_BATCH = 8
+#: From this many runs per chunk the vectorised batch beats the compiled loop run by run (measured, one
+#: core, 5 s DOBC slalom at 1 kHz without the wire: batch 0.069 / 0.023 / 0.013 s per run at N = 50 / 200 /
+#: 500, compiled 0.016 s per run); the results are the same.
+MIN_BATCH = 400
+ENGINES = ("auto", "batch", "compiled")
 
 
-def _outcomes(cfgs: list[RunConfig]):
-    if len(cfgs) >= MIN_BATCH:
+def _outcomes(cfgs: list[RunConfig], engine: str = "auto"):
+    if engine == "batch" or (engine == "auto" and len(cfgs) >= MIN_BATCH):
         for o in simulate_batch(cfgs, record=False):
             yield o.end_reason, o.diverged, o.t_end_s, o.metrics
         return
     for cfg in cfgs:
-        res = simulate(cfg.with_(wire_roundtrip=False))
+        res = simulate(cfg.with_(wire_roundtrip=False), engine="compiled")
         m = run_metrics(res)
         yield res.end_reason, res.diverged, float(res.t[-1]), m
 
 
-def run_chunk(base: RunConfig, controller: str, rows: list[dict]) -> list[dict]:
-    """One vectorised batch: the table rows of ``rows`` flown by ``controller`` (a worker's job)."""
+def run_chunk(base: RunConfig, controller: str, rows: list[dict], engine: str = "auto") -> list[dict]:
+    """One chunk: the table rows of ``rows`` flown by ``controller`` (a worker's job), on ``engine``."""
+    if engine not in ENGINES:
+        raise ParameterError(f"--engine: unknown '{engine}' (choose from {', '.join(ENGINES)})")
     out = []
-    for r, (end_reason, diverged, t_end, m) in zip(rows, _outcomes(_configs(base, controller, rows))):
+    for r, (end_reason, diverged, t_end, m) in zip(rows, _outcomes(_configs(base, controller, rows), engine)):
         tv, obs = m["control_total_variation"], m["observer_rms_error"] or {}
         out.append({**r, **{k: m[k] for k in COLUMNS if k in m}, "controller": controller,
                     "end_reason": end_reason, "diverged": diverged, "t_end_s": t_end,
@@ -123,14 +133,16 @@ class _Bar:
 def run_campaign(runs: int, controllers: Sequence[str] = CONTROLLERS, vary: Sequence[str] = VARY,
                  duration_s: float = 25.0, control_rate_hz: float = 1000.0, workers: int | None = None,
                  scheduler: str | None = None, out: str | Path | None = None, campaign_seed: int = 0,
-                 chunks_per_worker: int = 2, progress: bool = True, base: RunConfig | None = None
-                 ) -> list[dict]:
+                 chunks_per_worker: int = 2, progress: bool = True, base: RunConfig | None = None,
+                 engine: str = "auto") -> list[dict]:
     """Run the campaign and return the results table (one dict per run, keys :data:`COLUMNS`).
 
     ``workers``: processes on this machine (default: all cores); ``scheduler``: a Dask distributed
     scheduler address (``tcp://host:8786``) to run the chunks on instead. With ``out``, writes
-    results.csv, summary.json and errors.png there.
+    results.csv, summary.json and errors.png there. ``engine``: see the module docstring.
     """
+    if engine not in ENGINES:
+        raise ParameterError(f"--engine: unknown '{engine}' (choose from {', '.join(ENGINES)})")
     for c in controllers:
         if c not in CONTROLLERS:
             raise ParameterError(f"--controller: unknown '{c}' (choose from {', '.join(CONTROLLERS)})")
@@ -145,19 +157,19 @@ def run_campaign(runs: int, controllers: Sequence[str] = CONTROLLERS, vary: Sequ
         if scheduler:
             from dask.distributed import Client, as_completed as dask_completed
             with Client(scheduler) as client:
-                futures = [client.submit(run_chunk, base, c, ch, pure=False) for c, ch in jobs]
+                futures = [client.submit(run_chunk, base, c, ch, engine, pure=False) for c, ch in jobs]
                 for fut in dask_completed(futures):
                     res = fut.result()
                     table += res
                     bar.update(len(res))
         elif workers == 1:
             for c, ch in jobs:
-                res = run_chunk(base, c, ch)
+                res = run_chunk(base, c, ch, engine)
                 table += res
                 bar.update(len(res))
         else:
             with ProcessPoolExecutor(workers) as pool:
-                futures = [pool.submit(run_chunk, base, c, ch) for c, ch in jobs]
+                futures = [pool.submit(run_chunk, base, c, ch, engine) for c, ch in jobs]
                 for fut in as_completed(futures):
                     res = fut.result()
                     table += res
@@ -169,7 +181,8 @@ def run_campaign(runs: int, controllers: Sequence[str] = CONTROLLERS, vary: Sequ
     if out is not None:
         write_outputs(table, Path(out), {"runs": runs, "controllers": list(controllers), "vary": list(vary),
                                          "duration_s": base.duration_s, "control_rate_hz": base.control_rate_hz,
-                                         "workers": workers, "scheduler": scheduler, "wall_time_s": wall,
+                                         "workers": workers, "scheduler": scheduler, "engine": engine,
+                                         "wall_time_s": wall,
                                          "runs_per_s": len(table) / wall if wall > 0 else None})
     return table
 
@@ -240,7 +253,8 @@ def plot_summary(table: list[dict], path: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
-        description="Monte Carlo campaign of offline runs, vectorised over runs (numpy), on all cores or Dask.",
+        description="Monte Carlo campaign of offline runs, vectorised over runs (numpy) or compiled, on all "
+                    "cores or Dask.",
         epilog=f"--vary draws: seed = run index (Δ of Section 5); wind scale uniform in {list(WIND_RANGE)}; "
                f"plant mass factor uniform in {list(MASS_RANGE)} (controller keeps the nominal model).")
     ap.add_argument("--runs", type=int, required=True, help="number of draws; each is flown by every controller")
@@ -252,6 +266,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=None, help="local processes (default: all cores)")
     ap.add_argument("--scheduler", default=None, help="Dask distributed scheduler address, e.g. tcp://host:8786")
     ap.add_argument("--campaign-seed", type=int, default=0, help="seed of the draws of wind and mass")
+    ap.add_argument("--engine", choices=ENGINES, default="auto",
+                    help=f"batch: numpy across the runs of a chunk; compiled: the compiled loop run by run; auto "
+                         f"(default): batch for chunks of {MIN_BATCH} runs or more, where it is faster")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
     try:
@@ -259,7 +276,7 @@ def main(argv: list[str] | None = None) -> int:
         vary = [v for v in args.vary.split(",") if v]
         t0 = time.perf_counter()
         table = run_campaign(args.runs, controllers, vary, args.duration, args.rate, args.workers, args.scheduler,
-                             args.out, args.campaign_seed, progress=not args.no_progress)
+                             args.out, args.campaign_seed, progress=not args.no_progress, engine=args.engine)
         wall = time.perf_counter() - t0
     except ParameterError as exc:
         print(f"error: {exc}", file=sys.stderr)
