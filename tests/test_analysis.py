@@ -102,6 +102,9 @@ def test_metrics_from_bag_equal_the_offline_run(bags, controller):
     for k, v in want.items():
         if k in ("wall_time_s", "real_time_factor", "saturation_counts"):  # not on the wire
             continue
+        if k == "engine":   # what ran the loop: the node graph, against the offline loop
+            assert got[k] == "graph" and v in ("compiled", "python")
+            continue
         if isinstance(v, dict) and v:
             for kk, vv in v.items():
                 assert got[k][kk] == pytest.approx(vv, abs=1e-9), (k, kk)
