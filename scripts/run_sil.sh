@@ -30,6 +30,11 @@ Options:
   --namespace NS         (lockstep/realtime) ROS namespace of the vehicle
   --no-record            (lockstep/realtime) do not record the run to DIR/bag (MCAP)
   --no-analysis          (lockstep/realtime) do not analyse the bag into DIR/analysis
+  --engine auto|compiled|python
+                         (offline) compiled: the loop compiled with numba, the
+                         same numbers (~40x faster; its first run on a machine
+                         compiles it, ~15 s); auto (default): compiled unless
+                         faults or plant actuator limits are on
 
 offline:  python -m heli_control.offline_cli   (one process, no DDS)
 lockstep: python -m heli_control.launcher      (plant, observer, trajectory,

@@ -41,11 +41,10 @@ from heli_control.config import RunConfig
 def offline_figures(duration_s: float, repeats: int) -> dict:
     """Wall time of ``simulate`` (the default configuration, wire round trip included) per engine and rate,
     best of ``repeats``; the compiled engine's first call in this process (module load or compile) apart."""
-    from heli_control import compiled_loop
     out: dict = {}
     cfg0 = RunConfig.from_files(seed=0, duration_s=duration_s)
     t0 = time.perf_counter()
-    compiled_loop.build(cfg0)
+    simulate(cfg0, engine="compiled")      # traces, loads (or compiles) the module, and runs once
     out["compiled_first_call_s"] = time.perf_counter() - t0
     for engine in ("compiled", "python"):
         for rate in (1000.0, 200.0):
@@ -383,7 +382,7 @@ def measure(args, workdir: Path, figures: dict) -> int:
                       f"simulated s (real-time factor {f['rtf']:6.1f}x, {f['us_per_step']:6.1f} us per control step)")
         c, p = off["compiled"]["1000"], off["python"]["1000"]
         print(f"  compiled / python at 1 kHz: {p['wall_s'] / c['wall_s']:.0f}x faster, the same numbers "
-              f"(tests/test_compiled_loop.py); first call in this process (load or compile the module): "
+              f"(tests/test_compiled_loop.py); first run in this process (with loading or compiling the module): "
               f"{off['compiled_first_call_s']:.2f} s; target >= 50x real time: "
               f"{'met' if c['rtf'] >= OFFLINE_RTF_TARGET else 'NOT met'}")
         figures["offline"] = off

@@ -413,16 +413,25 @@ def simulate_compiled(cfg: RunConfig, trajectory=None, progress: Callable[[float
     flag_counts = np.zeros(len(loop.flag_names) + 1, dtype=np.int64)
     substeps = plant.substeps_for(h)
     every = max(1, int(round(1e9 / period_ns)))
+    feas_cos = math.cos(cfg.feasibility_max_tilt_rad)
+
+    def steps(k0: int, k_stop: int, resume: bool):
+        return m.run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_prev, o_state, c_state,
+                           scal, loop.p_controller, loop.p_observer, loop.p_plant, cfg.wire_roundtrip, ref_tab, delta,
+                           us, ws, amp, WIND_OMEGA_RAD_S, loop.has_observer, limits, feas, g, feas_cos, out_x, out_u,
+                           out_d, out_dhat, out_virt, flag_counts)
+
+    # No step: numba compiles the loop for these argument types, or loads it from its cache, here
+    # (seconds the first time), so that the run's wall time is the run's.
+    t_load = time.perf_counter()
+    steps(0, 0, False)
+    load_s = time.perf_counter() - t_load
     end_reason, diverged, k_end = "completed", False, n - 1
     k, resume = 0, False
     while k < n:
         # with progress: stop after each sample k % every == 0, where closed_loop.simulate reports
         k_stop = min(n, -(-k // every) * every + 1) if progress is not None else n
-        status, k = m.run_steps(k, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_prev, o_state, c_state,
-                                scal, loop.p_controller, loop.p_observer, loop.p_plant, cfg.wire_roundtrip, ref_tab, delta, us, ws, amp,
-                                WIND_OMEGA_RAD_S, loop.has_observer,
-                                limits, feas, g, math.cos(cfg.feasibility_max_tilt_rad), out_x, out_u, out_d,
-                                out_dhat, out_virt, flag_counts)
+        status, k = steps(k, k_stop, resume)
         resume = False
         if status == MAY_END:
             why = end_condition(cfg, float(ts[k]), out_x[k].copy(), ReferenceSample.from_array(ts[k], ref_tab[k]), dist)
@@ -434,7 +443,7 @@ def simulate_compiled(cfg: RunConfig, trajectory=None, progress: Callable[[float
         if progress is not None and (k - 1) % every == 0:
             progress(float(ts[k - 1]))
     m_ = k_end + 1
-    wall = time.perf_counter() - wall0
+    wall = time.perf_counter() - wall0 - load_s
     sat = {name: int(c) for name, c in zip([*loop.flag_names, "non_finite_input"], flag_counts) if c}
     return RunResult(cfg, ts[:m_].copy(), out_x[:m_], out_u[:m_], out_d[:m_], out_dhat[:m_], ref_tab[:m_],
                      paper_tab[:m_], out_virt[:m_], end_reason, diverged, wall, sat,

@@ -301,6 +301,10 @@ def load_module(tag: str, sources: list[str], jit_names: list[str], jit: bool = 
         tmp = path.with_name(f"{path.name}.tmp{os.getpid()}")
         tmp.write_text(text)
         os.replace(tmp, path)    # atomic: a parallel process never imports half a file
+    if jit and not list((path.parent / "__pycache__").glob(f"{mod_name}.*.nbi")):
+        # numba has no machine code for this module yet: the first calls compile it (seconds; say so)
+        print(f"compiling {tag} kernels with numba (once per machine, 10-20 s; cache {path.parent})",
+              file=sys.stderr, flush=True)
     spec = importlib.util.spec_from_file_location(mod_name, path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
