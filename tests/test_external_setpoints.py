@@ -38,7 +38,8 @@ REPO = Path(__file__).resolve().parents[1]
 LAYOUT = REPO / "docs" / "foxglove" / "heli_sil_layout.json"
 RATE_HZ = 200.0
 DT = 1.0 / RATE_HZ
-DURATION_S = 30.0   # sim time for both goals: the other stack waits in wall time (resends, settling)
+DURATION_S = 60.0   # sim time for both goals: the other stack waits in wall time (discovery, resends), and the
+#                     lockstep graph at 200 Hz flies several times faster than real time (a 2 s wait: 10 s of flight)
 TOL_M = 0.1
 SETTLE_S = 1.0
 #: Around a setpoint's application (± SWITCH_WINDOW_S) the command may step between two samples by at most
