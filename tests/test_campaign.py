@@ -6,7 +6,6 @@ import json
 import numpy as np
 import pytest
 
-from heli_control import campaign
 from heli_control.campaign import MASS_RANGE, WIND_RANGE, draws, main, run_campaign, run_chunk
 from heli_control.closed_loop import simulate
 from heli_control.config import RunConfig

@@ -18,17 +18,18 @@ runs, in the same order, with the loop itself in machine code:
   objects before the loop (they depend on time only);
 * the end of the run is decided by :func:`closed_loop.end_condition` itself:
   the loop stops at every sample where it may fire (the checks of
-  :func:`heli_control.batch._maybe_ended`) and resumes if it does not.
-
+  :func:`heli_control.batch._maybe_ended`) and resumes if it does not;
 * with ``wire_roundtrip`` (the default) the observer and controller see the
   state and reference through :mod:`heli_msgs_py.frames`' conversions, those
   functions compiled from their own source.
 
-A run equals ``closed_loop.simulate(cfg)`` to the last bit (the tests).
+A run equals ``closed_loop.simulate_python(cfg)`` to the last bit (the tests).
 Faults and the plant's actuator limits are not compiled: such a run raises
-and ``closed_loop.simulate`` runs it. The first run of a configuration
-compiles its module (about 15 s for the DOBC, 9 s for the BSMC on this machine; cached on disk for later processes, see
-:func:`heli_sim.column_compiler.kernel_cache_dir`).
+here, and ``closed_loop.simulate`` (engine "auto") runs it in Python. Gains,
+rates and coefficients are run-time inputs, so there is one module per
+controller structure; the first run on a machine compiles it (about 16 s
+for the DOBC, 9 s for the BSMC here), later processes load it from the cache
+(:func:`heli_sim.column_compiler.kernel_cache_dir`) in under a second.
 """
 
 from __future__ import annotations
@@ -279,7 +280,6 @@ class CompiledLoop:
     p_controller: np.ndarray
     p_observer: np.ndarray
     p_plant: np.ndarray
-    build_s: float
 
 
 _CACHE: dict[str, CompiledLoop] = {}
@@ -296,7 +296,6 @@ def build(cfg: RunConfig, jit: bool = True) -> CompiledLoop:
                 cfg.model_params or cfg.plant_params, cfg.plant_params, jit))
     if key in _CACHE:
         return _CACHE[key]
-    t0 = time.perf_counter()
     trace, flatten, rebuild = column_compiler.trace, column_compiler.flatten, column_compiler.rebuild
     controller, observer = cfg.build_controller(), cfg.build_observer()
     plant = cfg.plant_config().build()
@@ -359,7 +358,7 @@ def build(cfg: RunConfig, jit: bool = True) -> CompiledLoop:
                  *(f.__name__ for f in LOOP_FUNCTIONS), *FRAME_FUNCTIONS, *FRAME_ALIASES]
     module = column_compiler.load_module(cfg.controller, sources, jit_names, jit=jit)
     out = CompiledLoop(module, list(names), o_size, c_first.result_sizes[1], observer is not None,
-                       np.array(p_controller), np.array(p_observer), np.array(p_plant), time.perf_counter() - t0)
+                       np.array(p_controller), np.array(p_observer), np.array(p_plant))
     _CACHE[key] = out
     return out
 

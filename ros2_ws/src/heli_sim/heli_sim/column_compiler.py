@@ -225,10 +225,6 @@ class TracedFunction:
     result_templates: tuple
 
     @property
-    def arg_sizes(self) -> tuple[int, ...]:
-        return tuple(len(flatten(t)) for t in self.arg_templates)
-
-    @property
     def result_sizes(self) -> tuple[int, ...]:
         return tuple(len(flatten(t)) for t in self.result_templates)
 
