@@ -34,7 +34,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from heli_sim.safety import MAX_ABS_COMMAND_RAD
-from heli_control.closed_loop import RunResult, end_condition
+from heli_control.closed_loop import RunResult, end_condition, python_loop_only
 from heli_control.config import RunConfig
 from heli_control.backstepping import BacksteppingCoefficients
 from heli_control.metrics import CHANNELS
@@ -152,10 +152,10 @@ def simulate_batch(cfgs: Sequence[RunConfig], record: bool = True,
     the time series as ``simulate`` gives them) or a :class:`BatchOutcome` (``record=False``: metrics only,
     memory independent of the duration). ``progress(k)`` is called with the number of runs just finished."""
     for c in cfgs:
-        if c.faults.active() or c.plant_actuator_limits_enabled:
-            raise ValueError("simulate_batch runs the fault-free plant without actuator limits; for faults "
-                             f"({', '.join(c.faults.active()) or 'plant.actuator_limits_enabled'}) use "
-                             "closed_loop.simulate")
+        why = python_loop_only(c)
+        if why is not None:
+            raise ValueError(f"simulate_batch runs the fault-free plant without actuator limits; for {why} "
+                             "use closed_loop.simulate")
     cfgs = [c.with_(wire_roundtrip=False) for c in cfgs]
     groups: dict[str, list[int]] = {}
     for i, c in enumerate(cfgs):

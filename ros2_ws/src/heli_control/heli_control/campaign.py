@@ -82,6 +82,11 @@ MIN_BATCH = 400
 ENGINES = ("auto", "batch", "compiled")
 
 
+def _check_engine(engine: str) -> None:
+    if engine not in ENGINES:
+        raise ParameterError(f"--engine: unknown '{engine}' (choose from {', '.join(ENGINES)})")
+
+
 def _outcomes(cfgs: list[RunConfig], engine: str = "auto"):
     if engine == "batch" or (engine == "auto" and len(cfgs) >= MIN_BATCH):
         for o in simulate_batch(cfgs, record=False):
@@ -95,8 +100,7 @@ def _outcomes(cfgs: list[RunConfig], engine: str = "auto"):
 
 def run_chunk(base: RunConfig, controller: str, rows: list[dict], engine: str = "auto") -> list[dict]:
     """One chunk: the table rows of ``rows`` flown by ``controller`` (a worker's job), on ``engine``."""
-    if engine not in ENGINES:
-        raise ParameterError(f"--engine: unknown '{engine}' (choose from {', '.join(ENGINES)})")
+    _check_engine(engine)
     out = []
     for r, (end_reason, diverged, t_end, m) in zip(rows, _outcomes(_configs(base, controller, rows), engine)):
         tv, obs = m["control_total_variation"], m["observer_rms_error"] or {}
@@ -141,8 +145,7 @@ def run_campaign(runs: int, controllers: Sequence[str] = CONTROLLERS, vary: Sequ
     scheduler address (``tcp://host:8786``) to run the chunks on instead. With ``out``, writes
     results.csv, summary.json and errors.png there. ``engine``: see the module docstring.
     """
-    if engine not in ENGINES:
-        raise ParameterError(f"--engine: unknown '{engine}' (choose from {', '.join(ENGINES)})")
+    _check_engine(engine)
     for c in controllers:
         if c not in CONTROLLERS:
             raise ParameterError(f"--controller: unknown '{c}' (choose from {', '.join(CONTROLLERS)})")

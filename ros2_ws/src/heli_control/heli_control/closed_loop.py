@@ -103,6 +103,18 @@ def end_condition(cfg: RunConfig, t: float, x: np.ndarray, ref, disturbance) -> 
 ENGINES = ("auto", "compiled", "python")
 
 
+def python_loop_only(cfg: RunConfig) -> str | None:
+    """What of ``cfg`` only the Python loop models (faults, the plant's actuator limits), or None.
+
+    The compiled loop and the batch engine run the fault-free plant without limits.
+    """
+    if cfg.faults.active():
+        return f"faults ({', '.join(cfg.faults.active())})"
+    if cfg.plant_actuator_limits_enabled:
+        return "plant.actuator_limits_enabled"
+    return None
+
+
 def simulate(cfg: RunConfig, trajectory: Trajectory | None = None,
              progress: Callable[[float], None] | None = None, engine: str = "auto") -> RunResult:
     """Run ``cfg`` and return the time series; ``progress(t)`` is called once per simulated second.
@@ -117,7 +129,7 @@ def simulate(cfg: RunConfig, trajectory: Trajectory | None = None,
         raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     if engine != "python":
         from heli_control import compiled_loop    # numba is imported only for this
-        why = compiled_loop.compiled_eligible(cfg)
+        why = python_loop_only(cfg)
         if why is None or engine == "compiled":
             return compiled_loop.simulate_compiled(cfg, trajectory, progress)
     return simulate_python(cfg, trajectory, progress)

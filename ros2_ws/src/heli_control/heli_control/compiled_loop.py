@@ -42,7 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from heli_control.closed_loop import RunResult, end_condition, fault_counts
+from heli_control.closed_loop import RunResult, end_condition, fault_counts, python_loop_only
 from heli_control.config import RunConfig
 from heli_control.trajectories import ReferenceSample
 from heli_msgs_py import frames
@@ -363,22 +363,13 @@ def build(cfg: RunConfig, jit: bool = True) -> CompiledLoop:
     return out
 
 
-def compiled_eligible(cfg: RunConfig) -> str | None:
-    """Why ``cfg`` cannot run compiled (faults, plant actuator limits), or None."""
-    if cfg.faults.active():
-        return f"faults ({', '.join(cfg.faults.active())})"
-    if cfg.plant_actuator_limits_enabled:
-        return "plant.actuator_limits_enabled"
-    return None
-
-
 def simulate_compiled(cfg: RunConfig, trajectory=None, progress: Callable[[float], None] | None = None,
                       jit: bool = True) -> RunResult:
     """``closed_loop.simulate(cfg)``, compiled; the same RunResult, the same bits.
 
     ``jit=False`` runs the generated module uncompiled (slow; for tests of the generator itself).
     """
-    why = compiled_eligible(cfg)
+    why = python_loop_only(cfg)
     if why is not None:
         raise ValueError(f"the compiled loop runs the fault-free plant without actuator limits; for {why} "
                          "use closed_loop.simulate")
