@@ -6,4 +6,4 @@
 set -euo pipefail
 # shellcheck source=scripts/_env.sh
 source "$(dirname "${BASH_SOURCE[0]}")/_env.sh"
-exec python -m heli_control.analysis "$@"
+exec python -m heli_control.tools.heli_analyze "$@"

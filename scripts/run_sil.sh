@@ -36,8 +36,8 @@ Options:
                          compiles it, ~15 s); auto (default): compiled unless
                          faults or plant actuator limits are on
 
-offline:  python -m heli_control.offline_cli   (one process, no DDS)
-lockstep: python -m heli_control.launcher      (plant, observer, trajectory,
+offline:  python -m heli_control.tools.offline_sim   (one process, no DDS)
+lockstep: python -m heli_control.tools.launch_sil      (plant, observer, trajectory,
 realtime:                                       controller, monitor processes)
 Both write DIR/metrics.json and DIR/timeseries.npz.
 USAGE
@@ -74,8 +74,8 @@ esac
 # shellcheck source=scripts/_env.sh
 source "$(dirname "${BASH_SOURCE[0]}")/_env.sh"
 if [[ "$mode" == offline ]]; then
-    exec python -m heli_control.offline_cli "$@"
+    exec python -m heli_control.tools.offline_sim "$@"
 fi
 # Node graph: separate processes over DDS, kept on this machine (_env.sh sets
 # the loopback-only Fast DDS profile and a ROS_DOMAIN_ID for this run).
-exec python -m heli_control.launcher "$@"
+exec python -m heli_control.tools.launch_sil "$@"

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import json
 import os
+from pathlib import Path
 import signal
 import subprocess
 import time
-from pathlib import Path
 
 import pytest
 
@@ -82,7 +82,7 @@ def rosbags_messages(bag: Path) -> list[tuple]:
     """(topic, log time ns, decoded message) of every message, read with rosbags (independent of rclpy),
     types built from the bag's own definitions."""
     from rosbags.rosbag2 import Reader
-    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
     store = get_typestore(Stores.EMPTY)
     out = []
     with Reader(bag) as r:

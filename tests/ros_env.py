@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from heli_control.launcher import keep_dds_local
+from heli_control.graph.processes import keep_dds_local
 
 
 def domain(offset: int) -> int:

@@ -1,4 +1,4 @@
-"""The bag analysis (heli_control.analysis, figures) on bags written from offline runs.
+"""The bag analysis (heli_control.recording.analysis, figures) on bags written from offline runs.
 
 Two offline closed-loop runs (DOBC and BSMC, the paper's comparison) are
 written as bags the way the node graph would publish them (the stack's codecs,
@@ -10,21 +10,21 @@ with one curve per bag, labelled axes with units and legends.
 from __future__ import annotations
 
 import json
+from pathlib import Path
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 
-from heli_control import analysis, bag_io, figures
-from heli_control.closed_loop import simulate
-from heli_control.config import RunConfig, default_parameter_files
-from heli_control.offline_cli import run_metrics
-from heli_msgs_py import codecs, topics
-from heli_msgs_py.param_file import merge_parameter_files
+from heli_control.recording import analysis, bag_io, figures
+from heli_control.sim.config import RunConfig, default_parameter_files
+from heli_control.sim.engines import simulate
+from heli_control.sim.run_files import run_metrics
+from heli_msgs_py.params.param_file import merge_parameter_files
+from heli_msgs_py.wire import codecs, topics
 
 RATE_HZ = 200.0
 DURATION_S = 6.0
@@ -38,7 +38,7 @@ def _params(controller: str) -> dict:
 
 
 def _plant_fault_report(result) -> dict:
-    """What the plant node adds to its final status (heli_sim.plant_node._fault_report)."""
+    """What the plant node adds to its final status (heli_sim.nodes.plant._fault_report)."""
     f = result.fault_counts
     return {"faults": f["active"], "odometry_dropped": f["odometry_dropped"],
             "commands_dropped": f["commands_dropped"], "commands_clamped": f["commands_clamped"],
@@ -160,7 +160,7 @@ def test_analyze_sh_cli(bags, tmp_path):
     assert out.returncode == 0, out.stderr
     assert "report:" in out.stderr and (tmp_path / "a" / "report.md").is_file()
     assert (tmp_path / "a" / "metrics_DOBC.json").is_file()
-    bad = subprocess.run([sys.executable, "-m", "heli_control.analysis", str(tmp_path / "nope"), "--out",
+    bad = subprocess.run([sys.executable, "-m", "heli_control.tools.heli_analyze", str(tmp_path / "nope"), "--out",
                           str(tmp_path / "b")], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 1 and "no bag at" in bad.stderr
 
@@ -168,6 +168,7 @@ def test_analyze_sh_cli(bags, tmp_path):
 def test_params_fall_back_to_run_params_yaml(bags, tmp_path):
     """A bag without run/params (e.g. recorded by ros2 bag) uses run_params.yaml beside it."""
     import shutil
+
     import yaml
     res, bag = bags["dobc"]
     src = tmp_path / "run"

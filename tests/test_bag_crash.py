@@ -9,18 +9,18 @@ the last closed chunk: at most one chunk's worth lost.
 
 from __future__ import annotations
 
+from collections import Counter
 import os
 import signal
 import subprocess
 import sys
-from collections import Counter
 
 import numpy as np
-from ros_env import isolated_env
 import pytest
+from ros_env import isolated_env
 import yaml
 
-from heli_control import bag_io
+from heli_control.recording import bag_io
 
 KILL_AFTER = 1500
 RATE_HZ = 200.0
@@ -34,7 +34,7 @@ def test_sigkill_mid_run_then_repair(tmp_path):
     fault = tmp_path / "fault.yaml"
     fault.write_text(yaml.safe_dump({"/recorder": {"ros__parameters": {"fault": {"kill_after_messages": KILL_AFTER}}}}))
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "heli_control.launcher", "--duration", "3", "--control-rate-hz", str(RATE_HZ),
+    cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--duration", "3", "--control-rate-hz", str(RATE_HZ),
            "--out", str(out), "--params-file", str(fault)]
     p = subprocess.Popen(cmd, env=_env(63), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                          start_new_session=True)
@@ -54,7 +54,7 @@ def test_sigkill_mid_run_then_repair(tmp_path):
     with pytest.raises(bag_io.BagError, match="repair"):
         bag_io.read_summary(mcap)
 
-    rep = subprocess.run([sys.executable, "-m", "heli_control.bag_io", "repair", str(bag)], capture_output=True,
+    rep = subprocess.run([sys.executable, "-m", "heli_control.tools.heli_bag", "repair", str(bag)], capture_output=True,
                          text=True, timeout=120)
     assert rep.returncode == 0, rep.stdout + rep.stderr
     assert "recovered" in rep.stdout and (bag / "bag_0.mcap.broken").is_file()
@@ -101,7 +101,7 @@ def test_unwritable_bag_path_stops_the_run_at_start(tmp_path):
     out = tmp_path / "run"
     out.mkdir()
     (out / "bag").write_text("not a directory")
-    cmd = [sys.executable, "-m", "heli_control.launcher", "--duration", "1", "--control-rate-hz", str(RATE_HZ),
+    cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--duration", "1", "--control-rate-hz", str(RATE_HZ),
            "--out", str(out), "--no-analysis"]
     p = subprocess.run(cmd, env=_env(64), capture_output=True, text=True, timeout=120, start_new_session=True)
     assert p.returncode == 2, p.stderr

@@ -1,4 +1,4 @@
-"""Bag writer, reader helpers and repair without ROS traffic (heli_control.bag_io).
+"""Bag writer, reader helpers and repair without ROS traffic (heli_control.recording.bag_io).
 
 Expectations come from the formats' own readers: rosbags (rosbag2 directory
 reader with its MCAP storage) and mcap-ros2-support decode what BagWriter
@@ -7,20 +7,20 @@ wrote; a truncated file (what SIGKILL leaves) is repaired into a bag both open.
 
 from __future__ import annotations
 
+from collections import Counter
 import os
+from pathlib import Path
 import subprocess
 import sys
 import textwrap
-from collections import Counter
-from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 from rclpy.serialization import serialize_message
+import yaml
 
-from heli_control import bag_io
-from heli_msgs_py import codecs, topics
+from heli_control.recording import bag_io
+from heli_msgs_py.wire import codecs, topics
 
 ODOM = "nav_msgs/msg/Odometry"
 CMD = "sensor_msgs/msg/JointState"
@@ -72,7 +72,7 @@ def test_message_definitions_are_complete_ros2msg():
                          "geometry_msgs/TwistWithCovariance", "geometry_msgs/Twist", "geometry_msgs/Vector3"}
     assert d.count("=" * 80 + "\nMSG: ") == len(deps)
     # rosbags parses it into the same fields as its own Jazzy type store.
-    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
     parsed = get_types_from_msg(d, ODOM)
     ref = get_typestore(Stores.ROS2_JAZZY)
     for name in ("nav_msgs/msg/Odometry", "geometry_msgs/msg/PoseWithCovariance", "std_msgs/msg/Header"):
@@ -138,8 +138,8 @@ def test_disk_full_fails_at_first_failed_write_and_is_repairable(tmp_path):
         import resource, signal, sys
         import numpy as np
         from rclpy.serialization import serialize_message
-        from heli_control import bag_io
-        from heli_msgs_py import codecs, topics
+        from heli_control.recording import bag_io
+        from heli_msgs_py.wire import codecs, topics
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         resource.setrlimit(resource.RLIMIT_FSIZE, (65536, 65536))
         w = bag_io.BagWriter({str(bag)!r}, chunk_size=4096)
@@ -214,7 +214,7 @@ def test_heli_bag_cli_info_and_repair(tmp_path):
     bag = tmp_path / "cli"
     w, _ = _write_bag(bag, 20)
     w.close()
-    exe = [sys.executable, "-m", "heli_control.bag_io"]
+    exe = [sys.executable, "-m", "heli_control.tools.heli_bag"]
     out = subprocess.run([*exe, "info", str(bag)], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and "/odometry" in out.stdout and "reliable/transient_local" in out.stdout
     out = subprocess.run([*exe, "repair", str(tmp_path / "missing")], capture_output=True, text=True, timeout=60)

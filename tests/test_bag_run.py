@@ -12,22 +12,23 @@ played into a fresh observer must reproduce the recorded estimates.
 
 from __future__ import annotations
 
+from collections import Counter
 import json
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
 import time
 import warnings
-from collections import Counter
-from pathlib import Path
 
+from graph_run import rosbags_messages as _rosbags_messages
+from graph_run import stop
 import numpy as np
-from graph_run import rosbags_messages as _rosbags_messages, stop
-from ros_env import isolated_env
 import pytest
+from ros_env import isolated_env
 
-from heli_msgs_py import codecs
+from heli_msgs_py.wire import codecs
 
 #: Realtime over DDS on a shared 2-core machine: a stall of another job (or a slow discovery) can lose
 #: the run whatever the code does; such a test is run once more before it counts as failed.
@@ -40,7 +41,7 @@ N_SAMPLES = int(DURATION_S * RATE_HZ) + 1
 
 def _exe(pkg: str, name: str) -> list[str]:
     """The installed executable, where the launcher finds it (.venv/bin, or lib/<pkg>/ as colcon lays it out)."""
-    from heli_control.launcher import node_command
+    from heli_control.graph.processes import node_command
     return node_command(pkg, name)
 STAMPED = ("/odometry", "/command/actuators", "/disturbance/true", "/disturbance/estimate")
 
@@ -56,7 +57,7 @@ def _env(offset: int) -> dict:
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("recorded") / "run"
-    cmd = [sys.executable, "-m", "heli_control.launcher", "--mode", "lockstep", "--duration", str(DURATION_S),
+    cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--mode", "lockstep", "--duration", str(DURATION_S),
            "--control-rate-hz", str(RATE_HZ), "--out", str(out)]
     p = subprocess.Popen(cmd, env=_env(61), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                          start_new_session=True)
@@ -109,7 +110,7 @@ def test_both_readers_agree_with_what_the_nodes_published(run, reader):
                   "/command/actuators_array"):
         assert counts[topic] == N_SAMPLES, (topic, counts)
     # The reference in chunks of 0.05 s of points (topics.lockstep_reference_chunk) covering every step once.
-    from heli_msgs_py.topics import lockstep_reference_chunk
+    from heli_msgs_py.wire.topics import lockstep_reference_chunk
     assert counts["/reference"] == -(-N_SAMPLES // lockstep_reference_chunk(int(1e9 / RATE_HZ))), counts
     ref_stamps = [s for t, _, m in msgs if t == "/reference" for s, _ in codecs.decode_reference(m)]
     assert np.array_equal(np.sort(ref_stamps)[:N_SAMPLES], np.arange(N_SAMPLES) * int(1e9 / RATE_HZ))
@@ -156,14 +157,14 @@ def test_the_two_readers_agree_message_for_message(run):
 
 
 def test_bag_is_chunked_compressed_indexed_with_qos(run):
-    from heli_control import bag_io
+    from heli_control.recording import bag_io
     summary = bag_io.read_summary(run["bag"] / "bag_0.mcap")
     assert summary.statistics.message_count == sum(summary.statistics.channel_message_counts.values())
     assert summary.statistics.chunk_count == len(summary.chunk_indexes) > 3
     assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
     # A chunk closes after the message that crosses its size: over it by one message at most, the largest
     # being a reference chunk (lockstep_reference_chunk points, ~9 KB serialized at 1 kHz).
-    from heli_msgs_py.topics import lockstep_reference_chunk
+    from heli_msgs_py.wire.topics import lockstep_reference_chunk
     largest = len(codecs.encode_reference_cdr(
         [(k, np.zeros(12)) for k in range(lockstep_reference_chunk(int(1e9 / RATE_HZ)))], 0))
     assert max(c.uncompressed_size for c in summary.chunk_indexes) <= bag_io.DEFAULT_CHUNK_SIZE + largest + 512
@@ -183,7 +184,7 @@ def test_bag_is_chunked_compressed_indexed_with_qos(run):
 
 
 def test_metrics_from_the_bag_equal_metrics_json(run):
-    from heli_control import analysis
+    from heli_control.recording import analysis
     live = run["metrics"]
     r = analysis.load_bag(run["bag"])
     m = r.metrics
@@ -222,11 +223,11 @@ def test_analysis_outputs(run):
 @TIMING_SENSITIVE
 def test_replay_into_a_fresh_observer_reproduces_the_estimates(run):
     """Open loop: the recorded odometry and commands (and /clock) drive a new observer process."""
-    import rclpy
     from geometry_msgs.msg import AccelStamped
+    import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
-    from heli_msgs_py import topics
+    from heli_msgs_py.wire import topics
 
     recorded = {s: d for s, d in zip(*_recorded_estimates(run["bag"]))}
     offset = 62
@@ -273,9 +274,10 @@ def test_replay_into_a_fresh_observer_reproduces_the_estimates(run):
 
 
 def _recorded_estimates(bag: Path):
-    from rclpy.serialization import deserialize_message
     from geometry_msgs.msg import AccelStamped
-    from heli_control import bag_io
+    from rclpy.serialization import deserialize_message
+
+    from heli_control.recording import bag_io
     stamps, vals = [], []
     for _, _, m in bag_io.iter_messages(bag, ["/disturbance/estimate"]):
         s, d = codecs.decode_disturbance(deserialize_message(m.data, AccelStamped))

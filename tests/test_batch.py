@@ -1,7 +1,7 @@
 """The vectorised batch engine against N single runs of the offline closed loop.
 
 The batch calls the same column equations as the scalar classes, on (N,)
-arrays; each of its runs must equal ``closed_loop.simulate`` of the same
+arrays; each of its runs must equal ``engines.simulate`` of the same
 configuration (without the wire round trip, which the batch does not do) to
 1e-9 on the state and command series, and end at the same sample for the
 same reason.
@@ -10,12 +10,17 @@ same reason.
 import numpy as np
 import pytest
 
-from heli_control.batch import group_key, simulate_batch
-from heli_control.closed_loop import simulate
-from heli_control.config import RunConfig
-from heli_control.metrics import compute_metrics
-from heli_sim.columns import BATCH, SCALAR
-from heli_sim.model import HelicopterParams, ModelCoefficients, derivative_columns, derivatives
+from heli_control.sim.batch import group_key, simulate_batch
+from heli_control.sim.config import RunConfig
+from heli_control.sim.engines import simulate
+from heli_control.sim.metrics import compute_metrics
+from heli_sim.numerics.columns import BATCH, SCALAR
+from heli_sim.physics.model import (
+    HelicopterParams,
+    ModelCoefficients,
+    derivative_columns,
+    derivatives,
+)
 
 DURATION_S = 4.0
 

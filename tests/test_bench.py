@@ -1,4 +1,4 @@
-"""scripts/bench.sh (heli_control.bench): the measurements run and report what the issue asks for.
+"""scripts/bench.sh (heli_control.tools.bench): the measurements run and report what the issue asks for.
 
 No speed thresholds here (the machine is shared; speed goals are read from the
 bench's printed ratios): these tests check that every figure is measured, is a
@@ -12,7 +12,7 @@ import math
 import os
 import time
 
-from heli_control import bench
+from heli_control.tools import bench
 
 ISSUE_KEYS = ("lockstep_rtf", "lockstep_step_us", "floor_step_us", "lockstep_over_floor", "offline_rtf_1khz",
               "campaign_runs_per_s", "realtime_jitter_p99_frac", "machine")

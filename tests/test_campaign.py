@@ -6,11 +6,12 @@ import json
 import numpy as np
 import pytest
 
-from heli_control.campaign import MASS_RANGE, WIND_RANGE, draws, main, run_campaign, run_chunk
-from heli_control.closed_loop import simulate
-from heli_control.config import RunConfig
-from heli_control.offline_cli import run_metrics
-from heli_msgs_py.param_file import ParameterError
+from heli_control.sim.campaign import MASS_RANGE, WIND_RANGE, draws, run_campaign, run_chunk
+from heli_control.sim.config import RunConfig
+from heli_control.sim.engines import simulate
+from heli_control.sim.run_files import run_metrics
+from heli_control.tools.campaign import main
+from heli_msgs_py.params.param_file import ParameterError
 
 
 def test_draws_ranges_and_switches():

@@ -10,18 +10,19 @@ from __future__ import annotations
 
 import math
 
+from geometry_msgs.msg import AccelStamped
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
-from geometry_msgs.msg import AccelStamped
-from hypothesis import given, settings, strategies as st
-from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from heli_msgs_py import codecs
+from heli_msgs_py.wire import codecs
 
 finite = st.floats(-1e6, 1e6, allow_nan=False, width=64)
 any_float = st.floats(allow_nan=True, allow_infinity=True, width=64)
@@ -72,7 +73,7 @@ def test_clock_bytes(stamp):
 
 
 def test_a_time_beyond_int32_seconds_is_refused_by_name():
-    from heli_msgs_py.cdr import CdrError
+    from heli_msgs_py.wire.cdr import CdrError
     with pytest.raises(CdrError, match="int32 seconds"):
         codecs.encode_clock_cdr(2 ** 31 * 10 ** 9)
 

@@ -12,11 +12,12 @@ import math
 import numpy as np
 import pytest
 
-from heli_control import offline_cli
-from heli_control.closed_loop import required_thrust_tilt, simulate
-from heli_control.config import RunConfig
-from heli_control.metrics import compute_metrics
-from heli_control.trajectories import smooth_slalom
+from heli_control.control.trajectories import smooth_slalom
+from heli_control.sim.config import RunConfig
+from heli_control.sim.engines import simulate
+from heli_control.sim.metrics import compute_metrics
+from heli_control.sim.run_result import required_thrust_tilt
+from heli_control.tools import offline_sim as offline_cli
 
 G = 9.81
 Z_COL = -131.4125
@@ -128,7 +129,7 @@ def test_observer_estimates_converge(dobc_run):
 def test_hover_under_disturbance_tilts_as_physics_requires():
     """Hover at the origin with seed 0: to stand still, the thrust must cancel g e3 + d_V (13),
     so the body z axis (down) points along g e3 + d_V, tilted away from the vertical."""
-    from heli_sim.model import rotation_matrix
+    from heli_sim.physics.model import rotation_matrix
 
     r = simulate(RunConfig(scenario="hover", duration_s=6.0))
     assert r.end_reason == "completed"
@@ -395,8 +396,13 @@ def _expected_v(kind, s, lam, alpha_or_k, k_lin=0.0):
 @pytest.mark.parametrize("variant", ["paper", "corrected"])
 @pytest.mark.parametrize("case", range(4))
 def test_equivalent_controls_cancel_the_model(controller, variant, case):
-    from heli_control.trajectories import ReferenceSample
-    from heli_sim.model import HelicopterParams, derivatives, euler_rate_matrix, rotation_matrix
+    from heli_control.control.trajectories import ReferenceSample
+    from heli_sim.physics.model import (
+        HelicopterParams,
+        derivatives,
+        euler_rate_matrix,
+        rotation_matrix,
+    )
 
     rng = np.random.default_rng(100 + case)
     cfg = RunConfig(controller=controller, variant=variant, duration_s=1.0)

@@ -1,8 +1,8 @@
 """colcon (from PyPI) builds the workspace into the layout a ROS 2 user gets."""
 
+from pathlib import Path
 import subprocess
 import sys
-from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 EXECUTABLES = {"heli_sim": ["plant"],

@@ -1,4 +1,4 @@
-"""The traced back end (heli_sim.column_compiler) against the scalar one it must reproduce bit for bit.
+"""The traced back end (heli_sim.numerics.column_compiler) against the scalar one it must reproduce bit for bit.
 
 A traced program is the column function's own arithmetic, recorded on symbols;
 compiled by numba it must give exactly what the function gives on floats
@@ -9,14 +9,14 @@ compiled by numba it must give exactly what the function gives on floats
 import math
 from typing import NamedTuple
 
-import numpy as np
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+import numpy as np
+import pytest
 
-from heli_sim import column_compiler as cc
-from heli_sim.columns import SCALAR
-from heli_sim.model import ModelCoefficients, HelicopterParams, derivative_columns
+from heli_sim.numerics import column_compiler as cc
+from heli_sim.numerics.columns import SCALAR
+from heli_sim.physics.model import HelicopterParams, ModelCoefficients, derivative_columns
 
 EDGES = [0.0, -0.0, 1.5, -2.25, 1e-300, -1e300, math.inf, -math.inf, math.nan]
 

@@ -1,7 +1,7 @@
 """The compiled offline loop against the Python one: the same run, to the last bit.
 
 ``compiled_loop.simulate_compiled(cfg)`` traces the core's column equations
-and compiles them with the loop; it must equal ``closed_loop.simulate(cfg)``
+and compiles them with the loop; it must equal ``engines.simulate(cfg)``
 exactly: every series, the end sample and reason, the guard counts and the
 plant's counters, for both controllers, other rates (RK4 substeps), early
 ends (divergence, infeasible path), disturbance off, a heavier plant than the
@@ -14,10 +14,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from heli_control.closed_loop import SIGNALS, simulate
-from heli_control.compiled_loop import simulate_compiled
-from heli_control.config import RunConfig
-from heli_sim.faults import FaultConfig
+from heli_control.sim.compiled_loop import simulate_compiled
+from heli_control.sim.config import RunConfig
+from heli_control.sim.engines import simulate
+from heli_control.sim.run_result import SIGNALS
+from heli_sim.physics.faults import FaultConfig
 
 BASE = RunConfig.from_files()
 NOMINAL = BASE.plant_params
@@ -82,17 +83,17 @@ def test_progress_is_reported_each_simulated_second_without_changing_the_run():
 
 def test_faults_are_refused_by_name():
     cfg = BASE.with_(duration_s=1.0, faults=FaultConfig(odometry_drop_rate=0.1))
-    with pytest.raises(ValueError, match=r"faults \(odometry.*closed_loop.simulate"):
+    with pytest.raises(ValueError, match=r"faults \(odometry.*engines.simulate"):
         simulate_compiled(cfg)
     with pytest.raises(ValueError, match="actuator_limits_enabled"):
         simulate_compiled(BASE.with_(duration_s=1.0, plant_actuator_limits_enabled=True))
 
 
 def test_simulate_takes_the_compiled_engine_unless_the_run_has_faults(monkeypatch):
-    from heli_control import closed_loop, compiled_loop
+    from heli_control.sim import compiled_loop, engines
     calls = []
     monkeypatch.setattr(compiled_loop, "simulate_compiled", lambda *a, **k: calls.append("compiled"))
-    monkeypatch.setattr(closed_loop, "simulate_python", lambda *a, **k: calls.append("python"))
+    monkeypatch.setattr(engines, "simulate_python", lambda *a, **k: calls.append("python"))
     faulty = BASE.with_(duration_s=1.0, faults=FaultConfig(odometry_drop_rate=0.1))
     simulate(BASE)
     simulate(faulty)
@@ -103,7 +104,7 @@ def test_simulate_takes_the_compiled_engine_unless_the_run_has_faults(monkeypatc
 
 
 def test_one_module_serves_every_gain_rate_and_mass():
-    from heli_control.compiled_loop import build
+    from heli_control.sim.compiled_loop import build
     same = [BASE, CASES["dobc-200Hz"], CASES["other-gains-and-guards"], CASES["paper-diverges"],
             BASE.with_(plant_params=NOMINAL.with_mass_factor(1.3))]
     assert len({id(build(c).module) for c in same}) == 1

@@ -6,9 +6,9 @@ import textwrap
 import numpy as np
 import pytest
 
-from heli_control import offline_cli
-from heli_control.config import RunConfig, default_parameter_files
-from heli_msgs_py.param_file import ParameterError, merge_parameter_files
+from heli_control.sim.config import RunConfig, default_parameter_files
+from heli_control.tools import offline_sim as offline_cli
+from heli_msgs_py.params.param_file import ParameterError, merge_parameter_files
 
 TABLE2 = dict(k_z=1.0, k_psi=5.0, k_p1=(1.0, 1.0), k_v1=(3.0, 3.0), k_r1=(5.0, 5.0), lam_w=0.15, alpha_w=0.05,
               lam_r=0.5, alpha_r=1.5, lam_omega1=0.5, alpha_omega1=1.5, lam_v=1.0, alpha_v=3.0, lam_omega=2.0,

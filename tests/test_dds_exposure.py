@@ -17,13 +17,13 @@ from __future__ import annotations
 import ipaddress
 import json
 import os
+from pathlib import Path
 import signal
 import socket
 import struct
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 
@@ -54,7 +54,7 @@ def _script_env(offset: int, **overrides: str | None) -> dict:
 
 
 def _exe(pkg: str, name: str) -> list[str]:
-    from heli_control.launcher import node_command
+    from heli_control.graph.processes import node_command
     return node_command(pkg, name)
 
 
@@ -212,7 +212,7 @@ def test_launcher_children_bind_loopback_only(tmp_path):
            if k not in (PROFILE_VAR, "ROS_AUTOMATIC_DISCOVERY_RANGE", "HELI_SIL_MULTI_HOST")}
     env["ROS_DOMAIN_ID"] = _domain(73)
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "heli_control.launcher", "--mode", "lockstep", "--duration", "2", "--out", str(out),
+    cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--mode", "lockstep", "--duration", "2", "--out", str(out),
            "--no-record", "--no-analysis"]
     p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
     try:
@@ -258,7 +258,7 @@ def test_multi_host_switch():
     notes = [line for line in r.stderr.decode().splitlines() if "HELI_SIL_MULTI_HOST" in line]
     assert len(notes) == 1, r.stderr.decode()
 
-    from heli_control.launcher import keep_dds_local
+    from heli_control.graph.processes import keep_dds_local
     child = {"HELI_SIL_MULTI_HOST": "1", PROFILE_VAR: str(PROFILE), "ROS_AUTOMATIC_DISCOVERY_RANGE": "SYSTEM_DEFAULT"}
     keep_dds_local(child)
     assert PROFILE_VAR not in child and child["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"

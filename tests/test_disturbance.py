@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from heli_sim.disturbance import CompoundedDisturbance, draw_uncertainty, wind
+from heli_sim.physics.disturbance import CompoundedDisturbance, draw_uncertainty, wind
 
 
 @pytest.mark.parametrize("seed", [0, 1, 8, 12345])

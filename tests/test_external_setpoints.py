@@ -22,17 +22,17 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 import re
 import subprocess
 import sys
-from pathlib import Path
 
+from graph_run import rosbags_messages, stop
 import numpy as np
 import pytest
-from graph_run import rosbags_messages, stop
 from ros_env import isolated_env
 
-from heli_control.config import RunConfig
+from heli_control.sim.config import RunConfig
 
 REPO = Path(__file__).resolve().parents[1]
 LAYOUT = REPO / "docs" / "foxglove" / "heli_sil_layout.json"
@@ -58,7 +58,7 @@ def flight(tmp_path_factory):
     out = tmp_path_factory.mktemp("external") / "run"
     env = isolated_env(71)
     launcher = subprocess.Popen(
-        [sys.executable, "-m", "heli_control.launcher", "--mode", "lockstep", "--visualization", "--scenario", "external",
+        [sys.executable, "-m", "heli_control.tools.launch_sil", "--mode", "lockstep", "--visualization", "--scenario", "external",
          "--duration", str(DURATION_S), "--control-rate-hz", str(RATE_HZ), "--out", str(out), "--no-analysis"],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
     spec = {"pose": POSE_GOAL, "path": PATH_GOALS, "tol_m": TOL_M, "settle_s": SETTLE_S,
@@ -236,7 +236,7 @@ def _resolve(store, msgtype: str, fields: list[str]) -> str:
 
 def test_foxglove_layout_refers_to_what_the_bag_has(flight):
     from rosbags.rosbag2 import Reader
-    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
     layout = json.loads(LAYOUT.read_text())
     store = get_typestore(Stores.EMPTY)
     with Reader(flight["bag"]) as r:

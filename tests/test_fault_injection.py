@@ -7,24 +7,24 @@ from __future__ import annotations
 import json
 import math
 import os
+from pathlib import Path
 import re
 import signal
 import subprocess
 import sys
 import time
 import warnings
-from pathlib import Path
 
+from graph_run import assert_no_orphans, finish, rosbags_messages, wait_until_flying
 import numpy as np
 import pytest
-import yaml
-from graph_run import assert_no_orphans, finish, rosbags_messages, wait_until_flying
 from ros_env import isolated_env
+import yaml
 
-from heli_control.closed_loop import simulate
-from heli_control.config import RunConfig
-from heli_control.fault_study import FAULTS
-from heli_sim.faults import FaultConfig
+from heli_control.sim.config import RunConfig
+from heli_control.sim.engines import simulate
+from heli_control.sim.fault_catalogue import FAULTS
+from heli_sim.physics.faults import FaultConfig
 
 #: Realtime over DDS on a shared 2-core machine: a stall of another job (or a slow discovery) can lose
 #: the run whatever the code does; such a test is run once more before it counts as failed.
@@ -34,7 +34,7 @@ pytestmark = pytest.mark.timeout(600)
 
 
 def _launch(out: Path, *args: str, offset: int, faults: dict | None = None, record: bool = True):
-    cmd = [sys.executable, "-m", "heli_control.launcher", "--out", str(out), "--no-analysis", *args]
+    cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--out", str(out), "--no-analysis", *args]
     if not record:
         cmd.append("--no-record")
     if faults is not None:
@@ -126,7 +126,7 @@ def test_each_fault_over_dds(tmp_path, fault):
     assert json.loads(diag["faults"]) == FaultConfig.from_parameters(
         {f"faults.{k}": v for k, v in _short(fault).items()}).active()   # the fault is in the bag
     if fault == "gust_1_cos":   # the analysis of the bag alone shows the fault
-        from heli_control import analysis
+        from heli_control.recording import analysis
         report = analysis.analyze([out / "bag"], out / "analysis")
         text = (out / "analysis" / "report.md").read_text()
         assert "## Faults injected" in text and "| gust | one_minus_cos" in text, text[:2000]
@@ -157,7 +157,7 @@ ROGUE = r"""
 import math, sys, time, rclpy
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
-from heli_msgs_py import topics
+from heli_msgs_py.wire import topics
 
 rclpy.init()
 n = rclpy.create_node('rogue')
@@ -292,7 +292,7 @@ BAD_FILES = {
 @pytest.mark.parametrize("exe", [("heli_sim", "plant"), ("heli_control", "observer"), ("heli_control", "trajectory"),
                                  ("heli_control", "controller"), ("heli_control", "monitor")])
 def test_bad_parameter_file_stops_each_node_naming_file_key_and_reason(tmp_path, exe):
-    from heli_control.launcher import node_command
+    from heli_control.graph.processes import node_command
     for name, (text, needle) in BAD_FILES.items():
         f = tmp_path / f"{name}.yaml"
         f.write_text(text)

@@ -1,4 +1,4 @@
-"""Fault injection core (heli_sim.faults): each fault checked against its definition, and in the closed loop."""
+"""Fault injection core (heli_sim.physics.faults): each fault checked against its definition, and in the closed loop."""
 
 from __future__ import annotations
 
@@ -7,14 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from heli_control.closed_loop import simulate
-from heli_control.config import RunConfig
-from heli_control.fault_study import FAULTS, config_for
-from heli_msgs_py.param_file import ParameterError
-from heli_sim.faults import FaultConfig, FaultInjector, Gust, clamp_to_limits
-from heli_sim.model import HelicopterParams, derivatives, initial_state
-from heli_sim.plant_config import PlantConfig
-from heli_sim.safety import vehicle_lost
+from heli_control.sim.config import RunConfig
+from heli_control.sim.engines import simulate
+from heli_control.sim.fault_catalogue import FAULTS, config_for
+from heli_msgs_py.params.param_file import ParameterError
+from heli_sim.physics.faults import FaultConfig, FaultInjector, Gust, clamp_to_limits
+from heli_sim.physics.model import HelicopterParams, derivatives, initial_state
+from heli_sim.physics.plant_config import PlantConfig
+from heli_sim.physics.safety import vehicle_lost
 
 
 def faults(**kw) -> FaultConfig:
@@ -217,10 +217,11 @@ def test_violent_gust_ends_the_run_with_a_report_not_nan():
 
 
 # --- property: the validators never fail with anything but ParameterError -------------
-from hypothesis import given, settings, strategies as st  # noqa: E402
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st
 
-from heli_sim.faults import PARAMETER_NAMES  # noqa: E402
-from heli_sim.safety import command_problem  # noqa: E402
+from heli_sim.physics.faults import PARAMETER_NAMES  # noqa: E402
+from heli_sim.physics.safety import command_problem  # noqa: E402
 
 _values = st.one_of(st.none(), st.booleans(), st.integers(-10, 10), st.floats(allow_nan=True, allow_infinity=True),
                     st.text(max_size=8), st.lists(st.floats(allow_nan=True), max_size=13),
@@ -255,7 +256,7 @@ def test_command_check_refuses_exactly_the_non_finite_and_out_of_range(u):
 def _restart_run(outage_s: float, rejoin: bool, seed: int = 1):
     """Slalom at 200 Hz; the controller dies at 2 s, the plant holds trim (delta = 0) for ``outage_s``, and a
     fresh controller takes over (the observer goes on, its input model on trim, as the nodes do)."""
-    from heli_control.trajectories import Rejoin, rejoin_width_s
+    from heli_control.control.trajectories import Rejoin, rejoin_width_s
     cfg = RunConfig.from_files(seed=seed, duration_s=20.0, control_rate_hz=200.0)
     parts = cfg.build()
     plant, obs, ctrl = parts.plant, parts.observer, parts.controller
@@ -294,7 +295,12 @@ def test_restarted_controller_rejoins_under_the_disturbance():
 def test_rejoin_width_keeps_the_blend_within_its_acceleration():
     """The width from trajectories.rejoin_width_s scales the blend's acceleration to REJOIN_MAX_ACCEL_M_S2
     (checked by sampling the blended reference), and a short gap keeps the configured minimum."""
-    from heli_control.trajectories import REJOIN_MAX_ACCEL_M_S2, ReferenceSample, Rejoin, rejoin_width_s
+    from heli_control.control.trajectories import (
+        REJOIN_MAX_ACCEL_M_S2,
+        ReferenceSample,
+        Rejoin,
+        rejoin_width_s,
+    )
     hover = ReferenceSample(0.0, np.array([0.0, 0.0, -1.0]), np.zeros(3), np.zeros(3), 0.0, 0.0, 0.0)
     for gap, speed in ((30.0, 0.0), (0.0, 6.0), (20.0, 5.0), (0.5, 0.2)):
         state = np.zeros(12)

@@ -2,13 +2,13 @@
 
 import math
 
-import numpy as np
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+import numpy as np
+import pytest
 
-from heli_msgs_py import codecs, frames
-from heli_sim.model import rotation_matrix
+from heli_msgs_py.wire import codecs, frames
+from heli_sim.physics.model import rotation_matrix
 
 angles = st.tuples(st.floats(-1.5, 1.5), st.floats(-1.5, 1.5), st.floats(-math.pi, math.pi))
 vec3 = st.tuples(*[st.floats(-200, 200)] * 3)
@@ -160,9 +160,8 @@ def test_malformed_commands_raise_message_error_only(values, names):
 
 
 # --- the raw (CDR) odometry decoder equals the message decoder --------------------------
-from hypothesis import given, settings, strategies as st  # noqa: E402
-from rclpy.serialization import serialize_message  # noqa: E402
-
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st
 
 # (the CDR odometry decoder against the message decoder: tests/test_cdr.py)
 

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from heli_sim.disturbance import CompoundedDisturbance
-from heli_sim.integrator import HelicopterPlant, rk4_step
-from heli_sim.model import HelicopterParams, derivatives, initial_state
+from heli_sim.numerics.integrator import HelicopterPlant, rk4_step
+from heli_sim.physics.disturbance import CompoundedDisturbance
+from heli_sim.physics.model import HelicopterParams, derivatives, initial_state
 
 P = HelicopterParams()
 U = np.array([0.002, 0.0004, -0.0003, 0.001])

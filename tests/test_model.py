@@ -6,15 +6,26 @@ elementary rotations, never copied from the module's own output.
 
 import math
 
-import numpy as np
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+import numpy as np
+import pytest
 
-from heli_sim.disturbance import CompoundedDisturbance
-from heli_sim.integrator import HelicopterPlant
-from heli_sim.model import (ATT, POS, RATE, VEL, HelicopterParams, derivatives, euler_rate_matrix,
-                            gyroscopic, initial_state, rotation_matrix, skew)
+from heli_sim.numerics.integrator import HelicopterPlant
+from heli_sim.physics.disturbance import CompoundedDisturbance
+from heli_sim.physics.model import (
+    ATT,
+    POS,
+    RATE,
+    VEL,
+    HelicopterParams,
+    derivatives,
+    euler_rate_matrix,
+    gyroscopic,
+    initial_state,
+    rotation_matrix,
+    skew,
+)
 
 G = 9.81
 P = HelicopterParams()
@@ -244,7 +255,8 @@ def test_paper_initial_state():
 def test_scalar_derivatives_equal_matrix_forms():
     """derivatives() is written out in floats: it must equal (12)-(15) built from R (2), Π (3), A, B (9)-(10)."""
     import numpy as np
-    from heli_sim import model
+
+    from heli_sim.physics import model
     rng = np.random.default_rng(7)
     P = model.HelicopterParams()
     for _ in range(300):

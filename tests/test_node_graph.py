@@ -8,26 +8,26 @@ from __future__ import annotations
 
 import json
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
-import numpy as np
 from graph_run import assert_no_orphans, finish, wait_for_pids
-from ros_env import isolated_env
+import numpy as np
 import pytest
+from ros_env import isolated_env
 
-from heli_control.closed_loop import simulate
-from heli_control.config import RunConfig
+from heli_control.sim.config import RunConfig
+from heli_control.sim.engines import simulate
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 def _exe(pkg: str, name: str) -> list[str]:
     """The installed executable, where the launcher finds it (.venv/bin, or lib/<pkg>/ as colcon lays it out)."""
-    from heli_control.launcher import node_command
+    from heli_control.graph.processes import node_command
     return node_command(pkg, name)
 
 
@@ -36,7 +36,7 @@ def _env(offset: int) -> dict:
 
 
 def _launch(out: Path, *args: str, offset: int = 0) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "heli_control.launcher", "--out", str(out), *args]
+    cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--out", str(out), *args]
     if "--no-record" not in args and _launcher_supports("--no-record"):
         cmd.append("--no-record")
     return subprocess.Popen(cmd, env=_env(offset), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
@@ -44,7 +44,7 @@ def _launch(out: Path, *args: str, offset: int = 0) -> subprocess.Popen:
 
 
 def _launcher_supports(flag: str) -> bool:
-    from heli_control import launcher
+    from heli_control.tools import launch_sil as launcher
     return any(flag in a.option_strings for a in launcher.build_parser()._actions)
 
 
@@ -60,7 +60,7 @@ def _kill_once_flying(out: Path, node: str) -> None:
 
 
 def _offline(seed: int, duration: float) -> tuple[dict, np.ndarray]:
-    from heli_control.offline_cli import run_metrics
+    from heli_control.sim.run_files import run_metrics
     res = simulate(RunConfig.from_files(seed=seed, duration_s=duration))
     return run_metrics(res), res.x
 

@@ -4,8 +4,17 @@ import textwrap
 
 import pytest
 
-from heli_msgs_py.param_file import (ParameterError, as_bool, as_choice, as_float, as_int, as_vector,
-                                     check_unknown, load_parameter_file, merge_parameter_files)
+from heli_msgs_py.params.param_file import (
+    ParameterError,
+    as_bool,
+    as_choice,
+    as_float,
+    as_int,
+    as_vector,
+    check_unknown,
+    load_parameter_file,
+    merge_parameter_files,
+)
 
 
 def _write(tmp_path, name, text):

@@ -1,4 +1,4 @@
-"""The realtime plant's clock (heli_msgs_py.periodic_loop) and the launcher's scheduling choices."""
+"""The realtime plant's clock (heli_msgs_py.runtime.periodic_loop) and the launcher's scheduling choices."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import time
 
 import pytest
 
-from heli_control import launcher
-from heli_msgs_py.periodic_loop import PeriodicLoop
+from heli_control.graph import processes
+from heli_msgs_py.runtime.periodic_loop import PeriodicLoop
 
 
 def test_ticks_stay_on_the_absolute_grid_after_an_overrun():
@@ -57,37 +57,37 @@ def test_a_non_positive_period_is_refused():
 
 def test_scheduling_of_the_nodes():
     # the chain under SCHED_FIFO in both modes (the plant one level higher in realtime), the rest niced.
-    for exe in launcher.CRITICAL_PATH:
-        assert launcher.scheduling(exe, "realtime", 50) is not None
-        assert launcher.scheduling(exe, "lockstep", 50) is not None
-        assert launcher.scheduling(exe, "realtime", 0) is None
-    for exe in launcher.OFF_CRITICAL_PATH:
-        assert launcher.scheduling(exe, "lockstep", 50) is not None
-    assert launcher.scheduling("trajectory", "realtime", 50) is None   # its horizon feeds every command
-    assert launcher.realtime_priority_allowed(0) == 0
+    for exe in processes.CRITICAL_PATH:
+        assert processes.scheduling(exe, "realtime", 50) is not None
+        assert processes.scheduling(exe, "lockstep", 50) is not None
+        assert processes.scheduling(exe, "realtime", 0) is None
+    for exe in processes.OFF_CRITICAL_PATH:
+        assert processes.scheduling(exe, "lockstep", 50) is not None
+    assert processes.scheduling("trajectory", "realtime", 50) is None   # its horizon feeds every command
+    assert processes.realtime_priority_allowed(0) == 0
     with pytest.raises(SystemExit, match="1-99"):
-        launcher.realtime_priority_allowed(120)
+        processes.realtime_priority_allowed(120)
 
 
 @pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="Linux scheduling API")
 def test_the_chain_gets_its_priorities_in_a_child():
     import subprocess
     import sys
-    if launcher.realtime_priority_allowed(10) == 0:
+    if processes.realtime_priority_allowed(10) == 0:
         pytest.skip("SCHED_FIFO not permitted here")
     probe = [sys.executable, "-c", "import os; print(os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)"]
     for exe, mode, want in (("plant", "realtime", 11), ("plant", "lockstep", 10), ("controller", "realtime", 10),
                             ("recorder", "lockstep", 1)):
-        out = subprocess.run(probe, preexec_fn=launcher.scheduling(exe, mode, 10), capture_output=True, text=True)
+        out = subprocess.run(probe, preexec_fn=processes.scheduling(exe, mode, 10), capture_output=True, text=True)
         assert out.stdout.split() == [str(os.SCHED_FIFO), str(want)], (exe, mode, out.stdout, out.stderr)
     out = subprocess.run([sys.executable, "-c", "import os; print(os.nice(0))"],
-                         preexec_fn=launcher.scheduling("monitor", "lockstep", 10), capture_output=True, text=True)
-    assert int(out.stdout) == os.nice(0) + launcher.BACKGROUND_NICENESS
+                         preexec_fn=processes.scheduling("monitor", "lockstep", 10), capture_output=True, text=True)
+    assert int(out.stdout) == os.nice(0) + processes.BACKGROUND_NICENESS
 
 
 @pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="Linux scheduling API")
 def test_the_priority_probe_leaves_the_launcher_as_it_was():
     before = os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
-    got = launcher.realtime_priority_allowed(10)
+    got = processes.realtime_priority_allowed(10)
     assert got in (0, 10)
     assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == before

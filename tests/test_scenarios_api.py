@@ -1,15 +1,15 @@
 """More scenarios (step, circle, figure-eight, waypoints) and the Python API."""
 
 import math
-import re
 from pathlib import Path
+import re
 
 import numpy as np
 import pytest
 
-from heli_control import trajectories as T
 from heli_control.api import run
-from heli_msgs_py.param_file import ParameterError
+from heli_control.control import trajectories as T
+from heli_msgs_py.params.param_file import ParameterError
 
 REPO = Path(__file__).resolve().parents[1]
 MISSION = REPO / "ros2_ws/src/heli_control/config/mission_square.yaml"
@@ -80,8 +80,9 @@ def test_waypoints_file_errors_name_the_problem(tmp_path):
 
 
 def test_api_equals_the_command_line(tmp_path):
-    from heli_control.offline_cli import main
     import json
+
+    from heli_control.tools.offline_sim import main
     assert main(["--seed", "2", "--duration", "3", "--out", str(tmp_path / "cli"), "--quiet"]) == 0
     cli = json.loads((tmp_path / "cli" / "metrics.json").read_text())
     api = run(seed=2, duration_s=3.0)

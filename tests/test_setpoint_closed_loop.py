@@ -12,10 +12,10 @@ import bisect
 
 import numpy as np
 
-from heli_control.closed_loop import simulate
-from heli_control.config import RunConfig
-from heli_control.setpoint_planner import SetpointPlanner, Waypoint
-from heli_control.trajectories import Hover, Trajectory
+from heli_control.control.setpoint_planner import SetpointPlanner, Waypoint
+from heli_control.control.trajectories import Hover, Trajectory
+from heli_control.sim.config import RunConfig
+from heli_control.sim.engines import simulate
 
 RATE_HZ = 200.0
 

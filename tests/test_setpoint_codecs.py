@@ -1,4 +1,4 @@
-"""Decoding external setpoints (heli_msgs_py.codecs): ENU ``odom`` → core NED, and refusal of bad messages.
+"""Decoding external setpoints (heli_msgs_py.wire.codecs): ENU ``odom`` → core NED, and refusal of bad messages.
 
 Expected values are written independently in NED: east/north/up (x_E, y_N, z_U) is
 (y, x, -z) in NED, and an ENU heading ψ_E is π/2 - ψ_E in NED.
@@ -8,15 +8,16 @@ from __future__ import annotations
 
 import math
 
+from geometry_msgs.msg import PoseStamped, Transform, Twist
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from nav_msgs.msg import Path
 import numpy as np
 import pytest
-from geometry_msgs.msg import PoseStamped, Transform, Twist
-from hypothesis import HealthCheck, given, settings, strategies as st
-from nav_msgs.msg import Path
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from heli_msgs_py import codecs
-from heli_msgs_py.codecs import MessageError
+from heli_msgs_py.wire import codecs
+from heli_msgs_py.wire.codecs import MessageError
 
 
 def _pose(x, y, z, yaw_enu=0.0, frame="odom", q=None) -> PoseStamped:

@@ -1,4 +1,4 @@
-"""The external-setpoint planner (heli_control.setpoint_planner), against independent computations.
+"""The external-setpoint planner (heli_control.control.setpoint_planner), against independent computations.
 
 Continuity is checked against the previous plan's own derivatives and, numerically,
 by finite differences across t0; limits by dense sampling (4x the planner's own
@@ -9,14 +9,21 @@ from __future__ import annotations
 
 import math
 
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
 
-from heli_control.config import RunConfig
-from heli_control.setpoint_planner import (SetpointLimits, SetpointPlanner, Waypoint, plan, wrap_angle)
-from heli_control.trajectories import Hover, smooth_slalom
-from heli_msgs_py.param_file import ParameterError
+from heli_control.control.setpoint_planner import (
+    SetpointLimits,
+    SetpointPlanner,
+    Waypoint,
+    plan,
+    wrap_angle,
+)
+from heli_control.control.trajectories import Hover, smooth_slalom
+from heli_control.sim.config import RunConfig
+from heli_msgs_py.params.param_file import ParameterError
 
 LIM = SetpointLimits()
 REST = Hover((1.0, -2.0, -3.0), 0.3)
@@ -146,5 +153,5 @@ def test_limits_from_parameter_files(tmp_path):
 
 
 def _defaults():
-    from heli_control.config import default_parameter_files
+    from heli_control.sim.config import default_parameter_files
     return default_parameter_files()

@@ -12,9 +12,14 @@ import warnings
 import numpy as np
 import pytest
 
-from heli_control.super_twisting import (SignLaw, StaDifferentiator, SuperTwistingLaw, SuperTwistingObserver,
-                                         sqrt_unit, unit)
-
+from heli_control.control.super_twisting import (
+    SignLaw,
+    StaDifferentiator,
+    SuperTwistingLaw,
+    SuperTwistingObserver,
+    sqrt_unit,
+    unit,
+)
 
 # ---------------------------------------------------------------------------
 # unit vectors

@@ -5,8 +5,15 @@ import math
 import numpy as np
 import pytest
 
-from heli_control.trajectories import (MAX_ORDER, Hover, PaperSlalom, ReferenceSample, smooth_slalom,
-                                       smootherstep, waypoints)
+from heli_control.control.trajectories import (
+    MAX_ORDER,
+    Hover,
+    PaperSlalom,
+    ReferenceSample,
+    smooth_slalom,
+    smootherstep,
+    waypoints,
+)
 
 START = np.array([8.0, 2.0, 1.0, 0.2])  # P0 and ψ0 of Section 5
 WIDTH, START_BLEND = 2.0, 4.0
@@ -228,7 +235,7 @@ def test_sample_matches_derivatives(smooth):
 
 
 def _all_references():
-    from heli_control.config import RunConfig
+    from heli_control.sim.config import RunConfig
     base = RunConfig.from_files()
     out = []
     for scenario in ("slalom", "hover", "circle", "figure8", "step"):

@@ -1,9 +1,9 @@
 """ament_python package definition for heli_control (also pip-installable with -e)."""
 
-import os
 from glob import glob
+import os
 
-from setuptools import setup
+from setuptools import find_packages, setup
 
 package_name = 'heli_control'
 
@@ -20,7 +20,7 @@ def _rel_glob(pattern):
 setup(
     name=package_name,
     version='0.1.0',
-    packages=[package_name],
+    packages=find_packages(exclude=['test']),
     data_files=[
         ('share/ament_index/resource_index/packages',
             ['resource/' + package_name]),
@@ -35,17 +35,17 @@ setup(
     license='MIT',
     entry_points={
         'console_scripts': [
-            'offline_sim = heli_control.offline_cli:main',
-            'observer = heli_control.observer_node:main',
-            'trajectory = heli_control.trajectory_node:main',
-            'controller = heli_control.controller_node:main',
-            'monitor = heli_control.monitor_node:main',
-            'launch_sil = heli_control.launcher:main',
-            'recorder = heli_control.recorder_node:main',
-            'player = heli_control.player_node:main',
-            'heli_bag = heli_control.bag_io:main',
-            'heli_analyze = heli_control.analysis:main',
-            'visualization = heli_control.visualization_node:main',
+            'offline_sim = heli_control.tools.offline_sim:main',
+            'observer = heli_control.nodes.observer:main',
+            'trajectory = heli_control.nodes.trajectory:main',
+            'controller = heli_control.nodes.controller:main',
+            'monitor = heli_control.nodes.monitor:main',
+            'launch_sil = heli_control.tools.launch_sil:main',
+            'recorder = heli_control.nodes.recorder:main',
+            'player = heli_control.nodes.player:main',
+            'heli_bag = heli_control.tools.heli_bag:main',
+            'heli_analyze = heli_control.tools.heli_analyze:main',
+            'visualization = heli_control.nodes.visualization:main',
         ],
     },
 )

@@ -1,9 +1,9 @@
 """ament_python package definition for heli_msgs_py (also pip-installable with -e)."""
 
-import os
 from glob import glob
+import os
 
-from setuptools import setup
+from setuptools import find_packages, setup
 
 package_name = 'heli_msgs_py'
 
@@ -20,7 +20,7 @@ def _rel_glob(pattern):
 setup(
     name=package_name,
     version='0.1.0',
-    packages=[package_name],
+    packages=find_packages(exclude=['test']),
     data_files=[
         ('share/ament_index/resource_index/packages',
             ['resource/' + package_name]),

@@ -13,7 +13,7 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>python3-numba</exec_depend>  <!-- heli_sim.column_compiler (the compiled offline loop) -->
+  <exec_depend>python3-numba</exec_depend>  <!-- heli_sim.numerics.column_compiler (the compiled offline loop) -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -1,9 +1,9 @@
 """ament_python package definition for heli_sim (also pip-installable with -e)."""
 
-import os
 from glob import glob
+import os
 
-from setuptools import setup
+from setuptools import find_packages, setup
 
 package_name = 'heli_sim'
 
@@ -20,7 +20,7 @@ def _rel_glob(pattern):
 setup(
     name=package_name,
     version='0.1.0',
-    packages=[package_name],
+    packages=find_packages(exclude=['test']),
     data_files=[
         ('share/ament_index/resource_index/packages',
             ['resource/' + package_name]),
@@ -35,7 +35,7 @@ setup(
     license='MIT',
     entry_points={
         'console_scripts': [
-            'plant = heli_sim.plant_node:main',
+            'plant = heli_sim.nodes.plant:main',
         ],
     },
 )

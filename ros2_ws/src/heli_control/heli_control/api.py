@@ -16,11 +16,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
-from heli_control.campaign import run_campaign as campaign  # noqa: F401  (the campaign entry point)
-from heli_control.closed_loop import RunResult, simulate
-from heli_control.config import RunConfig, default_parameter_files
-from heli_control.offline_cli import run_metrics, write_outputs
-from heli_msgs_py.param_file import merge_parameter_files
+from heli_control.sim.campaign import run_campaign as campaign  # noqa: F401  (the campaign entry point)
+from heli_control.sim.config import RunConfig, default_parameter_files
+from heli_control.sim.engines import simulate
+from heli_control.sim.run_files import run_metrics, write_outputs
+from heli_control.sim.run_result import RunResult
 
 
 @dataclass
@@ -40,8 +40,7 @@ class Run:
 def make_config(params_files: Sequence[str | Path] = (), **overrides: Any) -> RunConfig:
     """RunConfig from the packages' YAML files, then ``params_files``, then keyword overrides
     (RunConfig field names: controller, variant, scenario, seed, duration_s, control_rate_hz, ...)."""
-    params = merge_parameter_files([*default_parameter_files(), *params_files])
-    return RunConfig.from_parameters(params, **overrides)
+    return RunConfig.from_files([*default_parameter_files(), *params_files], **overrides)
 
 
 def run(controller: str = "dobc", variant: str = "corrected", scenario: str = "slalom", seed: int = 0,

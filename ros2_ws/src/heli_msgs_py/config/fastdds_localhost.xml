@@ -6,7 +6,7 @@
   no built-in transports, no multicast. Discovery is unicast to 127.0.0.1 (initial peers, one port
   per participant id, up to 32 participants per domain on this host).
 
-  Used by default: scripts/_env.sh, tests/conftest.py and heli_control.launcher set
+  Used by default: scripts/_env.sh, tests/conftest.py and heli_control.tools.launch_sil set
       FASTRTPS_DEFAULT_PROFILES_FILE=<this file>      (the variable Fast DDS 2.x reads)
       ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT    (rmw leaves transports and discovery to this file)
   Not LOCALHOST: with LOCALHOST, rmw_fastrtps 8.4 adds its own SHM and UDPv4 transports to the

@@ -1,4 +1,4 @@
-# Fault injection (heli_sim/faults.py): all off by default. Read by the plant (which applies
+# Fault injection (heli_sim/physics/faults.py): all off by default. Read by the plant (which applies
 # them) and by every other node and the offline simulator (so analysis knows what was on).
 # Frames and units of the core: NED world, FRD body, m, m/s, rad, rad/s, m/s^2.
 # Lockstep: drops and delays are emulated at the plant with stamps on the control grid

@@ -1,0 +1,221 @@
+"""Super-twisting building blocks of Fang et al. (2015), discretised at a fixed period.
+
+* :class:`SuperTwistingLaw` — multivariable super-twisting control law (85);
+* :class:`SuperTwistingObserver` — the state-like observer (31)/(32) for one
+  channel group (V or Ω);
+* :class:`StaDifferentiator` — the super-twisting exact differentiator (89).
+
+All three are integrated with forward Euler at the period ``h`` they are called
+with (the control period), as a discrete-time controller would be. The unit
+vector s/‖s‖ and s/‖s‖^{1/2} are defined as 0 at s = 0, so nothing divides by
+zero and no NaN appears.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from heli_sim.numerics.columns import SCALAR
+
+
+def _norm(xp, s):
+    acc = s[0] * s[0]
+    for c in s[1:]:
+        acc = acc + c * c
+    return xp.sqrt(acc)
+
+
+def unit_columns(xp, s):
+    """s/‖s‖ over the columns of s, and 0 at s = 0 (the multivariable sign of (85))."""
+    n = _norm(xp, s)
+    pos = n > 0.0
+    inv = 1.0 / xp.where(pos, n, 1.0)
+    return [xp.where(pos, c * inv, 0.0 * c) for c in s]
+
+
+def sqrt_unit_columns(xp, s):
+    """s/‖s‖^{1/2} over the columns of s, and 0 at s = 0."""
+    n = _norm(xp, s)
+    pos = n > 0.0
+    inv = 1.0 / xp.sqrt(xp.where(pos, n, 1.0))
+    return [xp.where(pos, c * inv, 0.0 * c) for c in s]
+
+
+def unit(s: np.ndarray) -> np.ndarray:
+    """s/‖s‖, and 0 at s = 0 (the multivariable sign of (85))."""
+    return np.array(unit_columns(SCALAR, s.tolist()), dtype=float).reshape(np.shape(s))
+
+
+def sqrt_unit(s: np.ndarray) -> np.ndarray:
+    """s/‖s‖^{1/2}, and 0 at s = 0."""
+    return np.array(sqrt_unit_columns(SCALAR, s.tolist()), dtype=float).reshape(np.shape(s))
+
+
+class SuperTwistingLaw:
+    """Multivariable super-twisting law (85)::
+
+        v = -λ s/‖s‖^{1/2} - k_lin s + z,     ż = -α s/‖s‖
+
+    ``k_lin = 0`` is the paper's law; ``k_lin > 0`` restores the linear term of
+    the multivariable algorithm of ref. [23] (Nagesh & Edwards), which the paper
+    removed (Remark 3, third point).
+
+    Parameters
+    ----------
+    dim : int
+        Size m of s.
+    lam, alpha : float
+        λ and α of (85), > 0.
+    k_lin : float
+        Linear gain, >= 0 (1/s).
+    """
+
+    def __init__(self, dim: int, lam: float, alpha: float, k_lin: float = 0.0):
+        if not (lam > 0 and alpha > 0 and k_lin >= 0):
+            raise ValueError(f"super-twisting gains must be λ>0, α>0, k_lin>=0; got {lam}, {alpha}, {k_lin}")
+        self.dim, self.lam, self.alpha, self.k_lin = dim, lam, alpha, k_lin
+        self.state = self.initial_state(0.0)
+
+    def initial_state(self, zero):
+        """z = 0, as columns (``zero`` is 0.0 or a (N,) array of zeros)."""
+        return [zero] * self.dim
+
+    @property
+    def z(self) -> np.ndarray:
+        return np.array(self.state, dtype=float)
+
+    def reset(self) -> None:
+        self.state = self.initial_state(0.0)
+
+    def advance(self, xp, s, z, h):
+        """(v, z') of (85) for the columns s, integral state z, over one period h (forward Euler)."""
+        su = sqrt_unit_columns(xp, s)
+        un = unit_columns(xp, s)
+        v = [-self.lam * a - self.k_lin * si + zi for a, si, zi in zip(su, s, z)]
+        ha = h * self.alpha
+        return v, [zi - ha * b for zi, b in zip(z, un)]
+
+    def __call__(self, s: np.ndarray, h: float) -> np.ndarray:
+        """v for sliding variable ``s``; advances z by one period ``h``."""
+        v, self.state = self.advance(SCALAR, s.tolist(), self.state, h)
+        return np.array(v)
+
+
+class SignLaw:
+    """First-order sliding-mode reaching law v = -k sign(s) - k_lin s, component-wise (BSMC baseline).
+
+    ``k_lin = 0`` is the pure switching term; ``k_lin > 0`` is the classic
+    "constant plus proportional rate" reaching law.
+    """
+
+    def __init__(self, dim: int, k: float, k_lin: float = 0.0):
+        if not (k > 0 and k_lin >= 0):
+            raise ValueError(f"switching gains must be k>0, k_lin>=0; got {k}, {k_lin}")
+        self.dim, self.k, self.k_lin = dim, k, k_lin
+        self.state: list = []
+
+    def initial_state(self, zero):
+        return []
+
+    def reset(self) -> None:
+        pass
+
+    def advance(self, xp, s, z, h):
+        """(v, no state) of the sign law for the columns s."""
+        return [-self.k * xp.sign(si) - self.k_lin * si for si in s], z
+
+    def __call__(self, s: np.ndarray, h: float) -> np.ndarray:
+        return np.array(self.advance(SCALAR, s.tolist(), [], h)[0])
+
+
+class SuperTwistingObserver:
+    """State-like super-twisting observer (31)/(32) for ẋ = f(·) + d::
+
+        x̂̇ = f + d̂,   d̂ = λ e/‖e‖^{1/2} + z,   ż = α e/‖e‖,   e = x - x̂
+
+    Call :meth:`estimate` with each measurement, then :meth:`propagate` with the
+    nominal derivative f over the following period.
+    """
+
+    def __init__(self, dim: int, lam: float, alpha: float):
+        if not (lam > 0 and alpha > 0):
+            raise ValueError(f"observer gains must be > 0, got λ={lam}, α={alpha}")
+        self.dim, self.lam, self.alpha = dim, lam, alpha
+        self.x_hat: np.ndarray | None = None
+        self.z = np.zeros(dim)
+        self.e = np.zeros(dim)
+        self.d_hat = np.zeros(dim)
+
+    def estimate_columns(self, xp, x_meas, x_hat, z):
+        """(e, d̂) of (31)/(32) for the measured columns x_meas: e = x - x̂, d̂ = λ e/‖e‖^{1/2} + z."""
+        e = [a - b for a, b in zip(x_meas, x_hat)]
+        return e, [self.lam * a + zi for a, zi in zip(sqrt_unit_columns(xp, e), z)]
+
+    def propagate_columns(self, xp, f_nominal, x_hat, z, e, d_hat, h):
+        """(x̂', z') over one period h (forward Euler): x̂̇ = f + d̂, ż = α e/‖e‖."""
+        ha = h * self.alpha
+        return ([xh + h * (f + d) for xh, f, d in zip(x_hat, f_nominal, d_hat)],
+                [zi + ha * b for zi, b in zip(z, unit_columns(xp, e))])
+
+    def estimate(self, x_meas: np.ndarray) -> np.ndarray:
+        """d̂ at the time of ``x_meas``. The first call initialises x̂ = x."""
+        if self.x_hat is None:
+            self.x_hat = np.array(x_meas, dtype=float)
+        e, d_hat = self.estimate_columns(SCALAR, np.asarray(x_meas, dtype=float).tolist(), self.x_hat.tolist(),
+                                         self.z.tolist())
+        self.e, self.d_hat = np.array(e), np.array(d_hat)
+        return self.d_hat
+
+    def propagate(self, f_nominal: np.ndarray, h: float) -> None:
+        """Advance x̂ and z over one period with the last estimate (forward Euler)."""
+        if self.x_hat is None:
+            raise RuntimeError("propagate() before the first estimate()")
+        x_hat, z = self.propagate_columns(SCALAR, np.asarray(f_nominal, dtype=float).tolist(), self.x_hat.tolist(),
+                                          self.z.tolist(), self.e.tolist(), self.d_hat.tolist(), h)
+        self.x_hat, self.z = np.array(x_hat), np.array(z)
+
+
+class StaDifferentiator:
+    """Super-twisting exact differentiator (89), one per component of a vector signal::
+
+        x̂̇ = -k1 |x̂ - x|^{1/2} sign(x̂ - x) + v̂,    v̂̇ = -k2 sign(x̂ - x)
+
+    :meth:`__call__` takes the sample x(t_k) and returns v̂, the estimate of ẋ(t_k).
+    The first sample initialises x̂ = x and v̂ = 0.
+    """
+
+    def __init__(self, dim: int, k1: float, k2: float):
+        if not (k1 > 0 and k2 > 0):
+            raise ValueError(f"differentiator gains must be > 0, got k1={k1}, k2={k2}")
+        self.dim, self.k1, self.k2 = dim, k1, k2
+        self.state = None
+
+    def reset(self) -> None:
+        self.state = None
+
+    @property
+    def x_hat(self) -> np.ndarray | None:
+        return None if self.state is None else np.array(self.state[0], dtype=float)
+
+    @property
+    def v_hat(self) -> np.ndarray:
+        return np.zeros(self.dim) if self.state is None else np.array(self.state[1], dtype=float)
+
+    def advance(self, xp, x, state, h):
+        """(v̂, state') of (89) for the sample columns x; ``state`` = (x̂, v̂) columns, or None before the first."""
+        if state is None:
+            zero = [0.0 * c for c in x]
+            return zero, (list(x), zero)
+        x_hat, v_hat = state
+        k2h = h * self.k2
+        nx, nv = [], []
+        for xh, vh, xi in zip(x_hat, v_hat, x):
+            err = xh - xi
+            sgn = xp.sign(err)
+            nx.append(xh + h * (-self.k1 * xp.sqrt(xp.abs(err)) * sgn + vh))
+            nv.append(vh - k2h * sgn)
+        return nv, (nx, nv)
+
+    def __call__(self, x: np.ndarray, h: float) -> np.ndarray:
+        v, self.state = self.advance(SCALAR, np.asarray(x, dtype=float).tolist(), self.state, h)
+        return np.array(v, dtype=float)

@@ -1,0 +1,2 @@
+"""The node graph as operating-system processes: commands, scheduling, DDS environment,
+stopping."""

@@ -1,0 +1,148 @@
+"""``ros2 run heli_control player BAG`` (or ``heli_bag play BAG``): republish a bag onto its topics.
+
+Each recorded topic gets a publisher of its recorded type with the QoS its
+publishers offered (reliability and durability as recorded; history keep-last
+with at least ``--qos-depth``), and every message is published as the
+serialized bytes of the bag at its original log-time offset divided by
+``--rate``. ``/clock`` is one of the recorded topics, so nodes with
+``use_sim_time`` follow the recorded simulated time.
+
+Open-loop replay: ``--topics odometry command/actuators`` plays only what a
+fresh observer needs; ``--wait-for odometry --wait-for command/actuators``
+waits (up to ``--wait-timeout``) until each has a matched subscriber, so
+nothing is published into the void. ROS arguments after ``--ros-args``
+(remapping, e.g. ``-r /odometry:=/heli2/odometry``) go to rclpy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from heli_control.recording import bag_io
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="player", description="Republish a rosbag2 MCAP bag with its original timing.")
+    p.add_argument("bag", help="bag directory (or its .mcap file)")
+    p.add_argument("--rate", type=float, default=1.0, help="playback rate factor (2 = twice as fast)")
+    p.add_argument("--start-offset", type=float, default=0.0, metavar="S",
+                   help="skip the first S seconds of the bag (log time)")
+    p.add_argument("--loop", action="store_true", help="play again from the start when done (until Ctrl-C)")
+    p.add_argument("--topics", nargs="+", metavar="TOPIC",
+                   help="only these topics (absolute, or relative: 'odometry' matches '/odometry', '/ns/odometry')")
+    p.add_argument("--exclude", nargs="+", default=[], metavar="TOPIC", help="not these topics")
+    p.add_argument("--no-clock", action="store_true", help="do not republish the recorded /clock")
+    p.add_argument("--wait-for", action="append", default=[], metavar="TOPIC[:N]",
+                   help="before playing, wait until TOPIC has N (default 1) matched subscriptions (repeatable)")
+    p.add_argument("--wait-timeout", type=float, default=30.0, metavar="S", help="give up waiting after S seconds")
+    p.add_argument("--qos-depth", type=int, default=1000, help="minimum history depth of the publishers")
+    p.add_argument("--quiet", action="store_true")
+    return p
+
+
+def _matches(selector: str, topic: str) -> bool:
+    if selector.startswith("/"):
+        return topic == selector
+    return topic == "/" + selector or topic.endswith("/" + selector)
+
+
+def select_topics(available: list[str], topics: list[str] | None, exclude: list[str], no_clock: bool) -> list[str]:
+    chosen = [t for t in available if topics is None or any(_matches(s, t) for s in topics)]
+    if topics:
+        unknown = [s for s in topics if not any(_matches(s, t) for t in available)]
+        if unknown:
+            raise bag_io.BagError(f"topic(s) {', '.join(unknown)} not in the bag (it has {', '.join(available)})")
+    chosen = [t for t in chosen if not any(_matches(s, t) for s in exclude)]
+    if no_clock:
+        chosen = [t for t in chosen if not t.endswith("/clock")]
+    return chosen
+
+
+def play(args, node) -> int:
+    info = bag_io.topics_of(args.bag)
+    chosen = select_topics(sorted(info), args.topics, args.exclude, args.no_clock)
+    if not chosen:
+        raise bag_io.BagError("no topic to play")
+    pubs = {}
+    for t in chosen:
+        ti = info[t]
+        qos = bag_io.qos_from_dict(ti.qos[0] if ti.qos else {}, min_depth=args.qos_depth)
+        pubs[t] = node.create_publisher(bag_io.message_class(ti.msgtype), t, qos)
+    waits = []
+    for w in args.wait_for:
+        name, _, n = w.partition(":")
+        targets = [t for t in chosen if _matches(name, t)]
+        if not targets:
+            raise bag_io.BagError(f"--wait-for {name}: not a played topic ({', '.join(chosen)})")
+        waits += [(t, int(n or 1)) for t in targets]
+    deadline = time.monotonic() + args.wait_timeout
+    while any(pubs[t].get_subscription_count() < n for t, n in waits):
+        if time.monotonic() > deadline:
+            missing = [f"{t} ({pubs[t].get_subscription_count()}/{n})" for t, n in waits
+                       if pubs[t].get_subscription_count() < n]
+            raise bag_io.BagError(f"no subscriber within {args.wait_timeout:g} s on: {', '.join(missing)}")
+        time.sleep(0.01)
+    if not args.quiet:
+        print(f"playing {len(chosen)} topic(s) of {args.bag} at rate {args.rate:g}: {', '.join(chosen)}",
+              file=sys.stderr)
+    total = 0
+    while True:
+        t_bag0 = None
+        wall0 = time.monotonic()
+        n = 0
+        for topic, _, msg in bag_io.iter_messages(args.bag, chosen):
+            if t_bag0 is None:
+                t_bag0 = msg.log_time + int(args.start_offset * 1e9)
+            if msg.log_time < t_bag0:
+                continue
+            due = wall0 + (msg.log_time - t_bag0) * 1e-9 / args.rate
+            delay = due - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            pubs[topic].publish(msg.data)
+            n += 1
+        total += n
+        if not args.loop or n == 0:
+            break
+    from rclpy.duration import Duration
+    for p in pubs.values():  # let reliable subscribers get the tail before we go
+        try:
+            p.wait_for_all_acked(Duration(seconds=5.0))
+        except Exception:
+            pass
+    if not args.quiet:
+        print(f"published {total} messages in {time.monotonic() - wall0:.2f} s", file=sys.stderr)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    import rclpy
+    argv = list(sys.argv[1:] if argv is None else argv)
+    mine, ros = argv, []
+    if "--ros-args" in argv:
+        i = argv.index("--ros-args")
+        j = argv.index("--", i) if "--" in argv[i:] else len(argv)
+        mine, ros = argv[:i] + argv[j + 1:], argv[i:j]
+    args = build_parser().parse_args(mine)
+    if not args.rate > 0:
+        print("player: error: --rate must be > 0", file=sys.stderr)
+        return 2
+    rclpy.init(args=["player", *ros])
+    node = rclpy.create_node("player")
+    try:
+        return play(args, node)
+    except bag_io.BagError as exc:
+        print(f"player: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

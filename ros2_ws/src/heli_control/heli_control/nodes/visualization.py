@@ -1,0 +1,154 @@
+"""``ros2 run heli_control visualization``: visualization_msgs/MarkerArray of the flight, for RViz and Foxglove.
+
+On ``visualization/markers``, frame ``odom`` (ENU), stamped with the odometry
+time it shows, every ``visualization.period_s`` of simulated time (counted on
+odometry stamps, so lockstep and realtime alike, and a bag replays it as flown):
+
+* ``vehicle`` — an arrow along the body x axis and a box at the vehicle's pose;
+* ``flown_path`` — LINE_STRIP of the positions at the publication times
+  (the newest ``visualization.max_path_points``);
+* ``reference_path`` — LINE_STRIP of the reference positions, likewise;
+* ``goals`` — SPHERE_LIST of the goals of the last accepted external setpoint
+  (from ``setpoint/status``).
+
+A thin node: the markers are built by :func:`build_markers` from plain arrays.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+import json
+
+from geometry_msgs.msg import Point
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+import rclpy
+from rclpy.node import Node
+from std_msgs.msg import ColorRGBA, String
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+from visualization_msgs.msg import Marker, MarkerArray
+
+from heli_control.control.trajectories import reference_at
+from heli_control.nodes.common import declare_run_parameters
+from heli_msgs_py.params.param_file import ParameterError
+from heli_msgs_py.runtime.node_runtime import run_node
+from heli_msgs_py.wire import codecs, frames, topics
+
+COLORS = {"vehicle": (0.1, 0.4, 1.0, 1.0), "flown_path": (0.1, 0.8, 0.2, 1.0),
+          "reference_path": (1.0, 0.2, 0.2, 0.8), "goals": (1.0, 0.85, 0.0, 0.9)}
+
+
+def _color(name: str) -> ColorRGBA:
+    r, g, b, a = COLORS[name]
+    return ColorRGBA(r=r, g=g, b=b, a=a)
+
+
+def _points(xyz) -> list[Point]:
+    return [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in xyz]
+
+
+def build_markers(stamp_ns: int, pos_enu, quat_xyzw, flown_enu, reference_enu, goals_enu,
+                  frame: str = topics.WORLD_FRAME) -> MarkerArray:
+    """The MarkerArray of one instant (positions ENU, m)."""
+    stamp = codecs.stamp_from_ns(stamp_ns)
+    out = MarkerArray()
+
+    def marker(ns: str, mid: int, mtype: int) -> Marker:
+        m = Marker()
+        m.header.frame_id, m.header.stamp = frame, stamp
+        m.ns, m.id, m.type, m.action = ns, mid, mtype, Marker.ADD
+        m.pose.orientation.w = 1.0
+        m.color = _color(ns.split("/")[0])
+        return m
+
+    for mid, (mtype, scale) in enumerate(((Marker.ARROW, (1.0, 0.12, 0.12)), (Marker.CUBE, (0.6, 0.25, 0.25)))):
+        m = marker("vehicle", mid, mtype)
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in pos_enu)
+        o = m.pose.orientation
+        o.x, o.y, o.z, o.w = (float(c) for c in quat_xyzw)
+        m.scale.x, m.scale.y, m.scale.z = scale
+        out.markers.append(m)
+    for ns, pts in (("flown_path", flown_enu), ("reference_path", reference_enu)):
+        if len(pts) >= 2:  # a LINE_STRIP needs two points
+            m = marker(ns, 0, Marker.LINE_STRIP)
+            m.scale.x = 0.05
+            m.points = _points(pts)
+            out.markers.append(m)
+    if len(goals_enu):
+        m = marker("goals", 0, Marker.SPHERE_LIST)
+        m.scale.x = m.scale.y = m.scale.z = 0.3
+        m.points = _points(goals_enu)
+        out.markers.append(m)
+    return out
+
+
+class VisualizationNode(Node):
+    def __init__(self):
+        super().__init__("visualization")
+        self.cfg, self.timing, _ = declare_run_parameters(self)
+        self.declare_parameter("visualization.period_s", 0.1, ParameterDescriptor(
+            description="simulated time between two MarkerArrays (s)", read_only=True))
+        self.declare_parameter("visualization.max_path_points", 2000, ParameterDescriptor(
+            description="newest points kept in each path LINE_STRIP", read_only=True))
+        period = self.get_parameter("visualization.period_s").value
+        keep = self.get_parameter("visualization.max_path_points").value
+        if not isinstance(period, float) or not period > 0:
+            raise ParameterError(f"parameter 'visualization.period_s': must be > 0, got {period!r}")
+        if not isinstance(keep, int) or keep < 2:
+            raise ParameterError(f"parameter 'visualization.max_path_points': must be >= 2, got {keep!r}")
+        self.period_ns = int(round(period * 1e9))
+        qos = topics.data_qos(self.timing.mode)
+        self.pub = self.create_publisher(MarkerArray, topics.MARKERS, qos)
+        self.create_subscription(Odometry, topics.ODOMETRY, self._on_odometry, qos, raw=True)
+        self.create_subscription(MultiDOFJointTrajectory, topics.REFERENCE, self._on_reference, qos, raw=True)
+        self.create_subscription(String, topics.SETPOINT_STATUS, self._on_status, topics.STATUS_QOS)
+        self.flown: deque = deque(maxlen=keep)
+        self.reference: deque = deque(maxlen=keep)
+        self.latest_reference = None
+        self.goals: list = []
+        self.next_ns = 0
+        self.published = 0
+        self.get_logger().info(f"visualization up: markers on {self.resolve_topic_name(topics.MARKERS)} every {period:g} s (sim)")
+
+    def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
+        try:
+            samples = codecs.decode_reference(msg)
+        except codecs.MessageError:
+            return
+        self.latest_reference = samples   # lockstep: a chunk ahead of the odometry; the marker takes its stamp's point
+
+    def _on_status(self, msg: String) -> None:
+        try:
+            doc = json.loads(msg.data)
+        except ValueError:
+            return
+        if doc.get("state") == "planned" and isinstance(doc.get("goals_enu"), list):
+            self.goals = doc["goals_enu"]
+
+    def _on_odometry(self, msg: bytes) -> None:  # raw: codecs.decode_odometry_cdr
+        try:
+            stamp = codecs.odometry_stamp(msg)
+        except codecs.MessageError:
+            return
+        if stamp < self.next_ns:  # most samples: only the stamp is read
+            return
+        try:
+            _, x = codecs.decode_odometry_any(msg)
+        except codecs.MessageError:
+            return
+        self.next_ns = stamp + self.period_ns
+        pos, q, _, _ = frames.state_to_wire(x)
+        self.flown.append(pos)
+        if self.latest_reference is not None:
+            self.reference.append(frames.ned_to_enu(reference_at(self.latest_reference, stamp)[0:3]))
+        if rclpy.ok():
+            self.pub.publish(build_markers(stamp, pos, q, list(self.flown), list(self.reference), self.goals))
+            self.published += 1
+
+
+def main(args=None) -> int:
+    return run_node(VisualizationNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

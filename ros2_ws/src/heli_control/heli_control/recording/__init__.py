@@ -1,0 +1,2 @@
+"""heli_control.recording: rosbag2 MCAP bags (format, writing, reading, repair), a run rebuilt
+from recorded samples, and the analysis and figures made from bags."""

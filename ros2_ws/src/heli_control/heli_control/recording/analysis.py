@@ -1,0 +1,434 @@
+"""``scripts/analyze.sh BAG [BAG2 ...] --out DIR``: metrics, figures and a report from bags alone.
+
+For each bag it decodes the recorded messages (the stack's own codecs on the
+stack's message types), takes the run's parameters from the recorded
+``run/params`` topic (else the bag's ``heli_sil`` MCAP metadata record, else
+``run_params.yaml`` beside the bag), and rebuilds the run's time series the way
+the run monitor does: one row per odometry stamp that has its command and true
+disturbance, the controller's reference recomputed from the first state, the
+same end conditions. The metrics are :func:`heli_control.tools.offline_sim.run_metrics`
+of those series (the keys of metrics.json).
+
+Timing, from the bag's log times (DDS reception, recorder's system clock),
+publish times (DDS source timestamps, publisher's system clock) and header
+stamps (simulated time):
+
+* per topic: messages, achieved rate (wall and simulated), inter-arrival gaps
+  (median, p99, max, count of gaps > 3x the median), stamps missing on the
+  control grid, transport latency (log - publish time), and "stamp lag":
+  log time - header stamp, relative to the first odometry sample (how far
+  behind the simulated clock, aligned at t = 0, each message arrived);
+* per sample: odometry(t_k) to the first message stamped t_k on each of
+  reference, estimate, command: the graph's hop latencies as the recorder saw them.
+
+Writes DIR/report.md, DIR/fig3_position.png ... fig6_disturbance.png (paper
+Figures 3-6, one curve per bag), DIR/metrics_<label>.json and
+DIR/timing_<label>.json.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import json
+from pathlib import Path
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from heli_control.recording import bag_io
+from heli_control.recording.run_record import NoCompleteSample, rebuild_run
+from heli_control.sim.config import RunConfig, default_parameter_files
+from heli_control.sim.run_files import run_metrics
+from heli_control.sim.run_result import RunResult
+from heli_msgs_py.params.param_file import merge_parameter_files
+from heli_msgs_py.wire import codecs, topics
+
+RUN_PARAMS = "run/params"
+#: Topics whose messages are stamped with the odometry sample they answer.
+#: Topics stamped with the odometry sample they answer. Not the reference: it is a horizon of future
+#: points (chunks ahead in lockstep, a rolling horizon in realtime), published ahead of the odometry.
+ANSWERS = (topics.DISTURBANCE_ESTIMATE, topics.COMMAND, topics.DISTURBANCE_TRUE)
+
+
+@dataclass
+class TopicTimes:
+    """Per-message times of one topic (ns): log, publish, header stamp (None where there is none)."""
+
+    log: list[int] = field(default_factory=list)
+    pub: list[int] = field(default_factory=list)
+    stamp: list[int | None] = field(default_factory=list)
+
+
+@dataclass
+class BagRun:
+    """One bag read back: its parameters, configuration and the run rebuilt from its messages."""
+
+    path: Path
+    label: str
+    params: dict[str, Any]
+    cfg: RunConfig
+    mode: str
+    namespace: str
+    result: RunResult
+    metrics: dict[str, Any]
+    times: dict[str, TopicTimes]
+    ref_rx: np.ndarray          # (n, 12) reference as received on the wire, at result.t (NaN where missing)
+    timing: dict[str, Any] = field(default_factory=dict)
+    decode_errors: dict[str, int] = field(default_factory=dict)
+
+
+@dataclass
+class Analysis:
+    """What :func:`analyze` wrote: the runs it read, the report, the figures, and how long it took."""
+
+    runs: list[BagRun]
+    report: Path
+    figures: list[Path]
+    seconds: float
+
+
+# --------------------------------------------------------------------------
+# Decoding
+
+def _topic_name(namespace: str, rel: str) -> str:
+    if rel.startswith("/"):
+        return rel
+    return (namespace.rstrip("/") + "/" + rel) if namespace.strip("/") else "/" + rel
+
+
+def _find(available, namespace: str, rel: str) -> str | None:
+    want = _topic_name(namespace, rel)
+    if want in available:
+        return want
+    if rel == topics.CLOCK:  # remapped per vehicle by the launcher
+        alt = _topic_name(namespace, "clock")
+        if alt in available:
+            return alt
+    cands = [t for t in available if t.endswith("/" + rel.lstrip("/"))]
+    return cands[0] if len(cands) == 1 else None
+
+
+def _params_from(bag: Path, first_run_params: str | None) -> tuple[dict, str]:
+    """(flattened parameters, namespace) of the recorded run."""
+    if first_run_params:
+        info = json.loads(first_run_params)
+        return info["parameters"], info.get("namespace", "/")
+    meta = bag_io.run_metadata(bag)
+    if "run_params" in meta:
+        return json.loads(meta["run_params"]), meta.get("namespace", "/")
+    side = Path(bag).parent / "run_params.yaml"
+    if side.is_file():
+        return merge_parameter_files([*default_parameter_files(), side]), "/"
+    raise bag_io.BagError(f"{bag}: no run parameters (no run/params topic, no heli_sil metadata, "
+                          f"no run_params.yaml beside it)")
+
+
+def load_bag(bag: str | Path, label: str | None = None) -> BagRun:
+    """Decode a bag and rebuild the run's series and metrics from its messages alone."""
+    from rclpy.serialization import deserialize_message
+
+    bag = Path(bag)
+    info = bag_io.topics_of(bag)
+    # run/params first (one message): it says the namespace.
+    rp_topic = next((t for t in info if t.endswith("/" + RUN_PARAMS)), None)
+    rp = None
+    if rp_topic:
+        from std_msgs.msg import String
+        for _, _, m in bag_io.iter_messages(bag, [rp_topic]):
+            rp = deserialize_message(m.data, String).data
+            break
+    params, namespace = _params_from(bag, rp)
+    cfg = RunConfig.from_parameters(params)
+    mode = str(params.get("timing.mode", "lockstep"))
+    names = {rel: _find(info, namespace, rel) for rel in
+             (topics.ODOMETRY, topics.ODOMETRY_TRUE, topics.COMMAND, topics.DISTURBANCE_TRUE, topics.DISTURBANCE_ESTIMATE,
+              topics.REFERENCE, topics.PLANT_STATUS, topics.CONTROLLER_STATUS, topics.CLOCK)}
+    if names[topics.ODOMETRY] is None or names[topics.COMMAND] is None:
+        raise bag_io.BagError(f"{bag}: no odometry/command topics (it has {', '.join(sorted(info))})")
+    by_topic = {v: k for k, v in names.items() if v is not None}
+    classes = {t: bag_io.message_class(ti.msgtype) for t, ti in info.items()}
+    x: dict[int, np.ndarray] = {}
+    u: dict[int, np.ndarray] = {}
+    d_true: dict[int, np.ndarray] = {}
+    d_hat: dict[int, np.ndarray] = {}
+    ref_rx: dict[int, np.ndarray] = {}
+    plant_final = None
+    controller_status: dict = {}
+    times: dict[str, TopicTimes] = {t: TopicTimes() for t in info}
+    errors: dict[str, int] = {}
+    timing_only = {t for t, ti in info.items() if ti.msgtype == "std_msgs/msg/Float64MultiArray"}
+    for topic, _, m in bag_io.iter_messages(bag, log_time_order=False):  # reception order per topic
+        tt = times[topic]
+        tt.log.append(m.log_time)
+        tt.pub.append(m.publish_time)
+        if topic in timing_only:
+            tt.stamp.append(None)
+            continue
+        rel = by_topic.get(topic)
+        msg = deserialize_message(m.data, classes[topic])
+        stamp = None
+        try:
+            if rel in (topics.ODOMETRY, topics.ODOMETRY_TRUE):
+                stamp, v = codecs.decode_odometry(msg)
+                # With sensor faults the bag has the truth too: metrics on it, not on what the sensors gave.
+                if rel == topics.ODOMETRY_TRUE or names[topics.ODOMETRY_TRUE] is None:
+                    x[stamp] = v
+            elif rel == topics.COMMAND:
+                stamp, v = codecs.decode_command(msg)
+                u[stamp] = v
+            elif rel == topics.DISTURBANCE_TRUE:
+                stamp, v = codecs.decode_disturbance(msg)
+                d_true[stamp] = v
+            elif rel == topics.DISTURBANCE_ESTIMATE:
+                stamp, v = codecs.decode_disturbance(msg)
+                d_hat[stamp] = v
+            elif rel == topics.REFERENCE:
+                stamp = codecs.ns_from_stamp(msg.header.stamp)
+                for s, a in codecs.decode_reference(msg):
+                    ref_rx.setdefault(s, a)
+            elif rel == topics.CLOCK:
+                stamp = codecs.ns_from_stamp(msg.clock)
+            elif rel == topics.PLANT_STATUS:
+                st = json.loads(msg.data)
+                if st.get("state") in topics.PLANT_FINAL_STATES:
+                    plant_final = st
+            elif rel == topics.CONTROLLER_STATUS:
+                controller_status = json.loads(msg.data)
+            elif hasattr(msg, "header"):
+                stamp = codecs.ns_from_stamp(msg.header.stamp)
+        except (codecs.MessageError, ValueError) as exc:
+            errors[topic] = errors.get(topic, 0) + 1
+            if errors[topic] == 1:
+                print(f"warning: {topic}: message not used: {exc}", file=sys.stderr)
+        tt.stamp.append(stamp)
+    odom_log = times[names[topics.ODOMETRY]].log
+    wall = (odom_log[-1] - odom_log[0]) * 1e-9 if len(odom_log) > 1 else 0.0
+    try:
+        result, extra = rebuild_run(cfg, mode, x, u, d_true, d_hat, plant_final, controller_status, wall)
+    except NoCompleteSample as exc:
+        raise bag_io.BagError(f"{exc} in {bag}") from exc
+    metrics = run_metrics(result, mode)
+    metrics.update(extra)
+    rx = np.array([ref_rx.get(s, np.full(12, np.nan)) for s in _stamps_of(result, cfg)]).reshape(-1, 12)
+    run = BagRun(bag, label or "", params, cfg, mode, namespace, result, metrics, times, rx, decode_errors=errors)
+    run.timing = timing_analysis(run, names)
+    return run
+
+
+def _stamps_of(result: RunResult, cfg: RunConfig) -> list[int]:
+    period = cfg.control_period_ns
+    return [int(round(t * 1e9 / period)) * period for t in result.t]
+
+
+# --------------------------------------------------------------------------
+# Timing
+
+def _stats_ms(v: np.ndarray) -> dict | None:
+    if v.size == 0:
+        return None
+    return {"median": float(np.median(v)), "p99": float(np.percentile(v, 99)), "max": float(np.max(v)),
+            "mean": float(np.mean(v))}
+
+
+def timing_analysis(run: BagRun, names: dict[str, str | None]) -> dict[str, Any]:
+    period = run.cfg.control_period_ns
+    odom = names.get(topics.ODOMETRY)
+    ot = run.times[odom]
+    o_st = [(s, lg) for s, lg in zip(ot.stamp, ot.log) if s is not None]
+    offset = min(o_st)[1] - min(o_st)[0] if o_st else None
+    odom_log = {}
+    for s, lg in o_st:
+        odom_log.setdefault(s, lg)
+    per_topic = {}
+    for topic, tt in sorted(run.times.items()):
+        log = np.asarray(tt.log, dtype=np.int64)
+        order = np.argsort(log, kind="stable")
+        log = log[order]
+        pub = np.asarray(tt.pub, dtype=np.int64)[order]
+        d: dict[str, Any] = {"messages": int(log.size)}
+        if log.size > 1:
+            span = (log[-1] - log[0]) * 1e-9
+            gaps = np.diff(log) * 1e-6
+            med = float(np.median(gaps))
+            d.update({"wall_span_s": span, "rate_hz": (log.size - 1) / span if span > 0 else None,
+                      "gap_ms": _stats_ms(gaps), "gaps_over_3x_median": int(np.sum(gaps > 3 * med)) if med > 0 else 0})
+        d["transport_latency_ms"] = _stats_ms((log - pub) * 1e-6)
+        st = np.array([s for s in tt.stamp if s is not None], dtype=np.int64)
+        if st.size > 1:
+            sst = np.unique(st)
+            sim_span = (sst[-1] - sst[0]) * 1e-9
+            d["sim_span_s"] = sim_span
+            d["sim_rate_hz"] = (sst.size - 1) / sim_span if sim_span > 0 else None
+            on_grid = bool(np.all(sst % period == 0))
+            horizon = topic == names.get(topics.REFERENCE)
+            if on_grid and not horizon:
+                d["stamps_missing"] = int((sst[-1] - sst[0]) // period + 1 - sst.size)
+            lg_st = np.array([lg for s, lg in zip(tt.stamp, tt.log) if s is not None], dtype=np.int64)
+            if offset is not None:
+                d["stamp_lag_ms"] = _stats_ms((lg_st - st - offset) * 1e-6)
+        per_topic[topic] = d
+    hops = {}
+    for rel in ANSWERS:
+        t = names.get(rel)
+        if t is None or t == odom:
+            continue
+        tt = run.times[t]
+        first: dict[int, int] = {}  # first arrival per stamp (a realtime horizon repeats its stamp)
+        for s, lg in zip(tt.stamp, tt.log):
+            if s is not None and s in odom_log and (s not in first or lg < first[s]):
+                first[s] = lg
+        lat = [lg - odom_log[s] for s, lg in first.items()]
+        hops[f"odometry -> {rel}"] = _stats_ms(np.asarray(lat, dtype=float) * 1e-6)
+    out = {"per_topic": per_topic, "odometry_to": hops}
+    if len(ot.log) > 1 and len(run.result.t) > 1:
+        wall = (max(ot.log) - min(ot.log)) * 1e-9
+        out["real_time_factor"] = float(run.result.t[-1] - run.result.t[0]) / wall if wall > 0 else None
+    return out
+
+
+# --------------------------------------------------------------------------
+# Report
+
+_METRIC_ROWS = [
+    ("rms_pos_error_m", "position RMS error (m)"),
+    ("rms_pos_error_vs_paper_m", "position RMS error vs eq. (95) (m)"),
+    ("max_pos_error_m", "max position error (m)"),
+    ("final_pos_error_m", "final position error (m)"),
+    ("rms_yaw_error_rad", "yaw RMS error (rad)"),
+    ("max_abs_roll_rad", "max \\|roll\\| (rad)"),
+    ("max_abs_pitch_rad", "max \\|pitch\\| (rad)"),
+    ("control_total_variation.col", "total variation δ_col (rad)"),
+    ("control_total_variation.lon", "total variation δ_lon (rad)"),
+    ("control_total_variation.lat", "total variation δ_lat (rad)"),
+    ("control_total_variation.ped", "total variation δ_ped (rad)"),
+    ("max_abs_control.col", "max \\|δ_col\\| (rad)"),
+    ("max_abs_control.lon", "max \\|δ_lon\\| (rad)"),
+    ("max_abs_control.lat", "max \\|δ_lat\\| (rad)"),
+    ("max_abs_control.ped", "max \\|δ_ped\\| (rad)"),
+    ("observer_rms_error.dV", "observer RMS error d_V (m/s²)"),
+    ("observer_rms_error.dOmega", "observer RMS error d_Ω (rad/s²)"),
+    ("t_end_s", "simulated time (s)"),
+    ("samples_recorded", "samples"),
+    ("real_time_factor", "real-time factor (bag)"),
+]
+
+
+def _get(d: dict, dotted: str):
+    for k in dotted.split("."):
+        if not isinstance(d, dict) or k not in d:
+            return None
+        d = d[k]
+    return d
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "n/a"
+    if isinstance(v, bool):
+        return str(v)
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def _stat(d: dict | None, key: str = "median") -> str:
+    return "n/a" if not d else f"{d[key]:.3g}"
+
+
+def write_report(runs: list[BagRun], out: Path, figures: list[Path], seconds: float) -> Path:
+    lines = ["# Run analysis", "",
+             f"Computed from the bag(s) alone by `scripts/analyze.sh` ({seconds:.1f} s). "
+             "Frames and units are the paper's: NED world, FRD body, SI units, angles in rad "
+             "(figures in degrees where marked).", "",
+             "| bag | controller | variant | mode | scenario | seed | end |", "|---|---|---|---|---|---|---|"]
+    for r in runs:
+        m = r.metrics
+        lines.append(f"| {r.label} (`{r.path}`) | {m['controller']} | {m['variant']} | {m['mode']} | {m['scenario']} "
+                     f"| {m['seed']} | {m['end_reason']} |")
+    faulty = [r for r in runs if (r.metrics.get("faults") or {}).get("active")]
+    if faulty:
+        # What was injected (heli_sim/physics/faults.py), as the plant reported it in the bag.
+        lines += ["", "## Faults injected", "", "| bag | fault | what | odometry dropped | commands dropped | "
+                  "commands clamped |", "|---|---|---|---|---|---|"]
+        for r in faulty:
+            f = r.metrics["faults"]
+            for name, what in f["active"].items():
+                lines.append(f"| {r.label} | {name} | {what} | {f.get('odometry_dropped')} | "
+                             f"{f.get('commands_dropped')} | {f.get('commands_clamped') or '-'} |")
+    lines += ["", "## Metrics", "", f"Errors over t ≥ {runs[0].cfg.metrics_from_s:g} s "
+              "(the keys of metrics.json; per bag also in `metrics_<label>.json`).", "",
+              "| metric | " + " | ".join(r.label for r in runs) + " |",
+              "|---|" + "---|" * len(runs)]
+    for key, desc in _METRIC_ROWS:
+        vals = [(r.timing.get("real_time_factor") if key == "real_time_factor" else _get(r.metrics, key))
+                for r in runs]
+        lines.append(f"| {desc} | " + " | ".join(_fmt(v) for v in vals) + " |")
+    lines += ["", "## Figures", ""]
+    captions = {"fig3": "Figure 3: position tracking", "fig4": "Figure 4: Euler angles",
+                "fig5": "Figure 5: control inputs", "fig6": "Figure 6: estimated and true disturbances"}
+    for f in figures:
+        cap = captions.get(f.name[:4], f.stem)
+        lines += [f"### {cap}", "", f"![{cap}]({f.name})", ""]
+    lines += ["## Timing", "",
+              "Log time = DDS reception at the recorder, publish time = DDS source timestamp (same host clock); "
+              "stamps are simulated time. *Stamp lag*: log time − header stamp, aligned at the first odometry "
+              "sample (in lockstep it grows with the real-time factor). Gaps and latencies in ms "
+              "(median / p99 / max).", ""]
+    for r in runs:
+        tm = r.timing
+        lines += [f"### {r.label}", "",
+                  f"Real-time factor {_fmt(tm.get('real_time_factor'))}.", "",
+                  "| topic | msgs | rate (Hz, wall) | rate (Hz, sim) | gap ms med/p99/max | gaps > 3×med "
+                  "| stamps missing | transport ms med/p99/max | stamp lag ms med/max |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for t, d in tm["per_topic"].items():
+            g, tl, sl = d.get("gap_ms"), d.get("transport_latency_ms"), d.get("stamp_lag_ms")
+            lines.append(
+                f"| `{t}` | {d['messages']} | {_fmt(d.get('rate_hz'))} | {_fmt(d.get('sim_rate_hz'))} "
+                f"| {_stat(g)} / {_stat(g, 'p99')} / {_stat(g, 'max')} | {d.get('gaps_over_3x_median', 'n/a')} "
+                f"| {d.get('stamps_missing', 'n/a')} | {_stat(tl)} / {_stat(tl, 'p99')} / {_stat(tl, 'max')} "
+                f"| {_stat(sl)} / {_stat(sl, 'max')} |")
+        lines += ["", "| hop (same stamp) | median ms | p99 ms | max ms |", "|---|---|---|---|"]
+        for hop, s in tm["odometry_to"].items():
+            lines.append(f"| {hop} | {_stat(s)} | {_stat(s, 'p99')} | {_stat(s, 'max')} |")
+        if r.decode_errors:
+            lines += ["", "Messages that could not be used: " +
+                      ", ".join(f"`{t}` {n}" for t, n in r.decode_errors.items())]
+        lines.append("")
+    path = out / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _labels(bags: list[Path], runs_meta: list[dict], given: list[str] | None) -> list[str]:
+    if given:
+        if len(given) != len(bags):
+            raise bag_io.BagError(f"{len(given)} label(s) for {len(bags)} bag(s)")
+        return given
+    labels = [m.get("controller", "run") for m in runs_meta]
+    if len(set(labels)) < len(labels):
+        labels = [f"{lab}-{i + 1}" for i, lab in enumerate(labels)]
+    return labels
+
+
+def analyze(bags: list[str | Path], out: str | Path, labels: list[str] | None = None) -> Analysis:
+    from heli_control.recording import figures as figs
+
+    t0 = time.perf_counter()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = [load_bag(b) for b in bags]
+    for r, lab in zip(runs, _labels([Path(b) for b in bags], [r.metrics for r in runs], labels)):
+        r.label = lab
+    for r in runs:
+        safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in r.label)
+        (out / f"metrics_{safe}.json").write_text(json.dumps(r.metrics, indent=2, sort_keys=True))
+        (out / f"timing_{safe}.json").write_text(json.dumps(r.timing, indent=2, sort_keys=True))
+    figures = figs.draw_all(runs, out)
+    seconds = time.perf_counter() - t0
+    report = write_report(runs, out, figures, seconds)
+    return Analysis(runs, report, figures, seconds)

@@ -1,0 +1,111 @@
+"""The offline closed loop: plant, observer, trajectory and controller in one process.
+
+It calls the same objects in the same order as one lockstep step of the node
+graph (plant → odometry → observer and trajectory → controller → plant):
+
+    x_k  = plant state at t_k
+    ref_k = trajectory.sample(t_k)
+    d̂_k  = observer.update(x_k)               (DOBC only; BSMC uses d̂ = 0)
+    u_k  = controller.compute(x_k, ref_k, d̂_k)
+    observer.set_command(u_k)
+    plant integrates [t_k, t_k+1] with u_k held (RK4 substeps)
+
+A run ends when the duration is reached, when the vehicle is lost (attitude
+beyond the divergence limit, non-finite state), or when the manoeuvre becomes
+infeasible: the thrust vector the reference demands, a = P̈_d - g e3 - d_V,
+must point upward (body z down means T < 0) within the tilt limit, and no
+controller that vectors thrust can follow the path once it does not.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+import time
+
+import numpy as np
+
+from heli_control.control.disturbance_observer import DisturbanceObserver
+from heli_control.control.trajectories import ReferenceSample, Trajectory
+from heli_control.sim.config import RunConfig
+from heli_control.sim.run_result import SIGNALS, RunResult, end_condition, fault_counts
+from heli_msgs_py.wire import frames
+from heli_sim.numerics.integrator import HelicopterPlant
+from heli_sim.physics.faults import FaultInjector, clamp_to_limits
+from heli_sim.physics.safety import command_problem
+
+
+def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
+                    progress: Callable[[float], None] | None = None) -> RunResult:
+    """The offline loop in Python (:func:`simulate` with ``engine="python"``)."""
+    parts = cfg.build()
+    plant: HelicopterPlant = parts.plant
+    observer: DisturbanceObserver | None = parts.observer
+    controller = parts.controller
+    # Faults act where the plant node applies them: on the odometry it
+    # publishes and on the command it integrates (heli_sim.physics.faults).
+    pcfg = cfg.plant_config()
+    injector = FaultInjector(cfg.faults, cfg.control_period_s)
+    limits = pcfg.actuator_limits
+    clamped: dict[str, int] = {}
+    u_valid, rejected = np.zeros(4), 0
+    x_first = injector.measure(plant.x)
+    x_meas0 = frames.state_through_wire(x_first) if cfg.wire_roundtrip else x_first
+    # The corrected reference starts at the state as the trajectory node decodes it.
+    traj = trajectory or cfg.trajectory(x_meas0)
+    paper_traj = parts.paper_trajectory
+    period_ns = cfg.control_period_ns
+    h = cfg.control_period_s
+    n = int(round(cfg.duration_s * 1e9 / period_ns)) + 1
+    out = {k: [] for k in SIGNALS}
+    end_reason, diverged = "completed", False
+    sat: dict[str, int] = {}
+    every = max(1, int(round(1e9 / period_ns)))
+    wall0 = time.perf_counter()
+    for k in range(n):
+        t = (k * period_ns) * 1e-9  # the sample's stamp, as the nodes read it
+        x = plant.x
+        d_true = plant.disturbance(t, x)
+        ref = traj.sample(t)
+        x_out = x_first if k == 0 else injector.measure(x)
+        if cfg.wire_roundtrip:
+            # What the nodes decode from Odometry and MultiDOFJointTrajectory
+            # (ENU/FLU on the wire): same numbers, same round-off.
+            x_meas = frames.state_through_wire(x_out)
+            ref_in = ReferenceSample.from_array(t, frames.reference_through_wire(ref.as_array()))
+        else:
+            x_meas, ref_in = x_out, ref
+        if observer is not None:
+            d_hat = observer.update(x_meas)
+        else:
+            d_hat = np.zeros(6)
+        u = controller.compute(x_meas, ref_in, d_hat)
+        for name in controller.status.saturated:
+            sat[name] = sat.get(name, 0) + 1
+        out["t"].append(t)
+        out["x"].append(x.copy())
+        out["u"].append(u)
+        out["d_true"].append(d_true)
+        out["d_hat"].append(d_hat.copy())
+        out["ref"].append(ref.as_array())
+        out["ref_paper"].append(paper_traj.sample(t).as_array())
+        out["virtual"].append(np.concatenate([controller.status.r1d, controller.status.omega1d]))
+        ended = end_condition(cfg, t, x, ref, plant.disturbance)
+        if ended is not None:
+            end_reason, diverged = ended
+            break
+        if progress is not None and k % every == 0:
+            progress(t)
+        if command_problem(u):          # as the plant node: refused, the last valid command kept
+            rejected += 1
+            u_plant = u_valid
+        else:
+            u_plant = u_valid = u
+        if observer is not None:        # the observer's model of the input: what the plant applies
+            observer.set_command(u_plant)
+        if k < n - 1:
+            plant.step(clamp_to_limits(injector.actuate(t, u_plant), limits, clamped), h)
+    wall = time.perf_counter() - wall0
+    arr = {k: np.asarray(v) for k, v in out.items()}
+    return RunResult(cfg, arr["t"], arr["x"], arr["u"], arr["d_true"], arr["d_hat"], arr["ref"],
+                     arr["ref_paper"], arr["virtual"], end_reason, diverged, wall, sat,
+                     fault_counts(injector, clamped, rejected))

@@ -1,0 +1,443 @@
+"""The offline closed loop compiled: one run at native speed, the same equations and the same bits.
+
+:func:`simulate_compiled` runs what :func:`heli_control.sim.engines.simulate`
+runs, in the same order, with the loop itself in machine code:
+
+* the observer (31)-(32), the DOBC/BSMC step (40)-(89) and the plant's
+  right-hand side (12)-(15) are the core's own column functions
+  (:meth:`DisturbanceObserver.update_columns`,
+  :meth:`BacksteppingController.compute_columns`,
+  :func:`heli_sim.physics.model.derivative_columns`), traced into straight-line
+  programs by :mod:`heli_sim.numerics.column_compiler`;
+* the loop below (:func:`run_steps`) and its RK4 (:func:`rk4_held`) are the
+  closed loop's and :mod:`heli_sim.numerics.integrator`'s, written on arrays; numba
+  compiles them together with the traced programs in one cached module;
+* the disturbance d = Δx + d_wind is :class:`CompoundedDisturbance`'s
+  expression (numba's ``np.dot`` calls the same BLAS gemv as numpy's ``@``);
+* the reference and the paper's reference are sampled by the trajectory
+  objects before the loop (they depend on time only);
+* the end of the run is decided by :func:`run_result.end_condition` itself:
+  the loop stops at every sample where it may fire (the checks of
+  :func:`heli_control.sim.batch._maybe_ended`) and resumes if it does not;
+* with ``wire_roundtrip`` (the default) the observer and controller see the
+  state and reference through :mod:`heli_msgs_py.wire.frames`' conversions, those
+  functions compiled from their own source.
+
+A run equals ``closed_loop.simulate_python(cfg)`` to the last bit (the tests).
+Faults and the plant's actuator limits are not compiled: such a run raises
+here, and ``engines.simulate`` (engine "auto") runs it in Python. Gains,
+rates and coefficients are run-time inputs, so there is one module per
+controller structure; the first run on a machine compiles it (about 16 s
+for the DOBC, 9 s for the BSMC here), later processes load it from the cache
+(:func:`heli_sim.numerics.column_compiler.kernel_cache_dir`) in under a second.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+import inspect
+import math
+import time
+
+import numpy as np
+
+from heli_control.control.trajectories import ReferenceSample
+from heli_control.sim.config import RunConfig
+from heli_control.sim.run_result import RunResult, end_condition, fault_counts, python_loop_only
+from heli_msgs_py.wire import frames
+from heli_msgs_py.wire.frames import (  # the loop calls them (compiled copies)
+    reference_through_wire,
+    state_through_wire,
+)
+from heli_sim.numerics import column_compiler
+from heli_sim.physics.disturbance import WIND_AMPLITUDE, WIND_OMEGA_RAD_S
+from heli_sim.physics.faults import FaultInjector
+from heli_sim.physics.model import derivative_columns
+from heli_sim.physics.safety import MAX_ABS_COMMAND_RAD
+
+# Index of the scalars the loop keeps between calls (array ``scal``).
+T_PLANT, REJECTED = 0, 1
+# What stopped run_steps.
+DONE, MAY_END = 0, 1
+
+
+# -- the loop: compiled by numba together with the traced programs ---------------
+# These functions are copied into the generated module (inspect.getsource), where
+# observer_first/next, controller_first/next and plant_rhs are the traced programs.
+
+
+def _traced(name: str):
+    def placeholder(*args):
+        raise RuntimeError(f"{name} is a traced program: it exists in the module compiled_loop.build generates")
+    return placeholder
+
+
+observer_first, observer_next = _traced("observer_first"), _traced("observer_next")
+controller_first, controller_next = _traced("controller_first"), _traced("controller_next")
+plant_rhs = _traced("plant_rhs")
+
+
+def disturbance(t, x, delta, us, ws, amp, omega):
+    """d(t, x) = us·Δx + ws·d_wind(t), CompoundedDisturbance.__call__'s expression; ``amp`` is None when off."""
+    if amp is None:
+        return np.zeros(6)
+    return us * np.dot(delta, x) + ws * (amp * math.sin(omega * t))
+
+
+def plant_f(t, x, u, p, delta, us, ws, amp, omega):
+    """ẋ of (12)-(15) with d(t, x) inside, as HelicopterPlant.rhs; ``p``: the plant's coefficients."""
+    d = disturbance(t, x, delta, us, ws, amp, omega)
+    out = np.empty(12)
+    plant_rhs(p, x, u, d, out)
+    return out
+
+
+def rk4_held(t0, x, u, period_s, substeps, p, delta, us, ws, amp, omega):
+    """integrator.integrate_held of integrator.rk4_step on plant_f: (x, t)."""
+    dt = period_s / substeps
+    t = t0
+    for i in range(substeps):
+        k1 = plant_f(t, x, u, p, delta, us, ws, amp, omega)
+        k2 = plant_f(t + 0.5 * dt, x + (0.5 * dt) * k1, u, p, delta, us, ws, amp, omega)
+        k3 = plant_f(t + 0.5 * dt, x + (0.5 * dt) * k2, u, p, delta, us, ws, amp, omega)
+        k4 = plant_f(t + dt, x + dt * k3, u, p, delta, us, ws, amp, omega)
+        x = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        t = t0 + (i + 1) * dt
+    return x, t
+
+
+def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_prev, o_state, c_state, scal,
+              p_ctrl, p_obs, p_plant, wire, ref_tab, delta, us, ws, amp, omega, has_observer, limits, feas, g, feas_cos,
+              out_x, out_u, out_d, out_dhat, out_virt, flag_counts):
+    """Samples k0 .. k_stop-1 of engines.simulate's loop; returns (status, k).
+
+    ``resume``: sample k0's control part was done by the previous call (it stopped
+    there with MAY_END and end_condition said no): only its plant step is left.
+    ``limits`` = [tilt, position error, speed, distance] of end_condition; ``wire``: observer and
+    controller see the state and reference through the ROS frame conversions (heli_msgs_py.wire.frames).
+    """
+    n_flags = flag_counts.shape[0] - 1          # the last entry counts non_finite_input
+    d_hat = np.zeros(6)
+    flags = np.zeros(max(n_flags, 1))
+    virt = np.zeros(4)
+    x_path = np.zeros(12)
+    for k in range(k0, k_stop):
+        if not (resume and k == k0):
+            t = (k * period_ns) * 1e-9
+            ref = ref_tab[k]
+            out_d[k] = disturbance(t, x, delta, us, ws, amp, omega)
+            if wire:    # what the nodes decode from Odometry and MultiDOFJointTrajectory
+                x_in, ref_in = state_through_wire(x), reference_through_wire(ref)
+            else:
+                x_in, ref_in = x, ref
+            if has_observer:
+                if k == 0:
+                    observer_first(p_obs, x_in, u_valid, d_hat, o_state)
+                else:
+                    observer_next(p_obs, o_state, x_in, u_valid, d_hat, o_state)
+            finite = True
+            for i in range(12):
+                finite = finite and math.isfinite(x_in[i])
+            for i in range(6):
+                finite = finite and math.isfinite(d_hat[i])
+            for i in range(12):
+                finite = finite and math.isfinite(ref_in[i])
+            if finite:
+                if k == 0:
+                    controller_first(p_ctrl, x_in, ref_in, d_hat, u_prev, u, c_state, flags, virt)
+                else:
+                    controller_next(p_ctrl, c_state, x_in, ref_in, d_hat, u_prev, u, c_state, flags, virt)
+                for i in range(n_flags):
+                    if flags[i] != 0.0:
+                        flag_counts[i] += 1
+                u_prev[:] = u
+            else:   # BacksteppingController.compute's guard: hold the last command
+                flag_counts[n_flags] += 1
+                u[:] = u_prev
+                virt[:] = 0.0
+            out_x[k] = x
+            out_u[k] = u
+            out_dhat[k] = d_hat
+            out_virt[k] = virt
+            # run_result.end_condition may fire here (batch._maybe_ended's checks): let it decide
+            may = not finite or abs(x[6]) > limits[0] or abs(x[7]) > limits[0]
+            for i in range(12):
+                may = may or not math.isfinite(x[i])
+            ex, ey, ez = x[0] - ref[0], x[1] - ref[1], x[2] - ref[2]
+            may = may or math.sqrt(ex * ex + ey * ey + ez * ez) > limits[1]
+            may = may or math.sqrt(x[3] ** 2 + x[4] ** 2 + x[5] ** 2) > limits[2]
+            may = may or math.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2) > limits[3]
+            if feas:
+                x_path[0:6] = ref[0:6]
+                x_path[8] = ref[9]
+                dp = disturbance(t, x_path, delta, us, ws, amp, omega)
+                ax, ay, az = ref[6] - dp[0], ref[7] - dp[1], ref[8] - g - dp[2]
+                na = math.sqrt(ax * ax + ay * ay + az * az)
+                may = may or na == 0.0 or -az / (na if na > 0.0 else 1.0) < feas_cos + 1e-9
+            if may:
+                return MAY_END, k
+        # the plant refuses a non-finite or out-of-range command and keeps the last valid one
+        ok = True
+        for i in range(4):
+            ok = ok and math.isfinite(u[i]) and abs(u[i]) <= MAX_ABS_COMMAND_RAD
+        if ok:
+            u_valid[:] = u
+        else:
+            scal[REJECTED] += 1.0
+        if k < n - 1:
+            x_new, t_new = rk4_held(scal[T_PLANT], x, u_valid, h, substeps, p_plant, delta, us, ws, amp, omega)
+            x[:] = x_new
+            scal[T_PLANT] = t_new
+    return DONE, k_stop
+
+
+LOOP_FUNCTIONS = (disturbance, plant_f, rk4_held, run_steps)
+#: The ROS wire conversions the loop calls, heli_msgs_py.wire.frames' own functions (copied into the module).
+FRAME_FUNCTIONS = ("ned_to_enu", "frd_to_flu", "euler_zyx_to_matrix", "matrix_to_euler_zyx", "matrix_to_quaternion",
+                   "quaternion_to_matrix", "enu_quaternion_to_attitude_ned", "state_to_wire", "wire_to_state",
+                   "state_through_wire", "yaw_ned_to_enu", "yaw_quaternion", "quaternion_yaw", "reference_to_wire",
+                   "wire_to_reference", "reference_through_wire")
+FRAME_ALIASES = {"enu_to_ned": "ned_to_enu", "flu_to_frd": "frd_to_flu", "yaw_enu_to_ned": "yaw_ned_to_enu"}
+
+
+def _frames_source() -> list[str]:
+    consts = (f"W = np.array({frames.W.tolist()!r})\nF = np.array({frames.F.tolist()!r})\n")
+    for alias, name in FRAME_ALIASES.items():
+        assert getattr(frames, alias) is getattr(frames, name)
+    return [consts, *(inspect.getsource(getattr(frames, f)) for f in FRAME_FUNCTIONS),
+            "".join(f"{a} = {n}\n" for a, n in FRAME_ALIASES.items())]
+
+
+LOOP_CONSTANTS = {"T_PLANT": T_PLANT, "REJECTED": REJECTED, "DONE": DONE, "MAY_END": MAY_END,
+                  "MAX_ABS_COMMAND_RAD": MAX_ABS_COMMAND_RAD}
+
+
+# -- building the module for a configuration -----------------------------------------
+# Gains, periods, guard values and Table 1 coefficients are *inputs* of the traced
+# programs (array p), read at run time from the very attributes the Python classes
+# use: a module depends only on the structure of the controller (law types, which
+# guards exist), so it is compiled once per machine and serves every gain, rate and
+# mass. A number left out of these lists would be traced as a constant: still
+# right (the module's text, and so its name, would hold the value), only compiled again.
+
+LAW_PARAMETERS = {"SuperTwistingLaw": ("lam", "alpha", "k_lin"), "SignLaw": ("k", "k_lin")}
+CONTROLLER_PARAMETERS = ("h", "k_z", "k_psi", "k_p1", "k_v1", "k_r1", "guards.max_abs_tilt_rad",
+                         "guards.min_abs_r33", "guards.min_abs_thrust_m_s2", "corrections.cross_term_scale",
+                         "diff_r1d.k1", "diff_r1d.k2", "diff_omega1d.k1", "diff_omega1d.k2")
+OBSERVER_PARAMETERS = ("h", "obs_v.lam", "obs_v.alpha", "obs_omega.lam", "obs_omega.alpha")
+
+
+def controller_parameter_paths(controller) -> tuple[str, ...]:
+    laws = tuple(f"{name}.{p}" for name in ("altitude_law", "yaw_law", "omega1_law")
+                 for p in LAW_PARAMETERS[type(getattr(controller, name)).__name__])
+    limit = ("actuator_limit_rad",) if controller.actuator_limit_rad is not None else ()
+    return CONTROLLER_PARAMETERS + laws + limit
+
+
+def _owner(obj, path: str):
+    *parents, name = path.split(".")
+    for p in parents:
+        obj = getattr(obj, p)
+    return obj, name
+
+
+def parameter_values(obj, paths) -> list[float]:
+    """The numbers at ``paths`` of ``obj`` (vectors expanded), in order."""
+    out: list[float] = []
+    for path in paths:
+        owner, name = _owner(obj, path)
+        v = getattr(owner, name)
+        out += [float(a) for a in v.tolist()] if isinstance(v, np.ndarray) else [float(v)]
+    return out
+
+
+class _Listed(list):
+    """A traced vector where the code calls ``.tolist()`` on a gain array."""
+
+    def tolist(self):
+        return list(self)
+
+
+def with_symbols(obj, paths, symbols):
+    """A deep copy of ``obj`` with the numbers at ``paths`` replaced by ``symbols`` (in order)."""
+    import copy
+    c = copy.deepcopy(obj)
+    it = iter(symbols)
+    for path in paths:
+        owner, name = _owner(c, path)
+        v = getattr(owner, name)
+        setattr(owner, name, _Listed(next(it) for _ in v.tolist()) if isinstance(v, np.ndarray) else next(it))
+    return c
+
+
+@dataclass
+class CompiledLoop:
+    """The generated module of one configuration and the run-time inputs of its programs."""
+
+    module: object
+    flag_names: list[str]
+    o_state_size: int
+    c_state_size: int
+    has_observer: bool
+    p_controller: np.ndarray
+    p_observer: np.ndarray
+    p_plant: np.ndarray
+
+
+_CACHE: dict[str, CompiledLoop] = {}
+
+
+def _zeros_like(template):
+    return column_compiler.rebuild(template, [0.0] * len(column_compiler.flatten(template)))[0]
+
+
+def build(cfg: RunConfig, jit: bool = True) -> CompiledLoop:
+    """The compiled loop of ``cfg``'s controller, observer and plant (cached per process and on disk)."""
+    key = repr((cfg.controller, cfg.variant, cfg.control_period_ns, cfg.dobc_gains, cfg.bsmc_gains,
+                cfg.active_corrections, cfg.actuator_limit_rad, cfg.divergence_tilt_rad,
+                cfg.model_params or cfg.plant_params, cfg.plant_params, jit))
+    if key in _CACHE:
+        return _CACHE[key]
+    trace, flatten, rebuild = column_compiler.trace, column_compiler.flatten, column_compiler.rebuild
+    controller, observer = cfg.build_controller(), cfg.build_observer()
+    plant = cfg.plant_config().build()
+    x12, r12, d6, u4 = [0.0] * 12, [0.0] * 12, [0.0] * 6, [0.0] * 4
+
+    # controller (40)-(89): p = [gains..., BacksteppingCoefficients...]
+    c_paths = controller_parameter_paths(controller)
+    c_coeff = controller.coefficients
+    p_controller = parameter_values(controller, c_paths) + flatten(c_coeff)
+    n_c = len(p_controller) - len(flatten(c_coeff))
+    names: list[str] = []
+
+    def c_step(xp, p, state, x, ref, d_hat, u_prev):
+        ctrl = with_symbols(controller, c_paths, p[:n_c])
+        coeff = rebuild(c_coeff, p[n_c:])[0]
+        state = ctrl.initial_state(0.0) if state is None else state
+        u, state2, flags, r1d, om1d = ctrl.compute_columns(xp, coeff, state, list(x), list(ref), list(d_hat),
+                                                           list(u_prev))
+        names[:] = [nm for nm, _ in flags]
+        return u, state2, [f for _, f in flags], [*r1d, *om1d]
+
+    c_first = trace(lambda xp, p, x, ref, d_hat, u_prev: c_step(xp, p, None, x, ref, d_hat, u_prev),
+                    (p_controller, x12, r12, d6, u4), "controller_first", flag_results=(2,))
+    c_state0 = _zeros_like(c_first.result_templates[1])
+    c_next = trace(c_step, (p_controller, c_state0, x12, r12, d6, u4), "controller_next", flag_results=(2,))
+    sources = [c_first.source, c_next.source]
+
+    # observer (31)-(32): p = [h, gains..., ModelCoefficients...]
+    p_observer = [0.0]
+    o_size = 1
+    if observer is not None:
+        o_coeff = observer.params.coefficients
+        p_observer = parameter_values(observer, OBSERVER_PARAMETERS) + flatten(o_coeff)
+        n_o = len(OBSERVER_PARAMETERS)
+
+        def o_step(xp, p, state, x, u_prev):
+            obs = with_symbols(observer, OBSERVER_PARAMETERS, p[:n_o])
+            return obs.update_columns(xp, rebuild(o_coeff, p[n_o:])[0], state, list(x), list(u_prev))
+
+        o_first = trace(lambda xp, p, x, u_prev: o_step(xp, p, None, x, u_prev), (p_observer, x12, u4),
+                        "observer_first")
+        o_next = trace(o_step, (p_observer, _zeros_like(o_first.result_templates[1]), x12, u4), "observer_next")
+        sources += [o_first.source, o_next.source]
+        o_size = o_first.result_sizes[1]
+    else:   # BSMC: d̂ = 0; the loop never calls these
+        sources += ["def observer_first(a0, a1, a2, o0, o1):\n    return 0\n",
+                    "def observer_next(a0, a1, a2, a3, o0, o1):\n    return 0\n"]
+
+    # plant (12)-(15): p = the plant's ModelCoefficients
+    p_coeff = plant.params.coefficients
+    p_plant = flatten(p_coeff)
+
+    def rhs(xp, p, x, u, d):
+        return (list(derivative_columns(xp, rebuild(p_coeff, p)[0], list(x), list(u), list(d))),)
+
+    sources.append(trace(rhs, (p_plant, x12, u4, d6), "plant_rhs").source)
+    sources.append("\n".join(f"{k} = {v!r}" for k, v in LOOP_CONSTANTS.items()) + "\n")
+    sources += [inspect.getsource(f) for f in LOOP_FUNCTIONS] + _frames_source()
+    jit_names = ["controller_first", "controller_next", "observer_first", "observer_next", "plant_rhs",
+                 *(f.__name__ for f in LOOP_FUNCTIONS), *FRAME_FUNCTIONS, *FRAME_ALIASES]
+    module = column_compiler.load_module(cfg.controller, sources, jit_names, jit=jit)
+    out = CompiledLoop(module, list(names), o_size, c_first.result_sizes[1], observer is not None,
+                       np.array(p_controller), np.array(p_observer), np.array(p_plant))
+    _CACHE[key] = out
+    return out
+
+
+def simulate_compiled(cfg: RunConfig, trajectory=None, progress: Callable[[float], None] | None = None,
+                      jit: bool = True) -> RunResult:
+    """``engines.simulate(cfg)``, compiled; the same RunResult, the same bits.
+
+    ``jit=False`` runs the generated module uncompiled (slow; for tests of the generator itself).
+    """
+    why = python_loop_only(cfg)
+    if why is not None:
+        raise ValueError(f"the compiled loop runs the fault-free plant without actuator limits; for {why} "
+                         "use engines.simulate")
+    loop = build(cfg, jit)
+    m = loop.module
+    wall0 = time.perf_counter()
+    pcfg = cfg.plant_config()
+    plant = pcfg.build()
+    dist = plant.disturbance
+    # The corrected reference starts at the state as the trajectory node decodes it.
+    traj = trajectory or cfg.trajectory(frames.state_through_wire(plant.x) if cfg.wire_roundtrip else plant.x)
+    paper = cfg.paper_trajectory()
+    period_ns, h = cfg.control_period_ns, cfg.control_period_s
+    n = int(round(cfg.duration_s * 1e9 / period_ns)) + 1
+    ts = (np.arange(n, dtype=np.int64) * period_ns) * 1e-9     # the stamps as engines.simulate forms them
+    ref_tab = traj.sample_array(ts)
+    paper_tab = paper.sample_array(ts)
+    delta = np.ascontiguousarray(dist.delta, dtype=float)
+    us, ws = float(dist.uncertainty_scale), float(dist.wind_scale)
+    amp = np.array(WIND_AMPLITUDE, dtype=float) if dist.enabled else None
+    x = plant.x.copy()
+    u, u_valid, u_prev = np.zeros(4), np.zeros(4), np.zeros(4)
+    o_state, c_state = np.zeros(loop.o_state_size), np.zeros(loop.c_state_size)
+    scal = np.array([plant.t, 0.0])
+    feas = bool(cfg.feasibility_check and cfg.disturbance_enabled)
+    limits = np.array([cfg.divergence_tilt_rad, cfg.divergence_position_m, cfg.lost_speed_m_s,
+                       cfg.lost_distance_m])
+    g = cfg.plant_params.gravity_m_s2
+    out_x, out_u, out_d = np.zeros((n, 12)), np.zeros((n, 4)), np.zeros((n, 6))
+    out_dhat, out_virt = np.zeros((n, 6)), np.zeros((n, 4))
+    flag_counts = np.zeros(len(loop.flag_names) + 1, dtype=np.int64)
+    substeps = plant.substeps_for(h)
+    every = max(1, int(round(1e9 / period_ns)))
+    feas_cos = math.cos(cfg.feasibility_max_tilt_rad)
+
+    def steps(k0: int, k_stop: int, resume: bool):
+        return m.run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_prev, o_state, c_state,
+                           scal, loop.p_controller, loop.p_observer, loop.p_plant, cfg.wire_roundtrip, ref_tab, delta,
+                           us, ws, amp, WIND_OMEGA_RAD_S, loop.has_observer, limits, feas, g, feas_cos, out_x, out_u,
+                           out_d, out_dhat, out_virt, flag_counts)
+
+    # No step: numba compiles the loop for these argument types, or loads it from its cache, here
+    # (seconds the first time), so that the run's wall time is the run's.
+    t_load = time.perf_counter()
+    steps(0, 0, False)
+    load_s = time.perf_counter() - t_load
+    end_reason, diverged, k_end = "completed", False, n - 1
+    k, resume = 0, False
+    while k < n:
+        # with progress: stop after each sample k % every == 0, where engines.simulate reports
+        k_stop = min(n, -(-k // every) * every + 1) if progress is not None else n
+        status, k = steps(k, k_stop, resume)
+        resume = False
+        if status == MAY_END:
+            why = end_condition(cfg, float(ts[k]), out_x[k].copy(), ReferenceSample.from_array(ts[k], ref_tab[k]), dist)
+            if why is not None:
+                (end_reason, diverged), k_end = why, k
+                break
+            resume = True      # the control part of sample k is done; its plant step is not
+            continue
+        if progress is not None and (k - 1) % every == 0:
+            progress(float(ts[k - 1]))
+    m_ = k_end + 1
+    wall = time.perf_counter() - wall0 - load_s
+    sat = {name: int(c) for name, c in zip([*loop.flag_names, "non_finite_input"], flag_counts) if c}
+    return RunResult(cfg, ts[:m_].copy(), out_x[:m_], out_u[:m_], out_d[:m_], out_dhat[:m_], ref_tab[:m_],
+                     paper_tab[:m_], out_virt[:m_], end_reason, diverged, wall, sat,
+                     fault_counts(FaultInjector(cfg.faults, h), {}, int(scal[REJECTED])), engine="compiled")

@@ -1,0 +1,32 @@
+"""One offline run on the engine asked for: the Python loop or the compiled one."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from heli_control.control.trajectories import Trajectory
+from heli_control.sim.closed_loop import simulate_python
+from heli_control.sim.config import RunConfig
+from heli_control.sim.run_result import RunResult, python_loop_only
+
+ENGINES = ("auto", "compiled", "python")
+
+
+def simulate(cfg: RunConfig, trajectory: Trajectory | None = None,
+             progress: Callable[[float], None] | None = None, engine: str = "auto") -> RunResult:
+    """Run ``cfg`` and return the time series; ``progress(t)`` is called once per simulated second.
+
+    ``engine``: "python" runs the loop below; "compiled" runs the same loop and
+    equations compiled (:mod:`heli_control.sim.compiled_loop`: the same RunResult to
+    the last bit, ~40x faster at 1 kHz; the first run on a machine compiles it,
+    ~15 s); "auto" (default) takes the compiled one unless the run has faults
+    or plant actuator limits, which only the Python loop models.
+    """
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    if engine != "python":
+        from heli_control.sim import compiled_loop  # numba is imported only for this
+        why = python_loop_only(cfg)
+        if why is None or engine == "compiled":
+            return compiled_loop.simulate_compiled(cfg, trajectory, progress)
+    return simulate_python(cfg, trajectory, progress)

@@ -1,0 +1,98 @@
+"""A closed-loop run's result and when a run ends: shared by every engine and the run monitor."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+
+from heli_control.sim.config import RunConfig
+from heli_sim.physics.faults import FaultInjector
+from heli_sim.physics.model import POS, VEL
+from heli_sim.physics.safety import vehicle_lost
+
+
+SIGNALS = ("t", "x", "u", "d_true", "d_hat", "ref", "ref_paper", "virtual")
+
+
+@dataclass
+class RunResult:
+    """Time series (one row per control sample) and how the run ended."""
+
+    config: RunConfig
+    t: np.ndarray
+    x: np.ndarray          # (n, 12) state at t_k
+    u: np.ndarray          # (n, 4) command answering x_k
+    d_true: np.ndarray     # (n, 6) d(t_k, x_k)
+    d_hat: np.ndarray      # (n, 6) observer estimate (zeros for BSMC)
+    ref: np.ndarray        # (n, 12) reference given to the controller (ReferenceSample.as_array)
+    ref_paper: np.ndarray  # (n, 12) raw eq. (95) reference at t_k
+    virtual: np.ndarray    # (n, 4) virtual controls [R_1d (68), Ω_1d (73)] (diagnostics)
+    end_reason: str
+    diverged: bool
+    wall_time_s: float
+    saturation_counts: dict[str, int] = field(default_factory=dict)
+    fault_counts: dict[str, object] = field(default_factory=dict)   # plant: dropped, clamped (see heli_sim.physics.faults)
+    engine: str = "python"   # what ran the loop: python, compiled (heli_control.sim.compiled_loop), batch, graph
+
+
+def required_thrust_tilt(ref_acc: np.ndarray, d_v: np.ndarray, g: float) -> tuple[float, float]:
+    """Tilt (rad) and magnitude (m/s²) of the specific thrust the path needs.
+
+    From (13): P̈ = g e3 + R e3 T + d_V, so R e3 T = P̈_d - g e3 - d_V =: a. With
+    T < 0 the body z axis is -a/‖a‖; its angle to the vertical is the tilt.
+    """
+    a = ref_acc - np.array([0.0, 0.0, g]) - d_v
+    n = float(np.linalg.norm(a))
+    if n == 0.0:
+        return math.pi / 2, 0.0
+    return math.acos(max(-1.0, min(1.0, -a[2] / n))), n
+
+
+def end_condition(cfg: RunConfig, t: float, x: np.ndarray, ref, disturbance) -> tuple[str, bool] | None:
+    """(end_reason, diverged) if the run must end at sample (t, x), else None.
+
+    Used by the offline loop and by the run monitor of the node graph, so both
+    end a run at the same sample for the same reason.
+    """
+    lost = vehicle_lost(x, cfg.divergence_tilt_rad, cfg.lost_speed_m_s, cfg.lost_distance_m)
+    if lost:
+        return f"diverged: {lost} at t={t:.3f} s", True
+    err = float(np.linalg.norm(x[POS] - ref.pos))
+    if err > cfg.divergence_position_m:
+        return f"diverged: position error {err:.1f} m > {cfg.divergence_position_m:.0f} m at t={t:.3f} s", True
+    if cfg.feasibility_check and cfg.disturbance_enabled:
+        # Disturbance along the path: d at the reference position, velocity
+        # and heading, level and not rotating, so the verdict is a property
+        # of the seed and the path, the same for every controller.
+        x_path = np.zeros(12)
+        x_path[POS], x_path[VEL], x_path[8] = ref.pos, ref.vel, ref.yaw
+        d_path = disturbance(t, x_path)
+        g = cfg.plant_params.gravity_m_s2
+        tilt, mag = required_thrust_tilt(ref.acc, d_path[:3], g)
+        if tilt > cfg.feasibility_max_tilt_rad:
+            return (f"infeasible: the path needs thrust tilted {math.degrees(tilt):.0f} deg "
+                    f"(> {math.degrees(cfg.feasibility_max_tilt_rad):.0f} deg) with |a| = {mag:.2f} m/s^2 "
+                    f"at t={t:.3f} s (vertical disturbance d_w = {d_path[2]:.2f} m/s^2 against g = {g:.2f})"), False
+    return None
+
+
+def python_loop_only(cfg: RunConfig) -> str | None:
+    """What of ``cfg`` only the Python loop models (faults, the plant's actuator limits), or None.
+
+    The compiled loop and the batch engine run the fault-free plant without limits.
+    """
+    if cfg.faults.active():
+        return f"faults ({', '.join(cfg.faults.active())})"
+    if cfg.plant_actuator_limits_enabled:
+        return "plant.actuator_limits_enabled"
+    return None
+
+
+def fault_counts(injector: FaultInjector, clamped: dict[str, int], rejected: int) -> dict[str, object]:
+    """What the faults and the plant's limits did in a run (the plant node reports the same)."""
+    c = injector.counters
+    return {"active": injector.cfg.active(), "odometry_dropped": c.odometry_dropped,
+            "commands_dropped": c.commands_dropped, "commands_clamped": dict(clamped),
+            "rejected_commands": rejected}

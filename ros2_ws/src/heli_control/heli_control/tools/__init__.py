@@ -1,0 +1,1 @@
+"""heli_control.tools: command-line entry points only; no library module imports them."""

@@ -1,0 +1,424 @@
+"""``scripts/bench.sh``: speed figures measured in one run on this machine, printed as ratios.
+
+* lockstep: the full node graph (``heli_control.tools.launch_sil --mode lockstep``, no
+  recorder, no analysis) flying the slalom at the default rates; wall time per
+  control step from the monitor's first to last odometry (start-up excluded),
+  next to the *floor*: the same three serial hops per step (plant → observer →
+  controller → plant) as a bare rclpy chain (heli_control.tools.rclpy_floor) with the
+  same message types, QoS and executor and no computation; their ratio; and
+  each node's CPU time per step (/proc/<pid>/stat), which says where the rest goes;
+* offline simulator: wall time per simulated second and real-time factor, at
+  1 kHz and 200 Hz control (DOBC, slalom, disturbance on);
+* realtime: the graph at its default rates (200 Hz control, 1 kHz plant); CPU use
+  per node (share of one core) and the loop period-error percentiles the plant
+  and the controller report;
+* Monte Carlo throughput (runs per second) of :func:`heli_control.sim.campaign.run_campaign`
+  at N = 1, 100, 1000 runs (DOBC slalom, seed/wind/mass varied, all cores).
+
+Every ROS process runs on loopback only (launcher.keep_dds_local) on a
+ROS_DOMAIN_ID of the bench's own. Not a test: nothing here passes or fails, it
+prints what it measured and whether the issue's targets were met.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+import platform
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+from heli_control.sim import campaign
+from heli_control.sim.config import RunConfig
+from heli_control.sim.engines import simulate
+
+
+def offline_figures(duration_s: float, repeats: int) -> dict:
+    """Wall time of ``simulate`` (the default configuration, wire round trip included) per engine and rate,
+    best of ``repeats``; the compiled engine's first call in this process (module load or compile) apart."""
+    out: dict = {}
+    cfg0 = RunConfig.from_files(seed=0, duration_s=duration_s)
+    t0 = time.perf_counter()
+    simulate(cfg0, engine="compiled")      # traces, loads (or compiles) the module, and runs once
+    out["compiled_first_call_s"] = time.perf_counter() - t0
+    for engine in ("compiled", "python"):
+        for rate in (1000.0, 200.0):
+            walls = []
+            for _ in range(repeats):
+                cfg = cfg0.with_(control_rate_hz=rate)
+                t0 = time.perf_counter()
+                res = simulate(cfg, engine=engine)
+                walls.append(time.perf_counter() - t0)
+            wall = min(walls)
+            sim = float(res.t[-1])
+            out.setdefault(engine, {})[f"{rate:g}"] = {
+                "sim_s": sim, "wall_s": wall, "wall_per_sim_s": wall / sim, "rtf": sim / wall, "steps": len(res.t),
+                "us_per_step": 1e6 * wall / len(res.t)}
+    return out
+
+
+def campaign_figures(sizes: list[int], duration_s: float) -> dict:
+    from heli_control.sim.campaign import run_campaign
+    out: dict = {}
+    for n in sizes:
+        t0 = time.perf_counter()
+        table = run_campaign(n, ["dobc"], ["seed", "wind", "mass"], duration_s=duration_s, progress=False)
+        wall = time.perf_counter() - t0
+        out[str(n)] = {"runs": len(table), "wall_s": wall, "runs_per_s": len(table) / wall,
+                       "completed": sum(r["end_reason"] == "completed" for r in table)}
+    return out
+
+
+def machine() -> dict:
+    return {"python": platform.python_version(), "cpus": os.cpu_count(), "platform": platform.platform(),
+            "processor": platform.processor() or platform.machine(), "load_average": list(os.getloadavg())}
+
+
+# -- ROS processes -------------------------------------------------------------
+
+#: The issue's targets.
+FLOOR_RATIO_TARGET = 1.5        # lockstep step cost within 1.5x of the bare round-trip floor
+OFFLINE_RTF_TARGET = 50.0       # one offline run at 1 kHz at least 50x faster than real time
+JITTER_P99_TARGET = 0.20        # realtime p99 period error under 20 % of the period
+RATE_TOLERANCE = 0.02           # "holds its rates": achieved within 2 % of nominal
+
+
+def ros_env(offset: int) -> dict:
+    """os.environ for the bench's ROS processes: loopback only, a ROS_DOMAIN_ID of the bench's own."""
+    from heli_control.graph.processes import keep_dds_local
+    env = dict(os.environ)
+    keep_dds_local(env)
+    # 1..100, offset from the shell's (scripts/_env.sh) or the test session's domain, as tests/ros_env.py does
+    base = int(os.environ.get("ROS_DOMAIN_ID") or os.getpid() % 100)
+    env["ROS_DOMAIN_ID"] = str(1 + (base + offset) % 100)
+    return env
+
+
+def cpu_seconds(pid: int) -> float | None:
+    """utime + stime of a process (/proc/<pid>/stat), or None once it is gone."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            fields = fh.read().rsplit(")", 1)[1].split()   # after "pid (comm)": comm may hold spaces
+    except (OSError, IndexError):
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+class CpuSampler(threading.Thread):
+    """Samples the CPU time of named processes every ``period_s`` (processes exit at the end of a run,
+    so the totals are taken while they live). ``pids`` is a dict or a callable giving one (or None yet)."""
+
+    def __init__(self, pids, period_s: float = 0.1):
+        super().__init__(daemon=True)
+        self.pids, self.period_s = pids, period_s
+        self.samples: list[tuple[float, dict[str, float]]] = []
+        self._halt = threading.Event()
+
+    def run(self) -> None:
+        while not self._halt.is_set():
+            pids = self.pids() if callable(self.pids) else self.pids
+            if pids:
+                now = time.time()
+                cpu = {n: c for n, p in pids.items() if (c := cpu_seconds(p)) is not None}
+                self.samples.append((now, cpu))
+            self._halt.wait(self.period_s)
+
+    def stop(self) -> None:
+        self._halt.set()
+        self.join()
+
+    def rates(self, t0: float, t1: float) -> dict[str, float]:
+        """CPU seconds per wall second of each process over [t0, t1], between the samples that bracket it
+        (the last at or before t0, the first at or after t1; inner ones where the process was gone)."""
+        out = {}
+        names = set().union(*(c for _, c in self.samples)) if self.samples else set()
+        for n in sorted(names):
+            pts = [(t, c[n]) for t, c in self.samples if n in c]
+            before = [p for p in pts if p[0] <= t0]
+            after = [p for p in pts if p[0] >= t1]
+            a = before[-1] if before else next((p for p in pts if p[0] > t0), None)
+            b = after[0] if after else next((p for p in reversed(pts) if p[0] < t1), None)
+            if a is not None and b is not None and b[0] > a[0]:
+                out[n] = (b[1] - a[1]) / (b[0] - a[0])
+        return out
+
+
+def run_graph(mode: str, duration_s: float, workdir: Path, env: dict, extra: list[str] | None = None,
+              timeout_s: float | None = None) -> tuple[dict, dict[str, float], float]:
+    """Fly the node graph with the launcher; (metrics.json, CPU share per node during the run, wall of the run).
+
+    The run's window is the monitor's first to last odometry: it ends when metrics.json is written
+    (its mtime) and lasts ``wall_time_s``; CPU is counted inside it only, so start-up is excluded.
+    """
+    out = workdir / mode
+    pids_file = out / "pids.json"
+    pids_file.unlink(missing_ok=True)
+
+    def pids():
+        try:
+            return json.loads(pids_file.read_text())
+        except (OSError, ValueError):
+            return None
+
+    cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--mode", mode, "--no-record", "--no-analysis",
+           "--duration", f"{duration_s:g}", "--out", str(out), *(extra or [])]
+    if timeout_s:
+        cmd += ["--timeout", f"{timeout_s:g}"]
+    sampler = CpuSampler(pids)
+    sampler.start()
+    t0 = time.time()
+    try:
+        with open(workdir / f"{mode}_launcher.log", "w") as log:
+            code = subprocess.run(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL).returncode
+    finally:
+        sampler.stop()
+    metrics_file = out / "metrics.json"
+    if code != 0 or not metrics_file.exists():
+        raise RuntimeError(f"{mode} run failed (launcher exit code {code}); see {workdir / f'{mode}_launcher.log'} "
+                           f"and {out / 'logs'}")
+    m = json.loads(metrics_file.read_text())
+    end = metrics_file.stat().st_mtime
+    rates = sampler.rates(end - m["wall_time_s"], end)
+    return m, rates, time.time() - t0
+
+
+def lockstep_figures(duration_s: float, workdir: Path) -> dict:
+    m, cpu_rate, total_wall = run_graph("lockstep", duration_s, workdir, ros_env(81))
+    steps = m["samples_recorded"] - 1   # round trips between the first and the last odometry
+    step_us = 1e6 * m["wall_time_s"] / steps
+    return {"sim_s": m["sim_time_s"], "wall_s": m["wall_time_s"], "steps": steps, "end_reason": m["end_reason"],
+            "control_rate_hz": m["control_rate_hz"], "rtf": m["sim_time_s"] / m["wall_time_s"], "step_us": step_us,
+            "total_wall_s": total_wall,
+            # CPU share of one core x wall per step = CPU time per step, node by node
+            "cpu_us_per_step": {n: r * step_us for n, r in cpu_rate.items()}}
+
+
+def floor_figures(steps: int, warmup: int, workdir: Path, timeout_s: float = 30.0) -> dict:
+    """The bare rclpy round-trip chain (heli_control.tools.rclpy_floor): wall and CPU time per step."""
+    from heli_control.graph.processes import (
+        DEFAULT_RT_PRIORITY,
+        realtime_priority_allowed,
+        scheduling,
+        stop_all,
+    )
+    env = ros_env(83)
+    # The same scheduling as the graph's chain (plant, observer, controller: SCHED_FIFO where permitted),
+    # so the ratio compares like with like.
+    prio = realtime_priority_allowed(DEFAULT_RT_PRIORITY)
+    out = workdir / "floor"
+    out.mkdir(parents=True, exist_ok=True)
+    result = out / "result.json"
+    result.unlink(missing_ok=True)
+    base = [sys.executable, "-m", "heli_control.tools.rclpy_floor", "--role"]
+    procs: dict[str, subprocess.Popen] = {}
+    sampler = CpuSampler(lambda: {n: p.pid for n, p in procs.items()})
+    sampler.start()
+    try:
+        for role, more in (("observer", []), ("controller", []),
+                           ("plant", ["--steps", str(steps), "--warmup", str(warmup), "--result", str(result),
+                                      "--timeout", f"{timeout_s:g}"])):
+            log = open(out / f"{role}.log", "w")
+            procs[role] = subprocess.Popen([*base, role, *more], env=env, stdout=log, stderr=subprocess.STDOUT,
+                                           stdin=subprocess.DEVNULL, start_new_session=True,
+                                           preexec_fn=scheduling(role, "lockstep", prio))
+        try:
+            code = procs["plant"].wait(timeout=timeout_s + 60.0 + steps * 0.05)
+        except subprocess.TimeoutExpired:
+            code = None
+    finally:
+        sampler.stop()
+        stop_all(procs, grace_s=3.0)
+    if code != 0 or not result.exists():
+        raise RuntimeError(f"floor chain failed (plant role exit code {code}); see {out}")
+    r = json.loads(result.read_text())
+    cpu_rate = sampler.rates(*r["window_time_s"])
+    return {"steps": r["steps"], "warmup": r["warmup"], "wall_s": r["wall_s"], "step_us": r["step_us"],
+            "cpu_us_per_step": {n: v * r["step_us"] for n, v in cpu_rate.items()}, "sched_fifo_priority": prio}
+
+
+def realtime_figures(duration_s: float, workdir: Path) -> dict:
+    m, cpu_rate, total_wall = run_graph("realtime", duration_s, workdir, ros_env(85))
+    loops = {name: m.get(name) for name in ("plant_loop", "controller_loop")}
+    return {"sim_s": m["sim_time_s"], "wall_s": m["wall_time_s"], "end_reason": m["end_reason"],
+            "control_rate_hz": m["control_rate_hz"], "total_wall_s": total_wall,
+            "cpu_share_per_node": cpu_rate, "loops": loops,
+            "odometry_to_command_latency_s": m.get("odometry_to_command_latency_s"),
+            "stale_ticks": (m.get("plant_end") or {}).get("stale_ticks")}
+
+
+def print_lockstep(ls: dict | None, fl: dict | None) -> None:
+    if ls:
+        print(f"lockstep node graph, DOBC slalom {ls['sim_s']:g} s at {ls['control_rate_hz']:g} Hz "
+              f"({ls['steps']} steps, {ls['end_reason']}):")
+        print(f"  {ls['step_us']:8.0f} us wall per control step, real-time factor {ls['rtf']:.3f} "
+              f"(whole launch incl. start-up {ls['total_wall_s']:.0f} s)")
+    if fl:
+        print(f"bare rclpy floor, 3 serial hops per step (Odometry -> AccelStamped -> JointState), "
+              f"{fl['steps']} steps: {fl['step_us']:8.0f} us wall per step")
+        print("  CPU per step: " + ", ".join(f"{n} {v:.0f} us" for n, v in fl["cpu_us_per_step"].items()))
+    if ls and fl:
+        ratio = ls["step_us"] / fl["step_us"]
+        print(f"  lockstep / floor = {ratio:.2f}x (target <= {FLOOR_RATIO_TARGET:g}x: "
+              f"{'met' if ratio <= FLOOR_RATIO_TARGET else 'NOT met'})")
+    if ls:
+        cpu = ls["cpu_us_per_step"]
+        print("  where a lockstep step goes, CPU time per step by node: "
+              + ", ".join(f"{n} {v:.0f} us" for n, v in sorted(cpu.items(), key=lambda kv: -kv[1]))
+              + f"; sum {sum(cpu.values()):.0f} us on {os.cpu_count()} cores")
+
+
+def print_realtime(rt: dict) -> None:
+    print(f"realtime node graph, {rt['sim_s']:g} s at {rt['control_rate_hz']:g} Hz control ({rt['end_reason']}): "
+          f"simulated time / wall time {rt['sim_s'] / rt['wall_s']:.3f} (the plant catches up missed ticks)")
+    print("  CPU use per node (share of one core): "
+          + ", ".join(f"{n} {100 * v:.0f} %" for n, v in sorted(rt["cpu_share_per_node"].items(),
+                                                              key=lambda kv: -kv[1])))
+    for name, st in rt["loops"].items():
+        if not st or "jitter_p99_s" not in st:
+            print(f"  {name}: no statistics reported")
+            continue
+        period = 1.0 / st["nominal_rate_hz"]
+        held = abs(st["achieved_rate_hz"] / st["nominal_rate_hz"] - 1.0) <= RATE_TOLERANCE
+        ok = held and st["jitter_p99_frac"] < JITTER_P99_TARGET
+        print(f"  {name}: timer ticks at {st['achieved_rate_hz']:.1f} of {st['nominal_rate_hz']:g} Hz, period error "
+              f"p50 {1e6 * st['jitter_p50_s']:.0f} us, p99 {1e6 * st['jitter_p99_s']:.0f} us "
+              f"({100 * st['jitter_p99_s'] / period:.1f} % of the period), max {1e6 * st['jitter_max_s']:.0f} us "
+              f"(target: rate held, p99 < {100 * JITTER_P99_TARGET:g} %: {'met' if ok else 'NOT met'})")
+    lat = rt.get("odometry_to_command_latency_s") or {}
+    if lat.get("count"):
+        print(f"  odometry -> command latency: p50 {1e3 * lat['p50_s']:.2f} ms, p99 {1e3 * lat['p99_s']:.2f} ms, "
+              f"max {1e3 * lat['max_s']:.2f} ms ({lat['count']} commands)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="scripts/bench.sh",
+        description="Benchmarks (printed as ratios; not a test). Default run: a few minutes on 2 cores; "
+                    "shorter: --lockstep-duration 5 --campaign-sizes 1,100 --duration 5 --repeats 1.")
+    ap.add_argument("--duration", type=float, default=25.0, help="simulated seconds per offline run")
+    ap.add_argument("--repeats", type=int, default=2,
+                    help="best of N: offline runs, and lockstep graph and floor runs (alternating)")
+    ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
+    ap.add_argument("--campaign-sizes", default="1,100,1000", help="Monte Carlo N values ('' to skip)")
+    ap.add_argument("--campaign-duration", type=float, default=25.0, help="simulated seconds per campaign run")
+    ap.add_argument("--lockstep-duration", type=float, default=25.0,
+                    help="simulated seconds of the lockstep graph run (1 kHz: 1000 steps per s; 0 to skip)")
+    ap.add_argument("--floor-steps", type=int, default=5000, help="timed round trips of the rclpy floor (0 to skip)")
+    ap.add_argument("--floor-warmup", type=int, default=500, help="untimed round trips before them")
+    ap.add_argument("--realtime-duration", type=float, default=10.0,
+                    help="seconds of the realtime graph run (0 to skip)")
+    ap.add_argument("--skip-offline", action="store_true", help="do not measure the offline simulator")
+    ap.add_argument("--workdir", metavar="DIR", help="where the runs and their logs go (default: a temporary "
+                                                     "directory, removed at the end)")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    for name in ("duration", "campaign_duration", "lockstep_duration", "realtime_duration"):
+        if getattr(args, name) < 0:
+            print(f"error: --{name.replace('_', '-')} must be >= 0", file=sys.stderr)
+            return 2
+    if args.repeats < 1 or args.floor_steps < 0 or args.floor_warmup < 0:
+        print("error: --repeats must be >= 1, --floor-steps and --floor-warmup >= 0", file=sys.stderr)
+        return 2
+    figures: dict = {"machine": machine()}
+    print(f"machine: {figures['machine']['cpus']} cores, load average "
+          f"{' '.join(f'{v:.1f}' for v in figures['machine']['load_average'])} at start "
+          "(shared with other jobs: timings are noisy, read the ratios)")
+    with tempfile.TemporaryDirectory(prefix="heli_bench_") as tmp:
+        workdir = Path(args.workdir).resolve() if args.workdir else Path(tmp)
+        workdir.mkdir(parents=True, exist_ok=True)
+        code = measure(args, workdir, figures)
+    figures["machine"]["load_average_end"] = list(os.getloadavg())
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(figures, fh, indent=2)
+        print(f"wrote {args.json}")
+    return code
+
+
+def measure(args, workdir: Path, figures: dict) -> int:
+    """Every figure asked for, into ``figures``; 1 if a ROS run failed (the others are still measured)."""
+    code = 0
+    ls = fl = None
+    lruns, fruns = [], []
+    # Graph and floor alternate, best of --repeats each: on a shared machine the least disturbed run is
+    # the one that says what the code costs; every run is kept in the JSON.
+    for _ in range(args.repeats):
+        if args.lockstep_duration > 0:
+            try:
+                lruns.append(lockstep_figures(args.lockstep_duration, workdir))
+            except RuntimeError as exc:
+                print(f"lockstep: {exc}", file=sys.stderr)
+                code = 1
+        if args.floor_steps > 0:
+            try:
+                fruns.append(floor_figures(args.floor_steps, args.floor_warmup, workdir))
+            except RuntimeError as exc:
+                print(f"floor: {exc}", file=sys.stderr)
+                code = 1
+    if lruns:
+        ls = figures["lockstep"] = min(lruns, key=lambda r: r["step_us"])
+        figures["lockstep_runs_step_us"] = [r["step_us"] for r in lruns]
+    if fruns:
+        fl = figures["floor"] = min(fruns, key=lambda r: r["step_us"])
+        figures["floor_runs_step_us"] = [r["step_us"] for r in fruns]
+    if len(lruns) > 1 or len(fruns) > 1:
+        def us(runs):
+            return ", ".join(f"{r['step_us']:.0f}" for r in runs)
+        print(f"best of {args.repeats}: lockstep runs {us(lruns)} us per step; floor runs {us(fruns)} us per step")
+    print_lockstep(ls, fl)
+    figures["lockstep_rtf"] = ls["rtf"] if ls else None
+    figures["lockstep_step_us"] = ls["step_us"] if ls else None
+    figures["floor_step_us"] = fl["step_us"] if fl else None
+    figures["lockstep_over_floor"] = ls["step_us"] / fl["step_us"] if ls and fl else None
+    if not args.skip_offline:
+        print(f"offline simulator, DOBC slalom {args.duration:g} s, best of {args.repeats}:")
+        off = offline_figures(args.duration, args.repeats)
+        for engine in ("compiled", "python"):
+            for rate, f in off[engine].items():
+                print(f"  {engine:>8} loop, {rate:>5} Hz control: {f['wall_per_sim_s'] * 1e3:7.1f} ms wall per "
+                      f"simulated s (real-time factor {f['rtf']:6.1f}x, {f['us_per_step']:6.1f} us per control step)")
+        c, p = off["compiled"]["1000"], off["python"]["1000"]
+        print(f"  compiled / python at 1 kHz: {p['wall_s'] / c['wall_s']:.0f}x faster, the same numbers "
+              f"(tests/test_compiled_loop.py); first run in this process (with loading or compiling the module): "
+              f"{off['compiled_first_call_s']:.2f} s; target >= 50x real time: "
+              f"{'met' if c['rtf'] >= OFFLINE_RTF_TARGET else 'NOT met'}")
+        figures["offline"] = off
+        figures["offline_rtf_1khz"] = c["rtf"]     # simulate()'s default engine
+        figures["offline_rtf_1khz_python"] = p["rtf"]
+    figures.setdefault("offline_rtf_1khz", None)
+    rt = None
+    if args.realtime_duration > 0:
+        try:
+            rt = figures["realtime"] = realtime_figures(args.realtime_duration, workdir)
+            print_realtime(rt)
+        except RuntimeError as exc:
+            print(f"realtime: {exc}", file=sys.stderr)
+            code = 1
+    figures["realtime_jitter_p99_frac"] = (
+        {n: st["jitter_p99_frac"] for n, st in rt["loops"].items() if st and "jitter_p99_frac" in st}
+        if rt else None)
+    sizes = [int(v) for v in args.campaign_sizes.split(",") if v]
+    if sizes:
+        print(f"Monte Carlo campaign, DOBC slalom {args.campaign_duration:g} s at 1 kHz, "
+              f"{os.cpu_count()} cores (engine auto: the vectorised batch for chunks of "
+              f"{campaign.MIN_BATCH}+ runs, else the compiled loop run by run):")
+        camp = campaign_figures(sizes, args.campaign_duration)
+        for n, f in camp.items():
+            print(f"  N = {n:>5}: {f['wall_s']:7.1f} s wall, {f['runs_per_s']:7.2f} runs/s "
+                  f"({f['runs_per_s'] / camp[str(sizes[0])]['runs_per_s']:.1f}x the N = {sizes[0]} rate)")
+        figures["campaign"] = camp
+        figures["campaign_runs_per_s"] = {n: f["runs_per_s"] for n, f in camp.items()}
+    figures.setdefault("campaign_runs_per_s", None)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

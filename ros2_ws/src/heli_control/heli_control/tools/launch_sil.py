@@ -1,0 +1,254 @@
+"""``scripts/run_sil.sh --mode lockstep|realtime``: the node graph as separate processes.
+
+Starts plant, observer, trajectory, controller and the run monitor, each in its
+own process group: with ``ros2 run <pkg> <exe>`` when a ROS install providing
+the packages is sourced, else with the executables installed beside this
+Python. Waits for the monitor to write DIR/metrics.json, then stops every
+process (SIGINT, then SIGTERM, then SIGKILL, per process group); Ctrl-C does
+the same. Logs go to DIR/logs/<node>.log.
+
+Unless ``--no-record``, the recorder (heli_control.nodes.recorder) records every
+topic to the bag DIR/bag (the plant waits for it as a fifth odometry
+subscriber); it is stopped last, with SIGINT, so it finishes the bag. Unless
+``--no-analysis``, the bag is then analysed (heli_control.recording.analysis) into
+DIR/analysis: report.md, figures and metrics recomputed from the bag.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+import yaml
+
+from heli_control.graph.processes import (
+    DEFAULT_RT_PRIORITY,
+    NODES,
+    RECORDER,
+    VISUALIZATION,
+    keep_dds_local,
+    node_command,
+    realtime_priority_allowed,
+    ros2_available,
+    scheduling,
+    stop_all,
+)
+from heli_control.sim.config import CONTROLLERS, SCENARIOS, VARIANTS
+from heli_control.sim.fault_catalogue import FAULTS
+from heli_msgs_py.params.param_file import config_dir
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="run_sil.sh --mode lockstep|realtime",
+                                description="Fly one scenario with the ROS 2 node graph (separate processes).")
+    p.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
+    p.add_argument("--controller", choices=CONTROLLERS)
+    p.add_argument("--variant", choices=VARIANTS)
+    p.add_argument("--scenario", choices=SCENARIOS)
+    p.add_argument("--seed", type=int)
+    p.add_argument("--duration", type=float)
+    p.add_argument("--control-rate-hz", type=float, help="default 1000 (lockstep), 200 (realtime)")
+    p.add_argument("--no-disturbance", action="store_true")
+    p.add_argument("--params-file", action="append", default=[], metavar="YAML",
+                   help="extra ROS parameter file(s) for every node")
+    p.add_argument("--fault", choices=[f for f in FAULTS if f != "none"], metavar="NAME",
+                   help="inject one fault of the catalogue (heli_control/sim/fault_catalogue.py): "
+                        + ", ".join(f for f in FAULTS if f != "none")
+                        + "; any faults.* parameter can also be set with --params-file")
+    p.add_argument("--namespace", default="", help="ROS namespace of the vehicle, e.g. /heli1")
+    p.add_argument("--timeout", type=float, default=None, help="wall-clock limit for the whole run (s)")
+    p.add_argument("--out", metavar="DIR", help="output directory (default runs/<mode>-<controller>-seed<N>)")
+    p.add_argument("--no-record", action="store_true", help="do not record the run to DIR/bag")
+    p.add_argument("--no-analysis", action="store_true", help="do not analyse the bag into DIR/analysis")
+    p.add_argument("--no-visualization", action="store_true",
+                   help="do not start the visualization node (markers on visualization/markers); "
+                        "realtime starts it by default")
+    p.add_argument("--realtime-priority", type=int, default=DEFAULT_RT_PRIORITY, metavar="N",
+                   help="run plant, observer and controller (the step's chain) under SCHED_FIFO priority N (1-99; "
+                        "all their threads, DDS ones included; the plant N+1), as `chrt -f N ros2 run ...` would, "
+                        "in both modes; 0: normal scheduling. Needs CAP_SYS_NICE or an rtprio limit; without it the "
+                        f"run goes on with normal scheduling (and says so). Default {DEFAULT_RT_PRIORITY}")
+    p.add_argument("--visualization", action="store_true",
+                   help="start the visualization node in lockstep too (off by default there: markers are for "
+                        "watching a run live, and its two subscriptions cost every lockstep step ~0.45 ms of CPU)")
+    return p
+
+
+def overrides_from(args) -> dict:
+    o: dict = {}
+    if args.controller:
+        o["controller_type"] = args.controller
+    if args.variant:
+        o["controller"] = {"variant": args.variant}
+    if args.scenario:
+        o["reference"] = {"scenario": args.scenario}
+    dist = {}
+    if args.seed is not None:
+        dist["seed"] = args.seed
+    if args.no_disturbance:
+        dist["enabled"] = False
+    if dist:
+        o["disturbance"] = dist
+    if getattr(args, "fault", None):
+        o["faults"] = dict(FAULTS[args.fault][0])
+    # observer, trajectory, controller, monitor (+ the recorder, which subscribes odometry last)
+    recording = not getattr(args, "no_record", False)
+    timing: dict = {"mode": args.mode, "expected_subscribers": 5 if recording else 4, "wait_for_monitor": True}
+    if visualization_wanted(args):
+        timing["expected_subscribers"] += 1   # the visualization node
+    if args.duration is not None:
+        timing["duration_s"] = float(args.duration)
+    if args.control_rate_hz is not None:
+        timing["control_rate_hz"] = float(args.control_rate_hz)
+    o["timing"] = timing
+    o["use_sim_time"] = args.mode == "lockstep"
+    return {"/**": {"ros__parameters": o}}
+
+
+def default_out(args) -> str:
+    return f"runs/{args.mode}-{args.controller or 'dobc'}-seed{args.seed if args.seed is not None else 0}"
+
+
+def visualization_wanted(args) -> bool:
+    """Realtime: unless --no-visualization. Lockstep: only with --visualization."""
+    if getattr(args, "no_visualization", False):
+        return False
+    return getattr(args, "visualization", False) or args.mode == "realtime"
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.mode == "realtime" and args.control_rate_hz is None:
+        args.control_rate_hz = 200.0
+    keep_dds_local()  # for the child processes, as scripts/_env.sh does
+    out = Path(args.out or default_out(args)).resolve()
+    (out / "logs").mkdir(parents=True, exist_ok=True)
+    (out / "metrics.json").unlink(missing_ok=True)
+    overrides = out / "run_params.yaml"
+    overrides.write_text(yaml.safe_dump(overrides_from(args), sort_keys=False))
+    files = [str(Path(f).resolve()) for f in args.params_file]
+    if args.mode == "realtime":
+        files.insert(0, str(config_dir("heli_msgs_py") / "realtime.yaml"))
+    ros_args = ["--ros-args"]
+    for f in [*files, str(overrides)]:
+        ros_args += ["--params-file", f]
+    if args.namespace:
+        # /clock is absolute by ROS design: give each vehicle its own.
+        ros_args += ["-r", f"__ns:={args.namespace}", "-r", f"/clock:={args.namespace.rstrip('/')}/clock"]
+    duration = args.duration if args.duration is not None else 25.0
+    timeout = args.timeout or (60.0 + (20.0 if args.mode == "lockstep" else 2.0) * duration)
+    procs: dict[str, subprocess.Popen] = {}
+    interrupted = False
+
+    def on_signal(signum, frame):
+        nonlocal interrupted
+        interrupted = True
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    how = "ros2 run" if ros2_available() else "installed executables"
+    print(f"{args.mode} run ({how}), ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, logs in {out / 'logs'}",
+          file=sys.stderr)
+    code = 1
+    bag = out / "bag"
+    nodes = NODES if args.no_record else [*NODES[:-1], RECORDER, NODES[-1]]
+    if visualization_wanted(args):
+        nodes = [VISUALIZATION, *nodes]
+    recorder_reported = False
+    rt_priority = realtime_priority_allowed(args.realtime_priority)
+    try:
+        for pkg, exe in nodes:
+            cmd = node_command(pkg, exe) + ros_args
+            if exe == "monitor":
+                cmd += ["-p", f"output_dir:={out}"]
+            if exe == "recorder":
+                cmd += ["-p", f"bag_path:={bag}", "-p", "overwrite:=true"]
+            log = open(out / "logs" / f"{exe}.log", "w")
+            procs[exe] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                          start_new_session=True, preexec_fn=scheduling(exe, args.mode, rt_priority))
+        (out / "pids.json").write_text(json.dumps({n: p.pid for n, p in procs.items()}))
+        # How each node was started: restart one by hand (or from a test) exactly as it was.
+        (out / "commands.json").write_text(json.dumps({n: p.args for n, p in procs.items()}, indent=1))
+        t0 = time.monotonic()
+        last = -1
+        while not interrupted:
+            mon, plant = procs["monitor"].poll(), procs["plant"].poll()
+            if mon is not None:
+                code = mon
+                break
+            dead = [n for n, p in procs.items()
+                    if n not in ("monitor", "plant", "recorder", "visualization") and p.poll() is not None]
+            if "recorder" in procs and procs["recorder"].poll() is not None and not recorder_reported:
+                recorder_reported = True
+                if procs["recorder"].returncode == 2:  # could not start recording (e.g. unwritable bag path)
+                    tail = (out / "logs" / "recorder.log").read_text().strip().splitlines()[-1:]
+                    print(f"recorder failed at start: {' '.join(tail)}; stopping the run "
+                          f"(--no-record runs without it)", file=sys.stderr)
+                    code = 2
+                    break
+                print(f"recorder exited early (code {procs['recorder'].returncode}): the run goes on unrecorded; "
+                      f"see {out / 'logs' / 'recorder.log'}", file=sys.stderr)
+            if dead and args.mode == "lockstep" and plant is None:
+                print(f"node(s) {', '.join(dead)} exited early; see {out / 'logs'}", file=sys.stderr)
+            if time.monotonic() - t0 > timeout:
+                print(f"run exceeded {timeout:.0f} s of wall time: stopping", file=sys.stderr)
+                code = 124
+                break
+            elapsed = int(time.monotonic() - t0)
+            if elapsed != last and elapsed % 5 == 0:
+                print(f"  running... {elapsed} s", file=sys.stderr)
+                last = elapsed
+            time.sleep(0.05)
+        if interrupted:
+            print("interrupted: stopping all nodes", file=sys.stderr)
+            code = 130
+    finally:
+        # The recorder last: on SIGINT it takes what is still queued and finishes the bag.
+        stop_all({n: p for n, p in procs.items() if n != "recorder"})
+        stop_all({n: p for n, p in procs.items() if n == "recorder"}, grace_s=15.0)
+        for s, h in old.items():
+            signal.signal(s, h)
+    metrics = out / "metrics.json"
+    if metrics.exists():
+        m = json.loads(metrics.read_text())
+        rms = m.get("rms_pos_error_m")
+        print(f"{m['end_reason']}; position RMS {'n/a' if rms is None else f'{rms:.4f} m'}; "
+              f"wall {m['wall_time_s']:.1f} s", file=sys.stderr)
+        print(f"wrote {metrics} and {out / 'timeseries.npz'}", file=sys.stderr)
+    else:
+        print(f"no metrics written; see {out / 'logs'}", file=sys.stderr)
+        code = code or 1
+    if "recorder" in procs:
+        code = _after_recording(procs["recorder"].returncode, bag, out, args, code)
+    return code
+
+
+def _after_recording(rec_code, bag: Path, out: Path, args, code: int) -> int:
+    """Say where the bag is; analyse it (unless --no-analysis). The exit code."""
+    if rec_code == 2:  # never started recording: already said
+        return code or 2
+    if rec_code != 0 or not (bag / "metadata.yaml").exists():
+        print(f"the recording is incomplete (recorder exit code {rec_code}); "
+              f"'heli_bag repair {bag}' recovers it; see {out / 'logs' / 'recorder.log'}", file=sys.stderr)
+        return code or 1
+    print(f"bag: {bag}", file=sys.stderr)
+    if args.no_analysis or code == 130:  # not asked for, or interrupted (Ctrl-C): no analysis
+        return code
+    from heli_control.recording import analysis
+    try:
+        res = analysis.analyze([bag], out / "analysis")
+    except Exception as exc:  # the run itself is done: report, don't hide it
+        print(f"analysis of {bag} failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return code or 1
+    print(f"report: {res.report}", file=sys.stderr)
+    print(f"figures: {', '.join(str(f) for f in res.figures)}", file=sys.stderr)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,134 @@
+"""Plain little-endian CDR (XCDR1), the wire form of rmw_fastrtps, for the messages of the hot path.
+
+rclpy's conversion between Python messages and their serialized form is the
+largest cost of a node's step here: building a nav_msgs/Odometry (two 36-double
+covariances) and handing it to rmw costs ~100-200 µs, taking one back as a
+Python object about as much. Publishing ``bytes`` (``Publisher.publish`` takes
+them) and subscribing with ``raw=True`` skips both; this module writes and
+reads those bytes. Alignment is relative to the payload, after the 4-byte
+encapsulation header; padding is written as zeros. The codecs in
+:mod:`heli_msgs_py.wire.codecs` are checked against rclpy's own (de)serialisation
+(tests/test_cdr.py).
+"""
+
+from __future__ import annotations
+
+import struct
+
+ENCAPSULATION = b"\x00\x01\x00\x00"   # CDR_LE, no options: what rmw_fastrtps writes
+
+_U32 = struct.Struct("<I")
+_TIME = struct.Struct("<iI")
+_DOUBLES = {}
+
+
+class CdrError(ValueError):
+    """Bytes that are not the expected plain little-endian CDR message (the text says why)."""
+
+
+def doubles(n: int) -> struct.Struct:
+    s = _DOUBLES.get(n)
+    if s is None:
+        s = _DOUBLES[n] = struct.Struct(f"<{n}d")
+    return s
+
+
+class Writer:
+    """Appends CDR fields to a bytearray, aligning each to its size."""
+
+    __slots__ = ("buf",)
+
+    def __init__(self) -> None:
+        self.buf = bytearray(ENCAPSULATION)
+
+    def align(self, n: int) -> None:
+        pad = (-(len(self.buf) - 4)) % n
+        if pad:
+            self.buf += b"\x00" * pad
+
+    def u32(self, v: int) -> None:
+        self.align(4)
+        self.buf += _U32.pack(v)
+
+    def time(self, ns: int) -> None:
+        """builtin_interfaces/Time or Duration from nanoseconds (sec floored, nanosec in [0, 1e9))."""
+        sec = ns // 1_000_000_000
+        if not -2 ** 31 <= sec < 2 ** 31:
+            raise CdrError(f"time {ns} ns is outside builtin_interfaces/Time (int32 seconds)")
+        self.align(4)
+        self.buf += _TIME.pack(sec, ns % 1_000_000_000)
+
+    def string(self, s: str) -> None:
+        data = s.encode("utf-8")
+        self.u32(len(data) + 1)
+        self.buf += data + b"\x00"
+
+    def strings(self, items) -> None:
+        self.u32(len(items))
+        for s in items:
+            self.string(s)
+
+    def doubles(self, values) -> None:
+        self.align(8)
+        self.buf += doubles(len(values)).pack(*values)
+
+    def double_seq(self, values) -> None:
+        self.u32(len(values))
+        if values:
+            self.doubles(values)
+
+    def raw(self, data: bytes) -> None:
+        self.buf += data
+
+    def bytes(self) -> bytes:
+        return bytes(self.buf)
+
+
+class Reader:
+    """Reads CDR fields in order from serialized bytes; CdrError (naming ``what``) on anything malformed."""
+
+    __slots__ = ("data", "off", "what")
+
+    def __init__(self, data, what: str) -> None:
+        data = bytes(data)
+        if len(data) < 4 or data[0:2] != ENCAPSULATION[0:2]:
+            raise CdrError(f"{what}: not little-endian plain CDR (or truncated)")
+        self.data, self.off, self.what = data, 4, what
+
+    def _need(self, size: int, align: int) -> int:
+        off = self.off + (-(self.off - 4)) % align
+        if off + size > len(self.data):
+            raise CdrError(f"{self.what}: truncated serialized message")
+        self.off = off + size
+        return off
+
+    def u32(self) -> int:
+        return _U32.unpack_from(self.data, self._need(4, 4))[0]
+
+    def time(self) -> int:
+        sec, nsec = _TIME.unpack_from(self.data, self._need(8, 4))
+        return int(sec) * 1_000_000_000 + int(nsec)
+
+    def string(self) -> str:
+        n = self.u32()
+        if n == 0:
+            raise CdrError(f"{self.what}: string without its terminating NUL")
+        off = self._need(n, 1)
+        return self.data[off:off + n - 1].decode("utf-8", "replace")
+
+    def count(self, limit: int = 1_000_000) -> int:
+        n = self.u32()
+        if n > limit:
+            raise CdrError(f"{self.what}: sequence of {n} elements (more than {limit})")
+        return n
+
+    def strings(self) -> list[str]:
+        return [self.string() for _ in range(self.count())]
+
+    def doubles(self, n: int) -> tuple[float, ...]:
+        if n == 0:
+            return ()
+        return doubles(n).unpack_from(self.data, self._need(8 * n, 8))
+
+    def double_seq(self, limit: int = 1_000_000) -> tuple[float, ...]:
+        return self.doubles(self.count(limit))
