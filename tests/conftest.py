@@ -14,7 +14,9 @@ import tempfile
 from heli_control.graph.processes import keep_dds_local
 
 keep_dds_local(os.environ)
-# Compiled loops (heli_sim.numerics.column_compiler) of the test run: one cache per user, outside the home directory.
-os.environ.setdefault('HELI_KERNEL_CACHE', os.path.join(tempfile.gettempdir(), f'heli_sil_test_kernels-{os.getuid()}'))
+# Compiled loops (heli_sim.numerics.column_compiler) of the test run: one cache per user,
+# outside the home directory.
+os.environ.setdefault('HELI_KERNEL_CACHE',
+                      os.path.join(tempfile.gettempdir(), f'heli_sil_test_kernels-{os.getuid()}'))
 # 1..100: inside the range ROS documents as safe on Linux (0..101).
 os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))

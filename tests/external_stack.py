@@ -1,12 +1,15 @@
-"""Stands in for another ROS stack (tests/test_external_setpoints.py): a separate process with its own rclpy.
+"""Stands in for another ROS stack (tests/test_external_setpoints.py): a separate process with its
+own rclpy.
 
 Waits until the vehicle flies (odometry arriving, the trajectory node subscribed), publishes a
 geometry_msgs/PoseStamped on command/pose, waits until the trajectory node has planned it and the
-vehicle is within tol_m of the goal settle_s after the planned arrival, then publishes a nav_msgs/Path on
-command/path and waits for its last goal likewise. Also publishes one setpoint in an unknown frame,
-which must be refused. Prints one JSON line with what it saw; exit code 0 when both goals were reached.
+vehicle is within tol_m of the goal settle_s after the planned arrival, then publishes a
+nav_msgs/Path on command/path and waits for its last goal likewise. Also publishes one setpoint in
+an unknown frame, which must be refused. Prints one JSON line with what it saw; exit code 0 when
+both goals were reached.
 
-    python external_stack.py '<json: {"pose": [e, n, u, yaw], "path": [[e, n, u, yaw], ...], "tol_m": 0.1, "settle_s": 1}>'
+    python external_stack.py '<json: {"pose": [e, n, u, yaw], "path": [[e, n, u, yaw], ...],
+                                      "tol_m": 0.1, "settle_s": 1}>'
 """
 
 from __future__ import annotations
@@ -57,8 +60,10 @@ def main() -> int:
             state["odom_sub"] = node.create_subscription(Odometry, "odometry", on_odom, QoSProfile(
                 depth=10, reliability=ReliabilityPolicy.RELIABLE))
 
-    node.create_subscription(Clock, "/clock", on_clock, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-    node.create_subscription(String, "setpoint/status", lambda m: state["status"].append(json.loads(m.data)),
+    node.create_subscription(Clock, "/clock", on_clock,
+                             QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    node.create_subscription(String, "setpoint/status",
+                             lambda m: state["status"].append(json.loads(m.data)),
                              QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
                                         durability=DurabilityPolicy.TRANSIENT_LOCAL))
     deadline = time.monotonic() + WALL_LIMIT_S
@@ -71,7 +76,8 @@ def main() -> int:
             rclpy.spin_once(node, timeout_sec=0.01)
 
     def planned(kind, after):
-        return [s for s in state["status"][after:] if s.get("state") == "planned" and s.get("kind") == kind]
+        return [s for s in state["status"][after:]
+                if s.get("state") == "planned" and s.get("kind") == kind]
 
     def fly(kind, publish, goal):
         n0 = len(state["status"])
@@ -87,16 +93,20 @@ def main() -> int:
             return math.dist(state["pos"], goal[:3]) < tol
         spin_until(reached, f"the vehicle at {goal[:3]} (planned arrival {arrival:.2f} s)")
         report["goals"].append({"kind": kind, "goal": goal, "applied_at_s": plan["applied_at_s"],
-                                "arrival_s": arrival, "reached_at_s": state["t"], "pos": state["pos"]})
+                                "arrival_s": arrival, "reached_at_s": state["t"],
+                                "pos": state["pos"]})
 
     try:
-        spin_until(lambda: state["t"] is not None and state["t"] > float(spec.get("start_after_s", 0.5)) and
-                   pub_pose.get_subscription_count() >= 1 and pub_path.get_subscription_count() >= 1,
+        spin_until(lambda: (state["t"] is not None
+                            and state["t"] > float(spec.get("start_after_s", 0.5))
+                            and pub_pose.get_subscription_count() >= 1
+                            and pub_path.get_subscription_count() >= 1),
                    "the vehicle to fly")
         n0 = len(state["status"])
-        # Unknown frame: must be refused. Our side matching first does not mean the trajectory node's reader
-        # has matched too (volatile QoS: a sample sent before is lost), so it is sent again until refused;
-        # a refusal changes nothing, and once one came back the node's reader of command/pose is matched.
+        # Unknown frame: must be refused. Our side matching first does not mean the trajectory
+        # node's reader has matched too (volatile QoS: a sample sent before is lost), so it is sent
+        # again until refused; a refusal changes nothing, and once one came back the node's reader
+        # of command/pose is matched.
         last_sent = 0.0
 
         def refused():

@@ -14,7 +14,8 @@ import pytest
 
 
 def finish(p: subprocess.Popen, timeout: float) -> str:
-    """The launcher's output once it exits 0 (fails the test with the output otherwise, or on a hang)."""
+    """The launcher's output once it exits 0 (fails the test with the output otherwise, or on a
+    hang)."""
     try:
         out, _ = p.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
@@ -79,8 +80,8 @@ def wait_until_flying(out: Path, timeout: float = 60.0) -> dict:
 
 
 def rosbags_messages(bag: Path) -> list[tuple]:
-    """(topic, log time ns, decoded message) of every message, read with rosbags (independent of rclpy),
-    types built from the bag's own definitions."""
+    """(topic, log time ns, decoded message) of every message, read with rosbags (independent of
+    rclpy), types built from the bag's own definitions."""
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
     store = get_typestore(Stores.EMPTY)

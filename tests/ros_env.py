@@ -13,7 +13,8 @@ def domain(offset: int) -> int:
 
 
 def isolated_env(offset: int) -> dict:
-    """os.environ with the loopback-only Fast DDS profile (as scripts/_env.sh) and domain(offset)."""
+    """os.environ with the loopback-only Fast DDS profile (as scripts/_env.sh) and
+    domain(offset)."""
     env = dict(os.environ)
     keep_dds_local(env)
     env["ROS_DOMAIN_ID"] = str(domain(offset))

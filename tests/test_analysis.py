@@ -33,7 +33,8 @@ T0 = 1_700_000_000_000_000_000
 
 def _params(controller: str) -> dict:
     p = merge_parameter_files(default_parameter_files())
-    p.update({"controller_type": controller, "timing.duration_s": DURATION_S, "timing.control_rate_hz": RATE_HZ})
+    p.update({"controller_type": controller, "timing.duration_s": DURATION_S,
+              "timing.control_rate_hz": RATE_HZ})
     return p
 
 
@@ -46,29 +47,38 @@ def _plant_fault_report(result) -> dict:
 
 
 def write_bag(result, params: dict, bag: Path) -> None:
-    """The messages the node graph publishes for ``result``, into a bag (log time = 1 ms after the stamp)."""
+    """The messages the node graph publishes for ``result``, into a bag (log time = 1 ms after the
+    stamp)."""
     q = [bag_io.qos_to_dict(topics.LOCKSTEP_QOS)]
     w = bag_io.BagWriter(bag)
-    types = {"/odometry": "nav_msgs/msg/Odometry", "/disturbance/true": "geometry_msgs/msg/AccelStamped",
+    types = {"/odometry": "nav_msgs/msg/Odometry",
+             "/disturbance/true": "geometry_msgs/msg/AccelStamped",
              "/disturbance/estimate": "geometry_msgs/msg/AccelStamped",
-             "/reference": "trajectory_msgs/msg/MultiDOFJointTrajectory", "/command/actuators": "sensor_msgs/msg/JointState",
-             "/clock": "rosgraph_msgs/msg/Clock", "/run/params": "std_msgs/msg/String", "/plant/status": "std_msgs/msg/String"}
+             "/reference": "trajectory_msgs/msg/MultiDOFJointTrajectory",
+             "/command/actuators": "sensor_msgs/msg/JointState",
+             "/clock": "rosgraph_msgs/msg/Clock", "/run/params": "std_msgs/msg/String",
+             "/plant/status": "std_msgs/msg/String"}
     for t, ty in types.items():
         w.add_topic(t, ty, q)
-    w.write("/run/params", serialize_message(String(data=json.dumps({"parameters": params, "namespace": "/"}))), T0)
+    run_params = {"parameters": params, "namespace": "/"}
+    w.write("/run/params", serialize_message(String(data=json.dumps(run_params))), T0)
     period = result.config.control_period_ns
     for k in range(len(result.t)):
         s = k * period
         log = T0 + s + 1_000_000
         w.write("/clock", serialize_message(codecs.encode_clock(s)), log)
-        w.write("/odometry", serialize_message(codecs.encode_odometry(result.x[k], s)), log + 10_000)
-        w.write("/disturbance/true", serialize_message(codecs.encode_disturbance(result.d_true[k], s)), log + 20_000)
-        w.write("/reference", serialize_message(codecs.encode_reference([(s, result.ref[k])], s)), log + 30_000)
-        w.write("/disturbance/estimate", serialize_message(codecs.encode_disturbance(result.d_hat[k], s)),
-                log + 40_000)
-        w.write("/command/actuators", serialize_message(codecs.encode_command(result.u[k], s)), log + 50_000)
-    w.write("/plant/status", serialize_message(String(data=json.dumps({"state": "done", "reason": "completed",
-                                                                              **_plant_fault_report(result)}))),
+        w.write("/odometry", serialize_message(codecs.encode_odometry(result.x[k], s)),
+                log + 10_000)
+        w.write("/disturbance/true",
+                serialize_message(codecs.encode_disturbance(result.d_true[k], s)), log + 20_000)
+        w.write("/reference",
+                serialize_message(codecs.encode_reference([(s, result.ref[k])], s)), log + 30_000)
+        w.write("/disturbance/estimate",
+                serialize_message(codecs.encode_disturbance(result.d_hat[k], s)), log + 40_000)
+        w.write("/command/actuators", serialize_message(codecs.encode_command(result.u[k], s)),
+                log + 50_000)
+    status = {"state": "done", "reason": "completed", **_plant_fault_report(result)}
+    w.write("/plant/status", serialize_message(String(data=json.dumps(status))),
             T0 + len(result.t) * period + 2_000_000)
     w.close()
 
@@ -116,8 +126,8 @@ def test_metrics_from_bag_equal_the_offline_run(bags, controller):
 
 def test_figures_one_curve_per_bag_with_units_and_legends(analysed):
     res, out = analysed
-    assert [f.name for f in res.figures] == ["fig3_position.png", "fig4_euler.png", "fig5_inputs.png",
-                                             "fig6_disturbance.png"]
+    assert [f.name for f in res.figures] == ["fig3_position.png", "fig4_euler.png",
+                                             "fig5_inputs.png", "fig6_disturbance.png"]
     for f in res.figures:
         assert f.is_file() and f.stat().st_size > 20_000
         drawn = figures.DRAWN[f.name]
@@ -146,7 +156,8 @@ def test_report_has_metrics_table_figures_and_timing(analysed, bags):
     timing = json.loads((out / "timing_dobc.json").read_text())
     odom = timing["per_topic"]["/odometry"]
     assert odom["messages"] == len(bags["dobc"][0].t) and odom["stamps_missing"] == 0
-    assert odom["rate_hz"] == pytest.approx(RATE_HZ) and odom["sim_rate_hz"] == pytest.approx(RATE_HZ)
+    assert (odom["rate_hz"] == pytest.approx(RATE_HZ)
+            and odom["sim_rate_hz"] == pytest.approx(RATE_HZ))
     assert odom["transport_latency_ms"]["max"] == 0.0
     assert odom["stamp_lag_ms"]["max"] == pytest.approx(0.0, abs=1e-6)
     hop = timing["odometry_to"]["odometry -> command/actuators"]
@@ -155,13 +166,15 @@ def test_report_has_metrics_table_figures_and_timing(analysed, bags):
 
 def test_analyze_sh_cli(bags, tmp_path):
     repo = Path(__file__).resolve().parents[1]
-    out = subprocess.run(["bash", str(repo / "scripts" / "analyze.sh"), str(bags["dobc"][1]), "--out",
-                          str(tmp_path / "a"), "--labels", "DOBC"], capture_output=True, text=True, timeout=300)
+    out = subprocess.run(["bash", str(repo / "scripts" / "analyze.sh"), str(bags["dobc"][1]),
+                          "--out", str(tmp_path / "a"), "--labels", "DOBC"],
+                         capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert "report:" in out.stderr and (tmp_path / "a" / "report.md").is_file()
     assert (tmp_path / "a" / "metrics_DOBC.json").is_file()
-    bad = subprocess.run([sys.executable, "-m", "heli_control.tools.heli_analyze", str(tmp_path / "nope"), "--out",
-                          str(tmp_path / "b")], capture_output=True, text=True, timeout=120)
+    bad = subprocess.run([sys.executable, "-m", "heli_control.tools.heli_analyze",
+                          str(tmp_path / "nope"), "--out", str(tmp_path / "b")],
+                         capture_output=True, text=True, timeout=120)
     assert bad.returncode == 1 and "no bag at" in bad.stderr
 
 
@@ -175,7 +188,8 @@ def test_params_fall_back_to_run_params_yaml(bags, tmp_path):
     shutil.copytree(bag, src / "bag")
     with open(src / "bag" / "bag_0.mcap", "rb") as f:
         from mcap.reader import make_reader
-        msgs = [(ch.topic, sc.name, m) for sc, ch, m in make_reader(f).iter_messages(log_time_order=False)]
+        msgs = [(ch.topic, sc.name, m)
+                for sc, ch, m in make_reader(f).iter_messages(log_time_order=False)]
     shutil.rmtree(src / "bag")
     w = bag_io.BagWriter(src / "bag")
     q = [bag_io.qos_to_dict(topics.LOCKSTEP_QOS)]
@@ -186,7 +200,8 @@ def test_params_fall_back_to_run_params_yaml(bags, tmp_path):
         w.write(topic, m.data, m.log_time, m.publish_time)
     w.close()
     (src / "run_params.yaml").write_text(yaml.safe_dump({"/**": {"ros__parameters": {
-        "controller_type": "dobc", "timing": {"duration_s": DURATION_S, "control_rate_hz": RATE_HZ}}}}))
+        "controller_type": "dobc",
+        "timing": {"duration_s": DURATION_S, "control_rate_hz": RATE_HZ}}}}))
     got = analysis.load_bag(src / "bag").metrics
     assert got["rms_pos_error_m"] == pytest.approx(run_metrics(res)["rms_pos_error_m"], abs=1e-9)
     assert np.isfinite(got["rms_pos_error_m"])

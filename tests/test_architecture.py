@@ -19,7 +19,8 @@ PURE = ("heli_control.control", "heli_control.sim", "heli_sim.physics", "heli_si
         "heli_msgs_py.params")
 #: What pure code may never depend on (ROS-side folders of the project).
 ROS_SIDE = ("heli_control.nodes", "heli_control.tools", "heli_control.recording",
-            "heli_control.graph", "heli_sim.nodes", "heli_msgs_py.runtime", "heli_msgs_py.wire.codecs")
+            "heli_control.graph", "heli_sim.nodes", "heli_msgs_py.runtime",
+            "heli_msgs_py.wire.codecs", "heli_msgs_py.wire.setpoint_codecs")
 #: Top-level names of ROS client libraries and message packages.
 ROS_MODULES = ("rclpy", "rosidl_runtime_py", "rosidl_parser", "rpyutils", "std_msgs",
                "geometry_msgs", "nav_msgs", "sensor_msgs", "trajectory_msgs", "rosgraph_msgs",
@@ -109,7 +110,7 @@ def test_pure_code_depends_on_nothing_ros_side():
 
 
 def test_pure_code_imports_no_ros_module():
-    """Every module under the pure folders imported in a fresh interpreter: no ROS module loaded."""
+    """Every module under the pure folders, imported in a fresh interpreter: no ROS module."""
     pure = sorted(m for m in MODULES if under(m, PURE))
     assert len(pure) > 25
     code = ("import sys\n" + "".join(f"import {m}\n" for m in pure) +

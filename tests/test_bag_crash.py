@@ -32,12 +32,13 @@ def _env(offset: int) -> dict:
 
 def test_sigkill_mid_run_then_repair(tmp_path):
     fault = tmp_path / "fault.yaml"
-    fault.write_text(yaml.safe_dump({"/recorder": {"ros__parameters": {"fault": {"kill_after_messages": KILL_AFTER}}}}))
+    fault.write_text(yaml.safe_dump(
+        {"/recorder": {"ros__parameters": {"fault": {"kill_after_messages": KILL_AFTER}}}}))
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--duration", "3", "--control-rate-hz", str(RATE_HZ),
-           "--out", str(out), "--params-file", str(fault)]
-    p = subprocess.Popen(cmd, env=_env(63), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                         start_new_session=True)
+    cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--duration", "3",
+           "--control-rate-hz", str(RATE_HZ), "--out", str(out), "--params-file", str(fault)]
+    p = subprocess.Popen(cmd, env=_env(63), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                         text=True, start_new_session=True)
     try:
         log, _ = p.communicate(timeout=180)
     except subprocess.TimeoutExpired:
@@ -45,7 +46,8 @@ def test_sigkill_mid_run_then_repair(tmp_path):
         log, _ = p.communicate()
         pytest.fail(log)
     bag = out / "bag"
-    # The flight went on and finished; the launcher says the recording is incomplete and how to repair it.
+    # The flight went on and finished; the launcher says the recording is incomplete and how to
+    # repair it.
     assert (out / "metrics.json").is_file(), log
     assert "recorder exited early (code -9)" in log, log
     assert f"heli_bag repair {bag}" in log and p.returncode == 1, log
@@ -54,8 +56,8 @@ def test_sigkill_mid_run_then_repair(tmp_path):
     with pytest.raises(bag_io.BagError, match="repair"):
         bag_io.read_summary(mcap)
 
-    rep = subprocess.run([sys.executable, "-m", "heli_control.tools.heli_bag", "repair", str(bag)], capture_output=True,
-                         text=True, timeout=120)
+    rep = subprocess.run([sys.executable, "-m", "heli_control.tools.heli_bag", "repair", str(bag)],
+                         capture_output=True, text=True, timeout=120)
     assert rep.returncode == 0, rep.stdout + rep.stderr
     assert "recovered" in rep.stdout and (bag / "bag_0.mcap.broken").is_file()
 
@@ -83,8 +85,9 @@ def test_sigkill_mid_run_then_repair(tmp_path):
     bytes_per_msg = sum(c.uncompressed_size for c in summary.chunk_indexes) / recovered
     one_chunk = bag_io.DEFAULT_CHUNK_SIZE / bytes_per_msg
     lost = KILL_AFTER - recovered
-    print(f"recovered {recovered} of {KILL_AFTER} messages in {len(chunk_sizes)} chunk(s) {chunk_sizes}; lost {lost} "
-          f"(one chunk holds ~{one_chunk:.0f} messages of {bytes_per_msg:.0f} B); {dropped} bytes dropped")
+    print(f"recovered {recovered} of {KILL_AFTER} messages in {len(chunk_sizes)} chunk(s) "
+          f"{chunk_sizes}; lost {lost} (one chunk holds ~{one_chunk:.0f} messages of "
+          f"{bytes_per_msg:.0f} B); {dropped} bytes dropped")
     assert bad == 0 and recovered > 0
     assert 0 <= lost <= one_chunk + 1
     # What is kept is the start of the run, without holes.
@@ -101,9 +104,10 @@ def test_unwritable_bag_path_stops_the_run_at_start(tmp_path):
     out = tmp_path / "run"
     out.mkdir()
     (out / "bag").write_text("not a directory")
-    cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--duration", "1", "--control-rate-hz", str(RATE_HZ),
-           "--out", str(out), "--no-analysis"]
-    p = subprocess.run(cmd, env=_env(64), capture_output=True, text=True, timeout=120, start_new_session=True)
+    cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--duration", "1",
+           "--control-rate-hz", str(RATE_HZ), "--out", str(out), "--no-analysis"]
+    p = subprocess.run(cmd, env=_env(64), capture_output=True, text=True, timeout=120,
+                       start_new_session=True)
     assert p.returncode == 2, p.stderr
     assert "recorder failed at start" in p.stderr and "is not a directory" in p.stderr, p.stderr
     assert not (out / "metrics.json").exists()

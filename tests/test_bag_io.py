@@ -30,7 +30,8 @@ def _qos(q):
     return [bag_io.qos_to_dict(q)]
 
 
-def _write_bag(path: Path, n: int, chunk_size: int = 4096, flush_every: int = 0) -> list[tuple[str, bytes]]:
+def _write_bag(path: Path, n: int, chunk_size: int = 4096,
+               flush_every: int = 0) -> list[tuple[str, bytes]]:
     """n odometry + n commands, stamped k ms; returns what was written, in order."""
     w = bag_io.BagWriter(path, chunk_size=chunk_size)
     w.add_topic("/odometry", ODOM, _qos(topics.LOCKSTEP_QOS))
@@ -40,9 +41,11 @@ def _write_bag(path: Path, n: int, chunk_size: int = 4096, flush_every: int = 0)
         x = np.zeros(12)
         x[0:3] = [k * 0.01, 1.0, -2.0]
         for topic, msg in (("/odometry", codecs.encode_odometry(x, k * 1_000_000)),
-                           ("/command/actuators", codecs.encode_command(np.full(4, k * 1e-3), k * 1_000_000))):
+                           ("/command/actuators",
+                            codecs.encode_command(np.full(4, k * 1e-3), k * 1_000_000))):
             data = serialize_message(msg)
-            w.write(topic, data, 1_000_000_000 + k * 1_000_000, 1_000_000_000 + k * 1_000_000 - 500)
+            w.write(topic, data, 1_000_000_000 + k * 1_000_000,
+                    1_000_000_000 + k * 1_000_000 - 500)
             written.append((topic, data))
         if flush_every and (k + 1) % flush_every == 0:
             w.flush()
@@ -67,15 +70,18 @@ def test_message_definitions_are_complete_ros2msg():
     d = bag_io.message_definition(ODOM)
     assert d.startswith(Path(bag_io._interface_file("nav_msgs", "Odometry", "msg")).read_text())
     deps = [line[5:] for line in d.splitlines() if line.startswith("MSG: ")]
-    assert set(deps) == {"std_msgs/Header", "builtin_interfaces/Time", "geometry_msgs/PoseWithCovariance",
-                         "geometry_msgs/Pose", "geometry_msgs/Point", "geometry_msgs/Quaternion",
-                         "geometry_msgs/TwistWithCovariance", "geometry_msgs/Twist", "geometry_msgs/Vector3"}
+    assert set(deps) == {"std_msgs/Header", "builtin_interfaces/Time",
+                         "geometry_msgs/PoseWithCovariance", "geometry_msgs/Pose",
+                         "geometry_msgs/Point", "geometry_msgs/Quaternion",
+                         "geometry_msgs/TwistWithCovariance", "geometry_msgs/Twist",
+                         "geometry_msgs/Vector3"}
     assert d.count("=" * 80 + "\nMSG: ") == len(deps)
     # rosbags parses it into the same fields as its own Jazzy type store.
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
     parsed = get_types_from_msg(d, ODOM)
     ref = get_typestore(Stores.ROS2_JAZZY)
-    for name in ("nav_msgs/msg/Odometry", "geometry_msgs/msg/PoseWithCovariance", "std_msgs/msg/Header"):
+    for name in ("nav_msgs/msg/Odometry", "geometry_msgs/msg/PoseWithCovariance",
+                 "std_msgs/msg/Header"):
         assert [f[0] for f in parsed[name][1]] == [f[0] for f in ref.fielddefs[name][1]], name
     assert bag_io.type_hash(ODOM).startswith("RIHS01_")
 
@@ -100,18 +106,22 @@ def test_written_bag_reads_back_with_both_readers(tmp_path):
     assert info["version"] == 9 and info["storage_identifier"] == "mcap"
     assert info["relative_file_paths"] == ["b_0.mcap"] and (bag / "b_0.mcap").is_file()
     assert info["message_count"] == 600
-    assert {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]} == \
-        {"/odometry": 300, "/command/actuators": 300}
+    assert ({t["topic_metadata"]["name"]: t["message_count"]
+             for t in info["topics_with_message_count"]}
+            == {"/odometry": 300, "/command/actuators": 300})
     assert _rosbags_read(bag) == written          # every message, byte for byte, in order
-    assert _mcap_ros2_read(bag / "b_0.mcap") == Counter({"/odometry": 300, "/command/actuators": 300})
+    assert (_mcap_ros2_read(bag / "b_0.mcap")
+            == Counter({"/odometry": 300, "/command/actuators": 300}))
     summary = bag_io.read_summary(bag / "b_0.mcap")
-    assert summary.statistics.chunk_count > 5 and all(c.compression == "zstd" for c in summary.chunk_indexes)
+    assert (summary.statistics.chunk_count > 5
+            and all(c.compression == "zstd" for c in summary.chunk_indexes))
     assert summary.chunk_indexes and all(c.message_index_offsets for c in summary.chunk_indexes)
     ch = next(c for c in summary.channels.values() if c.topic == "/odometry")
     schema = summary.schemas[ch.schema_id]
     assert (schema.encoding, ch.message_encoding, schema.name) == ("ros2msg", "cdr", ODOM)
     # metadata.yaml's QoS is exactly the channel's (else rosbags yields nothing)
-    tm = next(t["topic_metadata"] for t in info["topics_with_message_count"] if t["topic_metadata"]["name"] == "/odometry")
+    tm = next(t["topic_metadata"] for t in info["topics_with_message_count"]
+              if t["topic_metadata"]["name"] == "/odometry")
     assert tm["offered_qos_profiles"] == yaml.safe_load(ch.metadata["offered_qos_profiles"])
 
 
@@ -143,21 +153,26 @@ def test_disk_full_fails_at_first_failed_write_and_is_repairable(tmp_path):
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         resource.setrlimit(resource.RLIMIT_FSIZE, (65536, 65536))
         w = bag_io.BagWriter({str(bag)!r}, chunk_size=4096)
-        w.add_topic("/odometry", "nav_msgs/msg/Odometry", [bag_io.qos_to_dict(topics.LOCKSTEP_QOS)])
+        w.add_topic("/odometry", "nav_msgs/msg/Odometry",
+                    [bag_io.qos_to_dict(topics.LOCKSTEP_QOS)])
         for k in range(100000):
             try:
-                w.write("/odometry", serialize_message(codecs.encode_odometry(np.zeros(12), k)), 10 + k)
+                w.write("/odometry", serialize_message(codecs.encode_odometry(np.zeros(12), k)),
+                        10 + k)
             except OSError as exc:
                 print("FAILED", k, exc.errno)
                 sys.exit(0)
         print("NO FAILURE")
     """)
-    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         timeout=60)
     assert "FAILED" in out.stdout, out.stdout + out.stderr
     k, errno_ = map(int, out.stdout.split()[1:3])
     assert errno_ == 27  # EFBIG: the write that crossed the limit raised at once
     rep = bag_io.repair(bag)
-    assert not rep.was_complete and 0 < rep.messages <= k
+    # Writes 0..k-1 returned; write k raised, but it may have been the one that flushed the chunk
+    # holding message k, with only the records after the chunk refused: k + 1 at most.
+    assert not rep.was_complete and 0 < rep.messages <= k + 1
     assert k - rep.messages <= rep.max_chunk_messages + 1
     assert len(_rosbags_read(bag)) == rep.messages
 
@@ -176,7 +191,8 @@ def _chunk_ends(mcap: Path) -> list[tuple[int, int]]:
 
 @pytest.mark.parametrize("cut", [0.37, 0.71, 0.999])
 def test_repair_of_a_truncated_recording(tmp_path, cut):
-    """The file as a SIGKILL at some point leaves it: everything written before that point, nothing after."""
+    """The file as a SIGKILL at some point leaves it: everything written before that point, nothing
+    after."""
     bag = tmp_path / "cut"
     w, written = _write_bag(bag, 400, chunk_size=8192)
     w.close()
@@ -216,7 +232,9 @@ def test_heli_bag_cli_info_and_repair(tmp_path):
     w.close()
     exe = [sys.executable, "-m", "heli_control.tools.heli_bag"]
     out = subprocess.run([*exe, "info", str(bag)], capture_output=True, text=True, timeout=60)
-    assert out.returncode == 0 and "/odometry" in out.stdout and "reliable/transient_local" in out.stdout
-    out = subprocess.run([*exe, "repair", str(tmp_path / "missing")], capture_output=True, text=True, timeout=60)
+    assert (out.returncode == 0 and "/odometry" in out.stdout
+            and "reliable/transient_local" in out.stdout)
+    out = subprocess.run([*exe, "repair", str(tmp_path / "missing")], capture_output=True,
+                         text=True, timeout=60)
     assert out.returncode == 1 and "no bag at" in out.stderr
     assert os.path.exists(bag / "metadata.yaml")

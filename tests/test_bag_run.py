@@ -30,8 +30,8 @@ from ros_env import isolated_env
 
 from heli_msgs_py.wire import codecs
 
-#: Realtime over DDS on a shared 2-core machine: a stall of another job (or a slow discovery) can lose
-#: the run whatever the code does; such a test is run once more before it counts as failed.
+#: Realtime over DDS on a shared 2-core machine: a stall of another job (or a slow discovery) can
+#: lose the run whatever the code does; such a test is run once more before it counts as failed.
 TIMING_SENSITIVE = pytest.mark.flaky(reruns=1)
 
 DURATION_S = 6.0
@@ -40,9 +40,12 @@ N_SAMPLES = int(DURATION_S * RATE_HZ) + 1
 
 
 def _exe(pkg: str, name: str) -> list[str]:
-    """The installed executable, where the launcher finds it (.venv/bin, or lib/<pkg>/ as colcon lays it out)."""
+    """The installed executable, where the launcher finds it (.venv/bin, or lib/<pkg>/ as colcon
+    lays it out)."""
     from heli_control.graph.processes import node_command
     return node_command(pkg, name)
+
+
 STAMPED = ("/odometry", "/command/actuators", "/disturbance/true", "/disturbance/estimate")
 
 
@@ -57,10 +60,10 @@ def _env(offset: int) -> dict:
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("recorded") / "run"
-    cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--mode", "lockstep", "--duration", str(DURATION_S),
-           "--control-rate-hz", str(RATE_HZ), "--out", str(out)]
-    p = subprocess.Popen(cmd, env=_env(61), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                         start_new_session=True)
+    cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--mode", "lockstep",
+           "--duration", str(DURATION_S), "--control-rate-hz", str(RATE_HZ), "--out", str(out)]
+    p = subprocess.Popen(cmd, env=_env(61), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                         text=True, start_new_session=True)
     try:
         log, _ = p.communicate(timeout=240)
     except subprocess.TimeoutExpired:
@@ -68,7 +71,8 @@ def run(tmp_path_factory):
         log, _ = p.communicate()
         pytest.fail(f"recorded run did not finish:\n{log}")
     assert p.returncode == 0, log
-    return {"out": out, "bag": out / "bag", "log": log, "metrics": json.loads((out / "metrics.json").read_text()),
+    return {"out": out, "bag": out / "bag", "log": log,
+            "metrics": json.loads((out / "metrics.json").read_text()),
             "ts": dict(np.load(out / "timeseries.npz"))}
 
 
@@ -88,7 +92,8 @@ def _decode(topic: str, msg):
     return codecs.decode_disturbance(msg)
 
 
-NPZ_KEY = {"/odometry": "x", "/command/actuators": "u", "/disturbance/true": "d_true", "/disturbance/estimate": "d_hat"}
+NPZ_KEY = {"/odometry": "x", "/command/actuators": "u", "/disturbance/true": "d_true",
+           "/disturbance/estimate": "d_hat"}
 
 
 def test_launcher_records_and_analyses_by_default(run):
@@ -103,27 +108,34 @@ def test_launcher_records_and_analyses_by_default(run):
 @pytest.mark.parametrize("reader", ["rosbags", "mcap_ros2"])
 def test_both_readers_agree_with_what_the_nodes_published(run, reader):
     bag = run["bag"]
-    msgs = _rosbags_messages(bag) if reader == "rosbags" else _mcap_ros2_messages(bag / "bag_0.mcap")
+    msgs = (_rosbags_messages(bag) if reader == "rosbags"
+            else _mcap_ros2_messages(bag / "bag_0.mcap"))
     counts = Counter(t for t, _, _ in msgs)
     # Every topic of the run, /clock included, and the run's parameters.
     for topic in ("/odometry", "/disturbance/estimate", "/disturbance/true", "/command/actuators",
                   "/command/actuators_array"):
         assert counts[topic] == N_SAMPLES, (topic, counts)
-    # The reference in chunks of 0.05 s of points (topics.lockstep_reference_chunk) covering every step once.
+    # The reference in chunks of 0.05 s of points (topics.lockstep_reference_chunk) covering every
+    # step once.
     from heli_msgs_py.wire.topics import lockstep_reference_chunk
-    assert counts["/reference"] == -(-N_SAMPLES // lockstep_reference_chunk(int(1e9 / RATE_HZ))), counts
-    ref_stamps = [s for t, _, m in msgs if t == "/reference" for s, _ in codecs.decode_reference(m)]
-    assert np.array_equal(np.sort(ref_stamps)[:N_SAMPLES], np.arange(N_SAMPLES) * int(1e9 / RATE_HZ))
+    chunk = lockstep_reference_chunk(int(1e9 / RATE_HZ))
+    assert counts["/reference"] == -(-N_SAMPLES // chunk), counts
+    ref_stamps = [s for t, _, m in msgs if t == "/reference"
+                  for s, _ in codecs.decode_reference(m)]
+    assert np.array_equal(np.sort(ref_stamps)[:N_SAMPLES],
+                          np.arange(N_SAMPLES) * int(1e9 / RATE_HZ))
     # /clock: the plant offers it reliable but keep-last 10, so a burst the recorder's DDS
     # thread takes late cannot be re-sent (the data topics keep 100): allow a few lost.
     assert N_SAMPLES * 0.95 <= counts["/clock"] <= N_SAMPLES
     if counts["/clock"] < N_SAMPLES:
-        warnings.warn(f"/clock: {N_SAMPLES - counts['/clock']} of {N_SAMPLES} lost (publisher depth 10)")
-    assert counts["/run/params"] == 1 and counts["/plant/status"] >= 2 and counts["/monitor/status"] >= 1
+        warnings.warn(f"/clock: {N_SAMPLES - counts['/clock']} of {N_SAMPLES} lost "
+                      "(publisher depth 10)")
+    assert (counts["/run/params"] == 1 and counts["/plant/status"] >= 2
+            and counts["/monitor/status"] >= 1)
     import yaml
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    assert {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]
-            if t["message_count"]} == dict(counts)
+    assert {t["topic_metadata"]["name"]: t["message_count"]
+            for t in meta["topics_with_message_count"] if t["message_count"]} == dict(counts)
     ts = run["ts"]
     stamps_npz = np.round(ts["t"] * 1e9).astype(np.int64)
     for topic in STAMPED:
@@ -137,11 +149,13 @@ def test_both_readers_agree_with_what_the_nodes_published(run, reader):
         # ... and every sample the monitor saw
         got = np.array([vals[int(s)] for s in stamps_npz])
         assert np.array_equal(got, ts[NPZ_KEY[topic]]), topic
-    clocks = np.array([m.clock.sec * 10 ** 9 + m.clock.nanosec for t, _, m in msgs if t == "/clock"])
+    clocks = np.array([m.clock.sec * 10 ** 9 + m.clock.nanosec
+                       for t, _, m in msgs if t == "/clock"])
     assert clocks[0] == 0 and clocks[-1] == (N_SAMPLES - 1) * int(1e9 / RATE_HZ)
     assert np.all(np.diff(clocks) > 0) and np.all(clocks % int(1e9 / RATE_HZ) == 0)
     params = json.loads(next(m.data for t, _, m in msgs if t == "/run/params"))
-    assert params["parameters"]["timing.control_rate_hz"] == RATE_HZ and params["controller"] == "dobc"
+    assert (params["parameters"]["timing.control_rate_hz"] == RATE_HZ
+            and params["controller"] == "dobc")
 
 
 def test_the_two_readers_agree_message_for_message(run):
@@ -159,18 +173,21 @@ def test_the_two_readers_agree_message_for_message(run):
 def test_bag_is_chunked_compressed_indexed_with_qos(run):
     from heli_control.recording import bag_io
     summary = bag_io.read_summary(run["bag"] / "bag_0.mcap")
-    assert summary.statistics.message_count == sum(summary.statistics.channel_message_counts.values())
+    assert (summary.statistics.message_count
+            == sum(summary.statistics.channel_message_counts.values()))
     assert summary.statistics.chunk_count == len(summary.chunk_indexes) > 3
     assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
-    # A chunk closes after the message that crosses its size: over it by one message at most, the largest
-    # being a reference chunk (lockstep_reference_chunk points, ~9 KB serialized at 1 kHz).
+    # A chunk closes after the message that crosses its size: over it by one message at most, the
+    # largest being a reference chunk (lockstep_reference_chunk points, ~9 KB serialized at 1 kHz).
     from heli_msgs_py.wire.topics import lockstep_reference_chunk
     largest = len(codecs.encode_reference_cdr(
         [(k, np.zeros(12)) for k in range(lockstep_reference_chunk(int(1e9 / RATE_HZ)))], 0))
-    assert max(c.uncompressed_size for c in summary.chunk_indexes) <= bag_io.DEFAULT_CHUNK_SIZE + largest + 512
+    assert (max(c.uncompressed_size for c in summary.chunk_indexes)
+            <= bag_io.DEFAULT_CHUNK_SIZE + largest + 512)
     info = bag_io.topics_of(run["bag"])
     odom = info["/odometry"]
-    assert odom.qos and odom.qos[0]["reliability"] == "reliable" and odom.qos[0]["durability"] == "transient_local"
+    assert (odom.qos and odom.qos[0]["reliability"] == "reliable"
+            and odom.qos[0]["durability"] == "transient_local")
     assert info["/clock"].qos[0]["durability"] == "volatile"
     assert odom.type_hash.startswith("RIHS01_")
     with open(run["bag"] / "bag_0.mcap", "rb") as f:
@@ -192,7 +209,8 @@ def test_metrics_from_the_bag_equal_metrics_json(run):
     if live["samples_recorded"] < m["samples_recorded"]:
         # The monitor's reader queues overflowed (it is off the lockstep critical path): it
         # wrote metrics of the samples it kept. Check the bag has them all and agrees on those.
-        warnings.warn(f"run monitor kept {live['samples_recorded']} of {m['samples_recorded']} samples")
+        warnings.warn(f"run monitor kept {live['samples_recorded']} of "
+                      f"{m['samples_recorded']} samples")
         assert m["samples_recorded"] == N_SAMPLES
         return
     assert abs(m["rms_pos_error_m"] - live["rms_pos_error_m"]) <= 1e-9
@@ -231,9 +249,10 @@ def test_replay_into_a_fresh_observer_reproduces_the_estimates(run):
 
     recorded = {s: d for s, d in zip(*_recorded_estimates(run["bag"]))}
     offset = 62
-    obs = subprocess.Popen([*_exe("heli_control", "observer"), "--ros-args", "--params-file", str(run["out"] / "run_params.yaml")],
-                           env=_env(offset), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                           start_new_session=True)
+    obs = subprocess.Popen([*_exe("heli_control", "observer"), "--ros-args",
+                            "--params-file", str(run["out"] / "run_params.yaml")],
+                           env=_env(offset), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                           text=True, start_new_session=True)
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=_domain(offset))
     player = None
@@ -244,7 +263,8 @@ def test_replay_into_a_fresh_observer_reproduces_the_estimates(run):
         def on_est(msg):
             s, d = codecs.decode_disturbance(msg)
             got[s] = d
-        sub = node.create_subscription(AccelStamped, topics.DISTURBANCE_ESTIMATE, on_est, topics.LOCKSTEP_QOS)
+        sub = node.create_subscription(AccelStamped, topics.DISTURBANCE_ESTIMATE, on_est,
+                                       topics.LOCKSTEP_QOS)
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
         deadline = time.monotonic() + 30
@@ -252,8 +272,9 @@ def test_replay_into_a_fresh_observer_reproduces_the_estimates(run):
             assert time.monotonic() < deadline, "observer's estimate publisher not discovered"
             assert obs.poll() is None, obs.stdout.read()
             ex.spin_once(timeout_sec=0.05)
-        player = subprocess.Popen([*_exe("heli_control", "player"), str(run["bag"]), "--topics", "odometry", "command/actuators",
-                                   "/clock", "--wait-for", "odometry", "--wait-for", "command/actuators",
+        player = subprocess.Popen([*_exe("heli_control", "player"), str(run["bag"]),
+                                   "--topics", "odometry", "command/actuators", "/clock",
+                                   "--wait-for", "odometry", "--wait-for", "command/actuators",
                                    "--rate", "2"], env=_env(offset), stdout=subprocess.PIPE,
                                   stderr=subprocess.STDOUT, text=True, start_new_session=True)
         deadline = time.monotonic() + 60

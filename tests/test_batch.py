@@ -32,7 +32,8 @@ def _configs():
         base.with_(seed=0),
         base.with_(seed=3, wind_scale=2.0),
         base.with_(controller="bsmc", seed=1),
-        base.with_(controller="bsmc", seed=2, plant_params=nom.with_mass_factor(1.2), model_params=nom),
+        base.with_(controller="bsmc", seed=2, plant_params=nom.with_mass_factor(1.2),
+                   model_params=nom),
         base.with_(seed=4, plant_params=nom.with_mass_factor(0.8), model_params=nom),
         base.with_(seed=5, wind_scale=100.0),      # diverges (roll) at t ≈ 3.3 s
     ]
@@ -51,7 +52,8 @@ def test_batch_equals_single_runs(batch_and_single):
         assert b.t.shape == s.t.shape
         np.testing.assert_array_equal(b.t, s.t)
         for name in ("x", "u", "d_true", "d_hat", "virtual", "ref", "ref_paper"):
-            np.testing.assert_allclose(getattr(b, name), getattr(s, name), rtol=1e-9, atol=1e-9, err_msg=name)
+            np.testing.assert_allclose(getattr(b, name), getattr(s, name), rtol=1e-9, atol=1e-9,
+                                       err_msg=name)
         assert b.saturation_counts == s.saturation_counts
 
 
@@ -62,7 +64,8 @@ def test_batch_covers_both_controllers_and_an_early_end(batch_and_single):
     assert len(ended) == 1 and ended[0].end_reason.startswith("diverged")
     assert ended[0].t[-1] < DURATION_S - 0.5
     # the others ran the full duration
-    assert all(len(r.t) == int(DURATION_S * 1000) + 1 for r in batch if r.end_reason == "completed")
+    assert all(len(r.t) == int(DURATION_S * 1000) + 1
+               for r in batch if r.end_reason == "completed")
     # mass and wind really change the runs
     assert not np.allclose(batch[0].x, batch[4].x, atol=1e-3)
 
@@ -72,7 +75,8 @@ def test_streaming_metrics_equal_compute_metrics(batch_and_single):
     streamed = simulate_batch(cfgs, record=False)
     for r, o in zip(batch, streamed):
         m = compute_metrics(r.t, r.x, r.u, r.ref, r.ref_paper, r.d_true,
-                            r.d_hat if r.config.controller == "dobc" else None, metrics_from_s=r.config.metrics_from_s)
+                            r.d_hat if r.config.controller == "dobc" else None,
+                            metrics_from_s=r.config.metrics_from_s)
         assert o.end_reason == r.end_reason and o.t_end_s == pytest.approx(r.t[-1])
         assert m.keys() == o.metrics.keys()
         for k, v in m.items():
@@ -88,7 +92,8 @@ def test_streaming_metrics_equal_compute_metrics(batch_and_single):
 def test_group_key_separates_what_cannot_share_a_batch():
     base = RunConfig()
     assert group_key(base.with_(seed=1, wind_scale=3.0)) == group_key(base)
-    assert group_key(base.with_(plant_params=HelicopterParams().with_mass_factor(1.3))) == group_key(base)
+    heavier = base.with_(plant_params=HelicopterParams().with_mass_factor(1.3))
+    assert group_key(heavier) == group_key(base)
     assert group_key(base.with_(controller="bsmc")) != group_key(base)
     assert group_key(base.with_(control_rate_hz=200.0)) != group_key(base)
 
@@ -96,13 +101,15 @@ def test_group_key_separates_what_cannot_share_a_batch():
 def test_column_model_on_batches_equals_scalar_model():
     rng = np.random.default_rng(7)
     params = [HelicopterParams().with_mass_factor(f) for f in (0.7, 1.0, 1.6)]
-    x, u, d = rng.normal(size=(12, 3)) * 0.3, rng.normal(size=(4, 3)) * 0.01, rng.normal(size=(6, 3))
-    cols = np.array(derivative_columns(BATCH, ModelCoefficients.stack(params), list(x), list(u), list(d)))
+    x, u, d = (rng.normal(size=(12, 3)) * 0.3, rng.normal(size=(4, 3)) * 0.01,
+               rng.normal(size=(6, 3)))
+    cols = np.array(derivative_columns(BATCH, ModelCoefficients.stack(params), list(x), list(u),
+                                       list(d)))
     for i, p in enumerate(params):
         np.testing.assert_array_equal(cols[:, i], derivatives(p, x[:, i], u[:, i], d[:, i]))
         np.testing.assert_array_equal(
-            cols[:, i], derivative_columns(SCALAR, p.coefficients, x[:, i].tolist(), u[:, i].tolist(),
-                                           d[:, i].tolist()))
+            cols[:, i], derivative_columns(SCALAR, p.coefficients, x[:, i].tolist(),
+                                           u[:, i].tolist(), d[:, i].tolist()))
 
 
 def test_mass_factor_scales_per_unit_mass_coefficients():

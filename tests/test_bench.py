@@ -1,4 +1,5 @@
-"""scripts/bench.sh (heli_control.tools.bench): the measurements run and report what the issue asks for.
+"""scripts/bench.sh (heli_control.tools.bench): the measurements run and report every headline
+figure.
 
 No speed thresholds here (the machine is shared; speed goals are read from the
 bench's printed ratios): these tests check that every figure is measured, is a
@@ -14,8 +15,8 @@ import time
 
 from heli_control.tools import bench
 
-ISSUE_KEYS = ("lockstep_rtf", "lockstep_step_us", "floor_step_us", "lockstep_over_floor", "offline_rtf_1khz",
-              "campaign_runs_per_s", "realtime_jitter_p99_frac", "machine")
+HEADLINE_KEYS = ("lockstep_rtf", "lockstep_step_us", "floor_step_us", "lockstep_over_floor",
+                 "offline_rtf_1khz", "campaign_runs_per_s", "realtime_jitter_p99_frac", "machine")
 
 
 def _number(v) -> bool:
@@ -23,7 +24,8 @@ def _number(v) -> bool:
 
 
 def test_cpu_seconds_agrees_with_process_time():
-    # /proc/<pid>/stat, read as the bench reads the nodes', against Python's own count (10 ms ticks).
+    # /proc/<pid>/stat, read as the bench reads the nodes', against Python's own count
+    # (10 ms ticks).
     before, t0 = bench.cpu_seconds(os.getpid()), time.process_time()
     end = time.perf_counter() + 0.3
     while time.perf_counter() < end:
@@ -42,23 +44,25 @@ def test_floor_chain_round_trips(tmp_path):
     assert set(f["cpu_us_per_step"]) == {"plant", "observer", "controller"}
 
 
-def test_bench_json_has_every_key_of_the_issue(tmp_path, capsys):
+def test_bench_json_has_every_headline_key(tmp_path, capsys):
     out = tmp_path / "bench.json"
-    code = bench.main(["--lockstep-duration", "0.5", "--floor-steps", "300", "--floor-warmup", "50",
-                       "--realtime-duration", "3", "--duration", "0.5", "--repeats", "1",
-                       "--campaign-sizes", "1,2", "--campaign-duration", "0.2", "--json", str(out),
-                       "--workdir", str(tmp_path / "runs")])
+    code = bench.main(["--lockstep-duration", "0.5", "--floor-steps", "300",
+                       "--floor-warmup", "50", "--realtime-duration", "3", "--duration", "0.5",
+                       "--repeats", "1", "--campaign-sizes", "1,2", "--campaign-duration", "0.2",
+                       "--json", str(out), "--workdir", str(tmp_path / "runs")])
     printed = capsys.readouterr().out
     assert code == 0, printed
     fig = json.loads(out.read_text())
-    for key in ISSUE_KEYS:
+    for key in HEADLINE_KEYS:
         assert fig.get(key) is not None, f"{key} missing or null"
-    for key in ("lockstep_rtf", "lockstep_step_us", "floor_step_us", "lockstep_over_floor", "offline_rtf_1khz"):
+    for key in ("lockstep_rtf", "lockstep_step_us", "floor_step_us", "lockstep_over_floor",
+                "offline_rtf_1khz"):
         assert _number(fig[key]) and fig[key] > 0, key
     assert math.isclose(fig["lockstep_over_floor"], fig["lockstep_step_us"] / fig["floor_step_us"])
     # 0.5 s at 1 kHz: 500 control steps between the first and the last odometry
     assert fig["lockstep"]["steps"] == 500
-    assert math.isclose(fig["lockstep_rtf"], 0.5 / (500 * fig["lockstep_step_us"] * 1e-6), rel_tol=1e-9)
+    assert math.isclose(fig["lockstep_rtf"], 0.5 / (500 * fig["lockstep_step_us"] * 1e-6),
+                        rel_tol=1e-9)
     assert set(fig["campaign_runs_per_s"]) == {"1", "2"}
     assert all(_number(v) and v > 0 for v in fig["campaign_runs_per_s"].values())
     assert set(fig["realtime_jitter_p99_frac"]) == {"plant_loop", "controller_loop"}
@@ -70,6 +74,7 @@ def test_bench_json_has_every_key_of_the_issue(tmp_path, capsys):
     assert "lockstep / floor" in printed and "p99" in printed
     # offline: both engines at both rates, 0.5 s = 501 samples at 1 kHz, 101 at 200 Hz
     for engine in ("compiled", "python"):
-        assert fig["offline"][engine]["1000"]["steps"] == 501 and fig["offline"][engine]["200"]["steps"] == 101
+        assert (fig["offline"][engine]["1000"]["steps"] == 501
+                and fig["offline"][engine]["200"]["steps"] == 101)
     assert fig["offline_rtf_1khz"] == fig["offline"]["compiled"]["1000"]["rtf"]
     assert "compiled / python at 1 kHz" in printed

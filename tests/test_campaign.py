@@ -29,7 +29,8 @@ def test_draws_ranges_and_switches():
         draws(0, ["seed"])
 
 
-@pytest.mark.parametrize("engine", ["batch", "compiled"])   # vectorised chunk / compiled one by one
+# the vectorised chunk / the compiled loop, one run at a time
+@pytest.mark.parametrize("engine", ["batch", "compiled"])
 def test_table_rows_equal_single_runs(engine):
     base = RunConfig.from_files(duration_s=6.0, wire_roundtrip=False)
     rows = draws(3, ["seed", "wind", "mass"], campaign_seed=1)
@@ -46,7 +47,8 @@ def test_table_rows_equal_single_runs(engine):
 
 
 def test_cli_writes_table_summary_and_plot(tmp_path, capsys):
-    assert main(["--runs", "4", "--duration", "6", "--workers", "2", "--out", str(tmp_path), "--no-progress"]) == 0
+    assert main(["--runs", "4", "--duration", "6", "--workers", "2", "--out", str(tmp_path),
+                 "--no-progress"]) == 0
     with open(tmp_path / "results.csv") as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == 8 and {r["controller"] for r in rows} == {"dobc", "bsmc"}
@@ -64,24 +66,26 @@ def test_cli_rejects_bad_input(tmp_path, capsys):
 
 def test_dask_local_cluster_gives_the_same_table():
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, host="127.0.0.1", dashboard_address=None,
-                                  processes=True, worker_dashboard_address=None) as cluster:
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, host="127.0.0.1",
+                                  dashboard_address=None, processes=True,
+                                  worker_dashboard_address=None) as cluster:
         assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
-        via_dask = run_campaign(2, ["dobc"], ["seed", "mass"], duration_s=2.0, scheduler=cluster.scheduler_address,
-                                progress=False)
+        via_dask = run_campaign(2, ["dobc"], ["seed", "mass"], duration_s=2.0,
+                                scheduler=cluster.scheduler_address, progress=False)
     local = run_campaign(2, ["dobc"], ["seed", "mass"], duration_s=2.0, workers=1, progress=False)
     assert [r["final_pos_error_m"] for r in via_dask] == [r["final_pos_error_m"] for r in local]
 
 
 def test_api_campaign_equals_the_command_line(tmp_path):
     from heli_control.api import campaign
-    assert main(["--runs", "3", "--duration", "6", "--vary", "seed,wind", "--workers", "1", "--out",
-                 str(tmp_path / "cli"), "--no-progress"]) == 0
+    assert main(["--runs", "3", "--duration", "6", "--vary", "seed,wind", "--workers", "1",
+                 "--out", str(tmp_path / "cli"), "--no-progress"]) == 0
     with open(tmp_path / "cli" / "results.csv") as fh:
         cli = list(csv.DictReader(fh))
     api = campaign(runs=3, duration_s=6.0, vary=("seed", "wind"), workers=1, progress=False)
     assert len(api) == len(cli) == 6
     for a, c in zip(api, cli):
-        assert (a["controller"], str(a["seed"]), a["end_reason"]) == (c["controller"], c["seed"], c["end_reason"])
+        assert ((a["controller"], str(a["seed"]), a["end_reason"])
+                == (c["controller"], c["seed"], c["end_reason"]))
         assert float(c["rms_pos_error_m"]) == pytest.approx(a["rms_pos_error_m"], rel=1e-9)
         assert float(c["wind_scale"]) == pytest.approx(a["wind_scale"], rel=1e-12)

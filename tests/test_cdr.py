@@ -30,10 +30,13 @@ stamps = st.integers(0, (2 ** 31 - 1) * 10 ** 9)   # builtin_interfaces/Time: in
 
 
 def states():
-    # attitude inside the Euler range the frames module converts ([-pi, pi], pitch away from +-pi/2)
-    return st.tuples(st.lists(finite, min_size=3, max_size=3), st.lists(finite, min_size=3, max_size=3),
+    # attitude inside the Euler range the frames module converts ([-pi, pi], pitch away from
+    # +-pi/2)
+    return st.tuples(st.lists(finite, min_size=3, max_size=3),
+                     st.lists(finite, min_size=3, max_size=3),
                      st.tuples(st.floats(-3.1, 3.1), st.floats(-1.5, 1.5), st.floats(-3.1, 3.1)),
-                     st.lists(finite, min_size=3, max_size=3)).map(lambda t: np.array([*t[0], *t[1], *t[2], *t[3]]))
+                     st.lists(finite, min_size=3, max_size=3)).map(
+        lambda t: np.array([*t[0], *t[1], *t[2], *t[3]]))
 
 
 @settings(max_examples=200, deadline=None)
@@ -50,7 +53,8 @@ def test_odometry_bytes_are_rclpy_serialisation_of_the_message(x, stamp, frame, 
 def test_disturbance_bytes_round_trip_both_ways(d, stamp, frame):
     raw = codecs.encode_disturbance_cdr(d, stamp, frame)
     assert deserialize_message(raw, AccelStamped) == codecs.encode_disturbance(d, stamp, frame)
-    s, back = codecs.decode_disturbance(serialize_message(codecs.encode_disturbance(d, stamp, frame)))
+    s, back = codecs.decode_disturbance(
+        serialize_message(codecs.encode_disturbance(d, stamp, frame)))
     want = codecs.decode_disturbance(codecs.encode_disturbance(d, stamp, frame))
     assert s == want[0] == stamp and np.array_equal(back, want[1])
 
@@ -82,7 +86,8 @@ def references():
     sample = st.tuples(st.integers(0, 10 ** 6), st.lists(finite, min_size=9, max_size=9),
                        st.floats(-3.1, 3.1), st.lists(finite, min_size=2, max_size=2))
     return st.lists(sample, min_size=1, max_size=5).map(
-        lambda pts: [(1000 * i + dt, np.array([*a, yaw, *yr])) for i, (dt, a, yaw, yr) in enumerate(pts)])
+        lambda pts: [(1000 * i + dt, np.array([*a, yaw, *yr]))
+                     for i, (dt, a, yaw, yr) in enumerate(pts)])
 
 
 @settings(max_examples=150, deadline=None)
@@ -99,7 +104,8 @@ def test_reference_bytes_round_trip_both_ways(samples, stamp):
 
 
 def assert_same_outcome(decode_message, decode_bytes, msg, equal) -> None:
-    """decode_bytes(rclpy's serialisation of msg) gives what decode_message(msg) gives: the value, or the error."""
+    """decode_bytes(rclpy's serialisation of msg) gives what decode_message(msg) gives: the
+    value, or the error."""
     try:
         want = decode_message(msg)
     except codecs.MessageError as exc:
@@ -122,7 +128,8 @@ def test_cdr_odometry_decoder_equals_the_message_decoder(frame, child, vals, sec
     m = Odometry()
     m.header.frame_id, m.child_frame_id = frame, child
     m.header.stamp.sec, m.header.stamp.nanosec = sec, nsec
-    p, o, v, w = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist.linear, m.twist.twist.angular
+    p, o = m.pose.pose.position, m.pose.pose.orientation
+    v, w = m.twist.twist.linear, m.twist.twist.angular
     p.x, p.y, p.z, o.x, o.y, o.z, o.w, v.x, v.y, v.z, w.x, w.y, w.z = vals
     if unit and all(math.isfinite(c) for c in vals[3:7]) and any(vals[3:7]):
         n = math.sqrt(sum(c * c for c in vals[3:7]))
@@ -150,12 +157,14 @@ def test_malformed_references_give_the_same_error_from_bytes(vals, frame, n_tf):
     m.header.frame_id = frame
     pt = MultiDOFJointTrajectoryPoint()
     tf, tw, ac = Transform(), Twist(), Twist()
-    (tf.translation.x, tf.translation.y, tf.translation.z, tf.rotation.x, tf.rotation.y, tf.rotation.z,
-     tf.rotation.w, tw.linear.x, tw.linear.y, tw.linear.z, tw.angular.x, tw.angular.y, tw.angular.z,
+    (tf.translation.x, tf.translation.y, tf.translation.z,
+     tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w,
+     tw.linear.x, tw.linear.y, tw.linear.z, tw.angular.x, tw.angular.y, tw.angular.z,
      ac.linear.x, ac.linear.y, ac.linear.z, ac.angular.x, ac.angular.y, ac.angular.z) = vals
     pt.transforms, pt.velocities, pt.accelerations = [tf] * n_tf, [tw], [ac]
     m.points = [pt]
-    assert_same_outcome(codecs.decode_reference, codecs.decode_reference, m, lambda a, b: _same_stamped(a[0], b[0]))
+    assert_same_outcome(codecs.decode_reference, codecs.decode_reference, m,
+                        lambda a, b: _same_stamped(a[0], b[0]))
 
 
 @given(st.binary(max_size=400), st.booleans(),
@@ -172,7 +181,8 @@ def test_truncated_messages_are_refused_at_every_length():
     raws = [codecs.encode_odometry_cdr(np.zeros(12), 7), codecs.encode_command_cdr(np.ones(4), 7),
             codecs.encode_disturbance_cdr(np.ones(6), 7),
             codecs.encode_reference_cdr([(7, np.zeros(12)), (8, np.zeros(12))], 7)]
-    decoders = [codecs.decode_odometry_cdr, codecs.decode_command, codecs.decode_disturbance, codecs.decode_reference]
+    decoders = [codecs.decode_odometry_cdr, codecs.decode_command, codecs.decode_disturbance,
+                codecs.decode_reference]
     for raw, dec in zip(raws, decoders):
         dec(raw)   # whole: fine
         for n in range(len(raw) - 1):

@@ -1,4 +1,5 @@
-"""Offline closed loop: plant, observer, trajectory and controller (Section 5 scenario), short runs.
+"""Offline closed loop: plant, observer, trajectory and controller (Section 5 scenario), short
+runs.
 
 Expectations come from the paper (R_1 is a column of a rotation matrix, so
 |r13|, |r23| <= 1; the DOBC should track better and chatter less than the
@@ -43,7 +44,8 @@ def bsmc_run():
 
 
 def _metrics(r, with_observer):
-    return compute_metrics(r.t, r.x, r.u, r.ref, r.ref_paper, r.d_true, r.d_hat if with_observer else None,
+    return compute_metrics(r.t, r.x, r.u, r.ref, r.ref_paper, r.d_true,
+                           r.d_hat if with_observer else None,
                            metrics_from_s=r.config.metrics_from_s)
 
 
@@ -162,7 +164,8 @@ def test_runs_are_deterministic():
 # Feasibility of the path for a seed
 
 def _path_tilt(seed, t_end, step=1e-3, max_tilt=math.radians(80)):
-    """Thrust tilt the smoothed slalom needs under seed's d, from (13), independent of closed_loop."""
+    """Thrust tilt the smoothed slalom needs under seed's d, from (13), independent of
+    closed_loop."""
     traj = smooth_slalom(np.array([8.0, 2.0, 1.0, 0.2]), 2.0, 4.0)
     delta = np.random.default_rng(seed).uniform(-0.1, 0.1, (6, 12))
     ts = np.arange(0.0, t_end + step / 2, step)
@@ -212,7 +215,8 @@ def test_infeasible_seed_ends_run_as_infeasible_not_diverged():
 
 @pytest.mark.parametrize("controller", ["dobc", "bsmc"])
 @pytest.mark.parametrize("variant", ["paper", "corrected"])
-@pytest.mark.parametrize("roll_deg,pitch_deg", [(89, 0), (-89, 0), (0, 89), (89, 89), (90, 0), (0, -90), (180, 0)])
+@pytest.mark.parametrize("roll_deg,pitch_deg",
+                         [(89, 0), (-89, 0), (0, 89), (89, 89), (90, 0), (0, -90), (180, 0)])
 def test_controller_output_finite_at_extreme_attitude(controller, variant, roll_deg, pitch_deg):
     cfg = RunConfig(controller=controller, variant=variant, duration_s=1.0)
     parts = cfg.build()
@@ -232,10 +236,12 @@ def test_controller_output_finite_at_extreme_attitude(controller, variant, roll_
 # ---------------------------------------------------------------------------
 # Offline CLI
 
-METRIC_KEYS = {"variant", "diverged", "end_reason", "t_end_s", "rms_pos_error_m", "rms_pos_error_vs_paper_m",
-               "max_pos_error_m", "final_pos_error_m", "rms_yaw_error_rad", "max_abs_roll_rad",
-               "max_abs_pitch_rad", "control_total_variation", "max_abs_control", "observer_rms_error",
-               "sim_time_s", "wall_time_s", "real_time_factor", "controller", "mode", "seed", "control_rate_hz"}
+METRIC_KEYS = {"variant", "diverged", "end_reason", "t_end_s", "rms_pos_error_m",
+               "rms_pos_error_vs_paper_m", "max_pos_error_m", "final_pos_error_m",
+               "rms_yaw_error_rad", "max_abs_roll_rad", "max_abs_pitch_rad",
+               "control_total_variation", "max_abs_control", "observer_rms_error",
+               "sim_time_s", "wall_time_s", "real_time_factor", "controller", "mode", "seed",
+               "control_rate_hz"}
 
 
 def _strict_json(path):
@@ -263,8 +269,8 @@ def test_offline_cli_writes_metrics_and_timeseries(tmp_path):
     ts = np.load(out / "timeseries.npz")
     n = len(ts["t"])
     assert n == 6001
-    for name, width in (("x", 12), ("u", 4), ("d_true", 6), ("d_hat", 6), ("ref", 12), ("ref_paper", 12),
-                        ("virtual", 4)):
+    for name, width in (("x", 12), ("u", 4), ("d_true", 6), ("d_hat", 6), ("ref", 12),
+                        ("ref_paper", 12), ("virtual", 4)):
         assert ts[name].shape == (n, width), name
     # metrics.json is what the time series say (recomputed here over t >= 5 s).
     win = ts["t"] >= 5.0
@@ -272,21 +278,24 @@ def test_offline_cli_writes_metrics_and_timeseries(tmp_path):
     assert m["rms_pos_error_m"] == pytest.approx(_rms(err), rel=1e-9)
     assert m["max_abs_roll_rad"] == pytest.approx(np.max(np.abs(ts["x"][:, 6])), rel=1e-12)
     tv = np.sum(np.abs(np.diff(ts["u"], axis=0)), axis=0)
-    assert [m["control_total_variation"][c] for c in ("col", "lon", "lat", "ped")] == pytest.approx(tv, rel=1e-9)
+    assert ([m["control_total_variation"][c] for c in ("col", "lon", "lat", "ped")]
+            == pytest.approx(tv, rel=1e-9))
     obs_err = np.linalg.norm(ts["d_hat"][win, 0:3] - ts["d_true"][win, 0:3], axis=1)
     assert m["observer_rms_error"]["dV"] == pytest.approx(_rms(obs_err), rel=1e-9)
 
 
 def test_offline_cli_bsmc_short_run_has_nulls_not_nan(tmp_path):
     out = tmp_path / "bsmc"
-    assert offline_cli.main(["--controller", "bsmc", "--duration", "1", "--out", str(out), "--quiet"]) == 0
+    assert offline_cli.main(["--controller", "bsmc", "--duration", "1", "--out", str(out),
+                             "--quiet"]) == 0
     text = (out / "metrics.json").read_text()
     assert "NaN" not in text and "Infinity" not in text
     m = _strict_json(out / "metrics.json")
     assert m["controller"] == "bsmc"
     assert m["observer_rms_error"] is None
     # The run ended before metrics_from_s = 5 s: window metrics cannot be computed.
-    assert m["rms_pos_error_m"] is None and m["max_pos_error_m"] is None and m["rms_yaw_error_rad"] is None
+    assert (m["rms_pos_error_m"] is None and m["max_pos_error_m"] is None
+            and m["rms_yaw_error_rad"] is None)
     assert isinstance(m["final_pos_error_m"], float)
 
 
@@ -365,8 +374,8 @@ def test_metrics_observer_error():
 
 def test_metrics_empty_window_is_none_and_json_safe():
     t, x, ref = _synthetic()
-    m = compute_metrics(t, x, np.zeros((len(t), 4)), ref, ref, np.zeros((len(t), 6)), np.zeros((len(t), 6)),
-                        metrics_from_s=100.0)
+    m = compute_metrics(t, x, np.zeros((len(t), 4)), ref, ref, np.zeros((len(t), 6)),
+                        np.zeros((len(t), 6)), metrics_from_s=100.0)
     assert m["rms_pos_error_m"] is None and m["max_pos_error_m"] is None
     assert m["observer_rms_error"] == {"dV": None, "dOmega": None}
     json.dumps(m, allow_nan=False)
@@ -384,7 +393,8 @@ def _wrap(a):
 
 
 def _expected_v(kind, s, lam, alpha_or_k, k_lin=0.0):
-    """v of the law on its first call: super-twisting (85) with z = 0, or -k sign(s) for the BSMC."""
+    """v of the law on its first call: super-twisting (85) with z = 0, or -k sign(s) for the
+    BSMC."""
     s = np.atleast_1d(np.asarray(s, dtype=float))
     if kind == "dobc":
         n = np.linalg.norm(s)
@@ -409,13 +419,15 @@ def test_equivalent_controls_cancel_the_model(controller, variant, case):
     ctrl = cfg.build_controller()
     p = HelicopterParams()
     x = np.concatenate([rng.uniform(-3, 3, 3), rng.uniform(-2, 2, 3),
-                        rng.uniform([-0.5, -0.5, -math.pi], [0.5, 0.5, math.pi]), rng.uniform(-1, 1, 3)])
-    ref = ReferenceSample(0.7, rng.uniform(-3, 3, 3), rng.uniform(-2, 2, 3), rng.uniform(-2, 2, 3),
-                          *rng.uniform(-1, 1, 3))
+                        rng.uniform([-0.5, -0.5, -math.pi], [0.5, 0.5, math.pi]),
+                        rng.uniform(-1, 1, 3)])
+    ref = ReferenceSample(0.7, rng.uniform(-3, 3, 3), rng.uniform(-2, 2, 3),
+                          rng.uniform(-2, 2, 3), *rng.uniform(-1, 1, 3))
     d_hat = rng.uniform(-1, 1, 6) if controller == "dobc" else np.zeros(6)
     u = ctrl.compute(x, ref, d_hat)
     assert not ctrl.status.saturated
-    xdot = derivatives(p, x, u, d_hat)  # the model, with the disturbance the controller believes in
+    # the model, with the disturbance the controller believes in
+    xdot = derivatives(p, x, u, d_hat)
     g2 = cfg.dobc_gains
     sw = cfg.bsmc_gains
     k_lin = cfg.active_corrections.omega1_linear_gain
@@ -460,18 +472,21 @@ def test_equivalent_controls_cancel_the_model(controller, variant, case):
 
     th_dot = euler_rate_matrix(x[6:9]) @ Om
     eps = 1e-6
-    r_d_dot = (r_d(x[6:9] + eps * th_dot, ref.yaw + eps * ref.yaw_rate, ref.yaw_rate + eps * ref.yaw_acc)
-               - r_d(x[6:9] - eps * th_dot, ref.yaw - eps * ref.yaw_rate, ref.yaw_rate - eps * ref.yaw_acc)) / (2 * eps)
+    ahead = r_d(x[6:9] + eps * th_dot, ref.yaw + eps * ref.yaw_rate,
+                ref.yaw_rate + eps * ref.yaw_acc)
+    behind = r_d(x[6:9] - eps * th_dot, ref.yaw - eps * ref.yaw_rate,
+                 ref.yaw_rate - eps * ref.yaw_acc)
+    r_d_dot = (ahead - behind) / (2 * eps)
     e_r = r_d(x[6:9], ref.yaw, ref.yaw_rate) - Om[2]
     v_r = _expected_v(controller, e_r, g2.lam_r, sw.k_sw_r)
     assert r_d_dot - xdot[11] == pytest.approx(v_r[0], rel=1e-6, abs=1e-6)
 
 
 def test_metrics_never_nan_even_with_a_non_finite_sample():
-    """BUG: the run's last sample is recorded before the "non-finite state" end check
-    (and a bag may hold a NaN sample): with NaN in d_hat/d_true inside the window,
-    observer_rms_error.dV/dOmega come out as NaN, so metrics.json holds NaN
-    (invalid JSON) although the module promises None, never NaN.
+    """The run's last sample is recorded before the "non-finite state" end check (and a
+    bag may hold a NaN sample): with NaN in d_hat/d_true inside the window,
+    observer_rms_error.dV/dOmega must still be a number or None, never NaN, so that
+    metrics.json stays valid JSON.
     """
     t, x, ref = _synthetic()
     d_true = np.zeros((len(t), 6))

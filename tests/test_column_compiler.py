@@ -1,4 +1,5 @@
-"""The traced back end (heli_sim.numerics.column_compiler) against the scalar one it must reproduce bit for bit.
+"""The traced back end (heli_sim.numerics.column_compiler) against the scalar one it must
+reproduce bit for bit.
 
 A traced program is the column function's own arithmetic, recorded on symbols;
 compiled by numba it must give exactly what the function gives on floats
@@ -28,19 +29,20 @@ def mixed(xp, a, b, c):
     both = (a >= 0.0) & (b <= 0.0)
     r = xp.where(big, xp.sqrt(xp.abs(s)), -s)
     r = r + xp.atan2(a, b) + xp.sin(c) * xp.cos(a) + xp.copysign(1.0, b)
-    return ([r, xp.sign(a), xp.clip(b, -1.0, 2.0), 3.0 - a, xp.nonfinite(c), xp.isfinite(a), big, both,
-             xp.where(True, a, b), 1.0 / 3.0],)
+    return ([r, xp.sign(a), xp.clip(b, -1.0, 2.0), 3.0 - a, xp.nonfinite(c), xp.isfinite(a), big,
+             both, xp.where(True, a, b), 1.0 / 3.0],)
 
 
 @pytest.fixture(scope="module")
 def mixed_module():
     f = cc.trace(mixed, (0.0, 0.0, 0.0), "mixed")
-    return f, cc.load_module("test", [f.source], ["mixed"]), cc.load_module("test", [f.source], ["mixed"], jit=False)
+    return (f, cc.load_module("test", [f.source], ["mixed"]),
+            cc.load_module("test", [f.source], ["mixed"], jit=False))
 
 
 def _run(mod, a, b, c):
     out = np.zeros(10)
-    if mod.__dict__.get("numba") is None:     # uncompiled: Python floats in, as the scalar path has them
+    if mod.__dict__.get("numba") is None:     # uncompiled: Python floats in, as the scalar path
         mod.mixed([a], [b], [c], out)
     else:
         mod.mixed(np.array([a]), np.array([b]), np.array([c]), out)
@@ -48,7 +50,8 @@ def _run(mod, a, b, c):
 
 
 def _same(x, y):
-    return (math.isnan(x) and math.isnan(y)) or (x == y and math.copysign(1.0, x) == math.copysign(1.0, y))
+    return ((math.isnan(x) and math.isnan(y))
+            or (x == y and math.copysign(1.0, x) == math.copysign(1.0, y)))
 
 
 @settings(max_examples=300, deadline=None)
@@ -73,8 +76,9 @@ def test_compiled_program_gives_the_scalar_bits(mixed_module, a, b, c):
 
 def test_model_derivative_traced_equals_scalar(mixed_module):
     pc = HelicopterParams().scaled(1.1, 0.9).coefficients
-    f = cc.trace(lambda xp, x, u, d: (list(derivative_columns(xp, pc, list(x), list(u), list(d))),),
-                 ([0.0] * 12, [0.0] * 4, [0.0] * 6), "rhs")
+    f = cc.trace(
+        lambda xp, x, u, d: (list(derivative_columns(xp, pc, list(x), list(u), list(d))),),
+        ([0.0] * 12, [0.0] * 4, [0.0] * 6), "rhs")
     mod = cc.load_module("test", [f.source], ["rhs"])
     rng = np.random.default_rng(3)
     for _ in range(200):
@@ -99,7 +103,8 @@ def test_python_branch_on_a_traced_value_is_refused():
 
 def test_constants_are_folded_by_python_and_written_exactly():
     third = 1.0 / 3.0
-    f = cc.trace(lambda xp, a: ([a[0] * third + xp.sin(0.3), xp.where(False, a[0], 0.1)],), ([0.0],), "c")
+    f = cc.trace(lambda xp, a: ([a[0] * third + xp.sin(0.3), xp.where(False, a[0], 0.1)],),
+                 ([0.0],), "c")
     assert repr(third) in f.source and repr(math.sin(0.3)) in f.source   # folded, not traced
     ns: dict = {"math": math}
     exec(f.source, ns)

@@ -27,13 +27,17 @@ CASES = {
     "dobc-slalom-25s": BASE.with_(seed=0),
     "bsmc": BASE.with_(controller="bsmc", seed=1, duration_s=8.0),
     "dobc-200Hz": BASE.with_(seed=2, control_rate_hz=200.0, duration_s=8.0),
-    "hover-no-disturbance": BASE.with_(scenario="hover", disturbance_enabled=False, duration_s=5.0),
+    "hover-no-disturbance": BASE.with_(scenario="hover", disturbance_enabled=False,
+                                       duration_s=5.0),
     "paper-diverges": BASE.with_(variant="paper", duration_s=3.0),
     "infeasible-seed7": BASE.with_(seed=7, duration_s=13.0),
-    "heavier-plant-actuator-limit": BASE.with_(seed=4, wind_scale=2.0, duration_s=8.0, actuator_limit_rad=0.08,
-                                               plant_params=NOMINAL.with_mass_factor(1.2), model_params=NOMINAL),
+    "heavier-plant-actuator-limit": BASE.with_(seed=4, wind_scale=2.0, duration_s=8.0,
+                                               actuator_limit_rad=0.08,
+                                               plant_params=NOMINAL.with_mass_factor(1.2),
+                                               model_params=NOMINAL),
     "other-gains-and-guards": BASE.with_(seed=5, duration_s=6.0, divergence_tilt_rad=1.2,
-                                         dobc_gains=replace(BASE.dobc_gains, k_z=2.0, lam_omega1=0.8, k1_68=25.0,
+                                         dobc_gains=replace(BASE.dobc_gains, k_z=2.0,
+                                                            lam_omega1=0.8, k1_68=25.0,
                                                             alpha_v=4.0)),
     "no-wire-slalom-25s": BASE.with_(seed=0, wire_roundtrip=False),
     "no-wire-bsmc": BASE.with_(controller="bsmc", seed=1, duration_s=8.0, wire_roundtrip=False),
@@ -92,7 +96,8 @@ def test_faults_are_refused_by_name():
 def test_simulate_takes_the_compiled_engine_unless_the_run_has_faults(monkeypatch):
     from heli_control.sim import compiled_loop, engines
     calls = []
-    monkeypatch.setattr(compiled_loop, "simulate_compiled", lambda *a, **k: calls.append("compiled"))
+    monkeypatch.setattr(compiled_loop, "simulate_compiled",
+                        lambda *a, **k: calls.append("compiled"))
     monkeypatch.setattr(engines, "simulate_python", lambda *a, **k: calls.append("python"))
     faulty = BASE.with_(duration_s=1.0, faults=FaultConfig(odometry_drop_rate=0.1))
     simulate(BASE)
@@ -108,6 +113,7 @@ def test_one_module_serves_every_gain_rate_and_mass():
     same = [BASE, CASES["dobc-200Hz"], CASES["other-gains-and-guards"], CASES["paper-diverges"],
             BASE.with_(plant_params=NOMINAL.with_mass_factor(1.3))]
     assert len({id(build(c).module) for c in same}) == 1
-    # the structure decides: another law (BSMC) or an extra guard (actuator limit) is another module
+    # the structure decides: another law (BSMC) or an extra guard (actuator limit) is another
+    # module
     others = [CASES["bsmc"], CASES["heavier-plant-actuator-limit"]]
     assert len({id(build(c).module) for c in others + same[:1]}) == 3

@@ -1,4 +1,5 @@
-"""Run configuration from the packages' YAML files: defaults are Tables 1/2, bad values are refused."""
+"""Run configuration from the packages' YAML files: defaults are Tables 1/2, bad values are
+refused."""
 
 import math
 import textwrap
@@ -10,8 +11,9 @@ from heli_control.sim.config import RunConfig, default_parameter_files
 from heli_control.tools import offline_sim as offline_cli
 from heli_msgs_py.params.param_file import ParameterError, merge_parameter_files
 
-TABLE2 = dict(k_z=1.0, k_psi=5.0, k_p1=(1.0, 1.0), k_v1=(3.0, 3.0), k_r1=(5.0, 5.0), lam_w=0.15, alpha_w=0.05,
-              lam_r=0.5, alpha_r=1.5, lam_omega1=0.5, alpha_omega1=1.5, lam_v=1.0, alpha_v=3.0, lam_omega=2.0,
+TABLE2 = dict(k_z=1.0, k_psi=5.0, k_p1=(1.0, 1.0), k_v1=(3.0, 3.0), k_r1=(5.0, 5.0), lam_w=0.15,
+              alpha_w=0.05, lam_r=0.5, alpha_r=1.5, lam_omega1=0.5, alpha_omega1=1.5, lam_v=1.0,
+              alpha_v=3.0, lam_omega=2.0,
               alpha_omega=10.0, k1_68=20.0, k2_68=30.0, k1_73=20.0, k2_73=30.0)
 
 
@@ -47,7 +49,9 @@ def test_defaults_are_table1(default_cfg):
     assert p.z_w == -0.7615 and p.z_col == -131.4125
     np.testing.assert_array_equal(p.J, [0.18, 0.34, 0.28])
     np.testing.assert_array_equal(np.diag(p.A), [-48.1757, -25.5048, -0.9808])
-    np.testing.assert_array_equal(p.B, [[0, 0, 1689.5, 0], [0, 894.5, 0, 0], [-0.3705, 0, 0, 135.8]])
+    np.testing.assert_array_equal(p.B, [[0, 0, 1689.5, 0],
+                                        [0, 894.5, 0, 0],
+                                        [-0.3705, 0, 0, 135.8]])
 
 
 def test_defaults_are_table2(default_cfg):
@@ -111,7 +115,8 @@ BAD = [
     ("dobc:\n  k_p1: 1.0\n", ["dobc.k_p1", "list"]),
     ("helicopter:\n  inertia_kg_m2: [0.18, 0.0, 0.28]\n", ["helicopter.inertia_kg_m2", "> 0"]),
     ("helicopter:\n  z_col: 0.0\n", ["helicopter.z_col", "non-zero"]),
-    ("helicopter:\n  b_matrix: [0, 0, 0, 0, 0, 894.5, 0, 0, -0.37, 0, 0, 135.8]\n", ["helicopter.b_matrix", "singular"]),
+    ("helicopter:\n  b_matrix: [0, 0, 0, 0, 0, 894.5, 0, 0, -0.37, 0, 0, 135.8]\n",
+     ["helicopter.b_matrix", "singular"]),
     ("helicopter:\n  b_matrix: [1, 2, 3]\n", ["helicopter.b_matrix", "12 values"]),
     ("disturbance:\n  seed: 1.5\n", ["disturbance.seed", "integer"]),
     ("disturbance:\n  seed: -1\n", ["disturbance.seed", ">= 0"]),
@@ -137,8 +142,10 @@ def test_bad_configuration_rejected(tmp_path, body, words):
 
 def test_bad_values_via_from_parameters_directly():
     base = merge_parameter_files(default_parameter_files())
-    for key, value, word in [("dobc.k_r1", [5.0, float("nan")], "finite"), ("dobc.lam_v", float("inf"), "finite"),
-                             ("dobc.k1_68", -20.0, "> 0"), ("safety.divergence_tilt_rad", "high", "number")]:
+    for key, value, word in [("dobc.k_r1", [5.0, float("nan")], "finite"),
+                             ("dobc.lam_v", float("inf"), "finite"),
+                             ("dobc.k1_68", -20.0, "> 0"),
+                             ("safety.divergence_tilt_rad", "high", "number")]:
         params = dict(base, **{key: value})
         with pytest.raises(ParameterError) as exc:
             RunConfig.from_parameters(params)
@@ -161,7 +168,8 @@ def test_missing_ros_parameters(tmp_path):
     assert "ros__parameters" in str(exc.value) and "nor.yaml" in str(exc.value)
 
 
-@pytest.mark.parametrize("kw,name", [({"controller": "pid"}, "controller"), ({"variant": "x"}, "variant"),
+@pytest.mark.parametrize("kw,name", [({"controller": "pid"}, "controller"),
+                                     ({"variant": "x"}, "variant"),
                                      ({"seed": -1}, "seed"), ({"duration_s": 0.0}, "duration_s"),
                                      ({"control_rate_hz": float("nan")}, "control_rate_hz")])
 def test_runconfig_constructor_validates(kw, name):
@@ -175,7 +183,8 @@ def test_runconfig_constructor_validates(kw, name):
 def test_offline_cli_bad_params_file_exits_2(tmp_path, capsys):
     bad = _yaml(tmp_path, "dobc:\n  k_p1: [1.0, 1.0, 1.0]\n")
     out = tmp_path / "out"
-    rc = offline_cli.main(["--params-file", str(bad), "--out", str(out), "--duration", "1", "--quiet"])
+    rc = offline_cli.main(["--params-file", str(bad), "--out", str(out), "--duration", "1",
+                           "--quiet"])
     assert rc == 2
     err = capsys.readouterr().err
     assert "error" in err and "dobc.k_p1" in err
@@ -183,7 +192,8 @@ def test_offline_cli_bad_params_file_exits_2(tmp_path, capsys):
 
 
 def test_offline_cli_missing_params_file_exits_2(tmp_path, capsys):
-    rc = offline_cli.main(["--params-file", str(tmp_path / "missing.yaml"), "--out", str(tmp_path / "o"),
+    rc = offline_cli.main(["--params-file", str(tmp_path / "missing.yaml"),
+                           "--out", str(tmp_path / "o"),
                            "--quiet"])
     assert rc == 2
     assert "missing.yaml" in capsys.readouterr().err

@@ -1,15 +1,17 @@
-"""Network exposure (issue 5): no socket of a running node is reachable from another machine.
+"""Network exposure: no socket of a running node is reachable from another machine.
 
 The nodes run with the environment the scripts give them (scripts/_env.sh): the Fast DDS profile
 ros2_ws/src/heli_msgs_py/config/fastdds_localhost.xml (FASTRTPS_DEFAULT_PROFILES_FILE) with
 ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT. Every IPv4/IPv6 socket a node's processes hold
-(/proc/<pid>/fd -> socket:[inode], looked up in /proc/<pid>/net/{tcp,tcp6,udp,udp6,udplite,udplite6,raw,raw6})
-must be bound to 127.0.0.0/8 or ::1. Multicast group memberships do not show there; a socket bound to
-0.0.0.0 / :: (every interface) or to an interface's own address fails the check.
+(/proc/<pid>/fd -> socket:[inode], looked up in
+/proc/<pid>/net/{tcp,tcp6,udp,udp6,udplite,udplite6,raw,raw6}) must be bound to 127.0.0.0/8 or
+::1. Multicast group memberships do not show there; a socket bound to 0.0.0.0 / :: (every
+interface) or to an interface's own address fails the check.
 
-The negative control starts the same node as before the profile (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST,
-no profile) and finds sockets bound to 0.0.0.0: the check can fail. No test here sends anything but to
-127.0.0.1: every node runs with LOCALHOST discovery or the loopback profile.
+The negative control starts the same node without the profile
+(ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, no profile) and finds sockets bound to 0.0.0.0: the check
+can fail. No test here sends anything but to 127.0.0.1: every node runs with LOCALHOST discovery or
+the loopback profile.
 """
 
 from __future__ import annotations
@@ -29,7 +31,8 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 PROFILE = REPO / "ros2_ws" / "src" / "heli_msgs_py" / "config" / "fastdds_localhost.xml"
-PROFILE_VAR = "FASTRTPS_DEFAULT_PROFILES_FILE"  # what Fast DDS 2.14 reads (FASTDDS_DEFAULT_PROFILES_FILE is 3.x)
+# what Fast DDS 2.14 reads (FASTDDS_DEFAULT_PROFILES_FILE is 3.x)
+PROFILE_VAR = "FASTRTPS_DEFAULT_PROFILES_FILE"
 TABLES = ("tcp", "tcp6", "udp", "udp6", "udplite", "udplite6", "raw", "raw6")
 
 
@@ -38,7 +41,8 @@ def _domain(offset: int) -> str:
 
 
 def _script_env(offset: int, **overrides: str | None) -> dict:
-    """The environment ``source scripts/_env.sh`` exports (default mode), with ``overrides`` (None: unset)."""
+    """The environment ``source scripts/_env.sh`` exports (default mode), with ``overrides``
+    (None: unset)."""
     env = {k: v for k, v in os.environ.items() if k not in ("HELI_SIL_MULTI_HOST", PROFILE_VAR)}
     env["ROS_DOMAIN_ID"] = _domain(offset)
     r = subprocess.run(["bash", "-c", 'source scripts/_env.sh && env -0'], cwd=REPO, env=env,
@@ -58,12 +62,14 @@ def _exe(pkg: str, name: str) -> list[str]:
     return node_command(pkg, name)
 
 
-# --- what a process has bound -------------------------------------------------------------------------
+# --- what a process has bound ------------------------------------------------------------------
 
 def _address(hex_addr: str) -> ipaddress._BaseAddress:
     """/proc/net/* prints the address as 32-bit words in host byte order."""
-    raw = b"".join(struct.pack("=I", int(hex_addr[i:i + 8], 16)) for i in range(0, len(hex_addr), 8))
-    return ipaddress.ip_address(socket.inet_ntop(socket.AF_INET6 if len(raw) == 16 else socket.AF_INET, raw))
+    raw = b"".join(struct.pack("=I", int(hex_addr[i:i + 8], 16))
+                   for i in range(0, len(hex_addr), 8))
+    family = socket.AF_INET6 if len(raw) == 16 else socket.AF_INET
+    return ipaddress.ip_address(socket.inet_ntop(family, raw))
 
 
 def _group_pids(pgid: int) -> list[int]:
@@ -121,10 +127,11 @@ def test_check_itself():
     assert exposed([("udp", ip("0.0.0.0"), 7400)])
     assert exposed([("udp6", ip("::"), 7400)])
     assert exposed([("udp", ip("192.0.2.2"), 1)])
-    assert not exposed([("udp", ip("127.0.0.1"), 1), ("udp", ip("127.3.0.1"), 1), ("udp6", ip("::1"), 1),
-                        ("udp6", ip("::ffff:127.0.0.1"), 1)])
+    assert not exposed([("udp", ip("127.0.0.1"), 1), ("udp", ip("127.3.0.1"), 1),
+                        ("udp6", ip("::1"), 1), ("udp6", ip("::ffff:127.0.0.1"), 1)])
     # This process: a socket bound to every interface is seen and flagged, one on loopback is not.
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as a, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as b:
+    with (socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as a,
+          socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as b):
         a.bind(("0.0.0.0", 0))
         b.bind(("127.0.0.1", 0))
         mine = {port: addr for _, addr, port in bound_sockets(os.getpid())}
@@ -132,19 +139,22 @@ def test_check_itself():
         assert mine[b.getsockname()[1]] == ipaddress.ip_address("127.0.0.1")
 
 
-# --- real nodes ---------------------------------------------------------------------------------------
+# --- real nodes --------------------------------------------------------------------------------
 
 def _start(cmd: list[str], env: dict, log: Path) -> subprocess.Popen:
     with open(log, "wb") as f:
-        return subprocess.Popen(cmd, env=env, stdout=f, stderr=subprocess.STDOUT, start_new_session=True)
+        return subprocess.Popen(cmd, env=env, stdout=f, stderr=subprocess.STDOUT,
+                                start_new_session=True)
 
 
 def _wait_up(p: subprocess.Popen, log: Path, timeout: float = 60.0) -> None:
     """Until the node logs '<name> up' (its participant, publishers and subscriptions exist)."""
     deadline = time.monotonic() + timeout
     while " up" not in log.read_text(errors="replace"):
-        assert p.poll() is None, f"node exited ({p.returncode}):\n{log.read_text(errors='replace')}"
-        assert time.monotonic() < deadline, f"node not up in {timeout} s:\n{log.read_text(errors='replace')}"
+        assert p.poll() is None, (
+            f"node exited ({p.returncode}):\n{log.read_text(errors='replace')}")
+        assert time.monotonic() < deadline, (
+            f"node not up in {timeout} s:\n{log.read_text(errors='replace')}")
         time.sleep(0.1)
 
 
@@ -180,7 +190,8 @@ def _run_nodes(tmp_path: Path, env: dict, nodes) -> dict[int, list]:
             procs.append(_start(_exe(pkg, name), env, log))
         for p, (_, name) in zip(procs, nodes):
             _wait_up(p, tmp_path / f"{name}.log")
-        time.sleep(2.0)  # discovery on loopback takes milliseconds; sockets for peers' locators exist by now
+        # discovery on loopback takes milliseconds; sockets for peers' locators exist by now
+        time.sleep(2.0)
         return _node_sockets(procs)
     finally:
         _stop(procs)
@@ -193,12 +204,14 @@ def test_default_environment_binds_loopback_only(tmp_path):
     socks = _run_nodes(tmp_path, env, [("heli_control", "controller"), ("heli_sim", "plant")])
     assert len(socks) >= 2
     for pid, s in socks.items():
-        assert any(t.startswith("udp") for t, _, _ in s), f"pid {pid}: no DDS socket found, check not exercised: {s}"
+        assert any(t.startswith("udp") for t, _, _ in s), (
+            f"pid {pid}: no DDS socket found, check not exercised: {s}")
         assert not exposed(s), f"pid {pid} has sockets off loopback: {exposed(s)} (all: {s})"
 
 
 def test_negative_control_without_profile_binds_every_interface(tmp_path):
-    """The pre-profile default (LOCALHOST range, no profile): rmw_fastrtps' own UDPv4 transport binds 0.0.0.0."""
+    """Without the profile (LOCALHOST range, no profile): rmw_fastrtps' own UDPv4 transport binds
+    0.0.0.0."""
     env = _script_env(72, **{PROFILE_VAR: None, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
     socks = _run_nodes(tmp_path, env, [("heli_control", "controller")])
     every = [s for v in socks.values() for s in v]
@@ -207,28 +220,34 @@ def test_negative_control_without_profile_binds_every_interface(tmp_path):
 
 
 def test_launcher_children_bind_loopback_only(tmp_path):
-    """The launcher run without _env.sh (no profile variable, no range): its nodes still get the profile."""
+    """The launcher run without _env.sh (no profile variable, no range): its nodes still get the
+    profile."""
     env = {k: v for k, v in os.environ.items()
            if k not in (PROFILE_VAR, "ROS_AUTOMATIC_DISCOVERY_RANGE", "HELI_SIL_MULTI_HOST")}
     env["ROS_DOMAIN_ID"] = _domain(73)
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--mode", "lockstep", "--duration", "2", "--out", str(out),
-           "--no-record", "--no-analysis"]
-    p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--mode", "lockstep",
+           "--duration", "2", "--out", str(out), "--no-record", "--no-analysis"]
+    p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                         start_new_session=True)
     try:
         pids_file = out / "pids.json"
         deadline = time.monotonic() + 60
         while not pids_file.exists() and time.monotonic() < deadline and p.poll() is None:
             time.sleep(0.1)
-        assert pids_file.exists(), p.communicate(timeout=60)[0].decode(errors="replace") if p.poll() is not None else ""
+        assert pids_file.exists(), (p.communicate(timeout=60)[0].decode(errors="replace")
+                                    if p.poll() is not None else "")
         pids = json.loads(pids_file.read_text())
         logs = [out / "logs" / f"{name}.log" for name in pids]
         # each node logs '<name> up' once created; the monitor 'monitor ready: all topics matched'
-        while not all(f.exists() and any(w in f.read_text(errors="replace") for w in (" up", " ready")) for f in logs):
+        while not all(f.exists() and any(w in f.read_text(errors="replace")
+                                         for w in (" up", " ready"))
+                      for f in logs):
             assert time.monotonic() < deadline and p.poll() is None, "nodes not up"
             time.sleep(0.1)
         time.sleep(1.0)  # the 2 s lockstep run takes several seconds of wall time: still running
-        socks = {name: [s for pid in _group_pids(pgid) for s in bound_sockets(pid)] for name, pgid in pids.items()}
+        socks = {name: [s for pid in _group_pids(pgid) for s in bound_sockets(pid)]
+                 for name, pgid in pids.items()}
         text, _ = p.communicate(timeout=180)
     finally:
         if p.poll() is None:
@@ -245,12 +264,13 @@ def test_launcher_children_bind_loopback_only(tmp_path):
 
 
 def test_multi_host_switch():
-    """HELI_SIL_MULTI_HOST=1 leaves the profile out (even an inherited one) and says so on stderr; no node is run."""
+    """HELI_SIL_MULTI_HOST=1 leaves the profile out (even an inherited one) and says so on stderr;
+    no node is run."""
     env = dict(os.environ, HELI_SIL_MULTI_HOST="1", ROS_DOMAIN_ID=_domain(74))
     env[PROFILE_VAR] = str(PROFILE)  # as inherited from a shell that sourced _env.sh before
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"
-    r = subprocess.run(["bash", "-c", 'source scripts/_env.sh && env -0'], cwd=REPO, env=env, capture_output=True,
-                       timeout=600)
+    r = subprocess.run(["bash", "-c", 'source scripts/_env.sh && env -0'], cwd=REPO, env=env,
+                       capture_output=True, timeout=600)
     assert r.returncode == 0, r.stderr.decode()
     out = dict(item.split("=", 1) for item in r.stdout.decode().split("\0") if "=" in item)
     assert PROFILE_VAR not in out
@@ -259,16 +279,18 @@ def test_multi_host_switch():
     assert len(notes) == 1, r.stderr.decode()
 
     from heli_control.graph.processes import keep_dds_local
-    child = {"HELI_SIL_MULTI_HOST": "1", PROFILE_VAR: str(PROFILE), "ROS_AUTOMATIC_DISCOVERY_RANGE": "SYSTEM_DEFAULT"}
+    child = {"HELI_SIL_MULTI_HOST": "1", PROFILE_VAR: str(PROFILE),
+             "ROS_AUTOMATIC_DISCOVERY_RANGE": "SYSTEM_DEFAULT"}
     keep_dds_local(child)
     assert PROFILE_VAR not in child and child["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     child = {}
     keep_dds_local(child)
     assert Path(child[PROFILE_VAR]).resolve() == PROFILE.resolve()
     assert child["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
-    child = {PROFILE_VAR: "/elsewhere/own.xml"}  # someone's own profile: kept, range as before
+    child = {PROFILE_VAR: "/elsewhere/own.xml"}  # someone's own profile: kept, LOCALHOST range
     keep_dds_local(child)
-    assert child == {PROFILE_VAR: "/elsewhere/own.xml", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+    assert child == {PROFILE_VAR: "/elsewhere/own.xml",
+                     "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
                      "RMW_FASTRTPS_PUBLICATION_MODE": "SYNCHRONOUS"}
     child = {"RMW_FASTRTPS_PUBLICATION_MODE": "ASYNCHRONOUS"}   # a user's choice is kept
     keep_dds_local(child)

@@ -46,7 +46,8 @@ def test_compounded_disturbance_formula():
     x, t = _state(), 4.2
     delta = np.random.default_rng(5).uniform(-0.1, 0.1, (6, 12))
     s = math.sin(0.42)
-    np.testing.assert_allclose(d(t, x), delta @ x + np.array([s, 2 * s, 0.5 * s, 0, 0, 0]), atol=1e-14)
+    np.testing.assert_allclose(d(t, x), delta @ x + np.array([s, 2 * s, 0.5 * s, 0, 0, 0]),
+                               atol=1e-14)
 
 
 def test_disabled_gives_zeros():

@@ -1,9 +1,12 @@
-"""Fault injection core (heli_sim.physics.faults): each fault checked against its definition, and in the closed loop."""
+"""Fault injection core (heli_sim.physics.faults): each fault checked against its definition, and
+in the closed loop."""
 
 from __future__ import annotations
 
 import math
 
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
 
@@ -11,10 +14,16 @@ from heli_control.sim.config import RunConfig
 from heli_control.sim.engines import simulate
 from heli_control.sim.fault_catalogue import FAULTS, config_for
 from heli_msgs_py.params.param_file import ParameterError
-from heli_sim.physics.faults import FaultConfig, FaultInjector, Gust, clamp_to_limits
+from heli_sim.physics.faults import (
+    PARAMETER_NAMES,
+    FaultConfig,
+    FaultInjector,
+    Gust,
+    clamp_to_limits,
+)
 from heli_sim.physics.model import HelicopterParams, derivatives, initial_state
 from heli_sim.physics.plant_config import PlantConfig
-from heli_sim.physics.safety import vehicle_lost
+from heli_sim.physics.safety import command_problem, vehicle_lost
 
 
 def faults(**kw) -> FaultConfig:
@@ -23,12 +32,13 @@ def faults(**kw) -> FaultConfig:
 
 # --- configuration ----------------------------------------------------------
 @pytest.mark.parametrize("key,value,needle", [
-    ("odometry_drop_rate", 1.0, "[0, 1)"),
+    ("odometry_drop_rate", 1.0, "must be 0 to 0.999, got 1.0"),
     ("odometry_noise_std", [0.1, 0.1, 0.1], "expected 4 values"),
-    ("odometry_noise_std", [0.1, -0.1, 0.1, 0.1], ">= 0"),
+    ("odometry_noise_std", [0.1, -0.1, 0.1, 0.1], "std[1]': must be 0 to 100, got -0.1"),
+    ("command_delay_s", 2.7e10, "must be 0 to 10, got 27000000000.0"),
     ("actuator_stuck_channel", "rotor", "one of"),
     ("gust_type", "hurricane", "one of"),
-    ("plant_mass_factor", 0.0, "> 0"),
+    ("plant_mass_factor", 0.0, "must be 0.01 to 100, got 0.0"),
     ("odometry_delay_s", float("nan"), "finite"),
 ])
 def test_bad_fault_parameter_names_key_and_reason(key, value, needle):
@@ -50,11 +60,13 @@ def test_defaults_file_has_every_fault_off():
 
 # --- gusts ------------------------------------------------------------------
 def test_step_and_one_minus_cos_gust_shapes():
-    step = Gust(faults(gust_type="step", gust_start_s=2.0, gust_duration_s=1.0, gust_amplitude_m_s2=[1.0, -2.0, 0.5]))
+    step = Gust(faults(gust_type="step", gust_start_s=2.0, gust_duration_s=1.0,
+                       gust_amplitude_m_s2=[1.0, -2.0, 0.5]))
     assert np.all(step(1.999) == 0) and np.all(step(3.0) == 0)
     np.testing.assert_array_equal(step(2.0), [1.0, -2.0, 0.5])
     np.testing.assert_array_equal(step(2.9), [1.0, -2.0, 0.5])
-    g = Gust(faults(gust_type="one_minus_cos", gust_start_s=1.0, gust_duration_s=2.0, gust_amplitude_m_s2=[0, 3, 0]))
+    g = Gust(faults(gust_type="one_minus_cos", gust_start_s=1.0, gust_duration_s=2.0,
+                    gust_amplitude_m_s2=[0, 3, 0]))
     assert g(1.0)[1] == 0.0 and g(0.5)[1] == 0.0
     assert g(2.0)[1] == pytest.approx(3.0)                       # peak at mid-gust
     assert g(1.5)[1] == pytest.approx(1.5)                       # (A/2)(1 - cos(pi/2))
@@ -62,9 +74,11 @@ def test_step_and_one_minus_cos_gust_shapes():
 
 
 def test_dryden_turbulence_rms_and_correlation_time():
-    # tau = L/V = 2 s; 2000 s of samples: RMS and lag-tau autocorrelation (e^-1) within sampling error.
-    g = Gust(faults(gust_type="dryden", gust_duration_s=2000.0, gust_amplitude_m_s2=[1.5, 1.0, 0.5],
-                    gust_length_scale_m=10.0, gust_airspeed_m_s=5.0, seed=3))
+    # tau = L/V = 2 s; 2000 s of samples: RMS and lag-tau autocorrelation (e^-1) within sampling
+    # error.
+    g = Gust(faults(gust_type="dryden", gust_duration_s=2000.0,
+                    gust_amplitude_m_s2=[1.5, 1.0, 0.5], gust_length_scale_m=10.0,
+                    gust_airspeed_m_s=5.0, seed=3))
     t = np.arange(0.0, 2000.0, 0.01)
     s = np.array([g(ti) for ti in t[::10]])
     rms = np.sqrt(np.mean(s ** 2, axis=0))
@@ -96,12 +110,14 @@ def test_mass_and_inertia_scaling_keeps_rotor_forces_and_moments():
     # Level attitude (cos(phi) cos(theta) = 1): w_dot = g + T, T + g = Z_w w + Z_col delta_col.
     # The same rotor force on 1.25 x the mass gives 1/1.25 the specific force.
     assert x[6] == 0 and x[7] == 0
-    thrust_p = xd_p[5] - p.gravity_m_s2 - (-p.gravity_m_s2)   # cos(phi)cos(theta) = 1: w_dot = g + T
+    thrust_p = xd_p[5] - p.gravity_m_s2 - (-p.gravity_m_s2)
     thrust_q = xd_q[5] - p.gravity_m_s2 - (-p.gravity_m_s2)
     assert thrust_q * 1.25 == pytest.approx(thrust_p, rel=1e-12)
+
     # Moments A Omega + B u are the same, the inertia doubled: half the angular acceleration
     # (the gyroscopic term depends only on inertia ratios).
-    gyro = lambda prm: derivatives(prm, x, np.zeros(4), zero)[9:12] - np.asarray(prm.a_diag) * x[9:12]  # noqa: E731
+    def gyro(prm):
+        return derivatives(prm, x, np.zeros(4), zero)[9:12] - np.asarray(prm.a_diag) * x[9:12]
     np.testing.assert_allclose(gyro(q), gyro(p), rtol=1e-12)
     np.testing.assert_allclose((xd_q[9:12] - gyro(q)) * 2.0, xd_p[9:12] - gyro(p), rtol=1e-12)
 
@@ -139,7 +155,8 @@ def test_odometry_noise_and_bias_statistics():
 
 def test_fault_streams_are_independent_and_seeded():
     a = FaultInjector(faults(odometry_noise_std=[0.1, 0, 0, 0], seed=1), 0.001)
-    b = FaultInjector(faults(odometry_noise_std=[0.1, 0, 0, 0], command_drop_rate=0.5, seed=1), 0.001)
+    b = FaultInjector(faults(odometry_noise_std=[0.1, 0, 0, 0], command_drop_rate=0.5, seed=1),
+                      0.001)
     c = FaultInjector(faults(odometry_noise_std=[0.1, 0, 0, 0], seed=2), 0.001)
     x = np.zeros(12)
     na = [a.measure(x)[0] for _ in range(50)]
@@ -160,12 +177,15 @@ def test_command_delay_drop_stuck_and_saturation():
     held = np.sum(got != np.arange(1, 2001))
     assert held == inj.counters.commands_dropped and 0.45 < held / 2000 < 0.55
     inj = FaultInjector(faults(actuator_stuck_channel="delta_lat", actuator_stuck_at_s=0.5,
-                               actuator_saturated_channel="delta_col", actuator_saturation_rad=0.1), 0.01)
-    u = [inj.actuate(t, np.array([0.3 * math.sin(t), 0.0, t, -1.0])) for t in np.arange(0.0, 1.0, 0.01)]
+                               actuator_saturated_channel="delta_col",
+                               actuator_saturation_rad=0.1), 0.01)
+    u = [inj.actuate(t, np.array([0.3 * math.sin(t), 0.0, t, -1.0]))
+         for t in np.arange(0.0, 1.0, 0.01)]
     lat = np.array([v[2] for v in u])
     col = np.array([v[0] for v in u])
     assert np.all(lat[50:] == pytest.approx(0.5)) and lat[49] == pytest.approx(0.49)
-    assert np.max(np.abs(col)) == pytest.approx(0.1) and np.all(np.array([v[3] for v in u]) == -1.0)
+    assert (np.max(np.abs(col)) == pytest.approx(0.1)
+            and np.all(np.array([v[3] for v in u]) == -1.0))
 
 
 def test_plant_actuator_limits_clamp_and_count():
@@ -192,11 +212,14 @@ def test_vehicle_lost_on_speed_and_distance_bounds():
 def test_every_fault_runs_offline_with_finite_commands_and_an_effect(fault):
     base = simulate(config_for("none", "dobc", seed=1, duration_s=3.0, control_rate_hz=500.0,
                                metrics_from_s=0.0))
-    cfg = config_for(fault, "dobc", seed=1, duration_s=3.0, control_rate_hz=500.0, metrics_from_s=0.0)
+    cfg = config_for(fault, "dobc", seed=1, duration_s=3.0, control_rate_hz=500.0,
+                     metrics_from_s=0.0)
     if cfg.faults.gust_start_s > 1.0:   # move the gust into the short run
         cfg = cfg.with_(faults=FaultConfig(**{**cfg.faults.__dict__, "gust_start_s": 1.0}))
-    if cfg.faults.actuator_saturated_channel != "none":   # |delta_col| stays below 0.06 rad for the first 3 s
-        cfg = cfg.with_(faults=FaultConfig(**{**cfg.faults.__dict__, "actuator_saturation_rad": 0.005}))
+    # |delta_col| stays below 0.06 rad for the first 3 s
+    if cfg.faults.actuator_saturated_channel != "none":
+        cfg = cfg.with_(faults=FaultConfig(**{**cfg.faults.__dict__,
+                                              "actuator_saturation_rad": 0.005}))
     if cfg.faults.actuator_stuck_at_s > 1.0:
         cfg = cfg.with_(faults=FaultConfig(**{**cfg.faults.__dict__, "actuator_stuck_at_s": 1.0}))
     res = simulate(cfg)
@@ -208,8 +231,10 @@ def test_every_fault_runs_offline_with_finite_commands_and_an_effect(fault):
 
 
 def test_violent_gust_ends_the_run_with_a_report_not_nan():
-    cfg = RunConfig.from_files(seed=0, duration_s=5.0, control_rate_hz=500.0, disturbance_enabled=False,
-                               faults=faults(gust_type="step", gust_start_s=1.0, gust_duration_s=4.0,
+    cfg = RunConfig.from_files(seed=0, duration_s=5.0, control_rate_hz=500.0,
+                               disturbance_enabled=False,
+                               faults=faults(gust_type="step", gust_start_s=1.0,
+                                             gust_duration_s=4.0,
                                              gust_amplitude_m_s2=[0.0, 0.0, -40.0]))
     res = simulate(cfg)
     assert res.end_reason.startswith(("diverged", "infeasible")), res.end_reason
@@ -217,13 +242,8 @@ def test_violent_gust_ends_the_run_with_a_report_not_nan():
 
 
 # --- property: the validators never fail with anything but ParameterError -------------
-from hypothesis import given, settings  # noqa: E402
-from hypothesis import strategies as st
-
-from heli_sim.physics.faults import PARAMETER_NAMES  # noqa: E402
-from heli_sim.physics.safety import command_problem  # noqa: E402
-
-_values = st.one_of(st.none(), st.booleans(), st.integers(-10, 10), st.floats(allow_nan=True, allow_infinity=True),
+_values = st.one_of(st.none(), st.booleans(), st.integers(-10, 10),
+                    st.floats(allow_nan=True, allow_infinity=True),
                     st.text(max_size=8), st.lists(st.floats(allow_nan=True), max_size=13),
                     st.sampled_from(["none", "delta_col", "step", "dryden", "one_minus_cos"]))
 
@@ -238,7 +258,8 @@ def test_fault_validator_accepts_or_names_the_problem(params):
         return
     # Accepted: every number finite and in its documented range, and the injector runs on it.
     assert 0.0 <= cfg.odometry_drop_rate < 1.0 and 0.0 <= cfg.command_drop_rate < 1.0
-    assert all(math.isfinite(v) for v in (*cfg.odometry_noise_std, *cfg.odometry_bias, *cfg.gust_amplitude_m_s2))
+    assert all(math.isfinite(v) for v in (*cfg.odometry_noise_std, *cfg.odometry_bias,
+                                          *cfg.gust_amplitude_m_s2))
     inj = FaultInjector(cfg, 0.01)
     assert np.all(np.isfinite(inj.measure(np.zeros(12))))
     assert np.all(np.isfinite(inj.actuate(0.0, np.zeros(4))))
@@ -254,8 +275,9 @@ def test_command_check_refuses_exactly_the_non_finite_and_out_of_range(u):
 
 # --- a controller restarted mid-run: trajectories.Rejoin ------------------------------------
 def _restart_run(outage_s: float, rejoin: bool, seed: int = 1):
-    """Slalom at 200 Hz; the controller dies at 2 s, the plant holds trim (delta = 0) for ``outage_s``, and a
-    fresh controller takes over (the observer goes on, its input model on trim, as the nodes do)."""
+    """Slalom at 200 Hz; the controller dies at 2 s, the plant holds trim (delta = 0) for
+    ``outage_s``, and a fresh controller takes over (the observer goes on, its input model on trim,
+    as the nodes do)."""
     from heli_control.control.trajectories import Rejoin, rejoin_width_s
     cfg = RunConfig.from_files(seed=seed, duration_s=20.0, control_rate_hz=200.0)
     parts = cfg.build()
@@ -273,7 +295,9 @@ def _restart_run(outage_s: float, rejoin: bool, seed: int = 1):
         else:
             if rj is None and t >= back - 1e-9:
                 ctrl = cfg.build_controller()
-                rj = Rejoin(t, x, rejoin_width_s(x, traj.sample(t), cfg.reference_start_blend_s)) if rejoin else (lambda r: r)
+                blend = cfg.reference_start_blend_s
+                rj = (Rejoin(t, x, rejoin_width_s(x, traj.sample(t), blend)) if rejoin
+                      else (lambda r: r))
             ref = traj.sample(t)
             u = ctrl.compute(x, rj(ref) if rj is not None else ref, d_hat)
             if not np.all(np.isfinite(u)) or np.max(np.abs(u)) > math.pi / 2:
@@ -284,35 +308,42 @@ def _restart_run(outage_s: float, rejoin: bool, seed: int = 1):
 
 
 def test_restarted_controller_rejoins_under_the_disturbance():
-    # Measured: a fresh controller 2-5 m off the reference demands commands of radians at once and the vehicle
-    # is lost; blending its reference from its own motion (Rejoin) brings it back to centimetres.
+    # Measured: a fresh controller 2-5 m off the reference demands commands of radians at once and
+    # the vehicle is lost; blending its reference from its own motion (Rejoin) brings it back to
+    # centimetres.
     for outage in (1.5, 2.0):
         assert _restart_run(outage, rejoin=False) is None
         final = _restart_run(outage, rejoin=True)
-        assert final is not None and final < 0.1, (outage, final)   # 10 cm by t = 20 s, the rejoin done (lost without)
+        # 10 cm by t = 20 s, the rejoin done (lost without)
+        assert final is not None and final < 0.1, (outage, final)
 
 
 def test_rejoin_width_keeps_the_blend_within_its_acceleration():
-    """The width from trajectories.rejoin_width_s scales the blend's acceleration to REJOIN_MAX_ACCEL_M_S2
-    (checked by sampling the blended reference), and a short gap keeps the configured minimum."""
+    """The width from trajectories.rejoin_width_s scales the blend's acceleration to
+    REJOIN_MAX_ACCEL_M_S2 (checked by sampling the blended reference), and a short gap keeps the
+    configured minimum."""
     from heli_control.control.trajectories import (
         REJOIN_MAX_ACCEL_M_S2,
         ReferenceSample,
         Rejoin,
         rejoin_width_s,
     )
-    hover = ReferenceSample(0.0, np.array([0.0, 0.0, -1.0]), np.zeros(3), np.zeros(3), 0.0, 0.0, 0.0)
+    hover = ReferenceSample(0.0, np.array([0.0, 0.0, -1.0]), np.zeros(3), np.zeros(3),
+                            0.0, 0.0, 0.0)
     for gap, speed in ((30.0, 0.0), (0.0, 6.0), (20.0, 5.0), (0.5, 0.2)):
         state = np.zeros(12)
         state[0:3] = hover.pos + np.array([gap, 0.0, 0.0])
         state[3] = speed
         width = rejoin_width_s(state, hover, minimum_s=4.0)
         rj = Rejoin(0.0, state, width)
-        acc = [np.linalg.norm(rj(ReferenceSample(t, hover.pos, hover.vel, hover.acc, 0.0, 0.0, 0.0)).acc)
+        acc = [np.linalg.norm(rj(ReferenceSample(t, hover.pos, hover.vel, hover.acc,
+                                                 0.0, 0.0, 0.0)).acc)
                for t in np.linspace(0.0, width, 4001)]
-        # each term is sized at the start; the gap grows while the velocities differ (docstring): 2.2x at most here
+        # each term is sized at the start; the gap grows while the velocities differ (docstring):
+        # 2.2x at most here
         assert max(acc) <= 2.5 * REJOIN_MAX_ACCEL_M_S2, (gap, speed, width, max(acc))
         if gap > 5 or speed > 2:
-            assert width > 4.0 and max(acc) >= 0.3 * REJOIN_MAX_ACCEL_M_S2, (gap, speed, width, max(acc))
+            assert width > 4.0 and max(acc) >= 0.3 * REJOIN_MAX_ACCEL_M_S2, (gap, speed, width,
+                                                                              max(acc))
         else:
             assert width == 4.0

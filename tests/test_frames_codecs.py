@@ -84,11 +84,13 @@ def test_odometry_codec_round_trip_and_frames():
     x = np.array([8.0, 2.0, 1.0, 0.5, -0.2, 0.1, 0.05, -0.1, 0.2, 0.01, 0.02, -0.03])
     msg = codecs.encode_odometry(x, 1_500_000_000)
     assert msg.header.frame_id == "odom" and msg.child_frame_id == "base_link"
-    assert (msg.pose.pose.position.x, msg.pose.pose.position.y, msg.pose.pose.position.z) == (2.0, 8.0, -1.0)
+    p = msg.pose.pose.position
+    assert (p.x, p.y, p.z) == (2.0, 8.0, -1.0)
     stamp, back = codecs.decode_odometry(msg)
     assert stamp == 1_500_000_000
     assert np.allclose(back, x, atol=1e-12)
-    assert np.array_equal(back, frames.state_through_wire(x))  # the offline loop sees the same bits
+    # the offline loop sees the same bits
+    assert np.array_equal(back, frames.state_through_wire(x))
 
 
 def test_odometry_rejects_nan_and_wrong_frame():
@@ -159,10 +161,7 @@ def test_malformed_commands_raise_message_error_only(values, names):
     assert u.shape == (4,) and np.all(np.isfinite(u))
 
 
-# --- the raw (CDR) odometry decoder equals the message decoder --------------------------
-from hypothesis import given, settings  # noqa: E402
-from hypothesis import strategies as st
-
+# --- the raw (CDR) odometry decoder rejects garbage ---------------------------------------
 # (the CDR odometry decoder against the message decoder: tests/test_cdr.py)
 
 

@@ -117,7 +117,8 @@ def test_euler_rate_matrix_formula():
     phi, theta = 0.3, -0.4
     sf, cf, tt, ct = math.sin(phi), math.cos(phi), math.tan(theta), math.cos(theta)
     expected = np.array([[1, sf * tt, cf * tt], [0, cf, -sf], [0, sf / ct, cf / ct]])
-    np.testing.assert_allclose(euler_rate_matrix(np.array([phi, theta, 1.0])), expected, atol=1e-15)
+    np.testing.assert_allclose(euler_rate_matrix(np.array([phi, theta, 1.0])), expected,
+                               atol=1e-15)
 
 
 # ---------------------------------------------------------------------------
@@ -131,7 +132,9 @@ def test_table1_values():
     assert p.z_col == -131.4125
     np.testing.assert_array_equal(p.J, [0.18, 0.34, 0.28])
     np.testing.assert_array_equal(p.A, np.diag([-48.1757, -25.5048, -0.9808]))
-    np.testing.assert_array_equal(p.B, [[0, 0, 1689.5, 0], [0, 894.5, 0, 0], [-0.3705, 0, 0, 135.8]])
+    np.testing.assert_array_equal(p.B, [[0, 0, 1689.5, 0],
+                                        [0, 894.5, 0, 0],
+                                        [-0.3705, 0, 0, 135.8]])
 
 
 @settings(max_examples=100, deadline=None)
@@ -168,14 +171,16 @@ def test_derivatives_match_independent_implementation():
     rng = np.random.default_rng(1234)
     for _ in range(200):
         x = np.concatenate([rng.uniform(-20, 20, 3), rng.uniform(-5, 5, 3),
-                            rng.uniform([-1.3, -1.3, -math.pi], [1.3, 1.3, math.pi]), rng.uniform(-3, 3, 3)])
+                            rng.uniform([-1.3, -1.3, -math.pi], [1.3, 1.3, math.pi]),
+                            rng.uniform(-3, 3, 3)])
         u = rng.uniform(-0.2, 0.2, 4)
         d = rng.uniform(-3, 3, 6)
         np.testing.assert_allclose(derivatives(P, x, u, d), _independent_derivatives(x, u, d),
                                    rtol=1e-12, atol=1e-10)
 
 
-@pytest.mark.parametrize("pos,yaw", [((0.0, 0.0, 0.0), 0.0), ((8.0, 2.0, 1.0), 0.2), ((-3.0, 5.0, -10.0), -2.5)])
+@pytest.mark.parametrize("pos,yaw", [((0.0, 0.0, 0.0), 0.0), ((8.0, 2.0, 1.0), 0.2),
+                                     ((-3.0, 5.0, -10.0), -2.5)])
 def test_hover_equilibrium_is_exact(pos, yaw):
     x = initial_state(pos, (0.0, 0.0, yaw))
     xdot = derivatives(P, x, np.zeros(4), np.zeros(6))
@@ -253,7 +258,8 @@ def test_paper_initial_state():
 
 
 def test_scalar_derivatives_equal_matrix_forms():
-    """derivatives() is written out in floats: it must equal (12)-(15) built from R (2), Π (3), A, B (9)-(10)."""
+    """derivatives() is written out in floats: it must equal (12)-(15) built from R (2), Π (3),
+    A, B (9)-(10)."""
     import numpy as np
 
     from heli_sim.physics import model
@@ -268,7 +274,8 @@ def test_scalar_derivatives_equal_matrix_forms():
         om = x[9:12]
         expected = np.concatenate([
             x[3:6],
-            np.array([0, 0, P.gravity_m_s2]) + R[:, 2] * (-P.gravity_m_s2 + P.z_w * x[5] + P.z_col * u[0]) + d[:3],
+            np.array([0, 0, P.gravity_m_s2])
+            + R[:, 2] * (-P.gravity_m_s2 + P.z_w * x[5] + P.z_col * u[0]) + d[:3],
             model.euler_rate_matrix(x[6:9]) @ om,
             -np.linalg.solve(J, np.cross(om, J @ om)) + P.A @ om + P.B @ u + d[3:],
         ])

@@ -26,7 +26,8 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def _exe(pkg: str, name: str) -> list[str]:
-    """The installed executable, where the launcher finds it (.venv/bin, or lib/<pkg>/ as colcon lays it out)."""
+    """The installed executable, where the launcher finds it (.venv/bin, or lib/<pkg>/ as colcon
+    lays it out)."""
     from heli_control.graph.processes import node_command
     return node_command(pkg, name)
 
@@ -39,8 +40,8 @@ def _launch(out: Path, *args: str, offset: int = 0) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--out", str(out), *args]
     if "--no-record" not in args and _launcher_supports("--no-record"):
         cmd.append("--no-record")
-    return subprocess.Popen(cmd, env=_env(offset), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True)
+    return subprocess.Popen(cmd, env=_env(offset), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
 
 
 def _launcher_supports(flag: str) -> bool:
@@ -49,7 +50,8 @@ def _launcher_supports(flag: str) -> bool:
 
 
 def _kill_once_flying(out: Path, node: str) -> None:
-    """SIGKILL ``node``'s process group 1 s after the plant flies on commands (it first waits for discovery)."""
+    """SIGKILL ``node``'s process group 1 s after the plant flies on commands (it first waits for
+    discovery)."""
     pids = wait_for_pids(out)
     plant_log = out / "logs" / "plant.log"
     deadline = time.monotonic() + 60
@@ -67,7 +69,8 @@ def _offline(seed: int, duration: float) -> tuple[dict, np.ndarray]:
 
 def test_lockstep_equals_offline(tmp_path):
     out = tmp_path / "ls"
-    text = finish(_launch(out, "--mode", "lockstep", "--seed", "1", "--duration", "6", offset=11), 240)
+    text = finish(_launch(out, "--mode", "lockstep", "--seed", "1", "--duration", "6", offset=11),
+                  240)
     m = json.loads((out / "metrics.json").read_text())
     ts = np.load(out / "timeseries.npz")
     m_off, x_off = _offline(1, 6.0)
@@ -79,14 +82,16 @@ def test_lockstep_equals_offline(tmp_path):
     assert m["rms_pos_error_m"] == pytest.approx(m_off["rms_pos_error_m"], abs=1e-6)
     assert m["rms_pos_error_m"] < 0.01  # and it tracks the slalom
     for c in ("col", "lon", "lat", "ped"):
-        assert m["control_total_variation"][c] == pytest.approx(m_off["control_total_variation"][c], rel=1e-9)
+        assert m["control_total_variation"][c] == pytest.approx(
+            m_off["control_total_variation"][c], rel=1e-9)
     assert_no_orphans(out)
 
 
 def test_lockstep_deterministic_with_other_core_busy(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
     finish(_launch(a, "--mode", "lockstep", "--seed", "3", "--duration", "2", offset=12), 180)
-    busy = subprocess.Popen([sys.executable, "-c", "import time\nt=time.time()\nwhile time.time()-t<120: pass"])
+    busy = subprocess.Popen([sys.executable, "-c",
+                             "import time\nt=time.time()\nwhile time.time()-t<120: pass"])
     try:
         finish(_launch(b, "--mode", "lockstep", "--seed", "3", "--duration", "2", offset=12), 240)
     finally:
@@ -99,17 +104,21 @@ def test_lockstep_deterministic_with_other_core_busy(tmp_path):
 
 def test_two_namespaced_vehicles_do_not_cross_talk(tmp_path):
     one, two = tmp_path / "heli1", tmp_path / "heli2"
-    p1 = _launch(one, "--mode", "lockstep", "--seed", "1", "--duration", "2", "--namespace", "/heli1", offset=13)
-    p2 = _launch(two, "--mode", "lockstep", "--seed", "2", "--duration", "2", "--namespace", "/heli2", offset=13)
+    p1 = _launch(one, "--mode", "lockstep", "--seed", "1", "--duration", "2",
+                 "--namespace", "/heli1", offset=13)
+    p2 = _launch(two, "--mode", "lockstep", "--seed", "2", "--duration", "2",
+                 "--namespace", "/heli2", offset=13)
     finish(p1, 300)
     finish(p2, 300)
     for out, seed in ((one, 1), (two, 2)):
         ts = np.load(out / "timeseries.npz")
         _, x_off = _offline(seed, 2.0)
         assert ts["x"].shape == x_off.shape
-        assert np.max(np.abs(ts["x"] - x_off)) < 1e-9, f"vehicle {out.name} saw the other vehicle's traffic"
+        assert np.max(np.abs(ts["x"] - x_off)) < 1e-9, (
+            f"vehicle {out.name} saw the other vehicle's traffic")
     # The two seeds give different flights: had the graphs mixed, one would match the other.
-    assert not np.allclose(np.load(one / "timeseries.npz")["x"], np.load(two / "timeseries.npz")["x"])
+    assert not np.allclose(np.load(one / "timeseries.npz")["x"],
+                           np.load(two / "timeseries.npz")["x"])
 
 
 def test_realtime_killed_controller_leaves_plant_flying_on_stale_command(tmp_path):
@@ -120,7 +129,8 @@ def test_realtime_killed_controller_leaves_plant_flying_on_stale_command(tmp_pat
     m = json.loads((out / "metrics.json").read_text())
     assert m["plant_end"]["state"] in ("done", "lost"), text
     assert m["stale_ticks"] > 0                      # the plant noticed and held the last command
-    assert m["plant_command_state"] == "trim"        # then fell back to trim after timing.fallback_after_s
+    # then fell back to trim after timing.fallback_after_s
+    assert m["plant_command_state"] == "trim"
     log = (out / "logs" / "plant.log").read_text()
     assert "command stale" in log and "holding trim" in log
     assert m["samples_published"] > m["samples_recorded"]  # odometry went on without commands
@@ -130,12 +140,13 @@ def test_realtime_killed_controller_leaves_plant_flying_on_stale_command(tmp_pat
 def test_invalid_parameters_refused(tmp_path):
     env = _env(15)
     # At start: the node exits with a message naming the parameter.
-    r = subprocess.run([*_exe("heli_control", "controller"), "--ros-args", "-p", "dobc.k_z:=-1.0"], env=env,
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run([*_exe("heli_control", "controller"), "--ros-args", "-p", "dobc.k_z:=-1.0"],
+                       env=env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
     assert "dobc.k_z" in r.stderr and ("> 0" in r.stderr or "out of range" in r.stderr)
-    r = subprocess.run([*_exe("heli_sim", "plant"), "--ros-args", "-p", "helicopter.inertia_kg_m2:=[0.1, 0.2]"], env=env,
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run([*_exe("heli_sim", "plant"), "--ros-args",
+                        "-p", "helicopter.inertia_kg_m2:=[0.1, 0.2]"],
+                       env=env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "helicopter.inertia_kg_m2" in r.stderr
     # At run time: set_parameters is refused with the reason, a valid change accepted.
     node = subprocess.Popen(_exe("heli_control", "controller"), env=env, stdout=subprocess.DEVNULL,
@@ -172,7 +183,8 @@ for name, value in {changes!r}:
 print(json.dumps(out))
 n.destroy_node(); rclpy.shutdown()
 """
-    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=90)
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                       timeout=90)
     assert r.returncode == 0, r.stdout + r.stderr
     return [tuple(x) for x in json.loads(r.stdout.strip().splitlines()[-1])]
 
@@ -201,7 +213,8 @@ def test_realtime_silent_observer_degrades_to_backstepping(tmp_path):
     log = (out / "logs" / "controller.log").read_text()
     assert "observer silent" in log, log
     assert m["plant_end"]["state"] == "done", text       # the run went on to the end
-    assert m["plant_command_state"] == "fresh"            # the controller kept answering to the end
-    # Without d̂ the backstepping alone drifts under this seed's large Δx (metres, not millimetres), but flies.
+    assert m["plant_command_state"] == "fresh"            # the controller answered to the end
+    # Without d̂ the backstepping alone drifts under this seed's large Δx (metres, not
+    # millimetres), but flies.
     assert not m["diverged"]
     assert_no_orphans(out)

@@ -15,6 +15,8 @@ from heli_msgs_py.params.param_file import (
     load_parameter_file,
     merge_parameter_files,
 )
+from heli_msgs_py.params.ranges import NON_NEGATIVE_INT, POSITIVE, Range
+from heli_msgs_py.params.stack_files import STACK_FILES, stack_file_paths, yaml_defaults
 
 
 def _write(tmp_path, name, text):
@@ -36,7 +38,8 @@ def test_nested_dicts_flatten_to_dotted_names(tmp_path):
             flag: true
         """)
     params = load_parameter_file(p)
-    assert params == {"top": 1, "group.k": 2.5, "group.sub.deep": [1.0, 2.0], "group.sub.name": "abc",
+    assert params == {"top": 1, "group.k": 2.5, "group.sub.deep": [1.0, 2.0],
+                      "group.sub.name": "abc",
                       "flag": True}
 
 
@@ -116,13 +119,13 @@ def test_missing_file(tmp_path):
 
 
 def test_exponent_notation_is_a_double_as_in_ros(tmp_path):
-    """BUG: ``1e-3`` must load as the double 0.001.
+    """``1e-3`` loads as the double 0.001, as the nodes read it.
 
     ROS 2's ``--params-file`` loader (rcl_yaml_param_parser) reads ``1e-3`` as a
     DOUBLE (checked with rclpy 7.1.6: a node given this file reports
-    Type.DOUBLE 0.001 and Type.DOUBLE_ARRAY [20.0, 150.0]). PyYAML's YAML 1.1 resolver reads it as the string
-    '1e-3', so the same file that the nodes accept is rejected by the offline
-    tools ("expected a number, got '1e-3'").
+    Type.DOUBLE 0.001 and Type.DOUBLE_ARRAY [20.0, 150.0]). PyYAML's YAML 1.1
+    resolver alone reads it as the string '1e-3', which the offline tools would
+    refuse ("expected a number, got '1e-3'") in a file the nodes accept.
     """
     p = _write(tmp_path, "e.yaml", """\
         /**:
@@ -142,7 +145,8 @@ def test_exponent_notation_is_a_double_as_in_ros(tmp_path):
 
 def test_as_float():
     assert as_float("a", 3) == 3.0 and isinstance(as_float("a", 3), float)
-    for bad, word in [("1.0", "number"), (True, "number"), (None, "number"), (float("nan"), "finite"),
+    for bad, word in [("1.0", "number"), (True, "number"), (None, "number"),
+                      (float("nan"), "finite"),
                       (float("inf"), "finite")]:
         with pytest.raises(ParameterError, match=word) as exc:
             as_float("my.param", bad)
@@ -181,3 +185,31 @@ def test_as_bool_int_choice_unknown():
     check_unknown({"a": 1}, ["a", "b"])
     with pytest.raises(ParameterError, match="unknown parameter.*zz"):
         check_unknown({"a": 1, "zz": 2}, ["a"])
+
+
+def test_range_checks_and_words():
+    assert POSITIVE.describe() == "> 0" and NON_NEGATIVE_INT.describe() == ">= 0"
+    assert Range(0, 99, integer=True).describe() == "0 to 99"
+    assert Range(maximum=1.0).describe() == "<= 1"
+    assert POSITIVE.check("p", 2) == 2.0 and isinstance(POSITIVE.check("p", 2), float)
+    assert NON_NEGATIVE_INT.check("seed", 0) == 0
+    assert POSITIVE.problem(0.0) == "must be > 0" and POSITIVE.problem(1e-9) is None
+    assert POSITIVE.problem(float("inf")) == "must be a finite number > 0"
+    assert Range(0, 99).problem(99.5) == "must be 0 to 99"
+    # The same words as the other checks: "parameter 'name': must be ..., got value".
+    for allowed, value, words in [(POSITIVE, 0.0, "must be > 0, got 0.0"),
+                                  (NON_NEGATIVE_INT, -1, "must be >= 0, got -1"),
+                                  (NON_NEGATIVE_INT, 1.5, "expected an integer"),
+                                  (POSITIVE, "fast", "expected a number"),
+                                  (POSITIVE, float("nan"), "finite")]:
+        with pytest.raises(ParameterError, match="parameter 'x.y'") as exc:
+            allowed.check("x.y", value)
+        assert words in str(exc.value)
+
+
+def test_yaml_defaults_of_a_package_file():
+    table1 = yaml_defaults("heli_sim", "helicopter.yaml", "helicopter.")
+    assert table1["mass_kg"] == 8.2 and table1["inertia_kg_m2"] == (0.18, 0.34, 0.28)
+    assert all(not isinstance(v, list) for v in table1.values())
+    assert set(yaml_defaults("heli_msgs_py", "timing.yaml", "timing.")) >= {"mode", "duration_s"}
+    assert [p.name for p in stack_file_paths()] == [name for _, name in STACK_FILES]

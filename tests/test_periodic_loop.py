@@ -1,4 +1,5 @@
-"""The realtime plant's clock (heli_msgs_py.runtime.periodic_loop) and the launcher's scheduling choices."""
+"""The realtime plant's clock (heli_msgs_py.runtime.periodic_loop) and the launcher's scheduling
+choices."""
 
 from __future__ import annotations
 
@@ -30,8 +31,8 @@ def test_ticks_stay_on_the_absolute_grid_after_an_overrun():
     assert done.wait(5.0)
     loop.stop()
     t0 = loop.t0
-    # After the overrun the missed deadlines are skipped, not replayed in a burst: the tick after it comes at
-    # once (late), then every tick is on t0 + k T again.
+    # After the overrun the missed deadlines are skipped, not replayed in a burst: the tick after
+    # it comes at once (late), then every tick is on t0 + k T again.
     gaps = [b - a for a, b in zip(seen, seen[1:])]
     assert gaps[2] >= 3.4 * period
     assert all(g > 0.5 * period for g in gaps[4:])
@@ -56,14 +57,16 @@ def test_a_non_positive_period_is_refused():
 
 
 def test_scheduling_of_the_nodes():
-    # the chain under SCHED_FIFO in both modes (the plant one level higher in realtime), the rest niced.
+    # the chain under SCHED_FIFO in both modes (the plant one level higher in realtime), the rest
+    # niced.
     for exe in processes.CRITICAL_PATH:
         assert processes.scheduling(exe, "realtime", 50) is not None
         assert processes.scheduling(exe, "lockstep", 50) is not None
         assert processes.scheduling(exe, "realtime", 0) is None
     for exe in processes.OFF_CRITICAL_PATH:
         assert processes.scheduling(exe, "lockstep", 50) is not None
-    assert processes.scheduling("trajectory", "realtime", 50) is None   # its horizon feeds every command
+    # its horizon feeds every command
+    assert processes.scheduling("trajectory", "realtime", 50) is None
     assert processes.realtime_priority_allowed(0) == 0
     with pytest.raises(SystemExit, match="1-99"):
         processes.realtime_priority_allowed(120)
@@ -75,13 +78,17 @@ def test_the_chain_gets_its_priorities_in_a_child():
     import sys
     if processes.realtime_priority_allowed(10) == 0:
         pytest.skip("SCHED_FIFO not permitted here")
-    probe = [sys.executable, "-c", "import os; print(os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)"]
-    for exe, mode, want in (("plant", "realtime", 11), ("plant", "lockstep", 10), ("controller", "realtime", 10),
-                            ("recorder", "lockstep", 1)):
-        out = subprocess.run(probe, preexec_fn=processes.scheduling(exe, mode, 10), capture_output=True, text=True)
-        assert out.stdout.split() == [str(os.SCHED_FIFO), str(want)], (exe, mode, out.stdout, out.stderr)
+    probe = [sys.executable, "-c",
+             "import os; print(os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)"]
+    for exe, mode, want in (("plant", "realtime", 11), ("plant", "lockstep", 10),
+                            ("controller", "realtime", 10), ("recorder", "lockstep", 1)):
+        out = subprocess.run(probe, preexec_fn=processes.scheduling(exe, mode, 10),
+                             capture_output=True, text=True)
+        assert out.stdout.split() == [str(os.SCHED_FIFO), str(want)], (exe, mode, out.stdout,
+                                                                        out.stderr)
     out = subprocess.run([sys.executable, "-c", "import os; print(os.nice(0))"],
-                         preexec_fn=processes.scheduling("monitor", "lockstep", 10), capture_output=True, text=True)
+                         preexec_fn=processes.scheduling("monitor", "lockstep", 10),
+                         capture_output=True, text=True)
     assert int(out.stdout) == os.nice(0) + processes.BACKGROUND_NICENESS
 
 

@@ -16,7 +16,8 @@ MISSION = REPO / "ros2_ws/src/heli_control/config/mission_square.yaml"
 
 
 def _check_c4(traj, times, h=1e-5):
-    """Analytic derivatives k+1 equal the central difference of derivative k, at every given time."""
+    """Analytic derivatives k+1 equal the central difference of derivative k, at every given
+    time."""
     for t in times:
         d_lo, d_hi = traj.derivatives(t - h), traj.derivatives(t + h)
         fd = (d_hi[:-1] - d_lo[:-1]) / (2 * h)

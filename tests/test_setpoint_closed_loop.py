@@ -1,9 +1,10 @@
-"""Setpoint plans flown by the DOBC in the offline loop (same objects as the nodes), 200 Hz, disturbance on.
+"""Setpoint plans flown by the DOBC in the offline loop (same objects as the nodes), 200 Hz,
+disturbance on.
 
-What the node-graph test (test_external_setpoints.py) asserts about command steps at a replanning is
-grounded here: a planned switch (and a pre-emption mid-flight) leaves the command as smooth as steady
-flight, while a goal given as a jump of the reference (what a naive setpoint handler does) makes the
-command step by several times more.
+What the node-graph test (test_external_setpoints.py) asserts about command steps at a replanning
+is grounded here: a planned switch (and a pre-emption mid-flight) leaves the command as smooth as
+steady flight, while a goal given as a jump of the reference (what a naive setpoint handler does)
+makes the command step by several times more.
 """
 
 from __future__ import annotations
@@ -52,17 +53,19 @@ def test_planned_switches_are_as_smooth_as_steady_flight_and_a_jump_is_not():
     hold = cfg.trajectory(x0)
     planner = SetpointPlanner(cfg.setpoint_limits, hold)
     first = planner.replan(2.0, [Waypoint((x0[0] + 2.0, x0[1] + 1.0, x0[2] - 1.0), 0.0)])
-    second = planner.replan(5.0, [Waypoint((x0[0] - 1.0, x0[1], x0[2]), 1.0)])   # pre-empts mid-flight
+    # pre-empts mid-flight
+    second = planner.replan(5.0, [Waypoint((x0[0] - 1.0, x0[1], x0[2]), 1.0)])
     planned = _fly(Switched([(0.0, hold), (2.0, first), (5.0, second)]), cfg)
     near, steady = _steps_near(planned, [2.0, 5.0])
     assert np.all(near <= steady), (near, steady)
     goal = np.array([x0[0] - 1.0, x0[1], x0[2]])
-    assert np.linalg.norm(planned.x[-1, :3] - goal) < 0.1      # arrived (the plan ends before 16 s)
+    # arrived (the plan ends before 16 s)
+    assert np.linalg.norm(planned.x[-1, :3] - goal) < 0.1
     assert second.t_end < 16.0
-    # A goal given as a jump of the reference instead: 0.5 m north steps δ_lon by several times the steady
-    # maximum, 5 cm down steps δ_col likewise. (Smaller jumps hide in the super-twisting law's own step at
-    # 200 Hz: 1 cm does not show in the command, which is why the node-graph test also bounds the
-    # reference's own steps.)
+    # A goal given as a jump of the reference instead: 0.5 m north steps δ_lon by several times the
+    # steady maximum, 5 cm down steps δ_col likewise. (Smaller jumps hide in the super-twisting
+    # law's own step at 200 Hz: 1 cm does not show in the command, which is why the node-graph test
+    # also bounds the reference's own steps.)
     for offset, channel, ratio in (((0.5, 0.0, 0.0), 1, 3.0), ((0.0, 0.0, 0.05), 0, 1.5)):
         jump = Hover(tuple(x0[0:3] + np.array(offset)), float(x0[8]))
         jumped = _fly(Switched([(0.0, hold), (2.0, jump)]), cfg.with_(duration_s=4.0))

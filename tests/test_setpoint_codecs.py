@@ -1,4 +1,5 @@
-"""Decoding external setpoints (heli_msgs_py.wire.codecs): ENU ``odom`` → core NED, and refusal of bad messages.
+"""Decoding external setpoints (heli_msgs_py.wire.codecs): ENU ``odom`` → core NED, and refusal
+of bad messages.
 
 Expected values are written independently in NED: east/north/up (x_E, y_N, z_U) is
 (y, x, -z) in NED, and an ENU heading ψ_E is π/2 - ψ_E in NED.
@@ -16,7 +17,7 @@ import numpy as np
 import pytest
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from heli_msgs_py.wire import codecs
+from heli_msgs_py.wire import setpoint_codecs as codecs
 from heli_msgs_py.wire.codecs import MessageError
 
 
@@ -56,7 +57,8 @@ def test_pose_enu_to_ned():
     assert p.yaw == pytest.approx(0.0)        # facing north in ENU = ψ 0 in NED
     _, p = codecs.decode_pose_setpoint(_pose(0, 0, 0, yaw_enu=0.0, frame="/odom"))
     assert p.yaw == pytest.approx(math.pi / 2)  # facing east
-    _, p = codecs.decode_pose_setpoint(_pose(0, 0, 0, q=(0.0, 0.0, 0.0, 0.9995)))  # within 1e-3 of unit
+    # within 1e-3 of unit
+    _, p = codecs.decode_pose_setpoint(_pose(0, 0, 0, q=(0.0, 0.0, 0.0, 0.9995)))
     assert p.yaw == pytest.approx(math.pi / 2)
 
 
@@ -153,18 +155,21 @@ def test_malformed_path_only_ever_raises_message_error(poses, frame):
 @given(st.lists(st.tuples(st.floats(0, 100), st.tuples(floats, floats, floats), st.booleans(),
                           st.tuples(floats, floats, floats, floats)), max_size=4),
        frames_, st.integers(0, 2), st.integers(-3, 3), st.integers(0, 2 ** 32 - 1))
-def test_malformed_trajectory_only_ever_raises_message_error(points, frame, n_joints, sec, nanosec):
+def test_malformed_trajectory_only_ever_raises_message_error(points, frame, n_joints, sec,
+                                                             nanosec):
     m = MultiDOFJointTrajectory()
     m.header.frame_id = frame
     m.joint_names = ["j"] * n_joints
     for t, pos, with_rates, rates in points:
-        m.points.append(_traj_point(t, pos, vel=rates if with_rates else None, acc=rates if with_rates else None))
+        m.points.append(_traj_point(t, pos, vel=rates if with_rates else None,
+                                    acc=rates if with_rates else None))
     if m.points:
         m.points[0].time_from_start.sec, m.points[0].time_from_start.nanosec = sec, nanosec
     try:
         _, pts = codecs.decode_trajectory_setpoint(m)
     except MessageError:
         return
-    flat = [v for p in pts for v in (*p.pos, p.yaw, p.time_s, *p.vel, *p.acc, p.yaw_rate, p.yaw_acc)]
+    flat = [v for p in pts
+            for v in (*p.pos, p.yaw, p.time_s, *p.vel, *p.acc, p.yaw_rate, p.yaw_acc)]
     assert pts and np.all(np.isfinite(flat))
     assert all(b.time_s > a.time_s for a, b in zip(pts, pts[1:])) and pts[0].time_s >= 0

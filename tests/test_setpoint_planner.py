@@ -1,4 +1,5 @@
-"""The external-setpoint planner (heli_control.control.setpoint_planner), against independent computations.
+"""The external-setpoint planner (heli_control.control.setpoint_planner), against independent
+computations.
 
 Continuity is checked against the previous plan's own derivatives and, numerically,
 by finite differences across t0; limits by dense sampling (4x the planner's own
@@ -99,12 +100,13 @@ def test_waypoint_list_visits_each_point_at_rest_in_order():
 
 
 def test_timed_waypoints_arrive_on_time_or_later_when_limits_need_it():
-    wps = [Waypoint((1.0, -1.0, -3.0), 0.3, time_s=10.0), Waypoint((1.0, -1.3, -3.0), 0.3, time_s=12.0),
+    wps = [Waypoint((1.0, -1.0, -3.0), 0.3, time_s=10.0),
+           Waypoint((1.0, -1.3, -3.0), 0.3, time_s=12.0),
            Waypoint((40.0, -1.3, -3.0), 0.3, time_s=13.0)]
     p = plan(5.0, REST.derivatives(5.0), wps, LIM, time_origin=5.0)
     assert p.arrival_times[0] == pytest.approx(15.0)    # feasible: on time
     assert p.arrival_times[1] == pytest.approx(17.0)
-    assert p.arrival_times[2] > 18.0 + 10.0             # 38.5 m in 1 s is not: later, within limits
+    assert p.arrival_times[2] > 18.0 + 10.0             # 38.5 m in 1 s is not: later, in limits
     _assert_within_limits(p, 5.0, p.t_end)
 
 

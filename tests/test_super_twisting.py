@@ -1,4 +1,5 @@
-"""Super-twisting law (85), observer (31)/(32) and differentiator (89), in closed loop with known signals.
+"""Super-twisting law (85), observer (31)/(32) and differentiator (89), in closed loop with known
+signals.
 
 Gains are chosen from the paper's conditions, computed in the test: (23) of
 Theorem 2 for the law, (36)/(39) of Theorem 6 for the observer; the
@@ -60,7 +61,8 @@ def test_laws_finite_at_zero_sliding_variable():
 
 
 @pytest.mark.parametrize("cls,args", [
-    (SuperTwistingLaw, (2, 0.0, 1.0)), (SuperTwistingLaw, (2, 1.0, -1.0)), (SuperTwistingLaw, (2, 1.0, 1.0, -1.0)),
+    (SuperTwistingLaw, (2, 0.0, 1.0)), (SuperTwistingLaw, (2, 1.0, -1.0)),
+    (SuperTwistingLaw, (2, 1.0, 1.0, -1.0)),
     (SuperTwistingObserver, (3, 0.0, 1.0)), (SuperTwistingObserver, (3, 1.0, 0.0)),
     (StaDifferentiator, (1, 0.0, 1.0)), (StaDifferentiator, (1, 1.0, -2.0)),
     (SignLaw, (1, 0.0)), (SignLaw, (1, 1.0, -1.0)),
@@ -84,7 +86,8 @@ def _rho(t):
 
 def _theorem2_condition(lam, alpha, d1, d2):
     lam_min = max(2 * d1, 0.5 * d1 + math.sqrt(0.25 * d1 ** 2 + 2 * d2))
-    alpha_min = ((2 * d1 * lam ** 3 + (1.125 * d1 ** 2 + 3 * d2) * lam ** 2 + 3 * d1 * d2 * lam + 2 * d2 ** 2)
+    alpha_min = ((2 * d1 * lam ** 3 + (1.125 * d1 ** 2 + 3 * d2) * lam ** 2
+                  + 3 * d1 * d2 * lam + 2 * d2 ** 2)
                  / (lam * (lam - 2 * d1)))
     return lam > lam_min and alpha > alpha_min
 
@@ -93,7 +96,8 @@ def _lyapunov_P_Q(lam, alpha, d1, d2):
     """P of V = ξᵀPξ in (24) (ξ = [x1/‖x1‖^½, x2]) and Q of (26)."""
     P = np.array([[2 * alpha + lam ** 2 / 2, -lam / 2], [-lam / 2, 1.0]])
     q12 = -(lam ** 2 / 2 + 0.75 * lam * d1 + d2)
-    Q = np.array([[lam * alpha + lam ** 3 / 2 - (2 * alpha + lam ** 2 / 2) * d1 - lam * d2, q12], [q12, lam / 2]])
+    q11 = lam * alpha + lam ** 3 / 2 - (2 * alpha + lam ** 2 / 2) * d1 - lam * d2
+    Q = np.array([[q11, q12], [q12, lam / 2]])
     return P, Q
 
 
@@ -125,7 +129,8 @@ def law_runs():
 
 
 def test_gains_satisfy_theorem2():
-    # With x2 = z + ρ, the loop is (21) with ρ1 = 0 and ρ2 = ρ̇: δ1 = 0, δ2 = sup‖ρ̇‖ = 0.3·√2 at most.
+    # With x2 = z + ρ, the loop is (21) with ρ1 = 0 and ρ2 = ρ̇: δ1 = 0,
+    # δ2 = sup‖ρ̇‖ = 0.3·√2 at most.
     d2 = RHO_AMP * math.sqrt(2)
     assert _theorem2_condition(LAM, ALPHA, 0.0, d2)
     P, Q = _lyapunov_P_Q(LAM, ALPHA, 0.0, d2)
@@ -204,7 +209,9 @@ def _d(t):
 
 def _x(t):
     # x(0) = [1, 2, -1]; x = x0 + ∫(f + d)
-    return np.array([1 + math.sin(t) + (1 - math.cos(t)), 2 - t + 0.25 * math.sin(2 * t), -1 + 0.25 * t * t + 0.2 * t])
+    return np.array([1 + math.sin(t) + (1 - math.cos(t)),
+                     2 - t + 0.25 * math.sin(2 * t),
+                     -1 + 0.25 * t * t + 0.2 * t])
 
 
 def _run_observer(lam, alpha, h, duration=6.0):
@@ -288,7 +295,8 @@ def test_differentiator_accuracy_is_first_order_in_h():
 
 
 def test_differentiator_cannot_follow_when_second_derivative_exceeds_k2():
-    """2 sin(10 t): |ẍ| reaches 200 > k2 = 30. v̂ moves at most k2 per second, ẋ swings ±20 in 0.31 s.
+    """2 sin(10 t): |ẍ| reaches 200 > k2 = 30. v̂ moves at most k2 per second, ẋ swings ±20 in
+    0.31 s.
 
     This is the limitation of (89) with Table 2's k2: the derivative of a fast
     virtual control is not recovered.

@@ -1,4 +1,5 @@
-"""Reference trajectories: eq. (95) as printed, its C⁴ smoothing, hover, and the sample container."""
+"""Reference trajectories: eq. (95) as printed, its C⁴ smoothing, hover, and the sample
+container."""
 
 import math
 
@@ -51,7 +52,8 @@ def eq95_first_derivative(t):
 # ---------------------------------------------------------------------------
 # (95) as printed
 
-@pytest.mark.parametrize("t", [0.0, 1.5, 3.0, 4.2, 6.0, 7.7, 11.0, 12.5, 13.0, 15.1, 17.0, 20.0, 25.0])
+@pytest.mark.parametrize("t", [0.0, 1.5, 3.0, 4.2, 6.0, 7.7, 11.0, 12.5, 13.0, 15.1, 17.0, 20.0,
+                               25.0])
 def test_paper_slalom_matches_eq95(t):
     d = PaperSlalom().derivatives(t)
     x, y = eq95(t)
@@ -182,7 +184,8 @@ def test_smootherstep_properties():
         np.testing.assert_allclose(smootherstep(end)[1:], 0.0, atol=1e-4)  # σ⁽⁵⁾(0) = 15120
     # σ(s) = 126 s⁵ - 420 s⁶ + 540 s⁷ - 315 s⁸ + 70 s⁹
     v = 0.3
-    assert smootherstep(v)[0] == pytest.approx(126 * v ** 5 - 420 * v ** 6 + 540 * v ** 7 - 315 * v ** 8 + 70 * v ** 9)
+    assert smootherstep(v)[0] == pytest.approx(
+        126 * v ** 5 - 420 * v ** 6 + 540 * v ** 7 - 315 * v ** 8 + 70 * v ** 9)
 
 
 def test_smooth_slalom_without_start_is_eq95_at_zero():
@@ -231,7 +234,8 @@ def test_sample_matches_derivatives(smooth):
     t = 9.3
     d = smooth.derivatives(t)
     s = smooth.sample(t)
-    np.testing.assert_array_equal(s.as_array(), np.concatenate([d[0, :3], d[1, :3], d[2, :3], d[:3, 3]]))
+    np.testing.assert_array_equal(s.as_array(),
+                                  np.concatenate([d[0, :3], d[1, :3], d[2, :3], d[:3, 3]]))
 
 
 def _all_references():
@@ -241,17 +245,22 @@ def _all_references():
     for scenario in ("slalom", "hover", "circle", "figure8", "step"):
         for variant in ("corrected", "paper"):
             cfg = base.with_(scenario=scenario, variant=variant)
-            out += [(f"{scenario}-{variant}", cfg.trajectory()), (f"{scenario}-{variant}-raw", cfg.paper_trajectory())]
-    wp = waypoints([(2.0, 0.0, 0.0, -1.0, 0.0), (5.0, 3.0, 1.0, -2.0, 0.5), (6.0, 3.0, 4.0, -2.0, -0.5)],
+            out += [(f"{scenario}-{variant}", cfg.trajectory()),
+                    (f"{scenario}-{variant}-raw", cfg.paper_trajectory())]
+    wp = waypoints([(2.0, 0.0, 0.0, -1.0, 0.0), (5.0, 3.0, 1.0, -2.0, 0.5),
+                    (6.0, 3.0, 4.0, -2.0, -0.5)],
                    start=np.array([1.0, 1.0, 0.0, 0.2]))
     return out + [("waypoints", wp)]
 
 
-@pytest.mark.parametrize("name,traj", _all_references(), ids=lambda v: v if isinstance(v, str) else "")
+@pytest.mark.parametrize("name,traj", _all_references(),
+                         ids=lambda v: v if isinstance(v, str) else "")
 def test_sample_array_equals_sample_bit_for_bit(name, traj):
-    # every millisecond of 30 s, every breakpoint of (95) and every blend edge, and times around them
+    # every millisecond of 30 s, every breakpoint of (95) and every blend edge, and times around
+    # them
     edges = [0.0, 3.0, 4.0, 6.0, 11.0, 13.0, 17.0, 2.0, 5.0, 7.0, 10.0, 12.0, 14.0, 16.0, 18.0]
-    ts = np.concatenate([np.arange(30001) * 1e-3, edges, np.nextafter(edges, 40.0), np.nextafter(edges, -1.0)])
+    ts = np.concatenate([np.arange(30001) * 1e-3, edges, np.nextafter(edges, 40.0),
+                         np.nextafter(edges, -1.0)])
     ts = ts[ts >= 0.0]
     rows = traj.sample_array(ts)
     want = np.array([traj.sample(float(t)).as_array() for t in ts])

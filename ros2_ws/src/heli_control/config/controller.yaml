@@ -1,5 +1,7 @@
 # Controller of Fang et al. (2015): Table 2 gains, BSMC baseline, corrections, reference, safety.
 # ROS 2 parameter file: pass with  --ros-args --params-file controller.yaml
+# These are the defaults: the nodes declare them, and the core's dataclasses (DobcGains,
+# BsmcGains, RunConfig) read theirs from this file.
 /**:
   ros__parameters:
     controller_type: dobc            # dobc | bsmc
@@ -44,7 +46,8 @@
       period_s: 20.0                 # circle/figure8 period; step at period/4 lasting period/4
       waypoints_file: ""             # scenario waypoints: YAML 'waypoints: [[t, east, north, up, yaw], ...]' (ENU)
     safety:
-      divergence_tilt_rad: 1.4835    # 85 deg: beyond it the vehicle is lost (Assumption 5)
+      divergence_tilt_rad: 1.4835    # 85 deg (safety.py MAX_TILT_RAD): beyond it the vehicle
+                                     # is lost (Assumption 5)
       divergence_position_m: 50.0
       feasibility_check: true
       feasibility_max_tilt_rad: 1.3963   # 80 deg of required thrust tilt along the path

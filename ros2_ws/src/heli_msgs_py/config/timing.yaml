@@ -1,4 +1,5 @@
 # Timing of a run, read by every node (and by the offline simulator for the control rate and duration).
+# These are the defaults: the nodes declare them, and TimingConfig reads its own from this file.
 /**:
   ros__parameters:
     timing:

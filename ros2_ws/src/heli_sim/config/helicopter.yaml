@@ -1,5 +1,7 @@
 # Plant of Fang et al. (2015): Table 1, integration, Section 5 disturbance and initial state.
 # ROS 2 parameter file: pass with  --ros-args --params-file helicopter.yaml
+# These are the defaults: the nodes declare them, and the core's dataclasses (HelicopterParams,
+# PlantConfig, RunConfig) read theirs from this file.
 /**:
   ros__parameters:
     helicopter:                      # Table 1 (paper's NED/FRD frames, SI units)
@@ -15,9 +17,12 @@
     plant:
       integration_step_s: 0.001      # RK4 step; the command is held between control samples
       actuator_limits_enabled: false # clamp commands to actuator_limits_rad (the paper has no limits)
-      actuator_limits_rad: [0.35, 0.26, 0.26, 0.26]  # |delta| limits [col lon lat ped] (rad)
+      actuator_limits_rad: [0.35, 0.26, 0.26, 0.26]  # |delta| [col lon lat ped] (rad): a small
+                                                     # helicopter's blade-pitch travel, about
+                                                     # +-20 deg collective, +-15 deg cyclic/pedal
       lost_speed_m_s: 50.0           # the run ends "vehicle lost" beyond this speed,
       lost_distance_m: 1000.0        # this distance from the origin, or |roll|, |pitch| > 85 deg
+                                     # (heli_sim/physics/safety.py MAX_TILT_RAD)
     disturbance:                     # d = uncertainty_scale*Delta*x + wind_scale*d_wind(t), Section 5
       enabled: true
       seed: 0                        # Delta = default_rng(seed).uniform(-0.1, 0.1, (6, 12))

@@ -38,15 +38,16 @@ from heli_sim.physics.model import (
     euler_rate_columns,
     rotation_columns,
 )
+from heli_sim.physics.safety import MAX_TILT_RAD
 
 
 @dataclass
 class GuardRails:
-    """Limits that keep the controller finite near singularities (Assumption 5 and invertibility)."""
+    """Limits that keep the controller finite near singularities (Assumption 5, invertibility)."""
 
-    min_abs_r33: float = math.cos(math.radians(85.0))   # r33 = cosφ cosθ = det Π1
-    min_abs_thrust_m_s2: float = 0.05 * 9.81            # |T| in (68)
-    max_abs_tilt_rad: float = math.radians(85.0)        # |φ|, |θ| before Π is treated as singular
+    min_abs_r33: float = math.cos(MAX_TILT_RAD)   # r33 = cosφ cosθ = det Π1
+    min_abs_thrust_m_s2: float = 0.05 * HelicopterParams.gravity_m_s2   # |T| in (68): 5 % of g
+    max_abs_tilt_rad: float = MAX_TILT_RAD        # |φ|, |θ| before Π is treated as singular
 
 
 @dataclass
@@ -81,7 +82,8 @@ class ControllerStatus:
 
 
 class BacksteppingCoefficients(NamedTuple):
-    """The controller's model (Table 1) as its column equations use it: floats, or (N,) arrays for a batch."""
+    """The controller's model (Table 1) as its column equations use it: floats, or (N,) arrays
+    for a batch."""
 
     model: ModelCoefficients
     b1_inv: tuple          # B_1⁻¹ (2x2, rows) of (77), (82)
@@ -100,12 +102,13 @@ class BacksteppingCoefficients(NamedTuple):
         each = [cls.of(p) for p in params]
         col = lambda get: np.array([get(c) for c in each])  # noqa: E731
         return cls(ModelCoefficients.stack(params),
-                   tuple(tuple(col(lambda c, i=i, j=j: c.b1_inv[i][j]) for j in range(2)) for i in range(2)),
+                   tuple(tuple(col(lambda c, i=i, j=j: c.b1_inv[i][j]) for j in range(2))
+                         for i in range(2)),
                    col(lambda c: c.n_col), col(lambda c: c.n_ped), col(lambda c: c.n_r))
 
 
 class BacksteppingController:
-    """u = u_equ + u_smc (88) for the state x, reference ``ref`` and disturbance estimate ``d_hat``.
+    """u = u_equ + u_smc (88) for the state x, the reference ``ref`` and the estimate ``d_hat``.
 
     Parameters
     ----------
@@ -131,7 +134,8 @@ class BacksteppingController:
                  guards: GuardRails | None = None, actuator_limit_rad: float | None = None,
                  horizontal_thrust: str = "commanded"):
         if horizontal_thrust not in ("commanded", "equivalent"):
-            raise ValueError(f"horizontal_thrust must be 'commanded' or 'equivalent', got {horizontal_thrust!r}")
+            raise ValueError("horizontal_thrust must be 'commanded' or 'equivalent', "
+                             f"got {horizontal_thrust!r}")
         self.horizontal_thrust = horizontal_thrust
         self.params = params
         self.h = period_s
@@ -158,7 +162,8 @@ class BacksteppingController:
         self._state = self.initial_state(0.0)
 
     def initial_state(self, zero):
-        """States of the three laws and the two differentiators, as columns (``zero``: 0.0 or (N,) zeros)."""
+        """States of the three laws and the two differentiators, as columns (``zero``: 0.0 or (N,)
+        zeros)."""
         return (self.altitude_law.initial_state(zero), self.yaw_law.initial_state(zero),
                 self.omega1_law.initial_state(zero), None, None)
 
@@ -172,15 +177,17 @@ class BacksteppingController:
 
     def compute(self, x: np.ndarray, ref: ReferenceSample, d_hat: np.ndarray) -> np.ndarray:
         ref_a = ref.as_array()
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(d_hat)) and np.all(np.isfinite(ref_a))):
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(d_hat))
+                and np.all(np.isfinite(ref_a))):
             # Never let a NaN into the laws' or differentiators' states (it would stay
             # there for good): hold the last command and report it.
             self.status = ControllerStatus(saturated=["non_finite_input"])
             return self.u_prev.copy()
         u, self._state, flags, r1d, omega1d = self.compute_columns(
-            SCALAR, self.coefficients, self._state, np.asarray(x, dtype=float).tolist(), ref_a.tolist(),
-            np.asarray(d_hat, dtype=float).tolist(), self.u_prev.tolist())
-        self.status = ControllerStatus([name for name, f in flags if f], np.array(r1d), np.array(omega1d))
+            SCALAR, self.coefficients, self._state, np.asarray(x, dtype=float).tolist(),
+            ref_a.tolist(), np.asarray(d_hat, dtype=float).tolist(), self.u_prev.tolist())
+        self.status = ControllerStatus([name for name, f in flags if f], np.array(r1d),
+                                       np.array(omega1d))
         self.u_prev = np.array(u)
         return self.u_prev.copy()
 
@@ -203,7 +210,7 @@ class BacksteppingController:
         phi, th = xp.clip(phi, -lim, lim), xp.clip(th, -lim, lim)
         x_c = [*x[0:6], phi, th, psi, *Omega]
         cf, sf, ct, st = xp.cos(phi), xp.sin(phi), xp.cos(th), xp.sin(th)
-        R00, R01, R02, R10, R11, R12, _, _, r33 = rotation_columns(xp, phi, th, psi)   # R(Θ) of (2)
+        R00, R01, R02, R10, R11, R12, _, _, r33 = rotation_columns(xp, phi, th, psi)   # R(Θ), (2)
         min_r33 = self.guards.min_abs_r33
         low = xp.abs(r33) < min_r33
         flags.append(("r33", low))
@@ -225,7 +232,8 @@ class BacksteppingController:
         # T = -g + Z_w w + Z_col δ_col (13) for (56), (68), (73). A discontinuous
         # switching term (BSMC) would make T, and so R_1d, jump every sample:
         # such a controller uses the equivalent part of δ_col here instead.
-        thrust = -g + m.z_w * w + m.z_col * (d_col if self.horizontal_thrust == "commanded" else d_col_equ)
+        thrust = -g + m.z_w * w + m.z_col * (d_col if self.horizontal_thrust == "commanded"
+                                             else d_col_equ)
         min_t = self.guards.min_abs_thrust_m_s2
         low = xp.abs(thrust) < min_t
         flags.append(("thrust", low))
@@ -237,7 +245,8 @@ class BacksteppingController:
         v1d = [ref_vel[i] + k_p1[i] * e_p1[i] for i in (0, 1)]                    # (63)
         e_v1 = [v1d[i] - V[i] for i in (0, 1)]                                    # (60)
         v1d_dot = [ref_acc[i] + k_p1[i] * (ref_vel[i] - V[i]) for i in (0, 1)]
-        r1d = [(v1d_dot[i] - d_V[i] + k_v1[i] * e_v1[i] + e_p1[i]) / thrust for i in (0, 1)]   # (68)
+        r1d = [(v1d_dot[i] - d_V[i] + k_v1[i] * e_v1[i] + e_p1[i]) / thrust
+               for i in (0, 1)]                                                   # (68)
         tl = self.corrections.tilt_limit_rad
         if tl > 0.0:
             n = xp.sqrt(r1d[0] * r1d[0] + r1d[1] * r1d[1])
@@ -262,7 +271,8 @@ class BacksteppingController:
         inner = [omega1d_dot[i] - f1[i] - d_Om[i] for i in (0, 1)]
         (bi00, bi01), (bi10, bi11) = c.b1_inv
         v_om1, z_om1 = self.omega1_law.advance(xp, e_om1, z_om1, h)   # (85) on s_Ω1 = e_Ω1 (79)
-        u_lon = (bi00 * inner[0] + bi01 * inner[1]) - (bi00 * v_om1[0] + bi01 * v_om1[1])   # (77), (76), (82)
+        # (77), (76), (82)
+        u_lon = (bi00 * inner[0] + bi01 * inner[1]) - (bi00 * v_om1[0] + bi01 * v_om1[1])
         u_lat = (bi10 * inner[0] + bi11 * inner[1]) - (bi10 * v_om1[0] + bi11 * v_om1[1])
 
         # --- Yaw subsystem (51)-(58) ---------------------------------------
@@ -291,7 +301,7 @@ class BacksteppingController:
         lim_u = self.actuator_limit_rad
         if lim_u is not None:
             clipped = [xp.clip(v, -lim_u, lim_u) for v in u]
-            flags.append(("actuator", (clipped[0] != u[0]) | (clipped[1] != u[1]) | (clipped[2] != u[2])
-                          | (clipped[3] != u[3])))
+            flags.append(("actuator", (clipped[0] != u[0]) | (clipped[1] != u[1])
+                          | (clipped[2] != u[2]) | (clipped[3] != u[3])))
             u = clipped
         return u, (z_alt, z_yaw, z_om1, s_r1d, s_om1d), flags, r1d, omega1d

@@ -19,16 +19,19 @@ from dataclasses import dataclass
 from heli_control.control.backstepping import BacksteppingController, Corrections, GuardRails
 from heli_control.control.dobc import DobcGains
 from heli_control.control.super_twisting import SignLaw
+from heli_msgs_py.params.stack_files import yaml_defaults
 from heli_sim.physics.model import HelicopterParams
+
+_YAML = yaml_defaults("heli_control", "controller.yaml", "bsmc.")
 
 
 @dataclass(frozen=True)
 class BsmcGains:
-    """Switching gains of the baseline; backstepping and differentiator gains as Table 2."""
+    """Switching gains of the baseline (controller.yaml's ``bsmc.*``); the others are Table 2's."""
 
-    k_sw_w: float = 15.0       # m/s², altitude channel (80): above |d_w| <= 13 of seeds 0-9
-    k_sw_r: float = 5.0        # rad/s², yaw channel (81)
-    k_sw_omega1: float = 20.0  # rad/s², p, q channel (82)
+    k_sw_w: float = _YAML["k_sw_w"]            # m/s², altitude channel (80)
+    k_sw_r: float = _YAML["k_sw_r"]            # rad/s², yaw channel (81)
+    k_sw_omega1: float = _YAML["k_sw_omega1"]  # rad/s², p, q channel (82)
 
 
 def make_bsmc(params: HelicopterParams, backstepping: DobcGains, gains: BsmcGains, period_s: float,
@@ -40,5 +43,5 @@ def make_bsmc(params: HelicopterParams, backstepping: DobcGains, gains: BsmcGain
         params, backstepping,
         altitude_law=SignLaw(1, gains.k_sw_w), yaw_law=SignLaw(1, gains.k_sw_r),
         omega1_law=SignLaw(2, gains.k_sw_omega1, corrections.omega1_linear_gain),
-        period_s=period_s, corrections=corrections, guards=guards, actuator_limit_rad=actuator_limit_rad,
-        horizontal_thrust="equivalent")
+        period_s=period_s, corrections=corrections, guards=guards,
+        actuator_limit_rad=actuator_limit_rad, horizontal_thrust="equivalent")

@@ -37,7 +37,8 @@ class DisturbanceObserver:
         self._u = np.zeros(4)
 
     def reset(self) -> None:
-        """Forget the estimate: the next update starts again from x̂ = x, z = 0 (as the first one)."""
+        """Forget the estimate: the next update starts again from x̂ = x, z = 0 (as the first
+        one)."""
         self._state = self.initial_state()
 
     def set_command(self, u: np.ndarray) -> None:
@@ -50,7 +51,8 @@ class DisturbanceObserver:
     def update_columns(self, xp, c: ModelCoefficients, state, x, u_prev):
         """(d̂ columns (6), state') for the measured state columns x(t_k).
 
-        ``state`` is None before the first sample, else (x(t_{k-1}), V̂, z_V, e_V, d̂_V, Ω̂, z_Ω, e_Ω, d̂_Ω);
+        ``state`` is None before the first sample, else
+        (x(t_{k-1}), V̂, z_V, e_V, d̂_V, Ω̂, z_Ω, e_Ω, d̂_Ω);
         ``u_prev`` is the command held over [t_{k-1}, t_k].
         """
         ov, oo = self.obs_v, self.obs_omega
@@ -60,8 +62,9 @@ class DisturbanceObserver:
         else:
             x_prev, xv_hat, zv, ev, dv, xo_hat, zo, eo, do = state
             # Known part of (29)/(30) at the previous sample, held over the period.
-            xv_hat, zv = ov.propagate_columns(xp, translational_accel_columns(xp, c, x_prev, u_prev),
-                                              xv_hat, zv, ev, dv, self.h)
+            xv_hat, zv = ov.propagate_columns(
+                xp, translational_accel_columns(xp, c, x_prev, u_prev), xv_hat, zv, ev, dv,
+                self.h)
             xo_hat, zo = oo.propagate_columns(xp, angular_accel_columns(c, x_prev, u_prev),
                                               xo_hat, zo, eo, do, self.h)
         ev, dv = ov.estimate_columns(xp, x[3:6], xv_hat, zv)
@@ -70,6 +73,7 @@ class DisturbanceObserver:
 
     def update(self, x: np.ndarray) -> np.ndarray:
         """d̂(t_k) (6,) for the measured state x(t_k)."""
-        d_hat, self._state = self.update_columns(SCALAR, self.params.coefficients, self._state,
-                                                 np.asarray(x, dtype=float).tolist(), self._u.tolist())
+        d_hat, self._state = self.update_columns(
+            SCALAR, self.params.coefficients, self._state, np.asarray(x, dtype=float).tolist(),
+            self._u.tolist())
         return np.array(d_hat)

@@ -11,32 +11,36 @@ from dataclasses import dataclass
 
 from heli_control.control.backstepping import BacksteppingController, Corrections, GuardRails
 from heli_control.control.super_twisting import SuperTwistingLaw
+from heli_msgs_py.params.stack_files import yaml_defaults
 from heli_sim.physics.model import HelicopterParams
+
+#: Table 2 as heli_control/config/controller.yaml declares it (``dobc.*``).
+_TABLE2 = yaml_defaults("heli_control", "controller.yaml", "dobc.")
 
 
 @dataclass(frozen=True)
 class DobcGains:
-    """Table 2 of the paper."""
+    """Table 2 of the paper; the defaults are controller.yaml's ``dobc.*``."""
 
-    k_z: float = 1.0                       # (44)
-    k_psi: float = 5.0                     # (52)
-    k_p1: tuple[float, float] = (1.0, 1.0)  # (63)
-    k_v1: tuple[float, float] = (3.0, 3.0)  # (68)
-    k_r1: tuple[float, float] = (5.0, 5.0)  # (73)
-    lam_w: float = 0.15                    # (80)
-    alpha_w: float = 0.05
-    lam_r: float = 0.5                     # (81)
-    alpha_r: float = 1.5
-    lam_omega1: float = 0.5                # (82)
-    alpha_omega1: float = 1.5
-    lam_v: float = 1.0                     # observer (31)
-    alpha_v: float = 3.0
-    lam_omega: float = 2.0                 # observer (32)
-    alpha_omega: float = 10.0
-    k1_68: float = 20.0                    # differentiator (89) on (68)
-    k2_68: float = 30.0
-    k1_73: float = 20.0                    # differentiator (89) on (73)
-    k2_73: float = 30.0
+    k_z: float = _TABLE2["k_z"]                          # (44)
+    k_psi: float = _TABLE2["k_psi"]                      # (52)
+    k_p1: tuple[float, float] = _TABLE2["k_p1"]          # (63)
+    k_v1: tuple[float, float] = _TABLE2["k_v1"]          # (68)
+    k_r1: tuple[float, float] = _TABLE2["k_r1"]          # (73)
+    lam_w: float = _TABLE2["lam_w"]                      # (80)
+    alpha_w: float = _TABLE2["alpha_w"]
+    lam_r: float = _TABLE2["lam_r"]                      # (81)
+    alpha_r: float = _TABLE2["alpha_r"]
+    lam_omega1: float = _TABLE2["lam_omega1"]            # (82)
+    alpha_omega1: float = _TABLE2["alpha_omega1"]
+    lam_v: float = _TABLE2["lam_v"]                      # observer (31)
+    alpha_v: float = _TABLE2["alpha_v"]
+    lam_omega: float = _TABLE2["lam_omega"]              # observer (32)
+    alpha_omega: float = _TABLE2["alpha_omega"]
+    k1_68: float = _TABLE2["k1_68"]                      # differentiator (89) on (68)
+    k2_68: float = _TABLE2["k2_68"]
+    k1_73: float = _TABLE2["k1_73"]                      # differentiator (89) on (73)
+    k2_73: float = _TABLE2["k2_73"]
 
 
 def make_dobc(params: HelicopterParams, gains: DobcGains, period_s: float,
@@ -48,5 +52,7 @@ def make_dobc(params: HelicopterParams, gains: DobcGains, period_s: float,
         params, gains,
         altitude_law=SuperTwistingLaw(1, gains.lam_w, gains.alpha_w),
         yaw_law=SuperTwistingLaw(1, gains.lam_r, gains.alpha_r),
-        omega1_law=SuperTwistingLaw(2, gains.lam_omega1, gains.alpha_omega1, corrections.omega1_linear_gain),
-        period_s=period_s, corrections=corrections, guards=guards, actuator_limit_rad=actuator_limit_rad)
+        omega1_law=SuperTwistingLaw(2, gains.lam_omega1, gains.alpha_omega1,
+                                    corrections.omega1_linear_gain),
+        period_s=period_s, corrections=corrections, guards=guards,
+        actuator_limit_rad=actuator_limit_rad)

@@ -21,7 +21,8 @@ profile over a distance D in a time T peaks at 315/128·D/T in speed and
 :func:`heli_control.control.trajectories.smootherstep`), so the first candidate is
 
     T = max(min_segment_s, requested time,
-            [2.461 D/v_max, 2.461 |Δz|/v_z,max, √(9.372 D/a_max), 2.461 |Δψ|/ψ̇_max] / margin)
+            [2.461 D/v_max, 2.461 |Δz|/v_z,max,
+             √(9.372 D/a_max), 2.461 |Δψ|/ψ̇_max] / margin)
 
 with a_max the smaller of the acceleration limit and g·tan(tilt limit). A
 moving start state adds its own velocity/acceleration terms, so each
@@ -64,11 +65,13 @@ DEGREE = 2 * ORDER - 1         # 9
 PEAK_SPEED = 315.0 / 128.0     # max σ' of the degree-9 rest-to-rest profile
 PEAK_ACC = 9.371976            # max |σ''| of it
 DESIGN_MARGIN = 0.98           # plan to 98 % of each limit
-ACCEPT = 0.999                 # a plan whose sampled peaks stay below this fraction of the limits is within them
+# A plan whose sampled peaks stay below this fraction of the limits is within them.
+ACCEPT = 0.999
 GROWTH = 1.15                  # duration step while a limit is exceeded
 MAX_STRETCH = 200.0            # give up growing T beyond this factor of the first candidate
 N_CHECK = 257                  # samples per segment for the limit check
-DIRECT_STRETCH = 4.0           # from a moving start, one segment straight to the goal if this stretch suffices
+# From a moving start, one segment straight to the goal if this stretch suffices.
+DIRECT_STRETCH = 4.0
 SETTLE_STEPS = 12             # settle durations tried: min_segment_s · 1.25^k, k < SETTLE_STEPS
 
 
@@ -84,19 +87,21 @@ class SetpointLimits:
     min_segment_s: float = 1.0
 
     def __post_init__(self) -> None:
-        for f in ("max_speed_m_s", "max_vertical_speed_m_s", "max_acceleration_m_s2", "max_tilt_rad",
-                  "max_yaw_rate_rad_s", "min_segment_s"):
+        for f in ("max_speed_m_s", "max_vertical_speed_m_s", "max_acceleration_m_s2",
+                  "max_tilt_rad", "max_yaw_rate_rad_s", "min_segment_s"):
             as_float(f"setpoints.{f}", getattr(self, f), positive=True)
         if self.max_tilt_rad >= math.pi / 2:
-            raise ParameterError(f"parameter 'setpoints.max_tilt_rad': must be < pi/2, got {self.max_tilt_rad}")
+            raise ParameterError("parameter 'setpoints.max_tilt_rad': must be < pi/2, "
+                                 f"got {self.max_tilt_rad}")
 
     @property
     def horizontal_acceleration_m_s2(self) -> float:
-        """The acceleration limit the tilt limit allows in level flight, and the acceleration limit."""
+        """The smaller of the acceleration limit and the acceleration the tilt limit allows in
+        level flight."""
         return min(self.max_acceleration_m_s2, G * math.tan(self.max_tilt_rad))
 
-    NAMES = ("max_speed_m_s", "max_vertical_speed_m_s", "max_acceleration_m_s2", "max_tilt_rad",
-             "max_yaw_rate_rad_s", "min_segment_s")
+    NAMES = ("max_speed_m_s", "max_vertical_speed_m_s", "max_acceleration_m_s2",
+             "max_tilt_rad", "max_yaw_rate_rad_s", "min_segment_s")
 
     @classmethod
     def from_parameters(cls, sec: Mapping[str, Any]) -> "SetpointLimits":
@@ -163,7 +168,8 @@ _V2 = _vander_derivative(_S_CHECK, 2)
 
 
 def _coefficients(start: np.ndarray, end: np.ndarray, duration: float) -> np.ndarray:
-    """(10, 4) low-first coefficients in s of the segment from ``start`` to ``end`` ((5, 4) derivative stacks in t)."""
+    """(10, 4) low-first coefficients in s of the segment from ``start`` to ``end`` ((5, 4)
+    derivative stacks in t)."""
     scale = duration ** np.arange(ORDER)[:, None]          # d^k/ds^k = T^k d^k/dt^k
     return _HERMITE_INV @ np.vstack([start * scale, end * scale])
 
@@ -173,7 +179,9 @@ def segment_peaks(coeffs: np.ndarray, duration: float) -> dict[str, float]:
     vel = _V1 @ coeffs / duration
     acc = _V2 @ coeffs / duration ** 2
     lift = G - acc[:, 2]
-    tilt = np.where(lift > 0, np.arctan2(np.hypot(acc[:, 0], acc[:, 1]), np.maximum(lift, 1e-12)), math.pi)
+    tilt = np.where(lift > 0,
+                    np.arctan2(np.hypot(acc[:, 0], acc[:, 1]), np.maximum(lift, 1e-12)),
+                    math.pi)
     return {"speed": float(np.max(np.linalg.norm(vel[:, :3], axis=1))),
             "vertical_speed": float(np.max(np.abs(vel[:, 2]))),
             "acceleration": float(np.max(np.linalg.norm(acc[:, :3], axis=1))),
@@ -183,8 +191,10 @@ def segment_peaks(coeffs: np.ndarray, duration: float) -> dict[str, float]:
 
 def _violation(peaks: dict[str, float], lim: SetpointLimits) -> float:
     """max(peak / limit): <= 1 within the limits."""
-    return max(peaks["speed"] / lim.max_speed_m_s, peaks["vertical_speed"] / lim.max_vertical_speed_m_s,
-               peaks["acceleration"] / lim.max_acceleration_m_s2, peaks["tilt"] / lim.max_tilt_rad,
+    return max(peaks["speed"] / lim.max_speed_m_s,
+               peaks["vertical_speed"] / lim.max_vertical_speed_m_s,
+               peaks["acceleration"] / lim.max_acceleration_m_s2,
+               peaks["tilt"] / lim.max_tilt_rad,
                peaks["yaw_rate"] / lim.max_yaw_rate_rad_s)
 
 
@@ -200,9 +210,11 @@ def first_duration(start: np.ndarray, end: np.ndarray, lim: SetpointLimits) -> f
                PEAK_SPEED * dpsi / lim.max_yaw_rate_rad_s / DESIGN_MARGIN)
 
 
-def choose_duration(start: np.ndarray, end: np.ndarray, lim: SetpointLimits, at_least_s: float = 0.0,
-                    max_stretch: float = MAX_STRETCH, first_s: float | None = None) -> tuple[float, np.ndarray, float]:
-    """(duration, coefficients, violation ratio) of the shortest sampled-feasible segment (see module doc)."""
+def choose_duration(start: np.ndarray, end: np.ndarray, lim: SetpointLimits,
+                    at_least_s: float = 0.0, max_stretch: float = MAX_STRETCH,
+                    first_s: float | None = None) -> tuple[float, np.ndarray, float]:
+    """(duration, coefficients, violation ratio) of the shortest sampled-feasible segment (see
+    the module docstring)."""
     t = max(first_duration(start, end, lim) if first_s is None else first_s, at_least_s)
     t_max = t * max_stretch
     best = None
@@ -219,7 +231,8 @@ def choose_duration(start: np.ndarray, end: np.ndarray, lim: SetpointLimits, at_
 
 @dataclass
 class Segment:
-    """One planned piece of the reference: a polynomial per axis over [t_start, t_start + duration]."""
+    """One planned piece of the reference: a polynomial per axis over
+    [t_start, t_start + duration]."""
 
     t_start: float
     duration: float
@@ -228,8 +241,10 @@ class Segment:
     polys: list = field(default_factory=list)
 
     def __post_init__(self) -> None:
-        # high-first coefficient lists and their derivatives, for the float evaluation of trajectories.py
-        self.polys = [_poly_derivative_coeffs(self.coeffs[::-1, axis].tolist()) for axis in range(4)]
+        # high-first coefficient lists and their derivatives, for the float evaluation of
+        # trajectories.py
+        self.polys = [_poly_derivative_coeffs(self.coeffs[::-1, axis].tolist())
+                      for axis in range(4)]
 
     @property
     def t_end(self) -> float:
@@ -246,7 +261,8 @@ class Segment:
 
 
 class PlannedTrajectory(Trajectory):
-    """Segments in time order; before the first it gives the start state, after the last the final rest state."""
+    """Segments in time order; before the first it gives the start state, after the last the
+    final rest state."""
 
     def __init__(self, segments: Sequence[Segment], start_state: np.ndarray):
         if not segments:
@@ -267,8 +283,11 @@ class PlannedTrajectory(Trajectory):
 
     @property
     def within_limits(self) -> bool:
-        """Every sampled peak within its limit (the planner aims at DESIGN_MARGIN; a settle segment from a start
-        at that margin may pass it by a little, still within the limit; ACCEPT keeps room for the sampling)."""
+        """Every sampled peak within its limit.
+
+        The planner aims at DESIGN_MARGIN; a settle segment from a start at that margin may pass
+        it by a little, still within the limit; ACCEPT keeps room for the sampling.
+        """
         return all(s.violation <= ACCEPT for s in self.segments)
 
     @property
@@ -284,15 +303,23 @@ class PlannedTrajectory(Trajectory):
         return self.segments[i].derivatives(t)
 
 
-def settled_state(state: np.ndarray, duration: float, lim: SetpointLimits | None = None) -> np.ndarray:
-    """Where ``state`` gets in ``duration`` if its acceleration ramps linearly to 0 (jerk and snap dropped):
-    velocity v + a τ/2 (scaled down to DESIGN_MARGIN of the speed limits if ``lim`` is given), position
-    p + τ (v + 2 v_end)/3 (= p + v τ + a τ²/3 without the scaling), at zero acceleration, jerk and snap."""
+def settled_state(state: np.ndarray, duration: float,
+                  lim: SetpointLimits | None = None) -> np.ndarray:
+    """Where ``state`` gets in ``duration`` if its acceleration ramps linearly to 0 (jerk and
+    snap dropped).
+
+    Velocity v + a τ/2 (scaled down to DESIGN_MARGIN of the speed limits if ``lim`` is given),
+    position p + τ (v + 2 v_end)/3 (= p + v τ + a τ²/3 without the scaling), at zero
+    acceleration, jerk and snap.
+    """
     end = np.zeros((ORDER, 4))
     v_end = state[1] + state[2] * duration / 2
     if lim is not None:
-        scale = min(1.0, DESIGN_MARGIN * lim.max_speed_m_s / max(float(np.linalg.norm(v_end[:3])), 1e-12),
-                    DESIGN_MARGIN * lim.max_vertical_speed_m_s / max(abs(float(v_end[2])), 1e-12))
+        scale = min(1.0,
+                    DESIGN_MARGIN * lim.max_speed_m_s
+                    / max(float(np.linalg.norm(v_end[:3])), 1e-12),
+                    DESIGN_MARGIN * lim.max_vertical_speed_m_s
+                    / max(abs(float(v_end[2])), 1e-12))
         v_end[:3] *= scale
         yaw_scale = DESIGN_MARGIN * lim.max_yaw_rate_rad_s / max(abs(float(v_end[3])), 1e-12)
         v_end[3] *= min(1.0, yaw_scale)
@@ -301,13 +328,17 @@ def settled_state(state: np.ndarray, duration: float, lim: SetpointLimits | None
     return end
 
 
-def settle_segment(t0: float, state: np.ndarray, lim: SetpointLimits) -> tuple[Segment, np.ndarray]:
-    """A short segment that brings acceleration, jerk and snap of a moving start to zero, keeping its velocity
-    (shortest sampled-feasible duration among min_segment_s · 1.25^k, else the least violating); and its end state.
+def settle_segment(t0: float, state: np.ndarray,
+                   lim: SetpointLimits) -> tuple[Segment, np.ndarray]:
+    """A short segment that brings acceleration, jerk and snap of a moving start to zero,
+    keeping its velocity (shortest sampled-feasible duration among min_segment_s · 1.25^k,
+    else the least violating); and its end state.
 
-    Why: a single long degree-9 segment carries the start's acceleration, jerk and snap with weights that grow
-    as T, T², T³ in velocity; after settling, the next segment's start has only a velocity, whose weight stays
-    <= 1 for any T (max of the velocity basis), so a long enough segment meets the limits."""
+    Why: a single long degree-9 segment carries the start's acceleration, jerk and snap with
+    weights that grow as T, T², T³ in velocity; after settling, the next segment's start has
+    only a velocity, whose weight stays <= 1 for any T (max of the velocity basis), so a long
+    enough segment meets the limits.
+    """
     best = None
     for tau in (lim.min_segment_s * 1.25 ** k for k in range(SETTLE_STEPS)):
         end = settled_state(state, tau, lim)
@@ -321,12 +352,14 @@ def settle_segment(t0: float, state: np.ndarray, lim: SetpointLimits) -> tuple[S
     return Segment(t0, tau, c, v), end
 
 
-def plan(t0: float, start_state: np.ndarray, waypoints: Sequence[Waypoint], limits: SetpointLimits,
-         time_origin: float | None = None) -> PlannedTrajectory:
-    """The plan from ``start_state`` ((5, 4): [x y z ψ] and 4 derivatives, NED) at ``t0`` through ``waypoints``.
+def plan(t0: float, start_state: np.ndarray, waypoints: Sequence[Waypoint],
+         limits: SetpointLimits, time_origin: float | None = None) -> PlannedTrajectory:
+    """The plan from ``start_state`` ((5, 4): [x y z ψ] and 4 derivatives, NED) at ``t0``
+    through ``waypoints``.
 
-    Headings are unwrapped to the nearest equivalent of the previous one, so the vehicle turns the short way.
-    Timed waypoints arrive at ``time_origin`` (default t0) + ``time_s``, or as soon after as the limits allow.
+    Headings are unwrapped to the nearest equivalent of the previous one, so the vehicle turns
+    the short way. Timed waypoints arrive at ``time_origin`` (default t0) + ``time_s``, or as
+    soon after as the limits allow.
     """
     if not waypoints:
         raise ValueError("plan: need at least one waypoint")
@@ -339,7 +372,8 @@ def plan(t0: float, start_state: np.ndarray, waypoints: Sequence[Waypoint], limi
         last = i == len(waypoints) - 1
         end = np.zeros((ORDER, 4))
         end[0, :3] = wp.pos
-        end[0, 3] = state[0, 3] if wp.yaw is None else state[0, 3] + wrap_angle(wp.yaw - state[0, 3])
+        end[0, 3] = (state[0, 3] if wp.yaw is None
+                     else state[0, 3] + wrap_angle(wp.yaw - state[0, 3]))
         if not last:
             end[1, :3], end[2, :3] = wp.vel, wp.acc
             end[1, 3], end[2, 3] = wp.yaw_rate, wp.yaw_acc
@@ -349,7 +383,8 @@ def plan(t0: float, start_state: np.ndarray, waypoints: Sequence[Waypoint], limi
         direct = None
         if i == 0 and np.any(np.abs(state[1:]) > 1e-12):
             direct = choose_duration(state, end, limits, at_least, DIRECT_STRETCH)
-            if direct[2] > DESIGN_MARGIN * (1 + 1e-9):   # moving start: settle it first (see settle_state)
+            # moving start: settle it first (see settle_segment)
+            if direct[2] > DESIGN_MARGIN * (1 + 1e-9):
                 settle, state = settle_segment(t, state, limits)
                 segments.append(settle)
                 t = settle.t_end
@@ -362,7 +397,8 @@ def plan(t0: float, start_state: np.ndarray, waypoints: Sequence[Waypoint], limi
 
 
 class SetpointPlanner:
-    """Holds the running reference and replans from it: what the trajectory node keeps between setpoints.
+    """Holds the running reference and replans from it: what the trajectory node keeps between
+    setpoints.
 
     Until the first setpoint the reference is ``initial`` (the built-in scenario).
     """
@@ -372,7 +408,8 @@ class SetpointPlanner:
         self.current: Trajectory = initial
         self.plans = 0
 
-    def replan(self, t0: float, waypoints: Sequence[Waypoint], time_origin: float | None = None) -> PlannedTrajectory:
+    def replan(self, t0: float, waypoints: Sequence[Waypoint],
+               time_origin: float | None = None) -> PlannedTrajectory:
         new = plan(t0, self.current.derivatives(t0), waypoints, self.limits, time_origin)
         self.current = new
         self.plans += 1

@@ -72,7 +72,8 @@ class SuperTwistingLaw:
 
     def __init__(self, dim: int, lam: float, alpha: float, k_lin: float = 0.0):
         if not (lam > 0 and alpha > 0 and k_lin >= 0):
-            raise ValueError(f"super-twisting gains must be λ>0, α>0, k_lin>=0; got {lam}, {alpha}, {k_lin}")
+            raise ValueError("super-twisting gains must be λ>0, α>0, k_lin>=0; "
+                             f"got {lam}, {alpha}, {k_lin}")
         self.dim, self.lam, self.alpha, self.k_lin = dim, lam, alpha, k_lin
         self.state = self.initial_state(0.0)
 
@@ -88,7 +89,8 @@ class SuperTwistingLaw:
         self.state = self.initial_state(0.0)
 
     def advance(self, xp, s, z, h):
-        """(v, z') of (85) for the columns s, integral state z, over one period h (forward Euler)."""
+        """(v, z') of (85) for the columns s and integral state z, over one period h (forward
+        Euler)."""
         su = sqrt_unit_columns(xp, s)
         un = unit_columns(xp, s)
         v = [-self.lam * a - self.k_lin * si + zi for a, si, zi in zip(su, s, z)]
@@ -102,7 +104,8 @@ class SuperTwistingLaw:
 
 
 class SignLaw:
-    """First-order sliding-mode reaching law v = -k sign(s) - k_lin s, component-wise (BSMC baseline).
+    """First-order sliding-mode reaching law v = -k sign(s) - k_lin s, component-wise (the BSMC
+    baseline).
 
     ``k_lin = 0`` is the pure switching term; ``k_lin > 0`` is the classic
     "constant plus proportional rate" reaching law.
@@ -147,7 +150,10 @@ class SuperTwistingObserver:
         self.d_hat = np.zeros(dim)
 
     def estimate_columns(self, xp, x_meas, x_hat, z):
-        """(e, d̂) of (31)/(32) for the measured columns x_meas: e = x - x̂, d̂ = λ e/‖e‖^{1/2} + z."""
+        """(e, d̂) of (31)/(32) for the measured columns x_meas.
+
+        e = x - x̂, d̂ = λ e/‖e‖^{1/2} + z.
+        """
         e = [a - b for a, b in zip(x_meas, x_hat)]
         return e, [self.lam * a + zi for a, zi in zip(sqrt_unit_columns(xp, e), z)]
 
@@ -161,8 +167,8 @@ class SuperTwistingObserver:
         """d̂ at the time of ``x_meas``. The first call initialises x̂ = x."""
         if self.x_hat is None:
             self.x_hat = np.array(x_meas, dtype=float)
-        e, d_hat = self.estimate_columns(SCALAR, np.asarray(x_meas, dtype=float).tolist(), self.x_hat.tolist(),
-                                         self.z.tolist())
+        e, d_hat = self.estimate_columns(SCALAR, np.asarray(x_meas, dtype=float).tolist(),
+                                         self.x_hat.tolist(), self.z.tolist())
         self.e, self.d_hat = np.array(e), np.array(d_hat)
         return self.d_hat
 
@@ -170,8 +176,9 @@ class SuperTwistingObserver:
         """Advance x̂ and z over one period with the last estimate (forward Euler)."""
         if self.x_hat is None:
             raise RuntimeError("propagate() before the first estimate()")
-        x_hat, z = self.propagate_columns(SCALAR, np.asarray(f_nominal, dtype=float).tolist(), self.x_hat.tolist(),
-                                          self.z.tolist(), self.e.tolist(), self.d_hat.tolist(), h)
+        x_hat, z = self.propagate_columns(SCALAR, np.asarray(f_nominal, dtype=float).tolist(),
+                                          self.x_hat.tolist(), self.z.tolist(), self.e.tolist(),
+                                          self.d_hat.tolist(), h)
         self.x_hat, self.z = np.array(x_hat), np.array(z)
 
 
@@ -202,7 +209,10 @@ class StaDifferentiator:
         return np.zeros(self.dim) if self.state is None else np.array(self.state[1], dtype=float)
 
     def advance(self, xp, x, state, h):
-        """(v̂, state') of (89) for the sample columns x; ``state`` = (x̂, v̂) columns, or None before the first."""
+        """(v̂, state') of (89) for the sample columns x.
+
+        ``state`` = (x̂, v̂) columns, or None before the first sample.
+        """
         if state is None:
             zero = [0.0 * c for c in x]
             return zero, (list(x), zero)

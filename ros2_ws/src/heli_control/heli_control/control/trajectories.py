@@ -40,12 +40,14 @@ class ReferenceSample:
 
     def as_array(self) -> np.ndarray:
         """[pos vel acc yaw yaw_rate yaw_acc] (12,)."""
-        return np.concatenate([self.pos, self.vel, self.acc, [self.yaw, self.yaw_rate, self.yaw_acc]])
+        return np.concatenate([self.pos, self.vel, self.acc,
+                               [self.yaw, self.yaw_rate, self.yaw_acc]])
 
     @classmethod
     def from_array(cls, t: float, a: np.ndarray) -> "ReferenceSample":
         a = np.asarray(a, dtype=float)
-        return cls(t, a[0:3].copy(), a[3:6].copy(), a[6:9].copy(), float(a[9]), float(a[10]), float(a[11]))
+        return cls(t, a[0:3].copy(), a[3:6].copy(), a[6:9].copy(),
+                   float(a[9]), float(a[10]), float(a[11]))
 
 
 class Trajectory:
@@ -61,13 +63,18 @@ class Trajectory:
                                float(d[0, 3]), float(d[1, 3]), float(d[2, 3]))
 
     def sample_array(self, ts: np.ndarray) -> np.ndarray:
-        """(n, 12): row k is ``sample(ts[k]).as_array()``. Trajectories whose derivatives take an array of
-        times (the analytic ones here) evaluate all rows at once, with the same arithmetic per entry."""
+        """(n, 12): row k is ``sample(ts[k]).as_array()``.
+
+        Trajectories whose derivatives take an array of times (the analytic ones here) evaluate
+        all rows at once, with the same arithmetic per entry.
+        """
         ts = np.asarray(ts, dtype=float)
         if not self.vectorised:
             return np.array([self.sample(float(t)).as_array() for t in ts]).reshape(len(ts), 12)
         d = self.derivatives(ts)            # (MAX_ORDER+1, 4, n)
-        return np.stack([d[0, 0], d[0, 1], d[0, 2], d[1, 0], d[1, 1], d[1, 2], d[2, 0], d[2, 1], d[2, 2],
+        return np.stack([d[0, 0], d[0, 1], d[0, 2],
+                         d[1, 0], d[1, 1], d[1, 2],
+                         d[2, 0], d[2, 1], d[2, 2],
                          d[0, 3], d[1, 3], d[2, 3]], axis=1)
 
     #: derivatives() also takes an array of times (giving (MAX_ORDER+1, 4, n)).
@@ -106,12 +113,13 @@ def sine_piece(amplitude: float, omega: float, t0: float) -> Piece:
     """amplitude · sin(omega (t - t0)) with exact derivatives."""
     def f(t: float) -> np.ndarray:
         ph = omega * (t - t0)
-        if isinstance(ph, np.ndarray):      # many times at once: numpy's sin/cos give libm's bits
+        if isinstance(ph, np.ndarray):  # many times at once: numpy's sin/cos give libm's bits
             s, c = np.sin(ph), np.cos(ph)
         else:
             s, c = math.sin(ph), math.cos(ph)
         a = amplitude
-        return [a * s, a * omega * c, -a * omega ** 2 * s, -a * omega ** 3 * c, a * omega ** 4 * s]
+        return [a * s, a * omega * c, -a * omega ** 2 * s, -a * omega ** 3 * c,
+                a * omega ** 4 * s]
     return f
 
 
@@ -166,8 +174,9 @@ def smootherstep(s: float) -> list[float]:
     σ goes 0 → 1 on [0, 1] with its first four derivatives zero at both ends,
     so a blend built from it is C⁴.
     """
-    if isinstance(s, np.ndarray):           # many at once, each entry as the float branches below
-        return [np.where(s <= 0.0, 0.0, np.where(s >= 1.0, 1.0 if k == 0 else 0.0, _horner(p, s)))
+    if isinstance(s, np.ndarray):  # many at once, each entry as the float branches below
+        return [np.where(s <= 0.0, 0.0,
+                         np.where(s >= 1.0, 1.0 if k == 0 else 0.0, _horner(p, s)))
                 for k, p in enumerate(_SMOOTHERSTEP_POLYS)]
     if s <= 0.0:
         return [0.0] * (MAX_ORDER + 1)
@@ -176,7 +185,8 @@ def smootherstep(s: float) -> list[float]:
     return [_horner(p, s) for p in _SMOOTHERSTEP_POLYS]
 
 
-_SMOOTHERSTEP_POLYS = _poly_derivative_coeffs([70.0, -315.0, 540.0, -420.0, 126.0, 0, 0, 0, 0, 0])
+_SMOOTHERSTEP_POLYS = _poly_derivative_coeffs(
+    [70.0, -315.0, 540.0, -420.0, 126.0, 0, 0, 0, 0, 0])
 _BINOM = [[math.comb(n, k) for k in range(MAX_ORDER + 1)] for n in range(MAX_ORDER + 1)]
 
 
@@ -202,7 +212,8 @@ class BlendedTrajectory(Trajectory):
     axes : list of 4 lists of (switch_time, piece[, width])
         For each of x, y, z, ψ: the first piece with switch_time ignored, then
         each later piece with the time it takes over. Around each switch time
-        the two neighbours are blended over ``width`` (default ``width_s``), centred.
+        the two neighbours are blended over ``width`` (default ``width_s``),
+        centred.
     width_s : float
         Blend width, s.
     start : (4,) array or None
@@ -210,7 +221,8 @@ class BlendedTrajectory(Trajectory):
         (the vehicle's initial state) into the pieces over [0, start_blend_s].
     """
 
-    def __init__(self, axes, width_s: float, start: np.ndarray | None = None, start_blend_s: float = 4.0):
+    def __init__(self, axes, width_s: float, start: np.ndarray | None = None,
+                 start_blend_s: float = 4.0):
         if len(axes) != 4:
             raise ValueError("need pieces for x, y, z and yaw")
         if not width_s > 0 or not start_blend_s > 0:
@@ -248,7 +260,8 @@ class BlendedTrajectory(Trajectory):
             stopped = stopped | (s <= 0.0)                       # the float code's break
             new = piece(t)
             blended = _blend(value, new, _scaled_smootherstep(s, width))
-            value = [np.where(stopped, v, np.where(s >= 1.0, nv, b)) for v, nv, b in zip(value, new, blended)]
+            value = [np.where(stopped, v, np.where(s >= 1.0, nv, b))
+                     for v, nv, b in zip(value, new, blended)]
         return value
 
     def derivatives(self, t: float) -> np.ndarray:
@@ -256,20 +269,28 @@ class BlendedTrajectory(Trajectory):
         if self.start is not None:
             if isinstance(t, np.ndarray):
                 sig = _scaled_smootherstep(t / self.start_blend_s, self.start_blend_s)
-                blended = [_blend([float(self.start[i])] + [0.0] * MAX_ORDER, cols[i], sig) for i in range(4)]
+                blended = [_blend([float(self.start[i])] + [0.0] * MAX_ORDER, cols[i], sig)
+                           for i in range(4)]
                 early = t < self.start_blend_s
-                cols = [[np.where(early, b, c) for b, c in zip(blended[i], cols[i])] for i in range(4)]
+                cols = [[np.where(early, b, c) for b, c in zip(blended[i], cols[i])]
+                        for i in range(4)]
             elif t < self.start_blend_s:
                 sig = _scaled_smootherstep(t / self.start_blend_s, self.start_blend_s)
-                cols = [_blend([float(self.start[i])] + [0.0] * MAX_ORDER, cols[i], sig) for i in range(4)]
+                cols = [_blend([float(self.start[i])] + [0.0] * MAX_ORDER, cols[i], sig)
+                        for i in range(4)]
         if isinstance(t, np.ndarray):
-            return np.array([[np.broadcast_to(v, t.shape) for v in c] for c in cols]).transpose(1, 0, 2)
+            return np.array([[np.broadcast_to(v, t.shape) for v in c]
+                             for c in cols]).transpose(1, 0, 2)
         return np.array(cols).T
 
 
-def smooth_slalom(start: np.ndarray | None, width_s: float = 2.0, start_blend_s: float = 4.0) -> BlendedTrajectory:
-    """The slalom (95) made C⁴: each breakpoint blended over ``width_s``; if ``start`` = [x y z ψ]
-    of the vehicle is given, the reference begins there at rest and joins (95) by ``start_blend_s``."""
+def smooth_slalom(start: np.ndarray | None, width_s: float = 2.0,
+                  start_blend_s: float = 4.0) -> BlendedTrajectory:
+    """The slalom (95) made C⁴: each breakpoint blended over ``width_s``.
+
+    If ``start`` = [x y z ψ] of the vehicle is given, the reference begins there at rest and
+    joins (95) by ``start_blend_s``.
+    """
     x_pieces = [(None, PaperSlalom.X_PIECES[0][1])] + [
         (PaperSlalom.X_PIECES[i - 1][0], PaperSlalom.X_PIECES[i][1]) for i in range(1, 4)]
     y_pieces = [(None, PaperSlalom.Y_PIECES[0][1])] + [
@@ -279,7 +300,8 @@ def smooth_slalom(start: np.ndarray | None, width_s: float = 2.0, start_blend_s:
 
 
 class Hover(Trajectory):
-    """Hold ``point`` (NED, m) at heading ``yaw`` (rad); optionally blended from ``start`` = [x y z ψ]."""
+    """Hold ``point`` (NED, m) at heading ``yaw`` (rad); optionally blended from ``start`` =
+    [x y z ψ]."""
 
     def __init__(self, point=(0.0, 0.0, 0.0), yaw: float = 0.0, start: np.ndarray | None = None,
                  start_blend_s: float = 4.0):
@@ -296,31 +318,34 @@ class Hover(Trajectory):
 # More standard manoeuvres (NED, m, rad). Each is C⁴; given ``start`` = [x y z ψ]
 # of the vehicle, it begins there at rest and joins the manoeuvre by start_blend_s.
 
-def circle(center=(0.0, 0.0, 0.0), radius_m: float = 5.0, period_s: float = 20.0, start=None,
-           start_blend_s: float = 4.0) -> BlendedTrajectory:
+def circle(center=(0.0, 0.0, 0.0), radius_m: float = 5.0, period_s: float = 20.0,
+           start=None, start_blend_s: float = 4.0) -> BlendedTrajectory:
     """x = cx + R cos(ωt), y = cy + R sin(ωt), z = cz, ψ = 0."""
     w = 2 * math.pi / period_s
     x = sum_piece(constant_piece(center[0]), sine_piece(radius_m, w, -math.pi / (2 * w)))
     y = sum_piece(constant_piece(center[1]), sine_piece(radius_m, w, 0.0))
-    axes = [[(None, x)], [(None, y)], [(None, constant_piece(center[2]))], [(None, constant_piece(0.0))]]
+    axes = [[(None, x)], [(None, y)], [(None, constant_piece(center[2]))],
+            [(None, constant_piece(0.0))]]
     return BlendedTrajectory(axes, 1.0, start, start_blend_s)
 
 
-def figure_eight(center=(0.0, 0.0, 0.0), size_m: float = 6.0, period_s: float = 20.0, start=None,
-                 start_blend_s: float = 4.0) -> BlendedTrajectory:
+def figure_eight(center=(0.0, 0.0, 0.0), size_m: float = 6.0, period_s: float = 20.0,
+                 start=None, start_blend_s: float = 4.0) -> BlendedTrajectory:
     """Lissajous 1:2: x = cx + A sin(ωt), y = cy + (A/2) sin(2ωt), z = cz, ψ = 0."""
     w = 2 * math.pi / period_s
     x = sum_piece(constant_piece(center[0]), sine_piece(size_m, w, 0.0))
     y = sum_piece(constant_piece(center[1]), sine_piece(size_m / 2, 2 * w, 0.0))
-    axes = [[(None, x)], [(None, y)], [(None, constant_piece(center[2]))], [(None, constant_piece(0.0))]]
+    axes = [[(None, x)], [(None, y)], [(None, constant_piece(center[2]))],
+            [(None, constant_piece(0.0))]]
     return BlendedTrajectory(axes, 1.0, start, start_blend_s)
 
 
 def waypoints(points, start=None, start_blend_s: float = 4.0) -> BlendedTrajectory:
-    """Waypoints [(t_i, x, y, z, ψ), ...] in time order: hold each, move C⁴ to the next so as to arrive at t_i.
+    """Waypoints [(t_i, x, y, z, ψ), ...] in time order: hold each, move C⁴ to the next so as
+    to arrive at t_i.
 
-    The move to waypoint i is a smootherstep over [t_{i-1}, t_i] (the first one from t = 0). A step is
-    two waypoints.
+    The move to waypoint i is a smootherstep over [t_{i-1}, t_i] (the first one from t = 0).
+    A step is two waypoints.
     """
     pts = [tuple(float(v) for v in p) for p in points]
     if not pts:
@@ -339,10 +364,12 @@ def waypoints(points, start=None, start_blend_s: float = 4.0) -> BlendedTrajecto
     return BlendedTrajectory(axes, 1.0, start, start_blend_s)
 
 
-def step(from_m=(0.0, 0.0, 0.0), to_m=(5.0, 0.0, 0.0), t_step_s: float = 5.0, duration_s: float = 3.0,
-         start=None, start_blend_s: float = 4.0) -> BlendedTrajectory:
-    """Hold ``from_m``, then a C⁴ step of ``duration_s`` to ``to_m`` that ends at t_step_s + duration_s."""
-    return waypoints([(t_step_s, *from_m, 0.0), (t_step_s + duration_s, *to_m, 0.0)], start, start_blend_s)
+def step(from_m=(0.0, 0.0, 0.0), to_m=(5.0, 0.0, 0.0), t_step_s: float = 5.0,
+         duration_s: float = 3.0, start=None, start_blend_s: float = 4.0) -> BlendedTrajectory:
+    """Hold ``from_m``, then a C⁴ step of ``duration_s`` to ``to_m`` that ends at
+    t_step_s + duration_s."""
+    return waypoints([(t_step_s, *from_m, 0.0), (t_step_s + duration_s, *to_m, 0.0)],
+                     start, start_blend_s)
 
 
 class Rejoin:
@@ -370,36 +397,42 @@ class Rejoin:
         sig = _scaled_smootherstep(max(0.0, dt) / self.width, self.width)
         own = [self.p0 + self.v0 * dt, self.v0, np.zeros(3)]
         theirs = [ref.pos, ref.vel, ref.acc]
-        # yaw: the received yaw unwrapped next to the held heading, so the blend turns the short way
+        # yaw: the received yaw unwrapped next to the held heading, so the blend turns the short
+        # way
         yaw_ref = self.yaw0 + math.remainder(ref.yaw - self.yaw0, 2.0 * math.pi)
         own_yaw, their_yaw = [self.yaw0, 0.0, 0.0], [yaw_ref, ref.yaw_rate, ref.yaw_acc]
-        blend = lambda a, b: [a[n] + sum(_BINOM[n][k] * sig[k] * (b[n - k] - a[n - k]) for k in range(n + 1))  # noqa: E731
-                              for n in range(3)]
+        blend = lambda a, b: [  # noqa: E731
+            a[n] + sum(_BINOM[n][k] * sig[k] * (b[n - k] - a[n - k]) for k in range(n + 1))
+            for n in range(3)]
         p, y = blend(own, theirs), blend(own_yaw, their_yaw)
         return ReferenceSample(ref.t, p[0], p[1], p[2], y[0], y[1], y[2])
 
 
 #: Peaks of the smootherstep's derivatives on [0, 1]: max |σ'| = 2.4609, max |σ''| = 9.3720.
 _SIGMA1_MAX, _SIGMA2_MAX = 2.4609375, 9.3720
-#: A rejoin is planned to need at most this acceleration from the blend (m/s²): about 17° of thrust tilt.
+#: A rejoin is planned to need at most this acceleration from the blend (m/s²): about 17° of
+#: thrust tilt.
 REJOIN_MAX_ACCEL_M_S2 = 3.0
 REJOIN_MAX_WIDTH_S = 10.0
 
 
 def rejoin_width_s(state: np.ndarray, ref: ReferenceSample, minimum_s: float,
                    max_accel_m_s2: float = REJOIN_MAX_ACCEL_M_S2) -> float:
-    """Blend width T for :class:`Rejoin` from ``state`` into ``ref``: at least ``minimum_s``, and long
-    enough that each of the blend's own terms at the start, σ'' gap / T² and 2 σ' |ė| / T (position gap,
-    velocity gap ė), is within ``max_accel_m_s2``. The gap grows while the velocities differ, so the
-    blend's peak can exceed that (up to 2.2x in tests/test_faults.py); it is a scale, not a limit. A
-    fixed width fails a long outage: after 4.5 s on trim a vehicle coasting at the slalom's speed was
-    27 m off, and a 4 s rejoin pitched it past 85° (measured)."""
+    """Blend width T for :class:`Rejoin` from ``state`` into ``ref``.
+
+    At least ``minimum_s``, and long enough that each of the blend's own terms at the start,
+    σ'' gap / T² and 2 σ' |ė| / T (position gap, velocity gap ė), is within ``max_accel_m_s2``.
+    The gap grows while the velocities differ, so the blend's peak can exceed that (up to 2.2x
+    in tests/test_faults.py); it is a scale, not a limit. A fixed width fails a long outage:
+    after 4.5 s on trim a vehicle coasting at the slalom's speed is 27 m off, and a 4 s rejoin
+    pitches it past 85° (measured).
+    """
     gap = float(np.linalg.norm(np.asarray(ref.pos) - state[0:3]))
     dv = float(np.linalg.norm(np.asarray(ref.vel) - state[3:6]))
     width = max(float(minimum_s), math.sqrt(_SIGMA2_MAX * gap / max_accel_m_s2),
                 2.0 * _SIGMA1_MAX * dv / max_accel_m_s2)
-    # The blend starts from the vehicle's own motion extrapolated at constant velocity: over a long
-    # blend that runs away, so no longer than REJOIN_MAX_WIDTH_S.
+    # The blend starts from the vehicle's own motion extrapolated at constant velocity: over a
+    # long blend that runs away, so no longer than REJOIN_MAX_WIDTH_S.
     return min(width, max(float(minimum_s), REJOIN_MAX_WIDTH_S))
 
 

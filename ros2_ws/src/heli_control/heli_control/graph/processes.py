@@ -1,4 +1,5 @@
-"""Starting and stopping the node graph's processes: commands, scheduling classes, the DDS environment."""
+"""Starting and stopping the node graph's processes: commands, scheduling classes, the DDS
+environment."""
 
 from __future__ import annotations
 
@@ -12,11 +13,11 @@ import time
 
 from heli_msgs_py.params.param_file import config_dir
 
-NODES = [("heli_control", "monitor"), ("heli_control", "observer"), ("heli_control", "trajectory"),
-         ("heli_control", "controller"), ("heli_sim", "plant")]
+NODES = [("heli_control", "monitor"), ("heli_control", "observer"),
+         ("heli_control", "trajectory"), ("heli_control", "controller"), ("heli_sim", "plant")]
 
 
-VISUALIZATION = ("heli_control", "visualization")   # issue 7: markers (an odometry subscriber too)
+VISUALIZATION = ("heli_control", "visualization")   # markers (an odometry subscriber too)
 
 
 RECORDER = ("heli_control", "recorder")
@@ -39,7 +40,8 @@ def node_command(pkg: str, exe: str) -> list[str]:
     found = shutil.which(exe)
     if found:
         return [found]
-    raise FileNotFoundError(f"executable '{exe}' of package '{pkg}' not found (is the workspace installed?)")
+    raise FileNotFoundError(f"executable '{exe}' of package '{pkg}' not found "
+                            "(is the workspace installed?)")
 
 
 def stop_all(procs: dict[str, subprocess.Popen], grace_s: float = 5.0) -> None:
@@ -58,18 +60,20 @@ def stop_all(procs: dict[str, subprocess.Popen], grace_s: float = 5.0) -> None:
             time.sleep(0.05)
 
 
-#: Nodes off the step's critical path (plant -> observer -> controller -> plant) that cannot lose data by
-#: lagging: the monitor is flow-controlled (the plant stays within topics.LOCKSTEP_WINDOW steps of it), the
-#: trajectory runs a chunk ahead and needs only the newest stamp. On a 2-core machine they would otherwise
-#: take the CPU from the chain whenever an odometry sample wakes them all; niceness 10 gives the chain ~10x
-#: their CPU weight. (Not the recorder nor the visualization node: EVERY_SAMPLE, below.)
+#: Nodes off the step's critical path (plant -> observer -> controller -> plant) that cannot
+#: lose data by lagging: the monitor is flow-controlled (the plant stays within
+#: topics.LOCKSTEP_WINDOW steps of it), the trajectory runs a chunk ahead and needs only the
+#: newest stamp. On a 2-core machine they would otherwise take the CPU from the chain whenever
+#: an odometry sample wakes them all; niceness 10 gives the chain ~10x their CPU weight. (Not
+#: the recorder nor the visualization node: EVERY_SAMPLE, below.)
 OFF_CRITICAL_PATH = ("monitor", "trajectory")
 
 
-#: Consumers that must see every sample and are not flow-controlled, so must not fall behind the writers'
-#: history (LOCKSTEP_QOS keeps 100 samples): with the chain under SCHED_FIFO, a niced recorder got too little
-#: CPU and lost 3 % of a fast lockstep run's commands, the visualization node 7 % of its markers (measured).
-#: They run under SCHED_FIFO too, below the chain: they take what the chain leaves first.
+#: Consumers that must see every sample and are not flow-controlled, so must not fall behind
+#: the writers' history (LOCKSTEP_QOS keeps 100 samples): with the chain under SCHED_FIFO, a
+#: niced recorder gets too little CPU and loses 3 % of a fast lockstep run's commands, a niced
+#: visualization node 7 % of its markers (measured). They run under SCHED_FIFO too, below the
+#: chain: they take what the chain leaves first.
 EVERY_SAMPLE = ("recorder", "visualization")
 
 
@@ -79,9 +83,10 @@ RECORDER_PRIORITY_BELOW_CHAIN = 10
 BACKGROUND_NICENESS = 10
 
 
-#: The step's critical path, run under SCHED_FIFO (--realtime-priority): in realtime it holds the rates
-#: (p99 period error 116 % -> 33 % of the plant's, before the other changes); in lockstep the chain no
-#: longer waits for a core behind the monitor and the trajectory (1760 -> 1141 us per step, measured).
+#: The step's critical path, run under SCHED_FIFO (--realtime-priority): in realtime it holds
+#: the rates (the plant's p99 period error 33 % of the period with it, 116 % without); in
+#: lockstep the chain does not wait for a core behind the monitor and the trajectory (1141 us
+#: per step with it, 1760 us without; measured).
 CRITICAL_PATH = ("plant", "observer", "controller")
 
 
@@ -89,7 +94,8 @@ DEFAULT_RT_PRIORITY = 50
 
 
 def realtime_priority_allowed(priority: int) -> int:
-    """``priority`` if this process may use SCHED_FIFO at it (tried on itself, then undone), else 0 (said why)."""
+    """``priority`` if this process may use SCHED_FIFO at it (tried on itself, then undone),
+    else 0 (said why)."""
     if priority <= 0:
         return 0
     if not 1 <= priority <= 99:
@@ -100,20 +106,22 @@ def realtime_priority_allowed(priority: int) -> int:
         os.sched_setscheduler(0, before[0], before[1])
         return priority
     except (OSError, AttributeError) as exc:
-        print(f"realtime priority {priority} not permitted ({exc}): plant, observer and controller run with normal "
-              f"scheduling, so expect more jitter (grant CAP_SYS_NICE or an rtprio limit, or --realtime-priority 0)",
+        print(f"realtime priority {priority} not permitted ({exc}): plant, observer and "
+              f"controller run with normal scheduling, so expect more jitter (grant "
+              f"CAP_SYS_NICE or an rtprio limit, or --realtime-priority 0)",
               file=sys.stderr)
         return 0
 
 
 def scheduling(exe: str, mode: str, rt_priority: int):
-    """The child's preexec_fn: SCHED_FIFO for the critical path, niceness for the background nodes."""
+    """The child's preexec_fn: SCHED_FIFO for the critical path, niceness for the background
+    nodes."""
     if rt_priority and exe in EVERY_SAMPLE:
         prio = max(1, rt_priority - RECORDER_PRIORITY_BELOW_CHAIN)
         return lambda: os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
     if rt_priority and exe in CRITICAL_PATH:
-        # Realtime: the plant one level above, it is the clock the other two follow. Lockstep: all three
-        # equal, each is on the path in turn.
+        # Realtime: the plant one level above, it is the clock the other two follow. Lockstep:
+        # all three equal, each is on the path in turn.
         prio = min(99, rt_priority + 1) if exe == "plant" and mode == "realtime" else rt_priority
         return lambda: os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
     # Realtime: the trajectory's horizon is an input of every command, so only lockstep nices it.
@@ -123,11 +131,13 @@ def scheduling(exe: str, mode: str, rt_priority: int):
 
 
 def keep_dds_local(env=os.environ) -> None:
-    """DDS on loopback and shared memory only: the Fast DDS profile heli_msgs_py/config/fastdds_localhost.xml.
+    """DDS on loopback and shared memory only: the Fast DDS profile
+    heli_msgs_py/config/fastdds_localhost.xml.
 
-    Unless ``HELI_SIL_MULTI_HOST=1`` (then no profile of ours, discovery range as set, default LOCALHOST).
-    With our profile the range is SYSTEM_DEFAULT: under LOCALHOST, rmw_fastrtps adds a UDP transport of its
-    own that binds every interface. A profile of someone else's is kept, with the range as before.
+    Unless ``HELI_SIL_MULTI_HOST=1`` (then no profile of ours, discovery range as set, default
+    LOCALHOST). With our profile the range is SYSTEM_DEFAULT: under LOCALHOST, rmw_fastrtps
+    adds a UDP transport of its own that binds every interface. A profile of someone else's is
+    kept, with the range as set.
     """
     profile = config_dir("heli_msgs_py") / "fastdds_localhost.xml"
     var = "FASTRTPS_DEFAULT_PROFILES_FILE"  # what Fast DDS 2.x reads
@@ -142,6 +152,7 @@ def keep_dds_local(env=os.environ) -> None:
         env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     # Publish in the caller's thread: rmw_fastrtps' asynchronous default hands every sample to a
-    # sender thread (a context switch per message). Measured with the bare 3-hop floor: 823 -> 664 us
-    # per round trip, CPU per hop 300 -> 240 us. A value already set is kept.
+    # sender thread (a context switch per message). Measured with the bare 3-hop floor: 664 us
+    # per round trip instead of 823, CPU per hop 240 us instead of 300. A value already set is
+    # kept.
     env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")

@@ -1,4 +1,5 @@
-"""``scripts/analyze.sh BAG [BAG2 ...] --out DIR``: metrics, figures and a report from bags alone.
+"""``scripts/analyze.sh BAG [BAG2 ...] --out DIR``: metrics, figures and a report from bags
+alone.
 
 For each bag it decodes the recorded messages (the stack's own codecs on the
 stack's message types), takes the run's parameters from the recorded
@@ -6,7 +7,7 @@ stack's message types), takes the run's parameters from the recorded
 ``run_params.yaml`` beside the bag), and rebuilds the run's time series the way
 the run monitor does: one row per odometry stamp that has its command and true
 disturbance, the controller's reference recomputed from the first state, the
-same end conditions. The metrics are :func:`heli_control.tools.offline_sim.run_metrics`
+same end conditions. The metrics are :func:`heli_control.sim.run_files.run_metrics`
 of those series (the keys of metrics.json).
 
 Timing, from the bag's log times (DDS reception, recorder's system clock),
@@ -19,7 +20,8 @@ stamps (simulated time):
   log time - header stamp, relative to the first odometry sample (how far
   behind the simulated clock, aligned at t = 0, each message arrived);
 * per sample: odometry(t_k) to the first message stamped t_k on each of
-  reference, estimate, command: the graph's hop latencies as the recorder saw them.
+  reference, estimate, command: the graph's hop latencies as the recorder saw
+  them.
 
 Writes DIR/report.md, DIR/fig3_position.png ... fig6_disturbance.png (paper
 Figures 3-6, one curve per bag), DIR/metrics_<label>.json and
@@ -46,15 +48,16 @@ from heli_msgs_py.params.param_file import merge_parameter_files
 from heli_msgs_py.wire import codecs, topics
 
 RUN_PARAMS = "run/params"
-#: Topics whose messages are stamped with the odometry sample they answer.
-#: Topics stamped with the odometry sample they answer. Not the reference: it is a horizon of future
-#: points (chunks ahead in lockstep, a rolling horizon in realtime), published ahead of the odometry.
+#: Topics whose messages are stamped with the odometry sample they answer. Not the reference:
+#: it is a horizon of future points (chunks ahead in lockstep, a rolling horizon in realtime),
+#: published ahead of the odometry.
 ANSWERS = (topics.DISTURBANCE_ESTIMATE, topics.COMMAND, topics.DISTURBANCE_TRUE)
 
 
 @dataclass
 class TopicTimes:
-    """Per-message times of one topic (ns): log, publish, header stamp (None where there is none)."""
+    """Per-message times of one topic (ns): log, publish, header stamp (None where there is
+    none)."""
 
     log: list[int] = field(default_factory=list)
     pub: list[int] = field(default_factory=list)
@@ -74,14 +77,16 @@ class BagRun:
     result: RunResult
     metrics: dict[str, Any]
     times: dict[str, TopicTimes]
-    ref_rx: np.ndarray          # (n, 12) reference as received on the wire, at result.t (NaN where missing)
+    # (n, 12) reference as received on the wire, at result.t (NaN where missing)
+    ref_rx: np.ndarray
     timing: dict[str, Any] = field(default_factory=dict)
     decode_errors: dict[str, int] = field(default_factory=dict)
 
 
 @dataclass
 class Analysis:
-    """What :func:`analyze` wrote: the runs it read, the report, the figures, and how long it took."""
+    """What :func:`analyze` wrote: the runs it read, the report, the figures, and how long it
+    took."""
 
     runs: list[BagRun]
     report: Path
@@ -102,7 +107,7 @@ def _find(available, namespace: str, rel: str) -> str | None:
     want = _topic_name(namespace, rel)
     if want in available:
         return want
-    if rel == topics.CLOCK:  # remapped per vehicle by the launcher
+    if rel == topics.CLOCK:  # remapped per vehicle by tools/launch_sil --namespace
         alt = _topic_name(namespace, "clock")
         if alt in available:
             return alt
@@ -143,10 +148,12 @@ def load_bag(bag: str | Path, label: str | None = None) -> BagRun:
     cfg = RunConfig.from_parameters(params)
     mode = str(params.get("timing.mode", "lockstep"))
     names = {rel: _find(info, namespace, rel) for rel in
-             (topics.ODOMETRY, topics.ODOMETRY_TRUE, topics.COMMAND, topics.DISTURBANCE_TRUE, topics.DISTURBANCE_ESTIMATE,
-              topics.REFERENCE, topics.PLANT_STATUS, topics.CONTROLLER_STATUS, topics.CLOCK)}
+             (topics.ODOMETRY, topics.ODOMETRY_TRUE, topics.COMMAND, topics.DISTURBANCE_TRUE,
+              topics.DISTURBANCE_ESTIMATE, topics.REFERENCE, topics.PLANT_STATUS,
+              topics.CONTROLLER_STATUS, topics.CLOCK)}
     if names[topics.ODOMETRY] is None or names[topics.COMMAND] is None:
-        raise bag_io.BagError(f"{bag}: no odometry/command topics (it has {', '.join(sorted(info))})")
+        raise bag_io.BagError(f"{bag}: no odometry/command topics "
+                              f"(it has {', '.join(sorted(info))})")
     by_topic = {v: k for k, v in names.items() if v is not None}
     classes = {t: bag_io.message_class(ti.msgtype) for t, ti in info.items()}
     x: dict[int, np.ndarray] = {}
@@ -158,8 +165,10 @@ def load_bag(bag: str | Path, label: str | None = None) -> BagRun:
     controller_status: dict = {}
     times: dict[str, TopicTimes] = {t: TopicTimes() for t in info}
     errors: dict[str, int] = {}
-    timing_only = {t for t, ti in info.items() if ti.msgtype == "std_msgs/msg/Float64MultiArray"}
-    for topic, _, m in bag_io.iter_messages(bag, log_time_order=False):  # reception order per topic
+    timing_only = {t for t, ti in info.items()
+                   if ti.msgtype == "std_msgs/msg/Float64MultiArray"}
+    # reception order per topic
+    for topic, _, m in bag_io.iter_messages(bag, log_time_order=False):
         tt = times[topic]
         tt.log.append(m.log_time)
         tt.pub.append(m.publish_time)
@@ -172,7 +181,8 @@ def load_bag(bag: str | Path, label: str | None = None) -> BagRun:
         try:
             if rel in (topics.ODOMETRY, topics.ODOMETRY_TRUE):
                 stamp, v = codecs.decode_odometry(msg)
-                # With sensor faults the bag has the truth too: metrics on it, not on what the sensors gave.
+                # With sensor faults the bag has the truth too: metrics on it, not on what the
+                # sensors gave.
                 if rel == topics.ODOMETRY_TRUE or names[topics.ODOMETRY_TRUE] is None:
                     x[stamp] = v
             elif rel == topics.COMMAND:
@@ -206,13 +216,16 @@ def load_bag(bag: str | Path, label: str | None = None) -> BagRun:
     odom_log = times[names[topics.ODOMETRY]].log
     wall = (odom_log[-1] - odom_log[0]) * 1e-9 if len(odom_log) > 1 else 0.0
     try:
-        result, extra = rebuild_run(cfg, mode, x, u, d_true, d_hat, plant_final, controller_status, wall)
+        result, extra = rebuild_run(cfg, mode, x, u, d_true, d_hat, plant_final,
+                                    controller_status, wall)
     except NoCompleteSample as exc:
         raise bag_io.BagError(f"{exc} in {bag}") from exc
     metrics = run_metrics(result, mode)
     metrics.update(extra)
-    rx = np.array([ref_rx.get(s, np.full(12, np.nan)) for s in _stamps_of(result, cfg)]).reshape(-1, 12)
-    run = BagRun(bag, label or "", params, cfg, mode, namespace, result, metrics, times, rx, decode_errors=errors)
+    rx = np.array([ref_rx.get(s, np.full(12, np.nan))
+                   for s in _stamps_of(result, cfg)]).reshape(-1, 12)
+    run = BagRun(bag, label or "", params, cfg, mode, namespace, result, metrics, times, rx,
+                 decode_errors=errors)
     run.timing = timing_analysis(run, names)
     return run
 
@@ -228,8 +241,8 @@ def _stamps_of(result: RunResult, cfg: RunConfig) -> list[int]:
 def _stats_ms(v: np.ndarray) -> dict | None:
     if v.size == 0:
         return None
-    return {"median": float(np.median(v)), "p99": float(np.percentile(v, 99)), "max": float(np.max(v)),
-            "mean": float(np.mean(v))}
+    return {"median": float(np.median(v)), "p99": float(np.percentile(v, 99)),
+            "max": float(np.max(v)), "mean": float(np.mean(v))}
 
 
 def timing_analysis(run: BagRun, names: dict[str, str | None]) -> dict[str, Any]:
@@ -252,8 +265,10 @@ def timing_analysis(run: BagRun, names: dict[str, str | None]) -> dict[str, Any]
             span = (log[-1] - log[0]) * 1e-9
             gaps = np.diff(log) * 1e-6
             med = float(np.median(gaps))
-            d.update({"wall_span_s": span, "rate_hz": (log.size - 1) / span if span > 0 else None,
-                      "gap_ms": _stats_ms(gaps), "gaps_over_3x_median": int(np.sum(gaps > 3 * med)) if med > 0 else 0})
+            d.update({"wall_span_s": span,
+                      "rate_hz": (log.size - 1) / span if span > 0 else None,
+                      "gap_ms": _stats_ms(gaps),
+                      "gaps_over_3x_median": int(np.sum(gaps > 3 * med)) if med > 0 else 0})
         d["transport_latency_ms"] = _stats_ms((log - pub) * 1e-6)
         st = np.array([s for s in tt.stamp if s is not None], dtype=np.int64)
         if st.size > 1:
@@ -265,7 +280,8 @@ def timing_analysis(run: BagRun, names: dict[str, str | None]) -> dict[str, Any]
             horizon = topic == names.get(topics.REFERENCE)
             if on_grid and not horizon:
                 d["stamps_missing"] = int((sst[-1] - sst[0]) // period + 1 - sst.size)
-            lg_st = np.array([lg for s, lg in zip(tt.stamp, tt.log) if s is not None], dtype=np.int64)
+            lg_st = np.array([lg for s, lg in zip(tt.stamp, tt.log) if s is not None],
+                             dtype=np.int64)
             if offset is not None:
                 d["stamp_lag_ms"] = _stats_ms((lg_st - st - offset) * 1e-6)
         per_topic[topic] = d
@@ -275,7 +291,8 @@ def timing_analysis(run: BagRun, names: dict[str, str | None]) -> dict[str, Any]
         if t is None or t == odom:
             continue
         tt = run.times[t]
-        first: dict[int, int] = {}  # first arrival per stamp (a realtime horizon repeats its stamp)
+        # first arrival per stamp (a realtime horizon repeats its stamp)
+        first: dict[int, int] = {}
         for s, lg in zip(tt.stamp, tt.log):
             if s is not None and s in odom_log and (s not in first or lg < first[s]):
                 first[s] = lg
@@ -284,7 +301,8 @@ def timing_analysis(run: BagRun, names: dict[str, str | None]) -> dict[str, Any]
     out = {"per_topic": per_topic, "odometry_to": hops}
     if len(ot.log) > 1 and len(run.result.t) > 1:
         wall = (max(ot.log) - min(ot.log)) * 1e-9
-        out["real_time_factor"] = float(run.result.t[-1] - run.result.t[0]) / wall if wall > 0 else None
+        out["real_time_factor"] = (float(run.result.t[-1] - run.result.t[0]) / wall
+                                   if wall > 0 else None)
     return out
 
 
@@ -344,15 +362,17 @@ def write_report(runs: list[BagRun], out: Path, figures: list[Path], seconds: fl
              f"Computed from the bag(s) alone by `scripts/analyze.sh` ({seconds:.1f} s). "
              "Frames and units are the paper's: NED world, FRD body, SI units, angles in rad "
              "(figures in degrees where marked).", "",
-             "| bag | controller | variant | mode | scenario | seed | end |", "|---|---|---|---|---|---|---|"]
+             "| bag | controller | variant | mode | scenario | seed | end |",
+             "|---|---|---|---|---|---|---|"]
     for r in runs:
         m = r.metrics
-        lines.append(f"| {r.label} (`{r.path}`) | {m['controller']} | {m['variant']} | {m['mode']} | {m['scenario']} "
-                     f"| {m['seed']} | {m['end_reason']} |")
+        lines.append(f"| {r.label} (`{r.path}`) | {m['controller']} | {m['variant']} "
+                     f"| {m['mode']} | {m['scenario']} | {m['seed']} | {m['end_reason']} |")
     faulty = [r for r in runs if (r.metrics.get("faults") or {}).get("active")]
     if faulty:
         # What was injected (heli_sim/physics/faults.py), as the plant reported it in the bag.
-        lines += ["", "## Faults injected", "", "| bag | fault | what | odometry dropped | commands dropped | "
+        lines += ["", "## Faults injected", "",
+                  "| bag | fault | what | odometry dropped | commands dropped | "
                   "commands clamped |", "|---|---|---|---|---|---|"]
         for r in faulty:
             f = r.metrics["faults"]
@@ -364,33 +384,39 @@ def write_report(runs: list[BagRun], out: Path, figures: list[Path], seconds: fl
               "| metric | " + " | ".join(r.label for r in runs) + " |",
               "|---|" + "---|" * len(runs)]
     for key, desc in _METRIC_ROWS:
-        vals = [(r.timing.get("real_time_factor") if key == "real_time_factor" else _get(r.metrics, key))
+        vals = [(r.timing.get("real_time_factor") if key == "real_time_factor"
+                 else _get(r.metrics, key))
                 for r in runs]
         lines.append(f"| {desc} | " + " | ".join(_fmt(v) for v in vals) + " |")
     lines += ["", "## Figures", ""]
     captions = {"fig3": "Figure 3: position tracking", "fig4": "Figure 4: Euler angles",
-                "fig5": "Figure 5: control inputs", "fig6": "Figure 6: estimated and true disturbances"}
+                "fig5": "Figure 5: control inputs",
+                "fig6": "Figure 6: estimated and true disturbances"}
     for f in figures:
         cap = captions.get(f.name[:4], f.stem)
         lines += [f"### {cap}", "", f"![{cap}]({f.name})", ""]
     lines += ["## Timing", "",
-              "Log time = DDS reception at the recorder, publish time = DDS source timestamp (same host clock); "
-              "stamps are simulated time. *Stamp lag*: log time − header stamp, aligned at the first odometry "
-              "sample (in lockstep it grows with the real-time factor). Gaps and latencies in ms "
-              "(median / p99 / max).", ""]
+              "Log time = DDS reception at the recorder, publish time = DDS source timestamp "
+              "(same host clock); stamps are simulated time. *Stamp lag*: log time − header "
+              "stamp, aligned at the first odometry sample (in lockstep it grows with the "
+              "real-time factor). Gaps and latencies in ms (median / p99 / max).", ""]
     for r in runs:
         tm = r.timing
         lines += [f"### {r.label}", "",
                   f"Real-time factor {_fmt(tm.get('real_time_factor'))}.", "",
-                  "| topic | msgs | rate (Hz, wall) | rate (Hz, sim) | gap ms med/p99/max | gaps > 3×med "
-                  "| stamps missing | transport ms med/p99/max | stamp lag ms med/max |",
+                  "| topic | msgs | rate (Hz, wall) | rate (Hz, sim) | gap ms med/p99/max "
+                  "| gaps > 3×med | stamps missing | transport ms med/p99/max "
+                  "| stamp lag ms med/max |",
                   "|---|---|---|---|---|---|---|---|---|"]
         for t, d in tm["per_topic"].items():
             g, tl, sl = d.get("gap_ms"), d.get("transport_latency_ms"), d.get("stamp_lag_ms")
             lines.append(
-                f"| `{t}` | {d['messages']} | {_fmt(d.get('rate_hz'))} | {_fmt(d.get('sim_rate_hz'))} "
-                f"| {_stat(g)} / {_stat(g, 'p99')} / {_stat(g, 'max')} | {d.get('gaps_over_3x_median', 'n/a')} "
-                f"| {d.get('stamps_missing', 'n/a')} | {_stat(tl)} / {_stat(tl, 'p99')} / {_stat(tl, 'max')} "
+                f"| `{t}` | {d['messages']} | {_fmt(d.get('rate_hz'))} "
+                f"| {_fmt(d.get('sim_rate_hz'))} "
+                f"| {_stat(g)} / {_stat(g, 'p99')} / {_stat(g, 'max')} "
+                f"| {d.get('gaps_over_3x_median', 'n/a')} "
+                f"| {d.get('stamps_missing', 'n/a')} "
+                f"| {_stat(tl)} / {_stat(tl, 'p99')} / {_stat(tl, 'max')} "
                 f"| {_stat(sl)} / {_stat(sl, 'max')} |")
         lines += ["", "| hop (same stamp) | median ms | p99 ms | max ms |", "|---|---|---|---|"]
         for hop, s in tm["odometry_to"].items():
@@ -415,7 +441,8 @@ def _labels(bags: list[Path], runs_meta: list[dict], given: list[str] | None) ->
     return labels
 
 
-def analyze(bags: list[str | Path], out: str | Path, labels: list[str] | None = None) -> Analysis:
+def analyze(bags: list[str | Path], out: str | Path,
+            labels: list[str] | None = None) -> Analysis:
     from heli_control.recording import figures as figs
 
     t0 = time.perf_counter()

@@ -1,4 +1,5 @@
-"""rosbag2 MCAP bags: writer, reader helpers, repair, and the ``heli_bag`` command.
+"""rosbag2 MCAP bags: writer, reader helpers and repair (the ``heli_bag`` command is
+:mod:`heli_control.tools.heli_bag`).
 
 A bag is a directory laid out as ``ros2 bag record -s mcap`` lays it out::
 
@@ -56,8 +57,8 @@ DEFAULT_CHUNK_SIZE = 128 * 1024
 RUN_METADATA = "heli_sil"
 SEPARATOR = "=" * 80
 
-_PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32",
-               "uint32", "int64", "uint64", "string", "wstring"}
+_PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
+               "int32", "uint32", "int64", "uint64", "string", "wstring"}
 
 
 class BagError(RuntimeError):
@@ -205,7 +206,8 @@ def _duration_dict(ns: int) -> dict:
 
 
 def qos_to_dict(qos) -> dict:
-    """An rclpy QoSProfile → the v9 dict (policy names in lower case, durations as sec/nsec)."""
+    """An rclpy QoSProfile → the v9 dict (policy names in lower case, durations as
+    sec/nsec)."""
     return {
         "history": qos.history.name.lower(),
         "depth": int(qos.depth),
@@ -220,7 +222,8 @@ def qos_to_dict(qos) -> dict:
 
 
 def qos_from_dict(d: dict, min_depth: int = 1):
-    """The v9 dict → an rclpy QoSProfile for a publisher/subscription (unknown policies → defaults)."""
+    """The v9 dict → an rclpy QoSProfile for a publisher/subscription (unknown policies →
+    defaults)."""
     from rclpy.duration import Duration
     from rclpy.qos import (
         DurabilityPolicy,
@@ -236,7 +239,8 @@ def qos_from_dict(d: dict, min_depth: int = 1):
             p = enum(v) if isinstance(v, int) else enum[str(v).upper()]
         except (KeyError, ValueError):
             p = enum[default.upper()]
-        return enum[default.upper()] if p.name in ("UNKNOWN", "SYSTEM_DEFAULT", "BEST_AVAILABLE") else p
+        return (enum[default.upper()]
+                if p.name in ("UNKNOWN", "SYSTEM_DEFAULT", "BEST_AVAILABLE") else p)
 
     def dur(key):
         t = d.get(key) or {}
@@ -250,12 +254,15 @@ def qos_from_dict(d: dict, min_depth: int = 1):
                       deadline=dur("deadline"), lifespan=dur("lifespan"),
                       liveliness=pol(LivelinessPolicy, "liveliness", "automatic"),
                       liveliness_lease_duration=dur("liveliness_lease_duration"),
-                      avoid_ros_namespace_conventions=bool(d.get("avoid_ros_namespace_conventions", False)))
+                      avoid_ros_namespace_conventions=bool(
+                          d.get("avoid_ros_namespace_conventions", False)))
 
 
 def qos_yaml(profiles: list[dict]) -> str:
-    """Channel-metadata form of the offered QoS profiles: a YAML list (the same dicts as metadata.yaml)."""
-    return yaml.safe_dump(profiles, sort_keys=False, default_flow_style=False).strip() if profiles else ""
+    """Channel-metadata form of the offered QoS profiles: a YAML list (the same dicts as
+    metadata.yaml)."""
+    return (yaml.safe_dump(profiles, sort_keys=False, default_flow_style=False).strip()
+            if profiles else "")
 
 
 def parse_qos_yaml(text: str) -> list[dict]:
@@ -304,12 +311,14 @@ def mcap_name(bag_dir: Path) -> str:
 
 
 class BagWriter:
-    """Writes one bag directory. ``add_topic`` once per topic, then ``write`` serialized CDR bytes."""
+    """Writes one bag directory. ``add_topic`` once per topic, then ``write`` serialized CDR
+    bytes."""
 
-    def __init__(self, bag_dir: str | Path, *, chunk_size: int = DEFAULT_CHUNK_SIZE, compression: str = "zstd",
-                 overwrite: bool = False, library: str = LIBRARY):
+    def __init__(self, bag_dir: str | Path, *, chunk_size: int = DEFAULT_CHUNK_SIZE,
+                 compression: str = "zstd", overwrite: bool = False, library: str = LIBRARY):
         self.dir = Path(bag_dir).absolute()
-        comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+        comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                "none": CompressionType.NONE}
         if compression not in comp:
             raise BagError(f"compression '{compression}': expected zstd, lz4 or none")
         if chunk_size < 1024:
@@ -318,15 +327,17 @@ class BagWriter:
             raise BagError(f"cannot record to {self.dir}: it exists and is not a directory")
         if self.dir.is_dir() and any(self.dir.iterdir()):
             if not overwrite:
-                raise BagError(f"cannot record to {self.dir}: the directory exists and is not empty "
-                               f"(choose another path or allow overwriting)")
+                raise BagError(f"cannot record to {self.dir}: the directory exists and is not "
+                               f"empty (choose another path or allow overwriting)")
             for p in self.dir.iterdir():
-                if p.name == "metadata.yaml" or p.suffix == ".mcap" or p.name.endswith(".mcap.broken"):
+                if (p.name == "metadata.yaml" or p.suffix == ".mcap"
+                        or p.name.endswith(".mcap.broken")):
                     p.unlink()
         try:
             self.dir.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
-            raise BagError(f"cannot create bag directory {self.dir}: {exc.strerror or exc}") from exc
+            raise BagError(
+                f"cannot create bag directory {self.dir}: {exc.strerror or exc}") from exc
         self.path = self.dir / mcap_name(self.dir)
         try:
             self._file = _UnbufferedFile(self.path)
@@ -347,12 +358,14 @@ class BagWriter:
             raise BagError(f"cannot write {self.path}: {exc.strerror or exc}") from exc
 
     def add_topic(self, topic: str, msgtype: str, offered_qos: list[dict]) -> int:
-        """Register ``topic`` (fully qualified) of ``msgtype`` ('pkg/msg/Name'); returns the channel id."""
+        """Register ``topic`` (fully qualified) of ``msgtype`` ('pkg/msg/Name'); returns the
+        channel id."""
         if topic in self.channels:
             return self.channels[topic]
         sid = self._schemas.get(msgtype)
         if sid is None:
-            sid = self._writer.register_schema(msgtype, "ros2msg", message_definition(msgtype).encode())
+            sid = self._writer.register_schema(msgtype, "ros2msg",
+                                               message_definition(msgtype).encode())
             self._schemas[msgtype] = sid
         meta = {"offered_qos_profiles": qos_yaml(offered_qos)}
         h = type_hash(msgtype)
@@ -363,8 +376,8 @@ class BagWriter:
         self.counts[topic] = 0
         return cid
 
-    def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None,
-              sequence: int = 0) -> None:
+    def write(self, topic: str, data: bytes, log_time_ns: int,
+              publish_time_ns: int | None = None, sequence: int = 0) -> None:
         """Write one serialized message (raises OSError on a failed write, e.g. disk full)."""
         cid = self.channels[topic]
         self._writer.add_message(cid, int(log_time_ns), data,
@@ -377,7 +390,8 @@ class BagWriter:
         self._writer.add_metadata(name, {k: str(v) for k, v in data.items()})
 
     def flush(self, fsync: bool = False) -> None:
-        """Close the open chunk (if it has messages) and hand it to the kernel; ``fsync`` to disk too."""
+        """Close the open chunk (if it has messages) and hand it to the kernel; ``fsync`` to disk
+        too."""
         self._writer.flush()
         if fsync:
             self._file.fsync()
@@ -440,9 +454,11 @@ def read_summary(mcap: Path):
         try:
             summary = make_reader(f).get_summary()
         except (McapError, EOFError, OSError, ValueError) as exc:
-            raise BagError(f"{mcap}: not a complete MCAP file ({exc}); run 'heli_bag repair'") from exc
+            raise BagError(
+                f"{mcap}: not a complete MCAP file ({exc}); run 'heli_bag repair'") from exc
     if summary is None or summary.statistics is None:
-        raise BagError(f"{mcap}: the MCAP file has no summary (recording interrupted?); run 'heli_bag repair'")
+        raise BagError(f"{mcap}: the MCAP file has no summary (recording interrupted?); "
+                       f"run 'heli_bag repair'")
     return summary
 
 
@@ -451,7 +467,8 @@ def topics_of(bag: str | Path) -> dict[str, TopicInfo]:
     out = {}
     for cid, ch in summary.channels.items():
         schema = summary.schemas.get(ch.schema_id)
-        out[ch.topic] = TopicInfo(ch.topic, schema.name if schema else "", summary.statistics.channel_message_counts.get(cid, 0),
+        out[ch.topic] = TopicInfo(ch.topic, schema.name if schema else "",
+                                  summary.statistics.channel_message_counts.get(cid, 0),
                                   parse_qos_yaml(ch.metadata.get("offered_qos_profiles", "")),
                                   ch.metadata.get("topic_type_hash", ""))
     return out
@@ -469,14 +486,14 @@ def run_metadata(bag: str | Path) -> dict[str, str]:
     return {}
 
 
-def iter_messages(bag: str | Path, topics: Iterable[str] | None = None, log_time_order: bool = True
-                  ) -> Iterator[tuple[str, str, Message]]:
+def iter_messages(bag: str | Path, topics: Iterable[str] | None = None,
+                  log_time_order: bool = True) -> Iterator[tuple[str, str, Message]]:
     """(topic, msgtype, mcap Message) of a complete bag, in log-time order."""
     mcap = mcap_path_of(bag)
     with open(mcap, "rb") as f:
         reader = make_reader(f)
-        for schema, channel, message in reader.iter_messages(topics=list(topics) if topics else None,
-                                                             log_time_order=log_time_order):
+        for schema, channel, message in reader.iter_messages(
+                topics=list(topics) if topics else None, log_time_order=log_time_order):
             yield channel.topic, schema.name if schema else "", message
 
 
@@ -489,10 +506,12 @@ def write_metadata_yaml(bag_dir: str | Path) -> dict:
     topics = []
     for cid, ch in sorted(summary.channels.items()):
         schema = summary.schemas.get(ch.schema_id)
-        tm = {"name": ch.topic, "type": schema.name if schema else "", "serialization_format": ch.message_encoding,
+        tm = {"name": ch.topic, "type": schema.name if schema else "",
+              "serialization_format": ch.message_encoding,
               "offered_qos_profiles": parse_qos_yaml(ch.metadata.get("offered_qos_profiles", "")),
               "type_description_hash": ch.metadata.get("topic_type_hash", "")}
-        topics.append({"topic_metadata": tm, "message_count": int(st.channel_message_counts.get(cid, 0))})
+        topics.append({"topic_metadata": tm,
+                       "message_count": int(st.channel_message_counts.get(cid, 0))})
     start = int(st.message_start_time) if st.message_count else 0
     duration = int(st.message_end_time - st.message_start_time) if st.message_count else 0
     custom = {f"{RUN_METADATA}.{k}": v for k, v in run_metadata(mcap).items()}
@@ -539,10 +558,11 @@ class RepairReport:
 
     def text(self) -> str:
         if self.was_complete:
-            return f"{self.mcap}: already complete ({self.messages} messages); metadata.yaml regenerated"
+            return (f"{self.mcap}: already complete ({self.messages} messages); "
+                    f"metadata.yaml regenerated")
         return (f"{self.mcap}: recovered {self.messages} messages in {self.chunks} chunks "
-                f"({self.bad_chunks} damaged chunk(s) and {self.bytes_dropped} trailing bytes dropped: "
-                f"{self.reason}); original kept as {self.backup}")
+                f"({self.bad_chunks} damaged chunk(s) and {self.bytes_dropped} trailing bytes "
+                f"dropped: {self.reason}); original kept as {self.backup}")
 
 
 def _scan(mcap: Path):
@@ -565,7 +585,8 @@ def _scan(mcap: Path):
             except StopIteration:
                 break
             except Exception as exc:  # EndOfFile, struct errors, bad magic: the file ends here
-                reason = f"file ends in a record at byte {good_end} ({type(exc).__name__}{': ' if str(exc) else ''}{exc})"
+                reason = (f"file ends in a record at byte {good_end} "
+                          f"({type(exc).__name__}{': ' if str(exc) else ''}{exc})")
                 break
             good_end = f.tell()
             if isinstance(rec, Header):
@@ -609,7 +630,8 @@ def _is_complete(mcap: Path) -> bool:
         return False
 
 
-def repair(bag: str | Path, *, backup: bool = True, chunk_size: int = DEFAULT_CHUNK_SIZE) -> RepairReport:
+def repair(bag: str | Path, *, backup: bool = True,
+           chunk_size: int = DEFAULT_CHUNK_SIZE) -> RepairReport:
     """Turn an interrupted recording into a complete, indexed bag with a valid metadata.yaml."""
     bag = Path(bag)
     mcap = mcap_path_of(bag)
@@ -637,7 +659,8 @@ def repair(bag: str | Path, *, backup: bool = True, chunk_size: int = DEFAULT_CH
     cid_map = {}
     for cid in sorted(channels):
         c = channels[cid]
-        cid_map[cid] = w.register_channel(c.topic, c.message_encoding, sid_map.get(c.schema_id, 0), c.metadata)
+        cid_map[cid] = w.register_channel(c.topic, c.message_encoding,
+                                          sid_map.get(c.schema_id, 0), c.metadata)
     per_topic: dict[str, int] = {c.topic: 0 for c in channels.values()}
     kept = 0
     for m in messages:
@@ -655,10 +678,6 @@ def repair(bag: str | Path, *, backup: bool = True, chunk_size: int = DEFAULT_CH
         os.replace(mcap, backup_path)
     os.replace(tmp, mcap)
     write_metadata_yaml(bag_dir)
-    return RepairReport(mcap, False, messages=kept, chunks=len(chunk_sizes), bad_chunks=bad, bytes_dropped=dropped,
-                        per_topic=per_topic, backup=backup_path,
+    return RepairReport(mcap, False, messages=kept, chunks=len(chunk_sizes), bad_chunks=bad,
+                        bytes_dropped=dropped, per_topic=per_topic, backup=backup_path,
                         max_chunk_messages=max(chunk_sizes, default=0), reason=reason)
-
-
-# --------------------------------------------------------------------------
-# heli_bag command

@@ -25,7 +25,8 @@ def _color(i: int) -> str:
 
 
 def _style(i: int, n: int) -> dict:
-    """Bag i of n: its colour, the first bag drawn on top (a chattering second bag does not hide it)."""
+    """Bag i of n: its colour, the first bag drawn on top (a chattering second bag does not hide
+    it)."""
     return {"color": _color(i), "zorder": 2 + n - i, "alpha": 1.0 if i == 0 else 0.75}
 
 
@@ -47,7 +48,8 @@ def _finish(fig, axes, title: str, path: Path) -> Path:
     fig.savefig(path, dpi=DPI)
     DRAWN[Path(path).name] = {"title": title, "axes": [
         {"xlabel": ax.get_xlabel(), "ylabel": ax.get_ylabel(),
-         "legend": [t.get_text() for t in ax.get_legend().get_texts()] if ax.get_legend() else [],
+         "legend": ([t.get_text() for t in ax.get_legend().get_texts()]
+                    if ax.get_legend() else []),
          "lines": len(ax.get_lines())} for ax in flat]}
     plt.close(fig)
     return path
@@ -57,7 +59,8 @@ def _reference_differs(runs, col) -> bool:
     a = runs[0]
     for r in runs[1:]:
         n = min(len(a.result.t), len(r.result.t))
-        if n and not np.allclose(a.result.ref[:n, col], r.result.ref[:n, col], atol=1e-6, equal_nan=True):
+        if n and not np.allclose(a.result.ref[:n, col], r.result.ref[:n, col], atol=1e-6,
+                                 equal_nan=True):
             return True
     return False
 
@@ -73,10 +76,11 @@ def fig3_position(runs, out: Path) -> Path:
             ref = r.ref_rx[:, k] if np.isfinite(r.ref_rx[:, k]).any() else r.result.ref[:, k]
             if i == 0 or per_bag_ref:
                 lab = "reference" + (f" ({r.label})" if per_bag_ref else "")
-                ax.plot(t, ref, color="black" if not per_bag_ref else _color(i), ls="--", lw=1.0, label=lab,
-                        zorder=10)
+                ax.plot(t, ref, color="black" if not per_bag_ref else _color(i), ls="--", lw=1.0,
+                        label=lab, zorder=10)
         r0 = runs[0]
-        ax.plot(r0.result.t, r0.result.ref_paper[:, k], color="0.5", ls=":", lw=1.0, label="eq. (95)")
+        ax.plot(r0.result.t, r0.result.ref_paper[:, k], color="0.5", ls=":", lw=1.0,
+                label="eq. (95)")
         ax.set_ylabel(names[k])
     return _finish(fig, axes, "Figure 3: position tracking", out / "fig3_position.png")
 
@@ -86,11 +90,13 @@ def fig4_euler(runs, out: Path) -> Path:
     names = ("roll φ [deg]", "pitch θ [deg]", "yaw ψ [deg]")
     for k, ax in enumerate(axes):
         for i, r in enumerate(runs):
-            ax.plot(r.result.t, np.degrees(r.result.x[:, 6 + k]), lw=1.2, label=r.label, **_style(i, len(runs)))
+            ax.plot(r.result.t, np.degrees(r.result.x[:, 6 + k]), lw=1.2, label=r.label,
+                    **_style(i, len(runs)))
         if k == 2:
             r0 = runs[0]
             yaw = r0.ref_rx[:, 9] if np.isfinite(r0.ref_rx[:, 9]).any() else r0.result.ref[:, 9]
-            ax.plot(r0.result.t, np.degrees(yaw), color="black", ls="--", lw=1.0, label="reference ψ_d")
+            ax.plot(r0.result.t, np.degrees(yaw), color="black", ls="--", lw=1.0,
+                    label="reference ψ_d")
         ax.set_ylabel(names[k])
     return _finish(fig, axes, "Figure 4: Euler angles", out / "fig4_euler.png")
 
@@ -116,14 +122,18 @@ def fig6_disturbance(runs, out: Path) -> Path:
             for i, r in enumerate(runs):
                 t = r.result.t
                 est = r.result.d_hat[:, j]
-                if np.isfinite(est).any() and np.any(est != 0):  # (an offline BSMC run has no observer)
-                    ax.plot(t, est, lw=1.2, label=f"estimated ({r.label})", **_style(i, len(runs)))
+                # (an offline BSMC run has no observer)
+                if np.isfinite(est).any() and np.any(est != 0):
+                    ax.plot(t, est, lw=1.2, label=f"estimated ({r.label})",
+                            **_style(i, len(runs)))
                 ax.plot(t, r.result.d_true[:, j], ls="--", lw=1.0, label=f"true ({r.label})",
                         **{**_style(i, len(runs)), "zorder": 10 + len(runs) - i})
             ax.set_ylabel(names[col][row])
-    return _finish(fig, axes, "Figure 6: estimated and true compounded disturbances", out / "fig6_disturbance.png")
+    return _finish(fig, axes, "Figure 6: estimated and true compounded disturbances",
+                   out / "fig6_disturbance.png")
 
 
 def draw_all(runs, out: Path) -> list[Path]:
     out = Path(out)
-    return [fig3_position(runs, out), fig4_euler(runs, out), fig5_inputs(runs, out), fig6_disturbance(runs, out)]
+    return [fig3_position(runs, out), fig4_euler(runs, out), fig5_inputs(runs, out),
+            fig6_disturbance(runs, out)]

@@ -1,4 +1,5 @@
-"""A run's series and end, rebuilt from samples keyed by stamp: shared by the run monitor and the bag analyser.
+"""A run's series and end, rebuilt from samples keyed by stamp: shared by the run monitor and
+the bag analyser.
 
 Both see the graph's messages (live, or from a bag) and must produce the same
 metrics.json as the offline simulator: same reference, same end conditions.
@@ -18,12 +19,14 @@ class NoCompleteSample(ValueError):
     """Nothing to compute metrics from."""
 
 
-def rebuild_run(cfg: RunConfig, mode: str, x: dict, u: dict, d_true: dict, d_hat: dict, plant_final: dict | None,
-                controller_status: dict, wall_s: float) -> tuple[RunResult, dict]:
+def rebuild_run(cfg: RunConfig, mode: str, x: dict, u: dict, d_true: dict, d_hat: dict,
+                plant_final: dict | None, controller_status: dict,
+                wall_s: float) -> tuple[RunResult, dict]:
     """The run monitor's series and end conditions, from decoded samples keyed by stamp (ns)."""
     stamps = sorted(s for s in x if s in u and s in d_true)
     if not stamps:
-        raise NoCompleteSample("no complete sample (odometry + command + true disturbance) recorded")
+        raise NoCompleteSample(
+            "no complete sample (odometry + command + true disturbance) recorded")
     traj, paper = cfg.trajectory(x[stamps[0]]), cfg.paper_trajectory()
     dist = cfg.plant_config().disturbance()
     rows = {k: [] for k in ("t", "x", "u", "d_true", "d_hat", "ref", "ref_paper")}
@@ -53,12 +56,14 @@ def rebuild_run(cfg: RunConfig, mode: str, x: dict, u: dict, d_true: dict, d_hat
     arr = {k: np.asarray(v) for k, v in rows.items()}
     pf = plant_final or {}
     # What the faults did, as the plant reported it (the offline loop counts the same).
-    faults = {"active": pf.get("faults", cfg.faults.active()), "odometry_dropped": pf.get("odometry_dropped"),
-              "commands_dropped": pf.get("commands_dropped"), "commands_clamped": pf.get("commands_clamped"),
+    faults = {"active": pf.get("faults", cfg.faults.active()),
+              "odometry_dropped": pf.get("odometry_dropped"),
+              "commands_dropped": pf.get("commands_dropped"),
+              "commands_clamped": pf.get("commands_clamped"),
               "rejected_commands": pf.get("rejected_commands")}
-    result = RunResult(cfg, arr["t"], arr["x"], arr["u"], arr["d_true"], arr["d_hat"], arr["ref"], arr["ref_paper"],
-                       np.zeros((len(arr["t"]), 4)), end_reason, diverged, wall_s, fault_counts=faults,
-                       engine="graph")
+    result = RunResult(cfg, arr["t"], arr["x"], arr["u"], arr["d_true"], arr["d_hat"], arr["ref"],
+                       arr["ref_paper"], np.zeros((len(arr["t"]), 4)), end_reason, diverged,
+                       wall_s, fault_counts=faults, engine="graph")
     extra: dict[str, Any] = {"samples_recorded": len(stamps), "samples_published": len(x)}
     if mode == "realtime":
         extra["plant_loop"] = pf.get("plant_loop")
@@ -66,6 +71,7 @@ def rebuild_run(cfg: RunConfig, mode: str, x: dict, u: dict, d_true: dict, d_hat
         extra["controller_loop"] = controller_status.get("loop")
         extra["stale_ticks"] = pf.get("stale_ticks")
         extra["plant_command_state"] = pf.get("command_state")
-    extra["plant_end"] = {k: pf.get(k) for k in ("state", "reason", "t_s", "faults", "odometry_dropped",
-                                                 "commands_dropped", "commands_clamped", "rejected_commands")}
+    extra["plant_end"] = {k: pf.get(k) for k in ("state", "reason", "t_s", "faults",
+                                                 "odometry_dropped", "commands_dropped",
+                                                 "commands_clamped", "rejected_commands")}
     return result, extra

@@ -2,8 +2,9 @@
 
 Every equation is the core's own, called on columns of shape (N,) instead of
 floats (:mod:`heli_sim.numerics.columns`): the plant (12)-(15) through
-:func:`heli_sim.physics.model.derivative_columns` and :func:`heli_sim.numerics.integrator.integrate_held`,
-the observer (31)-(32) through :meth:`DisturbanceObserver.update_columns`, the
+:func:`heli_sim.physics.model.derivative_columns` and
+:func:`heli_sim.numerics.integrator.integrate_held`, the observer (31)-(32)
+through :meth:`DisturbanceObserver.update_columns`, the
 DOBC/BSMC step (40)-(89) through :meth:`BacksteppingController.compute_columns`.
 The loop is :func:`heli_control.sim.engines.simulate`'s, in the same order.
 
@@ -14,7 +15,7 @@ reference is the same for a group, so it is sampled once per step.
 
 Each run ends on its own, at the sample :func:`run_result.end_condition`
 would end it (the reason text is that function's); finished runs stay in the
-arrays but are no longer recorded.
+arrays, unrecorded.
 
 The batch passes no signal through the ROS wire conversions: each run is
 ``simulate(cfg.with_(wire_roundtrip=False))``, and equals it to the last bit
@@ -50,13 +51,14 @@ PER_RUN_FIELDS = ("seed", "uncertainty_scale", "wind_scale", "plant_params", "mo
 
 def group_key(cfg: RunConfig) -> str:
     """Runs with equal keys share everything but :data:`PER_RUN_FIELDS` and run in one batch."""
-    return repr(replace(cfg, seed=0, uncertainty_scale=1.0, wind_scale=1.0, plant_params=HelicopterParams(),
-                        model_params=None))
+    return repr(replace(cfg, seed=0, uncertainty_scale=1.0, wind_scale=1.0,
+                        plant_params=HelicopterParams(), model_params=None))
 
 
 @dataclass
 class BatchDisturbance:
-    """d(t, x) = uncertainty_scale·Δ x + wind_scale·d_wind(t) of Section 5 for N runs (Δ per run)."""
+    """d(t, x) = uncertainty_scale·Δ x + wind_scale·d_wind(t) of Section 5 for N runs (Δ per
+    run)."""
 
     delta: np.ndarray              # (N, 6, 12)
     uncertainty_scale: np.ndarray  # (N,); 0 where the disturbance is off
@@ -66,18 +68,20 @@ class BatchDisturbance:
     def of(cls, cfgs: Sequence[RunConfig]) -> "BatchDisturbance":
         ds = [c.plant_config().disturbance() for c in cfgs]
         on = np.array([1.0 if d.enabled else 0.0 for d in ds])
-        return cls(np.stack([d.delta for d in ds]), on * np.array([d.uncertainty_scale for d in ds]),
+        return cls(np.stack([d.delta for d in ds]),
+                   on * np.array([d.uncertainty_scale for d in ds]),
                    on * np.array([d.wind_scale for d in ds]))
 
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
         """(6, N) for states x (12, N)."""
-        dx = np.matmul(self.delta, x.T[:, :, None])[:, :, 0].T   # per run Δ @ x, the same sums as (6,12) @ (12,)
+        # per run Δ @ x, the same sums as (6,12) @ (12,)
+        dx = np.matmul(self.delta, x.T[:, :, None])[:, :, 0].T
         return self.uncertainty_scale * dx + self.wind_scale * wind(t)[:, None]
 
 
 class StreamingMetrics:
-    """The tracking/control/observer metrics of :func:`heli_control.sim.metrics.compute_metrics`, accumulated
-    sample by sample for N runs (no time series kept); the test checks both agree."""
+    """The tracking/control/observer metrics of :func:`heli_control.sim.metrics.compute_metrics`,
+    accumulated sample by sample for N runs (no time series kept); the test checks both agree."""
 
     def __init__(self, n: int, metrics_from_s: float, with_observer: bool):
         z = lambda: np.zeros(n)  # noqa: E731
@@ -89,7 +93,8 @@ class StreamingMetrics:
         self.max_u = np.zeros((4, n))
         self.u_last: np.ndarray | None = None
 
-    def add(self, t: float, rec: np.ndarray, x, u, ref: np.ndarray, ref_paper: np.ndarray, d_true, d_hat) -> None:
+    def add(self, t: float, rec: np.ndarray, x, u, ref: np.ndarray, ref_paper: np.ndarray,
+            d_true, d_hat) -> None:
         """One sample; ``rec`` (N,) bool: runs that record this sample."""
         pos_err = np.sqrt(sum((x[i] - ref[i]) ** 2 for i in range(3)))
         self.final_pos = np.where(rec, pos_err, self.final_pos)
@@ -102,7 +107,8 @@ class StreamingMetrics:
         self.max_u = np.where(rec, np.maximum(self.max_u, np.abs(u)), self.max_u)
         if t < self.from_s:
             return
-        add = lambda v: np.where(rec, v, 0.0)  # noqa: E731  (ended runs may hold NaN: never multiply)
+        # ended runs may hold NaN: never multiply
+        add = lambda v: np.where(rec, v, 0.0)  # noqa: E731
         self.count += add(1.0)
         self.sq_pos += add(pos_err ** 2)
         self.max_pos = np.where(rec, np.maximum(self.max_pos, pos_err), self.max_pos)
@@ -118,11 +124,15 @@ class StreamingMetrics:
         n = self.count[i]
         rms = (lambda s: _finite(math.sqrt(s[i] / n))) if n > 0 else (lambda s: None)
         return {
-            "rms_pos_error_m": rms(self.sq_pos), "rms_pos_error_vs_paper_m": rms(self.sq_paper),
+            "rms_pos_error_m": rms(self.sq_pos),
+            "rms_pos_error_vs_paper_m": rms(self.sq_paper),
             "max_pos_error_m": _finite(self.max_pos[i]) if n > 0 else None,
-            "final_pos_error_m": _finite(self.final_pos[i]), "rms_yaw_error_rad": rms(self.sq_yaw),
-            "max_abs_roll_rad": _finite(self.max_roll[i]), "max_abs_pitch_rad": _finite(self.max_pitch[i]),
-            "control_total_variation": {c: _finite(self.tv[k, i]) for k, c in enumerate(CHANNELS)},
+            "final_pos_error_m": _finite(self.final_pos[i]),
+            "rms_yaw_error_rad": rms(self.sq_yaw),
+            "max_abs_roll_rad": _finite(self.max_roll[i]),
+            "max_abs_pitch_rad": _finite(self.max_pitch[i]),
+            "control_total_variation": {c: _finite(self.tv[k, i])
+                                        for k, c in enumerate(CHANNELS)},
             "max_abs_control": {c: _finite(self.max_u[k, i]) for k, c in enumerate(CHANNELS)},
             "observer_rms_error": ({"dV": rms(self.sq_obs_v), "dOmega": rms(self.sq_obs_w)}
                                    if self.with_observer else None),
@@ -148,14 +158,18 @@ class BatchOutcome:
 
 def simulate_batch(cfgs: Sequence[RunConfig], record: bool = True,
                    progress: Callable[[int], None] | None = None) -> list:
-    """Run every configuration (without the wire round trip); returns, in input order, a :class:`RunResult` per run (``record=True``,
-    the time series as ``simulate`` gives them) or a :class:`BatchOutcome` (``record=False``: metrics only,
-    memory independent of the duration). ``progress(k)`` is called with the number of runs just finished."""
+    """Run every configuration (without the wire round trip).
+
+    Returns, in input order, a :class:`RunResult` per run (``record=True``, the time series as
+    ``simulate`` gives them) or a :class:`BatchOutcome` (``record=False``: metrics only, memory
+    independent of the duration). ``progress(k)`` is called with the number of runs just
+    finished.
+    """
     for c in cfgs:
         why = python_loop_only(c)
         if why is not None:
-            raise ValueError(f"simulate_batch runs the fault-free plant without actuator limits; for {why} "
-                             "use engines.simulate")
+            raise ValueError("simulate_batch runs the fault-free plant without actuator limits; "
+                             f"for {why} use engines.simulate")
     cfgs = [c.with_(wire_roundtrip=False) for c in cfgs]
     groups: dict[str, list[int]] = {}
     for i, c in enumerate(cfgs):
@@ -188,7 +202,8 @@ def _run_group(cfgs: list[RunConfig], record: bool, progress) -> list:
     X = np.repeat(x0[:, None], n_runs, axis=1)
     t_plant = plant0.t
     u_prev = [zeros] * 4
-    u_valid = [zeros] * 4          # what the plant applies: the last command that passed safety.command_problem
+    # what the plant applies: the last command that passed safety.command_problem
+    u_valid = [zeros] * 4
     c_state = controller.initial_state(zeros)
     o_state = observer.initial_state() if observer is not None else None
     active = np.ones(n_runs, dtype=bool)
@@ -199,7 +214,8 @@ def _run_group(cfgs: list[RunConfig], record: bool, progress) -> list:
     feas = cfg0.feasibility_check and cfg0.disturbance_enabled
     series = {k: [] for k in ("x", "u", "d_true", "d_hat", "virtual")} if record else None
     shared = {"t": [], "ref": [], "ref_paper": []}
-    stream = None if record else StreamingMetrics(n_runs, cfg0.metrics_from_s, observer is not None)
+    stream = (None if record
+              else StreamingMetrics(n_runs, cfg0.metrics_from_s, observer is not None))
     wall0 = time.perf_counter()
     with np.errstate(all="ignore"):   # runs that have ended keep being integrated, unrecorded
         for k in range(n):
@@ -214,11 +230,13 @@ def _run_group(cfgs: list[RunConfig], record: bool, progress) -> list:
                 d_hat, o_state = observer.update_columns(BATCH, cc.model, o_state, xs, u_valid)
             else:
                 d_hat = [zeros] * 6
-            u, c_state, flags, r1d, om1d = controller.compute_columns(BATCH, cc, c_state, xs, ref_in, d_hat, u_prev)
+            u, c_state, flags, r1d, om1d = controller.compute_columns(
+                BATCH, cc, c_state, xs, ref_in, d_hat, u_prev)
             # The controller's non-finite-input guard: hold the last command.
             bad_in = ~(np.isfinite(X).all(axis=0) & np.isfinite(np.array(d_hat)).all(axis=0))
             u = [np.where(bad_in, a, b) for a, b in zip(u_prev, u)]
-            for name, f in [("non_finite_input", bad_in)] + [(nm, np.asarray(f) & ~bad_in) for nm, f in flags]:
+            for name, f in ([("non_finite_input", bad_in)]
+                            + [(nm, np.asarray(f) & ~bad_in) for nm, f in flags]):
                 hit = np.flatnonzero(np.asarray(f) & active)
                 for i in hit:
                     sat[i][name] = sat[i].get(name, 0) + 1
@@ -243,9 +261,11 @@ def _run_group(cfgs: list[RunConfig], record: bool, progress) -> list:
                         progress(1)
             if not active.any():
                 break
-            # The plant refuses non-finite or out-of-range commands and keeps the last valid one.
+            # The plant refuses non-finite or out-of-range commands and keeps the last valid
+            # one.
             U = np.array(u)
-            refused = ~(np.isfinite(U).all(axis=0) & (np.abs(U) <= MAX_ABS_COMMAND_RAD).all(axis=0))
+            refused = ~(np.isfinite(U).all(axis=0)
+                        & (np.abs(U) <= MAX_ABS_COMMAND_RAD).all(axis=0))
             u_valid = [np.where(refused, a, b) for a, b in zip(u_valid, u)]
             if k < n - 1:
                 u_held = u_valid
@@ -264,18 +284,23 @@ def _run_group(cfgs: list[RunConfig], record: bool, progress) -> list:
         m = last_k[i] + 1
         if record:
             results.append(RunResult(
-                cfg, np.asarray(shared["t"][:m]), np.array([a[i] for a in series["x"][:m]]),
-                np.array([a[i] for a in series["u"][:m]]), np.array([a[i] for a in series["d_true"][:m]]),
-                np.array([a[i] for a in series["d_hat"][:m]]), np.asarray(shared["ref"][:m]),
-                np.asarray(shared["ref_paper"][:m]), np.array([a[i] for a in series["virtual"][:m]]),
+                cfg, np.asarray(shared["t"][:m]),
+                np.array([a[i] for a in series["x"][:m]]),
+                np.array([a[i] for a in series["u"][:m]]),
+                np.array([a[i] for a in series["d_true"][:m]]),
+                np.array([a[i] for a in series["d_hat"][:m]]),
+                np.asarray(shared["ref"][:m]), np.asarray(shared["ref_paper"][:m]),
+                np.array([a[i] for a in series["virtual"][:m]]),
                 reason, diverged, wall / n_runs, sat[i], engine="batch"))
         else:
-            results.append(BatchOutcome(cfg, reason, diverged, float(shared["t"][m - 1]), stream.result(i), sat[i]))
+            results.append(BatchOutcome(cfg, reason, diverged, float(shared["t"][m - 1]),
+                                        stream.result(i), sat[i]))
     return results
 
 
-def _maybe_ended(cfg: RunConfig, X: np.ndarray, ref: ReferenceSample, d_true, dist: BatchDisturbance, t: float,
-                 g: np.ndarray, feasibility: bool) -> np.ndarray:
+def _maybe_ended(cfg: RunConfig, X: np.ndarray, ref: ReferenceSample, d_true,
+                 dist: BatchDisturbance, t: float, g: np.ndarray,
+                 feasibility: bool) -> np.ndarray:
     """Runs for which :func:`run_result.end_condition` may fire at this sample (it decides)."""
     tilt = cfg.divergence_tilt_rad
     cand = ~np.isfinite(X).all(axis=0) | (np.abs(X[6]) > tilt) | (np.abs(X[7]) > tilt)
@@ -290,5 +315,6 @@ def _maybe_ended(cfg: RunConfig, X: np.ndarray, ref: ReferenceSample, d_true, di
         a = [ref.acc[0] - d_path[0], ref.acc[1] - d_path[1], ref.acc[2] - g - d_path[2]]
         n = np.sqrt(a[0] ** 2 + a[1] ** 2 + a[2] ** 2)
         # tilt > limit  <=>  -a_z/|a| < cos(limit); margin so that round-off never hides a case
-        cand |= (n == 0.0) | (-a[2] / np.where(n > 0, n, 1.0) < math.cos(cfg.feasibility_max_tilt_rad) + 1e-9)
+        cand |= (n == 0.0) | (-a[2] / np.where(n > 0, n, 1.0)
+                              < math.cos(cfg.feasibility_max_tilt_rad) + 1e-9)
     return cand

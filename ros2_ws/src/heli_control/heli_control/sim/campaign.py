@@ -46,17 +46,19 @@ from heli_msgs_py.params.param_file import ParameterError
 VARY = ("seed", "wind", "mass")
 WIND_RANGE = (0.5, 2.0)
 MASS_RANGE = (0.8, 1.2)
-COLUMNS = ("run", "controller", "seed", "wind_scale", "mass_factor", "end_reason", "diverged", "t_end_s",
-           "rms_pos_error_m", "max_pos_error_m", "final_pos_error_m", "rms_pos_error_vs_paper_m",
-           "rms_yaw_error_rad", "max_abs_roll_rad", "max_abs_pitch_rad",
-           "tv_col", "tv_lon", "tv_lat", "tv_ped", "observer_rms_dV", "observer_rms_dOmega")
+COLUMNS = ("run", "controller", "seed", "wind_scale", "mass_factor", "end_reason", "diverged",
+           "t_end_s", "rms_pos_error_m", "max_pos_error_m", "final_pos_error_m",
+           "rms_pos_error_vs_paper_m", "rms_yaw_error_rad", "max_abs_roll_rad",
+           "max_abs_pitch_rad", "tv_col", "tv_lon", "tv_lat", "tv_ped", "observer_rms_dV",
+           "observer_rms_dOmega")
 
 
 def draws(runs: int, vary: Sequence[str], campaign_seed: int = 0) -> list[dict]:
     """The per-run variations (the same for every controller)."""
     bad = set(vary) - set(VARY)
     if bad:
-        raise ParameterError(f"--vary: unknown {', '.join(sorted(bad))} (choose from {', '.join(VARY)})")
+        raise ParameterError(f"--vary: unknown {', '.join(sorted(bad))} "
+                             f"(choose from {', '.join(VARY)})")
     if runs < 1:
         raise ParameterError(f"--runs must be >= 1, got {runs}")
     rng = np.random.default_rng(campaign_seed)
@@ -70,13 +72,14 @@ def draws(runs: int, vary: Sequence[str], campaign_seed: int = 0) -> list[dict]:
 def _configs(base: RunConfig, controller: str, rows: list[dict]) -> list[RunConfig]:
     nominal = base.plant_params
     return [base.with_(controller=controller, seed=r["seed"], wind_scale=r["wind_scale"],
-                       plant_params=nominal.with_mass_factor(r["mass_factor"]), model_params=nominal)
+                       plant_params=nominal.with_mass_factor(r["mass_factor"]),
+                       model_params=nominal)
             for r in rows]
 
 
-#: From this many runs per chunk the vectorised batch beats the compiled loop run by run (measured, one
-#: core, 5 s DOBC slalom at 1 kHz without the wire: batch 0.069 / 0.023 / 0.013 s per run at N = 50 / 200 /
-#: 500, compiled 0.016 s per run); the results are the same.
+#: From this many runs per chunk the vectorised batch beats the compiled loop run by run
+#: (measured, one core, 5 s DOBC slalom at 1 kHz without the wire: batch 0.069 / 0.023 /
+#: 0.013 s per run at N = 50 / 200 / 500, compiled 0.016 s per run); the results are the same.
 MIN_BATCH = 400
 ENGINES = ("auto", "batch", "compiled")
 
@@ -97,16 +100,20 @@ def _outcomes(cfgs: list[RunConfig], engine: str = "auto"):
         yield res.end_reason, res.diverged, float(res.t[-1]), m
 
 
-def run_chunk(base: RunConfig, controller: str, rows: list[dict], engine: str = "auto") -> list[dict]:
-    """One chunk: the table rows of ``rows`` flown by ``controller`` (a worker's job), on ``engine``."""
+def run_chunk(base: RunConfig, controller: str, rows: list[dict],
+              engine: str = "auto") -> list[dict]:
+    """One chunk: the table rows of ``rows`` flown by ``controller`` (a worker's job), on
+    ``engine``."""
     _check_engine(engine)
     out = []
-    for r, (end_reason, diverged, t_end, m) in zip(rows, _outcomes(_configs(base, controller, rows), engine)):
+    for r, (end_reason, diverged, t_end, m) in zip(
+            rows, _outcomes(_configs(base, controller, rows), engine)):
         tv, obs = m["control_total_variation"], m["observer_rms_error"] or {}
         out.append({**r, **{k: m[k] for k in COLUMNS if k in m}, "controller": controller,
                     "end_reason": end_reason, "diverged": diverged, "t_end_s": t_end,
                     **{f"tv_{c}": tv[c] for c in ("col", "lon", "lat", "ped")},
-                    "observer_rms_dV": obs.get("dV"), "observer_rms_dOmega": obs.get("dOmega")})
+                    "observer_rms_dV": obs.get("dV"),
+                    "observer_rms_dOmega": obs.get("dOmega")})
     return out
 
 
@@ -122,7 +129,8 @@ class _Bar:
         self.bar = None
         if enabled:
             from tqdm import tqdm
-            self.bar = tqdm(total=total, unit="run", desc="campaign", file=sys.stderr, smoothing=0.0)
+            self.bar = tqdm(total=total, unit="run", desc="campaign", file=sys.stderr,
+                            smoothing=0.0)
 
     def update(self, n: int) -> None:
         if self.bar is not None:
@@ -133,21 +141,24 @@ class _Bar:
             self.bar.close()
 
 
-def run_campaign(runs: int, controllers: Sequence[str] = CONTROLLERS, vary: Sequence[str] = VARY,
-                 duration_s: float = 25.0, control_rate_hz: float = 1000.0, workers: int | None = None,
-                 scheduler: str | None = None, out: str | Path | None = None, campaign_seed: int = 0,
-                 chunks_per_worker: int = 2, progress: bool = True, base: RunConfig | None = None,
-                 engine: str = "auto") -> list[dict]:
+def run_campaign(runs: int, controllers: Sequence[str] = CONTROLLERS,
+                 vary: Sequence[str] = VARY, duration_s: float = 25.0,
+                 control_rate_hz: float = 1000.0, workers: int | None = None,
+                 scheduler: str | None = None, out: str | Path | None = None,
+                 campaign_seed: int = 0, chunks_per_worker: int = 2, progress: bool = True,
+                 base: RunConfig | None = None, engine: str = "auto") -> list[dict]:
     """Run the campaign and return the results table (one dict per run, keys :data:`COLUMNS`).
 
-    ``workers``: processes on this machine (default: all cores); ``scheduler``: a Dask distributed
-    scheduler address (``tcp://host:8786``) to run the chunks on instead. With ``out``, writes
+    ``workers``: processes on this machine (default: all cores); ``scheduler``: a Dask
+    distributed scheduler address (``tcp://host:8786``) to run the chunks on instead. With
+    ``out``, writes
     results.csv, summary.json and errors.png there. ``engine``: see the module docstring.
     """
     _check_engine(engine)
     for c in controllers:
         if c not in CONTROLLERS:
-            raise ParameterError(f"--controller: unknown '{c}' (choose from {', '.join(CONTROLLERS)})")
+            raise ParameterError(f"--controller: unknown '{c}' "
+                                 f"(choose from {', '.join(CONTROLLERS)})")
     base = base or RunConfig.from_files(duration_s=duration_s, control_rate_hz=control_rate_hz)
     rows = draws(runs, vary, campaign_seed)
     workers = workers or os.cpu_count() or 1
@@ -160,7 +171,8 @@ def run_campaign(runs: int, controllers: Sequence[str] = CONTROLLERS, vary: Sequ
             from dask.distributed import Client
             from dask.distributed import as_completed as dask_completed
             with Client(scheduler) as client:
-                futures = [client.submit(run_chunk, base, c, ch, engine, pure=False) for c, ch in jobs]
+                futures = [client.submit(run_chunk, base, c, ch, engine, pure=False)
+                           for c, ch in jobs]
                 for fut in dask_completed(futures):
                     res = fut.result()
                     table += res
@@ -182,11 +194,12 @@ def run_campaign(runs: int, controllers: Sequence[str] = CONTROLLERS, vary: Sequ
     wall = time.perf_counter() - wall0
     table.sort(key=lambda r: (controllers.index(r["controller"]), r["run"]))
     if out is not None:
-        write_outputs(table, Path(out), {"runs": runs, "controllers": list(controllers), "vary": list(vary),
-                                         "duration_s": base.duration_s, "control_rate_hz": base.control_rate_hz,
-                                         "workers": workers, "scheduler": scheduler, "engine": engine,
-                                         "wall_time_s": wall,
-                                         "runs_per_s": len(table) / wall if wall > 0 else None})
+        write_outputs(table, Path(out), {
+            "runs": runs, "controllers": list(controllers), "vary": list(vary),
+            "duration_s": base.duration_s, "control_rate_hz": base.control_rate_hz,
+            "workers": workers, "scheduler": scheduler, "engine": engine,
+            "wall_time_s": wall,
+            "runs_per_s": len(table) / wall if wall > 0 else None})
     return table
 
 
@@ -195,13 +208,15 @@ def summary(table: list[dict]) -> dict[str, Any]:
     out = {}
     for c in sorted({r["controller"] for r in table}):
         rows = [r for r in table if r["controller"] == c]
-        rms = np.array([r["rms_pos_error_m"] for r in rows if r["rms_pos_error_m"] is not None], dtype=float)
+        rms = np.array([r["rms_pos_error_m"] for r in rows if r["rms_pos_error_m"] is not None],
+                       dtype=float)
         out[c] = {"runs": len(rows),
                   "completed": sum(r["end_reason"] == "completed" for r in rows),
                   "diverged": sum(bool(r["diverged"]) for r in rows),
                   "infeasible": sum(r["end_reason"].startswith("infeasible") for r in rows),
-                  "rms_pos_error_m": ({f"p{q}": float(np.percentile(rms, q)) for q in (5, 50, 95)}
-                                      | {"mean": float(rms.mean())}) if rms.size else None}
+                  "rms_pos_error_m": (
+                      ({f"p{q}": float(np.percentile(rms, q)) for q in (5, 50, 95)}
+                       | {"mean": float(rms.mean())}) if rms.size else None)}
     return out
 
 
@@ -212,12 +227,14 @@ def write_outputs(table: list[dict], out: Path, meta: dict) -> None:
         w.writeheader()
         for r in table:
             w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in COLUMNS})
-    (out / "summary.json").write_text(json.dumps({**meta, "summary": summary(table)}, indent=1) + "\n")
+    (out / "summary.json").write_text(
+        json.dumps({**meta, "summary": summary(table)}, indent=1) + "\n")
     plot_summary(table, out / "errors.png")
 
 
 def plot_summary(table: list[dict], path: Path) -> None:
-    """Position RMS histograms per controller, DOBC vs BSMC run by run, and control total variation."""
+    """Position RMS histograms per controller, DOBC vs BSMC run by run, and control total
+    variation."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -225,20 +242,24 @@ def plot_summary(table: list[dict], path: Path) -> None:
     ctrls = sorted({r["controller"] for r in table})
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     for c in ctrls:
-        v = [r["rms_pos_error_m"] for r in table if r["controller"] == c and r["rms_pos_error_m"] is not None]
+        v = [r["rms_pos_error_m"] for r in table
+             if r["controller"] == c and r["rms_pos_error_m"] is not None]
         axes[0].hist(v, bins=40, alpha=0.6, label=f"{c.upper()} (n={len(v)})")
-    axes[0].set(xlabel="position RMS error (m), t >= 5 s", ylabel="runs", title="Error distributions")
+    axes[0].set(xlabel="position RMS error (m), t >= 5 s", ylabel="runs",
+                title="Error distributions")
     axes[0].legend()
     by = {c: {r["run"]: r for r in table if r["controller"] == c} for c in ctrls}
     if {"dobc", "bsmc"} <= set(ctrls):
-        common = [i for i in by["dobc"] if i in by["bsmc"] and by["dobc"][i]["rms_pos_error_m"] is not None
+        common = [i for i in by["dobc"]
+                  if i in by["bsmc"] and by["dobc"][i]["rms_pos_error_m"] is not None
                   and by["bsmc"][i]["rms_pos_error_m"] is not None]
         d = [by["dobc"][i]["rms_pos_error_m"] for i in common]
         b = [by["bsmc"][i]["rms_pos_error_m"] for i in common]
         axes[1].scatter(b, d, s=6)
         hi = max(d + b) if common else 1.0
         axes[1].plot([0, hi], [0, hi], "k--", lw=0.8)
-        axes[1].set(xlabel="BSMC position RMS (m)", ylabel="DOBC position RMS (m)", title="DOBC vs BSMC, same draw")
+        axes[1].set(xlabel="BSMC position RMS (m)", ylabel="DOBC position RMS (m)",
+                    title="DOBC vs BSMC, same draw")
     else:
         axes[1].set_axis_off()
     chans = ("col", "lon", "lat", "ped")
@@ -247,7 +268,8 @@ def plot_summary(table: list[dict], path: Path) -> None:
                              for r in table if r["controller"] == c]) for ch in chans]
         axes[2].bar(np.arange(4) + 0.4 * k, med, width=0.4, label=c.upper())
     axes[2].set_xticks(np.arange(4) + 0.2, chans)
-    axes[2].set(yscale="log", ylabel="median total variation (rad)", title="Control activity (chattering)")
+    axes[2].set(yscale="log", ylabel="median total variation (rad)",
+                title="Control activity (chattering)")
     axes[2].legend()
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -36,7 +36,8 @@ from heli_sim.physics.safety import command_problem
 
 def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
                     progress: Callable[[float], None] | None = None) -> RunResult:
-    """The offline loop in Python (:func:`simulate` with ``engine="python"``)."""
+    """The offline loop in Python (:func:`heli_control.sim.engines.simulate` with
+    ``engine="python"``)."""
     parts = cfg.build()
     plant: HelicopterPlant = parts.plant
     observer: DisturbanceObserver | None = parts.observer

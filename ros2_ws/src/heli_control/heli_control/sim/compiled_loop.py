@@ -1,7 +1,8 @@
-"""The offline closed loop compiled: one run at native speed, the same equations and the same bits.
+"""The offline closed loop compiled: one run at native speed, the same equations and bits.
 
-:func:`simulate_compiled` runs what :func:`heli_control.sim.engines.simulate`
-runs, in the same order, with the loop itself in machine code:
+:func:`simulate_compiled` runs what the Python loop
+:func:`heli_control.sim.closed_loop.simulate_python` runs, in the same order,
+with the loop itself in machine code:
 
 * the observer (31)-(32), the DOBC/BSMC step (40)-(89) and the plant's
   right-hand side (12)-(15) are the core's own column functions
@@ -10,8 +11,8 @@ runs, in the same order, with the loop itself in machine code:
   :func:`heli_sim.physics.model.derivative_columns`), traced into straight-line
   programs by :mod:`heli_sim.numerics.column_compiler`;
 * the loop below (:func:`run_steps`) and its RK4 (:func:`rk4_held`) are the
-  closed loop's and :mod:`heli_sim.numerics.integrator`'s, written on arrays; numba
-  compiles them together with the traced programs in one cached module;
+  closed loop's and :mod:`heli_sim.numerics.integrator`'s, written on arrays;
+  numba compiles them together with the traced programs in one cached module;
 * the disturbance d = Δx + d_wind is :class:`CompoundedDisturbance`'s
   expression (numba's ``np.dot`` calls the same BLAS gemv as numpy's ``@``);
 * the reference and the paper's reference are sampled by the trajectory
@@ -20,8 +21,8 @@ runs, in the same order, with the loop itself in machine code:
   the loop stops at every sample where it may fire (the checks of
   :func:`heli_control.sim.batch._maybe_ended`) and resumes if it does not;
 * with ``wire_roundtrip`` (the default) the observer and controller see the
-  state and reference through :mod:`heli_msgs_py.wire.frames`' conversions, those
-  functions compiled from their own source.
+  state and reference through :mod:`heli_msgs_py.wire.frames`' conversions,
+  those functions compiled from their own source.
 
 A run equals ``closed_loop.simulate_python(cfg)`` to the last bit (the tests).
 Faults and the plant's actuator limits are not compiled: such a run raises
@@ -29,7 +30,8 @@ here, and ``engines.simulate`` (engine "auto") runs it in Python. Gains,
 rates and coefficients are run-time inputs, so there is one module per
 controller structure; the first run on a machine compiles it (about 16 s
 for the DOBC, 9 s for the BSMC here), later processes load it from the cache
-(:func:`heli_sim.numerics.column_compiler.kernel_cache_dir`) in under a second.
+(:func:`heli_sim.numerics.column_compiler.kernel_cache_dir`) in under a
+second.
 """
 
 from __future__ import annotations
@@ -69,7 +71,8 @@ DONE, MAY_END = 0, 1
 
 def _traced(name: str):
     def placeholder(*args):
-        raise RuntimeError(f"{name} is a traced program: it exists in the module compiled_loop.build generates")
+        raise RuntimeError(f"{name} is a traced program: it exists in the module "
+                           "compiled_loop.build generates")
     return placeholder
 
 
@@ -79,14 +82,16 @@ plant_rhs = _traced("plant_rhs")
 
 
 def disturbance(t, x, delta, us, ws, amp, omega):
-    """d(t, x) = us·Δx + ws·d_wind(t), CompoundedDisturbance.__call__'s expression; ``amp`` is None when off."""
+    """d(t, x) = us·Δx + ws·d_wind(t), CompoundedDisturbance.__call__'s expression; ``amp`` is
+    None when off."""
     if amp is None:
         return np.zeros(6)
     return us * np.dot(delta, x) + ws * (amp * math.sin(omega * t))
 
 
 def plant_f(t, x, u, p, delta, us, ws, amp, omega):
-    """ẋ of (12)-(15) with d(t, x) inside, as HelicopterPlant.rhs; ``p``: the plant's coefficients."""
+    """ẋ of (12)-(15) with d(t, x) inside, as HelicopterPlant.rhs; ``p``: the plant's
+    coefficients."""
     d = disturbance(t, x, delta, us, ws, amp, omega)
     out = np.empty(12)
     plant_rhs(p, x, u, d, out)
@@ -107,17 +112,19 @@ def rk4_held(t0, x, u, period_s, substeps, p, delta, us, ws, amp, omega):
     return x, t
 
 
-def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_prev, o_state, c_state, scal,
-              p_ctrl, p_obs, p_plant, wire, ref_tab, delta, us, ws, amp, omega, has_observer, limits, feas, g, feas_cos,
+def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_prev, o_state,
+              c_state, scal, p_ctrl, p_obs, p_plant, wire, ref_tab, delta, us, ws, amp, omega,
+              has_observer, limits, feas, g, feas_cos,
               out_x, out_u, out_d, out_dhat, out_virt, flag_counts):
-    """Samples k0 .. k_stop-1 of engines.simulate's loop; returns (status, k).
+    """Samples k0 .. k_stop-1 of closed_loop.simulate_python's loop; returns (status, k).
 
     ``resume``: sample k0's control part was done by the previous call (it stopped
     there with MAY_END and end_condition said no): only its plant step is left.
-    ``limits`` = [tilt, position error, speed, distance] of end_condition; ``wire``: observer and
-    controller see the state and reference through the ROS frame conversions (heli_msgs_py.wire.frames).
+    ``limits`` = [tilt, position error, speed, distance] of end_condition; ``wire``:
+    observer and controller see the state and reference through the ROS frame
+    conversions (heli_msgs_py.wire.frames).
     """
-    n_flags = flag_counts.shape[0] - 1          # the last entry counts non_finite_input
+    n_flags = flag_counts.shape[0] - 1  # the last entry counts non_finite_input
     d_hat = np.zeros(6)
     flags = np.zeros(max(n_flags, 1))
     virt = np.zeros(4)
@@ -147,7 +154,8 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
                 if k == 0:
                     controller_first(p_ctrl, x_in, ref_in, d_hat, u_prev, u, c_state, flags, virt)
                 else:
-                    controller_next(p_ctrl, c_state, x_in, ref_in, d_hat, u_prev, u, c_state, flags, virt)
+                    controller_next(p_ctrl, c_state, x_in, ref_in, d_hat, u_prev, u, c_state,
+                                    flags, virt)
                 for i in range(n_flags):
                     if flags[i] != 0.0:
                         flag_counts[i] += 1
@@ -160,7 +168,8 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
             out_u[k] = u
             out_dhat[k] = d_hat
             out_virt[k] = virt
-            # run_result.end_condition may fire here (batch._maybe_ended's checks): let it decide
+            # run_result.end_condition may fire here (batch._maybe_ended's checks): let it
+            # decide
             may = not finite or abs(x[6]) > limits[0] or abs(x[7]) > limits[0]
             for i in range(12):
                 may = may or not math.isfinite(x[i])
@@ -186,19 +195,23 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
         else:
             scal[REJECTED] += 1.0
         if k < n - 1:
-            x_new, t_new = rk4_held(scal[T_PLANT], x, u_valid, h, substeps, p_plant, delta, us, ws, amp, omega)
+            x_new, t_new = rk4_held(scal[T_PLANT], x, u_valid, h, substeps, p_plant, delta,
+                                    us, ws, amp, omega)
             x[:] = x_new
             scal[T_PLANT] = t_new
     return DONE, k_stop
 
 
 LOOP_FUNCTIONS = (disturbance, plant_f, rk4_held, run_steps)
-#: The ROS wire conversions the loop calls, heli_msgs_py.wire.frames' own functions (copied into the module).
-FRAME_FUNCTIONS = ("ned_to_enu", "frd_to_flu", "euler_zyx_to_matrix", "matrix_to_euler_zyx", "matrix_to_quaternion",
-                   "quaternion_to_matrix", "enu_quaternion_to_attitude_ned", "state_to_wire", "wire_to_state",
-                   "state_through_wire", "yaw_ned_to_enu", "yaw_quaternion", "quaternion_yaw", "reference_to_wire",
-                   "wire_to_reference", "reference_through_wire")
-FRAME_ALIASES = {"enu_to_ned": "ned_to_enu", "flu_to_frd": "frd_to_flu", "yaw_enu_to_ned": "yaw_ned_to_enu"}
+#: The ROS wire conversions the loop calls, heli_msgs_py.wire.frames' own functions (copied
+#: into the module).
+FRAME_FUNCTIONS = ("ned_to_enu", "frd_to_flu", "euler_zyx_to_matrix", "matrix_to_euler_zyx",
+                   "matrix_to_quaternion", "quaternion_to_matrix",
+                   "enu_quaternion_to_attitude_ned", "state_to_wire", "wire_to_state",
+                   "state_through_wire", "yaw_ned_to_enu", "yaw_quaternion", "quaternion_yaw",
+                   "reference_to_wire", "wire_to_reference", "reference_through_wire")
+FRAME_ALIASES = {"enu_to_ned": "ned_to_enu", "flu_to_frd": "frd_to_flu",
+                 "yaw_enu_to_ned": "yaw_ned_to_enu"}
 
 
 def _frames_source() -> list[str]:
@@ -219,11 +232,13 @@ LOOP_CONSTANTS = {"T_PLANT": T_PLANT, "REJECTED": REJECTED, "DONE": DONE, "MAY_E
 # use: a module depends only on the structure of the controller (law types, which
 # guards exist), so it is compiled once per machine and serves every gain, rate and
 # mass. A number left out of these lists would be traced as a constant: still
-# right (the module's text, and so its name, would hold the value), only compiled again.
+# right (the module's text, and so its name, would hold the value), only compiled
+# again.
 
 LAW_PARAMETERS = {"SuperTwistingLaw": ("lam", "alpha", "k_lin"), "SignLaw": ("k", "k_lin")}
-CONTROLLER_PARAMETERS = ("h", "k_z", "k_psi", "k_p1", "k_v1", "k_r1", "guards.max_abs_tilt_rad",
-                         "guards.min_abs_r33", "guards.min_abs_thrust_m_s2", "corrections.cross_term_scale",
+CONTROLLER_PARAMETERS = ("h", "k_z", "k_psi", "k_p1", "k_v1", "k_r1",
+                         "guards.max_abs_tilt_rad", "guards.min_abs_r33",
+                         "guards.min_abs_thrust_m_s2", "corrections.cross_term_scale",
                          "diff_r1d.k1", "diff_r1d.k2", "diff_omega1d.k1", "diff_omega1d.k2")
 OBSERVER_PARAMETERS = ("h", "obs_v.lam", "obs_v.alpha", "obs_omega.lam", "obs_omega.alpha")
 
@@ -260,14 +275,16 @@ class _Listed(list):
 
 
 def with_symbols(obj, paths, symbols):
-    """A deep copy of ``obj`` with the numbers at ``paths`` replaced by ``symbols`` (in order)."""
+    """A deep copy of ``obj`` with the numbers at ``paths`` replaced by ``symbols`` (in
+    order)."""
     import copy
     c = copy.deepcopy(obj)
     it = iter(symbols)
     for path in paths:
         owner, name = _owner(c, path)
         v = getattr(owner, name)
-        setattr(owner, name, _Listed(next(it) for _ in v.tolist()) if isinstance(v, np.ndarray) else next(it))
+        setattr(owner, name,
+                _Listed(next(it) for _ in v.tolist()) if isinstance(v, np.ndarray) else next(it))
     return c
 
 
@@ -293,13 +310,16 @@ def _zeros_like(template):
 
 
 def build(cfg: RunConfig, jit: bool = True) -> CompiledLoop:
-    """The compiled loop of ``cfg``'s controller, observer and plant (cached per process and on disk)."""
-    key = repr((cfg.controller, cfg.variant, cfg.control_period_ns, cfg.dobc_gains, cfg.bsmc_gains,
-                cfg.active_corrections, cfg.actuator_limit_rad, cfg.divergence_tilt_rad,
-                cfg.model_params or cfg.plant_params, cfg.plant_params, jit))
+    """The compiled loop of ``cfg``'s controller, observer and plant (cached per process and on
+    disk)."""
+    key = repr((cfg.controller, cfg.variant, cfg.control_period_ns, cfg.dobc_gains,
+                cfg.bsmc_gains, cfg.active_corrections, cfg.actuator_limit_rad,
+                cfg.divergence_tilt_rad, cfg.model_params or cfg.plant_params, cfg.plant_params,
+                jit))
     if key in _CACHE:
         return _CACHE[key]
-    trace, flatten, rebuild = column_compiler.trace, column_compiler.flatten, column_compiler.rebuild
+    trace, flatten, rebuild = (column_compiler.trace, column_compiler.flatten,
+                               column_compiler.rebuild)
     controller, observer = cfg.build_controller(), cfg.build_observer()
     plant = cfg.plant_config().build()
     x12, r12, d6, u4 = [0.0] * 12, [0.0] * 12, [0.0] * 6, [0.0] * 4
@@ -315,15 +335,17 @@ def build(cfg: RunConfig, jit: bool = True) -> CompiledLoop:
         ctrl = with_symbols(controller, c_paths, p[:n_c])
         coeff = rebuild(c_coeff, p[n_c:])[0]
         state = ctrl.initial_state(0.0) if state is None else state
-        u, state2, flags, r1d, om1d = ctrl.compute_columns(xp, coeff, state, list(x), list(ref), list(d_hat),
-                                                           list(u_prev))
+        u, state2, flags, r1d, om1d = ctrl.compute_columns(xp, coeff, state, list(x), list(ref),
+                                                           list(d_hat), list(u_prev))
         names[:] = [nm for nm, _ in flags]
         return u, state2, [f for _, f in flags], [*r1d, *om1d]
 
-    c_first = trace(lambda xp, p, x, ref, d_hat, u_prev: c_step(xp, p, None, x, ref, d_hat, u_prev),
-                    (p_controller, x12, r12, d6, u4), "controller_first", flag_results=(2,))
+    c_first = trace(
+        lambda xp, p, x, ref, d_hat, u_prev: c_step(xp, p, None, x, ref, d_hat, u_prev),
+        (p_controller, x12, r12, d6, u4), "controller_first", flag_results=(2,))
     c_state0 = _zeros_like(c_first.result_templates[1])
-    c_next = trace(c_step, (p_controller, c_state0, x12, r12, d6, u4), "controller_next", flag_results=(2,))
+    c_next = trace(c_step, (p_controller, c_state0, x12, r12, d6, u4), "controller_next",
+                   flag_results=(2,))
     sources = [c_first.source, c_next.source]
 
     # observer (31)-(32): p = [h, gains..., ModelCoefficients...]
@@ -336,11 +358,13 @@ def build(cfg: RunConfig, jit: bool = True) -> CompiledLoop:
 
         def o_step(xp, p, state, x, u_prev):
             obs = with_symbols(observer, OBSERVER_PARAMETERS, p[:n_o])
-            return obs.update_columns(xp, rebuild(o_coeff, p[n_o:])[0], state, list(x), list(u_prev))
+            return obs.update_columns(xp, rebuild(o_coeff, p[n_o:])[0], state, list(x),
+                                      list(u_prev))
 
-        o_first = trace(lambda xp, p, x, u_prev: o_step(xp, p, None, x, u_prev), (p_observer, x12, u4),
-                        "observer_first")
-        o_next = trace(o_step, (p_observer, _zeros_like(o_first.result_templates[1]), x12, u4), "observer_next")
+        o_first = trace(lambda xp, p, x, u_prev: o_step(xp, p, None, x, u_prev),
+                        (p_observer, x12, u4), "observer_first")
+        o_next = trace(o_step, (p_observer, _zeros_like(o_first.result_templates[1]), x12, u4),
+                       "observer_next")
         sources += [o_first.source, o_next.source]
         o_size = o_first.result_sizes[1]
     else:   # BSMC: d̂ = 0; the loop never calls these
@@ -352,13 +376,15 @@ def build(cfg: RunConfig, jit: bool = True) -> CompiledLoop:
     p_plant = flatten(p_coeff)
 
     def rhs(xp, p, x, u, d):
-        return (list(derivative_columns(xp, rebuild(p_coeff, p)[0], list(x), list(u), list(d))),)
+        return (list(derivative_columns(xp, rebuild(p_coeff, p)[0], list(x), list(u),
+                                        list(d))),)
 
     sources.append(trace(rhs, (p_plant, x12, u4, d6), "plant_rhs").source)
     sources.append("\n".join(f"{k} = {v!r}" for k, v in LOOP_CONSTANTS.items()) + "\n")
     sources += [inspect.getsource(f) for f in LOOP_FUNCTIONS] + _frames_source()
-    jit_names = ["controller_first", "controller_next", "observer_first", "observer_next", "plant_rhs",
-                 *(f.__name__ for f in LOOP_FUNCTIONS), *FRAME_FUNCTIONS, *FRAME_ALIASES]
+    jit_names = ["controller_first", "controller_next", "observer_first", "observer_next",
+                 "plant_rhs", *(f.__name__ for f in LOOP_FUNCTIONS), *FRAME_FUNCTIONS,
+                 *FRAME_ALIASES]
     module = column_compiler.load_module(cfg.controller, sources, jit_names, jit=jit)
     out = CompiledLoop(module, list(names), o_size, c_first.result_sizes[1], observer is not None,
                        np.array(p_controller), np.array(p_observer), np.array(p_plant))
@@ -366,16 +392,18 @@ def build(cfg: RunConfig, jit: bool = True) -> CompiledLoop:
     return out
 
 
-def simulate_compiled(cfg: RunConfig, trajectory=None, progress: Callable[[float], None] | None = None,
+def simulate_compiled(cfg: RunConfig, trajectory=None,
+                      progress: Callable[[float], None] | None = None,
                       jit: bool = True) -> RunResult:
-    """``engines.simulate(cfg)``, compiled; the same RunResult, the same bits.
+    """``closed_loop.simulate_python(cfg)``, compiled; the same RunResult, the same bits.
 
-    ``jit=False`` runs the generated module uncompiled (slow; for tests of the generator itself).
+    ``jit=False`` runs the generated module uncompiled (slow; for tests of the generator
+    itself).
     """
     why = python_loop_only(cfg)
     if why is not None:
-        raise ValueError(f"the compiled loop runs the fault-free plant without actuator limits; for {why} "
-                         "use engines.simulate")
+        raise ValueError("the compiled loop runs the fault-free plant without actuator limits; "
+                         f"for {why} use engines.simulate")
     loop = build(cfg, jit)
     m = loop.module
     wall0 = time.perf_counter()
@@ -383,11 +411,13 @@ def simulate_compiled(cfg: RunConfig, trajectory=None, progress: Callable[[float
     plant = pcfg.build()
     dist = plant.disturbance
     # The corrected reference starts at the state as the trajectory node decodes it.
-    traj = trajectory or cfg.trajectory(frames.state_through_wire(plant.x) if cfg.wire_roundtrip else plant.x)
+    traj = trajectory or cfg.trajectory(frames.state_through_wire(plant.x)
+                                        if cfg.wire_roundtrip else plant.x)
     paper = cfg.paper_trajectory()
     period_ns, h = cfg.control_period_ns, cfg.control_period_s
     n = int(round(cfg.duration_s * 1e9 / period_ns)) + 1
-    ts = (np.arange(n, dtype=np.int64) * period_ns) * 1e-9     # the stamps as engines.simulate forms them
+    # the stamps as closed_loop.simulate_python forms them
+    ts = (np.arange(n, dtype=np.int64) * period_ns) * 1e-9
     ref_tab = traj.sample_array(ts)
     paper_tab = paper.sample_array(ts)
     delta = np.ascontiguousarray(dist.delta, dtype=float)
@@ -409,35 +439,40 @@ def simulate_compiled(cfg: RunConfig, trajectory=None, progress: Callable[[float
     feas_cos = math.cos(cfg.feasibility_max_tilt_rad)
 
     def steps(k0: int, k_stop: int, resume: bool):
-        return m.run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_prev, o_state, c_state,
-                           scal, loop.p_controller, loop.p_observer, loop.p_plant, cfg.wire_roundtrip, ref_tab, delta,
-                           us, ws, amp, WIND_OMEGA_RAD_S, loop.has_observer, limits, feas, g, feas_cos, out_x, out_u,
-                           out_d, out_dhat, out_virt, flag_counts)
+        return m.run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_prev,
+                           o_state, c_state, scal, loop.p_controller, loop.p_observer,
+                           loop.p_plant, cfg.wire_roundtrip, ref_tab, delta, us, ws, amp,
+                           WIND_OMEGA_RAD_S, loop.has_observer, limits, feas, g, feas_cos,
+                           out_x, out_u, out_d, out_dhat, out_virt, flag_counts)
 
-    # No step: numba compiles the loop for these argument types, or loads it from its cache, here
-    # (seconds the first time), so that the run's wall time is the run's.
+    # No step: numba compiles the loop for these argument types, or loads it from its cache,
+    # here (seconds the first time), so that the run's wall time is the run's.
     t_load = time.perf_counter()
     steps(0, 0, False)
     load_s = time.perf_counter() - t_load
     end_reason, diverged, k_end = "completed", False, n - 1
     k, resume = 0, False
     while k < n:
-        # with progress: stop after each sample k % every == 0, where engines.simulate reports
+        # with progress: stop after each sample k % every == 0, where
+        # closed_loop.simulate_python reports
         k_stop = min(n, -(-k // every) * every + 1) if progress is not None else n
         status, k = steps(k, k_stop, resume)
         resume = False
         if status == MAY_END:
-            why = end_condition(cfg, float(ts[k]), out_x[k].copy(), ReferenceSample.from_array(ts[k], ref_tab[k]), dist)
+            why = end_condition(cfg, float(ts[k]), out_x[k].copy(),
+                                ReferenceSample.from_array(ts[k], ref_tab[k]), dist)
             if why is not None:
                 (end_reason, diverged), k_end = why, k
                 break
-            resume = True      # the control part of sample k is done; its plant step is not
+            resume = True  # the control part of sample k is done; its plant step is not
             continue
         if progress is not None and (k - 1) % every == 0:
             progress(float(ts[k - 1]))
     m_ = k_end + 1
     wall = time.perf_counter() - wall0 - load_s
-    sat = {name: int(c) for name, c in zip([*loop.flag_names, "non_finite_input"], flag_counts) if c}
-    return RunResult(cfg, ts[:m_].copy(), out_x[:m_], out_u[:m_], out_d[:m_], out_dhat[:m_], ref_tab[:m_],
-                     paper_tab[:m_], out_virt[:m_], end_reason, diverged, wall, sat,
-                     fault_counts(FaultInjector(cfg.faults, h), {}, int(scal[REJECTED])), engine="compiled")
+    sat = {name: int(c)
+           for name, c in zip([*loop.flag_names, "non_finite_input"], flag_counts) if c}
+    return RunResult(cfg, ts[:m_].copy(), out_x[:m_], out_u[:m_], out_d[:m_], out_dhat[:m_],
+                     ref_tab[:m_], paper_tab[:m_], out_virt[:m_], end_reason, diverged, wall, sat,
+                     fault_counts(FaultInjector(cfg.faults, h), {}, int(scal[REJECTED])),
+                     engine="compiled")

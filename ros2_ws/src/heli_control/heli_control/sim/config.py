@@ -1,4 +1,4 @@
-"""Run configuration: Table 1, Table 2, variant and scenario, read from the ROS parameter YAML files.
+"""Run configuration: Table 1, Table 2, variant and scenario, read from the ROS parameter files.
 
 Default files (installed under each package's ``share/<pkg>/config``):
 
@@ -6,9 +6,11 @@ Default files (installed under each package's ``share/<pkg>/config``):
 * ``heli_sim/config/helicopter.yaml`` — ``helicopter.*`` (Table 1), ``plant.*``,
   ``disturbance.*``, ``initial_state.*``;
 * ``heli_control/config/controller.yaml`` — ``controller.*``, ``dobc.*`` (Table 2),
-  ``bsmc.*``, ``corrections.*``, ``reference.*``, ``safety.*``.
+  ``bsmc.*``, ``corrections.*``, ``reference.*``, ``safety.*``, ``setpoints.*``.
 
-Every value is checked; a bad one raises :class:`ParameterError` naming it.
+The list of files is heli_msgs_py.params.stack_files.STACK_FILES; the defaults of
+:class:`RunConfig` are these files' values. Every value is checked; a bad one raises
+:class:`ParameterError` naming it.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, replace
 import math
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
@@ -32,90 +34,106 @@ from heli_msgs_py.params.param_file import (
     as_bool,
     as_choice,
     as_float,
-    as_int,
     as_vector,
-    config_dir,
     merge_parameter_files,
 )
+from heli_msgs_py.params.ranges import Range
+from heli_msgs_py.params.stack_files import stack_file_paths, yaml_defaults
 from heli_msgs_py.params.timing import TimingConfig
 from heli_sim.numerics.integrator import HelicopterPlant
 from heli_sim.physics.faults import FaultConfig
 from heli_sim.physics.model import HelicopterParams
-from heli_sim.physics.plant_config import (
-    DEFAULT_ACTUATOR_LIMITS_RAD,
-    PLANT_PREFIXES,
-    PlantConfig,
-    section,
-)
-from heli_sim.physics.safety import DEFAULT_MAX_DISTANCE_M, DEFAULT_MAX_SPEED_M_S
+from heli_sim.physics.plant_config import PLANT_PREFIXES, PlantConfig, section
+from heli_sim.physics.safety import MAX_TILT_RAD
 
 CONTROLLERS = ("dobc", "bsmc")
 VARIANTS = ("paper", "corrected")
 SCENARIOS = ("slalom", "hover", "step", "circle", "figure8", "waypoints", "external")
-CONTROL_PREFIXES = ("controller.", "dobc.", "bsmc.", "corrections.", "reference.", "safety.", "setpoints.")
+CONTROL_PREFIXES = ("controller.", "dobc.", "bsmc.", "corrections.", "reference.", "safety.",
+                    "setpoints.")
+
+#: controller.yaml's parameters: the defaults of everything RunConfig adds to the plant.
+_YAML = yaml_defaults("heli_control", "controller.yaml")
 
 
 def default_parameter_files() -> list[Path]:
-    return [config_dir("heli_msgs_py") / "timing.yaml",
-            config_dir("heli_sim") / "helicopter.yaml",
-            config_dir("heli_sim") / "faults.yaml",
-            config_dir("heli_control") / "controller.yaml"]
+    """The stack's parameter files (heli_msgs_py.params.stack_files.STACK_FILES)."""
+    return stack_file_paths()
+
+
+def _yaml_corrections() -> Corrections:
+    """controller.yaml's ``corrections.*`` (the corrected variant's values)."""
+    return Corrections(**{f.name: _YAML["corrections." + f.name] for f in fields(Corrections)})
 
 
 @dataclass
 class RunConfig:
-    """Everything one closed-loop run needs. Defaults are the paper's Section 5."""
+    """Everything one closed-loop run needs. Defaults are the paper's Section 5.
 
-    controller: str = "dobc"
-    variant: str = "corrected"
-    scenario: str = "slalom"
-    seed: int = 0
-    duration_s: float = 25.0
-    control_rate_hz: float = 1000.0
-    integration_step_s: float = 1e-3
-    disturbance_enabled: bool = True
-    uncertainty_scale: float = 1.0
-    wind_scale: float = 1.0
+    Each default is the parameter files' (controller.yaml here, timing.yaml and
+    helicopter.yaml through TimingConfig and PlantConfig); the few fields that are
+    not parameters say so.
+    """
+
+    controller: str = _YAML["controller_type"]
+    variant: str = _YAML["controller.variant"]
+    scenario: str = _YAML["reference.scenario"]
+    seed: int = PlantConfig.seed
+    duration_s: float = TimingConfig.duration_s
+    control_rate_hz: float = TimingConfig.control_rate_hz
+    integration_step_s: float = PlantConfig.integration_step_s
+    disturbance_enabled: bool = PlantConfig.disturbance_enabled
+    uncertainty_scale: float = PlantConfig.uncertainty_scale
+    wind_scale: float = PlantConfig.wind_scale
     plant_params: HelicopterParams = field(default_factory=HelicopterParams)
-    model_params: HelicopterParams | None = None      # controller's model; None = same as plant
+    model_params: HelicopterParams | None = None   # not a parameter: the controller's model
+    #                                                (None: the plant's Table 1)
     dobc_gains: DobcGains = field(default_factory=DobcGains)
     bsmc_gains: BsmcGains = field(default_factory=BsmcGains)
-    corrections: Corrections = field(default_factory=lambda: Corrections(omega1_linear_gain=100.0, cross_term_scale=0.2))
-    smooth_reference: bool = True                    # corrected variant: C⁴ slalom from the start state
-    reference_blend_width_s: float = 2.0
-    reference_start_blend_s: float = 4.0
-    hover_point_m: tuple[float, float, float] = (0.0, 0.0, 0.0)   # also the centre of circle/figure8, step origin
-    scenario_size_m: float = 5.0                     # circle radius, figure-eight half-width, step length (north)
-    scenario_period_s: float = 20.0                  # circle/figure-eight period; step: start time / duration
-    waypoints_file: str = ""                         # YAML mission for scenario waypoints (ENU, see README)
-    x0_position_m: tuple[float, float, float] = (8.0, 2.0, 1.0)
-    x0_euler_rad: tuple[float, float, float] = (0.0, 0.0, 0.2)
-    actuator_limit_rad: float = 0.0                  # 0 = no limit (the paper has none)
-    divergence_tilt_rad: float = math.radians(85.0)
-    divergence_position_m: float = 50.0
-    feasibility_check: bool = True
-    feasibility_max_tilt_rad: float = math.radians(80.0)
-    metrics_from_s: float = 5.0
-    setpoint_limits: SetpointLimits = field(default_factory=SetpointLimits)   # external setpoints (setpoints.*)
-    wire_roundtrip: bool = True                      # pass signals through the ROS frame conversions
-    plant_actuator_limits_enabled: bool = False      # the plant clamps commands (heli_sim plant.*)
-    plant_actuator_limits_rad: tuple[float, float, float, float] = DEFAULT_ACTUATOR_LIMITS_RAD
+    corrections: Corrections = field(default_factory=_yaml_corrections)
+    smooth_reference: bool = _YAML["corrections.smooth_reference"]   # C⁴ reference from the start
+    reference_blend_width_s: float = _YAML["reference.blend_width_s"]
+    reference_start_blend_s: float = _YAML["reference.start_blend_s"]
+    hover_point_m: tuple[float, float, float] = _YAML["reference.hover_point_m"]   # circle, step
+    scenario_size_m: float = _YAML["reference.size_m"]      # circle radius, figure-eight, step
+    scenario_period_s: float = _YAML["reference.period_s"]  # circle/figure-eight period; step
+    waypoints_file: str = _YAML["reference.waypoints_file"]  # YAML mission (ENU, see README)
+    x0_position_m: tuple[float, float, float] = PlantConfig.x0_position_m
+    x0_euler_rad: tuple[float, float, float] = PlantConfig.x0_euler_rad
+    actuator_limit_rad: float = _YAML["controller.actuator_limit_rad"]   # 0 = no limit (paper)
+    divergence_tilt_rad: float = _YAML["safety.divergence_tilt_rad"]
+    divergence_position_m: float = _YAML["safety.divergence_position_m"]
+    feasibility_check: bool = _YAML["safety.feasibility_check"]
+    feasibility_max_tilt_rad: float = _YAML["safety.feasibility_max_tilt_rad"]
+    metrics_from_s: float = 5.0        # not a parameter: metrics after the start transient
+    setpoint_limits: SetpointLimits = field(default_factory=SetpointLimits)   # setpoints.*
+    wire_roundtrip: bool = True        # not a parameter: signals through the ROS frame conversions
+    plant_actuator_limits_enabled: bool = PlantConfig.actuator_limits_enabled   # heli_sim plant.*
+    plant_actuator_limits_rad: tuple[float, float, float, float] = PlantConfig.actuator_limits_rad
     faults: FaultConfig = field(default_factory=FaultConfig)   # heli_sim/config/faults.yaml
-    lost_speed_m_s: float = DEFAULT_MAX_SPEED_M_S
-    lost_distance_m: float = DEFAULT_MAX_DISTANCE_M
+    lost_speed_m_s: float = PlantConfig.lost_speed_m_s
+    lost_distance_m: float = PlantConfig.lost_distance_m
+
+    #: Allowed values of the numeric settings, as the parameter files' checks have them
+    #: (the command line checks the same).
+    RANGES: ClassVar[dict[str, Range]] = {
+        "seed": PlantConfig.RANGES["disturbance.seed"],
+        "duration_s": TimingConfig.RANGES["duration_s"],
+        "control_rate_hz": TimingConfig.RANGES["control_rate_hz"],
+        "integration_step_s": PlantConfig.RANGES["plant.integration_step_s"],
+    }
 
     def __post_init__(self) -> None:
         as_choice("controller", self.controller, CONTROLLERS)
         as_choice("variant", self.variant, VARIANTS)
         as_choice("scenario", self.scenario, SCENARIOS)
-        as_int("seed", self.seed, minimum=0)
-        as_float("duration_s", self.duration_s, positive=True)
-        as_float("control_rate_hz", self.control_rate_hz, positive=True)
-        as_float("integration_step_s", self.integration_step_s, positive=True)
+        for name, allowed in self.RANGES.items():
+            allowed.check(name, getattr(self, name))
 
     @property
     def control_period_ns(self) -> int:
-        """The control period in integer nanoseconds: sample k is stamped k·period_ns, as on the wire."""
+        """The control period in integer nanoseconds: sample k is stamped k·period_ns, as on the
+        wire."""
         return int(round(1e9 / self.control_rate_hz))
 
     @property
@@ -123,10 +141,11 @@ class RunConfig:
         return self.control_period_ns * 1e-9
 
     def plant_config(self) -> PlantConfig:
-        return PlantConfig(self.plant_params, self.integration_step_s, self.disturbance_enabled, self.seed,
-                           self.uncertainty_scale, self.wind_scale, self.x0_position_m, self.x0_euler_rad,
-                           self.plant_actuator_limits_enabled, self.plant_actuator_limits_rad, self.faults,
-                           self.lost_speed_m_s, self.lost_distance_m)
+        return PlantConfig(self.plant_params, self.integration_step_s, self.disturbance_enabled,
+                           self.seed, self.uncertainty_scale, self.wind_scale, self.x0_position_m,
+                           self.x0_euler_rad, self.plant_actuator_limits_enabled,
+                           self.plant_actuator_limits_rad, self.faults, self.lost_speed_m_s,
+                           self.lost_distance_m)
 
     @property
     def active_corrections(self) -> Corrections:
@@ -140,21 +159,23 @@ class RunConfig:
         return self.plant_config().x0()
 
     def trajectory(self, x0: np.ndarray | None = None) -> Trajectory:
-        """The reference the controller is given; the corrected one starts at ``x0`` (default: the initial state)."""
+        """The reference the controller is given; the corrected one starts at ``x0`` (default:
+        the initial state)."""
         x0 = self.x0() if x0 is None else x0
         start = np.array([*x0[0:3], x0[8]]) if self.uses_smooth_reference else None
         sb = self.reference_start_blend_s
         c, size, period = self.hover_point_m, self.scenario_size_m, self.scenario_period_s
         if self.scenario == "hover":
             return Hover(c, 0.0, start, sb)
-        if self.scenario == "external":  # hold where the vehicle starts until an external setpoint arrives
+        if self.scenario == "external":  # hold the start until an external setpoint arrives
             return Hover(tuple(x0[0:3]), float(x0[8]))
         if self.scenario == "circle":
             return trajectories.circle(c, size, period, start, sb)
         if self.scenario == "figure8":
             return trajectories.figure_eight(c, size, period, start, sb)
         if self.scenario == "step":
-            return trajectories.step(c, (c[0] + size, c[1], c[2]), max(period / 4, sb), period / 4, start, sb)
+            return trajectories.step(c, (c[0] + size, c[1], c[2]), max(period / 4, sb), period / 4,
+                                     start, sb)
         if self.scenario == "waypoints":
             return trajectories.waypoints(load_waypoints(self.waypoints_file), start, sb)
         if self.uses_smooth_reference:
@@ -162,7 +183,8 @@ class RunConfig:
         return PaperSlalom()
 
     def paper_trajectory(self) -> Trajectory:
-        """The raw reference of the scenario (eq. (95) for the slalom; the manoeuvre without start blend)."""
+        """The raw reference of the scenario (eq. (95) for the slalom; the manoeuvre without start
+        blend)."""
         if self.scenario == "slalom":
             return PaperSlalom()
         return replace(self, variant="paper").trajectory()
@@ -172,29 +194,32 @@ class RunConfig:
         h = self.control_period_s
         model = self.model_params or self.plant_params
         limit = self.actuator_limit_rad if self.actuator_limit_rad > 0 else None
-        guards = GuardRails(max_abs_tilt_rad=min(self.divergence_tilt_rad, math.radians(85.0)))
+        guards = GuardRails(max_abs_tilt_rad=min(self.divergence_tilt_rad, MAX_TILT_RAD))
         if self.controller == "dobc":
             return make_dobc(model, self.dobc_gains, h, self.active_corrections, guards, limit)
-        return make_bsmc(model, self.dobc_gains, self.bsmc_gains, h, self.active_corrections, guards, limit)
+        return make_bsmc(model, self.dobc_gains, self.bsmc_gains, h, self.active_corrections,
+                         guards, limit)
 
     def build_observer(self) -> DisturbanceObserver | None:
         """The observers (31)-(32) for the DOBC; None for the BSMC (d̂ = 0)."""
         if self.controller != "dobc":
             return None
         g = self.dobc_gains
-        return DisturbanceObserver(self.model_params or self.plant_params, g.lam_v, g.alpha_v, g.lam_omega,
-                                   g.alpha_omega, self.control_period_s)
+        return DisturbanceObserver(self.model_params or self.plant_params, g.lam_v, g.alpha_v,
+                                   g.lam_omega, g.alpha_omega, self.control_period_s)
 
     def build(self) -> "RunParts":
-        return RunParts(self.plant_config().build(), self.build_observer(), self.build_controller(),
-                        self.paper_trajectory())
+        return RunParts(self.plant_config().build(), self.build_observer(),
+                        self.build_controller(), self.paper_trajectory())
 
     # ------------------------------------------------------------------
     @classmethod
     def from_parameters(cls, params: Mapping[str, Any], **overrides: Any) -> "RunConfig":
-        """Build from flattened ROS parameters (both YAML files merged), then apply ``overrides``."""
+        """Build from flattened ROS parameters (the stack's files merged), then apply
+        ``overrides``."""
         known_prefixes = PLANT_PREFIXES + CONTROL_PREFIXES + ("timing.",)
-        stray = [k for k in params if not k.startswith(known_prefixes) and k != "controller_type"]
+        stray = [k for k in params
+                 if not k.startswith(known_prefixes) and k != "controller_type"]
         if stray:
             raise ParameterError(f"unknown parameter(s): {', '.join(sorted(stray))}")
         plant = PlantConfig.from_parameters(params)
@@ -209,38 +234,44 @@ class RunConfig:
         timing = TimingConfig.from_parameters(params)
         kw["control_rate_hz"], kw["duration_s"] = timing.control_rate_hz, timing.duration_s
         if "controller_type" in params:
-            kw["controller"] = as_choice("controller_type", params["controller_type"], CONTROLLERS)
+            kw["controller"] = as_choice("controller_type", params["controller_type"],
+                                         CONTROLLERS)
         sec = section(params, "controller.", {"variant", "actuator_limit_rad"})
         if "variant" in sec:
             kw["variant"] = as_choice("controller.variant", sec["variant"], VARIANTS)
         if "actuator_limit_rad" in sec:
-            kw["actuator_limit_rad"] = as_float("controller.actuator_limit_rad", sec["actuator_limit_rad"],
-                                                nonnegative=True)
+            kw["actuator_limit_rad"] = as_float("controller.actuator_limit_rad",
+                                                sec["actuator_limit_rad"], nonnegative=True)
         kw["dobc_gains"] = _gains(DobcGains, params, "dobc.")
         kw["bsmc_gains"] = _gains(BsmcGains, params, "bsmc.")
-        sec = section(params, "corrections.", {"smooth_reference", "omega1_linear_gain", "tilt_limit_rad",
-                                                "cross_term_scale"})
+        sec = section(params, "corrections.", {"smooth_reference", "omega1_linear_gain",
+                                                "tilt_limit_rad", "cross_term_scale"})
         corr = {}
         if "smooth_reference" in sec:
-            kw["smooth_reference"] = as_bool("corrections.smooth_reference", sec["smooth_reference"])
+            kw["smooth_reference"] = as_bool("corrections.smooth_reference",
+                                             sec["smooth_reference"])
         if "omega1_linear_gain" in sec:
-            corr["omega1_linear_gain"] = as_float("corrections.omega1_linear_gain", sec["omega1_linear_gain"],
-                                                  nonnegative=True)
+            corr["omega1_linear_gain"] = as_float("corrections.omega1_linear_gain",
+                                                  sec["omega1_linear_gain"], nonnegative=True)
         if "tilt_limit_rad" in sec:
-            tl = as_float("corrections.tilt_limit_rad", sec["tilt_limit_rad"], nonnegative=True)
+            tl = as_float("corrections.tilt_limit_rad", sec["tilt_limit_rad"],
+                          nonnegative=True)
             if tl >= math.pi / 2:
                 raise ParameterError("parameter 'corrections.tilt_limit_rad': must be < pi/2")
             corr["tilt_limit_rad"] = tl
         if "cross_term_scale" in sec:
-            corr["cross_term_scale"] = as_float("corrections.cross_term_scale", sec["cross_term_scale"],
-                                                nonnegative=True)
+            corr["cross_term_scale"] = as_float("corrections.cross_term_scale",
+                                                sec["cross_term_scale"], nonnegative=True)
         kw["corrections"] = Corrections(**corr)
-        sec = section(params, "reference.", {"scenario", "blend_width_s", "start_blend_s", "hover_point_m",
-                                             "size_m", "period_s", "waypoints_file"})
+        sec = section(params, "reference.", {"scenario", "blend_width_s", "start_blend_s",
+                                             "hover_point_m", "size_m", "period_s",
+                                             "waypoints_file"})
         if "size_m" in sec:
-            kw["scenario_size_m"] = as_float("reference.size_m", sec["size_m"], positive=True)
+            kw["scenario_size_m"] = as_float("reference.size_m", sec["size_m"],
+                                             positive=True)
         if "period_s" in sec:
-            kw["scenario_period_s"] = as_float("reference.period_s", sec["period_s"], positive=True)
+            kw["scenario_period_s"] = as_float("reference.period_s", sec["period_s"],
+                                               positive=True)
         if "waypoints_file" in sec:
             if not isinstance(sec["waypoints_file"], str):
                 raise ParameterError("parameter 'reference.waypoints_file': expected a path")
@@ -248,25 +279,31 @@ class RunConfig:
         if "scenario" in sec:
             kw["scenario"] = as_choice("reference.scenario", sec["scenario"], SCENARIOS)
         if "blend_width_s" in sec:
-            kw["reference_blend_width_s"] = as_float("reference.blend_width_s", sec["blend_width_s"], positive=True)
+            kw["reference_blend_width_s"] = as_float("reference.blend_width_s",
+                                                     sec["blend_width_s"], positive=True)
         if "start_blend_s" in sec:
-            kw["reference_start_blend_s"] = as_float("reference.start_blend_s", sec["start_blend_s"], positive=True)
+            kw["reference_start_blend_s"] = as_float("reference.start_blend_s",
+                                                     sec["start_blend_s"], positive=True)
         if "hover_point_m" in sec:
-            kw["hover_point_m"] = tuple(as_vector("reference.hover_point_m", sec["hover_point_m"], 3))
-        sec = section(params, "safety.", {"divergence_tilt_rad", "divergence_position_m", "feasibility_check",
-                                           "feasibility_max_tilt_rad"})
+            kw["hover_point_m"] = tuple(as_vector("reference.hover_point_m",
+                                                  sec["hover_point_m"], 3))
+        sec = section(params, "safety.", {"divergence_tilt_rad", "divergence_position_m",
+                                           "feasibility_check", "feasibility_max_tilt_rad"})
         if "divergence_tilt_rad" in sec:
-            kw["divergence_tilt_rad"] = as_float("safety.divergence_tilt_rad", sec["divergence_tilt_rad"],
-                                                 positive=True)
+            kw["divergence_tilt_rad"] = as_float("safety.divergence_tilt_rad",
+                                                 sec["divergence_tilt_rad"], positive=True)
         if "divergence_position_m" in sec:
-            kw["divergence_position_m"] = as_float("safety.divergence_position_m", sec["divergence_position_m"],
-                                                   positive=True)
+            kw["divergence_position_m"] = as_float("safety.divergence_position_m",
+                                                   sec["divergence_position_m"], positive=True)
         if "feasibility_check" in sec:
-            kw["feasibility_check"] = as_bool("safety.feasibility_check", sec["feasibility_check"])
+            kw["feasibility_check"] = as_bool("safety.feasibility_check",
+                                              sec["feasibility_check"])
         if "feasibility_max_tilt_rad" in sec:
             kw["feasibility_max_tilt_rad"] = as_float("safety.feasibility_max_tilt_rad",
-                                                      sec["feasibility_max_tilt_rad"], positive=True)
-        kw["setpoint_limits"] = SetpointLimits.from_parameters(section(params, "setpoints.", SetpointLimits.NAMES))
+                                                      sec["feasibility_max_tilt_rad"],
+                                                      positive=True)
+        kw["setpoint_limits"] = SetpointLimits.from_parameters(
+            section(params, "setpoints.", SetpointLimits.NAMES))
         kw.update(overrides)
         return cls(**kw)
 
@@ -280,15 +317,17 @@ class RunConfig:
 
 
 def load_waypoints(path: str) -> list[tuple[float, float, float, float, float]]:
-    """A waypoint mission: YAML ``waypoints: [[t, east, north, up, yaw_enu], ...]`` (REP 103 ENU, s, m, rad),
-    returned as (t, x, y, z, ψ) in the core's NED."""
+    """A waypoint mission: YAML ``waypoints: [[t, east, north, up, yaw_enu], ...]`` (REP 103
+    ENU, s, m, rad), returned as (t, x, y, z, ψ) in the core's NED."""
     import yaml
     if not path:
-        raise ParameterError("parameter 'reference.waypoints_file': required for scenario 'waypoints'")
+        raise ParameterError("parameter 'reference.waypoints_file': required for scenario "
+                             "'waypoints'")
     try:
         doc = yaml.safe_load(Path(path).read_text())
     except (OSError, yaml.YAMLError) as exc:
-        raise ParameterError(f"parameter 'reference.waypoints_file': cannot read {path}: {exc}") from exc
+        raise ParameterError(f"parameter 'reference.waypoints_file': cannot read {path}: "
+                             f"{exc}") from exc
     pts = doc.get("waypoints") if isinstance(doc, dict) else None
     if not isinstance(pts, list) or not pts:
         raise ParameterError(f"{path}: expected 'waypoints: [[t, east, north, up, yaw], ...]'")
@@ -305,7 +344,8 @@ def load_waypoints(path: str) -> list[tuple[float, float, float, float, float]]:
 
 @dataclass
 class RunParts:
-    """The objects one run is made of, built from a RunConfig: plant, observer, controller, paper reference."""
+    """The objects one run is made of, built from a RunConfig: plant, observer, controller and
+    the paper's reference."""
 
     plant: HelicopterPlant
     observer: DisturbanceObserver | None
@@ -321,7 +361,8 @@ def _gains(cls, params: Mapping[str, Any], prefix: str):
         if f.name not in sec:
             continue
         if isinstance(f.default, tuple):
-            kw[f.name] = tuple(as_vector(prefix + f.name, sec[f.name], len(f.default), positive=True))
+            kw[f.name] = tuple(as_vector(prefix + f.name, sec[f.name], len(f.default),
+                                         positive=True))
         else:
             kw[f.name] = as_float(prefix + f.name, sec[f.name], positive=True)
     return cls(**kw)

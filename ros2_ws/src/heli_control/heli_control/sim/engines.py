@@ -16,7 +16,8 @@ def simulate(cfg: RunConfig, trajectory: Trajectory | None = None,
              progress: Callable[[float], None] | None = None, engine: str = "auto") -> RunResult:
     """Run ``cfg`` and return the time series; ``progress(t)`` is called once per simulated second.
 
-    ``engine``: "python" runs the loop below; "compiled" runs the same loop and
+    ``engine``: "python" runs the Python loop
+    (:func:`heli_control.sim.closed_loop.simulate_python`); "compiled" runs the same loop and
     equations compiled (:mod:`heli_control.sim.compiled_loop`: the same RunResult to
     the last bit, ~40x faster at 1 kHz; the first run on a machine compiles it,
     ~15 s); "auto" (default) takes the compiled one unless the run has faults

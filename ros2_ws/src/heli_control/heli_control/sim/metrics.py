@@ -1,7 +1,7 @@
 """Run metrics (the keys of metrics.json), computed from time series alone.
 
-The same function serves the offline simulator, the node graph and (later) the
-bag analyser, so a metric means the same thing everywhere. Errors are taken
+The same function serves the offline simulator, the node graph and the bag
+analyser, so a metric means the same thing everywhere. Errors are taken
 over t ∈ [metrics_from_s, end] (5 s by default, after the start transient).
 Values that cannot be computed (a run that ended before 5 s) are ``None``,
 never NaN, so the JSON stays valid.
@@ -25,9 +25,9 @@ def _max(v: np.ndarray) -> float | None:
     return float(np.max(v)) if v.size else None
 
 
-def compute_metrics(t: np.ndarray, x: np.ndarray, u: np.ndarray, ref: np.ndarray, ref_paper: np.ndarray,
-                    d_true: np.ndarray | None, d_hat: np.ndarray | None, *, metrics_from_s: float = 5.0
-                    ) -> dict[str, Any]:
+def compute_metrics(t: np.ndarray, x: np.ndarray, u: np.ndarray, ref: np.ndarray,
+                    ref_paper: np.ndarray, d_true: np.ndarray | None, d_hat: np.ndarray | None,
+                    *, metrics_from_s: float = 5.0) -> dict[str, Any]:
     """Tracking, attitude, control and observer metrics.
 
     Parameters

@@ -1,4 +1,5 @@
-"""What a finished run writes: metrics.json (:func:`run_metrics`) and timeseries.npz, the same for every mode."""
+"""What a finished run writes: metrics.json (:func:`run_metrics`) and timeseries.npz, the same
+for every mode."""
 
 from __future__ import annotations
 
@@ -20,11 +21,13 @@ def run_metrics(result: RunResult, mode: str = "offline") -> dict:
     """metrics.json content for a finished run."""
     cfg = result.config
     m = compute_metrics(result.t, result.x, result.u, result.ref, result.ref_paper, result.d_true,
-                        result.d_hat if cfg.controller == "dobc" else None, metrics_from_s=cfg.metrics_from_s)
+                        result.d_hat if cfg.controller == "dobc" else None,
+                        metrics_from_s=cfg.metrics_from_s)
     sim_time = float(result.t[-1]) if len(result.t) else 0.0
     m.update({
-        "variant": cfg.variant, "controller": cfg.controller, "mode": mode, "scenario": cfg.scenario,
-        "seed": cfg.seed, "control_rate_hz": cfg.control_rate_hz, "disturbance": cfg.disturbance_enabled,
+        "variant": cfg.variant, "controller": cfg.controller, "mode": mode,
+        "scenario": cfg.scenario, "seed": cfg.seed, "control_rate_hz": cfg.control_rate_hz,
+        "disturbance": cfg.disturbance_enabled,
         "diverged": result.diverged, "end_reason": result.end_reason, "t_end_s": sim_time,
         "sim_time_s": sim_time, "wall_time_s": result.wall_time_s,
         "real_time_factor": sim_time / result.wall_time_s if result.wall_time_s > 0 else None,
@@ -34,15 +37,18 @@ def run_metrics(result: RunResult, mode: str = "offline") -> dict:
     return dict(sorted(m.items()))
 
 
-def write_outputs(result: RunResult, out: Path, mode: str = "offline", extra: dict | None = None) -> dict:
+def write_outputs(result: RunResult, out: Path, mode: str = "offline",
+                  extra: dict | None = None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     metrics = run_metrics(result, mode)
     if extra:
         metrics.update(extra)
-    np.savez_compressed(out / "timeseries.npz", t=result.t, x=result.x, u=result.u, d_true=result.d_true,
-                        d_hat=result.d_hat, ref=result.ref, ref_paper=result.ref_paper, virtual=result.virtual,
+    np.savez_compressed(out / "timeseries.npz", t=result.t, x=result.x, u=result.u,
+                        d_true=result.d_true, d_hat=result.d_hat, ref=result.ref,
+                        ref_paper=result.ref_paper, virtual=result.virtual,
                         state_columns=np.array(STATE_COLUMNS), ref_columns=np.array(REF_COLUMNS),
-                        input_columns=np.array(("delta_col", "delta_lon", "delta_lat", "delta_ped")),
+                        input_columns=np.array(("delta_col", "delta_lon", "delta_lat",
+                                                "delta_ped")),
                         virtual_columns=np.array(("r13_d", "r23_d", "p_d", "q_d")),
                         frame=np.array("NED world / FRD body (paper frames), SI units"))
     tmp = out / "metrics.json.tmp"

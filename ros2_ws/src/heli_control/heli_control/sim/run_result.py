@@ -1,4 +1,5 @@
-"""A closed-loop run's result and when a run ends: shared by every engine and the run monitor."""
+"""A closed-loop run's result and when a run ends: shared by every engine and the run
+monitor."""
 
 from __future__ import annotations
 
@@ -11,7 +12,6 @@ from heli_control.sim.config import RunConfig
 from heli_sim.physics.faults import FaultInjector
 from heli_sim.physics.model import POS, VEL
 from heli_sim.physics.safety import vehicle_lost
-
 
 SIGNALS = ("t", "x", "u", "d_true", "d_hat", "ref", "ref_paper", "virtual")
 
@@ -26,15 +26,17 @@ class RunResult:
     u: np.ndarray          # (n, 4) command answering x_k
     d_true: np.ndarray     # (n, 6) d(t_k, x_k)
     d_hat: np.ndarray      # (n, 6) observer estimate (zeros for BSMC)
-    ref: np.ndarray        # (n, 12) reference given to the controller (ReferenceSample.as_array)
+    ref: np.ndarray        # (n, 12) reference the controller gets (ReferenceSample.as_array)
     ref_paper: np.ndarray  # (n, 12) raw eq. (95) reference at t_k
     virtual: np.ndarray    # (n, 4) virtual controls [R_1d (68), Ω_1d (73)] (diagnostics)
     end_reason: str
     diverged: bool
     wall_time_s: float
     saturation_counts: dict[str, int] = field(default_factory=dict)
-    fault_counts: dict[str, object] = field(default_factory=dict)   # plant: dropped, clamped (see heli_sim.physics.faults)
-    engine: str = "python"   # what ran the loop: python, compiled (heli_control.sim.compiled_loop), batch, graph
+    # what the plant dropped and clamped (see heli_sim.physics.faults)
+    fault_counts: dict[str, object] = field(default_factory=dict)
+    # what ran the loop: python, compiled (heli_control.sim.compiled_loop), batch, graph
+    engine: str = "python"
 
 
 def required_thrust_tilt(ref_acc: np.ndarray, d_v: np.ndarray, g: float) -> tuple[float, float]:
@@ -50,7 +52,8 @@ def required_thrust_tilt(ref_acc: np.ndarray, d_v: np.ndarray, g: float) -> tupl
     return math.acos(max(-1.0, min(1.0, -a[2] / n))), n
 
 
-def end_condition(cfg: RunConfig, t: float, x: np.ndarray, ref, disturbance) -> tuple[str, bool] | None:
+def end_condition(cfg: RunConfig, t: float, x: np.ndarray, ref,
+                  disturbance) -> tuple[str, bool] | None:
     """(end_reason, diverged) if the run must end at sample (t, x), else None.
 
     Used by the offline loop and by the run monitor of the node graph, so both
@@ -61,7 +64,8 @@ def end_condition(cfg: RunConfig, t: float, x: np.ndarray, ref, disturbance) -> 
         return f"diverged: {lost} at t={t:.3f} s", True
     err = float(np.linalg.norm(x[POS] - ref.pos))
     if err > cfg.divergence_position_m:
-        return f"diverged: position error {err:.1f} m > {cfg.divergence_position_m:.0f} m at t={t:.3f} s", True
+        return (f"diverged: position error {err:.1f} m > {cfg.divergence_position_m:.0f} m "
+                f"at t={t:.3f} s"), True
     if cfg.feasibility_check and cfg.disturbance_enabled:
         # Disturbance along the path: d at the reference position, velocity
         # and heading, level and not rotating, so the verdict is a property
@@ -73,13 +77,16 @@ def end_condition(cfg: RunConfig, t: float, x: np.ndarray, ref, disturbance) -> 
         tilt, mag = required_thrust_tilt(ref.acc, d_path[:3], g)
         if tilt > cfg.feasibility_max_tilt_rad:
             return (f"infeasible: the path needs thrust tilted {math.degrees(tilt):.0f} deg "
-                    f"(> {math.degrees(cfg.feasibility_max_tilt_rad):.0f} deg) with |a| = {mag:.2f} m/s^2 "
-                    f"at t={t:.3f} s (vertical disturbance d_w = {d_path[2]:.2f} m/s^2 against g = {g:.2f})"), False
+                    f"(> {math.degrees(cfg.feasibility_max_tilt_rad):.0f} deg) "
+                    f"with |a| = {mag:.2f} m/s^2 at t={t:.3f} s "
+                    f"(vertical disturbance d_w = {d_path[2]:.2f} m/s^2 against g = {g:.2f})"
+                    ), False
     return None
 
 
 def python_loop_only(cfg: RunConfig) -> str | None:
-    """What of ``cfg`` only the Python loop models (faults, the plant's actuator limits), or None.
+    """What of ``cfg`` only the Python loop models (faults, the plant's actuator limits), or
+    None.
 
     The compiled loop and the batch engine run the fault-free plant without limits.
     """
@@ -90,8 +97,10 @@ def python_loop_only(cfg: RunConfig) -> str | None:
     return None
 
 
-def fault_counts(injector: FaultInjector, clamped: dict[str, int], rejected: int) -> dict[str, object]:
-    """What the faults and the plant's limits did in a run (the plant node reports the same)."""
+def fault_counts(injector: FaultInjector, clamped: dict[str, int],
+                 rejected: int) -> dict[str, object]:
+    """What the faults and the plant's limits did in a run (the plant node reports the
+    same)."""
     c = injector.counters
     return {"active": injector.cfg.active(), "odometry_dropped": c.odometry_dropped,
             "commands_dropped": c.commands_dropped, "commands_clamped": dict(clamped),

@@ -1,7 +1,7 @@
 """The studies behind the README's numbers: seeds 0-9, DOBC vs BSMC, corrections, control rates.
 
-``python -m heli_control.sim.studies --out DIR [--what seeds,ablation,rates]`` runs
-them in parallel (one process per core) and writes ``DIR/study.json`` and
+``python -m heli_control.tools.study --out DIR [--what seeds,ablation,rates]``
+runs them in parallel (one process per core) and writes ``DIR/study.json`` and
 ``DIR/study.md`` (Markdown tables pasted into the README).
 """
 
@@ -41,9 +41,12 @@ def jobs_for(what: set[str]) -> list[tuple[str, dict]]:
             "paper_200hz": {"variant": "paper", "control_rate_hz": 200.0},
             "paper_100hz": {"variant": "paper", "control_rate_hz": 100.0},
             "smooth_reference_only": {"smooth_reference": True,
-                                      "corrections": {"omega1_linear_gain": 0.0, "cross_term_scale": 1.0}},
-            "linear_term_only": {"smooth_reference": False, "corrections": {"cross_term_scale": 1.0}},
-            "cross_term_only": {"smooth_reference": False, "corrections": {"omega1_linear_gain": 0.0}},
+                                      "corrections": {"omega1_linear_gain": 0.0,
+                                                      "cross_term_scale": 1.0}},
+            "linear_term_only": {"smooth_reference": False,
+                                 "corrections": {"cross_term_scale": 1.0}},
+            "cross_term_only": {"smooth_reference": False,
+                                "corrections": {"omega1_linear_gain": 0.0}},
             "smooth_and_linear_c1": {"corrections": {"cross_term_scale": 1.0}},
             "all_three_k50": {"corrections": {"omega1_linear_gain": 50.0}},
             "corrected_default": {},
@@ -54,7 +57,8 @@ def jobs_for(what: set[str]) -> list[tuple[str, dict]]:
     if "rates" in what:
         for rate in (500.0, 200.0, 100.0, 50.0, 20.0):
             for s in SEEDS:
-                jobs.append((f"rates/{rate:g}/{s}", {"controller": "dobc", "seed": s, "control_rate_hz": rate}))
+                jobs.append((f"rates/{rate:g}/{s}",
+                             {"controller": "dobc", "seed": s, "control_rate_hz": rate}))
     return jobs
 
 
@@ -71,29 +75,33 @@ def markdown(results: dict[str, dict]) -> str:
     seeds = {k: v for k, v in results.items() if k.startswith("seeds/")}
     if seeds:
         lines += ["### Seeds 0-9, corrected variant, 1 kHz, disturbances on", "",
-                  "| seed | DOBC end | DOBC RMS pos (m) | BSMC end | BSMC RMS pos (m) | TV col D/B | TV lon D/B | "
-                  "TV lat D/B | TV ped D/B | observer RMS dV / dΩ |",
+                  "| seed | DOBC end | DOBC RMS pos (m) | BSMC end | BSMC RMS pos (m) "
+                  "| TV col D/B | TV lon D/B | TV lat D/B | TV ped D/B "
+                  "| observer RMS dV / dΩ |",
                   "|---|---|---|---|---|---|---|---|---|---|"]
         for s in SEEDS:
             d, b = seeds.get(f"seeds/dobc/{s}"), seeds.get(f"seeds/bsmc/{s}")
             if not d or not b:
                 continue
-            tv = [f"{_fmt(d['control_total_variation'][c], 3)} / {_fmt(b['control_total_variation'][c], 3)}"
+            tv = [f"{_fmt(d['control_total_variation'][c], 3)} / "
+                  f"{_fmt(b['control_total_variation'][c], 3)}"
                   for c in ("col", "lon", "lat", "ped")]
             obs = d["observer_rms_error"] or {}
-            lines.append(f"| {s} | {d['end_reason']} | {_fmt(d['rms_pos_error_m'])} | {b['end_reason']} | "
-                         f"{_fmt(b['rms_pos_error_m'])} | " + " | ".join(tv) +
+            lines.append(f"| {s} | {d['end_reason']} | {_fmt(d['rms_pos_error_m'])} | "
+                         f"{b['end_reason']} | {_fmt(b['rms_pos_error_m'])} | " + " | ".join(tv) +
                          f" | {_fmt(obs.get('dV'), 3)} / {_fmt(obs.get('dOmega'), 3)} |")
         lines.append("")
     abl = {k: v for k, v in results.items() if k.startswith("ablation/")}
     if abl:
         lines += ["### Corrections, one at a time (DOBC, seeds 0, 1, 9)", "",
-                  "| configuration | seed | end | t_end (s) | RMS pos (m) | R_1d(0) | Ω_1d(0) (rad/s) |",
+                  "| configuration | seed | end | t_end (s) | RMS pos (m) | R_1d(0) "
+                  "| Ω_1d(0) (rad/s) |",
                   "|---|---|---|---|---|---|---|"]
         for k, v in abl.items():
             _, name, s = k.split("/")
             vt = v["virtual_at_t0"]
-            lines.append(f"| {name} | {s} | {v['end_reason']} | {v['t_end_s']:.2f} | {_fmt(v['rms_pos_error_m'])} | "
+            lines.append(f"| {name} | {s} | {v['end_reason']} | {v['t_end_s']:.2f} | "
+                         f"{_fmt(v['rms_pos_error_m'])} | "
                          f"[{vt[0]:.2f}, {vt[1]:.2f}] | [{vt[2]:.1f}, {vt[3]:.1f}] |")
         lines.append("")
     rates = {k: v for k, v in results.items() if k.startswith("rates/")}

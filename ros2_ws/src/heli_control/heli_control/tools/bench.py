@@ -1,23 +1,26 @@
 """``scripts/bench.sh``: speed figures measured in one run on this machine, printed as ratios.
 
-* lockstep: the full node graph (``heli_control.tools.launch_sil --mode lockstep``, no
-  recorder, no analysis) flying the slalom at the default rates; wall time per
-  control step from the monitor's first to last odometry (start-up excluded),
-  next to the *floor*: the same three serial hops per step (plant → observer →
-  controller → plant) as a bare rclpy chain (heli_control.tools.rclpy_floor) with the
-  same message types, QoS and executor and no computation; their ratio; and
-  each node's CPU time per step (/proc/<pid>/stat), which says where the rest goes;
+* lockstep: the full node graph (``heli_control.tools.launch_sil --mode
+  lockstep``, no recorder, no analysis) flying the slalom at the default rates;
+  wall time per control step from the monitor's first to last odometry
+  (start-up excluded), next to the *floor*: the same three serial hops per step
+  (plant → observer → controller → plant) as a bare rclpy chain
+  (heli_control.tools.rclpy_floor) with the same message types, QoS and
+  executor and no computation; their ratio; and each node's CPU time per step
+  (/proc/<pid>/stat), which says where the rest goes;
 * offline simulator: wall time per simulated second and real-time factor, at
   1 kHz and 200 Hz control (DOBC, slalom, disturbance on);
 * realtime: the graph at its default rates (200 Hz control, 1 kHz plant); CPU use
   per node (share of one core) and the loop period-error percentiles the plant
   and the controller report;
-* Monte Carlo throughput (runs per second) of :func:`heli_control.sim.campaign.run_campaign`
-  at N = 1, 100, 1000 runs (DOBC slalom, seed/wind/mass varied, all cores).
+* Monte Carlo throughput (runs per second) of
+  :func:`heli_control.sim.campaign.run_campaign` at N = 1, 100, 1000 runs (DOBC
+  slalom, seed/wind/mass varied, all cores).
 
-Every ROS process runs on loopback only (launcher.keep_dds_local) on a
-ROS_DOMAIN_ID of the bench's own. Not a test: nothing here passes or fails, it
-prints what it measured and whether the issue's targets were met.
+Every ROS process runs on loopback only
+(:func:`heli_control.graph.processes.keep_dds_local`) on a ROS_DOMAIN_ID of the
+bench's own. Not a test: nothing here passes or fails, it prints what it
+measured and whether the targets below (``*_TARGET``) were met.
 """
 
 from __future__ import annotations
@@ -39,12 +42,13 @@ from heli_control.sim.engines import simulate
 
 
 def offline_figures(duration_s: float, repeats: int) -> dict:
-    """Wall time of ``simulate`` (the default configuration, wire round trip included) per engine and rate,
-    best of ``repeats``; the compiled engine's first call in this process (module load or compile) apart."""
+    """Wall time of ``simulate`` (the default configuration, wire round trip included) per engine
+    and rate, best of ``repeats``; the compiled engine's first call in this process (module load
+    or compile) apart."""
     out: dict = {}
     cfg0 = RunConfig.from_files(seed=0, duration_s=duration_s)
     t0 = time.perf_counter()
-    simulate(cfg0, engine="compiled")      # traces, loads (or compiles) the module, and runs once
+    simulate(cfg0, engine="compiled")  # traces, loads (or compiles) the module, and runs once
     out["compiled_first_call_s"] = time.perf_counter() - t0
     for engine in ("compiled", "python"):
         for rate in (1000.0, 200.0):
@@ -57,8 +61,8 @@ def offline_figures(duration_s: float, repeats: int) -> dict:
             wall = min(walls)
             sim = float(res.t[-1])
             out.setdefault(engine, {})[f"{rate:g}"] = {
-                "sim_s": sim, "wall_s": wall, "wall_per_sim_s": wall / sim, "rtf": sim / wall, "steps": len(res.t),
-                "us_per_step": 1e6 * wall / len(res.t)}
+                "sim_s": sim, "wall_s": wall, "wall_per_sim_s": wall / sim, "rtf": sim / wall,
+                "steps": len(res.t), "us_per_step": 1e6 * wall / len(res.t)}
     return out
 
 
@@ -67,7 +71,8 @@ def campaign_figures(sizes: list[int], duration_s: float) -> dict:
     out: dict = {}
     for n in sizes:
         t0 = time.perf_counter()
-        table = run_campaign(n, ["dobc"], ["seed", "wind", "mass"], duration_s=duration_s, progress=False)
+        table = run_campaign(n, ["dobc"], ["seed", "wind", "mass"], duration_s=duration_s,
+                             progress=False)
         wall = time.perf_counter() - t0
         out[str(n)] = {"runs": len(table), "wall_s": wall, "runs_per_s": len(table) / wall,
                        "completed": sum(r["end_reason"] == "completed" for r in table)}
@@ -75,13 +80,15 @@ def campaign_figures(sizes: list[int], duration_s: float) -> dict:
 
 
 def machine() -> dict:
-    return {"python": platform.python_version(), "cpus": os.cpu_count(), "platform": platform.platform(),
-            "processor": platform.processor() or platform.machine(), "load_average": list(os.getloadavg())}
+    return {"python": platform.python_version(), "cpus": os.cpu_count(),
+            "platform": platform.platform(),
+            "processor": platform.processor() or platform.machine(),
+            "load_average": list(os.getloadavg())}
 
 
 # -- ROS processes -------------------------------------------------------------
 
-#: The issue's targets.
+#: The targets the bench reports against.
 FLOOR_RATIO_TARGET = 1.5        # lockstep step cost within 1.5x of the bare round-trip floor
 OFFLINE_RTF_TARGET = 50.0       # one offline run at 1 kHz at least 50x faster than real time
 JITTER_P99_TARGET = 0.20        # realtime p99 period error under 20 % of the period
@@ -89,11 +96,13 @@ RATE_TOLERANCE = 0.02           # "holds its rates": achieved within 2 % of nomi
 
 
 def ros_env(offset: int) -> dict:
-    """os.environ for the bench's ROS processes: loopback only, a ROS_DOMAIN_ID of the bench's own."""
+    """os.environ for the bench's ROS processes: loopback only, a ROS_DOMAIN_ID of the bench's
+    own."""
     from heli_control.graph.processes import keep_dds_local
     env = dict(os.environ)
     keep_dds_local(env)
-    # 1..100, offset from the shell's (scripts/_env.sh) or the test session's domain, as tests/ros_env.py does
+    # 1..100, offset from the shell's (scripts/_env.sh) or the test session's domain, as
+    # tests/ros_env.py does
     base = int(os.environ.get("ROS_DOMAIN_ID") or os.getpid() % 100)
     env["ROS_DOMAIN_ID"] = str(1 + (base + offset) % 100)
     return env
@@ -103,15 +112,19 @@ def cpu_seconds(pid: int) -> float | None:
     """utime + stime of a process (/proc/<pid>/stat), or None once it is gone."""
     try:
         with open(f"/proc/{pid}/stat") as fh:
-            fields = fh.read().rsplit(")", 1)[1].split()   # after "pid (comm)": comm may hold spaces
+            # after "pid (comm)": comm may hold spaces
+            fields = fh.read().rsplit(")", 1)[1].split()
     except (OSError, IndexError):
         return None
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 class CpuSampler(threading.Thread):
-    """Samples the CPU time of named processes every ``period_s`` (processes exit at the end of a run,
-    so the totals are taken while they live). ``pids`` is a dict or a callable giving one (or None yet)."""
+    """Samples the CPU time of named processes every ``period_s``.
+
+    Processes exit at the end of a run, so the totals are taken while they live. ``pids`` is a
+    dict or a callable giving one (or None yet).
+    """
 
     def __init__(self, pids, period_s: float = 0.1):
         super().__init__(daemon=True)
@@ -133,8 +146,9 @@ class CpuSampler(threading.Thread):
         self.join()
 
     def rates(self, t0: float, t1: float) -> dict[str, float]:
-        """CPU seconds per wall second of each process over [t0, t1], between the samples that bracket it
-        (the last at or before t0, the first at or after t1; inner ones where the process was gone)."""
+        """CPU seconds per wall second of each process over [t0, t1], between the samples that
+        bracket it (the last at or before t0, the first at or after t1; inner ones where the
+        process was gone)."""
         out = {}
         names = set().union(*(c for _, c in self.samples)) if self.samples else set()
         for n in sorted(names):
@@ -148,12 +162,15 @@ class CpuSampler(threading.Thread):
         return out
 
 
-def run_graph(mode: str, duration_s: float, workdir: Path, env: dict, extra: list[str] | None = None,
+def run_graph(mode: str, duration_s: float, workdir: Path, env: dict,
+              extra: list[str] | None = None,
               timeout_s: float | None = None) -> tuple[dict, dict[str, float], float]:
-    """Fly the node graph with the launcher; (metrics.json, CPU share per node during the run, wall of the run).
+    """Fly the node graph with heli_control.tools.launch_sil; (metrics.json, CPU share per node
+    during the run, wall of the run).
 
-    The run's window is the monitor's first to last odometry: it ends when metrics.json is written
-    (its mtime) and lasts ``wall_time_s``; CPU is counted inside it only, so start-up is excluded.
+    The run's window is the monitor's first to last odometry: it ends when metrics.json is
+    written (its mtime) and lasts ``wall_time_s``; CPU is counted inside it only, so start-up is
+    excluded.
     """
     out = workdir / mode
     pids_file = out / "pids.json"
@@ -165,8 +182,8 @@ def run_graph(mode: str, duration_s: float, workdir: Path, env: dict, extra: lis
         except (OSError, ValueError):
             return None
 
-    cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--mode", mode, "--no-record", "--no-analysis",
-           "--duration", f"{duration_s:g}", "--out", str(out), *(extra or [])]
+    cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--mode", mode, "--no-record",
+           "--no-analysis", "--duration", f"{duration_s:g}", "--out", str(out), *(extra or [])]
     if timeout_s:
         cmd += ["--timeout", f"{timeout_s:g}"]
     sampler = CpuSampler(pids)
@@ -174,13 +191,14 @@ def run_graph(mode: str, duration_s: float, workdir: Path, env: dict, extra: lis
     t0 = time.time()
     try:
         with open(workdir / f"{mode}_launcher.log", "w") as log:
-            code = subprocess.run(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL).returncode
+            code = subprocess.run(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
+                                  stdin=subprocess.DEVNULL).returncode
     finally:
         sampler.stop()
     metrics_file = out / "metrics.json"
     if code != 0 or not metrics_file.exists():
-        raise RuntimeError(f"{mode} run failed (launcher exit code {code}); see {workdir / f'{mode}_launcher.log'} "
-                           f"and {out / 'logs'}")
+        raise RuntimeError(f"{mode} run failed (launcher exit code {code}); "
+                           f"see {workdir / f'{mode}_launcher.log'} and {out / 'logs'}")
     m = json.loads(metrics_file.read_text())
     end = metrics_file.stat().st_mtime
     rates = sampler.rates(end - m["wall_time_s"], end)
@@ -191,15 +209,17 @@ def lockstep_figures(duration_s: float, workdir: Path) -> dict:
     m, cpu_rate, total_wall = run_graph("lockstep", duration_s, workdir, ros_env(81))
     steps = m["samples_recorded"] - 1   # round trips between the first and the last odometry
     step_us = 1e6 * m["wall_time_s"] / steps
-    return {"sim_s": m["sim_time_s"], "wall_s": m["wall_time_s"], "steps": steps, "end_reason": m["end_reason"],
-            "control_rate_hz": m["control_rate_hz"], "rtf": m["sim_time_s"] / m["wall_time_s"], "step_us": step_us,
+    return {"sim_s": m["sim_time_s"], "wall_s": m["wall_time_s"], "steps": steps,
+            "end_reason": m["end_reason"], "control_rate_hz": m["control_rate_hz"],
+            "rtf": m["sim_time_s"] / m["wall_time_s"], "step_us": step_us,
             "total_wall_s": total_wall,
             # CPU share of one core x wall per step = CPU time per step, node by node
             "cpu_us_per_step": {n: r * step_us for n, r in cpu_rate.items()}}
 
 
 def floor_figures(steps: int, warmup: int, workdir: Path, timeout_s: float = 30.0) -> dict:
-    """The bare rclpy round-trip chain (heli_control.tools.rclpy_floor): wall and CPU time per step."""
+    """The bare rclpy round-trip chain (heli_control.tools.rclpy_floor): wall and CPU time per
+    step."""
     from heli_control.graph.processes import (
         DEFAULT_RT_PRIORITY,
         realtime_priority_allowed,
@@ -207,8 +227,8 @@ def floor_figures(steps: int, warmup: int, workdir: Path, timeout_s: float = 30.
         stop_all,
     )
     env = ros_env(83)
-    # The same scheduling as the graph's chain (plant, observer, controller: SCHED_FIFO where permitted),
-    # so the ratio compares like with like.
+    # The same scheduling as the graph's chain (plant, observer, controller: SCHED_FIFO where
+    # permitted), so the ratio compares like with like.
     prio = realtime_priority_allowed(DEFAULT_RT_PRIORITY)
     out = workdir / "floor"
     out.mkdir(parents=True, exist_ok=True)
@@ -220,11 +240,12 @@ def floor_figures(steps: int, warmup: int, workdir: Path, timeout_s: float = 30.
     sampler.start()
     try:
         for role, more in (("observer", []), ("controller", []),
-                           ("plant", ["--steps", str(steps), "--warmup", str(warmup), "--result", str(result),
-                                      "--timeout", f"{timeout_s:g}"])):
+                           ("plant", ["--steps", str(steps), "--warmup", str(warmup),
+                                      "--result", str(result), "--timeout", f"{timeout_s:g}"])):
             log = open(out / f"{role}.log", "w")
-            procs[role] = subprocess.Popen([*base, role, *more], env=env, stdout=log, stderr=subprocess.STDOUT,
-                                           stdin=subprocess.DEVNULL, start_new_session=True,
+            procs[role] = subprocess.Popen([*base, role, *more], env=env, stdout=log,
+                                           stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                           start_new_session=True,
                                            preexec_fn=scheduling(role, "lockstep", prio))
         try:
             code = procs["plant"].wait(timeout=timeout_s + 60.0 + steps * 0.05)
@@ -237,8 +258,10 @@ def floor_figures(steps: int, warmup: int, workdir: Path, timeout_s: float = 30.
         raise RuntimeError(f"floor chain failed (plant role exit code {code}); see {out}")
     r = json.loads(result.read_text())
     cpu_rate = sampler.rates(*r["window_time_s"])
-    return {"steps": r["steps"], "warmup": r["warmup"], "wall_s": r["wall_s"], "step_us": r["step_us"],
-            "cpu_us_per_step": {n: v * r["step_us"] for n, v in cpu_rate.items()}, "sched_fifo_priority": prio}
+    return {"steps": r["steps"], "warmup": r["warmup"], "wall_s": r["wall_s"],
+            "step_us": r["step_us"],
+            "cpu_us_per_step": {n: v * r["step_us"] for n, v in cpu_rate.items()},
+            "sched_fifo_priority": prio}
 
 
 def realtime_figures(duration_s: float, workdir: Path) -> dict:
@@ -253,14 +276,16 @@ def realtime_figures(duration_s: float, workdir: Path) -> dict:
 
 def print_lockstep(ls: dict | None, fl: dict | None) -> None:
     if ls:
-        print(f"lockstep node graph, DOBC slalom {ls['sim_s']:g} s at {ls['control_rate_hz']:g} Hz "
-              f"({ls['steps']} steps, {ls['end_reason']}):")
+        print(f"lockstep node graph, DOBC slalom {ls['sim_s']:g} s "
+              f"at {ls['control_rate_hz']:g} Hz ({ls['steps']} steps, {ls['end_reason']}):")
         print(f"  {ls['step_us']:8.0f} us wall per control step, real-time factor {ls['rtf']:.3f} "
               f"(whole launch incl. start-up {ls['total_wall_s']:.0f} s)")
     if fl:
-        print(f"bare rclpy floor, 3 serial hops per step (Odometry -> AccelStamped -> JointState), "
+        print("bare rclpy floor, 3 serial hops per step "
+              "(Odometry -> AccelStamped -> JointState), "
               f"{fl['steps']} steps: {fl['step_us']:8.0f} us wall per step")
-        print("  CPU per step: " + ", ".join(f"{n} {v:.0f} us" for n, v in fl["cpu_us_per_step"].items()))
+        print("  CPU per step: "
+              + ", ".join(f"{n} {v:.0f} us" for n, v in fl["cpu_us_per_step"].items()))
     if ls and fl:
         ratio = ls["step_us"] / fl["step_us"]
         print(f"  lockstep / floor = {ratio:.2f}x (target <= {FLOOR_RATIO_TARGET:g}x: "
@@ -268,16 +293,19 @@ def print_lockstep(ls: dict | None, fl: dict | None) -> None:
     if ls:
         cpu = ls["cpu_us_per_step"]
         print("  where a lockstep step goes, CPU time per step by node: "
-              + ", ".join(f"{n} {v:.0f} us" for n, v in sorted(cpu.items(), key=lambda kv: -kv[1]))
+              + ", ".join(f"{n} {v:.0f} us"
+                          for n, v in sorted(cpu.items(), key=lambda kv: -kv[1]))
               + f"; sum {sum(cpu.values()):.0f} us on {os.cpu_count()} cores")
 
 
 def print_realtime(rt: dict) -> None:
-    print(f"realtime node graph, {rt['sim_s']:g} s at {rt['control_rate_hz']:g} Hz control ({rt['end_reason']}): "
-          f"simulated time / wall time {rt['sim_s'] / rt['wall_s']:.3f} (the plant catches up missed ticks)")
+    print(f"realtime node graph, {rt['sim_s']:g} s at {rt['control_rate_hz']:g} Hz control "
+          f"({rt['end_reason']}): simulated time / wall time {rt['sim_s'] / rt['wall_s']:.3f} "
+          f"(the plant catches up missed ticks)")
     print("  CPU use per node (share of one core): "
-          + ", ".join(f"{n} {100 * v:.0f} %" for n, v in sorted(rt["cpu_share_per_node"].items(),
-                                                              key=lambda kv: -kv[1])))
+          + ", ".join(f"{n} {100 * v:.0f} %"
+                      for n, v in sorted(rt["cpu_share_per_node"].items(),
+                                         key=lambda kv: -kv[1])))
     for name, st in rt["loops"].items():
         if not st or "jitter_p99_s" not in st:
             print(f"  {name}: no statistics reported")
@@ -285,36 +313,50 @@ def print_realtime(rt: dict) -> None:
         period = 1.0 / st["nominal_rate_hz"]
         held = abs(st["achieved_rate_hz"] / st["nominal_rate_hz"] - 1.0) <= RATE_TOLERANCE
         ok = held and st["jitter_p99_frac"] < JITTER_P99_TARGET
-        print(f"  {name}: timer ticks at {st['achieved_rate_hz']:.1f} of {st['nominal_rate_hz']:g} Hz, period error "
+        print(f"  {name}: timer ticks at {st['achieved_rate_hz']:.1f} of "
+              f"{st['nominal_rate_hz']:g} Hz, period error "
               f"p50 {1e6 * st['jitter_p50_s']:.0f} us, p99 {1e6 * st['jitter_p99_s']:.0f} us "
-              f"({100 * st['jitter_p99_s'] / period:.1f} % of the period), max {1e6 * st['jitter_max_s']:.0f} us "
-              f"(target: rate held, p99 < {100 * JITTER_P99_TARGET:g} %: {'met' if ok else 'NOT met'})")
+              f"({100 * st['jitter_p99_s'] / period:.1f} % of the period), "
+              f"max {1e6 * st['jitter_max_s']:.0f} us "
+              f"(target: rate held, p99 < {100 * JITTER_P99_TARGET:g} %: "
+              f"{'met' if ok else 'NOT met'})")
     lat = rt.get("odometry_to_command_latency_s") or {}
     if lat.get("count"):
-        print(f"  odometry -> command latency: p50 {1e3 * lat['p50_s']:.2f} ms, p99 {1e3 * lat['p99_s']:.2f} ms, "
+        print(f"  odometry -> command latency: p50 {1e3 * lat['p50_s']:.2f} ms, "
+              f"p99 {1e3 * lat['p99_s']:.2f} ms, "
               f"max {1e3 * lat['max_s']:.2f} ms ({lat['count']} commands)")
 
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="scripts/bench.sh",
-        description="Benchmarks (printed as ratios; not a test). Default run: a few minutes on 2 cores; "
-                    "shorter: --lockstep-duration 5 --campaign-sizes 1,100 --duration 5 --repeats 1.")
-    ap.add_argument("--duration", type=float, default=25.0, help="simulated seconds per offline run")
+        description="Benchmarks (printed as ratios; not a test). Default run: a few minutes on "
+                    "2 cores; shorter: --lockstep-duration 5 --campaign-sizes 1,100 --duration 5 "
+                    "--repeats 1.")
+    ap.add_argument("--duration", type=float, default=25.0,
+                    help="simulated seconds per offline run")
     ap.add_argument("--repeats", type=int, default=2,
-                    help="best of N: offline runs, and lockstep graph and floor runs (alternating)")
+                    help="best of N: offline runs, and lockstep graph and floor runs "
+                         "(alternating)")
     ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
-    ap.add_argument("--campaign-sizes", default="1,100,1000", help="Monte Carlo N values ('' to skip)")
-    ap.add_argument("--campaign-duration", type=float, default=25.0, help="simulated seconds per campaign run")
+    ap.add_argument("--campaign-sizes", default="1,100,1000",
+                    help="Monte Carlo N values ('' to skip)")
+    ap.add_argument("--campaign-duration", type=float, default=25.0,
+                    help="simulated seconds per campaign run")
     ap.add_argument("--lockstep-duration", type=float, default=25.0,
-                    help="simulated seconds of the lockstep graph run (1 kHz: 1000 steps per s; 0 to skip)")
-    ap.add_argument("--floor-steps", type=int, default=5000, help="timed round trips of the rclpy floor (0 to skip)")
-    ap.add_argument("--floor-warmup", type=int, default=500, help="untimed round trips before them")
+                    help="simulated seconds of the lockstep graph run (1 kHz: 1000 steps per s; "
+                         "0 to skip)")
+    ap.add_argument("--floor-steps", type=int, default=5000,
+                    help="timed round trips of the rclpy floor (0 to skip)")
+    ap.add_argument("--floor-warmup", type=int, default=500,
+                    help="untimed round trips before them")
     ap.add_argument("--realtime-duration", type=float, default=10.0,
                     help="seconds of the realtime graph run (0 to skip)")
-    ap.add_argument("--skip-offline", action="store_true", help="do not measure the offline simulator")
-    ap.add_argument("--workdir", metavar="DIR", help="where the runs and their logs go (default: a temporary "
-                                                     "directory, removed at the end)")
+    ap.add_argument("--skip-offline", action="store_true",
+                    help="do not measure the offline simulator")
+    ap.add_argument("--workdir", metavar="DIR",
+                    help="where the runs and their logs go (default: a temporary directory, "
+                         "removed at the end)")
     return ap
 
 
@@ -325,7 +367,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: --{name.replace('_', '-')} must be >= 0", file=sys.stderr)
             return 2
     if args.repeats < 1 or args.floor_steps < 0 or args.floor_warmup < 0:
-        print("error: --repeats must be >= 1, --floor-steps and --floor-warmup >= 0", file=sys.stderr)
+        print("error: --repeats must be >= 1, --floor-steps and --floor-warmup >= 0",
+              file=sys.stderr)
         return 2
     figures: dict = {"machine": machine()}
     print(f"machine: {figures['machine']['cpus']} cores, load average "
@@ -344,12 +387,13 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def measure(args, workdir: Path, figures: dict) -> int:
-    """Every figure asked for, into ``figures``; 1 if a ROS run failed (the others are still measured)."""
+    """Every figure asked for, into ``figures``; 1 if a ROS run failed (the others are still
+    measured)."""
     code = 0
     ls = fl = None
     lruns, fruns = [], []
-    # Graph and floor alternate, best of --repeats each: on a shared machine the least disturbed run is
-    # the one that says what the code costs; every run is kept in the JSON.
+    # Graph and floor alternate, best of --repeats each: on a shared machine the least disturbed
+    # run is the one that says what the code costs; every run is kept in the JSON.
     for _ in range(args.repeats):
         if args.lockstep_duration > 0:
             try:
@@ -372,7 +416,8 @@ def measure(args, workdir: Path, figures: dict) -> int:
     if len(lruns) > 1 or len(fruns) > 1:
         def us(runs):
             return ", ".join(f"{r['step_us']:.0f}" for r in runs)
-        print(f"best of {args.repeats}: lockstep runs {us(lruns)} us per step; floor runs {us(fruns)} us per step")
+        print(f"best of {args.repeats}: lockstep runs {us(lruns)} us per step; "
+              f"floor runs {us(fruns)} us per step")
     print_lockstep(ls, fl)
     figures["lockstep_rtf"] = ls["rtf"] if ls else None
     figures["lockstep_step_us"] = ls["step_us"] if ls else None
@@ -383,11 +428,14 @@ def measure(args, workdir: Path, figures: dict) -> int:
         off = offline_figures(args.duration, args.repeats)
         for engine in ("compiled", "python"):
             for rate, f in off[engine].items():
-                print(f"  {engine:>8} loop, {rate:>5} Hz control: {f['wall_per_sim_s'] * 1e3:7.1f} ms wall per "
-                      f"simulated s (real-time factor {f['rtf']:6.1f}x, {f['us_per_step']:6.1f} us per control step)")
+                print(f"  {engine:>8} loop, {rate:>5} Hz control: "
+                      f"{f['wall_per_sim_s'] * 1e3:7.1f} ms wall per simulated s "
+                      f"(real-time factor {f['rtf']:6.1f}x, "
+                      f"{f['us_per_step']:6.1f} us per control step)")
         c, p = off["compiled"]["1000"], off["python"]["1000"]
-        print(f"  compiled / python at 1 kHz: {p['wall_s'] / c['wall_s']:.0f}x faster, the same numbers "
-              f"(tests/test_compiled_loop.py); first run in this process (with loading or compiling the module): "
+        print(f"  compiled / python at 1 kHz: {p['wall_s'] / c['wall_s']:.0f}x faster, "
+              f"the same numbers (tests/test_compiled_loop.py); first run in this process "
+              f"(with loading or compiling the module): "
               f"{off['compiled_first_call_s']:.2f} s; target >= 50x real time: "
               f"{'met' if c['rtf'] >= OFFLINE_RTF_TARGET else 'NOT met'}")
         figures["offline"] = off
@@ -403,7 +451,8 @@ def measure(args, workdir: Path, figures: dict) -> int:
             print(f"realtime: {exc}", file=sys.stderr)
             code = 1
     figures["realtime_jitter_p99_frac"] = (
-        {n: st["jitter_p99_frac"] for n, st in rt["loops"].items() if st and "jitter_p99_frac" in st}
+        {n: st["jitter_p99_frac"] for n, st in rt["loops"].items()
+         if st and "jitter_p99_frac" in st}
         if rt else None)
     sizes = [int(v) for v in args.campaign_sizes.split(",") if v]
     if sizes:
@@ -413,7 +462,8 @@ def measure(args, workdir: Path, figures: dict) -> int:
         camp = campaign_figures(sizes, args.campaign_duration)
         for n, f in camp.items():
             print(f"  N = {n:>5}: {f['wall_s']:7.1f} s wall, {f['runs_per_s']:7.2f} runs/s "
-                  f"({f['runs_per_s'] / camp[str(sizes[0])]['runs_per_s']:.1f}x the N = {sizes[0]} rate)")
+                  f"({f['runs_per_s'] / camp[str(sizes[0])]['runs_per_s']:.1f}x "
+                  f"the N = {sizes[0]} rate)")
         figures["campaign"] = camp
         figures["campaign_runs_per_s"] = {n: f["runs_per_s"] for n, f in camp.items()}
     figures.setdefault("campaign_runs_per_s", None)

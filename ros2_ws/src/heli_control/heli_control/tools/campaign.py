@@ -1,4 +1,5 @@
-"""``scripts/campaign.sh``: the Monte Carlo campaign command line (runs :func:`heli_control.sim.campaign.run_campaign`)."""
+"""``scripts/campaign.sh``: the Monte Carlo campaign command line (runs
+:func:`heli_control.sim.campaign.run_campaign`)."""
 
 from __future__ import annotations
 
@@ -19,40 +20,52 @@ from heli_msgs_py.params.param_file import ParameterError
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
-        description="Monte Carlo campaign of offline runs, vectorised over runs (numpy) or compiled, on all "
-                    "cores or Dask.",
-        epilog=f"--vary draws: seed = run index (Δ of Section 5); wind scale uniform in {list(WIND_RANGE)}; "
-               f"plant mass factor uniform in {list(MASS_RANGE)} (controller keeps the nominal model).")
-    ap.add_argument("--runs", type=int, required=True, help="number of draws; each is flown by every controller")
-    ap.add_argument("--controller", default="dobc,bsmc", help="comma list of: dobc, bsmc (default both)")
-    ap.add_argument("--vary", default="seed,wind,mass", help="comma list of: seed, wind, mass ('' for none)")
-    ap.add_argument("--out", required=True, help="output directory (results.csv, summary.json, errors.png)")
-    ap.add_argument("--duration", type=float, default=25.0, help="simulated seconds per run (default 25)")
+        description="Monte Carlo campaign of offline runs, vectorised over runs (numpy) or "
+                    "compiled, on all cores or Dask.",
+        epilog=f"--vary draws: seed = run index (Δ of Section 5); wind scale uniform in "
+               f"{list(WIND_RANGE)}; plant mass factor uniform in {list(MASS_RANGE)} "
+               f"(controller keeps the nominal model).")
+    ap.add_argument("--runs", type=int, required=True,
+                    help="number of draws; each is flown by every controller")
+    ap.add_argument("--controller", default="dobc,bsmc",
+                    help="comma list of: dobc, bsmc (default both)")
+    ap.add_argument("--vary", default="seed,wind,mass",
+                    help="comma list of: seed, wind, mass ('' for none)")
+    ap.add_argument("--out", required=True,
+                    help="output directory (results.csv, summary.json, errors.png)")
+    ap.add_argument("--duration", type=float, default=25.0,
+                    help="simulated seconds per run (default 25)")
     ap.add_argument("--rate", type=float, default=1000.0, help="control rate, Hz (default 1000)")
-    ap.add_argument("--workers", type=int, default=None, help="local processes (default: all cores)")
-    ap.add_argument("--scheduler", default=None, help="Dask distributed scheduler address, e.g. tcp://host:8786")
-    ap.add_argument("--campaign-seed", type=int, default=0, help="seed of the draws of wind and mass")
+    ap.add_argument("--workers", type=int, default=None,
+                    help="local processes (default: all cores)")
+    ap.add_argument("--scheduler", default=None,
+                    help="Dask distributed scheduler address, e.g. tcp://host:8786")
+    ap.add_argument("--campaign-seed", type=int, default=0,
+                    help="seed of the draws of wind and mass")
     ap.add_argument("--engine", choices=ENGINES, default="auto",
-                    help=f"batch: numpy across the runs of a chunk; compiled: the compiled loop run by run; auto "
-                         f"(default): batch for chunks of {MIN_BATCH} runs or more, where it is faster")
+                    help=f"batch: numpy across the runs of a chunk; compiled: the compiled loop "
+                         f"run by run; auto (default): batch for chunks of {MIN_BATCH} runs or "
+                         f"more, where it is faster")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
     try:
         controllers = [c for c in args.controller.split(",") if c]
         vary = [v for v in args.vary.split(",") if v]
         t0 = time.perf_counter()
-        table = run_campaign(args.runs, controllers, vary, args.duration, args.rate, args.workers, args.scheduler,
-                             args.out, args.campaign_seed, progress=not args.no_progress, engine=args.engine)
+        table = run_campaign(args.runs, controllers, vary, args.duration, args.rate,
+                             args.workers, args.scheduler, args.out, args.campaign_seed,
+                             progress=not args.no_progress, engine=args.engine)
         wall = time.perf_counter() - t0
     except ParameterError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(f"{len(table)} runs in {wall:.1f} s ({len(table) / wall:.2f} runs/s); wrote {args.out}/results.csv, "
-          f"summary.json, errors.png")
+    print(f"{len(table)} runs in {wall:.1f} s ({len(table) / wall:.2f} runs/s); "
+          f"wrote {args.out}/results.csv, summary.json, errors.png")
     for c, s in summary(table).items():
         r = s["rms_pos_error_m"] or {}
         print(f"  {c.upper()}: {s['completed']}/{s['runs']} completed, {s['diverged']} diverged, "
-              f"{s['infeasible']} infeasible; position RMS median {r.get('p50', float('nan')):.3f} m, "
+              f"{s['infeasible']} infeasible; "
+              f"position RMS median {r.get('p50', float('nan')):.3f} m, "
               f"p95 {r.get('p95', float('nan')):.3f} m")
     return 0
 

@@ -1,4 +1,7 @@
-"""``python -m heli_control.tools.fault_study``: the fault table of docs/faults.md, DOBC against BSMC, one run per fault."""
+"""``python -m heli_control.tools.fault_study``: the README's fault table, one run per fault.
+
+DOBC against BSMC on each fault of :data:`heli_control.sim.fault_catalogue.FAULTS`.
+"""
 
 from __future__ import annotations
 
@@ -19,13 +22,15 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=25.0, help="simulated seconds (default 25)")
     ap.add_argument("--rate", type=float, default=1000.0, help="control rate Hz (default 1000)")
     ap.add_argument("--only", nargs="*", choices=list(FAULTS), help="faults to run (default: all)")
-    ap.add_argument("--out", type=Path, default=None, help="directory for <fault>_<controller>.json metrics")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="directory for <fault>_<controller>.json metrics")
     a = ap.parse_args(argv)
     rows = []
     for fault in a.only or list(FAULTS):
         cells = []
         for ctrl in ("dobc", "bsmc"):
-            cfg = config_for(fault, ctrl, seed=a.seed, duration_s=a.duration, control_rate_hz=a.rate)
+            cfg = config_for(fault, ctrl, seed=a.seed, duration_s=a.duration,
+                             control_rate_hz=a.rate)
             res = simulate(cfg)
             m = run_metrics(res)
             if a.out:
@@ -33,11 +38,12 @@ def main(argv=None) -> int:
                 (a.out / f"{fault}_{ctrl}.json").write_text(json.dumps(m, indent=2))
             rms = m.get("rms_pos_error_m")
             cells.append(f"{rms * 1e3:.1f} mm" if rms is not None and math.isfinite(rms) else "-")
-            cells.append(res.end_reason.split(" at t=")[0] + (f" ({res.t[-1]:.2f} s)" if res.end_reason != "completed"
-                                                              else ""))
+            cells.append(res.end_reason.split(" at t=")[0]
+                         + (f" ({res.t[-1]:.2f} s)" if res.end_reason != "completed" else ""))
         rows.append(f"| {fault} | {FAULTS[fault][1]} | " + " | ".join(cells) + " |")
         print(rows[-1], flush=True)
-    print("\n| fault | what the stack does | DOBC RMS | DOBC end | BSMC RMS | BSMC end |\n|---|---|---|---|---|---|")
+    print("\n| fault | what the stack does | DOBC RMS | DOBC end | BSMC RMS | BSMC end |"
+          "\n|---|---|---|---|---|---|")
     print("\n".join(rows))
     return 0
 

@@ -11,11 +11,13 @@ from heli_control.recording.analysis import analyze
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="analyze.sh", description=(
-        "Decode bag(s) of runs, recompute the metrics.json keys from the recorded messages, draw the paper's "
-        "Figures 3-6 (one curve per bag) and write a Markdown report with metrics and timing."))
+        "Decode bag(s) of runs, recompute the metrics.json keys from the recorded messages, "
+        "draw the paper's Figures 3-6 (one curve per bag) and write a Markdown report with "
+        "metrics and timing."))
     p.add_argument("bags", nargs="+", metavar="BAG", help="bag directory (rosbag2 MCAP)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    p.add_argument("--labels", nargs="+", help="curve labels, one per bag (default: controller names)")
+    p.add_argument("--labels", nargs="+",
+                   help="curve labels, one per bag (default: controller names)")
     return p
 
 
@@ -28,7 +30,8 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     for r in res.runs:
         rms = r.metrics.get("rms_pos_error_m")
-        print(f"{r.label}: {r.metrics['end_reason']}; position RMS {'n/a' if rms is None else f'{rms:.4f} m'}; "
+        print(f"{r.label}: {r.metrics['end_reason']}; "
+              f"position RMS {'n/a' if rms is None else f'{rms:.4f} m'}; "
               f"{r.metrics['samples_recorded']} samples", file=sys.stderr)
     print(f"report: {res.report}", file=sys.stderr)
     print(f"figures: {', '.join(str(f) for f in res.figures)}", file=sys.stderr)

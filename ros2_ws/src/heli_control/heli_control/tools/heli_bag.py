@@ -31,7 +31,8 @@ def _cmd_info(args) -> int:
         schema = summary.schemas.get(ch.schema_id)
         q = parse_qos_yaml(ch.metadata.get("offered_qos_profiles", ""))
         qs = "; ".join(f"{p['reliability']}/{p['durability']}" for p in q) or "no QoS"
-        print(f"  {ch.topic:34s} {schema.name if schema else '?':42s} {st.channel_message_counts.get(cid, 0):8d}  {qs}")
+        print(f"  {ch.topic:34s} {schema.name if schema else '?':42s} "
+              f"{st.channel_message_counts.get(cid, 0):8d}  {qs}")
     return 0
 
 
@@ -44,18 +45,22 @@ def _cmd_repair(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="heli_bag", description="Inspect, repair, play and analyse rosbag2 MCAP bags.")
+    p = argparse.ArgumentParser(prog="heli_bag",
+                                description="Inspect, repair, play and analyse rosbag2 MCAP bags.")
     sub = p.add_subparsers(dest="cmd", required=True)
     s = sub.add_parser("info", help="topics, types, counts, QoS and chunking of a bag")
     s.add_argument("bag")
     s.set_defaults(func=_cmd_info)
-    s = sub.add_parser("repair", aliases=["reindex"],
-                       help="rebuild an interrupted (e.g. SIGKILLed) recording into a complete bag")
+    s = sub.add_parser(
+        "repair", aliases=["reindex"],
+        help="rebuild an interrupted (e.g. SIGKILLed) recording into a complete bag")
     s.add_argument("bag", help="bag directory (or its .mcap file)")
-    s.add_argument("--no-backup", action="store_true", help="do not keep the damaged file as *.mcap.broken")
+    s.add_argument("--no-backup", action="store_true",
+                   help="do not keep the damaged file as *.mcap.broken")
     s.set_defaults(func=_cmd_repair)
     sub.add_parser("play", help="republish a bag (see 'heli_bag play --help')", add_help=False)
-    sub.add_parser("analyze", help="metrics, figures and report (see 'heli_bag analyze --help')", add_help=False)
+    sub.add_parser("analyze", help="metrics, figures and report (see 'heli_bag analyze --help')",
+                   add_help=False)
     return p
 
 

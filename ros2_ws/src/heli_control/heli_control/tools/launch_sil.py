@@ -12,11 +12,13 @@ topic to the bag DIR/bag (the plant waits for it as a fifth odometry
 subscriber); it is stopped last, with SIGINT, so it finishes the bag. Unless
 ``--no-analysis``, the bag is then analysed (heli_control.recording.analysis) into
 DIR/analysis: report.md, figures and metrics recomputed from the bag.
+
+The options are run_sil.sh's, every mode's (:mod:`heli_control.sim.run_options`);
+this tool refuses ``--mode offline`` and the offline tool's options.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 from pathlib import Path
@@ -39,45 +41,15 @@ from heli_control.graph.processes import (
     scheduling,
     stop_all,
 )
-from heli_control.sim.config import CONTROLLERS, SCENARIOS, VARIANTS
+from heli_control.sim import run_options
 from heli_control.sim.fault_catalogue import FAULTS
 from heli_msgs_py.params.param_file import config_dir
+from heli_msgs_py.params.stack_files import REALTIME_FILE
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="run_sil.sh --mode lockstep|realtime",
-                                description="Fly one scenario with the ROS 2 node graph (separate processes).")
-    p.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
-    p.add_argument("--controller", choices=CONTROLLERS)
-    p.add_argument("--variant", choices=VARIANTS)
-    p.add_argument("--scenario", choices=SCENARIOS)
-    p.add_argument("--seed", type=int)
-    p.add_argument("--duration", type=float)
-    p.add_argument("--control-rate-hz", type=float, help="default 1000 (lockstep), 200 (realtime)")
-    p.add_argument("--no-disturbance", action="store_true")
-    p.add_argument("--params-file", action="append", default=[], metavar="YAML",
-                   help="extra ROS parameter file(s) for every node")
-    p.add_argument("--fault", choices=[f for f in FAULTS if f != "none"], metavar="NAME",
-                   help="inject one fault of the catalogue (heli_control/sim/fault_catalogue.py): "
-                        + ", ".join(f for f in FAULTS if f != "none")
-                        + "; any faults.* parameter can also be set with --params-file")
-    p.add_argument("--namespace", default="", help="ROS namespace of the vehicle, e.g. /heli1")
-    p.add_argument("--timeout", type=float, default=None, help="wall-clock limit for the whole run (s)")
-    p.add_argument("--out", metavar="DIR", help="output directory (default runs/<mode>-<controller>-seed<N>)")
-    p.add_argument("--no-record", action="store_true", help="do not record the run to DIR/bag")
-    p.add_argument("--no-analysis", action="store_true", help="do not analyse the bag into DIR/analysis")
-    p.add_argument("--no-visualization", action="store_true",
-                   help="do not start the visualization node (markers on visualization/markers); "
-                        "realtime starts it by default")
-    p.add_argument("--realtime-priority", type=int, default=DEFAULT_RT_PRIORITY, metavar="N",
-                   help="run plant, observer and controller (the step's chain) under SCHED_FIFO priority N (1-99; "
-                        "all their threads, DDS ones included; the plant N+1), as `chrt -f N ros2 run ...` would, "
-                        "in both modes; 0: normal scheduling. Needs CAP_SYS_NICE or an rtprio limit; without it the "
-                        f"run goes on with normal scheduling (and says so). Default {DEFAULT_RT_PRIORITY}")
-    p.add_argument("--visualization", action="store_true",
-                   help="start the visualization node in lockstep too (off by default there: markers are for "
-                        "watching a run live, and its two subscriptions cost every lockstep step ~0.45 ms of CPU)")
-    return p
+def build_parser() -> run_options.RunArgumentParser:
+    """run_sil.sh's parser (every mode's options); this tool runs lockstep and realtime."""
+    return run_options.build_parser(realtime_priority_default=DEFAULT_RT_PRIORITY)
 
 
 def overrides_from(args) -> dict:
@@ -99,7 +71,8 @@ def overrides_from(args) -> dict:
         o["faults"] = dict(FAULTS[args.fault][0])
     # observer, trajectory, controller, monitor (+ the recorder, which subscribes odometry last)
     recording = not getattr(args, "no_record", False)
-    timing: dict = {"mode": args.mode, "expected_subscribers": 5 if recording else 4, "wait_for_monitor": True}
+    timing: dict = {"mode": args.mode, "expected_subscribers": 5 if recording else 4,
+                    "wait_for_monitor": True}
     if visualization_wanted(args):
         timing["expected_subscribers"] += 1   # the visualization node
     if args.duration is not None:
@@ -112,7 +85,8 @@ def overrides_from(args) -> dict:
 
 
 def default_out(args) -> str:
-    return f"runs/{args.mode}-{args.controller or 'dobc'}-seed{args.seed if args.seed is not None else 0}"
+    """The output directory when --out is not given."""
+    return run_options.default_out(args.mode, args.controller, args.seed)
 
 
 def visualization_wanted(args) -> bool:
@@ -123,9 +97,9 @@ def visualization_wanted(args) -> bool:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    args = run_options.parse_args(build_parser(), argv, run_options.GRAPH_MODES)
     if args.mode == "realtime" and args.control_rate_hz is None:
-        args.control_rate_hz = 200.0
+        args.control_rate_hz = run_options.REALTIME_CONTROL_RATE_HZ
     keep_dds_local()  # for the child processes, as scripts/_env.sh does
     out = Path(args.out or default_out(args)).resolve()
     (out / "logs").mkdir(parents=True, exist_ok=True)
@@ -134,15 +108,16 @@ def main(argv: list[str] | None = None) -> int:
     overrides.write_text(yaml.safe_dump(overrides_from(args), sort_keys=False))
     files = [str(Path(f).resolve()) for f in args.params_file]
     if args.mode == "realtime":
-        files.insert(0, str(config_dir("heli_msgs_py") / "realtime.yaml"))
+        package, name = REALTIME_FILE
+        files.insert(0, str(config_dir(package) / name))
     ros_args = ["--ros-args"]
     for f in [*files, str(overrides)]:
         ros_args += ["--params-file", f]
     if args.namespace:
         # /clock is absolute by ROS design: give each vehicle its own.
-        ros_args += ["-r", f"__ns:={args.namespace}", "-r", f"/clock:={args.namespace.rstrip('/')}/clock"]
-    duration = args.duration if args.duration is not None else 25.0
-    timeout = args.timeout or (60.0 + (20.0 if args.mode == "lockstep" else 2.0) * duration)
+        ros_args += ["-r", f"__ns:={args.namespace}",
+                     "-r", f"/clock:={args.namespace.rstrip('/')}/clock"]
+    timeout = args.timeout or run_options.wall_timeout_s(args.mode, args.duration)
     procs: dict[str, subprocess.Popen] = {}
     interrupted = False
 
@@ -152,8 +127,8 @@ def main(argv: list[str] | None = None) -> int:
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     how = "ros2 run" if ros2_available() else "installed executables"
-    print(f"{args.mode} run ({how}), ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, logs in {out / 'logs'}",
-          file=sys.stderr)
+    print(f"{args.mode} run ({how}), ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, "
+          f"logs in {out / 'logs'}", file=sys.stderr)
     code = 1
     bag = out / "bag"
     nodes = NODES if args.no_record else [*NODES[:-1], RECORDER, NODES[-1]]
@@ -169,11 +144,13 @@ def main(argv: list[str] | None = None) -> int:
             if exe == "recorder":
                 cmd += ["-p", f"bag_path:={bag}", "-p", "overwrite:=true"]
             log = open(out / "logs" / f"{exe}.log", "w")
-            procs[exe] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                          start_new_session=True, preexec_fn=scheduling(exe, args.mode, rt_priority))
+            procs[exe] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
+                                          stdin=subprocess.DEVNULL, start_new_session=True,
+                                          preexec_fn=scheduling(exe, args.mode, rt_priority))
         (out / "pids.json").write_text(json.dumps({n: p.pid for n, p in procs.items()}))
         # How each node was started: restart one by hand (or from a test) exactly as it was.
-        (out / "commands.json").write_text(json.dumps({n: p.args for n, p in procs.items()}, indent=1))
+        (out / "commands.json").write_text(json.dumps({n: p.args for n, p in procs.items()},
+                                                      indent=1))
         t0 = time.monotonic()
         last = -1
         while not interrupted:
@@ -182,19 +159,23 @@ def main(argv: list[str] | None = None) -> int:
                 code = mon
                 break
             dead = [n for n, p in procs.items()
-                    if n not in ("monitor", "plant", "recorder", "visualization") and p.poll() is not None]
-            if "recorder" in procs and procs["recorder"].poll() is not None and not recorder_reported:
+                    if n not in ("monitor", "plant", "recorder", "visualization")
+                    and p.poll() is not None]
+            recorder_done = "recorder" in procs and procs["recorder"].poll() is not None
+            if recorder_done and not recorder_reported:
                 recorder_reported = True
-                if procs["recorder"].returncode == 2:  # could not start recording (e.g. unwritable bag path)
+                # 2: it could not start recording (e.g. an unwritable bag path)
+                if procs["recorder"].returncode == 2:
                     tail = (out / "logs" / "recorder.log").read_text().strip().splitlines()[-1:]
                     print(f"recorder failed at start: {' '.join(tail)}; stopping the run "
                           f"(--no-record runs without it)", file=sys.stderr)
                     code = 2
                     break
-                print(f"recorder exited early (code {procs['recorder'].returncode}): the run goes on unrecorded; "
-                      f"see {out / 'logs' / 'recorder.log'}", file=sys.stderr)
+                print(f"recorder exited early (code {procs['recorder'].returncode}): the run goes "
+                      f"on unrecorded; see {out / 'logs' / 'recorder.log'}", file=sys.stderr)
             if dead and args.mode == "lockstep" and plant is None:
-                print(f"node(s) {', '.join(dead)} exited early; see {out / 'logs'}", file=sys.stderr)
+                print(f"node(s) {', '.join(dead)} exited early; see {out / 'logs'}",
+                      file=sys.stderr)
             if time.monotonic() - t0 > timeout:
                 print(f"run exceeded {timeout:.0f} s of wall time: stopping", file=sys.stderr)
                 code = 124
@@ -234,7 +215,8 @@ def _after_recording(rec_code, bag: Path, out: Path, args, code: int) -> int:
         return code or 2
     if rec_code != 0 or not (bag / "metadata.yaml").exists():
         print(f"the recording is incomplete (recorder exit code {rec_code}); "
-              f"'heli_bag repair {bag}' recovers it; see {out / 'logs' / 'recorder.log'}", file=sys.stderr)
+              f"'heli_bag repair {bag}' recovers it; see {out / 'logs' / 'recorder.log'}",
+              file=sys.stderr)
         return code or 1
     print(f"bag: {bag}", file=sys.stderr)
     if args.no_analysis or code == 130:  # not asked for, or interrupted (Ctrl-C): no analysis

@@ -10,15 +10,18 @@ and does no computation: each relay copies the stamp into a message built once
 at start and publishes it. The wall time per step of this chain is what rclpy and
 DDS cost on this machine before any of our code runs.
 
-    python -m heli_control.tools.rclpy_floor --role plant --steps N --result FILE [--ros-args ...]
+    python -m heli_control.tools.rclpy_floor --role plant --steps N --result FILE
     python -m heli_control.tools.rclpy_floor --role observer
     python -m heli_control.tools.rclpy_floor --role controller
+
+(each optionally followed by ``--ros-args ...``).
 
 The plant role times ``--steps`` round trips after ``--warmup`` (discovery and the
 first deliveries are not counted) and writes FILE (JSON: steps, wall_s, step_us,
 the wall-clock window as time.time(), its own CPU s) and exits; it gives up
 (exit code 3) after ``--timeout`` s without traffic, so it never hangs. The
-relays spin until SIGINT (heli_control.tools.bench stops them, as the launcher does).
+relays spin until SIGINT (heli_control.tools.bench stops them with
+heli_control.graph.processes.stop_all, the graph's own stop).
 """
 
 from __future__ import annotations
@@ -49,7 +52,8 @@ class FloorPlant(Node):
         super().__init__("floor_plant")
         self.steps, self.warmup, self.result, self.timeout_s = steps, warmup, result, timeout_s
         self.pub = self.create_publisher(Odometry, ODOMETRY, topics.LOCKSTEP_QOS)
-        self.sub = self.create_subscription(JointState, COMMAND, self._on_command, topics.LOCKSTEP_QOS)
+        self.sub = self.create_subscription(JointState, COMMAND, self._on_command,
+                                            topics.LOCKSTEP_QOS)
         self.msg = Odometry()
         self.msg.header.frame_id = topics.WORLD_FRAME
         self.msg.child_frame_id = topics.BODY_FRAME
@@ -69,7 +73,8 @@ class FloorPlant(Node):
         if self.finished:
             return
         if not self.started:
-            # Our two ends matched; the observer→controller link is covered by transient-local and the warm-up.
+            # Our two ends matched; the observer→controller link is covered by transient-local
+            # and the warm-up.
             if self.pub.get_subscription_count() >= 1 and self.sub.get_publisher_count() >= 1:
                 self.started = True
                 self._last_traffic = time.monotonic()
@@ -88,11 +93,14 @@ class FloorPlant(Node):
             return  # a transient-local replay of an old step
         self._last_traffic = time.monotonic()
         if self.k == self.warmup:
-            self._t0, self._cpu0, self._wall0 = time.perf_counter(), time.process_time(), time.time()
+            self._t0, self._cpu0, self._wall0 = (time.perf_counter(), time.process_time(),
+                                                 time.time())
         elif self.k == self.warmup + self.steps:
             wall = time.perf_counter() - self._t0
-            doc = {"steps": self.steps, "warmup": self.warmup, "wall_s": wall, "step_us": 1e6 * wall / self.steps,
-                   "window_time_s": [self._wall0, time.time()], "plant_cpu_s": time.process_time() - self._cpu0}
+            doc = {"steps": self.steps, "warmup": self.warmup, "wall_s": wall,
+                   "step_us": 1e6 * wall / self.steps,
+                   "window_time_s": [self._wall0, time.time()],
+                   "plant_cpu_s": time.process_time() - self._cpu0}
             with open(self.result, "w") as fh:
                 json.dump(doc, fh)
             self.finished = True
@@ -127,18 +135,22 @@ def observer_relay() -> FloorRelay:
 
 
 def controller_relay() -> FloorRelay:
-    out = codecs.encode_command([0.0, 0.0, 0.0, 0.0], 0)   # names and 4 positions, as the controller sends
+    # names and 4 positions, as the controller sends
+    out = codecs.encode_command([0.0, 0.0, 0.0, 0.0], 0)
     return FloorRelay("floor_controller", AccelStamped, ESTIMATE, out, COMMAND)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m heli_control.tools.rclpy_floor",
-                                description="One role of the bare rclpy round-trip chain (benchmark floor).")
+    p = argparse.ArgumentParser(
+        prog="python -m heli_control.tools.rclpy_floor",
+        description="One role of the bare rclpy round-trip chain (benchmark floor).")
     p.add_argument("--role", choices=["plant", "observer", "controller"], required=True)
     p.add_argument("--steps", type=int, default=2000, help="timed round trips (plant role)")
-    p.add_argument("--warmup", type=int, default=200, help="round trips before timing starts (plant role)")
+    p.add_argument("--warmup", type=int, default=200,
+                   help="round trips before timing starts (plant role)")
     p.add_argument("--result", help="JSON file for the plant role's timing (required for it)")
-    p.add_argument("--timeout", type=float, default=30.0, help="plant role: give up after this long without traffic (s)")
+    p.add_argument("--timeout", type=float, default=30.0,
+                   help="plant role: give up after this long without traffic (s)")
     return p
 
 

@@ -1,4 +1,5 @@
-"""``python -m heli_control.tools.study``: runs the paper studies (seeds, ablation, rates) and prints their tables."""
+"""``python -m heli_control.tools.study``: runs the paper studies (seeds, ablation, rates) and
+prints their tables."""
 
 from __future__ import annotations
 
@@ -13,9 +14,11 @@ from heli_control.sim.studies import jobs_for, markdown, run_job
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description="Run the README's studies (parallel, one process per core).")
+    ap = argparse.ArgumentParser(
+        description="Run the README's studies (parallel, one process per core).")
     ap.add_argument("--out", required=True, help="output directory")
-    ap.add_argument("--what", default="seeds,ablation,rates", help="comma list of: seeds, ablation, rates")
+    ap.add_argument("--what", default="seeds,ablation,rates",
+                    help="comma list of: seeds, ablation, rates")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     args = ap.parse_args(argv)
     jobs = jobs_for(set(args.what.split(",")))

@@ -79,7 +79,8 @@ def load_parameter_file(path: str | Path, node_name: str | None = None) -> dict[
         if section in doc:
             body = doc[section]
             if not isinstance(body, Mapping) or "ros__parameters" not in body:
-                raise ParameterError(f"{path}: section '{section}' has no 'ros__parameters' mapping")
+                raise ParameterError(f"{path}: section '{section}' has no 'ros__parameters' "
+                                     "mapping")
             if not isinstance(body["ros__parameters"], Mapping):
                 raise ParameterError(f"{path}: '{section}.ros__parameters' is not a mapping")
             _flatten("", body["ros__parameters"], params)
@@ -90,7 +91,8 @@ def load_parameter_file(path: str | Path, node_name: str | None = None) -> dict[
 
 
 def config_dir(package: str) -> Path:
-    """``share/<package>/config`` when installed with colcon (ament index), else the source tree's ``config``."""
+    """``share/<package>/config`` when installed with colcon (ament index), else the source
+    tree's ``config``."""
     try:
         from ament_index_python.packages import get_package_share_directory
         d = Path(get_package_share_directory(package)) / "config"
@@ -101,7 +103,8 @@ def config_dir(package: str) -> Path:
     return Path(__file__).resolve().parents[3] / package / "config"
 
 
-def merge_parameter_files(paths: Iterable[str | Path], node_name: str | None = None) -> dict[str, Any]:
+def merge_parameter_files(paths: Iterable[str | Path],
+                          node_name: str | None = None) -> dict[str, Any]:
     """Later files override earlier ones, as repeated ``--params-file`` do."""
     merged: dict[str, Any] = {}
     for p in paths:
@@ -138,10 +141,12 @@ def as_vector(name: str, value: Any, length: int, *, positive: bool = False,
               nonnegative: bool = False) -> list[float]:
     """A list of ``length`` finite floats (ROS double_array)."""
     if not isinstance(value, (list, tuple)):
-        raise ParameterError(f"parameter '{name}': expected a list of {length} numbers, got {value!r}")
+        raise ParameterError(f"parameter '{name}': expected a list of {length} numbers, "
+                             f"got {value!r}")
     if len(value) != length:
         raise ParameterError(f"parameter '{name}': expected {length} values, got {len(value)}")
-    return [as_float(f"{name}[{i}]", v, positive=positive, nonnegative=nonnegative) for i, v in enumerate(value)]
+    return [as_float(f"{name}[{i}]", v, positive=positive, nonnegative=nonnegative)
+            for i, v in enumerate(value)]
 
 
 def as_bool(name: str, value: Any) -> bool:
@@ -153,7 +158,8 @@ def as_bool(name: str, value: Any) -> bool:
 def as_choice(name: str, value: Any, choices: Iterable[str]) -> str:
     choices = tuple(choices)
     if value not in choices:
-        raise ParameterError(f"parameter '{name}': expected one of {', '.join(choices)}, got {value!r}")
+        raise ParameterError(f"parameter '{name}': expected one of {', '.join(choices)}, "
+                             f"got {value!r}")
     return value
 
 

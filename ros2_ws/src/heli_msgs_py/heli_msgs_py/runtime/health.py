@@ -1,4 +1,4 @@
-"""Node health on ``diagnostics`` (diagnostic_msgs/DiagnosticArray): rejected inputs, modes, faults.
+"""Node health on ``diagnostics`` (diagnostic_msgs/DiagnosticArray): rejections, modes, faults.
 
 Every node of the stack has one :class:`NodeHealth`. A rejected message is
 logged (throttled, with what was wrong), counted per input topic and reason,
@@ -31,8 +31,10 @@ class StampGuard:
 
     def check(self, stamp_ns: int, now_ns: int | None = None) -> str | None:
         if self.newest is not None and stamp_ns <= self.newest:
-            return f"stamp from the past: {stamp_ns * 1e-9:.6f} s <= newest accepted {self.newest * 1e-9:.6f} s"
-        if now_ns is not None and self.max_ahead_ns is not None and stamp_ns > now_ns + self.max_ahead_ns:
+            return (f"stamp from the past: {stamp_ns * 1e-9:.6f} s <= newest accepted "
+                    f"{self.newest * 1e-9:.6f} s")
+        if (now_ns is not None and self.max_ahead_ns is not None
+                and stamp_ns > now_ns + self.max_ahead_ns):
             return f"stamp from the future: {stamp_ns * 1e-9:.6f} s > now {now_ns * 1e-9:.6f} s"
         self.newest = stamp_ns
         return None
@@ -58,7 +60,8 @@ class NodeHealth:
         return sum(self.rejected.values())
 
     def reject(self, topic: str, reason: str) -> None:
-        """Count and log (throttled) a rejected message on ``topic``; the node keeps its last valid data."""
+        """Count and log (throttled) a rejected message on ``topic``; the node keeps its last valid
+        data."""
         self.rejected[topic] += 1
         self.reasons[f"{topic}: {reason.split(':')[0]}"] += 1
         self.last_rejection = f"{topic}: {reason}"
@@ -66,8 +69,8 @@ class NodeHealth:
                                     throttle_duration_sec=1.0)
 
     def accept_odometry(self, msg, guard: StampGuard | None = None):
-        """(stamp ns, state) of an odometry message or raw bytes, or None if it is rejected (counted and
-        logged): undecodable, or refused by the stamp ``guard`` (realtime)."""
+        """(stamp ns, state) of an odometry message or raw bytes, or None if it is rejected
+        (counted and logged): undecodable, or refused by the stamp ``guard`` (realtime)."""
         from heli_msgs_py.wire import codecs, topics
         try:
             stamp, x = codecs.decode_odometry_any(msg)
@@ -91,7 +94,8 @@ class NodeHealth:
         if level == OK and self.rejected:
             level, message = WARN, f"{self.total_rejected} input message(s) rejected"
         kv = [KeyValue(key="rejected_total", value=str(self.total_rejected))]
-        kv += [KeyValue(key=f"rejected/{t}", value=str(n)) for t, n in sorted(self.rejected.items())]
+        kv += [KeyValue(key=f"rejected/{t}", value=str(n))
+               for t, n in sorted(self.rejected.items())]
         kv += [KeyValue(key=f"reason/{r}", value=str(n)) for r, n in sorted(self.reasons.items())]
         if self.last_rejection:
             kv.append(KeyValue(key="last_rejection", value=self.last_rejection))

@@ -1,4 +1,4 @@
-"""Declaring ROS parameters from the packages' YAML defaults, with descriptions, ranges and validation.
+"""Declaring ROS parameters from the packages' YAML defaults: descriptions, ranges, validation.
 
 Each node declares every parameter of its YAML files (so ``ros2 param list``
 shows them with descriptions), reads them back as the flat dictionary the core
@@ -27,10 +27,12 @@ Docs = Mapping[str, tuple[str, tuple[float, float] | None]]
 def declare_from_defaults(node, defaults: Mapping[str, Any], docs: Docs,
                           read_only: Callable[[str], bool] = lambda name: False) -> None:
     for name, value in defaults.items():
-        desc, rng = docs.get(name) or docs.get(name.rsplit(".", 1)[-1]) or ("see the package's config YAML", None)
+        desc, rng = (docs.get(name) or docs.get(name.rsplit(".", 1)[-1])
+                     or ("see the package's config YAML", None))
         d = ParameterDescriptor(name=name, description=desc, read_only=read_only(name))
         if rng is not None and isinstance(value, float):
-            d.floating_point_range = [FloatingPointRange(from_value=float(rng[0]), to_value=float(rng[1]), step=0.0)]
+            d.floating_point_range = [FloatingPointRange(from_value=float(rng[0]),
+                                                         to_value=float(rng[1]), step=0.0)]
         elif rng is not None and isinstance(value, int) and not isinstance(value, bool):
             d.integer_range = [IntegerRange(from_value=int(rng[0]), to_value=int(rng[1]), step=1)]
         node.declare_parameter(name, value, d)
@@ -57,7 +59,8 @@ def install_validator(node, names, validate: Callable[[dict[str, Any]], Any],
         for p in mine:
             v = p.value
             if isinstance(v, float) and not math.isfinite(v):
-                return SetParametersResult(successful=False, reason=f"parameter '{p.name}': must be finite")
+                return SetParametersResult(successful=False,
+                                           reason=f"parameter '{p.name}': must be finite")
             merged[p.name] = list(v) if hasattr(v, "tolist") or isinstance(v, tuple) else v
         try:
             validate(merged)

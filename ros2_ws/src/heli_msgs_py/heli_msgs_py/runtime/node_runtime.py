@@ -1,4 +1,5 @@
-"""What every node's ``main`` does: init, parameters from the YAML defaults, spin, clean shutdown."""
+"""What every node's ``main`` does: init, parameters from the YAML defaults, spin, clean
+shutdown."""
 
 from __future__ import annotations
 
@@ -9,12 +10,13 @@ import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-from heli_msgs_py.params.param_file import ParameterError, config_dir, merge_parameter_files
+from heli_msgs_py.params.param_file import ParameterError, merge_parameter_files
+from heli_msgs_py.params.stack_files import STACK_FILES, stack_file_paths
 
 
-def defaults_from(files: list[tuple[str, str]]) -> dict[str, Any]:
-    """Flattened defaults of ``[(package, file.yaml), ...]``."""
-    return merge_parameter_files([config_dir(pkg) / name for pkg, name in files])
+def defaults_from(files) -> dict[str, Any]:
+    """Flattened defaults of ``[(package, file.yaml), ...]`` (a subset of STACK_FILES)."""
+    return merge_parameter_files(stack_file_paths(files))
 
 
 def wall_timer(node, period_s: float, callback):
@@ -35,10 +37,8 @@ def make_executor():
 
 #: Sections of the stack's parameter files: a key in one of them that no file
 #: declares is a typo, refused at start whichever node reads it.
-STACK_SECTIONS = ("timing", "helicopter", "plant", "disturbance", "initial_state", "faults", "controller",
-                  "dobc", "bsmc", "corrections", "reference", "safety", "setpoints")
-STACK_FILES = [("heli_msgs_py", "timing.yaml"), ("heli_sim", "helicopter.yaml"), ("heli_sim", "faults.yaml"),
-               ("heli_control", "controller.yaml")]
+STACK_SECTIONS = ("timing", "helicopter", "plant", "disturbance", "initial_state", "faults",
+                  "controller", "dobc", "bsmc", "corrections", "reference", "safety", "setpoints")
 
 
 def params_files_in(argv) -> list[str]:
@@ -75,7 +75,8 @@ def check_overrides(node, files: list[str]) -> None:
 def _explain(exc: Exception, files: list[str]) -> str:
     import re
     text = str(exc)
-    m = re.search(r"parameter '([^']+)'", text) or re.search(r"Parameter ([\w./]+) out of range", text)
+    m = (re.search(r"parameter '([^']+)'", text)
+         or re.search(r"Parameter ([\w./]+) out of range", text))
     if m and files and " (in " not in text:
         text += where_defined(m.group(1), files, None)
     return text
@@ -94,7 +95,8 @@ def run_node(factory: Callable[[], Any], args=None) -> int:
         rclpy.init(args=args)
     except Exception as exc:  # rcl's parse error of a --params-file (RCLError)
         if "params file" in str(exc) or "parse" in str(exc):
-            print(f"error: invalid parameter file {' '.join(files) or '?'}: {exc}", file=sys.stderr)
+            print(f"error: invalid parameter file {' '.join(files) or '?'}: {exc}",
+                  file=sys.stderr)
             return 2
         raise
     node = None
@@ -145,7 +147,8 @@ def _profiler(node):
 
 
 def shutdown(node) -> None:
-    """Destroy the node (if any) and shut rclpy down, tolerating a context already shut down by a signal."""
+    """Destroy the node (if any) and shut rclpy down, tolerating a context a signal already shut
+    down."""
     if node is not None:
         try:
             node.destroy_node()

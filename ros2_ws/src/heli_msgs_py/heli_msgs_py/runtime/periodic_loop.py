@@ -46,8 +46,8 @@ class PeriodicLoop:
     ``callback`` returning False stops the loop.
     """
 
-    def __init__(self, period_s: float, callback: Callable[[float], bool | None], name: str = "periodic-loop",
-                 max_ticks_kept: int = 1_000_000) -> None:
+    def __init__(self, period_s: float, callback: Callable[[float], bool | None],
+                 name: str = "periodic-loop", max_ticks_kept: int = 1_000_000) -> None:
         if not period_s > 0.0:
             raise ValueError(f"period must be positive, got {period_s!r}")
         self.period_s = float(period_s)
@@ -90,8 +90,8 @@ class PeriodicLoop:
                 if delay > 0.0:
                     time.sleep(delay)
                 else:
-                    # Overrun by whole periods: skip the missed deadlines (the callback catches up from
-                    # the time it is given), keep the grid.
+                    # Overrun by whole periods: skip the missed deadlines (the callback catches
+                    # up from the time it is given), keep the grid.
                     k = max(k, int((time.monotonic() - t0) / self.period_s))
                 now = time.monotonic()
                 if self._stop.is_set():

@@ -1,4 +1,4 @@
-"""Plain little-endian CDR (XCDR1), the wire form of rmw_fastrtps, for the messages of the hot path.
+"""Plain little-endian CDR (XCDR1), rmw_fastrtps's wire form, for the messages of the hot path.
 
 rclpy's conversion between Python messages and their serialized form is the
 largest cost of a node's step here: building a nav_msgs/Odometry (two 36-double
@@ -51,7 +51,7 @@ class Writer:
         self.buf += _U32.pack(v)
 
     def time(self, ns: int) -> None:
-        """builtin_interfaces/Time or Duration from nanoseconds (sec floored, nanosec in [0, 1e9))."""
+        """builtin_interfaces/Time or Duration from ns (sec floored, nanosec in [0, 1e9))."""
         sec = ns // 1_000_000_000
         if not -2 ** 31 <= sec < 2 ** 31:
             raise CdrError(f"time {ns} ns is outside builtin_interfaces/Time (int32 seconds)")
@@ -85,7 +85,7 @@ class Writer:
 
 
 class Reader:
-    """Reads CDR fields in order from serialized bytes; CdrError (naming ``what``) on anything malformed."""
+    """Reads CDR fields in order from serialized bytes; CdrError, naming ``what``, if malformed."""
 
     __slots__ = ("data", "off", "what")
 

@@ -1,18 +1,18 @@
-"""numpy ↔ standard ROS messages. The frame conventions are those of :mod:`heli_msgs_py.wire.frames`.
+"""numpy ↔ the standard ROS messages of the node graph (odometry, disturbance, reference, command).
 
-Decoders validate what they read and raise :class:`MessageError` with the
-reason (non-finite value, wrong length, wrong names, wrong frame), so a node
-can reject a message without an exception escaping its callback.
+The frame conventions are those of :mod:`heli_msgs_py.wire.frames`; external setpoints are
+decoded in :mod:`heli_msgs_py.wire.setpoint_codecs`. Decoders validate what they read and raise
+:class:`MessageError` with the reason (non-finite value, wrong length, wrong names, wrong frame),
+so a node can reject a message without an exception escaping its callback.
 """
 
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import AccelStamped, PoseStamped, Transform, Twist
-from nav_msgs.msg import Odometry, Path
+from geometry_msgs.msg import AccelStamped, Transform, Twist
+from nav_msgs.msg import Odometry
 import numpy as np
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -24,8 +24,8 @@ from heli_msgs_py.wire.topics import BODY_FRAME, WORLD_FRAME
 
 INPUT_NAMES = ("delta_col", "delta_lon", "delta_lat", "delta_ped")
 JOINT_NAME = "heli_reference"
-
-
+#: At most this many points are read from a serialized reference (a corrupt count is refused).
+REFERENCE_MAX_POINTS = 10000
 
 
 class MessageError(ValueError):
@@ -58,7 +58,8 @@ def _set3(target, v) -> None:
 # --- Odometry -----------------------------------------------------------------
 def encode_odometry(x: np.ndarray, stamp_ns: int, world_frame: str = WORLD_FRAME,
                     body_frame: str = BODY_FRAME) -> Odometry:
-    """Core state (NED/FRD) → nav_msgs/Odometry (pose in ``odom`` ENU, twist in ``base_link`` FLU)."""
+    """Core state (NED/FRD) → nav_msgs/Odometry: pose in ``odom`` (ENU), twist in ``base_link``
+    (FLU)."""
     pos, q, vel, rates = frames.state_to_wire(x)
     msg = Odometry()
     msg.header.stamp = stamp_from_ns(stamp_ns)
@@ -76,15 +77,18 @@ def decode_odometry(msg: Odometry, world_frame: str = WORLD_FRAME) -> tuple[int,
     """nav_msgs/Odometry → (stamp ns, core state NED/FRD)."""
     o = msg.pose.pose.orientation
     p, v, w = msg.pose.pose.position, msg.twist.twist.linear, msg.twist.twist.angular
-    return _odometry_state(msg.header.frame_id, ns_from_stamp(msg.header.stamp), (p.x, p.y, p.z),
-                           (o.x, o.y, o.z, o.w), (v.x, v.y, v.z), (w.x, w.y, w.z), world_frame)
+    return _odometry_state(msg.header.frame_id, ns_from_stamp(msg.header.stamp),
+                           (p.x, p.y, p.z), (o.x, o.y, o.z, o.w), (v.x, v.y, v.z),
+                           (w.x, w.y, w.z), world_frame)
 
 
-def _odometry_state(frame_id: str, stamp_ns: int, pos, q, vel, rates, world_frame: str) -> tuple[int, np.ndarray]:
+def _odometry_state(frame_id: str, stamp_ns: int, pos, q, vel, rates,
+                    world_frame: str) -> tuple[int, np.ndarray]:
     """The checks and the conversion shared by both odometry decoders."""
     if frame_id.lstrip("/") != world_frame.lstrip("/"):
         raise MessageError(f"odometry frame_id '{frame_id}' is not '{world_frame}'")
-    finite = all(map(math.isfinite, (*pos, *q, *vel, *rates)))   # every node decodes one per step: no numpy here
+    # every node decodes one odometry per step: no numpy on this path
+    finite = all(map(math.isfinite, (*pos, *q, *vel, *rates)))
     if not finite:
         pos = _finite("odometry position", pos)
         q = _finite("odometry orientation", q)
@@ -105,8 +109,8 @@ def decode_odometry_any(msg, world_frame: str = WORLD_FRAME) -> tuple[int, np.nd
 
 
 def header_stamp(msg, what: str = "message") -> int:
-    """The header stamp (ns) of a message that starts with std_msgs/Header (Odometry, JointState,
-    AccelStamped, MultiDOFJointTrajectory), message or serialized bytes, without decoding the rest."""
+    """The header stamp (ns) of a message that starts with std_msgs/Header, without decoding the
+    rest: Odometry, JointState, AccelStamped, MultiDOFJointTrajectory, message or serialized."""
     if _is_raw(msg):
         try:
             return cdr.Reader(msg[:12], what).time()
@@ -122,7 +126,7 @@ def odometry_stamp(msg) -> int:
 
 def encode_odometry_cdr(x: np.ndarray, stamp_ns: int, world_frame: str = WORLD_FRAME,
                         body_frame: str = BODY_FRAME) -> bytes:
-    """:func:`encode_odometry`, serialized (``Publisher.publish`` takes the bytes): no Python message."""
+    """:func:`encode_odometry`, serialized for ``Publisher.publish``: no Python message."""
     pos, q, vel, rates = frames.state_to_wire(x)
     w = cdr.Writer()
     w.time(stamp_ns)
@@ -139,7 +143,7 @@ _ZERO_COVARIANCE = bytes(8 * 36)   # follows 8-aligned doubles: stays aligned
 
 
 def decode_odometry_cdr(data: bytes, world_frame: str = WORLD_FRAME) -> tuple[int, np.ndarray]:
-    """Serialized nav_msgs/Odometry (a raw subscription's bytes) → (stamp ns, core state NED/FRD).
+    """Serialized nav_msgs/Odometry (raw subscription bytes) → (stamp ns, core state NED/FRD).
 
     The same checks and conversion as :func:`decode_odometry`, without building
     the Python message: rclpy's deserialisation of an Odometry (two 36-double
@@ -151,12 +155,13 @@ def decode_odometry_cdr(data: bytes, world_frame: str = WORLD_FRAME) -> tuple[in
         r = cdr.Reader(data, "odometry")
         stamp = r.time()
         frame_id = r.string()
-        r.string()                                         # child_frame_id (twist frame: FLU base_link)
-        pose = r.doubles(7 + 36)                           # position (3), orientation xyzw (4), covariance
-        twist = r.doubles(6 + 36)                          # linear, angular, covariance
+        r.string()                  # child_frame_id (twist frame: FLU base_link)
+        pose = r.doubles(7 + 36)    # position (3), orientation xyzw (4), covariance
+        twist = r.doubles(6 + 36)   # linear, angular, covariance
     except cdr.CdrError as exc:
         raise MessageError(str(exc)) from None
-    return _odometry_state(frame_id, stamp, pose[0:3], pose[3:7], twist[0:3], twist[3:6], world_frame)
+    return _odometry_state(frame_id, stamp, pose[0:3], pose[3:7], twist[0:3], twist[3:6],
+                           world_frame)
 
 
 def _is_raw(msg) -> bool:
@@ -165,7 +170,7 @@ def _is_raw(msg) -> bool:
 
 # --- Disturbance ------------------------------------------------------------
 def encode_disturbance(d: np.ndarray, stamp_ns: int, frame: str = WORLD_FRAME) -> AccelStamped:
-    """[d_V d_Ω] → AccelStamped: linear = d_V in ``odom`` (ENU), angular = d_Ω in ``base_link`` (FLU)."""
+    """[d_V d_Ω] → AccelStamped: linear d_V in ``odom`` ENU, angular d_Ω in ``base_link`` FLU."""
     lin, ang = frames.disturbance_to_wire(d)
     msg = AccelStamped()
     msg.header.stamp = stamp_from_ns(stamp_ns)
@@ -186,7 +191,7 @@ def encode_disturbance_cdr(d: np.ndarray, stamp_ns: int, frame: str = WORLD_FRAM
 
 
 def decode_disturbance(msg) -> tuple[int, np.ndarray]:
-    """AccelStamped, message or serialized bytes (raw subscription) → (stamp ns, [d_V d_Ω] NED/FRD)."""
+    """AccelStamped, message or serialized bytes → (stamp ns, [d_V d_Ω] NED/FRD)."""
     if _is_raw(msg):
         try:
             r = cdr.Reader(msg, "disturbance")
@@ -206,7 +211,7 @@ def decode_disturbance(msg) -> tuple[int, np.ndarray]:
 
 # --- Reference ----------------------------------------------------------------
 def _reference_points(samples: list[tuple[int, np.ndarray]]):
-    """Per sample: (t_ns, translation + rotation xyzw (7), velocity twist (6), acceleration twist (6))."""
+    """Per sample: (t_ns, position + rotation xyzw (7), velocity (6), acceleration (6) twist)."""
     for t_ns, ref in samples:
         pos, vel, acc, yaw, yaw_rate, yaw_acc = frames.reference_to_wire(ref)
         q = frames.yaw_quaternion(yaw)
@@ -238,12 +243,14 @@ def encode_reference(samples: list[tuple[int, np.ndarray]], stamp_ns: int,
         _set3(ac.angular, ac6[3:6])
         pt.transforms, pt.velocities, pt.accelerations = [tf], [tw], [ac]
         dt = int(t_ns - stamp_ns)
-        pt.time_from_start.sec, pt.time_from_start.nanosec = dt // 1_000_000_000, dt % 1_000_000_000
+        pt.time_from_start.sec = dt // 1_000_000_000
+        pt.time_from_start.nanosec = dt % 1_000_000_000
         msg.points.append(pt)
     return msg
 
 
-def encode_reference_cdr(samples: list[tuple[int, np.ndarray]], stamp_ns: int, frame: str = WORLD_FRAME) -> bytes:
+def encode_reference_cdr(samples: list[tuple[int, np.ndarray]], stamp_ns: int,
+                         frame: str = WORLD_FRAME) -> bytes:
     """:func:`encode_reference`, serialized."""
     w = cdr.Writer()
     w.time(stamp_ns)
@@ -262,18 +269,19 @@ def _reference_cdr_points(data) -> tuple[str, int, list]:
     r = cdr.Reader(data, "reference")
     stamp = r.time()
     frame_id = r.string()
-    r.strings()                                           # joint_names
+    r.strings()                   # joint_names
     points = []
-    for _ in range(r.count(SETPOINT_MAX_POINTS)):
+    for _ in range(r.count(REFERENCE_MAX_POINTS)):
         parts = []
-        for size in (7, 6, 6):                            # transforms, velocities, accelerations
+        for size in (7, 6, 6):    # transforms, velocities, accelerations
             parts.append([r.doubles(size) for _ in range(r.count(16))])
         points.append((*parts, r.time()))
     return frame_id, stamp, points
 
 
 def decode_reference(msg, world_frame: str = WORLD_FRAME) -> list[tuple[int, np.ndarray]]:
-    """MultiDOFJointTrajectory, message or serialized bytes → [(t_ns, ReferenceSample array NED)], in time order."""
+    """MultiDOFJointTrajectory, message or serialized bytes → [(t_ns, ReferenceSample array
+    NED)], in time order."""
     if _is_raw(msg):
         try:
             frame_id, base, points = _reference_cdr_points(msg)
@@ -281,7 +289,8 @@ def decode_reference(msg, world_frame: str = WORLD_FRAME) -> list[tuple[int, np.
             raise MessageError(str(exc)) from None
     else:
         frame_id, base = msg.header.frame_id, ns_from_stamp(msg.header.stamp)
-        points = [([(*_vec3(t.translation), t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w)
+        points = [([(*_vec3(t.translation),
+                     t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w)
                     for t in pt.transforms],
                    [(*_vec3(v.linear), *_vec3(v.angular)) for v in pt.velocities],
                    [(*_vec3(a.linear), *_vec3(a.angular)) for a in pt.accelerations],
@@ -293,7 +302,8 @@ def decode_reference(msg, world_frame: str = WORLD_FRAME) -> list[tuple[int, np.
     out = []
     for i, (tfs, tws, acs, dt_ns) in enumerate(points):
         if len(tfs) != 1 or len(tws) != 1 or len(acs) != 1:
-            raise MessageError(f"reference point {i} must have one transform, velocity and acceleration")
+            raise MessageError(f"reference point {i} must have one transform, velocity and "
+                               "acceleration")
         tf, tw, ac = tfs[0], tws[0], acs[0]
         pos = _finite(f"reference point {i} position", tf[0:3])
         q = _finite(f"reference point {i} rotation", tf[3:7])
@@ -302,7 +312,8 @@ def decode_reference(msg, world_frame: str = WORLD_FRAME) -> list[tuple[int, np.
         vel = _finite(f"reference point {i} velocity", tw[0:3])
         acc = _finite(f"reference point {i} acceleration", ac[0:3])
         yr, ya = _finite(f"reference point {i} yaw rate/acc", [tw[5], ac[5]])
-        out.append((base + dt_ns, frames.wire_to_reference(pos, vel, acc, q, float(yr), float(ya))))
+        ref = frames.wire_to_reference(pos, vel, acc, q, float(yr), float(ya))
+        out.append((base + dt_ns, ref))
     if any(b[0] < a[0] for a, b in zip(out, out[1:])):
         raise MessageError("reference points are not in time order")
     return out
@@ -310,7 +321,7 @@ def decode_reference(msg, world_frame: str = WORLD_FRAME) -> list[tuple[int, np.
 
 # --- Command ----------------------------------------------------------------
 def encode_command(u: np.ndarray, stamp_ns: int, frame: str = BODY_FRAME) -> JointState:
-    """[δ_col δ_lon δ_lat δ_ped] (rad) → JointState, stamped with the odometry sample it answers."""
+    """[δ_col δ_lon δ_lat δ_ped] (rad) → JointState, stamped as the odometry sample it answers."""
     msg = JointState()
     msg.header.stamp = stamp_from_ns(stamp_ns)
     msg.header.frame_id = frame
@@ -326,8 +337,8 @@ def encode_command_cdr(u: np.ndarray, stamp_ns: int, frame: str = BODY_FRAME) ->
     w.string(frame)
     w.strings(INPUT_NAMES)
     w.double_seq([float(v) for v in u])
-    w.u32(0)                                             # velocity
-    w.u32(0)                                             # effort
+    w.u32(0)                      # velocity
+    w.u32(0)                      # effort
     return w.bytes()
 
 
@@ -340,12 +351,13 @@ def decode_command(msg) -> tuple[int, np.ndarray]:
             r.string()
             names = tuple(r.strings())
             position = r.double_seq()
-            r.double_seq()                               # velocity
-            r.double_seq()                               # effort
+            r.double_seq()        # velocity
+            r.double_seq()        # effort
         except cdr.CdrError as exc:
             raise MessageError(str(exc)) from None
     else:
-        stamp, names, position = ns_from_stamp(msg.header.stamp), tuple(msg.name), msg.position
+        stamp = ns_from_stamp(msg.header.stamp)
+        names, position = tuple(msg.name), msg.position
     if names != INPUT_NAMES:
         raise MessageError(f"command names {list(names)} are not {list(INPUT_NAMES)}")
     if len(position) != 4:
@@ -364,18 +376,19 @@ def encode_command_array(u: np.ndarray) -> Float64MultiArray:
 def encode_command_array_cdr(u: np.ndarray) -> bytes:
     """:func:`encode_command_array`, serialized."""
     w = cdr.Writer()
-    w.u32(1)                                             # layout.dim: one dimension
+    w.u32(1)                      # layout.dim: one dimension
     w.string(",".join(INPUT_NAMES))
-    w.u32(4)                                             # size
-    w.u32(4)                                             # stride
-    w.u32(0)                                             # data_offset
+    w.u32(4)                      # size
+    w.u32(4)                      # stride
+    w.u32(0)                      # data_offset
     w.double_seq([float(v) for v in u])
     return w.bytes()
 
 
 def decode_command_array(msg: Float64MultiArray) -> np.ndarray:
     if len(msg.layout.dim) != 1 or msg.layout.dim[0].label != ",".join(INPUT_NAMES):
-        raise MessageError(f"command array layout must be one dimension labelled {','.join(INPUT_NAMES)}")
+        raise MessageError("command array layout must be one dimension labelled "
+                           f"{','.join(INPUT_NAMES)}")
     if len(msg.data) != 4:
         raise MessageError(f"command array has {len(msg.data)} values, expected 4")
     return _finite("command array", msg.data)
@@ -390,129 +403,3 @@ def encode_clock_cdr(stamp_ns: int) -> bytes:
     w = cdr.Writer()
     w.time(stamp_ns)
     return w.bytes()
-
-
-# --- External setpoints (command/pose, command/path, command/trajectory) ---------
-#: A setpoint's quaternion may be off unit norm by this much (hand-typed values such as 0.7071).
-SETPOINT_QUATERNION_TOLERANCE = 1e-3
-#: Coordinates beyond this (m) are refused: no plan goes to the other side of the planet.
-SETPOINT_MAX_ABS_M = 1e4
-#: At most this many poses/points in one setpoint.
-SETPOINT_MAX_POINTS = 10000
-#: Velocities (m/s, rad/s) and accelerations (m/s², rad/s²) of trajectory points beyond this are refused.
-SETPOINT_MAX_RATE = 1e3
-#: time_from_start beyond this (s) is refused.
-SETPOINT_MAX_TIME_S = 1e6
-
-
-class SetpointPoint(NamedTuple):
-    """One goal of a setpoint, in the core's NED frame (m, rad, s); the fields of the planner's Waypoint.
-
-    ``time_s``: arrival time relative to the setpoint's start (timed trajectories only, else None).
-    """
-
-    pos: tuple[float, float, float]
-    yaw: float | None = None
-    time_s: float | None = None
-    vel: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    acc: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    yaw_rate: float = 0.0
-    yaw_acc: float = 0.0
-
-
-def _check_frame(what: str, frame_id: str, world_frame: str) -> None:
-    if frame_id.lstrip("/") != world_frame.lstrip("/"):
-        raise MessageError(f"{what} frame_id '{frame_id}' is unknown: setpoints are accepted in "
-                           f"'{world_frame}' (ENU, REP 103/105) only")
-
-
-def _setpoint_position(what: str, p) -> tuple[float, float, float]:
-    enu = _finite(f"{what} position", _vec3(p))
-    if np.max(np.abs(enu)) > SETPOINT_MAX_ABS_M:
-        raise MessageError(f"{what} position {enu.tolist()} is beyond {SETPOINT_MAX_ABS_M:g} m")
-    return tuple(float(v) for v in frames.enu_to_ned(enu))
-
-
-def _setpoint_yaw(what: str, o) -> float:
-    q = _finite(f"{what} orientation", [o.x, o.y, o.z, o.w])
-    n = math.hypot(*q)  # no overflow for huge components
-    if not abs(n - 1.0) <= SETPOINT_QUATERNION_TOLERANCE:
-        raise MessageError(f"{what} orientation is not a unit quaternion (norm {n:.6g})")
-    return frames.yaw_enu_to_ned(frames.quaternion_yaw(q / n))
-
-
-def _bounded(what: str, a: np.ndarray) -> None:
-    if np.max(np.abs(a)) > SETPOINT_MAX_RATE:
-        raise MessageError(f"{what} {a.tolist()} is beyond {SETPOINT_MAX_RATE:g}")
-
-
-def _count(what: str, n: int) -> None:
-    if n == 0:
-        raise MessageError(f"{what} is empty")
-    if n > SETPOINT_MAX_POINTS:
-        raise MessageError(f"{what} has {n} points, more than {SETPOINT_MAX_POINTS}")
-
-
-def decode_pose_setpoint(msg: PoseStamped, world_frame: str = WORLD_FRAME) -> tuple[int, SetpointPoint]:
-    """geometry_msgs/PoseStamped in ``odom`` (ENU) → (stamp ns, goal NED). Only the heading of the
-    orientation is used (the vehicle's roll and pitch follow from the flight)."""
-    _check_frame("pose setpoint", msg.header.frame_id, world_frame)
-    pos = _setpoint_position("pose setpoint", msg.pose.position)
-    return ns_from_stamp(msg.header.stamp), SetpointPoint(pos, _setpoint_yaw("pose setpoint", msg.pose.orientation))
-
-
-def decode_path_setpoint(msg: Path, world_frame: str = WORLD_FRAME) -> tuple[int, list[SetpointPoint]]:
-    """nav_msgs/Path in ``odom`` → (stamp ns, goals NED in order). A pose's own frame_id must be empty or the path's."""
-    _check_frame("path setpoint", msg.header.frame_id, world_frame)
-    _count("path setpoint", len(msg.poses))
-    out = []
-    for i, ps in enumerate(msg.poses):
-        what = f"path setpoint pose {i}"
-        if ps.header.frame_id:
-            _check_frame(what, ps.header.frame_id, world_frame)
-        out.append(SetpointPoint(_setpoint_position(what, ps.pose.position), _setpoint_yaw(what, ps.pose.orientation)))
-    return ns_from_stamp(msg.header.stamp), out
-
-
-def decode_trajectory_setpoint(msg: MultiDOFJointTrajectory,
-                               world_frame: str = WORLD_FRAME) -> tuple[int, list[SetpointPoint]]:
-    """trajectory_msgs/MultiDOFJointTrajectory command (one joint) in ``odom`` → (stamp ns, timed goals NED).
-
-    Each point: one transform (position, heading), optionally one velocity and one acceleration (world
-    frame ENU linear, yaw rate/acceleration about ENU z, as in :func:`encode_reference`); time_from_start
-    >= 0 and strictly increasing."""
-    _check_frame("trajectory setpoint", msg.header.frame_id, world_frame)
-    if len(msg.joint_names) != 1:
-        raise MessageError(f"trajectory setpoint must have exactly one joint, got {list(msg.joint_names)}")
-    _count("trajectory setpoint", len(msg.points))
-    out, last = [], -math.inf
-    for i, pt in enumerate(msg.points):
-        what = f"trajectory setpoint point {i}"
-        if len(pt.transforms) != 1:
-            raise MessageError(f"{what} must have one transform, got {len(pt.transforms)}")
-        if len(pt.velocities) > 1 or len(pt.accelerations) > 1:
-            raise MessageError(f"{what} must have at most one velocity and one acceleration")
-        t = pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9
-        if pt.time_from_start.sec < 0 or pt.time_from_start.nanosec >= 1_000_000_000:
-            raise MessageError(f"{what} time_from_start {pt.time_from_start.sec} s "
-                               f"{pt.time_from_start.nanosec} ns is negative or malformed")
-        if t > SETPOINT_MAX_TIME_S:
-            raise MessageError(f"{what} time_from_start {t:g} s is beyond {SETPOINT_MAX_TIME_S:g} s")
-        if not t > last:
-            raise MessageError(f"{what} time_from_start {t:g} s is not after the previous point's")
-        last = t
-        tf = pt.transforms[0]
-        vel = acc = (0.0, 0.0, 0.0)
-        yaw_rate = yaw_acc = 0.0
-        if pt.velocities:
-            v = _finite(f"{what} velocity", [*_vec3(pt.velocities[0].linear), pt.velocities[0].angular.z])
-            _bounded(f"{what} velocity", v)
-            vel, yaw_rate = tuple(float(c) for c in frames.enu_to_ned(v[:3])), -float(v[3])
-        if pt.accelerations:
-            a = _finite(f"{what} acceleration", [*_vec3(pt.accelerations[0].linear), pt.accelerations[0].angular.z])
-            _bounded(f"{what} acceleration", a)
-            acc, yaw_acc = tuple(float(c) for c in frames.enu_to_ned(a[:3])), -float(a[3])
-        out.append(SetpointPoint(_setpoint_position(what, tf.translation), _setpoint_yaw(what, tf.rotation), t,
-                                 vel, acc, yaw_rate, yaw_acc))
-    return ns_from_stamp(msg.header.stamp), out
-

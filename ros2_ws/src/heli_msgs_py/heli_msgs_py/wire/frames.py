@@ -126,7 +126,8 @@ def quaternion_yaw(q: np.ndarray) -> float:
 
 
 def state_to_wire(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Core state [P V Θ Ω] (NED/FRD) → (position ENU, quaternion FLU-in-ENU, velocity FLU, rates FLU)."""
+    """Core state [P V Θ Ω] (NED/FRD) → (position ENU, quaternion FLU-in-ENU, velocity FLU,
+    rates FLU)."""
     R = euler_zyx_to_matrix(float(x[6]), float(x[7]), float(x[8]))
     q = matrix_to_quaternion(W @ R @ F)
     v_body_frd = R.T @ x[3:6]
@@ -146,18 +147,20 @@ def wire_to_state(pos_enu: np.ndarray, q_xyzw: np.ndarray, vel_flu: np.ndarray,
 
 
 def state_through_wire(x: np.ndarray) -> np.ndarray:
-    """The state as any subscriber of the odometry decodes it (round-off of the conversions included)."""
+    """The state as every odometry subscriber decodes it, round-off of the conversions included."""
     return wire_to_state(*state_to_wire(x))
 
 
-def reference_to_wire(ref_array: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float, float]:
+def reference_to_wire(ref_array: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                      float, float, float]:
     """Reference [pos vel acc ψ ψ̇ ψ̈] (NED) → (pos, vel, acc ENU, yaw, yaw rate, yaw acc ENU)."""
     a = ref_array
     return (ned_to_enu(a[0:3]), ned_to_enu(a[3:6]), ned_to_enu(a[6:9]),
             yaw_ned_to_enu(float(a[9])), -float(a[10]), -float(a[11]))
 
 
-def wire_to_reference(pos, vel, acc, yaw_q: np.ndarray, yaw_rate: float, yaw_acc: float) -> np.ndarray:
+def wire_to_reference(pos, vel, acc, yaw_q: np.ndarray, yaw_rate: float,
+                      yaw_acc: float) -> np.ndarray:
     """Inverse of :func:`reference_to_wire`, with yaw carried as a quaternion as on the wire."""
     return np.concatenate((enu_to_ned(pos), enu_to_ned(vel), enu_to_ned(acc),
                            np.array([yaw_enu_to_ned(quaternion_yaw(yaw_q)), -yaw_rate, -yaw_acc])))

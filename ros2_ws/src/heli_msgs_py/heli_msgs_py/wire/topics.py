@@ -1,68 +1,99 @@
-"""Topic names (all relative, so ``-r __ns:=/heli1`` moves a whole vehicle), frames and QoS profiles."""
+"""Topic names (all relative, so ``-r __ns:=/heli1`` moves a whole vehicle), frames and QoS.
+
+A topic's comment says its message type, its publisher and its subscribers.
+"""
 
 from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-ODOMETRY = "odometry"                        # nav_msgs/Odometry, plant → all
-ODOMETRY_TRUE = "ground_truth/odometry"      # nav_msgs/Odometry, plant → monitor/analysis (only when sensor faults are on)
-REFERENCE = "reference"                      # trajectory_msgs/MultiDOFJointTrajectory, trajectory → controller
-DISTURBANCE_ESTIMATE = "disturbance/estimate"  # geometry_msgs/AccelStamped, observer → controller
-DISTURBANCE_TRUE = "disturbance/true"        # geometry_msgs/AccelStamped, plant → analysis
-COMMAND = "command/actuators"                # sensor_msgs/JointState (stamped, named), controller → plant
-COMMAND_ARRAY = "command/actuators_array"    # std_msgs/Float64MultiArray (the design card's form)
-PLANT_STATUS = "plant/status"                # std_msgs/String (JSON), plant → run supervisor
+#: nav_msgs/Odometry, plant → all.
+ODOMETRY = "odometry"
+#: nav_msgs/Odometry, plant → monitor/analysis (only when sensor faults are on).
+ODOMETRY_TRUE = "ground_truth/odometry"
+#: trajectory_msgs/MultiDOFJointTrajectory, trajectory → controller.
+REFERENCE = "reference"
+#: geometry_msgs/AccelStamped, observer → controller.
+DISTURBANCE_ESTIMATE = "disturbance/estimate"
+#: geometry_msgs/AccelStamped, plant → analysis.
+DISTURBANCE_TRUE = "disturbance/true"
+#: sensor_msgs/JointState (stamped, named), controller → plant.
+COMMAND = "command/actuators"
+#: std_msgs/Float64MultiArray (the design card's form).
+COMMAND_ARRAY = "command/actuators_array"
+#: std_msgs/String (JSON), plant → run supervisor.
+PLANT_STATUS = "plant/status"
 #: plant/status "state" values that end a run (the plant says why in "reason").
 PLANT_FINAL_STATES = ("done", "lost", "timeout", "error")
-MONITOR_STATUS = "monitor/status"            # std_msgs/String (JSON), run monitor → plant
-CONTROLLER_STATUS = "controller/status"      # std_msgs/String (JSON), controller loop statistics
-DIAGNOSTICS = "diagnostics"                  # diagnostic_msgs/DiagnosticArray, every node: rejections, modes, faults
-RUN_PROGRESS = "run/progress"                # std_msgs/String (JSON), recording consumers → plant (lockstep flow control)
+#: std_msgs/String (JSON), run monitor → plant.
+MONITOR_STATUS = "monitor/status"
+#: std_msgs/String (JSON), controller loop statistics.
+CONTROLLER_STATUS = "controller/status"
+#: diagnostic_msgs/DiagnosticArray, every node: rejections, modes, faults.
+DIAGNOSTICS = "diagnostics"
+#: std_msgs/String (JSON), recording consumers → plant (lockstep flow control).
+RUN_PROGRESS = "run/progress"
 # External setpoints (REP 147 names; another stack → trajectory node), frame ``odom`` (ENU):
-SETPOINT_POSE = "command/pose"               # geometry_msgs/PoseStamped: go there, stop
-SETPOINT_PATH = "command/path"               # nav_msgs/Path: visit the poses in order, stopping at each
-SETPOINT_TRAJECTORY = "command/trajectory"   # trajectory_msgs/MultiDOFJointTrajectory: timed points
-SETPOINT_STATUS = "setpoint/status"          # std_msgs/String (JSON), trajectory node: accepted/refused, plan
-MARKERS = "visualization/markers"            # visualization_msgs/MarkerArray in ``odom``: vehicle, paths
+#: geometry_msgs/PoseStamped: go there, stop.
+SETPOINT_POSE = "command/pose"
+#: nav_msgs/Path: visit the poses in order, stopping at each.
+SETPOINT_PATH = "command/path"
+#: trajectory_msgs/MultiDOFJointTrajectory: timed points.
+SETPOINT_TRAJECTORY = "command/trajectory"
+#: std_msgs/String (JSON), trajectory node: accepted/refused, plan.
+SETPOINT_STATUS = "setpoint/status"
+#: visualization_msgs/MarkerArray in ``odom``: vehicle, paths.
+MARKERS = "visualization/markers"
+#: rosgraph_msgs/Clock (absolute: the ROS time source).
+CLOCK = "/clock"
+
+WORLD_FRAME = "odom"        # REP 105, ENU
+BODY_FRAME = "base_link"    # REP 103, FLU
 
 #: Lockstep flow control: the plant stays at most this many steps ahead of the
 #: slowest recording consumer (monitor, recorder), well inside the history depth
 #: of LOCKSTEP_QOS, so nothing is overwritten before it was received.
 LOCKSTEP_WINDOW = 50
-#: Lockstep reference: each MultiDOFJointTrajectory message holds this much of simulated time (one point
-#: per control step), published one chunk ahead of the plant: at most two messages in flight (inside
-#: LOCKSTEP_QOS's depth), and an external setpoint takes effect within two chunks (0.1 s).
+#: Lockstep reference: each MultiDOFJointTrajectory message holds this much simulated time (one
+#: point per control step), published one chunk ahead of the plant: at most two messages in flight
+#: (inside LOCKSTEP_QOS's depth), and an external setpoint takes effect within two chunks (0.1 s).
 LOCKSTEP_REFERENCE_CHUNK_S = 0.05
 
 
 def lockstep_reference_chunk(period_ns: int) -> int:
-    """Points per lockstep reference message at control period ``period_ns`` (50 at 1 kHz, 10 at 200 Hz)."""
-    return max(1, int(round(LOCKSTEP_REFERENCE_CHUNK_S * 1e9 / period_ns)))
-CLOCK = "/clock"                             # rosgraph_msgs/Clock (absolute: ROS time source)
+    """Points per lockstep reference message at control period ``period_ns``.
 
-WORLD_FRAME = "odom"        # REP 105, ENU
-BODY_FRAME = "base_link"    # REP 103, FLU
+    50 at 1 kHz, 10 at 200 Hz.
+    """
+    return max(1, int(round(LOCKSTEP_REFERENCE_CHUNK_S * 1e9 / period_ns)))
+
 
 #: Lockstep traffic: nothing may be lost, so reliable with a deep history, and
 #: transient-local so a subscription matched late (discovery can take seconds)
 #: still receives what was published before it matched.
 LOCKSTEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: Realtime traffic: reliable, only the newest samples matter.
 REALTIME_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-#: /clock: volatile (a late joiner wants the time now, not the past), deep enough for a recorder's bursts.
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+#: /clock: volatile (a late joiner wants the time now, not the past), deep enough for a
+#: recorder's bursts.
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
 #: Status messages: late joiners get the last one.
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-#: External setpoints: reliable and volatile, which matches the default QoS of rclpy/rclcpp publishers
-#: and ``ros2 topic pub`` (a volatile subscription also matches transient-local publishers).
+#: External setpoints: reliable and volatile, the default QoS of rclpy/rclcpp publishers and of
+#: ``ros2 topic pub`` (a volatile subscription also matches transient-local publishers).
 SETPOINT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
 
 
 def data_qos(mode: str) -> QoSProfile:

@@ -58,7 +58,7 @@ class Program:
 
 
 def _ref(v: Any) -> str:
-    """The source text of an operand: a symbol's name or a constant that reads back to the same bits."""
+    """The source text of an operand: a symbol's name, or a constant that reads back bit-exact."""
     if isinstance(v, Symbol):
         return v.name
     if isinstance(v, bool):
@@ -104,7 +104,7 @@ class Symbol:
     def __ge__(self, o): return self._op("{} >= {}", self, o)
     def __eq__(self, o): return self._op("{} == {}", self, o)   # type: ignore[override]
     def __ne__(self, o): return self._op("{} != {}", self, o)   # type: ignore[override]
-    # Guards combine bools with | and & (numpy's element-wise or/and); on Python bools they are or/and.
+    # Guards combine bools with | and & (numpy's element-wise or/and); on Python bools, or/and.
     def __or__(self, o): return self._op("({} or {})", self, o)
     def __ror__(self, o): return self._op("({} or {})", o, self)
     def __and__(self, o): return self._op("({} and {})", self, o)
@@ -112,7 +112,8 @@ class Symbol:
     __hash__ = object.__hash__
 
     def __bool__(self):
-        raise TraceError(f"a Python branch on the traced value {self.name}: write it with xp.where")
+        raise TraceError(f"a Python branch on the traced value {self.name}: "
+                         "write it with xp.where")
 
     def __float__(self):
         raise TraceError(f"float() of the traced value {self.name}: keep it a column")
@@ -121,7 +122,8 @@ class Symbol:
         raise TraceError(f"the traced value {self.name} used as an index")
 
     def __array__(self, *a, **k):
-        raise TraceError(f"the traced value {self.name} handed to numpy: the column functions use xp only")
+        raise TraceError(f"the traced value {self.name} handed to numpy: "
+                         "the column functions use xp only")
 
 
 def _symbols(*vals) -> Program | None:
@@ -132,7 +134,8 @@ def _symbols(*vals) -> Program | None:
 
 
 class TraceOps:
-    """``xp`` that records: each operation as :class:`~heli_sim.numerics.columns.ScalarOps` computes it."""
+    """``xp`` that records: each operation as
+    :class:`~heli_sim.numerics.columns.ScalarOps` computes it."""
 
     name = "trace"
 
@@ -153,7 +156,9 @@ class TraceOps:
 
     def nonfinite(self, v):
         prog = _symbols(v)
-        return (not math.isfinite(v)) if prog is None else prog.emit(f"not math.isfinite({_ref(v)})")
+        if prog is None:
+            return not math.isfinite(v)
+        return prog.emit(f"not math.isfinite({_ref(v)})")
 
     @staticmethod
     def where(cond, a, b):
@@ -200,7 +205,7 @@ def flatten(tree) -> list:
 
 
 def rebuild(tree, leaves: list, pos: int = 0):
-    """``tree``'s structure with its leaves replaced from ``leaves[pos:]``; returns (tree', pos')."""
+    """``tree``'s structure, its leaves replaced from ``leaves[pos:]``; returns (tree', pos')."""
     if tree is None:
         return None, pos
     if isinstance(tree, (tuple, list)):
@@ -216,8 +221,9 @@ def rebuild(tree, leaves: list, pos: int = 0):
 
 @dataclass
 class TracedFunction:
-    """A recorded program: ``name(a0, ..., o0, ...)`` reading each argument from a float64 array and
-    writing each result into one; the templates give the layouts (result leaves: "f" float, "b" flag)."""
+    """A recorded program: ``name(a0, ..., o0, ...)`` reading each argument from a float64 array
+    and writing each result into one; the templates give the layouts (result leaves: "f" float,
+    "b" flag)."""
 
     name: str
     source: str
@@ -229,13 +235,17 @@ class TracedFunction:
         return tuple(len(flatten(t)) for t in self.result_templates)
 
     def unpack(self, i: int, values) -> Any:
-        """Result ``i`` (a flat sequence) in the structure the traced function returned, flags as bools."""
+        """Result ``i`` (flat values) in the structure the traced function returned.
+
+        Flags come back as bools.
+        """
         kinds = flatten(self.result_templates[i])
         return rebuild(self.result_templates[i], [bool(v) if k == "b" else float(v)
                                                   for k, v in zip(kinds, values)])[0]
 
 
-def trace(fn: Callable, arg_templates: tuple, name: str, flag_results: tuple[int, ...] = ()) -> TracedFunction:
+def trace(fn: Callable, arg_templates: tuple, name: str,
+          flag_results: tuple[int, ...] = ()) -> TracedFunction:
     """Record ``fn(TRACE, *args)`` on symbols shaped like ``arg_templates``.
 
     ``fn`` must return a tuple; each entry becomes one output array. Results whose
@@ -261,27 +271,34 @@ def trace(fn: Callable, arg_templates: tuple, name: str, flag_results: tuple[int
         templates.append(rebuild(res, [kind] * len(leaves))[0])
     params = [f"a{i}" for i in range(len(arg_templates))] + [f"o{j}" for j in range(len(results))]
     src = (f"def {name}({', '.join(params)}):\n"
-           f"    # traced from {getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', '?')}\n"
+           f"    # traced from {getattr(fn, '__module__', '?')}."
+           f"{getattr(fn, '__qualname__', '?')}\n"
            + "".join(f"    {line}\n" for line in body) + "    return 0\n")
     return TracedFunction(name, src, tuple(arg_templates), tuple(templates))
 
 
 def kernel_cache_dir() -> Path:
-    """Where generated modules and numba's cache live (``$HELI_KERNEL_CACHE`` or ``~/.cache/heli_sil/kernels``)."""
+    """Where generated modules and numba's cache live (``$HELI_KERNEL_CACHE`` or
+    ``~/.cache/heli_sil/kernels``)."""
     env = os.environ.get("HELI_KERNEL_CACHE")
-    base = Path(env) if env else Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "heli_sil" / "kernels"
+    if env:
+        base = Path(env)
+    else:
+        cache_home = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
+        base = cache_home / "heli_sil" / "kernels"
     base.mkdir(parents=True, exist_ok=True)
     return base
 
 
 def load_module(tag: str, sources: list[str], jit_names: list[str], jit: bool = True):
-    """Import the module made of ``sources`` (function definitions), with ``jit_names`` compiled by numba.
+    """Import the module made of ``sources`` (function definitions), numba compiling ``jit_names``.
 
     The module is a file in :func:`kernel_cache_dir` named by the hash of its text,
     so numba's ``cache=True`` reuses the machine code of an earlier process.
     ``jit=False`` gives the same functions uncompiled (for tests).
     """
-    header = ("# Generated by heli_sim.numerics.column_compiler: do not edit (the cache file is named by its hash).\n"
+    header = ("# Generated by heli_sim.numerics.column_compiler: do not edit "
+              "(the cache file is named by its hash).\n"
               "import math\n\nimport numpy as np\n\n\n")
     footer = ""
     if jit:
@@ -298,9 +315,9 @@ def load_module(tag: str, sources: list[str], jit_names: list[str], jit: bool = 
         tmp.write_text(text)
         os.replace(tmp, path)    # atomic: a parallel process never imports half a file
     if jit and not list((path.parent / "__pycache__").glob(f"{mod_name}.*.nbi")):
-        # numba has no machine code for this module yet: the first calls compile it (seconds; say so)
-        print(f"compiling {tag} kernels with numba (once per machine, 10-20 s; cache {path.parent})",
-              file=sys.stderr, flush=True)
+        # numba has no machine code for this module yet: the first calls compile it (say so)
+        print(f"compiling {tag} kernels with numba (once per machine, 10-20 s; "
+              f"cache {path.parent})", file=sys.stderr, flush=True)
     spec = importlib.util.spec_from_file_location(mod_name, path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)

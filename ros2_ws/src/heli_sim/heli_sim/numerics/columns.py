@@ -12,7 +12,8 @@ function of *columns* and an operations namespace ``xp``:
 Branches of a guard are written as ``xp.where(cond, a, b)`` with both sides
 finite, so the same source serves both. Only functions that give the same
 bits on floats and on float64 arrays are used where it matters (sin, cos,
-sqrt; no tan, no hypot: numpy's differ from libm's in the last bit; atan2 is libm's in both).
+sqrt; no tan, no hypot: numpy's differ from libm's in the last bit; atan2 is
+libm's in both).
 """
 
 from __future__ import annotations
@@ -72,7 +73,7 @@ class BatchOps:
 
     @staticmethod
     def atan2(y: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """libm's atan2 per entry: numpy's differs from math.atan2 in the last bit for some inputs."""
+        """libm's atan2 per entry: numpy's differs from libm's in the last bit for some inputs."""
         return _ATAN2(y, x).astype(float)
 
 

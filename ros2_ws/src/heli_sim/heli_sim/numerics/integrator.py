@@ -27,10 +27,12 @@ def rk4_step(f: Rhs, t: float, x: np.ndarray, dt: float) -> np.ndarray:
     return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
-def integrate_held(f: Rhs, t0: float, x: np.ndarray, period_s: float, substeps: int) -> tuple[np.ndarray, float]:
-    """``substeps`` RK4 steps of ẋ = f(t, x) over ``period_s`` from t0 (the input held in f); returns (x, t).
+def integrate_held(f: Rhs, t0: float, x: np.ndarray, period_s: float,
+                   substeps: int) -> tuple[np.ndarray, float]:
+    """``substeps`` RK4 steps of ẋ = f(t, x) over ``period_s`` from t0 (the input held in f).
 
-    Works on a state (12,) and on a batch (12, N) alike; the plant and the batch engine both call it.
+    Returns (x, t). Works on a state (12,) and on a batch (12, N) alike; the plant and the batch
+    engine both call it.
     """
     dt = period_s / substeps
     t = t0
@@ -81,7 +83,8 @@ class HelicopterPlant:
         u = np.asarray(u, dtype=float)
         if u.shape != (4,) or not np.all(np.isfinite(u)):
             raise ValueError(f"command must be 4 finite numbers, got {u!r}")
-        self.x, self.t = integrate_held(self.rhs(u), self.t, self.x, period_s, self.substeps_for(period_s))
+        self.x, self.t = integrate_held(self.rhs(u), self.t, self.x, period_s,
+                                        self.substeps_for(period_s))
         return self.x
 
     def disturbance_now(self) -> np.ndarray:

@@ -41,13 +41,12 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from heli_msgs_py.params.param_file import (
-    ParameterError,
     as_choice,
-    as_float,
     as_int,
     as_vector,
     check_unknown,
 )
+from heli_msgs_py.params.ranges import Range
 
 CHANNELS = ("none", "delta_col", "delta_lon", "delta_lat", "delta_ped")
 GUST_TYPES = ("none", "step", "one_minus_cos", "dryden")
@@ -60,9 +59,34 @@ _STREAM_NOISE, _STREAM_ODOM_DROP, _STREAM_CMD_DROP, _STREAM_GUST = 1, 2, 3, 4
 PARAMETER_NAMES = (
     "seed", "odometry_noise_std", "odometry_bias", "odometry_drop_rate", "odometry_delay_s",
     "command_drop_rate", "command_delay_s", "actuator_stuck_channel", "actuator_stuck_at_s",
-    "actuator_saturated_channel", "actuator_saturation_rad", "gust_type", "gust_start_s", "gust_duration_s",
-    "gust_amplitude_m_s2", "gust_length_scale_m", "gust_airspeed_m_s", "plant_mass_factor",
-    "plant_inertia_factor")
+    "actuator_saturated_channel", "actuator_saturation_rad", "gust_type", "gust_start_s",
+    "gust_duration_s", "gust_amplitude_m_s2", "gust_length_scale_m", "gust_airspeed_m_s",
+    "plant_mass_factor", "plant_inertia_factor")
+
+
+#: Allowed range of every numeric ``faults.*`` parameter (each entry of a vector alike): the one
+#: definition the offline configuration checks and the plant node declares. Wider than any
+#: sensible fault, narrow enough that every accepted value keeps the plant's arithmetic finite
+#: and a delay's buffer small (10 s at 1 kHz: 10 000 samples).
+RANGES: dict[str, Range] = {
+    "odometry_noise_std": Range(0.0, 100.0),
+    "odometry_bias": Range(-1e3, 1e3),
+    "odometry_drop_rate": Range(0.0, 0.999),
+    "odometry_delay_s": Range(0.0, 10.0),
+    "command_drop_rate": Range(0.0, 0.999),
+    "command_delay_s": Range(0.0, 10.0),
+    "actuator_stuck_at_s": Range(0.0, 1e6),
+    "actuator_saturation_rad": Range(0.0, 10.0),
+    "gust_start_s": Range(0.0, 1e6),
+    "gust_duration_s": Range(1e-3, 1e6),
+    "gust_amplitude_m_s2": Range(-1e3, 1e3),
+    "gust_length_scale_m": Range(1e-3, 1e6),
+    "gust_airspeed_m_s": Range(1e-3, 1e4),
+    "plant_mass_factor": Range(0.01, 100.0),
+    "plant_inertia_factor": Range(0.01, 100.0),
+}
+VECTOR_LENGTHS = {"odometry_noise_std": 4, "odometry_bias": 12, "gust_amplitude_m_s2": 3}
+SCALAR_NAMES = tuple(k for k in RANGES if k not in VECTOR_LENGTHS)
 
 
 @dataclass(frozen=True)
@@ -70,8 +94,9 @@ class FaultConfig:
     """The ``faults.*`` parameters (heli_sim/config/faults.yaml). All off by default."""
 
     seed: int = 0
-    odometry_noise_std: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)   # per NOISE_GROUPS
-    odometry_bias: tuple[float, ...] = (0.0,) * 12                                # state order, NED/FRD
+    #: One standard deviation per NOISE_GROUPS entry.
+    odometry_noise_std: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    odometry_bias: tuple[float, ...] = (0.0,) * 12        # state order, NED/FRD
     odometry_drop_rate: float = 0.0
     odometry_delay_s: float = 0.0
     command_drop_rate: float = 0.0
@@ -83,7 +108,7 @@ class FaultConfig:
     gust_type: str = "none"
     gust_start_s: float = 0.0
     gust_duration_s: float = 1.0
-    gust_amplitude_m_s2: tuple[float, float, float] = (0.0, 0.0, 0.0)           # NED
+    gust_amplitude_m_s2: tuple[float, float, float] = (0.0, 0.0, 0.0)   # NED
     gust_length_scale_m: float = 50.0
     gust_airspeed_m_s: float = 5.0
     plant_mass_factor: float = 1.0
@@ -98,40 +123,28 @@ class FaultConfig:
 
         if "seed" in mine:
             kw["seed"] = as_int(name("seed"), mine["seed"], minimum=0)
-        if "odometry_noise_std" in mine:
-            kw["odometry_noise_std"] = tuple(as_vector(name("odometry_noise_std"), mine["odometry_noise_std"], 4,
-                                                       nonnegative=True))
-        if "odometry_bias" in mine:
-            kw["odometry_bias"] = tuple(as_vector(name("odometry_bias"), mine["odometry_bias"], 12))
-        for k in ("odometry_drop_rate", "command_drop_rate"):
+        for k in VECTOR_LENGTHS:
             if k in mine:
-                v = as_float(name(k), mine[k], nonnegative=True)
-                if v >= 1.0:
-                    raise ParameterError(f"parameter '{name(k)}': a drop rate must be in [0, 1), got {v}")
-                kw[k] = v
-        for k in ("odometry_delay_s", "command_delay_s", "actuator_stuck_at_s", "actuator_saturation_rad",
-                  "gust_start_s"):
+                values = as_vector(name(k), mine[k], VECTOR_LENGTHS[k])
+                kw[k] = tuple(RANGES[k].check(f"{name(k)}[{i}]", v)
+                              for i, v in enumerate(values))
+        for k in SCALAR_NAMES:
             if k in mine:
-                kw[k] = as_float(name(k), mine[k], nonnegative=True)
-        for k in ("gust_duration_s", "gust_length_scale_m", "gust_airspeed_m_s", "plant_mass_factor",
-                  "plant_inertia_factor"):
-            if k in mine:
-                kw[k] = as_float(name(k), mine[k], positive=True)
+                kw[k] = RANGES[k].check(name(k), mine[k])
         for k in ("actuator_stuck_channel", "actuator_saturated_channel"):
             if k in mine:
                 kw[k] = as_choice(name(k), mine[k], CHANNELS)
         if "gust_type" in mine:
             kw["gust_type"] = as_choice(name("gust_type"), mine["gust_type"], GUST_TYPES)
-        if "gust_amplitude_m_s2" in mine:
-            kw["gust_amplitude_m_s2"] = tuple(as_vector(name("gust_amplitude_m_s2"), mine["gust_amplitude_m_s2"], 3))
         return cls(**kw)
 
     # -- what is on ----------------------------------------------------------
     def active(self) -> dict[str, str]:
-        """The faults that are on, each with a one-line description (for logs, diagnostics and the bag)."""
+        """The faults that are on, each described in one line (for logs, diagnostics, the bag)."""
         on: dict[str, str] = {}
         if any(self.odometry_noise_std):
-            on["odometry_noise"] = "std " + ", ".join(f"{g} {s:g}" for g, s in zip(NOISE_GROUPS, self.odometry_noise_std))
+            on["odometry_noise"] = "std " + ", ".join(
+                f"{g} {s:g}" for g, s in zip(NOISE_GROUPS, self.odometry_noise_std))
         if any(self.odometry_bias):
             on["odometry_bias"] = "bias (NED/FRD state order) " + str(list(self.odometry_bias))
         if self.odometry_drop_rate > 0:
@@ -143,22 +156,26 @@ class FaultConfig:
         if self.command_delay_s > 0:
             on["command_delay"] = f"{self.command_delay_s:g} s"
         if self.actuator_stuck_channel != "none":
-            on["actuator_stuck"] = f"{self.actuator_stuck_channel} from t={self.actuator_stuck_at_s:g} s"
+            on["actuator_stuck"] = (f"{self.actuator_stuck_channel} "
+                                    f"from t={self.actuator_stuck_at_s:g} s")
         if self.actuator_saturated_channel != "none":
-            on["actuator_saturated"] = f"{self.actuator_saturated_channel} at +-{self.actuator_saturation_rad:g} rad"
+            on["actuator_saturated"] = (f"{self.actuator_saturated_channel} "
+                                        f"at +-{self.actuator_saturation_rad:g} rad")
         if self.gust_type != "none":
-            on["gust"] = (f"{self.gust_type}, amplitude NED {list(self.gust_amplitude_m_s2)} m/s^2, "
+            on["gust"] = (f"{self.gust_type}, "
+                          f"amplitude NED {list(self.gust_amplitude_m_s2)} m/s^2, "
                           f"start {self.gust_start_s:g} s, duration {self.gust_duration_s:g} s")
         if self.plant_mass_factor != 1.0 or self.plant_inertia_factor != 1.0:
-            on["model_mismatch"] = f"plant mass x{self.plant_mass_factor:g}, inertia x{self.plant_inertia_factor:g}"
+            on["model_mismatch"] = (f"plant mass x{self.plant_mass_factor:g}, "
+                                    f"inertia x{self.plant_inertia_factor:g}")
         return on
 
     @property
     def affects_measurement(self) -> bool:
         """True if the published odometry differs from the true state (then the plant also
         publishes the truth on ground_truth/odometry, for the monitor and the analysis)."""
-        return (any(self.odometry_noise_std) or any(self.odometry_bias) or self.odometry_drop_rate > 0
-                or self.odometry_delay_s > 0)
+        return (any(self.odometry_noise_std) or any(self.odometry_bias)
+                or self.odometry_drop_rate > 0 or self.odometry_delay_s > 0)
 
     def delay_steps(self, delay_s: float, period_s: float) -> int:
         return int(round(delay_s / period_s))
@@ -173,7 +190,8 @@ class Gust:
         self.start, self.duration = cfg.gust_start_s, cfg.gust_duration_s
         self.amp = np.asarray(cfg.gust_amplitude_m_s2, dtype=float)
         if self.kind == "dryden":
-            # First-order shaping filter x' = -x/τ + sqrt(2/τ) σ w, τ = L/V: stationary RMS σ, exact discretisation.
+            # First-order shaping filter x' = -x/τ + sqrt(2/τ) σ w, τ = L/V: stationary RMS σ,
+            # exact discretisation.
             self.grid_dt = 0.01
             tau = cfg.gust_length_scale_m / cfg.gust_airspeed_m_s
             n = int(math.ceil((self.start + self.duration) / self.grid_dt)) + 2
@@ -261,7 +279,7 @@ class FaultInjector:
         if self._noisy:
             m = m + self._bias + self._noise_std * self._rng_noise.standard_normal(12)
         self._odom_hist.append(m)
-        m = self._odom_hist[0]                                  # delayed by len-1 samples (until full: the first)
+        m = self._odom_hist[0]   # delayed by len-1 samples (until full: the first)
         if self.cfg.odometry_drop_rate > 0:
             dropped = self._rng_odom_drop.random() < self.cfg.odometry_drop_rate
             if dropped and self._last_delivered is not None:

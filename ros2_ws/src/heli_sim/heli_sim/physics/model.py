@@ -23,6 +23,7 @@ from typing import Any, Mapping, NamedTuple, Sequence
 import numpy as np
 
 from heli_msgs_py.params.param_file import ParameterError, as_float, as_vector, check_unknown
+from heli_msgs_py.params.stack_files import yaml_defaults
 from heli_msgs_py.wire.frames import euler_zyx_to_matrix
 from heli_sim.numerics.columns import SCALAR
 
@@ -35,22 +36,34 @@ STATE_DIM = 12
 INPUT_DIM = 4
 INPUT_NAMES = ("delta_col", "delta_lon", "delta_lat", "delta_ped")
 
+#: Table 1 and Section 5's initial state as heli_sim/config/helicopter.yaml declares them.
+_TABLE1 = yaml_defaults("heli_sim", "helicopter.yaml", "helicopter.")
+_X0 = yaml_defaults("heli_sim", "helicopter.yaml", "initial_state.")
+
+#: Section 5: P0 = [8 2 1] m, Θ0 = [0 0 0.2] rad (``initial_state.*`` of helicopter.yaml).
+INITIAL_POSITION_M: tuple[float, float, float] = _X0["position_m"]
+INITIAL_EULER_RAD: tuple[float, float, float] = _X0["euler_rad"]
+
+
+def _rows(flat: tuple[float, ...], width: int) -> tuple[tuple[float, ...], ...]:
+    """A row-major matrix given as one list (a ROS double_array) as a tuple of rows."""
+    return tuple(tuple(flat[i:i + width]) for i in range(0, len(flat), width))
+
 
 @dataclass(frozen=True)
 class HelicopterParams:
-    """Table 1 of the paper. ``A`` is the diagonal of the coefficient matrix in (9)."""
+    """Table 1 of the paper. ``A`` is the diagonal of the coefficient matrix in (9).
 
-    mass_kg: float = 8.2
-    gravity_m_s2: float = 9.81
-    z_w: float = -0.7615            # s^-1, Z_w in (13)
-    z_col: float = -131.4125        # m/(rad s^2), Z_col in (13)
-    inertia_kg_m2: tuple[float, float, float] = (0.18, 0.34, 0.28)
-    a_diag: tuple[float, float, float] = (-48.1757, -25.5048, -0.9808)
-    b_matrix: tuple[tuple[float, ...], ...] = (
-        (0.0, 0.0, 1689.5, 0.0),
-        (0.0, 894.5, 0.0, 0.0),
-        (-0.3705, 0.0, 0.0, 135.8),
-    )
+    The defaults are helicopter.yaml's ``helicopter.*``.
+    """
+
+    mass_kg: float = _TABLE1["mass_kg"]
+    gravity_m_s2: float = _TABLE1["gravity_m_s2"]
+    z_w: float = _TABLE1["z_w"]                      # s^-1, Z_w in (13)
+    z_col: float = _TABLE1["z_col"]                  # m/(rad s^2), Z_col in (13)
+    inertia_kg_m2: tuple[float, float, float] = _TABLE1["inertia_kg_m2"]
+    a_diag: tuple[float, float, float] = _TABLE1["a_diag"]
+    b_matrix: tuple[tuple[float, ...], ...] = _rows(_TABLE1["b_matrix"], 4)   # B of (10), 3x4
     # Derived matrices, filled in __post_init__ (not parameters).
     A: np.ndarray = field(init=False, repr=False, compare=False)
     B: np.ndarray = field(init=False, repr=False, compare=False)
@@ -64,10 +77,12 @@ class HelicopterParams:
         object.__setattr__(self, "coefficients", ModelCoefficients.of(self))
 
     # Names as they appear in the ROS parameter file.
-    PARAMETER_NAMES = ("mass_kg", "gravity_m_s2", "z_w", "z_col", "inertia_kg_m2", "a_diag", "b_matrix")
+    PARAMETER_NAMES = ("mass_kg", "gravity_m_s2", "z_w", "z_col", "inertia_kg_m2", "a_diag",
+                       "b_matrix")
 
     @classmethod
-    def from_parameters(cls, params: Mapping[str, Any], prefix: str = "helicopter.") -> "HelicopterParams":
+    def from_parameters(cls, params: Mapping[str, Any],
+                        prefix: str = "helicopter.") -> "HelicopterParams":
         """Build from flattened ROS parameters (``helicopter.mass_kg`` ...), checking each value.
 
         ``b_matrix`` is the row-major 3x4 matrix B of (10) as 12 numbers.
@@ -83,17 +98,19 @@ class HelicopterParams:
         if "z_col" in mine:
             kw["z_col"] = as_float(prefix + "z_col", mine["z_col"], nonzero=True)
         if "inertia_kg_m2" in mine:
-            kw["inertia_kg_m2"] = tuple(as_vector(prefix + "inertia_kg_m2", mine["inertia_kg_m2"], 3, positive=True))
+            kw["inertia_kg_m2"] = tuple(as_vector(prefix + "inertia_kg_m2", mine["inertia_kg_m2"],
+                                                  3, positive=True))
         if "a_diag" in mine:
             kw["a_diag"] = tuple(as_vector(prefix + "a_diag", mine["a_diag"], 3))
         if "b_matrix" in mine:
-            flat = as_vector(prefix + "b_matrix", mine["b_matrix"], 12)
-            kw["b_matrix"] = tuple(tuple(flat[4 * i:4 * i + 4]) for i in range(3))
+            kw["b_matrix"] = _rows(tuple(as_vector(prefix + "b_matrix", mine["b_matrix"], 12)), 4)
         p = cls(**kw)
         if abs(np.linalg.det(p.B[:2, 1:3])) < 1e-9:
-            raise ParameterError(f"parameter '{prefix}b_matrix': B1 (rows 1-2, columns lon/lat) is singular")
+            raise ParameterError(f"parameter '{prefix}b_matrix': B1 (rows 1-2, columns lon/lat) "
+                                 "is singular")
         if p.B[2, 3] == 0.0:
-            raise ParameterError(f"parameter '{prefix}b_matrix': N_ped (row 3, column 4) must be non-zero")
+            raise ParameterError(f"parameter '{prefix}b_matrix': N_ped (row 3, column 4) must be "
+                                 "non-zero")
         return p
 
     def scaled(self, mass_factor: float = 1.0, inertia_factor: float = 1.0) -> "HelicopterParams":
@@ -108,7 +125,8 @@ class HelicopterParams:
         fm, fj = 1.0 / mass_factor, 1.0 / inertia_factor
         return HelicopterParams(
             mass_kg=self.mass_kg * mass_factor, gravity_m_s2=self.gravity_m_s2, z_w=self.z_w * fm,
-            z_col=self.z_col * fm, inertia_kg_m2=tuple(j * inertia_factor for j in self.inertia_kg_m2),
+            z_col=self.z_col * fm,
+            inertia_kg_m2=tuple(j * inertia_factor for j in self.inertia_kg_m2),
             a_diag=tuple(a * fj for a in self.a_diag),
             b_matrix=tuple(tuple(b * fj for b in row) for row in self.b_matrix))
 
@@ -165,7 +183,8 @@ def gyroscopic(params: HelicopterParams, omega: np.ndarray) -> np.ndarray:
 
 
 class ModelCoefficients(NamedTuple):
-    """The numbers of Table 1 as the column equations use them: floats for one run, (N,) arrays for a batch."""
+    """The numbers of Table 1 as the column equations use them: floats for one run, (N,) arrays
+    for a batch."""
 
     g: Any
     z_w: Any
@@ -182,7 +201,8 @@ class ModelCoefficients(NamedTuple):
     def of(cls, params: "HelicopterParams") -> "ModelCoefficients":
         jx, jy, jz = (float(v) for v in params.inertia_kg_m2)
         a1, a2, a3 = (float(v) for v in params.a_diag)
-        return cls(float(params.gravity_m_s2), float(params.z_w), float(params.z_col), jx, jy, jz, a1, a2, a3,
+        return cls(float(params.gravity_m_s2), float(params.z_w), float(params.z_col),
+                   jx, jy, jz, a1, a2, a3,
                    tuple(tuple(float(v) for v in row) for row in params.b_matrix))
 
     @classmethod
@@ -205,7 +225,7 @@ def rotation_columns(xp, phi, th, psi):
 
 
 def translational_accel_columns(xp, c: ModelCoefficients, x, u):
-    """g e3 + R(Θ) e3 T, eq. (13) without d_V, with T = -g + Z_w w + Z_col δ_col; returns 3 columns.
+    """g e3 + R(Θ) e3 T, eq. (13) without d_V, with T = -g + Z_w w + Z_col δ_col; 3 columns.
 
     ``x`` is a sequence of the 12 state columns, ``u`` of the 4 input columns.
     """
@@ -229,9 +249,12 @@ def angular_accel_columns(c: ModelCoefficients, x, u):
     p, q, r = x[9], x[10], x[11]
     d_col, d_lon, d_lat, d_ped = u
     (b10, b11, b12, b13), (b20, b21, b22, b23), (b30, b31, b32, b33) = c.b
-    return (-(c.jz - c.jy) / c.jx * q * r + c.a1 * p + b10 * d_col + b11 * d_lon + b12 * d_lat + b13 * d_ped,
-            -(c.jx - c.jz) / c.jy * p * r + c.a2 * q + b20 * d_col + b21 * d_lon + b22 * d_lat + b23 * d_ped,
-            -(c.jy - c.jx) / c.jz * p * q + c.a3 * r + b30 * d_col + b31 * d_lon + b32 * d_lat + b33 * d_ped)
+    return (-(c.jz - c.jy) / c.jx * q * r + c.a1 * p
+            + b10 * d_col + b11 * d_lon + b12 * d_lat + b13 * d_ped,
+            -(c.jx - c.jz) / c.jy * p * r + c.a2 * q
+            + b20 * d_col + b21 * d_lon + b22 * d_lat + b23 * d_ped,
+            -(c.jy - c.jx) / c.jz * p * q + c.a3 * r
+            + b30 * d_col + b31 * d_lon + b32 * d_lat + b33 * d_ped)
 
 
 def derivative_columns(xp, c: ModelCoefficients, x, u, d):
@@ -245,9 +268,11 @@ def derivative_columns(xp, c: ModelCoefficients, x, u, d):
             aw[0] + d[3], aw[1] + d[4], aw[2] + d[5])                # (15)
 
 
-def translational_accel_nominal(params: HelicopterParams, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+def translational_accel_nominal(params: HelicopterParams, x: np.ndarray,
+                                u: np.ndarray) -> np.ndarray:
     """g e3 + R(Θ) e3 T, eq. (13) without d_V."""
-    return np.array(translational_accel_columns(SCALAR, params.coefficients, x.tolist(), u.tolist()))
+    return np.array(translational_accel_columns(SCALAR, params.coefficients, x.tolist(),
+                                                u.tolist()))
 
 
 def angular_accel_nominal(params: HelicopterParams, x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -255,7 +280,8 @@ def angular_accel_nominal(params: HelicopterParams, x: np.ndarray, u: np.ndarray
     return np.array(angular_accel_columns(params.coefficients, x.tolist(), u.tolist()))
 
 
-def derivatives(params: HelicopterParams, x: np.ndarray, u: np.ndarray, d: np.ndarray) -> np.ndarray:
+def derivatives(params: HelicopterParams, x: np.ndarray, u: np.ndarray,
+                d: np.ndarray) -> np.ndarray:
     """ẋ of eqs (12)-(15) for state x (12,), input u (4,) and disturbance d = [d_V d_Ω] (6,).
 
     Evaluated on floats through :func:`derivative_columns` (it runs four times
@@ -263,11 +289,12 @@ def derivatives(params: HelicopterParams, x: np.ndarray, u: np.ndarray, d: np.nd
     the batch engine calls the same function on (N,) columns. The tests check
     it against the matrix forms R(Θ) (2), Π(Θ) (3), A and B (9)-(10).
     """
-    return np.array(derivative_columns(SCALAR, params.coefficients, x.tolist(), u.tolist(), d.tolist()))
+    return np.array(derivative_columns(SCALAR, params.coefficients, x.tolist(), u.tolist(),
+                                       d.tolist()))
 
 
-def initial_state(position_m=(8.0, 2.0, 1.0), euler_rad=(0.0, 0.0, 0.2)) -> np.ndarray:
-    """The paper's initial condition P0 = [8 2 1] m, Θ0 = [0 0 0.2] rad, at rest (Section 5)."""
+def initial_state(position_m=INITIAL_POSITION_M, euler_rad=INITIAL_EULER_RAD) -> np.ndarray:
+    """The state at rest at ``position_m``, ``euler_rad``; by default Section 5's P0 and Θ0."""
     x = np.zeros(STATE_DIM)
     x[POS] = position_m
     x[ATT] = euler_rad

@@ -6,11 +6,15 @@ import math
 
 import numpy as np
 
-#: Beyond this roll or pitch Assumption 5 is as good as broken: the run ends.
-DEFAULT_MAX_TILT_RAD = math.radians(85.0)
+from heli_msgs_py.params.stack_files import yaml_defaults
+
+#: Beyond this roll or pitch Assumption 5 is as good as broken: the run ends, and the
+#: controller treats Π(Θ) of (3) as singular. The one definition of the 85° limit.
+MAX_TILT_RAD = math.radians(85.0)
 
 
-#: A command beyond this is not a blade pitch (rad): the plant refuses it and keeps the last valid one.
+#: A command beyond this is not a blade pitch (rad): the plant refuses it and keeps the last
+#: valid one.
 MAX_ABS_COMMAND_RAD = math.pi / 2
 
 
@@ -24,12 +28,15 @@ def command_problem(u: np.ndarray) -> str | None:
     return None
 
 
-#: Beyond these the numbers mean nothing any more (the vehicle left the test area).
-DEFAULT_MAX_SPEED_M_S = 50.0
-DEFAULT_MAX_DISTANCE_M = 1000.0
+_PLANT = yaml_defaults("heli_sim", "helicopter.yaml", "plant.")
+
+#: Beyond these the numbers mean nothing any more (the vehicle left the test area):
+#: ``plant.lost_speed_m_s`` and ``plant.lost_distance_m`` of helicopter.yaml.
+DEFAULT_MAX_SPEED_M_S: float = _PLANT["lost_speed_m_s"]
+DEFAULT_MAX_DISTANCE_M: float = _PLANT["lost_distance_m"]
 
 
-def vehicle_lost(x: np.ndarray, max_tilt_rad: float = DEFAULT_MAX_TILT_RAD,
+def vehicle_lost(x: np.ndarray, max_tilt_rad: float = MAX_TILT_RAD,
                  max_speed_m_s: float = DEFAULT_MAX_SPEED_M_S,
                  max_distance_m: float = DEFAULT_MAX_DISTANCE_M) -> str | None:
     """The reason the state x (12,) means a lost vehicle, or None."""
@@ -44,5 +51,6 @@ def vehicle_lost(x: np.ndarray, max_tilt_rad: float = DEFAULT_MAX_TILT_RAD,
     roll, pitch = abs(float(x[6])), abs(float(x[7]))
     if roll > max_tilt_rad or pitch > max_tilt_rad:
         which = "roll" if roll >= pitch else "pitch"
-        return f"|{which}| = {math.degrees(max(roll, pitch)):.1f} deg > {math.degrees(max_tilt_rad):.0f} deg"
+        return (f"|{which}| = {math.degrees(max(roll, pitch)):.1f} deg > "
+                f"{math.degrees(max_tilt_rad):.0f} deg")
     return None
