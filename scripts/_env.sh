@@ -3,11 +3,13 @@
 #
 #     source "$(dirname "${BASH_SOURCE[0]}")/_env.sh"
 #
-# Safe under `set -euo pipefail`.  On first use (or whenever requirements.txt
-# or one of the package setup.py files changed) it creates/updates
-# $REPO/.venv, installs requirements.txt and `pip install -e` of the three
-# ros2_ws packages.  It then exports the ROS / Python environment and puts
-# .venv/bin first on PATH.
+# Safe under `set -euo pipefail`.  On first use (or whenever requirements.txt,
+# one of the package setup.py files or scripts/build_tf2_msgs.sh changed) it
+# creates/updates $REPO/.venv, installs requirements.txt and `pip install -e` of
+# the three ros2_ws packages, and builds tf2_msgs into it (scripts/build_tf2_msgs.sh:
+# not on PyPI; skipped when it already imports; without gcc, g++ or cmake the
+# stack runs without /tf).  It then exports the ROS / Python environment and
+# puts .venv/bin first on PATH and .venv/lib on LD_LIBRARY_PATH.
 #
 # DDS stays on this machine: FASTRTPS_DEFAULT_PROFILES_FILE points at the Fast DDS
 # profile ros2_ws/src/heli_msgs_py/config/fastdds_localhost.xml (every transport on
@@ -31,7 +33,7 @@ _heli_pkgs=(heli_msgs_py heli_sim heli_control)   # install order matters
 _heli_log() { printf '[heli_sil] %s\n' "$*" >&2; }
 
 _heli_req_sha() {
-    local files=("$REPO/requirements.txt") p
+    local files=("$REPO/requirements.txt" "$REPO/scripts/build_tf2_msgs.sh") p
     for p in "${_heli_pkgs[@]}"; do
         files+=("$REPO/ros2_ws/src/$p/setup.py")
     done
@@ -76,6 +78,9 @@ _heli_ensure_venv() {
     done
     _heli_log "installing packages (editable): ${_heli_pkgs[*]}..."
     "${pip[@]}" install "${editable[@]}" || return 1
+    # Exit status 2 (a tool missing) and 1 (build failed) both leave a venv that runs
+    # everything but /tf; the script said which in one line.
+    bash "$REPO/scripts/build_tf2_msgs.sh" "$_heli_venv" || true
 
     printf '%s\n' "$want" >"$_heli_stamp"
     _heli_log "virtual environment ready."
@@ -95,6 +100,12 @@ export VIRTUAL_ENV="$_heli_venv"
 # land in .venv/lib/<pkg>/, as colcon puts them in install/<pkg>/lib/<pkg>/.
 export PATH="$_heli_venv/bin:$_heli_venv/lib/heli_control:$_heli_venv/lib/heli_sim:$PATH"
 unset PYTHONHOME
+# The libraries of the interfaces built into the venv (tf2_msgs), as the ROS wheels'
+# bootstrapper adds for Python processes; exported for every other process too.
+case ":${LD_LIBRARY_PATH:-}:" in
+    *":$_heli_venv/lib:"*) ;;
+    *) export LD_LIBRARY_PATH="$_heli_venv/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}" ;;
+esac
 # Let the ROS wheels' bootstrapper set LD_LIBRARY_PATH for *this* venv even if
 # we were started from another ROS-wheels Python process.
 unset _ROS_WHEELS_BOOTSTRAP_COMPLETE

@@ -25,6 +25,14 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
   <exec_depend>python3-lz4</exec_depend>
+  <!-- /tf and /tf_static (TFMessage); where no ROS install provides it, scripts/_env.sh builds
+       it into the venv (scripts/build_tf2_msgs.sh) -->
+  <exec_depend>tf2_msgs</exec_depend>
+  <!-- launch/sil.launch.py, launch/vehicle.launch.py: ros2 launch heli_control ... -->
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>ros2launch</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

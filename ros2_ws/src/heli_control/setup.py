@@ -26,6 +26,7 @@ setup(
             ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', _rel_glob('config/*.yaml')),
+        ('share/' + package_name + '/launch', _rel_glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

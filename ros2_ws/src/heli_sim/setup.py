@@ -31,7 +31,8 @@ setup(
     zip_safe=True,
     maintainer='heli_sil developers',
     maintainer_email='dev@example.invalid',
-    description='Helicopter plant model, disturbances and integrator for software-in-the-loop simulation.',
+    description=('Helicopter plant model, disturbances and integrator for software-in-the-loop '
+                 'simulation.'),
     license='MIT',
     entry_points={
         'console_scripts': [
