@@ -1,18 +1,7 @@
 """``ros2 run heli_control controller``: the DOBC (default) or BSMC (``controller_type: bsmc``).
 
-Subscribes odometry, reference and disturbance/estimate (DOBC), publishes
-command/actuators (sensor_msgs/JointState, names delta_col, delta_lon,
-delta_lat, delta_ped, rad) stamped with the odometry sample it answers, and
-the same four values on command/actuators_array (std_msgs/Float64MultiArray).
-
-Lockstep: the command for t_k is computed when odometry, reference and d̂
-stamped t_k are all in (after 2 s without one, it logs which input is missing).
-Realtime: on each odometry, with the reference sample for that time
-(extrapolated from the newest horizon if needed) and the newest d̂; if the
-observer is silent for longer than ``timing.command_timeout_s`` it flies with
-d̂ = 0 (pure backstepping) and says so, and uses the estimates again when they
-come back. Changing a gain (dobc.*, bsmc.*, corrections.*) rebuilds the controller
-at the next sample, which resets its integrators and differentiators.
+Changing a gain (dobc.*, bsmc.*, corrections.*) rebuilds the controller at the next sample,
+which resets its integrators and differentiators.
 """
 
 from __future__ import annotations
@@ -31,21 +20,37 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from heli_control.control.trajectories import ReferenceSample, Rejoin, reference_at, rejoin_width_s
 from heli_control.nodes.common import declare_run_parameters
+from heli_control.nodes.stamp_join import StampJoin
 from heli_control.sim.config import RunConfig
 from heli_msgs_py.runtime.health import ERROR, OK, WARN, NodeHealth, StampGuard
 from heli_msgs_py.runtime.jitter import period_stats
 from heli_msgs_py.runtime.node_runtime import run_node, wall_timer
 from heli_msgs_py.wire import codecs, topics
 
-#: Realtime: a first odometry later than this means the controller (re)started mid-run: it rejoins smoothly.
+#: Realtime: a first odometry later than this means the controller (re)started mid-run, so it
+#: rejoins the reference smoothly.
 REJOIN_AFTER_S = 0.5
+#: Lockstep: wall time without a complete set of inputs before the missing one is named (s).
+NAME_MISSING_AFTER_S = 2.0
 
 
 class ControllerNode(Node):
+    """Subscribes odometry, reference and (DOBC) disturbance/estimate; publishes command/actuators
+    (sensor_msgs/JointState: delta_col, delta_lon, delta_lat, delta_ped, rad) stamped with the
+    odometry sample it answers, the same values on command/actuators_array
+    (std_msgs/Float64MultiArray), and in realtime controller/status once a second.
+
+    Lockstep: the command for t_k is computed when odometry, reference and d̂ stamped t_k are all
+    in (:class:`StampJoin`; after 2 s without one, it logs which input is missing). Realtime: on
+    each odometry, with the reference sample for that time (extrapolated from the newest horizon
+    if needed) and the newest d̂; an observer silent for longer than ``timing.command_timeout_s``
+    means d̂ = 0 (pure backstepping), said, until its estimates come back.
+    """
+
     def __init__(self):
         super().__init__("controller")
         self.cfg, self.timing, _ = declare_run_parameters(self, on_accept=self._on_params)
-        self._rebuild = None
+        self._rebuild: RunConfig | None = None
         self.controller = self.cfg.build_controller()
         self.dobc = self.cfg.controller == "dobc"
         self.period_ns = self.cfg.control_period_ns
@@ -53,24 +58,27 @@ class ControllerNode(Node):
         qos = topics.data_qos(self.timing.mode)
         self.pub = self.create_publisher(JointState, topics.COMMAND, qos)
         self.pub_array = self.create_publisher(Float64MultiArray, topics.COMMAND_ARRAY, qos)
-        self.pub_status = self.create_publisher(String, topics.CONTROLLER_STATUS, topics.STATUS_QOS)
+        self.pub_status = self.create_publisher(String, topics.CONTROLLER_STATUS,
+                                                topics.STATUS_QOS)
         self.create_subscription(Odometry, topics.ODOMETRY, self._on_odometry, qos, raw=True)
-        self.create_subscription(MultiDOFJointTrajectory, topics.REFERENCE, self._on_reference, qos, raw=True)
+        self.create_subscription(MultiDOFJointTrajectory, topics.REFERENCE, self._on_reference,
+                                 qos, raw=True)
         if self.dobc:
-            self.create_subscription(AccelStamped, topics.DISTURBANCE_ESTIMATE, self._on_estimate, qos, raw=True)
-        self.odom: dict[int, np.ndarray] = {}
-        self.refs: dict[int, np.ndarray] = {}
-        self.dhat: dict[int, np.ndarray] = {}
+            self.create_subscription(AccelStamped, topics.DISTURBANCE_ESTIMATE,
+                                     self._on_estimate, qos, raw=True)
+        # Lockstep: odometry, reference and (DOBC) d̂ of one stamp, joined.
+        inputs = [topics.ODOMETRY, topics.REFERENCE] + ([topics.DISTURBANCE_ESTIMATE]
+                                                        if self.dobc else [])
+        self.join = StampJoin(self.period_ns, dict.fromkeys(inputs, 0), self._on_joined)
+        # Realtime: the newest reference horizon and d̂.
         self.horizon: list[tuple[int, np.ndarray]] = []
         self.latest_dhat = np.zeros(6)
-        self.latest_dhat_wall = None
+        self.latest_dhat_wall: float | None = None
         self.degraded = False  # realtime: observer silent, flying with d̂ = 0 (pure backstepping)
-        self._waiting_since = None
-        self.next_stamp = 0
         self.health = NodeHealth(self)
-        self.health.set(controller=self.cfg.controller, variant=self.cfg.variant, mode=self.timing.mode)
+        self.health.set(controller=self.cfg.controller, variant=self.cfg.variant,
+                        mode=self.timing.mode)
         self._odom_guard = StampGuard()
-        self.u_last = None
         self.rejoin: Rejoin | None = None
         self._first_sample = True
         self.ticks: list[float] = []
@@ -78,8 +86,8 @@ class ControllerNode(Node):
             wall_timer(self, 0.5, self._check_inputs)
         else:
             wall_timer(self, 1.0, self._publish_status)
-        self.get_logger().info(f"controller up: {self.cfg.controller} ({self.cfg.variant}), mode {self.timing.mode}, "
-                               f"{self.cfg.control_rate_hz:g} Hz")
+        self.get_logger().info(f"controller up: {self.cfg.controller} ({self.cfg.variant}), "
+                               f"mode {self.timing.mode}, {self.cfg.control_rate_hz:g} Hz")
 
     def _on_params(self, merged: dict) -> None:
         self._rebuild = RunConfig.from_parameters(merged)
@@ -93,10 +101,7 @@ class ControllerNode(Node):
         except codecs.MessageError as exc:
             return self._reject(topics.REFERENCE, exc)
         if self.lockstep:
-            for s, a in points:
-                if s >= self.next_stamp:
-                    self.refs[s] = a
-            self._drain()
+            self.join.put_many(topics.REFERENCE, points)
         else:
             self.horizon = points
 
@@ -106,9 +111,7 @@ class ControllerNode(Node):
         except codecs.MessageError as exc:
             return self._reject(topics.DISTURBANCE_ESTIMATE, exc)
         if self.lockstep:
-            if stamp >= self.next_stamp:
-                self.dhat[stamp] = d
-            self._drain()
+            self.join.put(topics.DISTURBANCE_ESTIMATE, stamp, d)
         else:
             self.latest_dhat = d
             self.latest_dhat_wall = time.monotonic()
@@ -119,48 +122,47 @@ class ControllerNode(Node):
             return
         stamp, x = got
         if self.lockstep:
-            if stamp >= self.next_stamp:
-                self.odom[stamp] = x
-            self._drain()
+            self.join.put(topics.ODOMETRY, stamp, x)
         elif self.horizon:
             self._command(stamp, x, reference_at(self.horizon, stamp), self._realtime_estimate())
 
+    def _on_joined(self, stamp: int, inputs: dict) -> None:
+        d_hat = inputs.get(topics.DISTURBANCE_ESTIMATE)
+        self._command(stamp, inputs[topics.ODOMETRY], inputs[topics.REFERENCE],
+                      np.zeros(6) if d_hat is None else d_hat)
+
     def _realtime_estimate(self) -> np.ndarray:
-        """The newest d̂, or 0 (pure backstepping) while the observer is silent; says when the mode changes."""
+        """The newest d̂, or 0 (pure backstepping) while the observer is silent; says when the
+        mode changes."""
         if not self.dobc:
             return np.zeros(6)
-        age = np.inf if self.latest_dhat_wall is None else time.monotonic() - self.latest_dhat_wall
+        age = (np.inf if self.latest_dhat_wall is None
+               else time.monotonic() - self.latest_dhat_wall)
         silent = age > self.timing.command_timeout_s
         if silent != self.degraded:
             self.degraded = silent
             if silent:
-                self.get_logger().warn(f"observer silent ({age:.2f} s): flying with d_hat = 0 (backstepping only)")
-                self.health.set_level(WARN, "observer silent: flying with d_hat = 0 (backstepping only)")
+                self.get_logger().warn(f"observer silent ({age:.2f} s): "
+                                       "flying with d_hat = 0 (backstepping only)")
+                self.health.set_level(
+                    WARN, "observer silent: flying with d_hat = 0 (backstepping only)")
             else:
                 self.get_logger().info("observer back: using its estimates again")
                 self.health.set_level(OK, "observer estimates in use")
             self.health.set(observer_silent=silent)
         return np.zeros(6) if silent else self.latest_dhat
 
-    def _drain(self) -> None:
-        s = self.next_stamp
-        while s in self.odom and s in self.refs and (not self.dobc or s in self.dhat):
-            self._command(s, self.odom.pop(s), self.refs.pop(s), self.dhat.pop(s) if self.dobc else np.zeros(6))
-            s = self.next_stamp = s + self.period_ns
-            self._waiting_since = None
-        if s in self.odom and self._waiting_since is None:
-            self._waiting_since = time.monotonic()
-
     def _check_inputs(self) -> None:
-        """Lockstep: name the input that keeps the controller from answering (the plant only sees silence)."""
-        if self._waiting_since is None or time.monotonic() - self._waiting_since < 2.0:
+        """Lockstep: name the input that keeps the controller from answering (the plant only
+        sees silence)."""
+        waiting_since = self.join.waiting_since
+        if waiting_since is None or time.monotonic() - waiting_since < NAME_MISSING_AFTER_S:
             return
-        s = self.next_stamp
-        missing = [name for name, have in ((topics.REFERENCE, s in self.refs),
-                                           (topics.DISTURBANCE_ESTIMATE, not self.dobc or s in self.dhat)) if not have]
+        missing = self.join.missing()
         if missing:
-            self.get_logger().warn(f"t={s * 1e-9:.3f} s: waiting for {', '.join(missing)} "
-                                   f"({'trajectory' if topics.REFERENCE in missing else 'observer'} silent?)",
+            silent = "trajectory" if topics.REFERENCE in missing else "observer"
+            self.get_logger().warn(f"t={self.join.next_stamp * 1e-9:.3f} s: waiting for "
+                                   f"{', '.join(missing)} ({silent} silent?)",
                                    throttle_duration_sec=2.0)
 
     def _command(self, stamp: int, x: np.ndarray, ref: np.ndarray, d_hat: np.ndarray) -> None:
@@ -175,7 +177,8 @@ class ControllerNode(Node):
                 width = rejoin_width_s(x, sample, self.cfg.reference_start_blend_s)
                 self.rejoin = Rejoin(stamp * 1e-9, x, width)
                 err = float(np.linalg.norm(x[0:3] - sample.pos))
-                self.get_logger().warn(f"started mid-run at t={stamp * 1e-9:.3f} s ({err:.2f} m from the reference): "
+                self.get_logger().warn(f"started mid-run at t={stamp * 1e-9:.3f} s "
+                                       f"({err:.2f} m from the reference): "
                                        f"rejoining it over {width:.1f} s")
                 self.health.set(rejoined_at_s=stamp * 1e-9)
         if self.rejoin is not None:
@@ -184,8 +187,8 @@ class ControllerNode(Node):
         self.ticks.append(time.monotonic())
         if not np.all(np.isfinite(u)):
             # Never send a NaN to the plant: say so and stay silent (the plant holds, then trims).
-            self.get_logger().error(f"t={stamp * 1e-9:.3f} s: the control law gave a non-finite command {u}: "
-                                    "not sent", throttle_duration_sec=1.0)
+            self.get_logger().error(f"t={stamp * 1e-9:.3f} s: the control law gave a non-finite "
+                                    f"command {u}: not sent", throttle_duration_sec=1.0)
             self.health.set_level(ERROR, "non-finite command computed (not sent)")
             return
         if rclpy.ok():
@@ -195,9 +198,9 @@ class ControllerNode(Node):
     def _publish_status(self) -> None:
         if rclpy.ok():
             stats = period_stats(self.ticks[-20000:], self.period_ns * 1e-9)
-            self.pub_status.publish(String(data=json.dumps({"node": "controller", "loop": stats,
-                                                            "rejected": self.health.total_rejected,
-                                                            "observer_silent": self.degraded})))
+            status = {"node": "controller", "loop": stats,
+                      "rejected": self.health.total_rejected, "observer_silent": self.degraded}
+            self.pub_status.publish(String(data=json.dumps(status)))
 
 
 def main(args=None) -> int:

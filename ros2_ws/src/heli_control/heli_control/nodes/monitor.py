@@ -1,11 +1,4 @@
-"""``ros2 run heli_control monitor``: records what the nodes publish and writes metrics.json at the end.
-
-It is the run supervisor of ``scripts/run_sil.sh``: it announces itself ready
-(monitor/status) once all its subscriptions are matched, records odometry,
-commands, reference and disturbances by stamp, and when the plant reports the
-end (plant/status) writes ``output_dir``/metrics.json and timeseries.npz with
-the same keys and the same end conditions as the offline simulator.
-"""
+"""``ros2 run heli_control monitor``: the run's supervisor, writes metrics.json at the end."""
 
 from __future__ import annotations
 
@@ -31,11 +24,22 @@ from heli_msgs_py.wire import codecs, topics
 
 
 class MonitorNode(Node):
+    """Subscribes odometry (the truth, ground_truth/odometry, with measurement faults), commands,
+    reference, the true and (DOBC) estimated disturbance, plant/status and controller/status;
+    publishes monitor/status ("ready" once all its subscriptions are matched, "done" once the
+    files are written) and run/progress every 10 commands (the lockstep plant's flow control).
+
+    It is the run supervisor of ``scripts/run_sil.sh``: it keeps the per-step topics by stamp,
+    and when the plant reports the end writes ``output_dir``/metrics.json and timeseries.npz with
+    the same keys and the same end conditions as the offline simulator.
+    """
+
     def __init__(self):
         super().__init__("monitor")
         self.cfg, self.timing, _ = declare_run_parameters(self)
         self.declare_parameter("output_dir", "", ParameterDescriptor(
-            description="directory for metrics.json and timeseries.npz (required)", read_only=True))
+            description="directory for metrics.json and timeseries.npz (required)",
+            read_only=True))
         out = self.get_parameter("output_dir").value
         if not out:
             from heli_msgs_py.params.param_file import ParameterError
@@ -51,32 +55,39 @@ class MonitorNode(Node):
         self.last_wall = None
         self.plant_final: dict | None = None
         self.controller_status: dict = {}
+        # With sensor faults the odometry is what the controller sees; metrics are on the truth.
+        odometry = (topics.ODOMETRY_TRUE if self.cfg.faults.affects_measurement
+                    else topics.ODOMETRY)
         self.subs = [
-            # With sensor faults the odometry is what the controller sees; metrics are on the truth.
-            self.create_subscription(Odometry, topics.ODOMETRY_TRUE if self.cfg.faults.affects_measurement
-                                     else topics.ODOMETRY, self._on_odom, qos, raw=True),
+            self.create_subscription(Odometry, odometry, self._on_odom, qos, raw=True),
             self.create_subscription(JointState, topics.COMMAND, self._on_command, qos, raw=True),
-            self.create_subscription(AccelStamped, topics.DISTURBANCE_TRUE, self._on_dtrue, qos, raw=True),
-            self.create_subscription(MultiDOFJointTrajectory, topics.REFERENCE, self._on_ref, qos, raw=True),
+            self.create_subscription(AccelStamped, topics.DISTURBANCE_TRUE, self._on_dtrue, qos,
+                                     raw=True),
+            self.create_subscription(MultiDOFJointTrajectory, topics.REFERENCE, self._on_ref, qos,
+                                     raw=True),
         ]
         if self.cfg.controller == "dobc":
-            self.subs.append(self.create_subscription(AccelStamped, topics.DISTURBANCE_ESTIMATE, self._on_dhat, qos,
-                                                          raw=True))
-        self.create_subscription(String, topics.PLANT_STATUS, self._on_plant_status, topics.STATUS_QOS)
-        self.create_subscription(String, topics.CONTROLLER_STATUS, self._on_controller_status, topics.STATUS_QOS)
+            self.subs.append(self.create_subscription(
+                AccelStamped, topics.DISTURBANCE_ESTIMATE, self._on_dhat, qos, raw=True))
+        self.create_subscription(String, topics.PLANT_STATUS, self._on_plant_status,
+                                 topics.STATUS_QOS)
+        self.create_subscription(String, topics.CONTROLLER_STATUS, self._on_controller_status,
+                                 topics.STATUS_QOS)
         self.pub_status = self.create_publisher(String, topics.MONITOR_STATUS, topics.STATUS_QOS)
-        self.pub_progress = self.create_publisher(String, topics.RUN_PROGRESS, topics.LOCKSTEP_QOS)
+        self.pub_progress = self.create_publisher(String, topics.RUN_PROGRESS,
+                                                  topics.LOCKSTEP_QOS)
         self._acked = -1
         self.ready = False
         self.finished = False
         self.exit_code = 0
-        self._end_seen_at = None
+        self._end_seen_at: float | None = None
+        self._finished_at: float | None = None
         wall_timer(self, 0.05, self._tick)
 
     # -- recording ---------------------------------------------------------
-    # The per-step topics are kept as received (raw bytes by stamp) and decoded once, at the end: the
-    # monitor reads nothing of them during the run but their stamps, and decoding four messages per
-    # lockstep step was most of its CPU time.
+    # The per-step topics are kept as received (raw bytes by stamp) and decoded once, at the end:
+    # the monitor reads nothing of them during the run but their stamps, and decoding four
+    # messages per lockstep step would be most of its CPU time.
     def _keep(self, into: dict, msg, what: str):
         """Store ``msg`` by its header stamp; the stamp, or None (said) if it has none."""
         try:
@@ -107,7 +118,7 @@ class MonitorNode(Node):
         self._keep(self.d_true, msg, "true disturbance")
 
     def _decoded(self, raw: dict, decode, what: str) -> dict:
-        """{stamp: value} of the messages kept raw; the undecodable ones are left out (and said)."""
+        """{stamp: value} of the messages kept raw; the undecodable ones are left out (said)."""
         out, bad, reason = {}, 0, ""
         for s, msg in raw.items():
             try:
@@ -156,7 +167,8 @@ class MonitorNode(Node):
         wall = (self.last_wall - self.first_wall) if self.first_wall else 0.0
         try:
             result, extra = rebuild_run(
-                self.cfg, self.timing.mode, self._decoded(self.x, codecs.decode_odometry_any, "odometry"),
+                self.cfg, self.timing.mode,
+                self._decoded(self.x, codecs.decode_odometry_any, "odometry"),
                 self._decoded(self.u, codecs.decode_command, "command"),
                 self._decoded(self.d_true, codecs.decode_disturbance, "true disturbance"),
                 self._decoded(self.d_hat, codecs.decode_disturbance, "disturbance estimate"),
@@ -175,7 +187,7 @@ class MonitorNode(Node):
         self.finished = True
 
     def ready_to_exit(self) -> bool:
-        # Linger a moment so the plant receives "done".
+        """Linger a moment after the end so the plant receives "done"."""
         return self.finished and time.monotonic() - self._finished_at > 0.3
 
 

@@ -1,14 +1,4 @@
-"""``ros2 run heli_control observer``: the super-twisting disturbance observers (31)-(32).
-
-Subscribes odometry and command/actuators, publishes disturbance/estimate
-(geometry_msgs/AccelStamped: linear d_V in odom ENU, angular d_Ω in base_link
-FLU) stamped with the odometry sample it estimates.
-
-Lockstep: odometry(t_k) is processed once the command answering t_{k-1} has
-arrived (commands and odometry come from different publishers, so their order
-is not guaranteed); that makes the estimates the offline loop's exactly.
-Realtime: each odometry is processed at once with the newest command.
-"""
+"""``ros2 run heli_control observer``: the super-twisting disturbance observers (31)-(32)."""
 
 from __future__ import annotations
 
@@ -22,6 +12,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from heli_control.nodes.common import declare_run_parameters
+from heli_control.nodes.stamp_join import StampJoin
 from heli_msgs_py.runtime.health import NodeHealth, StampGuard
 from heli_msgs_py.runtime.node_runtime import run_node
 from heli_msgs_py.wire import codecs, topics
@@ -29,10 +20,21 @@ from heli_sim.physics.safety import command_problem
 
 
 class ObserverNode(Node):
+    """Subscribes odometry and command/actuators; publishes disturbance/estimate
+    (geometry_msgs/AccelStamped: linear d_V in odom ENU, angular d_Ω in base_link FLU) stamped
+    with the odometry sample it estimates, one per odometry sample.
+
+    Lockstep: odometry(t_k) is processed once the command answering t_{k-1} has arrived
+    (commands and odometry come from different publishers, so their order is not guaranteed;
+    :class:`StampJoin`); that makes the estimates the offline loop's exactly. Realtime: each
+    odometry is processed at once with the newest command.
+    """
+
     def __init__(self):
         super().__init__("observer")
         self.cfg, self.timing, _ = declare_run_parameters(self)
-        # The observer runs whatever the controller type (it is cheap and its estimate is informative).
+        # The observer runs whatever the controller type (it is cheap and its estimate is
+        # informative).
         self.observer = self.cfg.with_(controller="dobc").build_observer()
         self.period_ns = self.cfg.control_period_ns
         self.lockstep = self.timing.mode == "lockstep"
@@ -40,15 +42,16 @@ class ObserverNode(Node):
         self.pub = self.create_publisher(AccelStamped, topics.DISTURBANCE_ESTIMATE, qos)
         self.create_subscription(Odometry, topics.ODOMETRY, self._on_odometry, qos, raw=True)
         self.create_subscription(JointState, topics.COMMAND, self._on_command, qos, raw=True)
-        self.pending_odom: dict[int, np.ndarray] = {}
-        self.commands: dict[int, np.ndarray] = {}
-        self.next_stamp = 0
+        # Lockstep: odometry(t_k) with the command stamped t_{k-1} (none before t_1).
+        self.join = StampJoin(self.period_ns, {topics.ODOMETRY: 0, topics.COMMAND: 1},
+                              self._on_joined)
         self.health = NodeHealth(self)
         self._odom_guard = StampGuard()
         self._command_wall: float | None = None
         self._u_valid = np.zeros(4)
         self._on_trim = False
-        self.get_logger().info(f"observer up: mode {self.timing.mode}, {self.cfg.control_rate_hz:g} Hz")
+        self.get_logger().info(f"observer up: mode {self.timing.mode}, "
+                               f"{self.cfg.control_rate_hz:g} Hz")
 
     def _reject(self, topic: str, exc: Exception | str) -> None:
         self.health.reject(topic, str(exc))
@@ -59,24 +62,24 @@ class ObserverNode(Node):
         except codecs.MessageError as exc:
             return self._reject(topics.COMMAND, exc)
         bad = command_problem(u)
-        if bad:  # the plant refuses it too and keeps its last valid command: so does the observer's model
+        if bad:  # the plant refuses it and keeps its last valid command: so does this model
             self._reject(topics.COMMAND, bad)
             if not self.lockstep:
                 return
             u = self._u_valid
         self._u_valid = u
         if self.lockstep:
-            self.commands[stamp] = u
-            self._drain()
+            self.join.put(topics.COMMAND, stamp, u)
         else:
             if self._on_trim:
-                # Back from the trim fallback. While a (re)started controller's commands were flying the
-                # plant but had not yet reached us (discovery takes up to seconds), (31)-(32) ran on trim
-                # and took the difference for a disturbance: measured, d̂_Ω of 12-15 rad/s² that took the
-                # rest of the run to unwind. Start again from the measured state instead.
+                # Back from the trim fallback. While a (re)started controller's commands were
+                # flying the plant but had not yet reached us (discovery takes up to seconds),
+                # (31)-(32) ran on trim and took the difference for a disturbance: measured,
+                # d̂_Ω of 12-15 rad/s² that took the rest of the run to unwind. Start again
+                # from the measured state instead.
                 self.observer.reset()
-                self.get_logger().info("commands back after the trim fallback: estimate restarted from the "
-                                       "measured state")
+                self.get_logger().info("commands back after the trim fallback: estimate "
+                                       "restarted from the measured state")
             self.observer.set_command(u)
             self._command_wall = time.monotonic()
             self._on_trim = False
@@ -90,31 +93,26 @@ class ObserverNode(Node):
             self._follow_plant_fallback()
             self._estimate(stamp, x)
             return
-        if stamp >= self.next_stamp:
-            self.pending_odom[stamp] = x
-            self._drain()
+        self.join.put(topics.ODOMETRY, stamp, x)
 
     def _follow_plant_fallback(self) -> None:
-        """Realtime: without commands the plant holds trim after timing.fallback_after_s; so does the
-        observer's model of the input. Otherwise (31)-(32) would take the missing command for a
-        disturbance, and unwinding it at the rate alpha takes seconds once a controller is back."""
+        """Realtime: without commands the plant holds trim after timing.fallback_after_s; so
+        does the observer's model of the input. Otherwise (31)-(32) would take the missing
+        command for a disturbance, and unwinding it at the rate alpha takes seconds once a
+        controller is back."""
         if self._on_trim or self._command_wall is None:
             return
         if time.monotonic() - self._command_wall > self.timing.fallback_after_s:
             self.observer.set_command(np.zeros(4))
             self._on_trim = True
-            self.get_logger().warn("no command: the plant holds trim, so does the observer's input model")
+            self.get_logger().warn("no command: the plant holds trim, "
+                                   "so does the observer's input model")
 
-    def _drain(self) -> None:
-        while self.next_stamp in self.pending_odom:
-            k_stamp = self.next_stamp
-            if k_stamp > 0:
-                prev = k_stamp - self.period_ns
-                if prev not in self.commands:
-                    return  # wait for u_{k-1}
-                self.observer.set_command(self.commands.pop(prev))
-            self._estimate(k_stamp, self.pending_odom.pop(k_stamp))
-            self.next_stamp = k_stamp + self.period_ns
+    def _on_joined(self, stamp: int, inputs: dict) -> None:
+        u_previous = inputs[topics.COMMAND]
+        if u_previous is not None:
+            self.observer.set_command(u_previous)
+        self._estimate(stamp, inputs[topics.ODOMETRY])
 
     def _estimate(self, stamp: int, x: np.ndarray) -> None:
         d_hat = self.observer.update(x)

@@ -1,4 +1,4 @@
-"""``ros2 run heli_control player BAG`` (or ``heli_bag play BAG``): republish a bag onto its topics.
+"""``ros2 run heli_control player BAG`` (``heli_bag play BAG``): republish a bag onto its topics.
 
 Each recorded topic gets a publisher of its recorded type with the QoS its
 publishers offered (reliability and durability as recorded; history keep-last
@@ -24,20 +24,27 @@ from heli_control.recording import bag_io
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="player", description="Republish a rosbag2 MCAP bag with its original timing.")
+    p = argparse.ArgumentParser(
+        prog="player", description="Republish a rosbag2 MCAP bag with its original timing.")
     p.add_argument("bag", help="bag directory (or its .mcap file)")
-    p.add_argument("--rate", type=float, default=1.0, help="playback rate factor (2 = twice as fast)")
+    p.add_argument("--rate", type=float, default=1.0,
+                   help="playback rate factor (2 = twice as fast)")
     p.add_argument("--start-offset", type=float, default=0.0, metavar="S",
                    help="skip the first S seconds of the bag (log time)")
-    p.add_argument("--loop", action="store_true", help="play again from the start when done (until Ctrl-C)")
+    p.add_argument("--loop", action="store_true",
+                   help="play again from the start when done (until Ctrl-C)")
     p.add_argument("--topics", nargs="+", metavar="TOPIC",
-                   help="only these topics (absolute, or relative: 'odometry' matches '/odometry', '/ns/odometry')")
+                   help="only these topics (absolute, or relative: 'odometry' matches "
+                        "'/odometry', '/ns/odometry')")
     p.add_argument("--exclude", nargs="+", default=[], metavar="TOPIC", help="not these topics")
     p.add_argument("--no-clock", action="store_true", help="do not republish the recorded /clock")
     p.add_argument("--wait-for", action="append", default=[], metavar="TOPIC[:N]",
-                   help="before playing, wait until TOPIC has N (default 1) matched subscriptions (repeatable)")
-    p.add_argument("--wait-timeout", type=float, default=30.0, metavar="S", help="give up waiting after S seconds")
-    p.add_argument("--qos-depth", type=int, default=1000, help="minimum history depth of the publishers")
+                   help="before playing, wait until TOPIC has N (default 1) matched "
+                        "subscriptions (repeatable)")
+    p.add_argument("--wait-timeout", type=float, default=30.0, metavar="S",
+                   help="give up waiting after S seconds")
+    p.add_argument("--qos-depth", type=int, default=1000,
+                   help="minimum history depth of the publishers")
     p.add_argument("--quiet", action="store_true")
     return p
 
@@ -48,12 +55,15 @@ def _matches(selector: str, topic: str) -> bool:
     return topic == "/" + selector or topic.endswith("/" + selector)
 
 
-def select_topics(available: list[str], topics: list[str] | None, exclude: list[str], no_clock: bool) -> list[str]:
+def select_topics(available: list[str], topics: list[str] | None, exclude: list[str],
+                  no_clock: bool) -> list[str]:
+    """The bag's topics to play: ``topics`` (all if None) but not ``exclude`` (nor /clock)."""
     chosen = [t for t in available if topics is None or any(_matches(s, t) for s in topics)]
     if topics:
         unknown = [s for s in topics if not any(_matches(s, t) for t in available)]
         if unknown:
-            raise bag_io.BagError(f"topic(s) {', '.join(unknown)} not in the bag (it has {', '.join(available)})")
+            raise bag_io.BagError(f"topic(s) {', '.join(unknown)} not in the bag "
+                                  f"(it has {', '.join(available)})")
     chosen = [t for t in chosen if not any(_matches(s, t) for s in exclude)]
     if no_clock:
         chosen = [t for t in chosen if not t.endswith("/clock")]
@@ -82,11 +92,12 @@ def play(args, node) -> int:
         if time.monotonic() > deadline:
             missing = [f"{t} ({pubs[t].get_subscription_count()}/{n})" for t, n in waits
                        if pubs[t].get_subscription_count() < n]
-            raise bag_io.BagError(f"no subscriber within {args.wait_timeout:g} s on: {', '.join(missing)}")
+            raise bag_io.BagError(f"no subscriber within {args.wait_timeout:g} s on: "
+                                  f"{', '.join(missing)}")
         time.sleep(0.01)
     if not args.quiet:
-        print(f"playing {len(chosen)} topic(s) of {args.bag} at rate {args.rate:g}: {', '.join(chosen)}",
-              file=sys.stderr)
+        print(f"playing {len(chosen)} topic(s) of {args.bag} at rate {args.rate:g}: "
+              f"{', '.join(chosen)}", file=sys.stderr)
     total = 0
     while True:
         t_bag0 = None

@@ -1,4 +1,4 @@
-"""``ros2 run heli_control visualization``: visualization_msgs/MarkerArray of the flight, for RViz and Foxglove.
+"""``ros2 run heli_control visualization``: MarkerArray of the flight, for RViz and Foxglove.
 
 On ``visualization/markers``, frame ``odom`` (ENU), stamped with the odometry
 time it shows, every ``visualization.period_s`` of simulated time (counted on
@@ -61,7 +61,8 @@ def build_markers(stamp_ns: int, pos_enu, quat_xyzw, flown_enu, reference_enu, g
         m.color = _color(ns.split("/")[0])
         return m
 
-    for mid, (mtype, scale) in enumerate(((Marker.ARROW, (1.0, 0.12, 0.12)), (Marker.CUBE, (0.6, 0.25, 0.25)))):
+    shapes = ((Marker.ARROW, (1.0, 0.12, 0.12)), (Marker.CUBE, (0.6, 0.25, 0.25)))
+    for mid, (mtype, scale) in enumerate(shapes):
         m = marker("vehicle", mid, mtype)
         m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in pos_enu)
         o = m.pose.orientation
@@ -83,6 +84,10 @@ def build_markers(stamp_ns: int, pos_enu, quat_xyzw, flown_enu, reference_enu, g
 
 
 class VisualizationNode(Node):
+    """Subscribes odometry, reference and setpoint/status; publishes visualization/markers
+    (visualization_msgs/MarkerArray) on the odometry sample due every ``visualization.period_s``
+    of simulated time."""
+
     def __init__(self):
         super().__init__("visualization")
         self.cfg, self.timing, _ = declare_run_parameters(self)
@@ -93,29 +98,36 @@ class VisualizationNode(Node):
         period = self.get_parameter("visualization.period_s").value
         keep = self.get_parameter("visualization.max_path_points").value
         if not isinstance(period, float) or not period > 0:
-            raise ParameterError(f"parameter 'visualization.period_s': must be > 0, got {period!r}")
+            raise ParameterError(f"parameter 'visualization.period_s': must be > 0, "
+                                 f"got {period!r}")
         if not isinstance(keep, int) or keep < 2:
-            raise ParameterError(f"parameter 'visualization.max_path_points': must be >= 2, got {keep!r}")
+            raise ParameterError(f"parameter 'visualization.max_path_points': must be >= 2, "
+                                 f"got {keep!r}")
         self.period_ns = int(round(period * 1e9))
         qos = topics.data_qos(self.timing.mode)
         self.pub = self.create_publisher(MarkerArray, topics.MARKERS, qos)
         self.create_subscription(Odometry, topics.ODOMETRY, self._on_odometry, qos, raw=True)
-        self.create_subscription(MultiDOFJointTrajectory, topics.REFERENCE, self._on_reference, qos, raw=True)
-        self.create_subscription(String, topics.SETPOINT_STATUS, self._on_status, topics.STATUS_QOS)
+        self.create_subscription(MultiDOFJointTrajectory, topics.REFERENCE, self._on_reference,
+                                 qos, raw=True)
+        self.create_subscription(String, topics.SETPOINT_STATUS, self._on_status,
+                                 topics.STATUS_QOS)
         self.flown: deque = deque(maxlen=keep)
         self.reference: deque = deque(maxlen=keep)
         self.latest_reference = None
         self.goals: list = []
         self.next_ns = 0
         self.published = 0
-        self.get_logger().info(f"visualization up: markers on {self.resolve_topic_name(topics.MARKERS)} every {period:g} s (sim)")
+        self.get_logger().info(f"visualization up: markers on "
+                               f"{self.resolve_topic_name(topics.MARKERS)} "
+                               f"every {period:g} s (sim)")
 
     def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
         try:
             samples = codecs.decode_reference(msg)
         except codecs.MessageError:
             return
-        self.latest_reference = samples   # lockstep: a chunk ahead of the odometry; the marker takes its stamp's point
+        # Lockstep: a chunk ahead of the odometry; the marker takes its stamp's point.
+        self.latest_reference = samples
 
     def _on_status(self, msg: String) -> None:
         try:
@@ -140,9 +152,11 @@ class VisualizationNode(Node):
         pos, q, _, _ = frames.state_to_wire(x)
         self.flown.append(pos)
         if self.latest_reference is not None:
-            self.reference.append(frames.ned_to_enu(reference_at(self.latest_reference, stamp)[0:3]))
+            ref = reference_at(self.latest_reference, stamp)
+            self.reference.append(frames.ned_to_enu(ref[0:3]))
         if rclpy.ok():
-            self.pub.publish(build_markers(stamp, pos, q, list(self.flown), list(self.reference), self.goals))
+            self.pub.publish(build_markers(stamp, pos, q, list(self.flown), list(self.reference),
+                                           self.goals))
             self.published += 1
 
 

@@ -1,8 +1,11 @@
-"""The plant node's parameters: which YAML files hold them and what each one means (its ROS description)."""
+"""The plant node's parameters: which YAML files hold them, what each one means (its ROS
+description)."""
 
 from __future__ import annotations
 
-PARAMETER_FILES = [("heli_msgs_py", "timing.yaml"), ("heli_sim", "helicopter.yaml"), ("heli_sim", "faults.yaml")]
+from heli_msgs_py.params.stack_files import PLANT_FILES
+
+PARAMETER_FILES = PLANT_FILES
 
 
 DOCS = {
@@ -16,14 +19,16 @@ DOCS = {
     "integration_step_s": ("RK4 step (s); the command is held between samples", (1e-6, 0.1)),
     "lost_speed_m_s": ("vehicle lost beyond this speed (m/s)", (0.1, 1e4)),
     "lost_distance_m": ("vehicle lost beyond this distance from the origin (m)", (1.0, 1e7)),
-    "actuator_limits_enabled": ("clamp commands to plant.actuator_limits_rad (the paper has none)", None),
+    "actuator_limits_enabled": ("clamp commands to plant.actuator_limits_rad (the paper has none)",
+                                None),
     "actuator_limits_rad": ("|delta| limits [col lon lat ped] (rad)", None),
     "faults.seed": ("seed of every random fault draw", (0, 2 ** 31 - 1)),
     "odometry_noise_std": ("odometry white noise std [pos m, vel m/s, att rad, rate rad/s]", None),
     "odometry_bias": ("odometry bias, 12 values in state order [P V Theta Omega] NED/FRD", None),
     "odometry_drop_rate": ("probability an odometry sample is lost", (0.0, 0.999)),
     "odometry_delay_s": ("odometry transport delay (s, rounded to control periods)", (0.0, 10.0)),
-    "command_drop_rate": ("probability a command is lost (the plant keeps the last one)", (0.0, 0.999)),
+    "command_drop_rate": ("probability a command is lost (the plant keeps the last one)",
+                          (0.0, 0.999)),
     "command_delay_s": ("command transport delay (s, rounded to control periods)", (0.0, 10.0)),
     "actuator_stuck_channel": ("none | delta_col | delta_lon | delta_lat | delta_ped", None),
     "actuator_stuck_at_s": ("time the stuck channel freezes (s)", (0.0, 1e6)),
@@ -35,7 +40,8 @@ DOCS = {
     "gust_amplitude_m_s2": ("gust amplitude NED (m/s^2); dryden: RMS per axis", None),
     "gust_length_scale_m": ("dryden: length scale L (m)", (1e-3, 1e6)),
     "gust_airspeed_m_s": ("dryden: airspeed V (m/s)", (1e-3, 1e4)),
-    "plant_mass_factor": ("plant mass = factor x Table 1; the controller keeps Table 1", (0.01, 100.0)),
+    "plant_mass_factor": ("plant mass = factor x Table 1; the controller keeps Table 1",
+                          (0.01, 100.0)),
     "plant_inertia_factor": ("plant inertia = factor x Table 1", (0.01, 100.0)),
     "enabled": ("compounded disturbance d = Delta x + d_wind on/off (Section 5)", None),
     "seed": ("seed of Delta = default_rng(seed).uniform(-0.1, 0.1, (6, 12))", (0, 2 ** 31 - 1)),
@@ -45,7 +51,8 @@ DOCS = {
     "euler_rad": ("initial Euler angles [roll, pitch, yaw] NED/FRD (rad)", None),
     "mode": ("lockstep | realtime", None),
     "duration_s": ("simulated duration (s)", (0.001, 1e6)),
-    "control_rate_hz": ("lockstep step rate; realtime odometry and control rate (Hz)", (1.0, 10000.0)),
+    "control_rate_hz": ("lockstep step rate; realtime odometry and control rate (Hz)",
+                        (1.0, 10000.0)),
     "reference_rate_hz": ("realtime trajectory rate (Hz)", (1.0, 10000.0)),
     "plant_rate_hz": ("realtime integration rate (Hz)", (1.0, 100000.0)),
     "command_timeout_s": ("realtime: command age after which it is stale (s)", (1e-4, 100.0)),
