@@ -28,6 +28,8 @@
   <!-- /tf and /tf_static (TFMessage); where no ROS install provides it, scripts/_env.sh builds
        it into the venv (scripts/build_tf2_msgs.sh) -->
   <exec_depend>tf2_msgs</exec_depend>
+  <!-- foxglove_bridge: the foxglove-sdk package (its WebSocket server) has no rosdep key;
+       it comes from PyPI: see requirements.txt -->
   <!-- launch/sil.launch.py, launch/vehicle.launch.py: ros2 launch heli_control ... -->
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>launch</exec_depend>
@@ -35,6 +37,8 @@
   <exec_depend>ros2launch</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <!-- tests/test_foxglove_bridge.py: a WebSocket client of the bridge -->
+  <test_depend>python3-websockets</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

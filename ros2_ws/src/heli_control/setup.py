@@ -47,6 +47,7 @@ setup(
             'heli_bag = heli_control.tools.heli_bag:main',
             'heli_analyze = heli_control.tools.heli_analyze:main',
             'visualization = heli_control.nodes.visualization:main',
+            'foxglove_bridge = heli_control.nodes.foxglove_bridge:main',
         ],
     },
 )

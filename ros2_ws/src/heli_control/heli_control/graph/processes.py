@@ -23,6 +23,9 @@ VISUALIZATION = ("heli_control", "visualization")   # markers (an odometry subsc
 RECORDER = ("heli_control", "recorder")
 
 
+FOXGLOVE_BRIDGE = ("heli_control", "foxglove_bridge")   # the live view (--foxglove)
+
+
 def ros2_available() -> bool:
     """``ros2 run`` works only where a ROS install providing our packages is sourced."""
     if shutil.which("ros2") is None:
@@ -63,10 +66,11 @@ def stop_all(procs: dict[str, subprocess.Popen], grace_s: float = 5.0) -> None:
 #: Nodes off the step's critical path (plant -> observer -> controller -> plant) that cannot
 #: lose data by lagging: the monitor is flow-controlled (the plant stays within
 #: topics.LOCKSTEP_WINDOW steps of it), the trajectory runs a chunk ahead and needs only the
-#: newest stamp. On a 2-core machine they would otherwise take the CPU from the chain whenever
-#: an odometry sample wakes them all; niceness 10 gives the chain ~10x their CPU weight. (Not
-#: the recorder nor the visualization node: EVERY_SAMPLE, below.)
-OFF_CRITICAL_PATH = ("monitor", "trajectory")
+#: newest stamp, the Foxglove bridge only shows the run (a viewer may skip samples). On a 2-core
+#: machine they would otherwise take the CPU from the chain whenever an odometry sample wakes
+#: them all; niceness 10 gives the chain ~10x their CPU weight. (Not the recorder nor the
+#: visualization node: EVERY_SAMPLE, below.)
+OFF_CRITICAL_PATH = ("monitor", "trajectory", "foxglove_bridge")
 
 
 #: Consumers that must see every sample and are not flow-controlled, so must not fall behind

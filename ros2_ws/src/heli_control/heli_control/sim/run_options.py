@@ -37,6 +37,10 @@ REALTIME_CONTROL_RATE_HZ = yaml_defaults(*REALTIME_FILE, "timing.")["control_rat
 FAULT_NAMES = tuple(name for name in FAULTS if name != "none")
 #: SCHED_FIFO priorities (0: normal scheduling).
 REALTIME_PRIORITY_RANGE = Range(0, 99, integer=True)
+#: --foxglove: the port of the bridge's WebSocket server given alone (the foxglove_bridge
+#: node's default ``port`` parameter), and the ports allowed (0: any free port).
+FOXGLOVE_PORT = 8765
+PORT_RANGE = Range(0, 65535, integer=True)
 
 #: Wall-clock limit of a node-graph run when --timeout is not given: the base (start-up,
 #: discovery) plus the mode's factor times the simulated duration.
@@ -182,6 +186,13 @@ def build_parser(default_mode: str = DEFAULT_MODE, realtime_priority_default: in
                       help="start the visualization node in lockstep too (off by default there: "
                            "markers are for watching a run live, and its two subscriptions cost "
                            "every lockstep step ~0.45 ms of CPU)")
+    p.add_mode_option(graph, "--foxglove", GRAPH_MODES, nargs="?", const=FOXGLOVE_PORT,
+                      type=number(PORT_RANGE), metavar="PORT",
+                      help="start the Foxglove bridge (heli_control foxglove_bridge): every topic "
+                           "live on ws://127.0.0.1:PORT, this machine only (Foxglove: Open "
+                           "connection, Foxglove WebSocket; layout docs/foxglove/); PORT "
+                           f"{_range_words(PORT_RANGE)}, {FOXGLOVE_PORT} if not given, 0: any "
+                           "free port (default: off)")
     rt = REALTIME_PRIORITY_RANGE
     p.add_mode_option(graph, "--realtime-priority", GRAPH_MODES, realtime_priority_default,
                       type=number(rt), metavar="N",

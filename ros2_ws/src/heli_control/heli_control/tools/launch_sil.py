@@ -13,6 +13,10 @@ subscriber); it is stopped last, with SIGINT, so it finishes the bag. Unless
 ``--no-analysis``, the bag is then analysed (heli_control.recording.analysis) into
 DIR/analysis: report.md, figures and metrics recomputed from the bag.
 
+With ``--foxglove [PORT]``, the Foxglove bridge (heli_control.nodes.foxglove_bridge) starts
+first, on ws://127.0.0.1:PORT; the launcher prints ``Foxglove: ws://...`` once it listens. The
+run never waits for it, and goes on without it if it cannot start (e.g. the port is in use).
+
 The options are run_sil.sh's, every mode's (:mod:`heli_control.sim.run_options`);
 this tool refuses ``--mode offline`` and the offline tool's options.
 """
@@ -22,6 +26,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+import re
 import signal
 import subprocess
 import sys
@@ -31,6 +36,7 @@ import yaml
 
 from heli_control.graph.processes import (
     DEFAULT_RT_PRIORITY,
+    FOXGLOVE_BRIDGE,
     NODES,
     RECORDER,
     VISUALIZATION,
@@ -96,6 +102,20 @@ def visualization_wanted(args) -> bool:
     return getattr(args, "visualization", False) or args.mode == "realtime"
 
 
+def foxglove_news(proc: subprocess.Popen, log: Path) -> str | None:
+    """The line to print about the Foxglove bridge once it listens (its URL) or has exited
+    (why), else None."""
+    text = log.read_text(errors="replace") if log.exists() else ""
+    listening = re.search(r"Foxglove: (ws://\S+)", text)
+    if listening:
+        return f"Foxglove: {listening.group(1)}"
+    if proc.poll() is None:
+        return None
+    tail = " ".join(text.strip().splitlines()[-1:])
+    return (f"foxglove_bridge exited (code {proc.returncode}): {tail}; the run goes on "
+            "without the live view")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = run_options.parse_args(build_parser(), argv, run_options.GRAPH_MODES)
     if args.mode == "realtime" and args.control_rate_hz is None:
@@ -134,7 +154,10 @@ def main(argv: list[str] | None = None) -> int:
     nodes = NODES if args.no_record else [*NODES[:-1], RECORDER, NODES[-1]]
     if visualization_wanted(args):
         nodes = [VISUALIZATION, *nodes]
+    if args.foxglove is not None:  # first: listening before the flight starts
+        nodes = [FOXGLOVE_BRIDGE, *nodes]
     recorder_reported = False
+    foxglove_reported = args.foxglove is None
     rt_priority = realtime_priority_allowed(args.realtime_priority)
     try:
         for pkg, exe in nodes:
@@ -143,6 +166,8 @@ def main(argv: list[str] | None = None) -> int:
                 cmd += ["-p", f"output_dir:={out}"]
             if exe == "recorder":
                 cmd += ["-p", f"bag_path:={bag}", "-p", "overwrite:=true"]
+            if exe == "foxglove_bridge":
+                cmd += ["-p", f"port:={args.foxglove}"]
             log = open(out / "logs" / f"{exe}.log", "w")
             procs[exe] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
                                           stdin=subprocess.DEVNULL, start_new_session=True,
@@ -159,8 +184,15 @@ def main(argv: list[str] | None = None) -> int:
                 code = mon
                 break
             dead = [n for n, p in procs.items()
-                    if n not in ("monitor", "plant", "recorder", "visualization")
+                    if n not in ("monitor", "plant", "recorder", "visualization",
+                                 "foxglove_bridge")
                     and p.poll() is not None]
+            if not foxglove_reported:
+                news = foxglove_news(procs["foxglove_bridge"],
+                                     out / "logs" / "foxglove_bridge.log")
+                if news:
+                    print(news, file=sys.stderr)
+                    foxglove_reported = True
             recorder_done = "recorder" in procs and procs["recorder"].poll() is not None
             if recorder_done and not recorder_reported:
                 recorder_reported = True
