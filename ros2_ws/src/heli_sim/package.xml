@@ -11,6 +11,9 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <!-- the plant's /tf; tf2_msgs is not on PyPI: scripts/build_tf2_msgs.sh builds it into the
+       venv (without it the plant publishes no /tf) -->
+  <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-numba</exec_depend>  <!-- heli_sim.numerics.column_compiler (the compiled offline loop) -->

@@ -150,7 +150,7 @@ def load_bag(bag: str | Path, label: str | None = None) -> BagRun:
     names = {rel: _find(info, namespace, rel) for rel in
              (topics.ODOMETRY, topics.ODOMETRY_TRUE, topics.COMMAND, topics.DISTURBANCE_TRUE,
               topics.DISTURBANCE_ESTIMATE, topics.REFERENCE, topics.PLANT_STATUS,
-              topics.CONTROLLER_STATUS, topics.CLOCK)}
+              topics.CONTROLLER_STATUS, topics.CLOCK, topics.TF)}
     if names[topics.ODOMETRY] is None or names[topics.COMMAND] is None:
         raise bag_io.BagError(f"{bag}: no odometry/command topics "
                               f"(it has {', '.join(sorted(info))})")
@@ -165,8 +165,9 @@ def load_bag(bag: str | Path, label: str | None = None) -> BagRun:
     controller_status: dict = {}
     times: dict[str, TopicTimes] = {t: TopicTimes() for t in info}
     errors: dict[str, int] = {}
+    # counted, not decoded: /tf is one transform per odometry sample (tests/test_tf.py)
     timing_only = {t for t, ti in info.items()
-                   if ti.msgtype == "std_msgs/msg/Float64MultiArray"}
+                   if ti.msgtype in ("std_msgs/msg/Float64MultiArray", "tf2_msgs/msg/TFMessage")}
     # reception order per topic
     for topic, _, m in bag_io.iter_messages(bag, log_time_order=False):
         tt = times[topic]
@@ -299,6 +300,11 @@ def timing_analysis(run: BagRun, names: dict[str, str | None]) -> dict[str, Any]
         lat = [lg - odom_log[s] for s, lg in first.items()]
         hops[f"odometry -> {rel}"] = _stats_ms(np.asarray(lat, dtype=float) * 1e-6)
     out = {"per_topic": per_topic, "odometry_to": hops}
+    tf = names.get(topics.TF)
+    if tf is not None:
+        n_tf, n_odom = len(run.times[tf].log), len(ot.log)
+        out["tf"] = {"messages": n_tf, "odometry_messages": n_odom,
+                     "one_per_odometry": n_tf == n_odom}
     if len(ot.log) > 1 and len(run.result.t) > 1:
         wall = (max(ot.log) - min(ot.log)) * 1e-9
         out["real_time_factor"] = (float(run.result.t[-1] - run.result.t[0]) / wall
@@ -402,8 +408,12 @@ def write_report(runs: list[BagRun], out: Path, figures: list[Path], seconds: fl
               "real-time factor). Gaps and latencies in ms (median / p99 / max).", ""]
     for r in runs:
         tm = r.timing
+        tf = tm.get("tf")
+        tf_line = (f" /tf: {tf['messages']} transforms for {tf['odometry_messages']} odometry "
+                   f"samples ({'one each' if tf['one_per_odometry'] else 'MISMATCH'})."
+                   if tf else "")
         lines += [f"### {r.label}", "",
-                  f"Real-time factor {_fmt(tm.get('real_time_factor'))}.", "",
+                  f"Real-time factor {_fmt(tm.get('real_time_factor'))}.{tf_line}", "",
                   "| topic | msgs | rate (Hz, wall) | rate (Hz, sim) | gap ms med/p99/max "
                   "| gaps > 3×med | stamps missing | transport ms med/p99/max "
                   "| stamp lag ms med/max |",

@@ -27,6 +27,11 @@ from heli_control.recording import bag_io
 from heli_msgs_py.params.param_file import ParameterError
 from heli_msgs_py.wire import topics
 
+try:   # built into the venv by scripts/build_tf2_msgs.sh; without it the plant publishes no /tf
+    from tf2_msgs.msg import TFMessage
+except ImportError:
+    TFMessage = None
+
 RUN_PARAMS = "run/params"   # std_msgs/String (JSON), latched: the run's parameters
 
 #: (relative name, type, QoS class): every topic of a run. The external setpoints ("setpoint")
@@ -51,6 +56,8 @@ RECORDED = [
     (topics.SETPOINT_PATH, Path, "setpoint"),
     (topics.SETPOINT_TRAJECTORY, MultiDOFJointTrajectory, "setpoint"),
 ]
+if TFMessage is not None:
+    RECORDED.append((topics.TF, TFMessage, "tf"))
 #: Recorded too when sensor faults make the odometry differ from the truth.
 RECORDED_TRUTH = (topics.ODOMETRY_TRUE, Odometry, "data")
 
@@ -66,7 +73,7 @@ def subscription_qos(kind: str, mode: str) -> QoSProfile:
         durability = topics.SETPOINT_QOS.durability
     elif kind == "status":
         durability = DurabilityPolicy.TRANSIENT_LOCAL
-    else:  # /clock: the plant's default publisher QoS
+    else:  # /clock, /tf ("tf"): volatile, as the plant offers them
         durability = DurabilityPolicy.VOLATILE
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORDER_DEPTH,
                       reliability=ReliabilityPolicy.RELIABLE, durability=durability)
@@ -131,7 +138,8 @@ class TopicRecording:
         if not profiles:  # not discovered yet: what the stack offers on this topic
             kind = self.kind(topic)
             q = subscription_qos(kind, self.mode)
-            q.depth = topics.LOCKSTEP_QOS.depth if kind == "data" else 10
+            q.depth = (topics.LOCKSTEP_QOS.depth if kind == "data"
+                       else topics.TF_QOS.depth if kind == "tf" else 10)
             profiles = [bag_io.qos_to_dict(q)]
         return profiles
 

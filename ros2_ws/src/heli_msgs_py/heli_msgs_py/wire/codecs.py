@@ -82,10 +82,16 @@ def decode_odometry(msg: Odometry, world_frame: str = WORLD_FRAME) -> tuple[int,
                            (w.x, w.y, w.z), world_frame)
 
 
+def _is_world(frame_id: str, world_frame: str) -> bool:
+    """``frame_id`` is ``world_frame``, or it under a vehicle's tf prefix ("heli1/odom")."""
+    frame_id, world_frame = frame_id.lstrip("/"), world_frame.lstrip("/")
+    return frame_id == world_frame or frame_id.endswith("/" + world_frame)
+
+
 def _odometry_state(frame_id: str, stamp_ns: int, pos, q, vel, rates,
                     world_frame: str) -> tuple[int, np.ndarray]:
     """The checks and the conversion shared by both odometry decoders."""
-    if frame_id.lstrip("/") != world_frame.lstrip("/"):
+    if not _is_world(frame_id, world_frame):
         raise MessageError(f"odometry frame_id '{frame_id}' is not '{world_frame}'")
     # every node decodes one odometry per step: no numpy on this path
     finite = all(map(math.isfinite, (*pos, *q, *vel, *rates)))
@@ -127,16 +133,38 @@ def odometry_stamp(msg) -> int:
 def encode_odometry_cdr(x: np.ndarray, stamp_ns: int, world_frame: str = WORLD_FRAME,
                         body_frame: str = BODY_FRAME) -> bytes:
     """:func:`encode_odometry`, serialized for ``Publisher.publish``: no Python message."""
+    return encode_odometry_tf_cdr(x, stamp_ns, world_frame, body_frame, with_tf=False)[0]
+
+
+def encode_odometry_tf_cdr(x: np.ndarray, stamp_ns: int, world_frame: str = WORLD_FRAME,
+                           body_frame: str = BODY_FRAME,
+                           with_tf: bool = True) -> tuple[bytes, bytes | None]:
+    """Serialized nav_msgs/Odometry and its tf2_msgs/TFMessage (None without ``with_tf``).
+
+    The TFMessage holds one TransformStamped ``world_frame`` → ``body_frame`` (REP 105 odom →
+    base_link) with the odometry's stamp and pose: the frame conversion is done once for both.
+    """
     pos, q, vel, rates = frames.state_to_wire(x)
     w = cdr.Writer()
     w.time(stamp_ns)
     w.string(world_frame)
     w.string(body_frame)
+    header = bytes(w.buf[4:])
     w.doubles((*pos, *q))
+    pose = bytes(w.buf[-56:])
     w.raw(_ZERO_COVARIANCE)
     w.doubles((*vel, *rates))
     w.raw(_ZERO_COVARIANCE)
-    return w.bytes()
+    if not with_tf:
+        return w.bytes(), None
+    t = cdr.Writer()
+    t.u32(1)                    # transforms: sequence of one TransformStamped
+    # Header and child_frame_id as in the odometry; their offset moved by the 4-byte count,
+    # so the alignment before the 8-byte doubles is redone.
+    t.raw(header)
+    t.align(8)
+    t.raw(pose)                 # translation (x y z), rotation (x y z w)
+    return w.bytes(), t.bytes()
 
 
 _ZERO_COVARIANCE = bytes(8 * 36)   # follows 8-aligned doubles: stays aligned
@@ -295,7 +323,7 @@ def decode_reference(msg, world_frame: str = WORLD_FRAME) -> list[tuple[int, np.
                    [(*_vec3(v.linear), *_vec3(v.angular)) for v in pt.velocities],
                    [(*_vec3(a.linear), *_vec3(a.angular)) for a in pt.accelerations],
                    ns_from_stamp(pt.time_from_start)) for pt in msg.points]
-    if frame_id.lstrip("/") != world_frame.lstrip("/"):
+    if not _is_world(frame_id, world_frame):
         raise MessageError(f"reference frame_id '{frame_id}' is not '{world_frame}'")
     if not points:
         raise MessageError("reference has no points")

@@ -46,9 +46,19 @@ SETPOINT_STATUS = "setpoint/status"
 MARKERS = "visualization/markers"
 #: rosgraph_msgs/Clock (absolute: the ROS time source).
 CLOCK = "/clock"
+#: tf2_msgs/TFMessage, plant → all: odom → base_link per odometry sample (absolute, as tf2
+#: expects; namespaced vehicles tell their frames apart by the plant's ``frame_prefix``).
+TF = "/tf"
 
 WORLD_FRAME = "odom"        # REP 105, ENU
 BODY_FRAME = "base_link"    # REP 103, FLU
+
+
+def prefixed_frame(prefix: str, frame: str) -> str:
+    """``frame`` under a vehicle's tf prefix: ("heli1/", "odom") and ("heli1", "odom") →
+    "heli1/odom"; "" leaves it as it is."""
+    prefix = prefix.strip("/")
+    return f"{prefix}/{frame}" if prefix else frame
 
 #: Lockstep flow control: the plant stays at most this many steps ahead of the
 #: slowest recording consumer (monitor, recorder), well inside the history depth
@@ -83,6 +93,10 @@ REALTIME_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
+#: /tf: what tf2's TransformBroadcaster offers (tf2_ros/qos.hpp DynamicBroadcasterQoS).
+TF_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                    reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.VOLATILE)
 #: Status messages: late joiners get the last one.
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                         reliability=ReliabilityPolicy.RELIABLE,

@@ -29,20 +29,27 @@ from heli_msgs_py.runtime.node_runtime import defaults_from, run_node, wall_time
 from heli_msgs_py.wire import codecs, topics
 from heli_sim.nodes.command_path import CommandPath
 from heli_sim.nodes.lockstep_stepper import LockstepStepper
-from heli_sim.nodes.plant_params import DOCS, PARAMETER_FILES
+from heli_sim.nodes.plant_params import DOCS, NODE_DEFAULTS, PARAMETER_FILES
 from heli_sim.nodes.realtime_stepper import RealtimeStepper
 from heli_sim.nodes.start_gate import StartGate
 from heli_sim.physics.faults import FaultInjector
 from heli_sim.physics.plant_config import PlantConfig
 
+try:   # built into the venv by scripts/build_tf2_msgs.sh (not on PyPI); without it, no /tf
+    from tf2_msgs.msg import TFMessage
+except ImportError:
+    TFMessage = None
+
 
 def _plant_parameters(params: dict) -> dict:
-    return {k: v for k, v in params.items() if not k.startswith("timing.")}
+    return {k: v for k, v in params.items()
+            if not k.startswith("timing.") and k not in NODE_DEFAULTS}
 
 
 class PlantNode(Node):
     """Subscribes command/actuators (sensor_msgs/JointState) and, with ``timing.wait_for_monitor``,
-    monitor/status and run/progress; publishes per sample odometry (nav_msgs/Odometry),
+    monitor/status and run/progress; publishes per sample odometry (nav_msgs/Odometry) and its
+    odom → base_link transform on /tf (tf2_msgs/TFMessage, frames under ``frame_prefix``),
     ground_truth/odometry (with measurement faults), disturbance/true (geometry_msgs/AccelStamped)
     and /clock (while someone listens), and plant/status (std_msgs/String, JSON: waiting, running,
     then the end and its reason).
@@ -53,7 +60,7 @@ class PlantNode(Node):
 
     def __init__(self):
         super().__init__("plant")
-        defaults = defaults_from(PARAMETER_FILES)
+        defaults = {**defaults_from(PARAMETER_FILES), **NODE_DEFAULTS}
         self._names = list(defaults)
         declare_from_defaults(self, defaults, DOCS,
                               read_only=lambda n: not n.startswith("disturbance."))
@@ -70,11 +77,16 @@ class PlantNode(Node):
                         actuator_limits=str(list(limits)) if limits is not None else "off")
         self.commands = CommandPath(self.faults, limits, self.health, self.get_logger())
         self.newest_odom_ns = 0
+        prefix = str(params["frame_prefix"])
+        self.world_frame = topics.prefixed_frame(prefix, topics.WORLD_FRAME)
+        self.body_frame = topics.prefixed_frame(prefix, topics.BODY_FRAME)
         mode = self.timing.mode
         qos = topics.data_qos(mode)
         self.pub_odom = self.create_publisher(Odometry, topics.ODOMETRY, qos)
         self.pub_truth = (self.create_publisher(Odometry, topics.ODOMETRY_TRUE, qos)
                           if self.cfg.faults.affects_measurement else None)
+        self.pub_tf = (self.create_publisher(TFMessage, topics.TF, topics.TF_QOS)
+                       if TFMessage is not None else None)
         self.pub_dist = self.create_publisher(AccelStamped, topics.DISTURBANCE_TRUE, qos)
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK, topics.CLOCK_QOS)
         self.pub_status = self.create_publisher(String, topics.PLANT_STATUS, topics.STATUS_QOS)
@@ -97,6 +109,9 @@ class PlantNode(Node):
             f"plant up: mode {mode}, {self.timing.control_rate_hz:g} Hz, "
             f"{self.timing.duration_s:g} s, seed {self.cfg.seed}, "
             f"disturbance {'on' if self.cfg.disturbance_enabled else 'off'}")
+        if self.pub_tf is None:
+            self.get_logger().warn("tf2_msgs is not installed (scripts/build_tf2_msgs.sh): "
+                                   "no /tf")
         for name, what in self.cfg.faults.active().items():
             self.get_logger().warn(f"fault injected: {name}: {what}")
 
@@ -117,12 +132,20 @@ class PlantNode(Node):
             self.pub_status.publish(String(data=json.dumps(info)))
 
     def publish_sample(self, stamp_ns: int) -> None:
-        """Odometry (as measured), the truth, the true disturbance and /clock at ``stamp_ns``."""
+        """Odometry (as measured) and its /tf, the truth, the true disturbance and /clock at
+        ``stamp_ns``."""
         x = self.plant.x
-        # Sensor and odometry-link faults act on what is published, not on the truth.
-        self.pub_odom.publish(codecs.encode_odometry_cdr(self.faults.measure(x), stamp_ns))
+        # Sensor and odometry-link faults act on what is published, not on the truth: the
+        # transform is the published odometry's pose, encoded with it.
+        odom, tf = codecs.encode_odometry_tf_cdr(self.faults.measure(x), stamp_ns,
+                                                 self.world_frame, self.body_frame,
+                                                 with_tf=self.pub_tf is not None)
+        self.pub_odom.publish(odom)
+        if tf is not None:
+            self.pub_tf.publish(tf)
         if self.pub_truth is not None:
-            self.pub_truth.publish(codecs.encode_odometry_cdr(x, stamp_ns))
+            self.pub_truth.publish(codecs.encode_odometry_cdr(x, stamp_ns, self.world_frame,
+                                                              self.body_frame))
         self.newest_odom_ns = stamp_ns
         d = self.plant.disturbance(stamp_ns * 1e-9, x)
         self.pub_dist.publish(codecs.encode_disturbance_cdr(d, stamp_ns))

@@ -7,6 +7,11 @@ from heli_msgs_py.params.stack_files import PLANT_FILES
 
 PARAMETER_FILES = PLANT_FILES
 
+#: The plant node's own parameters, beside the stack's files (the offline engines have no use
+#: for them): ``frame_prefix`` puts a vehicle's tf frames apart, "heli1/" → heli1/odom,
+#: heli1/base_link (odometry and /tf), so namespaced vehicles share one /tf tree.
+NODE_DEFAULTS = {"frame_prefix": ""}
+
 
 DOCS = {
     "mass_kg": ("m, Table 1 (kg)", (0.01, 1000.0)),
@@ -49,6 +54,8 @@ DOCS = {
     "wind_scale": ("scale of d_wind", (0.0, 100.0)),
     "position_m": ("initial position NED (m) [north, east, down]", None),
     "euler_rad": ("initial Euler angles [roll, pitch, yaw] NED/FRD (rad)", None),
+    "frame_prefix": ("prefix of the odom and base_link frames of odometry and /tf ('' none; "
+                     "'heli1/' for a namespaced vehicle)", None),
     "mode": ("lockstep | realtime", None),
     "duration_s": ("simulated duration (s)", (0.001, 1e6)),
     "control_rate_hz": ("lockstep step rate; realtime odometry and control rate (Hz)",
