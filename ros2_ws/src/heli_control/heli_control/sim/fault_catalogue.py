@@ -1,4 +1,4 @@
-"""The fault catalogue: the faults of the README's fault table, one run per fault.
+"""The fault catalogue: the faults of docs/faults.md's table, one run per fault.
 
 Each entry of :data:`FAULTS` is a set of ``faults.*`` parameters (see
 heli_sim/config/faults.yaml); the same dictionaries feed the fault-injection

@@ -1,8 +1,8 @@
-"""The studies behind the README's numbers: seeds 0-9, DOBC vs BSMC, corrections, control rates.
+"""The studies behind docs/paper-study.md: seeds 0-9, DOBC vs BSMC, corrections, control rates.
 
 ``python -m heli_control.tools.study --out DIR [--what seeds,ablation,rates]``
 runs them in parallel (one process per core) and writes ``DIR/study.json`` and
-``DIR/study.md`` (Markdown tables pasted into the README).
+``DIR/study.md`` (its Markdown tables; scripts/make_docs.sh writes them into docs/).
 """
 
 from __future__ import annotations

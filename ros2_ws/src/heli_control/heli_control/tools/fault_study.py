@@ -1,4 +1,4 @@
-"""``python -m heli_control.tools.fault_study``: the README's fault table, one run per fault.
+"""``python -m heli_control.tools.fault_study``: docs/faults.md's fault table, one run per fault.
 
 DOBC against BSMC on each fault of :data:`heli_control.sim.fault_catalogue.FAULTS`.
 """

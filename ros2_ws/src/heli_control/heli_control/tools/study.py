@@ -15,7 +15,7 @@ from heli_control.sim.studies import jobs_for, markdown, run_job
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
-        description="Run the README's studies (parallel, one process per core).")
+        description="Run the studies of docs/paper-study.md (parallel, one process per core).")
     ap.add_argument("--out", required=True, help="output directory")
     ap.add_argument("--what", default="seeds,ablation,rates",
                     help="comma list of: seeds, ablation, rates")
