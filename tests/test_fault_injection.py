@@ -14,7 +14,6 @@ import signal
 import subprocess
 import sys
 import time
-import warnings
 
 from graph_run import assert_no_orphans, finish, rosbags_messages, wait_until_flying
 import numpy as np
@@ -26,10 +25,6 @@ from heli_control.sim.config import RunConfig
 from heli_control.sim.engines import simulate
 from heli_control.sim.fault_catalogue import FAULTS
 from heli_sim.physics.faults import FaultConfig
-
-#: Realtime over DDS on a shared 2-core machine: a stall of another job (or a slow discovery) can
-#: lose the run whatever the code does; such a test is run once more before it counts as failed.
-TIMING_SENSITIVE = pytest.mark.flaky(reruns=1)
 
 pytestmark = pytest.mark.timeout(600)
 
@@ -166,6 +161,19 @@ def test_violent_gust_ends_with_vehicle_lost_report(tmp_path):
     assert_no_orphans(out)
 
 
+#: The realtime tests below start one more process (a rogue publisher, a restarted node) while
+#: the stack flies. At 200 Hz with the visualization the stack takes about 1.8 of the machine's
+#: 2 cores (measured per process from /proc) and a node then takes 3-10 s to start; at 100 Hz
+#: without the visualization it takes about 1.25 and leaves room for the newcomer. The vehicle
+#: hovers: on the slalom a late timer tick or a coasting outage costs metres, in a hover after the
+#: start blend (reference.start_blend_s, 4 s) it costs centimetres (offline: 20 s on trim drift
+#: 1.5 m and the restarted controller rejoins to 3 cm), so what is tested does not depend on how
+#: busy the machine is.
+REALTIME_LIGHT = ("--mode", "realtime", "--scenario", "hover", "--control-rate-hz", "100",
+                  "--no-visualization")
+#: Plant time by which the hover has settled after the start blend (s).
+SETTLED_S = 6.0
+
 ROGUE = r"""
 import math, sys, time, rclpy
 from nav_msgs.msg import Odometry
@@ -176,62 +184,75 @@ rclpy.init()
 n = rclpy.create_node('rogue')
 po = n.create_publisher(Odometry, topics.ODOMETRY, topics.REALTIME_QOS)
 pc = n.create_publisher(JointState, topics.COMMAND, topics.REALTIME_QOS)
+# Publish only once the stack's subscriptions are matched (controller, observer, monitor on
+# odometry; plant and observer on the command), however slow discovery is.
+deadline = time.monotonic() + 60.0
+while po.get_subscription_count() < 3 or pc.get_subscription_count() < 2:
+    if time.monotonic() > deadline:
+        sys.exit("rogue: the stack's subscriptions were not matched within 60 s")
+    rclpy.spin_once(n, timeout_sec=0.05)
 t_end = time.monotonic() + float(sys.argv[1])
-i = 0
+names = ['delta_col', 'delta_lon', 'delta_lat', 'delta_ped']
 while time.monotonic() < t_end:
     o = Odometry()
     o.header.frame_id = 'odom'
     o.pose.pose.position.x = math.nan
     o.pose.pose.orientation.w = 1.0
-    names = ['delta_col', 'delta_lon', 'delta_lat', 'delta_ped']
     pc.publish(JointState(name=names, position=[math.nan, 0.0, 0.0, 0.0]))
     pc.publish(JointState(name=names, position=[5.0, 0.0, 0.0, 0.0]))
     pc.publish(JointState(name=['a', 'b'], position=[0.0, 0.0]))
     po.publish(o)
     rclpy.spin_once(n, timeout_sec=0.05)
-    i += 1
 n.destroy_node(); rclpy.shutdown()
 """
 
 
-@TIMING_SENSITIVE
+def _plant_time_s(out: Path) -> float:
+    """The plant's simulated time now, from its log: wall time since it started flying."""
+    log = (out / "logs" / "plant.log").read_text()
+    line = next(ln for ln in log.splitlines() if "commands arriving" in ln)
+    return time.time() - float(re.search(r"\[(\d+\.\d+)\]", line).group(1))
+
+
 def test_malformed_messages_rejected_counted_and_the_run_goes_on(tmp_path):
+    """A rogue node publishes NaN odometry, NaN and out-of-range commands and commands with the
+    wrong joint names into a realtime run: each is rejected and counted on /diagnostics by the
+    node it reaches, and the good commands fly the vehicle to the end."""
     out = tmp_path / "rogue"
-    # Without the compounded disturbance: what is tested is the rejection, not the slalom under
-    # seed 1 in realtime, which a busy machine can lose on its own (late timer ticks).
-    # 16 s: if discovery is slow at the start (seconds, now and then), the controller's first
-    # odometry comes late and it rejoins the slalom (up to 10 s); the rejections are tested, and
-    # that the vehicle flies on.
-    p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "16", "--no-disturbance",
+    # 30 s: the rogue is one more Python process starting on a busy machine (seconds); it
+    # publishes for 5 s once matched, well inside the run.
+    p = _launch(out, *REALTIME_LIGHT, "--seed", "1", "--duration", "30", "--no-disturbance",
                 offset=61)
     wait_until_flying(out)
     rogue = subprocess.run([sys.executable, "-c", ROGUE, "5"], env=isolated_env(61),
                            capture_output=True, text=True, timeout=120)
     assert rogue.returncode == 0, rogue.stderr
+    rogue_done_s = _plant_time_s(out)
     finish(p, 180)
     m = json.loads((out / "metrics.json").read_text())
-    assert m["plant_end"]["state"] == "done" and not m["diverged"]
+    assert rogue_done_s < m["t_end_s"], ("the rogue outlived the run", rogue_done_s)
+    assert m["plant_end"]["state"] == "done" and not m["diverged"], m["end_reason"]
     msgs = _read_bag(out / "bag")
     plant = _diagnostics(msgs, "/plant")
     assert int(plant["rejected/command/actuators"]) > 0
     reasons = " ".join(k for k in plant if k.startswith("reason/"))
-    assert "non-finite" in reasons or "finite" in reasons
-    assert "out of range" in reasons
+    assert "finite" in reasons and "out of range" in reasons and "names" in reasons, reasons
     assert int(_diagnostics(msgs, "/controller")["rejected/odometry"]) > 0
     assert int(_diagnostics(msgs, "/observer")["rejected/odometry"]) > 0
-    # The good commands (the controller's) kept the vehicle on the slalom: on it at the end.
-    assert m["final_pos_error_m"] < 0.3, m["final_pos_error_m"]
+    # The good commands (the controller's) kept the hover: 5.3 cm at the end, as offline (the
+    # hover's steady error at 100 Hz).
+    assert m["final_pos_error_m"] < 0.15, m["final_pos_error_m"]
     assert_no_orphans(out)
 
 
-def _kill_and_restart(launcher, out: Path, node: str, offset: int, down_s: float) -> None:
-    """2 s after the plant flies, SIGKILL ``node``; after ``down_s`` start it again exactly as the
-    launcher did (DIR/commands.json, log in logs/<node>_restart.log); wait for the run to finish,
-    then stop the restarted node."""
+def _kill_and_restart(launcher, out: Path, node: str, offset: int) -> float:
+    """Once the plant has flown SETTLED_S, SIGKILL ``node`` and start it again at once exactly as
+    the launcher did (DIR/commands.json, log in logs/<node>_restart.log); wait for the run to
+    finish, then stop the restarted node. Returns the plant time of the kill (s)."""
     pids = wait_until_flying(out)
-    time.sleep(2.0)
+    time.sleep(max(0.0, SETTLED_S - _plant_time_s(out)))
+    killed_at = _plant_time_s(out)
     os.killpg(pids[node], signal.SIGKILL)
-    time.sleep(down_s)
     cmd = json.loads((out / "commands.json").read_text())[node]
     with open(out / "logs" / f"{node}_restart.log", "w") as log:
         again = subprocess.Popen(cmd, env=isolated_env(offset), stdout=log,
@@ -242,71 +263,70 @@ def _kill_and_restart(launcher, out: Path, node: str, offset: int, down_s: float
         if again.poll() is None:
             os.killpg(again.pid, signal.SIGINT)
             again.wait(15)
+    return killed_at
 
 
-@TIMING_SENSITIVE
+def _log_stamps(log: str, needle: str) -> list[float]:
+    """The wall stamps (s) of the ROS log lines that contain ``needle``."""
+    return [float(re.search(r"\[(\d+\.\d+)\]", line).group(1)) for line in log.splitlines()
+            if needle in line]
+
+
 def test_realtime_observer_killed_and_restarted_rejoins(tmp_path):
     """Realtime: the observer dies mid-run; the controller flies on with d_hat = 0 and says so; the
-    observer is started again as the launcher started it, rejoins, and its estimates are used again
-    to the end."""
+    observer is started again as the launcher started it, its estimates converge to the true
+    disturbance again, and the controller uses them to the end."""
     out = tmp_path / "restart"
-    p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "12", offset=62,
-                record=False)
-    _kill_and_restart(p, out, "observer", offset=62, down_s=1.0)
+    # Seed 1's disturbance on: without d_hat the hover is held off by decimetres to metres
+    # (offline: 0.7 m after a 6 s outage, 1.9 m after 15 s), and the estimates bring it back.
+    p = _launch(out, *REALTIME_LIGHT, "--seed", "1", "--duration", "40", offset=62, record=False)
+    _kill_and_restart(p, out, "observer", offset=62)
     m = json.loads((out / "metrics.json").read_text())
     ctrl = (out / "logs" / "controller.log").read_text()
-    assert m["plant_end"]["state"] == "done" and not m["diverged"]
-    silent, back = ctrl.rfind("observer silent"), ctrl.rfind("observer back")
+    assert m["plant_end"]["state"] == "done" and not m["diverged"], m["end_reason"]
+    silent, back = _log_stamps(ctrl, "observer silent"), _log_stamps(ctrl, "observer back")
     # degraded, then the restarted observer's estimates in use
-    assert 0 <= silent < back, ctrl
+    assert silent and back and silent[0] < back[-1], ctrl
     assert "observer up" in (out / "logs" / "observer_restart.log").read_text()
     assert m["plant_command_state"] == "fresh"
-    # Without d_hat the backstepping drifts under seed 1's Delta x (metres); with the estimates
-    # back the error shrinks again: at the end it is well below its worst.
     ts = np.load(out / "timeseries.npz")
+    end = ts["t"] > ts["t"][-1] - 3.0
+    # The restarted observer's d_V in the last 3 s equals the plant's true d_V: measured RMS
+    # error 0.034 m/s² against a disturbance of 0.86 m/s² (4 %).
+    dv_err = np.sqrt(np.mean((ts["d_hat"][end, 0:3] - ts["d_true"][end, 0:3]) ** 2))
+    dv_size = np.sqrt(np.mean(ts["d_true"][end, 0:3] ** 2))
+    assert dv_err < 0.2 * dv_size, (dv_err, dv_size)
+    # With the estimates back the hover error shrinks again: measured 6 cm at the end after
+    # 56 cm (outage 3.3 s).
     err = np.linalg.norm(ts["x"][:, 0:3] - ts["ref"][:, 0:3], axis=1)
-    assert err[-1] < 0.75 * err.max(), (err[-1], err.max())
+    assert err[-1] < 0.5 * err.max(), (err[-1], err.max(), back[-1] - silent[0])
     assert_no_orphans(out)
 
 
-@TIMING_SENSITIVE
 def test_realtime_controller_killed_and_restarted_rejoins(tmp_path):
-    """Realtime: the controller dies mid-slalom; the plant holds, then trims; the controller
+    """Realtime: the controller dies in a hover; the plant holds, then trims; the controller
     started again as the launcher started it rejoins the reference smoothly (trajectories.Rejoin)
     and flies the run to the end."""
     out = tmp_path / "restart_ctrl"
-    # Without the compounded disturbance: under seed 1's Delta x the helicopter on trim is lost
-    # about 2 s after its controller dies, about what a Python node takes to start again on a cold
-    # machine; the rejoin under the disturbance is tested offline (tests/test_faults.py), where the
-    # outage is exact.
-    # 24 s: the restart's outage is the node's start-up plus discovery, 1-5 s here; the longer it
-    # is, the farther the coasting vehicle and the longer its rejoin (trajectories.rejoin_width_s,
-    # up to ~10 s).
-    p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "24", "--no-disturbance",
+    # Without the compounded disturbance: on trim under seed 1's Delta x the vehicle is lost in
+    # seconds, and the restart's outage (a Python node's start-up plus discovery) is 1-10 s on a
+    # busy machine; the rejoin under the disturbance after an exact outage is tested offline
+    # (tests/test_faults.py).
+    p = _launch(out, *REALTIME_LIGHT, "--seed", "1", "--duration", "30", "--no-disturbance",
                 offset=63, record=False)
-    plant_log = out / "logs" / "plant.log"
-    _kill_and_restart(p, out, "controller", offset=63, down_s=0.0)
+    _kill_and_restart(p, out, "controller", offset=63)
     m = json.loads((out / "metrics.json").read_text())
-    log = plant_log.read_text()
+    log = (out / "logs" / "plant.log").read_text()
     assert m["plant_end"]["state"] == "done", log
-    assert "command stale" in log and "holding trim" in log
-    # the restarted controller's commands fly the vehicle
-    assert log.count("commands arriving") >= 2, log
+    assert "command stale" in log and "holding trim" in log, log
+    # arriving (the launcher's controller), stale (the kill), arriving again (the restart)
+    arriving, stale = _log_stamps(log, "commands arriving"), _log_stamps(log, "command stale")
+    assert len(arriving) >= 2 and arriving[0] < stale[0] < arriving[-1], log
     assert "rejoining" in (out / "logs" / "controller_restart.log").read_text()
     assert m["plant_command_state"] == "fresh"
-    # The outage is the restart's start-up plus discovery, 1-5 s on this machine; the vehicle
-    # coasts on trim meanwhile. Back on the slalom by the end when it was short (offline: 2 cm);
-    # after a long one the coasting vehicle may be tens of metres off and the rejoin is not
-    # expected to finish in the run.
-    stamps = [float(re.search(r"\[(\d+\.\d+)\]", line).group(1)) for line in log.splitlines()
-              if "command stale" in line or "commands arriving" in line]
-    # arriving, stale (the kill), arriving again (the restarted controller)
-    outage = stamps[2] - stamps[1]
-    if outage <= 2.5:
-        assert m["final_pos_error_m"] < 0.3, (outage, m["final_pos_error_m"])
-    else:
-        warnings.warn(f"restart outage {outage:.1f} s: final error "
-                      f"{m['final_pos_error_m']:.2f} m not checked")
+    # Back on the hover at the end, whatever the outage was: measured 5.2 cm after 2.7 s on
+    # trim, the hover's steady error at 100 Hz (offline, 200 Hz: 3 cm after up to 20 s).
+    assert m["final_pos_error_m"] < 0.15, (m["final_pos_error_m"], arriving[-1] - stale[0])
     assert_no_orphans(out)
 
 
