@@ -29,7 +29,6 @@ from __future__ import annotations
 
 from collections import deque
 import ipaddress
-import signal
 import sys
 import time
 
@@ -43,7 +42,7 @@ from rclpy.parameter import Parameter
 
 from heli_control.recording import bag_io, foxglove_channels
 from heli_msgs_py.params.param_file import ParameterError
-from heli_msgs_py.runtime.node_runtime import shutdown, wall_timer
+from heli_msgs_py.runtime.node_runtime import StopSignals, init_rclpy, shutdown, wall_timer
 
 #: Name -> (default, description).
 PARAMETERS = {
@@ -236,15 +235,12 @@ def main(args=None) -> int:
     """Run the bridge until SIGINT or SIGTERM; exit code 2 if it cannot start."""
     # A SingleThreadedExecutor: the EventsExecutor of node_runtime.run_node (rclpy 7.1) fails on
     # a raw subscription (SystemError) and does not serve one created while it spins.
-    from rclpy.signals import SignalHandlerOptions
+    stops = StopSignals()
     try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        init_rclpy(args, stops)
     except Exception as exc:  # rcl's parse error of the command line or a --params-file
         print(f"foxglove_bridge: error: {exc}", file=sys.stderr)
         return 2
-    stops: list[int] = []
-    for s in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(s, lambda signum, frame: stops.append(signum))
     node = None
     try:
         try:
@@ -264,10 +260,11 @@ def main(args=None) -> int:
                 time.sleep(BATCH_PAUSE_S)
             else:
                 executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
     finally:
         shutdown(node)
+        stops.ignore_from_now()
     return 0
 
 

@@ -83,6 +83,7 @@ class MonitorNode(Node):
         self._end_seen_at: float | None = None
         self._finished_at: float | None = None
         wall_timer(self, 0.05, self._tick)
+        self.get_logger().info(f"monitor up: mode {self.timing.mode}; metrics to {self.out}")
 
     # -- recording ---------------------------------------------------------
     # The per-step topics are kept as received (raw bytes by stamp) and decoded once, at the end:

@@ -12,6 +12,10 @@ fresh observer needs; ``--wait-for odometry --wait-for command/actuators``
 waits (up to ``--wait-timeout``) until each has a matched subscriber, so
 nothing is published into the void. ROS arguments after ``--ros-args``
 (remapping, e.g. ``-r /odometry:=/heli2/odometry``) go to rclpy.
+
+Exit code: 0 when the bag was played to its end, 130 when SIGINT or SIGTERM stopped it before
+(within 50 ms, whatever the pause to the next message), 1 for an unreadable bag, 2 for bad
+arguments.
 """
 
 from __future__ import annotations
@@ -70,7 +74,20 @@ def select_topics(available: list[str], topics: list[str] | None, exclude: list[
     return chosen
 
 
-def play(args, node) -> int:
+#: The longest sleep between two checks for a stop request (s).
+STOP_CHECK_S = 0.05
+#: The exit code of a replay stopped by SIGINT or SIGTERM before the bag's end.
+STOPPED_EXIT_CODE = 130
+
+
+def _sleep(seconds: float, stops) -> None:
+    """Sleep ``seconds``, or less if a stop is requested."""
+    end = time.monotonic() + seconds
+    while not stops and (left := end - time.monotonic()) > 0:
+        time.sleep(min(left, STOP_CHECK_S))
+
+
+def play(args, node, stops) -> int:
     info = bag_io.topics_of(args.bag)
     chosen = select_topics(sorted(info), args.topics, args.exclude, args.no_clock)
     if not chosen:
@@ -88,13 +105,18 @@ def play(args, node) -> int:
             raise bag_io.BagError(f"--wait-for {name}: not a played topic ({', '.join(chosen)})")
         waits += [(t, int(n or 1)) for t in targets]
     deadline = time.monotonic() + args.wait_timeout
+    if waits and not args.quiet:
+        print(f"waiting up to {args.wait_timeout:g} s for subscribers on "
+              f"{', '.join(sorted({t for t, _ in waits}))}", file=sys.stderr)
     while any(pubs[t].get_subscription_count() < n for t, n in waits):
         if time.monotonic() > deadline:
             missing = [f"{t} ({pubs[t].get_subscription_count()}/{n})" for t, n in waits
                        if pubs[t].get_subscription_count() < n]
             raise bag_io.BagError(f"no subscriber within {args.wait_timeout:g} s on: "
                                   f"{', '.join(missing)}")
-        time.sleep(0.01)
+        if stops:
+            return STOPPED_EXIT_CODE
+        _sleep(0.01, stops)
     if not args.quiet:
         print(f"playing {len(chosen)} topic(s) of {args.bag} at rate {args.rate:g}: "
               f"{', '.join(chosen)}", file=sys.stderr)
@@ -109,9 +131,9 @@ def play(args, node) -> int:
             if msg.log_time < t_bag0:
                 continue
             due = wall0 + (msg.log_time - t_bag0) * 1e-9 / args.rate
-            delay = due - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
+            _sleep(due - time.monotonic(), stops)
+            if stops:
+                return STOPPED_EXIT_CODE
             pubs[topic].publish(msg.data)
             n += 1
         total += n
@@ -140,19 +162,22 @@ def main(argv: list[str] | None = None) -> int:
     if not args.rate > 0:
         print("player: error: --rate must be > 0", file=sys.stderr)
         return 2
-    rclpy.init(args=["player", *ros])
+    from heli_msgs_py.runtime.node_runtime import StopSignals, init_rclpy, shutdown
+    stops = StopSignals()
+    init_rclpy(["player", *ros], stops)
     node = rclpy.create_node("player")
     try:
-        return play(args, node)
+        code = play(args, node, stops)
+        if code == STOPPED_EXIT_CODE and not args.quiet:
+            print(f"player: stopped on {stops.describe()} before the end of the bag",
+                  file=sys.stderr)
+        return code
     except bag_io.BagError as exc:
         print(f"player: error: {exc}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        return 130
     finally:
-        node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+        shutdown(node)
+        stops.ignore_from_now()
 
 
 if __name__ == "__main__":

@@ -22,7 +22,6 @@ import signal
 import sys
 import time
 
-import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -41,7 +40,7 @@ from heli_control.recording.topic_recording import (
 )
 from heli_msgs_py.params.param_file import ParameterError
 from heli_msgs_py.runtime.node_params import current_values
-from heli_msgs_py.runtime.node_runtime import shutdown, wall_timer
+from heli_msgs_py.runtime.node_runtime import StopSignals, init_rclpy, shutdown, wall_timer
 from heli_msgs_py.wire import codecs, topics
 
 
@@ -183,11 +182,8 @@ class RecorderNode(Node):
 
 
 def main(args=None) -> int:
-    from rclpy.signals import SignalHandlerOptions
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stops = []
-    for s in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(s, lambda signum, frame: stops.append(signum))
+    stops = StopSignals()
+    init_rclpy(args, stops)
     node = None
     code = 0
     try:
@@ -200,11 +196,14 @@ def main(args=None) -> int:
         executor.add_node(node)
         try:
             spin_in_batches(node, executor, stops)
-        except (KeyboardInterrupt, ExternalShutdownException):
+        except ExternalShutdownException:
             pass
+        if stops:
+            node.get_logger().info(f"stopping on {stops.describe()}: finishing the bag")
         code = node.close()
     finally:
         shutdown(node)
+        stops.ignore_from_now()
     return code
 
 

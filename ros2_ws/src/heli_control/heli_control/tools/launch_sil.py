@@ -226,6 +226,12 @@ def main(argv: list[str] | None = None) -> int:
         stop_all({n: p for n, p in procs.items() if n == "recorder"}, grace_s=15.0)
         for s, h in old.items():
             signal.signal(s, h)
+        exits = {n: p.returncode for n, p in procs.items()}
+        (out / "exit_codes.json").write_text(json.dumps(exits, indent=1))
+        failed = {n: c for n, c in exits.items() if c}
+        if failed:
+            print("node exit codes: " + ", ".join(f"{n} {c}" for n, c in failed.items())
+                  + f" (logs in {out / 'logs'})", file=sys.stderr)
     metrics = out / "metrics.json"
     if metrics.exists():
         m = json.loads(metrics.read_text())

@@ -1,8 +1,17 @@
 """What every node's ``main`` does: init, parameters from the YAML defaults, spin, clean
-shutdown."""
+shutdown.
+
+Stopping: SIGINT and SIGTERM, once or several times, are requests to stop (:class:`StopSignals`).
+The node leaves its spin loop within one spin (50 ms), finishes what it was doing and exits 0:
+no KeyboardInterrupt is ever raised, so none can surface in a callback ("Exception in 'timers'
+callback") or inside rclpy's C++ code (an abort), and a second Ctrl-C, or a terminal's Ctrl-C
+followed by the launch system's own SIGINT, is the same request again. SIGKILL is the only hard
+stop.
+"""
 
 from __future__ import annotations
 
+import signal
 import sys
 from typing import Any, Callable
 
@@ -12,6 +21,54 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
 from heli_msgs_py.params.param_file import ParameterError, merge_parameter_files
 from heli_msgs_py.params.stack_files import STACK_FILES, stack_file_paths
+
+
+class StopSignals:
+    """SIGINT and SIGTERM recorded as requests to stop, instead of Python's KeyboardInterrupt and
+    rclpy's own handlers (which shut the context down under the callbacks that are running).
+
+    ``install()`` before ``rclpy.init(..., signal_handler_options=SignalHandlerOptions.NO)``;
+    then the spin loop ends when the object is true. ``received`` lists the signals in order
+    (the recorder ends its drain on the second).
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.received: list[int] = []
+
+    def install(self) -> "StopSignals":
+        for s in self.SIGNALS:
+            signal.signal(s, self._on_signal)
+        return self
+
+    def _on_signal(self, signum, frame) -> None:
+        self.received.append(signum)
+
+    def ignore_from_now(self) -> None:
+        """Ignore both signals to the end: called once the process has finished, so a signal
+        arriving while the interpreter exits (which restores the default handlers it had
+        replaced, but not an ignored one) cannot kill it and change its exit status."""
+        for s in self.SIGNALS:
+            signal.signal(s, signal.SIG_IGN)
+
+    def __bool__(self) -> bool:
+        return bool(self.received)
+
+    def __len__(self) -> int:
+        return len(self.received)
+
+    def describe(self) -> str:
+        """``SIGINT``, ``SIGINT x2``, ``SIGTERM``: the first signal and how many came."""
+        name = signal.Signals(self.received[0]).name if self.received else "none"
+        return name + (f" x{len(self.received)}" if len(self.received) > 1 else "")
+
+
+def init_rclpy(args, stops: StopSignals) -> None:
+    """``rclpy.init`` without its signal handlers, ``stops`` installed first."""
+    from rclpy.signals import SignalHandlerOptions
+    stops.install()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
 
 
 def defaults_from(files) -> dict[str, Any]:
@@ -83,7 +140,8 @@ def _explain(exc: Exception, files: list[str]) -> str:
 
 
 def run_node(factory: Callable[[], Any], args=None) -> int:
-    """Create the node, spin until it finishes or Ctrl-C, shut down cleanly; exit code of the node.
+    """Create the node, spin until it finishes or is asked to stop (SIGINT, SIGTERM: exit code 0),
+    shut down cleanly; exit code of the node.
 
     Bad parameters stop the node at start with exit code 2 and one line naming
     the file, the key and the reason: a YAML syntax error, an unknown key of the
@@ -91,8 +149,9 @@ def run_node(factory: Callable[[], Any], args=None) -> int:
     """
     argv = sys.argv if args is None else args
     files = params_files_in(argv)
+    stops = StopSignals()
     try:
-        rclpy.init(args=args)
+        init_rclpy(args, stops)
     except Exception as exc:  # rcl's parse error of a --params-file (RCLError)
         if "params file" in str(exc) or "parse" in str(exc):
             print(f"error: invalid parameter file {' '.join(files) or '?'}: {exc}",
@@ -114,16 +173,19 @@ def run_node(factory: Callable[[], Any], args=None) -> int:
         done = getattr(node, "ready_to_exit", None) or (lambda: getattr(node, "finished", False))
         profile = _profiler(node)
         try:
-            while rclpy.ok() and not done():
+            while rclpy.ok() and not done() and not stops:
                 executor.spin_once(timeout_sec=0.05)
         finally:
             if profile is not None:
                 profile()
-        code = int(getattr(node, "exit_code", 0))
-    except (KeyboardInterrupt, ExternalShutdownException):
+        if stops:
+            node.get_logger().info(f"stopping on {stops.describe()}")
+        code = 0 if stops else int(getattr(node, "exit_code", 0))
+    except ExternalShutdownException:
         code = 0
     finally:
         shutdown(node)
+        stops.ignore_from_now()
     return code
 
 

@@ -1,0 +1,197 @@
+"""Every executable stops cleanly on SIGINT, on SIGINT twice in quick succession (a terminal's
+Ctrl-C plus the launch system's own) and on SIGTERM, both while it waits for its peers and while
+the run flies: the exit status documented in docs/integration.md, no traceback, no FATAL log, no
+abort, no process left, and the recorder's bag readable without repair."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+from graph_run import assert_no_orphans, rosbags_messages, wait_until_flying
+import numpy as np
+import pytest
+from rclpy.serialization import serialize_message
+from ros_env import isolated_env
+
+from heli_control.graph.processes import node_command
+from heli_control.recording import bag_io
+from heli_msgs_py.wire import codecs, topics
+
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(300)]
+
+#: How each variant is delivered: the signals, 20 ms apart.
+VARIANTS = {"SIGINT": (signal.SIGINT,), "SIGINTx2": (signal.SIGINT, signal.SIGINT),
+            "SIGTERM": (signal.SIGTERM,)}
+#: Words that must never be in a stopping process's output.
+UNCLEAN = ("Traceback", "FATAL", "Aborted", "terminate called", "KeyboardInterrupt")
+#: Seconds a process may take to exit after the signal (a node finishes within one spin, 50 ms;
+#: the recorder drains its queues for up to 5 s; start-up of the interpreter is not included).
+EXIT_WITHIN_S = 20.0
+
+#: (package, executable) -> the line it prints once it is waiting for its peers or its data.
+WAITING_MARKER = {
+    ("heli_sim", "plant"): "plant up",
+    ("heli_control", "observer"): "observer up",
+    ("heli_control", "trajectory"): "trajectory up",
+    ("heli_control", "controller"): "controller up",
+    ("heli_control", "monitor"): "monitor up",
+    ("heli_control", "visualization"): "visualization up",
+    ("heli_control", "recorder"): "recording ",
+    ("heli_control", "foxglove_bridge"): "foxglove_bridge up",
+    ("heli_control", "player"): "waiting up to",
+}
+#: The exit status of a stop on request (docs/integration.md): 0 for the nodes; the player says
+#: with 130 that the bag was not played to its end.
+STOPPED_STATUS = {"player": 130}
+
+
+class _Output:
+    """A process's merged stdout/stderr, read in a thread (so a full pipe never blocks it)."""
+
+    def __init__(self, proc: subprocess.Popen) -> None:
+        self.proc, self.text, self._lock = proc, "", threading.Lock()
+        self._thread = threading.Thread(target=self._read, daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            with self._lock:
+                self.text += line
+
+    def wait_for(self, needle: str, timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        while needle not in self.text:
+            assert self.proc.poll() is None, f"exited {self.proc.returncode}:\n{self.text}"
+            assert time.monotonic() < deadline, f"no {needle!r} within {timeout} s:\n{self.text}"
+            time.sleep(0.02)
+
+    def finish(self, timeout: float) -> int:
+        try:
+            code = self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+            self.proc.wait()
+            pytest.fail(f"still running {timeout} s after the signal:\n{self.text}")
+        self._thread.join(5)
+        return code
+
+
+def _send(pgid: int, signals: tuple[int, ...]) -> None:
+    for i, s in enumerate(signals):
+        if i:
+            time.sleep(0.02)
+        os.killpg(pgid, s)
+
+
+def _long_bag(path: Path) -> Path:
+    """A bag of two odometry samples 60 s apart: the player waits in between."""
+    w = bag_io.BagWriter(path)
+    w.add_topic("/odometry", "nav_msgs/msg/Odometry",
+                [bag_io.qos_to_dict(topics.REALTIME_QOS)])
+    for t_ns in (0, 60 * 10 ** 9):
+        w.write("/odometry", serialize_message(codecs.encode_odometry(np.zeros(12), t_ns)),
+                10 ** 18 + t_ns)
+    w.close()
+    return path
+
+
+def _command(exe: tuple[str, str], tmp: Path, waiting: bool) -> list[str]:
+    pkg, name = exe
+    if name == "player":
+        bag = _long_bag(tmp / "bag")
+        return node_command(pkg, name) + ([str(bag), "--wait-for", "odometry"] if waiting
+                                          else [str(bag)])
+    cmd = node_command(pkg, name) + ["--ros-args"]
+    if name == "monitor":
+        cmd += ["-p", f"output_dir:={tmp / 'out'}"]
+    if name == "recorder":
+        cmd += ["-p", f"bag_path:={tmp / 'rec'}"]
+    if name == "foxglove_bridge":
+        cmd += ["-p", "port:=0"]
+    return cmd
+
+
+@pytest.mark.parametrize("exe", list(WAITING_MARKER), ids=[e[1] for e in WAITING_MARKER])
+def test_each_executable_stops_cleanly_while_waiting(tmp_path, exe):
+    """Alone (no peers, no data): started, then each signal variant once it says it waits."""
+    runs = {}
+    for i, variant in enumerate(VARIANTS):
+        tmp = tmp_path / variant
+        tmp.mkdir()
+        proc = subprocess.Popen(_command(exe, tmp, waiting=True), env=isolated_env(90 + i),
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                start_new_session=True)
+        runs[variant] = _Output(proc)
+    for variant, out in runs.items():
+        out.wait_for(WAITING_MARKER[exe], 60)
+    for variant, out in runs.items():
+        _send(out.proc.pid, VARIANTS[variant])
+    for variant, out in runs.items():
+        code = out.finish(EXIT_WITHIN_S)
+        expected = STOPPED_STATUS.get(exe[1], 0)
+        assert code == expected, (variant, code, out.text)
+        assert not [w for w in UNCLEAN if w in out.text], (variant, out.text)
+        said = {"player": "stopped on ", "foxglove_bridge": "foxglove_bridge stopped"}
+        assert said.get(exe[1], "stopping on ") in out.text, (variant, out.text)
+    if exe[1] == "player":
+        assert all("before the end of the bag" in o.text for o in runs.values())
+    if exe[1] == "recorder":  # nothing recorded, but a complete bag
+        for variant in VARIANTS:
+            assert bag_io.topics_of(tmp_path / variant / "rec") is not None
+
+
+def test_player_stops_cleanly_while_playing(tmp_path):
+    """In the 60 s gap between two messages: stopped within the check interval, exit 130."""
+    for i, (variant, signals) in enumerate(VARIANTS.items()):
+        tmp = tmp_path / variant
+        tmp.mkdir()
+        out = _Output(subprocess.Popen(_command(("heli_control", "player"), tmp, waiting=False),
+                                       env=isolated_env(93 + i), stdout=subprocess.PIPE,
+                                       stderr=subprocess.STDOUT, text=True,
+                                       start_new_session=True))
+        out.wait_for("playing 1 topic", 60)
+        _send(out.proc.pid, signals)
+        t0 = time.monotonic()
+        assert out.finish(EXIT_WITHIN_S) == 130, (variant, out.text)
+        # the 50 ms check, plus rclpy's shutdown on a loaded machine
+        assert time.monotonic() - t0 < 5.0, out.text
+        assert not [w for w in UNCLEAN if w in out.text], (variant, out.text)
+
+
+@pytest.mark.parametrize("variant", list(VARIANTS))
+def test_the_flying_graph_stops_cleanly(tmp_path, variant):
+    """A realtime run with recorder and visualization: once the plant flies, every node gets the
+    signal(s) at once, as from a terminal's Ctrl-C. Each exits 0 without a traceback, and the
+    bag is complete (read by rosbags, an independent reader) with what was flown."""
+    out = tmp_path / "run"
+    offset = 96 + list(VARIANTS).index(variant)
+    cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--out", str(out),
+           "--no-analysis", "--mode", "realtime", "--scenario", "hover", "--control-rate-hz",
+           "100", "--visualization", "--duration", "60", "--no-disturbance"]
+    launcher = _Output(subprocess.Popen(cmd, env=isolated_env(offset), stdout=subprocess.PIPE,
+                                        stderr=subprocess.STDOUT, text=True,
+                                        start_new_session=True))
+    pids = wait_until_flying(out)
+    assert set(pids) >= {"plant", "observer", "trajectory", "controller", "monitor",
+                         "visualization", "recorder"}, pids
+    time.sleep(1.0)   # flying for a second: the bag has something in it
+    for name, pid in pids.items():
+        _send(pid, VARIANTS[variant])
+    launcher.finish(120)
+    exits = json.loads((out / "exit_codes.json").read_text())
+    assert exits == {name: 0 for name in pids}, (exits, launcher.text)
+    for name in pids:
+        log = (out / "logs" / f"{name}.log").read_text()
+        assert not [w for w in UNCLEAN if w in log], (name, log)
+        assert "stopping on " in log, (name, log)
+    msgs = rosbags_messages(out / "bag")
+    n_odometry = sum(1 for topic, _, _ in msgs if topic == "/odometry")
+    assert n_odometry > 100, n_odometry     # > 1 s at 100 Hz
+    assert_no_orphans(out)
