@@ -22,6 +22,8 @@ import yaml
 
 from heli_control.recording import bag_io
 
+pytestmark = pytest.mark.ros  # node processes over DDS
+
 KILL_AFTER = 1500
 RATE_HZ = 200.0
 

@@ -20,7 +20,6 @@ import signal
 import subprocess
 import sys
 import time
-import warnings
 
 from graph_run import rosbags_messages as _rosbags_messages
 from graph_run import stop
@@ -29,6 +28,8 @@ import pytest
 from ros_env import isolated_env
 
 from heli_msgs_py.wire import codecs
+
+pytestmark = pytest.mark.ros  # node processes over DDS
 
 #: Realtime over DDS on a shared 2-core machine: a stall of another job (or a slow discovery) can
 #: lose the run whatever the code does; such a test is run once more before it counts as failed.
@@ -124,12 +125,8 @@ def test_both_readers_agree_with_what_the_nodes_published(run, reader):
                   for s, _ in codecs.decode_reference(m)]
     assert np.array_equal(np.sort(ref_stamps)[:N_SAMPLES],
                           np.arange(N_SAMPLES) * int(1e9 / RATE_HZ))
-    # /clock: the plant offers it reliable but keep-last 10, so a burst the recorder's DDS
-    # thread takes late cannot be re-sent (the data topics keep 100): allow a few lost.
-    assert N_SAMPLES * 0.95 <= counts["/clock"] <= N_SAMPLES
-    if counts["/clock"] < N_SAMPLES:
-        warnings.warn(f"/clock: {N_SAMPLES - counts['/clock']} of {N_SAMPLES} lost "
-                      "(publisher depth 10)")
+    # /clock: one per step, reliable with the data topics' depth (topics.CLOCK_QOS): all of it.
+    assert counts["/clock"] == N_SAMPLES, counts
     assert (counts["/run/params"] == 1 and counts["/plant/status"] >= 2
             and counts["/monitor/status"] >= 1)
     import yaml
@@ -206,13 +203,9 @@ def test_metrics_from_the_bag_equal_metrics_json(run):
     r = analysis.load_bag(run["bag"])
     m = r.metrics
     assert live["rms_pos_error_m"] is not None
-    if live["samples_recorded"] < m["samples_recorded"]:
-        # The monitor's reader queues overflowed (it is off the lockstep critical path): it
-        # wrote metrics of the samples it kept. Check the bag has them all and agrees on those.
-        warnings.warn(f"run monitor kept {live['samples_recorded']} of "
-                      f"{m['samples_recorded']} samples")
-        assert m["samples_recorded"] == N_SAMPLES
-        return
+    # The plant stays within topics.LOCKSTEP_WINDOW steps of the monitor (flow control), inside
+    # the readers' depth: the monitor has every sample, as the bag has.
+    assert live["samples_recorded"] == m["samples_recorded"] == N_SAMPLES
     assert abs(m["rms_pos_error_m"] - live["rms_pos_error_m"]) <= 1e-9
     for k in sorted(set(live) | set(m)):
         if k in ("wall_time_s", "real_time_factor"):  # the monitor's own wall clock

@@ -65,7 +65,7 @@ def test_cli_rejects_bad_input(tmp_path, capsys):
 
 
 def test_dask_local_cluster_gives_the_same_table():
-    distributed = pytest.importorskip("distributed")
+    import distributed
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, host="127.0.0.1",
                                   dashboard_address=None, processes=True,
                                   worker_dashboard_address=None) as cluster:

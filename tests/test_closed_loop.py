@@ -92,7 +92,7 @@ def test_corrected_dobc_tracks(dobc_run):
     assert np.all(np.isfinite(r.x)) and np.all(np.isfinite(r.u))
     win = r.t >= 5.0
     err = np.linalg.norm(r.x[win, 0:3] - r.ref[win, 0:3], axis=1)
-    assert _rms(err) < 0.01
+    assert _rms(err) < 0.0045          # measured 1.45 mm
     # The reference it tracks is the slalom: by t = 8 s it has travelled tens of metres.
     assert r.ref[-1, 0] > 25.0
     # It starts at the vehicle (corrected reference) and stays level within Assumption 5.
@@ -105,7 +105,8 @@ def test_dobc_smoother_and_more_accurate_than_bsmc(dobc_run, bsmc_run):
     md, mb = _metrics(dobc_run, True), _metrics(bsmc_run, False)
     for ch in ("col", "lon", "lat", "ped"):
         assert md["control_total_variation"][ch] < mb["control_total_variation"][ch], ch
-    assert md["rms_pos_error_m"] < mb["rms_pos_error_m"]
+    # measured 1.45 mm against 0.254 m: 175 times smaller
+    assert md["rms_pos_error_m"] * 58 < mb["rms_pos_error_m"]
     # The BSMC chatters: its collective reverses direction on most samples.
     du = np.diff(bsmc_run.u[:, 0])
     reversals = np.mean(np.sign(du[1:]) * np.sign(du[:-1]) < 0)
@@ -116,11 +117,11 @@ def test_observer_estimates_converge(dobc_run):
     r = dobc_run
     win = r.t >= 3.0
     err_v = np.linalg.norm(r.d_hat[win, 0:3] - r.d_true[win, 0:3], axis=1)
-    assert _rms(err_v) < 0.05
+    assert _rms(err_v) < 0.018         # measured 0.0058 m/s²
     # At t = 0 the estimate is 0 while d is not: the error really shrank.
     assert np.linalg.norm(r.d_true[0, 0:3]) > 0.1
     err_om = np.linalg.norm(r.d_hat[win, 3:6] - r.d_true[win, 3:6], axis=1)
-    assert _rms(err_om) < 0.3
+    assert _rms(err_om) < 0.3          # measured 0.123 rad/s²
     # d_true is the Section 5 disturbance at the recorded state (independent recomputation).
     delta = np.random.default_rng(0).uniform(-0.1, 0.1, (6, 12))
     k = len(r.t) // 2
@@ -135,7 +136,7 @@ def test_hover_under_disturbance_tilts_as_physics_requires():
 
     r = simulate(RunConfig(scenario="hover", duration_s=6.0))
     assert r.end_reason == "completed"
-    assert np.linalg.norm(r.x[-1, 0:3]) < 0.01
+    assert np.linalg.norm(r.x[-1, 0:3]) < 0.0025      # measured 0.84 mm
     angles, tilts = [], []
     for k in np.nonzero(r.t >= 5.0)[0]:
         z_body = rotation_matrix(r.x[k, 6:9])[:, 2]

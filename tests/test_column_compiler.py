@@ -10,7 +10,7 @@ compiled by numba it must give exactly what the function gives on floats
 import math
 from typing import NamedTuple
 
-from hypothesis import given, settings
+from hypothesis import given, reject, settings
 from hypothesis import strategies as st
 import numpy as np
 import pytest
@@ -63,7 +63,9 @@ def test_compiled_program_gives_the_scalar_bits(mixed_module, a, b, c):
     try:
         want = mixed(SCALAR, a, b, c)[0]
     except (ValueError, ZeroDivisionError, OverflowError):
-        return      # the scalar path raises here (math.sqrt(inf) is fine; inf - inf etc. give NaN)
+        # The scalar path raises here (math.sqrt(-1), 1/0); the compiled one gives NaN or inf,
+        # which the loops check. Not an example of equal bits: rejected, and hypothesis counts it.
+        reject()
     want = [float(v) for v in want]
     for mod in (jitted, plain):
         got = _run(mod, a, b, c)

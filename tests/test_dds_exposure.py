@@ -197,6 +197,7 @@ def _run_nodes(tmp_path: Path, env: dict, nodes) -> dict[int, list]:
         _stop(procs)
 
 
+@pytest.mark.ros
 def test_default_environment_binds_loopback_only(tmp_path):
     env = _script_env(71)
     assert Path(env[PROFILE_VAR]) == PROFILE and PROFILE.is_file()
@@ -209,6 +210,7 @@ def test_default_environment_binds_loopback_only(tmp_path):
         assert not exposed(s), f"pid {pid} has sockets off loopback: {exposed(s)} (all: {s})"
 
 
+@pytest.mark.ros
 def test_negative_control_without_profile_binds_every_interface(tmp_path):
     """Without the profile (LOCALHOST range, no profile): rmw_fastrtps' own UDPv4 transport binds
     0.0.0.0."""
@@ -219,6 +221,7 @@ def test_negative_control_without_profile_binds_every_interface(tmp_path):
     assert exposed(every)
 
 
+@pytest.mark.ros
 def test_launcher_children_bind_loopback_only(tmp_path):
     """The launcher run without _env.sh (no profile variable, no range): its nodes still get the
     profile."""

@@ -34,6 +34,8 @@ from ros_env import isolated_env
 
 from heli_control.sim.config import RunConfig
 
+pytestmark = pytest.mark.ros  # node processes over DDS
+
 REPO = Path(__file__).resolve().parents[1]
 LAYOUT = REPO / "docs" / "foxglove" / "heli_sil_layout.json"
 RATE_HZ = 200.0

@@ -26,7 +26,7 @@ from heli_control.sim.engines import simulate
 from heli_control.sim.fault_catalogue import FAULTS
 from heli_sim.physics.faults import FaultConfig
 
-pytestmark = pytest.mark.timeout(600)
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(600)]
 
 
 def _launch(out: Path, *args: str, offset: int, faults: dict | None = None, record: bool = True):
@@ -106,38 +106,48 @@ def test_lockstep_with_faults_equals_offline(tmp_path):
     assert_no_orphans(out)
 
 
+#: The faults neither controller survives (docs/faults.md): flown as documented (seed 1, the 25 s
+#: slalom, the fault as catalogued) to their end, at 200 Hz as the other faults here.
+DIVERGING = ("lateral_cyclic_stuck", "collective_saturated")
+
+
 @pytest.mark.parametrize("fault", [f for f in FAULTS if f != "none"])
 def test_each_fault_over_dds(tmp_path, fault):
+    """Each catalogue fault in a lockstep run over DDS ends as documented, with the offline
+    loop's end exactly (lockstep is deterministic): the two diverging faults as docs/faults.md
+    says, the others flown through (3 s, onsets moved into the run); 200 Hz."""
     out = tmp_path / fault
     offset = 42 + list(FAULTS).index(fault)
-    text = finish(_launch(out, "--seed", "1", "--duration", "3", "--control-rate-hz", "200",
-                          offset=offset, faults=_short(fault)), 300)
+    faults, duration = ((dict(FAULTS[fault][0]), 25.0) if fault in DIVERGING
+                        else (_short(fault), 3.0))
+    text = finish(_launch(out, "--seed", "1", "--duration", f"{duration:g}", "--control-rate-hz",
+                          "200", offset=offset, faults=faults), 300)
     m = json.loads((out / "metrics.json").read_text())
-    # Documented behaviour (README fault table): a stuck cyclic loses the vehicle, reported as
-    # such; every other fault of the catalogue is flown through.
-    if fault == "lateral_cyclic_stuck":
+    fault_config = FaultConfig.from_parameters({f"faults.{k}": v for k, v in faults.items()})
+    off = simulate(RunConfig.from_files(seed=1, duration_s=duration, faults=fault_config,
+                                        control_rate_hz=200.0))
+    assert m["end_reason"] == off.end_reason, (m["end_reason"], off.end_reason, text)
+    if fault in DIVERGING:
+        # docs/faults.md at 1 kHz: the DOBC diverged at 15.00 s (stuck), 20.17 s (saturated);
+        # at 200 Hz at 14.70 s and 20.16 s
+        assert m["end_reason"].startswith("diverged: "), m["end_reason"]
         assert m["plant_end"]["state"] in ("done", "lost"), text
-        assert (m["end_reason"] == "completed"
-                or m["end_reason"].startswith("diverged")), m["end_reason"]
     else:
         assert m["plant_end"]["state"] == "done", text
         assert m["end_reason"] == "completed", m["end_reason"]
-    assert m["plant_end"]["faults"] == FaultConfig.from_parameters(
-        {f"faults.{k}": v for k, v in _short(fault).items()}).active()
+    assert m["plant_end"]["faults"] == fault_config.active()
     msgs = _read_bag(out / "bag")
     _assert_bag_finite(msgs)
     diag = _diagnostics(msgs, "/plant")
     # the fault is in the bag
-    assert json.loads(diag["faults"]) == FaultConfig.from_parameters(
-        {f"faults.{k}": v for k, v in _short(fault).items()}).active()
+    assert json.loads(diag["faults"]) == fault_config.active()
     if fault == "gust_1_cos":   # the analysis of the bag alone shows the fault
         from heli_control.recording import analysis
         report = analysis.analyze([out / "bag"], out / "analysis")
         text = (out / "analysis" / "report.md").read_text()
         assert "## Faults injected" in text and "| gust | one_minus_cos" in text, text[:2000]
         assert report.runs[0].metrics["faults"]["active"] == m["plant_end"]["faults"]
-    if FaultConfig.from_parameters(
-            {f"faults.{k}": v for k, v in _short(fault).items()}).affects_measurement:
+    if fault_config.affects_measurement:
         # The truth is in the bag next to what the sensors gave, sample for sample at the end of
         # the run.
         truth = [m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec
@@ -201,7 +211,16 @@ while time.monotonic() < t_end:
     pc.publish(JointState(name=names, position=[math.nan, 0.0, 0.0, 0.0]))
     pc.publish(JointState(name=names, position=[5.0, 0.0, 0.0, 0.0]))
     pc.publish(JointState(name=['a', 'b'], position=[0.0, 0.0]))
+    # a valid command stamped a day ahead of the plant's time
+    future = JointState(name=names, position=[0.0, 0.0, 0.0, 0.0])
+    future.header.stamp.sec = 86400
+    pc.publish(future)
     po.publish(o)
+    # a finite odometry stamped t = 0, long accepted: from the past
+    past = Odometry()
+    past.header.frame_id, past.child_frame_id = 'odom', 'base_link'
+    past.pose.pose.orientation.w = 1.0
+    po.publish(past)
     rclpy.spin_once(n, timeout_sec=0.05)
 n.destroy_node(); rclpy.shutdown()
 """
@@ -215,9 +234,10 @@ def _plant_time_s(out: Path) -> float:
 
 
 def test_malformed_messages_rejected_counted_and_the_run_goes_on(tmp_path):
-    """A rogue node publishes NaN odometry, NaN and out-of-range commands and commands with the
-    wrong joint names into a realtime run: each is rejected and counted on /diagnostics by the
-    node it reaches, and the good commands fly the vehicle to the end."""
+    """A rogue node publishes NaN odometry, odometry stamped in the past, NaN and out-of-range
+    commands, commands with the wrong joint names and commands stamped in the future into a
+    realtime run: each is rejected and counted on /diagnostics by the node it reaches, and the
+    good commands fly the vehicle to the end."""
     out = tmp_path / "rogue"
     # 30 s: the rogue is one more Python process starting on a busy machine (seconds); it
     # publishes for 5 s once matched, well inside the run.
@@ -237,8 +257,12 @@ def test_malformed_messages_rejected_counted_and_the_run_goes_on(tmp_path):
     assert int(plant["rejected/command/actuators"]) > 0
     reasons = " ".join(k for k in plant if k.startswith("reason/"))
     assert "finite" in reasons and "out of range" in reasons and "names" in reasons, reasons
-    assert int(_diagnostics(msgs, "/controller")["rejected/odometry"]) > 0
-    assert int(_diagnostics(msgs, "/observer")["rejected/odometry"]) > 0
+    assert "command/actuators: stamp from the future" in reasons, reasons
+    for node in ("/controller", "/observer"):
+        diag = _diagnostics(msgs, node)
+        assert int(diag["rejected/odometry"]) > 0
+        why = " ".join(k for k in diag if k.startswith("reason/"))
+        assert "odometry: stamp from the past" in why and "finite" in why, (node, why)
     # The good commands (the controller's) kept the hover: 5.3 cm at the end, as offline (the
     # hover's steady error at 100 Hz).
     assert m["final_pos_error_m"] < 0.15, m["final_pos_error_m"]

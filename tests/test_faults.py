@@ -208,26 +208,166 @@ def test_vehicle_lost_on_speed_and_distance_bounds():
 
 
 # --- closed loop ---------------------------------------------------------------------
-@pytest.mark.parametrize("fault", [f for f in FAULTS if f != "none"])
-def test_every_fault_runs_offline_with_finite_commands_and_an_effect(fault):
-    base = simulate(config_for("none", "dobc", seed=1, duration_s=3.0, control_rate_hz=500.0,
-                               metrics_from_s=0.0))
-    cfg = config_for(fault, "dobc", seed=1, duration_s=3.0, control_rate_hz=500.0,
+#: The catalogue's faults flown 3 s at 500 Hz under seed 1: h = 2 ms, 1501 samples.
+RATE_HZ, DURATION_S = 500.0, 3.0
+H = 1.0 / RATE_HZ
+N = int(DURATION_S * RATE_HZ) + 1
+#: Onsets moved into the short run (s), and a saturation that bites in it (|delta_col| stays
+#: below 0.06 rad in the first 3 s).
+SHORT = {"gust_start_s": 1.0, "actuator_stuck_at_s": 1.0, "actuator_saturation_rad": 0.005}
+
+
+def _binomial_bounds(n: int, p: float) -> tuple[float, float]:
+    """n p -+ 5 sigma: a count outside is a wrong rate, not bad luck (p ~ 6e-7)."""
+    sigma = math.sqrt(n * p * (1.0 - p))
+    return n * p - 5.0 * sigma, n * p + 5.0 * sigma
+
+
+def _fly(fault: str, monkeypatch):
+    """The fault's catalogue run (DOBC), its onset moved into the run, flown by the Python loop
+    with what the controller receives recorded: (cfg, result, odometry as received (n, 12))."""
+    cfg = config_for(fault, "dobc", seed=1, duration_s=DURATION_S, control_rate_hz=RATE_HZ,
                      metrics_from_s=0.0)
-    if cfg.faults.gust_start_s > 1.0:   # move the gust into the short run
-        cfg = cfg.with_(faults=FaultConfig(**{**cfg.faults.__dict__, "gust_start_s": 1.0}))
-    # |delta_col| stays below 0.06 rad for the first 3 s
-    if cfg.faults.actuator_saturated_channel != "none":
-        cfg = cfg.with_(faults=FaultConfig(**{**cfg.faults.__dict__,
-                                              "actuator_saturation_rad": 0.005}))
-    if cfg.faults.actuator_stuck_at_s > 1.0:
-        cfg = cfg.with_(faults=FaultConfig(**{**cfg.faults.__dict__, "actuator_stuck_at_s": 1.0}))
-    res = simulate(cfg)
-    assert np.all(np.isfinite(res.u)), "a NaN command reached the plant"
-    assert np.all(np.isfinite(res.x))
-    assert res.fault_counts["active"], "the fault is not reported as active"
-    n = min(len(res.x), len(base.x))
-    assert np.max(np.abs(res.x[:n] - base.x[:n])) > 1e-6, "the fault changed nothing"
+    f = cfg.faults.__dict__
+    moved = {k: v for k, v in SHORT.items() if k in f and f[k] > v
+             and (k != "actuator_saturation_rad" or f["actuator_saturated_channel"] != "none")}
+    cfg = cfg.with_(faults=FaultConfig(**{**f, **moved}))
+    received = []
+    build = RunConfig.build
+
+    def build_recording(self):
+        parts = build(self)
+        compute = parts.controller.compute
+
+        def compute_recorded(x, ref, d_hat):
+            received.append(np.array(x, dtype=float))
+            return compute(x, ref, d_hat)
+        parts.controller.compute = compute_recorded
+        return parts
+    monkeypatch.setattr(RunConfig, "build", build_recording)
+    res = simulate(cfg, engine="python")
+    assert np.all(np.isfinite(res.u)) and np.all(np.isfinite(res.x))
+    assert res.fault_counts["active"] == cfg.faults.active()
+    return cfg, res, np.array(received)
+
+
+def _replay(cfg: RunConfig, x: np.ndarray, applied: np.ndarray, **plant_changes) -> np.ndarray:
+    """The states a fresh plant (``cfg``'s, with ``plant_changes`` to its faults) reaches from
+    x_0 when it integrates ``applied[k]`` over [t_k, t_k+1]: an open-loop replay."""
+    if plant_changes:
+        cfg = cfg.with_(faults=FaultConfig(**{**cfg.faults.__dict__, **plant_changes}))
+    pcfg = cfg.plant_config()
+    plant = pcfg.build()
+    out = [plant.x.copy()]
+    for k in range(len(x) - 1):
+        plant.step(clamp_to_limits(applied[k], pcfg.actuator_limits, {}), H)
+        out.append(plant.x.copy())
+    return np.array(out)
+
+
+def _wire(x: np.ndarray) -> np.ndarray:
+    """A state as the controller decodes it from Odometry (ENU/FLU and back: round-off)."""
+    from heli_msgs_py.wire import frames
+    return np.array([frames.state_through_wire(s) for s in x])
+
+
+def _without_gust(cfg: RunConfig, res) -> np.ndarray:
+    """d(t_k, x_k) of the same states without the gust (Section 5's d = Delta x + d_wind)."""
+    calm = cfg.with_(faults=FaultConfig(**{**cfg.faults.__dict__, "gust_type": "none"}))
+    d = calm.plant_config().build().disturbance
+    return np.array([d(t, x) for t, x in zip(res.t, res.x)])
+
+
+@pytest.mark.parametrize("fault", [f for f in FAULTS if f != "none"])
+def test_each_fault_in_the_closed_loop_does_what_it_is_defined_to_do(fault, monkeypatch):
+    """Each catalogue fault flown by the closed loop, its effect checked against its definition:
+    the odometry the controller received (noise statistics, bias, drops at the rate, the lag),
+    the commands the rotor integrated (an open-loop replay of the plant with the delayed,
+    dropped, stuck or saturated commands reproduces the run's states exactly), the gust added
+    to d_V, the heavier plant."""
+    cfg, res, got = _fly(fault, monkeypatch)
+    c, x, u = cfg.faults, res.x, res.u
+    n = len(x)
+    assert n == N, res.end_reason      # every fault of the catalogue is flown for 3 s
+    truth = _wire(x)
+    if fault == "odometry_noise":
+        e = (got - truth).reshape(n, 4, 3)
+        for g, std in enumerate(c.odometry_noise_std):
+            # 4503 draws per group: the sample std within 5 % (5 sigma of its 1.05 %), the mean
+            # within 5 sigma
+            assert np.std(e[:, g]) == pytest.approx(std, rel=0.05), g
+            assert abs(np.mean(e[:, g])) < 5 * std / math.sqrt(3 * n), g
+    elif fault == "odometry_bias":
+        np.testing.assert_allclose(got - truth, np.tile(c.odometry_bias, (n, 1)), atol=1e-9)
+    elif fault == "odometry_drop_20pct":
+        repeated = [k for k in range(1, n) if np.array_equal(got[k], got[k - 1])]
+        # a dropped sample is the last delivered one, every other one is this sample's truth
+        assert len(repeated) == res.fault_counts["odometry_dropped"]
+        lo, hi = _binomial_bounds(n - 1, c.odometry_drop_rate)
+        assert lo < len(repeated) < hi, (len(repeated), lo, hi)
+        fresh = [k for k in range(n) if k not in set(repeated)]
+        np.testing.assert_allclose(got[fresh], truth[fresh], atol=1e-9)
+    elif fault == "odometry_delay_10ms":
+        lag = 5                                         # 10 ms at 2 ms
+        assert c.delay_steps(c.odometry_delay_s, H) == lag
+        np.testing.assert_allclose(got[lag:], truth[:-lag], atol=1e-9)
+        np.testing.assert_allclose(got[:lag], np.tile(truth[0], (lag, 1)), atol=1e-9)
+    elif fault == "command_drop_20pct":
+        # Step by step: the rotor got either this command or the one it had (never another);
+        # which one is the one whose step reaches the recorded next state.
+        plant = cfg.plant_config().build()
+        held, kept = np.zeros(4), 0
+        for k in range(n - 1):
+            before = plant.x.copy(), plant.t
+            plant.step(u[k], H)
+            if not np.array_equal(plant.x, x[k + 1]):
+                plant.x, plant.t = before[0].copy(), before[1]
+                plant.step(held, H)
+                assert np.array_equal(plant.x, x[k + 1]), k
+                kept += 1
+            else:
+                held = u[k]
+        assert kept == res.fault_counts["commands_dropped"]
+        lo, hi = _binomial_bounds(n - 1, c.command_drop_rate)
+        assert lo < kept < hi, (kept, lo, hi)
+    elif fault == "command_delay_10ms":
+        applied = np.vstack([np.zeros((5, 4)), u[:-5]])   # u(t - 10 ms), zero before
+        np.testing.assert_array_equal(_replay(cfg, x, applied), x)
+    elif fault == "lateral_cyclic_stuck":
+        k0 = int(round(c.actuator_stuck_at_s / H))
+        applied = u.copy()
+        applied[k0:, 2] = u[k0, 2]                        # delta_lat frozen from t = 1 s
+        np.testing.assert_array_equal(_replay(cfg, x, applied), x)
+        assert np.ptp(u[k0:, 2]) > 1e-3                    # the controller asked for more
+    elif fault == "collective_saturated":
+        lim = c.actuator_saturation_rad
+        applied = u.copy()
+        applied[:, 0] = np.clip(u[:, 0], -lim, lim)
+        np.testing.assert_array_equal(_replay(cfg, x, applied), x)
+        assert np.sum(np.abs(u[:, 0]) > lim) > n // 10     # it bites
+    elif fault in ("gust_step", "gust_1_cos", "turbulence_dryden"):
+        added = res.d_true - _without_gust(cfg, res)
+        np.testing.assert_allclose(added[:, 3:], 0.0, atol=1e-12)    # on d_V only
+        s = res.t - c.gust_start_s
+        on = (s >= 0) & (s < c.gust_duration_s)
+        amp = np.asarray(c.gust_amplitude_m_s2)
+        if fault == "gust_step":
+            want = np.where(on[:, None], amp, 0.0)
+        elif fault == "gust_1_cos":
+            shape = 0.5 * (1.0 - np.cos(2.0 * np.pi * s / c.gust_duration_s))
+            want = np.where(on[:, None], amp * shape[:, None], 0.0)
+        else:
+            gust = Gust(c)      # the shaping filter's seeded sequence (its statistics above)
+            want = np.array([gust(t) for t in res.t])
+            assert np.all(np.abs(want).max(axis=0) > 0.1 * amp)   # turbulence on every axis
+        np.testing.assert_allclose(added[:, :3], want, atol=1e-12)
+    elif fault == "mass_plus_20pct":
+        # The run's commands through the heavier plant reproduce it; through Table 1's plant not.
+        np.testing.assert_array_equal(_replay(cfg, x, u), x)
+        nominal = _replay(cfg, x, u, plant_mass_factor=1.0, plant_inertia_factor=1.0)
+        assert np.linalg.norm(nominal[-1, :3] - x[-1, :3]) > 0.1
+    else:
+        pytest.fail(f"no check for fault {fault!r}")
 
 
 def test_violent_gust_ends_the_run_with_a_report_not_nan():

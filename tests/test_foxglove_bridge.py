@@ -230,6 +230,7 @@ def _check_channels(seen: dict) -> None:
 
 # --- a run with --foxglove ----------------------------------------------------------------------
 
+@pytest.mark.ros
 @TIMING_SENSITIVE
 def test_lockstep_run_is_live_on_foxglove(tmp_path):
     from graph_run import assert_no_orphans
@@ -308,6 +309,7 @@ def test_lockstep_run_is_live_on_foxglove(tmp_path):
     assert_no_orphans(out)
 
 
+@pytest.mark.ros
 @TIMING_SENSITIVE
 def test_realtime_run_is_live_on_foxglove(tmp_path):
     from ros_env import isolated_env
@@ -355,6 +357,7 @@ while rclpy.ok():
 """
 
 
+@pytest.mark.ros
 def test_bridge_by_hand_forwards_the_published_bytes(tmp_path):
     from rclpy.serialization import deserialize_message, serialize_message
     from ros_env import isolated_env
@@ -457,6 +460,7 @@ def test_subscription_qos_matches_every_publisher():
     assert BRIDGE_DEPTH == topics.LOCKSTEP_QOS.depth
 
 
+@pytest.mark.ros
 def test_the_launcher_reports_the_bridge(tmp_path):
     from heli_control.nodes.foxglove_bridge import websocket_url
     from heli_control.tools.launch_sil import foxglove_news

@@ -21,6 +21,9 @@ from ros_env import isolated_env
 
 from heli_control.sim.config import RunConfig
 from heli_control.sim.engines import simulate
+from heli_msgs_py.params.timing import TimingConfig
+
+pytestmark = pytest.mark.ros  # node processes over DDS
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -80,7 +83,7 @@ def test_lockstep_equals_offline(tmp_path):
     # the offline loop records the plant's own state: equal up to the conversions' round-off.
     assert np.max(np.abs(ts["x"] - x_off)) < 1e-9
     assert m["rms_pos_error_m"] == pytest.approx(m_off["rms_pos_error_m"], abs=1e-6)
-    assert m["rms_pos_error_m"] < 0.01  # and it tracks the slalom
+    assert m["rms_pos_error_m"] < 0.006  # and it tracks the slalom: measured 1.98 mm
     for c in ("col", "lon", "lat", "ped"):
         assert m["control_total_variation"][c] == pytest.approx(
             m_off["control_total_variation"][c], rel=1e-9)
@@ -217,4 +220,41 @@ def test_realtime_silent_observer_degrades_to_backstepping(tmp_path):
     # Without d̂ the backstepping alone drifts under this seed's large Δx (metres, not
     # millimetres), but flies.
     assert not m["diverged"]
+    assert_no_orphans(out)
+
+
+def test_lockstep_with_a_silent_controller_stops_after_the_timeout_naming_it(tmp_path):
+    """The controller stops answering mid-run (SIGSTOP: alive, matched, silent): the plant gives
+    up after timing.lockstep_timeout_s with a message naming the topic and the controller, the
+    run ends with exit code 3 (the plant's and the monitor's), and no process is left (the
+    stopped controller included)."""
+    out = tmp_path / "silent"
+    # timing.yaml's timeout (it is also how long the plant waits for its peers at start, so a
+    # shorter one would end a slow start-up first)
+    timeout = TimingConfig.lockstep_timeout_s
+    p = _launch(out, "--mode", "lockstep", "--duration", "25", "--no-analysis", offset=19)
+    pids = json.loads(wait_for_pids(out).read_text())
+    monitor_log = out / "logs" / "monitor.log"
+    deadline = time.monotonic() + 60
+    while "monitor ready" not in monitor_log.read_text():
+        assert time.monotonic() < deadline and p.poll() is None, "the graph did not start"
+        time.sleep(0.1)
+    time.sleep(1.0)                                   # flying
+    silenced_at = time.time()
+    os.killpg(pids["controller"], signal.SIGSTOP)
+    try:
+        text, _ = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    assert p.returncode == 3, text
+    log = (out / "logs" / "plant.log").read_text()
+    line = next(ln for ln in log.splitlines() if "lockstep: no command for t=" in ln)
+    assert "'/command/actuators' within" in line and "the controller is silent" in line, line
+    # given up one timeout after the controller fell silent (+ the 0.1 s watchdog and a loaded
+    # machine's delay; - the step in flight)
+    gave_up = float(line.split("[")[2].split("]")[0])
+    assert timeout - 0.1 <= gave_up - silenced_at < timeout + 3.0, gave_up - silenced_at
+    exits = json.loads((out / "exit_codes.json").read_text())
+    assert exits["plant"] == 3 and exits["monitor"] == 3, exits
     assert_no_orphans(out)

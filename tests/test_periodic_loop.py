@@ -72,24 +72,56 @@ def test_scheduling_of_the_nodes():
         processes.realtime_priority_allowed(120)
 
 
+class _Scheduler:
+    """os.sched_setscheduler and os.nice recorded instead of applied; ``permitted`` False makes
+    SCHED_FIFO fail as it does without CAP_SYS_NICE."""
+
+    def __init__(self, monkeypatch, permitted: bool = True) -> None:
+        self.calls: list[tuple] = []
+        self.permitted = permitted
+        monkeypatch.setattr(os, "sched_setscheduler", self._set)
+        monkeypatch.setattr(os, "nice", lambda n: self.calls.append(("nice", n)) or n)
+
+    def _set(self, pid, policy, param) -> None:
+        if policy == os.SCHED_FIFO and not self.permitted:
+            raise PermissionError(1, "Operation not permitted")
+        self.calls.append(("sched", pid, policy, param.sched_priority))
+
+
 @pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="Linux scheduling API")
-def test_the_chain_gets_its_priorities_in_a_child():
-    import subprocess
-    import sys
-    if processes.realtime_priority_allowed(10) == 0:
-        pytest.skip("SCHED_FIFO not permitted here")
-    probe = [sys.executable, "-c",
-             "import os; print(os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)"]
+def test_the_launchers_children_get_their_scheduling(monkeypatch):
+    """What each child's preexec_fn applies (the calls, with the scheduler monkeypatched): the
+    chain SCHED_FIFO at the priority, the realtime plant one above, the recorder 10 below, the
+    background nodes niced."""
+    sched = _Scheduler(monkeypatch)
     for exe, mode, want in (("plant", "realtime", 11), ("plant", "lockstep", 10),
-                            ("controller", "realtime", 10), ("recorder", "lockstep", 1)):
-        out = subprocess.run(probe, preexec_fn=processes.scheduling(exe, mode, 10),
-                             capture_output=True, text=True)
-        assert out.stdout.split() == [str(os.SCHED_FIFO), str(want)], (exe, mode, out.stdout,
-                                                                        out.stderr)
-    out = subprocess.run([sys.executable, "-c", "import os; print(os.nice(0))"],
-                         preexec_fn=processes.scheduling("monitor", "lockstep", 10),
-                         capture_output=True, text=True)
-    assert int(out.stdout) == os.nice(0) + processes.BACKGROUND_NICENESS
+                            ("observer", "realtime", 10), ("controller", "lockstep", 10),
+                            ("recorder", "lockstep", 1), ("visualization", "realtime", 1)):
+        sched.calls.clear()
+        processes.scheduling(exe, mode, 10)()
+        assert sched.calls == [("sched", 0, os.SCHED_FIFO, want)], (exe, mode)
+    for exe, mode in (("monitor", "lockstep"), ("monitor", "realtime"),
+                      ("trajectory", "lockstep"), ("foxglove_bridge", "realtime")):
+        sched.calls.clear()
+        processes.scheduling(exe, mode, 10)()
+        assert sched.calls == [("nice", processes.BACKGROUND_NICENESS)], (exe, mode)
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="Linux scheduling API")
+@pytest.mark.parametrize("permitted", [True, False])
+def test_the_priority_probe_says_what_it_may_use(monkeypatch, capsys, permitted):
+    """Permitted: the priority, the probe undone (back to the scheduling it found). Not: 0 and
+    one line saying why and what to do."""
+    before = os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+    sched = _Scheduler(monkeypatch, permitted)
+    got = processes.realtime_priority_allowed(10)
+    if permitted:
+        assert got == 10 and capsys.readouterr().err == ""
+        assert sched.calls == [("sched", 0, os.SCHED_FIFO, 10), ("sched", 0, *before)]
+    else:
+        err = capsys.readouterr().err
+        assert got == 0 and err.count("\n") == 1 and "CAP_SYS_NICE" in err, err
+        assert sched.calls == []
 
 
 @pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="Linux scheduling API")

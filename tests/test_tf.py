@@ -122,6 +122,7 @@ def recorded(tmp_path_factory):
     return out
 
 
+@pytest.mark.ros
 def test_bag_holds_one_transform_per_odometry_sample(recorded):
     from heli_control.recording import bag_io
     bag = recorded / "bag"
@@ -169,6 +170,7 @@ print(json.dumps(seen), flush=True)
 """
 
 
+@pytest.mark.ros
 def test_two_vehicles_share_one_tf_tree(tmp_path):
     env = isolated_env(72)
     runs = {}

@@ -72,6 +72,7 @@ def test_installed_type_description_has_the_upstream_hash():
     assert hashes["tf2_msgs/msg/TFMessage"] == UPSTREAM_HASH
 
 
+@pytest.mark.ros
 def test_publisher_announces_the_upstream_hash():
     """The hash the compiled type support gives DDS: what a remote tf2 listener compares."""
     import rclpy
