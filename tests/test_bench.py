@@ -13,7 +13,12 @@ import math
 import os
 import time
 
+import pytest
+
 from heli_control.tools import bench
+
+#: The bench runs the node graph (lockstep, realtime, the bare chain) over DDS.
+pytestmark = pytest.mark.ros
 
 HEADLINE_KEYS = ("lockstep_rtf", "lockstep_step_us", "floor_step_us", "lockstep_over_floor",
                  "offline_rtf_1khz", "campaign_runs_per_s", "realtime_jitter_p99_frac", "machine")
