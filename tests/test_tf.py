@@ -21,9 +21,10 @@ import pytest
 from rclpy.serialization import deserialize_message
 from ros_env import isolated_env
 
-from heli_msgs_py.wire import codecs, topics
+# Built into the venv by the set-up (scripts/build_tf2_msgs.sh): not importing it is a failure.
+from tf2_msgs.msg import TFMessage
 
-tf2_msgs = pytest.importorskip("tf2_msgs.msg", reason="tf2_msgs not built into the venv")
+from heli_msgs_py.wire import codecs, topics
 
 #: REP 2011 type hash of tf2_msgs/msg/TFMessage (Jazzy).
 TF_TYPE_HASH = "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087"
@@ -59,7 +60,7 @@ def test_tf_encoding_equals_the_odometry_pose(x, stamp_ns, prefix):
     odom_bytes, tf_bytes = codecs.encode_odometry_tf_cdr(x, stamp_ns, world, body)
     assert odom_bytes == codecs.encode_odometry_cdr(x, stamp_ns, world, body)
     odom = deserialize_message(odom_bytes, Odometry)
-    msg = deserialize_message(tf_bytes, tf2_msgs.TFMessage)
+    msg = deserialize_message(tf_bytes, TFMessage)
     assert len(msg.transforms) == 1
     assert_transform_is_pose(msg.transforms[0], odom)
     # the prefixed odometry is still accepted by every odometry subscriber
