@@ -52,15 +52,25 @@ def _launcher_supports(flag: str) -> bool:
     return any(flag in a.option_strings for a in launcher.build_parser()._actions)
 
 
-def _kill_once_flying(out: Path, node: str) -> None:
-    """SIGKILL ``node``'s process group 1 s after the plant flies on commands (it first waits for
-    discovery)."""
+#: Realtime tests that kill a node: a hover at 100 Hz without the visualization, the node killed
+#: once the start blend (reference.start_blend_s, 4 s) is over, so the outcome does not depend on
+#: how busy the machine is (see tests/test_fault_injection.py's REALTIME_LIGHT).
+REALTIME_HOVER = ("--mode", "realtime", "--scenario", "hover", "--control-rate-hz", "100",
+                  "--no-visualization", "--seed", "1")
+SETTLED_S = 6.0
+
+
+def _kill_once_flying(out: Path, node: str, after_s: float) -> None:
+    """SIGKILL ``node``'s process group once the plant has flown ``after_s`` on commands (it
+    first waits for discovery)."""
     pids = wait_for_pids(out)
     plant_log = out / "logs" / "plant.log"
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and "commands arriving" not in plant_log.read_text():
         time.sleep(0.1)
-    time.sleep(1.0)
+    line = next(ln for ln in plant_log.read_text().splitlines() if "commands arriving" in ln)
+    flying_since = float(line.split("[")[2].split("]")[0])
+    time.sleep(max(0.0, flying_since + after_s - time.time()))
     os.killpg(json.loads(pids.read_text())[node], signal.SIGKILL)
 
 
@@ -126,11 +136,12 @@ def test_two_namespaced_vehicles_do_not_cross_talk(tmp_path):
 
 def test_realtime_killed_controller_leaves_plant_flying_on_stale_command(tmp_path):
     out = tmp_path / "rt"
-    p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "8", offset=14)
-    _kill_once_flying(out, "controller")
+    p = _launch(out, *REALTIME_HOVER, "--no-disturbance", "--duration", "12", offset=14)
+    _kill_once_flying(out, "controller", SETTLED_S)
     text = finish(p, 120)
     m = json.loads((out / "metrics.json").read_text())
-    assert m["plant_end"]["state"] in ("done", "lost"), text
+    # On trim in a settled hover the vehicle stays (offline: 1.5 m in 20 s): the run completes.
+    assert m["plant_end"]["state"] == "done", text
     assert m["stale_ticks"] > 0                      # the plant noticed and held the last command
     # then fell back to trim after timing.fallback_after_s
     assert m["plant_command_state"] == "trim"
@@ -209,17 +220,18 @@ def test_ctrl_c_stops_every_process(tmp_path):
 
 def test_realtime_silent_observer_degrades_to_backstepping(tmp_path):
     out = tmp_path / "rt_obs"
-    p = _launch(out, "--mode", "realtime", "--seed", "1", "--duration", "8", offset=17)
-    _kill_once_flying(out, "observer")
+    p = _launch(out, *REALTIME_HOVER, "--duration", "14", offset=17)
+    _kill_once_flying(out, "observer", SETTLED_S)
     text = finish(p, 120)
     m = json.loads((out / "metrics.json").read_text())
     log = (out / "logs" / "controller.log").read_text()
     assert "observer silent" in log, log
     assert m["plant_end"]["state"] == "done", text       # the run went on to the end
     assert m["plant_command_state"] == "fresh"            # the controller answered to the end
-    # Without d̂ the backstepping alone drifts under this seed's large Δx (metres, not
-    # millimetres), but flies.
+    # Without d̂ the backstepping alone is held off by this seed's large Δx: offline, the hover
+    # error grows from 5 cm to 0.99 m in the 8 s without the observer, and the vehicle flies.
     assert not m["diverged"]
+    assert 0.3 < m["final_pos_error_m"] < 3.0, m["final_pos_error_m"]
     assert_no_orphans(out)
 
 
