@@ -142,9 +142,11 @@ def test_each_executable_stops_cleanly_while_waiting(tmp_path, exe):
         assert said.get(exe[1], "stopping on ") in out.text, (variant, out.text)
     if exe[1] == "player":
         assert all("before the end of the bag" in o.text for o in runs.values())
-    if exe[1] == "recorder":  # nothing recorded, but a complete bag
+    if exe[1] == "recorder":  # a finished bag, not one left for repair
         for variant in VARIANTS:
-            assert bag_io.topics_of(tmp_path / variant / "rec") is not None
+            rec = tmp_path / variant / "rec"
+            assert (rec / "metadata.yaml").is_file(), variant
+            bag_io.topics_of(rec)       # reads the MCAP summary: BagError if it is incomplete
 
 
 def test_player_stops_cleanly_while_playing(tmp_path):
