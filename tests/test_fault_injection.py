@@ -316,9 +316,14 @@ def test_realtime_observer_killed_and_restarted_rejoins(tmp_path):
     ts = np.load(out / "timeseries.npz")
     end = ts["t"] > ts["t"][-1] - 3.0
     # The restarted observer's d_V in the last 3 s equals the plant's true d_V: measured RMS
-    # error 0.034 m/s² against a disturbance of 0.86 m/s² (4 %).
-    dv_err = np.sqrt(np.mean((ts["d_hat"][end, 0:3] - ts["d_true"][end, 0:3]) ** 2))
-    dv_size = np.sqrt(np.mean(ts["d_true"][end, 0:3] ** 2))
+    # error 0.034-0.055 m/s² against a disturbance of 0.86 m/s² (4-6 %). On a busy machine the
+    # realtime observer misses a sample now and then (NaN in the record: 10 of 291 seen), so the
+    # estimates it published are compared, and most of them must be there.
+    d_hat, d_true = ts["d_hat"][end, 0:3], ts["d_true"][end, 0:3]
+    published = np.all(np.isfinite(d_hat), axis=1)
+    assert published.mean() > 0.8, published.mean()
+    dv_err = np.sqrt(np.mean((d_hat[published] - d_true[published]) ** 2))
+    dv_size = np.sqrt(np.mean(d_true ** 2))
     assert dv_err < 0.2 * dv_size, (dv_err, dv_size)
     # With the estimates back the hover error shrinks again: measured 6 cm at the end after
     # 56 cm (outage 3.3 s).
