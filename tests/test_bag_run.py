@@ -31,10 +31,6 @@ from heli_msgs_py.wire import codecs
 
 pytestmark = pytest.mark.ros  # node processes over DDS
 
-#: Realtime over DDS on a shared 2-core machine: a stall of another job (or a slow discovery) can
-#: lose the run whatever the code does; such a test is run once more before it counts as failed.
-TIMING_SENSITIVE = pytest.mark.flaky(reruns=1)
-
 DURATION_S = 6.0
 RATE_HZ = 200.0
 N_SAMPLES = int(DURATION_S * RATE_HZ) + 1
@@ -231,12 +227,19 @@ def test_analysis_outputs(run):
     assert 0 < timing["odometry_to"]["odometry -> command/actuators"]["median"] < 200
 
 
-@TIMING_SENSITIVE
 def test_replay_into_a_fresh_observer_reproduces_the_estimates(run):
-    """Open loop: the recorded odometry and commands (and /clock) drive a new observer process."""
+    """Open loop: the recorded odometry and commands (and /clock) drive a new observer process.
+
+    Paced on its answers (``--pace``): unpaced at twice real time, a stall of the observer
+    longer than its keep-last depth (100 samples, 0.25 s) lost a command and its estimates
+    stopped there (once in ten runs); paced, a 1 s stall of the observer loses nothing. This
+    test's reader keeps all it receives and does nothing else; the observer's writer keeps 100
+    estimates (0.5 s at rate 1) for it.
+    """
     from geometry_msgs.msg import AccelStamped
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import HistoryPolicy, QoSProfile
 
     from heli_msgs_py.wire import topics
 
@@ -256,8 +259,11 @@ def test_replay_into_a_fresh_observer_reproduces_the_estimates(run):
         def on_est(msg):
             s, d = codecs.decode_disturbance(msg)
             got[s] = d
+        keep_all = QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                              reliability=topics.LOCKSTEP_QOS.reliability,
+                              durability=topics.LOCKSTEP_QOS.durability)
         sub = node.create_subscription(AccelStamped, topics.DISTURBANCE_ESTIMATE, on_est,
-                                       topics.LOCKSTEP_QOS)
+                                       keep_all)
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
         deadline = time.monotonic() + 30
@@ -268,11 +274,20 @@ def test_replay_into_a_fresh_observer_reproduces_the_estimates(run):
         player = subprocess.Popen([*_exe("heli_control", "player"), str(run["bag"]),
                                    "--topics", "odometry", "command/actuators", "/clock",
                                    "--wait-for", "odometry", "--wait-for", "command/actuators",
-                                   "--rate", "2"], env=_env(offset), stdout=subprocess.PIPE,
+                                   "--pace", "disturbance/estimate=odometry"],
+                                  env=_env(offset), stdout=subprocess.PIPE,
                                   stderr=subprocess.STDOUT, text=True, start_new_session=True)
         deadline = time.monotonic() + 60
+        stalled = False
         while len(got) < N_SAMPLES and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)
+            if not stalled and len(got) >= N_SAMPLES // 3:
+                # The observer stalls for 1 s (four times its keep-last depth at 200 Hz): the
+                # paced player waits for it, nothing is lost.
+                os.kill(obs.pid, signal.SIGSTOP)
+                time.sleep(1.0)
+                os.kill(obs.pid, signal.SIGCONT)
+                stalled = True
         out = player.communicate(timeout=30)[0]
         assert player.returncode == 0, out
         assert f"published {3 * N_SAMPLES} messages" in out, out
@@ -281,7 +296,9 @@ def test_replay_into_a_fresh_observer_reproduces_the_estimates(run):
             stop(player)
         stop(obs)
         rclpy.shutdown(context=ctx)
-    assert len(got) == N_SAMPLES
+    observer_log = obs.stdout.read()
+    assert len(got) == N_SAMPLES, (f"{len(got)} estimates, last at {max(got, default=None)} ns;"
+                                   f" observer:\n{observer_log}\nplayer:\n{out}")
     assert sorted(got) == sorted(recorded)
     for s, d in recorded.items():
         assert np.array_equal(got[s], d), s
@@ -298,3 +315,20 @@ def _recorded_estimates(bag: Path):
         stamps.append(s)
         vals.append(d)
     return stamps, vals
+
+
+@pytest.mark.parametrize("argv, said", [
+    (["--pace", "disturbance/estimate"], "--pace disturbance/estimate: expected REPLY=TRIGGER"),
+    (["--pace", "disturbance/estimate=nothing"], "nothing is not one played topic"),
+    (["--pace", "odometry=odometry"], "odometry must be one recorded topic that is not played"),
+    (["--pace", "disturbance/estimate=odometry", "--pace-window", "0"],
+     "--pace-window 0: must be >= 1"),
+    (["--pace", "disturbance/estimate=odometry", "--wait-timeout", "1"],
+     "not matched within 1 s: /disturbance/estimate (no publisher)"),
+])
+def test_a_pace_the_player_cannot_keep_is_one_error_line(run, argv, said):
+    p = subprocess.run([*_exe("heli_control", "player"), str(run["bag"]), "--topics", "odometry",
+                        *argv], env=_env(63), capture_output=True, text=True, timeout=60)
+    assert p.returncode == 1 and "Traceback" not in p.stderr, p.stderr
+    assert p.stderr.strip().splitlines()[-1].startswith("player: error: "), p.stderr
+    assert said in p.stderr, p.stderr

@@ -42,13 +42,7 @@ import time
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-#: A run over DDS on a shared 2-core machine: a stall of another job (a node's start-up past the
-#: plant's wait, a realtime step missed) can lose the run whatever the bridge does; such a test
-#: is run once more before it counts as failed.
-TIMING_SENSITIVE = pytest.mark.flaky(reruns=1)
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
-#: The initial state of helicopter.yaml (Section 5 of the paper): P0 = [8 2 1] m NED.
-P0_NED = (8.0, 2.0, 1.0)
 
 
 # --- the client (a separate process) ------------------------------------------------------------
@@ -231,7 +225,6 @@ def _check_channels(seen: dict) -> None:
 # --- a run with --foxglove ----------------------------------------------------------------------
 
 @pytest.mark.ros
-@TIMING_SENSITIVE
 def test_lockstep_run_is_live_on_foxglove(tmp_path):
     from graph_run import assert_no_orphans
     from nav_msgs.msg import Odometry
@@ -240,8 +233,6 @@ def test_lockstep_run_is_live_on_foxglove(tmp_path):
     from ros_env import isolated_env
     from test_dds_exposure import exposed
     from test_external_setpoints import LAYOUT, _layout_paths
-
-    from heli_msgs_py.wire import codecs
     env = isolated_env(85)
     out, result, port = tmp_path / "run", tmp_path / "seen.json", _free_port()
     url = f"ws://127.0.0.1:{port}"
@@ -251,7 +242,7 @@ def test_lockstep_run_is_live_on_foxglove(tmp_path):
                          env))
     client = None
     try:
-        # Connecting while the graph starts: subscribed before the plant's first step.
+        # Connecting while the graph starts, to see (nearly) all of the run.
         client = _start_client(url, result, "/odometry", "/plant/status", env=env)
         run.wait_for(rf"^Foxglove: {re.escape(url)}$", 120)
         pids_file = out / "pids.json"
@@ -290,19 +281,19 @@ def test_lockstep_run_is_live_on_foxglove(tmp_path):
     assert log_times == sorted(log_times) and t0 <= log_times[0] and log_times[-1] <= t1
     stamps = [s for _, s, _ in odometry]
     assert stamps == sorted(set(stamps)), "odometry out of order or repeated"
-    # The first message is the plant's initial state: P0 (NED), ENU on the wire.
-    first = deserialize_message(_payloads(seen, "/odometry")[0][1], Odometry)
-    assert stamps[0] == 0, f"first odometry at {stamps[0]} ns"
-    assert tuple(odometry[0][2][:3]) == P0_NED
-    x0 = np.zeros(12)
-    x0[:3], x0[8] = P0_NED, 0.2
-    wire = codecs.encode_odometry(x0, 0).pose.pose.position
-    assert (first.pose.pose.position.x, first.pose.pose.position.y,
-            first.pose.pose.position.z) == (wire.x, wire.y, wire.z) == (2.0, 8.0, -1.0)
     # Each one as the plant published it. (Usually every step; a niced viewer on a loaded
     # machine may skip some, by design.)
     compared, recorded = _as_recorded(out, odometry)
     assert compared == len(odometry) and recorded >= compared, (compared, recorded)
+    # On the wire in ENU (REP 103): the first message received, decoded by hand, is the
+    # monitor's NED record at its stamp with x and y swapped and z negated. (The run does not
+    # wait for the viewer: the bridge's subscription matches at about the plant's first step,
+    # measured 0-16 ms into the run, so the first message received need not be t = 0.)
+    first = deserialize_message(_payloads(seen, "/odometry")[0][1], Odometry)
+    ts = np.load(out / "timeseries.npz")
+    north, east, down = ts["x"][int(np.flatnonzero(np.round(ts["t"] * 1e9) == stamps[0])[0]), :3]
+    assert (first.pose.pose.position.x, first.pose.pose.position.y,
+            first.pose.pose.position.z) == (east, north, -down)
     assert _payloads(seen, "/plant/status"), "no plant/status (latched) received"
     log = (out / "logs" / "foxglove_bridge.log").read_text()
     assert "Traceback" not in log and "foxglove_bridge stopped" in log, log
@@ -310,7 +301,6 @@ def test_lockstep_run_is_live_on_foxglove(tmp_path):
 
 
 @pytest.mark.ros
-@TIMING_SENSITIVE
 def test_realtime_run_is_live_on_foxglove(tmp_path):
     from ros_env import isolated_env
     env = isolated_env(86)
@@ -333,9 +323,12 @@ def test_realtime_run_is_live_on_foxglove(tmp_path):
     odometry = _odometry(seen)
     stamps = [s for _, s, _ in odometry]
     # 200 Hz for 4 s: the viewer joined before the flight, so it saw most of it (a volatile
-    # publisher: what came before the bridge's subscription matched is not for it).
+    # publisher: what came before the bridge's subscription matched is not for it). Measured
+    # 733 and 742 of 800.
     assert len(odometry) >= 200, f"{len(odometry)} odometry messages"
     assert stamps == sorted(set(stamps))
+    # Of the states the monitor recorded while the viewer watched, the viewer got (measured) all;
+    # the monitor itself keeps about 60 % of the plant's steps in realtime.
     compared, recorded = _as_recorded(out, odometry)
     assert compared >= 0.9 * recorded > 0, (compared, recorded)
 

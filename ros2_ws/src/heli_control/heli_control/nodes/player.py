@@ -10,7 +10,11 @@ serialized bytes of the bag at its original log-time offset divided by
 Open-loop replay: ``--topics odometry command/actuators`` plays only what a
 fresh observer needs; ``--wait-for odometry --wait-for command/actuators``
 waits (up to ``--wait-timeout``) until each has a matched subscriber, so
-nothing is published into the void. ROS arguments after ``--ros-args``
+nothing is published into the void. ``--pace disturbance/estimate=odometry`` makes that replay
+lossless: the player stays at most ``--pace-window`` odometry messages ahead of the estimates
+that came back (one per odometry), so a slow or stalled consumer never has its keep-last
+history overwritten, and it waits for the last answer before it exits. ROS arguments after
+``--ros-args``
 (remapping, e.g. ``-r /odometry:=/heli2/odometry``) go to rclpy.
 
 Exit code: 0 when the bag was played to its end, 130 when SIGINT or SIGTERM stopped it before
@@ -25,6 +29,7 @@ import sys
 import time
 
 from heli_control.recording import bag_io
+from heli_msgs_py.wire import topics
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -47,6 +52,14 @@ def build_parser() -> argparse.ArgumentParser:
                         "subscriptions (repeatable)")
     p.add_argument("--wait-timeout", type=float, default=30.0, metavar="S",
                    help="give up waiting after S seconds")
+    p.add_argument("--pace", metavar="REPLY=TRIGGER",
+                   help="lockstep replay: each TRIGGER message (played) is answered by one "
+                        "REPLY message (a recorded topic, received): stay at most "
+                        "--pace-window TRIGGER messages ahead of the replies, and wait for "
+                        "the last reply before exiting")
+    p.add_argument("--pace-window", type=int, default=topics.LOCKSTEP_WINDOW, metavar="N",
+                   help="unanswered TRIGGER messages allowed (default: the stack's lockstep "
+                        "window, half the depth of its lockstep QoS)")
     p.add_argument("--qos-depth", type=int, default=1000,
                    help="minimum history depth of the publishers")
     p.add_argument("--quiet", action="store_true")
@@ -80,6 +93,59 @@ STOP_CHECK_S = 0.05
 STOPPED_EXIT_CODE = 130
 
 
+class Pacer:
+    """``--pace REPLY=TRIGGER``: counts the REPLY messages received (a raw subscription of the
+    recorded type) and holds the next TRIGGER message while ``window`` of them are unanswered."""
+
+    def __init__(self, node, info: dict, chosen: list[str], spec: str, window: int,
+                 timeout_s: float) -> None:
+        reply, sep, trigger = spec.partition("=")
+        if not sep or not reply or not trigger:
+            raise bag_io.BagError(f"--pace {spec}: expected REPLY=TRIGGER")
+        triggers = [t for t in chosen if _matches(trigger, t)]
+        replies = [t for t in info if _matches(reply, t)]
+        if len(triggers) != 1:
+            raise bag_io.BagError(f"--pace {spec}: {trigger} is not one played topic "
+                                  f"({', '.join(chosen)})")
+        if len(replies) != 1 or replies[0] in chosen:
+            raise bag_io.BagError(f"--pace {spec}: {reply} must be one recorded topic that is "
+                                  f"not played ({', '.join(sorted(info))})")
+        if window < 1:
+            raise bag_io.BagError(f"--pace-window {window}: must be >= 1")
+        self.node, self.trigger, self.reply = node, triggers[0], replies[0]
+        self.window, self.timeout_s = window, timeout_s
+        self.sent = self.answered = 0
+        from rclpy.qos import HistoryPolicy
+        ti = info[self.reply]
+        # As recorded (a transient-local reply reaches us even if its writer matched our reader
+        # only after its first answers), but keep-all: replies wait here while we publish.
+        qos = bag_io.qos_from_dict(ti.qos[0] if ti.qos else {})
+        qos.history = HistoryPolicy.KEEP_ALL
+        self.sub = node.create_subscription(bag_io.message_class(ti.msgtype), self.reply,
+                                            self._on_reply, qos, raw=True)
+
+    def _on_reply(self, _msg: bytes) -> None:
+        self.answered += 1
+
+    def wait(self, unanswered: int, stops) -> None:
+        """Receive replies until at most ``unanswered`` TRIGGER messages wait for theirs."""
+        import rclpy
+        last = (self.answered, time.monotonic())
+        while self.sent - self.answered > unanswered and not stops:
+            rclpy.spin_once(self.node, timeout_sec=STOP_CHECK_S)
+            if self.answered != last[0]:
+                last = (self.answered, time.monotonic())
+            elif time.monotonic() - last[1] > self.timeout_s:
+                raise bag_io.BagError(
+                    f"--pace: no reply on {self.reply} for {self.timeout_s:g} s; {self.answered} "
+                    f"of {self.sent} {self.trigger} messages answered")
+
+    def before_publish(self, topic: str, stops) -> None:
+        if topic == self.trigger:
+            self.wait(self.window - 1, stops)
+            self.sent += 1
+
+
 def _sleep(seconds: float, stops) -> None:
     """Sleep ``seconds``, or less if a stop is requested."""
     end = time.monotonic() + seconds
@@ -104,16 +170,26 @@ def play(args, node, stops) -> int:
         if not targets:
             raise bag_io.BagError(f"--wait-for {name}: not a played topic ({', '.join(chosen)})")
         waits += [(t, int(n or 1)) for t in targets]
+    pacer = (Pacer(node, info, chosen, args.pace, args.pace_window, args.wait_timeout)
+             if args.pace else None)
     deadline = time.monotonic() + args.wait_timeout
-    if waits and not args.quiet:
-        print(f"waiting up to {args.wait_timeout:g} s for subscribers on "
-              f"{', '.join(sorted({t for t, _ in waits}))}", file=sys.stderr)
-    while any(pubs[t].get_subscription_count() < n for t, n in waits):
+    awaited = [f"subscribers on {', '.join(sorted({t for t, _ in waits}))}"] if waits else []
+    awaited += [f"a publisher on {pacer.reply}"] if pacer else []
+    if awaited and not args.quiet:
+        print(f"waiting up to {args.wait_timeout:g} s for {' and '.join(awaited)}",
+              file=sys.stderr)
+
+    def unmatched() -> list[str]:
+        missing = [f"{t} ({pubs[t].get_subscription_count()}/{n} subscriptions)"
+                   for t, n in waits if pubs[t].get_subscription_count() < n]
+        if pacer is not None and pacer.sub.get_publisher_count() == 0:
+            missing.append(f"{pacer.reply} (no publisher)")
+        return missing
+
+    while unmatched():
         if time.monotonic() > deadline:
-            missing = [f"{t} ({pubs[t].get_subscription_count()}/{n})" for t, n in waits
-                       if pubs[t].get_subscription_count() < n]
-            raise bag_io.BagError(f"no subscriber within {args.wait_timeout:g} s on: "
-                                  f"{', '.join(missing)}")
+            raise bag_io.BagError(f"not matched within {args.wait_timeout:g} s: "
+                                  f"{', '.join(unmatched())}")
         if stops:
             return STOPPED_EXIT_CODE
         _sleep(0.01, stops)
@@ -132,6 +208,8 @@ def play(args, node, stops) -> int:
                 continue
             due = wall0 + (msg.log_time - t_bag0) * 1e-9 / args.rate
             _sleep(due - time.monotonic(), stops)
+            if pacer is not None:
+                pacer.before_publish(topic, stops)
             if stops:
                 return STOPPED_EXIT_CODE
             pubs[topic].publish(msg.data)
@@ -139,6 +217,10 @@ def play(args, node, stops) -> int:
         total += n
         if not args.loop or n == 0:
             break
+    if pacer is not None:
+        pacer.wait(0, stops)
+        if stops:
+            return STOPPED_EXIT_CODE
     from rclpy.duration import Duration
     for p in pubs.values():  # let reliable subscribers get the tail before we go
         try:
