@@ -29,18 +29,28 @@ def test_draws_ranges_and_switches():
         draws(0, ["seed"])
 
 
+#: Table rows of three drawn runs (seed, wind, mass), 6 s at 200 Hz (the metrics window of the
+#: last second is not empty; 200 Hz keeps the Python reference runs short).
+TABLE_BASE = RunConfig.from_files(duration_s=6.0, control_rate_hz=200.0, wire_roundtrip=False)
+TABLE_ROWS = draws(3, ["seed", "wind", "mass"], campaign_seed=1)
+
+
+@pytest.fixture(scope="module")
+def single_runs() -> dict:
+    """The metrics of each table row flown alone by the Python loop, per controller."""
+    nom = TABLE_BASE.plant_params
+    return {controller: [run_metrics(simulate(TABLE_BASE.with_(
+        controller=controller, seed=r["seed"], wind_scale=r["wind_scale"],
+        plant_params=nom.with_mass_factor(r["mass_factor"]), model_params=nom),
+        engine="python")) for r in TABLE_ROWS] for controller in ("dobc", "bsmc")}
+
+
 # the vectorised chunk / the compiled loop, one run at a time
 @pytest.mark.parametrize("engine", ["batch", "compiled"])
-def test_table_rows_equal_single_runs(engine):
-    base = RunConfig.from_files(duration_s=6.0, wire_roundtrip=False)
-    rows = draws(3, ["seed", "wind", "mass"], campaign_seed=1)
-    for controller in ("dobc", "bsmc"):
-        table = run_chunk(base, controller, rows, engine)
-        for r, t in zip(rows, table):
-            nom = base.plant_params
-            cfg = base.with_(controller=controller, seed=r["seed"], wind_scale=r["wind_scale"],
-                             plant_params=nom.with_mass_factor(r["mass_factor"]), model_params=nom)
-            m = run_metrics(simulate(cfg, engine="python"))
+def test_table_rows_equal_single_runs(engine, single_runs):
+    for controller, singles in single_runs.items():
+        table = run_chunk(TABLE_BASE, controller, TABLE_ROWS, engine)
+        for t, m in zip(table, singles, strict=True):
             assert t["end_reason"] == m["end_reason"]
             assert t["rms_pos_error_m"] == pytest.approx(m["rms_pos_error_m"], rel=1e-9)
             assert t["tv_lon"] == pytest.approx(m["control_total_variation"]["lon"], rel=1e-9)

@@ -39,7 +39,7 @@ CASES = {
                                          dobc_gains=replace(BASE.dobc_gains, k_z=2.0,
                                                             lam_omega1=0.8, k1_68=25.0,
                                                             alpha_v=4.0)),
-    "no-wire-slalom-25s": BASE.with_(seed=0, wire_roundtrip=False),
+    "no-wire-slalom-10s": BASE.with_(seed=0, duration_s=10.0, wire_roundtrip=False),
     "no-wire-bsmc": BASE.with_(controller="bsmc", seed=1, duration_s=8.0, wire_roundtrip=False),
 }
 

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from heli_control.control.setpoint_planner import (
+    N_CHECK,
     SetpointLimits,
     SetpointPlanner,
     Waypoint,
@@ -30,7 +31,11 @@ LIM = SetpointLimits()
 REST = Hover((1.0, -2.0, -3.0), 0.3)
 
 
-def _dense(traj, t0: float, t1: float, n: int = 4000) -> np.ndarray:
+def _dense(traj, t0: float, t1: float, n: int | None = None) -> np.ndarray:
+    """``traj``'s derivatives at ``n`` instants from t0 to t1; by default four times as many as
+    the planner's own limit check samples (N_CHECK per segment)."""
+    if n is None:
+        n = 4 * N_CHECK * len(traj.segments)
     return np.array([traj.derivatives(t) for t in np.linspace(t0, t1, n)])
 
 
