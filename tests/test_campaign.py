@@ -75,15 +75,48 @@ def test_cli_rejects_bad_input(tmp_path, capsys):
 
 
 def test_dask_local_cluster_gives_the_same_table():
+    """--scheduler local: the chunks go through a Dask LocalCluster, the rows are the pool's."""
+    kw = dict(runs=3, controllers=["dobc", "bsmc"], vary=["seed", "wind", "mass"],
+              duration_s=2.0, progress=False, campaign_seed=4)
+    via_dask = run_campaign(scheduler="local", workers=2, **kw)
+    local = run_campaign(workers=2, **kw)
+    assert len(via_dask) == 6 and via_dask == local
+
+
+def _free_port() -> int:
+    import socket
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_scheduler_without_workers_is_reported_and_given_up(tmp_path, capsys):
+    import time
+
     import distributed
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, host="127.0.0.1",
-                                  dashboard_address=None, processes=True,
-                                  worker_dashboard_address=None) as cluster:
-        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
-        via_dask = run_campaign(2, ["dobc"], ["seed", "mass"], duration_s=2.0,
-                                scheduler=cluster.scheduler_address, progress=False)
-    local = run_campaign(2, ["dobc"], ["seed", "mass"], duration_s=2.0, workers=1, progress=False)
-    assert [r["final_pos_error_m"] for r in via_dask] == [r["final_pos_error_m"] for r in local]
+    with distributed.LocalCluster(n_workers=0, host="127.0.0.1", dashboard_address=None,
+                                  processes=True) as cluster:
+        address = cluster.scheduler_address
+        t0 = time.monotonic()
+        code = main(["--runs", "2", "--duration", "1", "--scheduler", address,
+                     "--worker-timeout", "2", "--out", str(tmp_path), "--no-progress"])
+        waited = time.monotonic() - t0
+    err = capsys.readouterr().err
+    assert code == 1, err
+    assert f"waiting up to 2 s for workers at {address}" in err
+    assert f"error: --scheduler {address}: no worker joined {address} within 2 s" in err
+    assert 2.0 <= waited < 12.0, waited   # gave up after the timeout, not hung
+    assert not (tmp_path / "results.csv").exists()
+
+
+def test_an_unreachable_scheduler_is_one_error_line(tmp_path, capsys):
+    address = f"tcp://127.0.0.1:{_free_port()}"
+    code = main(["--runs", "2", "--duration", "1", "--scheduler", address,
+                 "--worker-timeout", "1", "--out", str(tmp_path), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 1, err
+    assert err.startswith(f"error: --scheduler {address}: cannot connect within 1 s"), err
+    assert len(err.strip().splitlines()) == 1, err
 
 
 def test_api_campaign_equals_the_command_line(tmp_path):

@@ -136,9 +136,62 @@ class _Bar:
         if self.bar is not None:
             self.bar.update(n)
 
+    def write(self, line: str) -> None:
+        """A line of news above the bar (stderr), shown whether or not the bar is."""
+        if self.bar is not None:
+            self.bar.write(line, file=sys.stderr)
+        else:
+            print(line, file=sys.stderr)
+
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
+
+
+#: ``scheduler`` value for a Dask LocalCluster of ``workers`` processes on this machine.
+LOCAL_SCHEDULER = "local"
+#: How long a campaign waits for the first worker of a Dask scheduler before it gives up (s).
+WORKER_TIMEOUT_S = 60.0
+
+
+class SchedulerError(RuntimeError):
+    """A Dask scheduler that cannot run the campaign (unreachable, or no worker joined)."""
+
+
+def _dask_client(scheduler: str, workers: int, worker_timeout_s: float, say):
+    """A connected Dask client with at least one worker (a context manager), or SchedulerError.
+
+    ``scheduler``: an address (``tcp://host:8786``) or :data:`LOCAL_SCHEDULER` (a LocalCluster of
+    ``workers`` single-threaded processes, on 127.0.0.1, without dashboards)."""
+    from contextlib import ExitStack
+
+    from dask.distributed import Client, LocalCluster
+    stack = ExitStack()
+    try:
+        if scheduler == LOCAL_SCHEDULER:
+            cluster = stack.enter_context(LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                dashboard_address=None, worker_dashboard_address=None))
+            client = stack.enter_context(Client(cluster))
+        else:
+            try:
+                client = stack.enter_context(Client(scheduler, timeout=worker_timeout_s))
+            except (OSError, TimeoutError) as exc:
+                raise SchedulerError(f"--scheduler {scheduler}: cannot connect within "
+                                     f"{worker_timeout_s:g} s ({exc})") from None
+        if not client.scheduler_info().get("workers"):
+            say(f"waiting up to {worker_timeout_s:g} s for workers at {client.scheduler.address}")
+            try:
+                client.wait_for_workers(1, timeout=worker_timeout_s)
+            except TimeoutError:
+                raise SchedulerError(f"--scheduler {scheduler}: no worker joined "
+                                     f"{client.scheduler.address} within {worker_timeout_s:g} s"
+                                     f" (start one: dask worker {client.scheduler.address})"
+                                     ) from None
+    except BaseException:
+        stack.close()
+        raise
+    return stack, client
 
 
 def run_campaign(runs: int, controllers: Sequence[str] = CONTROLLERS,
@@ -146,12 +199,14 @@ def run_campaign(runs: int, controllers: Sequence[str] = CONTROLLERS,
                  control_rate_hz: float = 1000.0, workers: int | None = None,
                  scheduler: str | None = None, out: str | Path | None = None,
                  campaign_seed: int = 0, chunks_per_worker: int = 2, progress: bool = True,
-                 base: RunConfig | None = None, engine: str = "auto") -> list[dict]:
+                 base: RunConfig | None = None, engine: str = "auto",
+                 worker_timeout_s: float = WORKER_TIMEOUT_S) -> list[dict]:
     """Run the campaign and return the results table (one dict per run, keys :data:`COLUMNS`).
 
     ``workers``: processes on this machine (default: all cores); ``scheduler``: a Dask
-    distributed scheduler address (``tcp://host:8786``) to run the chunks on instead. With
-    ``out``, writes
+    distributed scheduler address (``tcp://host:8786``) to run the chunks on instead, or
+    ``"local"`` for a Dask LocalCluster of ``workers`` processes here; a scheduler without a
+    worker after ``worker_timeout_s`` raises :class:`SchedulerError`. With ``out``, writes
     results.csv, summary.json and errors.png there. ``engine``: see the module docstring.
     """
     _check_engine(engine)
@@ -168,9 +223,9 @@ def run_campaign(runs: int, controllers: Sequence[str] = CONTROLLERS,
     table: list[dict] = []
     try:
         if scheduler:
-            from dask.distributed import Client
             from dask.distributed import as_completed as dask_completed
-            with Client(scheduler) as client:
+            stack, client = _dask_client(scheduler, workers, worker_timeout_s, bar.write)
+            with stack:
                 futures = [client.submit(run_chunk, base, c, ch, engine, pure=False)
                            for c, ch in jobs]
                 for fut in dask_completed(futures):

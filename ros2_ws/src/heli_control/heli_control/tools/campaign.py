@@ -9,9 +9,12 @@ import time
 
 from heli_control.sim.campaign import (
     ENGINES,
+    LOCAL_SCHEDULER,
     MASS_RANGE,
     MIN_BATCH,
     WIND_RANGE,
+    WORKER_TIMEOUT_S,
+    SchedulerError,
     run_campaign,
     summary,
 )
@@ -39,7 +42,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=None,
                     help="local processes (default: all cores)")
     ap.add_argument("--scheduler", default=None,
-                    help="Dask distributed scheduler address, e.g. tcp://host:8786")
+                    help=f"Dask distributed scheduler address, e.g. tcp://host:8786, or "
+                         f"'{LOCAL_SCHEDULER}': a Dask LocalCluster of --workers processes here")
+    ap.add_argument("--worker-timeout", type=float, default=WORKER_TIMEOUT_S, metavar="S",
+                    help=f"give up when no worker joined the scheduler within S seconds "
+                         f"(default {WORKER_TIMEOUT_S:g})")
     ap.add_argument("--campaign-seed", type=int, default=0,
                     help="seed of the draws of wind and mass")
     ap.add_argument("--engine", choices=ENGINES, default="auto",
@@ -54,11 +61,15 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         table = run_campaign(args.runs, controllers, vary, args.duration, args.rate,
                              args.workers, args.scheduler, args.out, args.campaign_seed,
-                             progress=not args.no_progress, engine=args.engine)
+                             progress=not args.no_progress, engine=args.engine,
+                             worker_timeout_s=args.worker_timeout)
         wall = time.perf_counter() - t0
     except ParameterError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except SchedulerError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     print(f"{len(table)} runs in {wall:.1f} s ({len(table) / wall:.2f} runs/s); "
           f"wrote {args.out}/results.csv, summary.json, errors.png")
     for c, s in summary(table).items():
