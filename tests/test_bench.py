@@ -59,6 +59,7 @@ def test_bench_json_has_every_headline_key(tmp_path, capsys):
     code = bench.main(["--lockstep-duration", "0.5", "--floor-steps", "300",
                        "--floor-warmup", "50", "--realtime-duration", "3", "--duration", "0.5",
                        "--repeats", "1", "--campaign-sizes", "1,2", "--campaign-duration", "0.2",
+                       "--jitter-floor-duration", "1",
                        "--json", str(out), "--workdir", str(tmp_path / "runs")])
     elapsed = time.perf_counter() - t0
     printed = capsys.readouterr().out
@@ -78,6 +79,13 @@ def test_bench_json_has_every_headline_key(tmp_path, capsys):
     assert all(_number(v) and v > 0 for v in fig["campaign_runs_per_s"].values())
     assert set(fig["realtime_jitter_p99_frac"]) == {"plant_loop", "controller_loop"}
     assert all(_number(v) and v >= 0 for v in fig["realtime_jitter_p99_frac"].values())
+    # each loop's floor: the idle loop at the loop's own rate for 1 s, and the ratio to it
+    floors = fig["realtime"]["jitter_floor"]
+    assert {n: (f["nominal_rate_hz"], f["ticks"]) for n, f in floors.items()} == {
+        "plant_loop": (1000.0, 1000), "controller_loop": (200.0, 200)}
+    assert set(fig["realtime_jitter_over_floor"]) == {"plant_loop", "controller_loop"}
+    assert all(_number(v) and v > 0 for v in fig["realtime_jitter_over_floor"].values())
+    assert "floor (the same loop idle" in printed
     for node in ("plant", "observer", "controller", "trajectory", "monitor"):
         # every node of the graph worked while measured
         assert _number(fig["realtime"]["cpu_share_per_node"][node]), node

@@ -92,7 +92,7 @@ def test_corrected_dobc_tracks(dobc_run):
     assert np.all(np.isfinite(r.x)) and np.all(np.isfinite(r.u))
     win = r.t >= 5.0
     err = np.linalg.norm(r.x[win, 0:3] - r.ref[win, 0:3], axis=1)
-    assert _rms(err) < 0.0045          # measured 1.45 mm
+    assert _rms(err) < 0.0045          # measured 0.93 mm
     # The reference it tracks is the slalom: by t = 8 s it has travelled tens of metres.
     assert r.ref[-1, 0] > 25.0
     # It starts at the vehicle (corrected reference) and stays level within Assumption 5.
@@ -105,8 +105,8 @@ def test_dobc_smoother_and_more_accurate_than_bsmc(dobc_run, bsmc_run):
     md, mb = _metrics(dobc_run, True), _metrics(bsmc_run, False)
     for ch in ("col", "lon", "lat", "ped"):
         assert md["control_total_variation"][ch] < mb["control_total_variation"][ch], ch
-    # measured 1.45 mm against 0.254 m: 175 times smaller
-    assert md["rms_pos_error_m"] * 58 < mb["rms_pos_error_m"]
+    # measured 0.93 mm against 0.254 m: 273 times smaller
+    assert md["rms_pos_error_m"] * 90 < mb["rms_pos_error_m"]
     # The BSMC chatters: its collective reverses direction on most samples.
     du = np.diff(bsmc_run.u[:, 0])
     reversals = np.mean(np.sign(du[1:]) * np.sign(du[:-1]) < 0)
@@ -121,7 +121,7 @@ def test_observer_estimates_converge(dobc_run):
     # At t = 0 the estimate is 0 while d is not: the error really shrank.
     assert np.linalg.norm(r.d_true[0, 0:3]) > 0.1
     err_om = np.linalg.norm(r.d_hat[win, 3:6] - r.d_true[win, 3:6], axis=1)
-    assert _rms(err_om) < 0.3          # measured 0.123 rad/s²
+    assert _rms(err_om) < 0.3          # measured 0.122 rad/s²
     # d_true is the Section 5 disturbance at the recorded state (independent recomputation).
     delta = np.random.default_rng(0).uniform(-0.1, 0.1, (6, 12))
     k = len(r.t) // 2

@@ -128,7 +128,7 @@ def test_each_fault_over_dds(tmp_path, fault):
                                         control_rate_hz=200.0))
     assert m["end_reason"] == off.end_reason, (m["end_reason"], off.end_reason, text)
     if fault in DIVERGING:
-        # docs/faults.md at 1 kHz: the DOBC diverged at 15.00 s (stuck), 20.17 s (saturated);
+        # docs/faults.md at 1 kHz: the DOBC diverged at 15.07 s (stuck), 20.17 s (saturated);
         # at 200 Hz at 14.70 s and 20.16 s
         assert m["end_reason"].startswith("diverged: "), m["end_reason"]
         assert m["plant_end"]["state"] in ("done", "lost"), text
@@ -271,8 +271,18 @@ def test_malformed_messages_rejected_counted_and_the_run_goes_on(tmp_path):
 
 def _kill_and_restart(launcher, out: Path, node: str, offset: int) -> float:
     """Once the plant has flown SETTLED_S, SIGKILL ``node`` and start it again at once exactly as
-    the launcher did (DIR/commands.json, log in logs/<node>_restart.log); wait for the run to
-    finish, then stop the restarted node. Returns the plant time of the kill (s)."""
+    the launcher did (DIR/commands.json, its scheduling: SCHED_FIFO where permitted, log in
+    logs/<node>_restart.log); wait for the run to finish, then stop the restarted node. Returns
+    the plant time of the kill (s).
+
+    The scheduling matters: started with normal scheduling on a loaded machine, a restarted
+    controller took 5.6 s to fly again (2.7 s otherwise), and the vehicle was lost on its first
+    commands (computed with an observer that had not yet seen them)."""
+    from heli_control.graph.processes import (
+        DEFAULT_RT_PRIORITY,
+        realtime_priority_allowed,
+        scheduling,
+    )
     pids = wait_until_flying(out)
     time.sleep(max(0.0, SETTLED_S - _plant_time_s(out)))
     killed_at = _plant_time_s(out)
@@ -280,7 +290,9 @@ def _kill_and_restart(launcher, out: Path, node: str, offset: int) -> float:
     cmd = json.loads((out / "commands.json").read_text())[node]
     with open(out / "logs" / f"{node}_restart.log", "w") as log:
         again = subprocess.Popen(cmd, env=isolated_env(offset), stdout=log,
-                                 stderr=subprocess.STDOUT, start_new_session=True)
+                                 stderr=subprocess.STDOUT, start_new_session=True,
+                                 preexec_fn=scheduling(node, "realtime", realtime_priority_allowed(
+                                     DEFAULT_RT_PRIORITY)))
     try:
         finish(launcher, 180)
     finally:

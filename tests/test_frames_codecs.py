@@ -93,6 +93,34 @@ def test_odometry_codec_round_trip_and_frames():
     assert np.array_equal(back, frames.state_through_wire(x))
 
 
+@settings(max_examples=200, deadline=None)
+@given(angles, vec3, vec3, vec3)
+def test_what_a_subscriber_decodes_is_state_through_wire_bit_for_bit(euler, pos, vel, rates):
+    """The offline loops' fused conversion (on scalars) against the node path: the plant's
+    CDR bytes, decoded as the observer and controller decode them."""
+    x = np.array([*pos, *vel, *euler, *rates])
+    _, back = codecs.decode_odometry_cdr(codecs.encode_odometry_cdr(x, 0))
+    np.testing.assert_array_equal(back, frames.state_through_wire(x))
+    _, via_message = codecs.decode_odometry(codecs.encode_odometry(x, 0))
+    np.testing.assert_array_equal(via_message, back)
+
+
+@settings(max_examples=200, deadline=None)
+@given(angles)
+def test_scalar_rotations_are_the_matrix_products(euler):
+    """W R F and the quaternion's matrix, written as index swaps and sign flips, against the
+    matrix products with the permutations W and F."""
+    R = frames.euler_zyx_to_matrix(*euler)
+    np.testing.assert_array_equal(R, rotation_matrix(np.array(euler)))
+    q = frames.quaternion_of_matrix_scalars(*(frames.W @ R @ frames.F).ravel())
+    _, q_wire, _, _ = frames.state_to_wire(np.array([0, 0, 0, 0, 0, 0, *euler, 0, 0, 0]))
+    np.testing.assert_allclose(q_wire, q, rtol=0, atol=1e-15)
+    Q = frames.quaternion_to_matrix(q_wire)
+    _, R_back = frames.enu_quaternion_to_attitude_ned(q_wire)
+    np.testing.assert_allclose(R_back, frames.W @ Q @ frames.F, rtol=0, atol=0)
+    np.testing.assert_allclose(R_back, R, rtol=0, atol=1e-14)
+
+
 def test_odometry_rejects_nan_and_wrong_frame():
     msg = codecs.encode_odometry(np.zeros(12), 0)
     msg.pose.pose.position.x = float("nan")

@@ -66,7 +66,7 @@ def test_the_dobc_beats_the_bsmc_on_every_flyable_seed(seeds):
     """Tracking (millimetres against tenths of a metre) and the total variation of every input."""
     for s in FLYABLE:
         d, b = seeds["dobc", s], seeds["bsmc", s]
-        assert d["rms_pos_error_m"] < 0.015, (s, d["rms_pos_error_m"])   # measured <= 10.4 mm
+        assert d["rms_pos_error_m"] < 0.015, (s, d["rms_pos_error_m"])   # measured <= 10.2 mm
         assert b["rms_pos_error_m"] > 0.1, (s, b["rms_pos_error_m"])     # measured >= 0.13 m
         for ch in CHANNELS:
             assert d["control_total_variation"][ch] < b["control_total_variation"][ch], (s, ch)

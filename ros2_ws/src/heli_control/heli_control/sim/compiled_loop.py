@@ -49,8 +49,8 @@ from heli_control.sim.config import RunConfig
 from heli_control.sim.run_result import RunResult, end_condition, fault_counts, python_loop_only
 from heli_msgs_py.wire import frames
 from heli_msgs_py.wire.frames import (  # the loop calls them (compiled copies)
-    reference_through_wire,
-    state_through_wire,
+    reference_through_wire_into,
+    state_through_wire_into,
 )
 from heli_sim.numerics import column_compiler
 from heli_sim.physics.disturbance import WIND_AMPLITUDE, WIND_OMEGA_RAD_S
@@ -129,13 +129,17 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
     flags = np.zeros(max(n_flags, 1))
     virt = np.zeros(4)
     x_path = np.zeros(12)
+    x_wire = np.zeros(12)
+    ref_wire = np.zeros(12)
     for k in range(k0, k_stop):
         if not (resume and k == k0):
             t = (k * period_ns) * 1e-9
             ref = ref_tab[k]
             out_d[k] = disturbance(t, x, delta, us, ws, amp, omega)
             if wire:    # what the nodes decode from Odometry and MultiDOFJointTrajectory
-                x_in, ref_in = state_through_wire(x), reference_through_wire(ref)
+                state_through_wire_into(x, x_wire)
+                reference_through_wire_into(ref, ref_wire)
+                x_in, ref_in = x_wire, ref_wire
             else:
                 x_in, ref_in = x, ref
             if has_observer:
@@ -204,21 +208,18 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
 
 LOOP_FUNCTIONS = (disturbance, plant_f, rk4_held, run_steps)
 #: The ROS wire conversions the loop calls, heli_msgs_py.wire.frames' own functions (copied
-#: into the module).
-FRAME_FUNCTIONS = ("ned_to_enu", "frd_to_flu", "euler_zyx_to_matrix", "matrix_to_euler_zyx",
-                   "matrix_to_quaternion", "quaternion_to_matrix",
-                   "enu_quaternion_to_attitude_ned", "state_to_wire", "wire_to_state",
-                   "state_through_wire", "yaw_ned_to_enu", "yaw_quaternion", "quaternion_yaw",
-                   "reference_to_wire", "wire_to_reference", "reference_through_wire")
-FRAME_ALIASES = {"enu_to_ned": "ned_to_enu", "flu_to_frd": "frd_to_flu",
-                 "yaw_enu_to_ned": "yaw_ned_to_enu"}
+#: into the module): on scalars, so a step allocates no array for them.
+FRAME_FUNCTIONS = ("rotation_of_euler_zyx_scalars", "euler_zyx_of_matrix_scalars",
+                   "quaternion_of_matrix_scalars", "rotation_of_quaternion_scalars",
+                   "quaternion_yaw_scalars", "yaw_ned_to_enu", "state_to_wire_scalars",
+                   "wire_to_state_into", "state_through_wire_into", "reference_through_wire_into")
+FRAME_ALIASES = {"yaw_enu_to_ned": "yaw_ned_to_enu"}
 
 
 def _frames_source() -> list[str]:
-    consts = (f"W = np.array({frames.W.tolist()!r})\nF = np.array({frames.F.tolist()!r})\n")
     for alias, name in FRAME_ALIASES.items():
         assert getattr(frames, alias) is getattr(frames, name)
-    return [consts, *(inspect.getsource(getattr(frames, f)) for f in FRAME_FUNCTIONS),
+    return [*(inspect.getsource(getattr(frames, f)) for f in FRAME_FUNCTIONS),
             "".join(f"{a} = {n}\n" for a, n in FRAME_ALIASES.items())]
 
 

@@ -12,7 +12,9 @@
   1 kHz and 200 Hz control (DOBC, slalom, disturbance on);
 * realtime: the graph at its default rates (200 Hz control, 1 kHz plant); CPU use
   per node (share of one core) and the loop period-error percentiles the plant
-  and the controller report;
+  and the controller report, each next to its *floor*: the same periodic loop
+  (heli_control.tools.jitter_floor) at the same rate, with the same scheduling,
+  no ROS and no work, measured right after the graph;
 * Monte Carlo throughput (runs per second) of
   :func:`heli_control.sim.campaign.run_campaign` at N = 1, 100, 1000 runs (DOBC
   slalom, seed/wind/mass varied, all cores).
@@ -90,9 +92,14 @@ def machine() -> dict:
 
 #: The targets the bench reports against.
 FLOOR_RATIO_TARGET = 1.5        # lockstep step cost within 1.5x of the bare round-trip floor
-OFFLINE_RTF_TARGET = 50.0       # one offline run at 1 kHz at least 50x faster than real time
-JITTER_P99_TARGET = 0.20        # realtime p99 period error under 20 % of the period
+OFFLINE_RTF_TARGET = 300.0      # one offline run at 1 kHz at least 300x faster than real time
+JITTER_P99_TARGET = 0.10        # realtime p99 period error under 10 % of the period, or
+JITTER_OVER_FLOOR_TARGET = 1.5  # within 1.5x of the floor's where the floor is above 10 %
+#: Which node's scheduling each realtime loop's floor gets (graph.processes.scheduling).
+LOOP_EXECUTABLES = {"plant_loop": "plant", "controller_loop": "controller"}
+FLOOR_DURATION_S = 5.0
 RATE_TOLERANCE = 0.02           # "holds its rates": achieved within 2 % of nominal
+CAMPAIGN_RUNS_PER_S_TARGET = 33.0  # 10 000 runs of the 25 s slalom in 5 minutes
 
 
 def ros_env(offset: int) -> dict:
@@ -274,6 +281,39 @@ def realtime_figures(duration_s: float, workdir: Path) -> dict:
             "stale_ticks": (m.get("plant_end") or {}).get("stale_ticks")}
 
 
+def jitter_floor_figures(loops: dict, duration_s: float = FLOOR_DURATION_S) -> dict:
+    """Per realtime loop, the period statistics of an idle PeriodicLoop at its nominal rate,
+    in a process scheduled as the loop's node is (SCHED_FIFO where permitted)."""
+    from heli_control.graph.processes import (
+        DEFAULT_RT_PRIORITY,
+        realtime_priority_allowed,
+        scheduling,
+    )
+    prio = realtime_priority_allowed(DEFAULT_RT_PRIORITY)
+    out = {}
+    for name, st in loops.items():
+        if not st or "nominal_rate_hz" not in st:
+            continue
+        cmd = [sys.executable, "-m", "heli_control.tools.jitter_floor",
+               "--rate-hz", f"{st['nominal_rate_hz']:g}", "--duration", f"{duration_s:g}"]
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=duration_s * 3 + 30,
+                           preexec_fn=scheduling(LOOP_EXECUTABLES[name], "realtime", prio))
+        if r.returncode != 0:
+            raise RuntimeError(f"jitter floor at {st['nominal_rate_hz']:g} Hz: {r.stderr.strip()}")
+        out[name] = {**json.loads(r.stdout), "sched_fifo_priority": prio}
+    return out
+
+
+def jitter_target_met(st: dict, floor: dict | None) -> bool:
+    """Rate held and p99 < JITTER_P99_TARGET of the period, or within JITTER_OVER_FLOOR_TARGET
+    of the floor where the floor's own p99 is above that."""
+    held = abs(st["achieved_rate_hz"] / st["nominal_rate_hz"] - 1.0) <= RATE_TOLERANCE
+    if st["jitter_p99_frac"] < JITTER_P99_TARGET:
+        return held
+    return (held and floor is not None and floor["jitter_p99_frac"] >= JITTER_P99_TARGET
+            and st["jitter_p99_s"] <= JITTER_OVER_FLOOR_TARGET * floor["jitter_p99_s"])
+
+
 def print_lockstep(ls: dict | None, fl: dict | None) -> None:
     if ls:
         print(f"lockstep node graph, DOBC slalom {ls['sim_s']:g} s "
@@ -306,20 +346,27 @@ def print_realtime(rt: dict) -> None:
           + ", ".join(f"{n} {100 * v:.0f} %"
                       for n, v in sorted(rt["cpu_share_per_node"].items(),
                                          key=lambda kv: -kv[1])))
+    floors = rt.get("jitter_floor") or {}
     for name, st in rt["loops"].items():
         if not st or "jitter_p99_s" not in st:
             print(f"  {name}: no statistics reported")
             continue
         period = 1.0 / st["nominal_rate_hz"]
-        held = abs(st["achieved_rate_hz"] / st["nominal_rate_hz"] - 1.0) <= RATE_TOLERANCE
-        ok = held and st["jitter_p99_frac"] < JITTER_P99_TARGET
+        floor = floors.get(name)
         print(f"  {name}: timer ticks at {st['achieved_rate_hz']:.1f} of "
               f"{st['nominal_rate_hz']:g} Hz, period error "
               f"p50 {1e6 * st['jitter_p50_s']:.0f} us, p99 {1e6 * st['jitter_p99_s']:.0f} us "
               f"({100 * st['jitter_p99_s'] / period:.1f} % of the period), "
-              f"max {1e6 * st['jitter_max_s']:.0f} us "
-              f"(target: rate held, p99 < {100 * JITTER_P99_TARGET:g} %: "
-              f"{'met' if ok else 'NOT met'})")
+              f"max {1e6 * st['jitter_max_s']:.0f} us")
+        if floor:
+            print(f"    floor (the same loop idle, same scheduling): p50 "
+                  f"{1e6 * floor['jitter_p50_s']:.0f} us, p99 {1e6 * floor['jitter_p99_s']:.0f} us"
+                  f" ({100 * floor['jitter_p99_frac']:.1f} %), max "
+                  f"{1e6 * floor['jitter_max_s']:.0f} us; loop / floor at p99 "
+                  f"{st['jitter_p99_s'] / floor['jitter_p99_s']:.2f}x")
+        print(f"    target: rate held, p99 < {100 * JITTER_P99_TARGET:g} % of the period or "
+              f"within {JITTER_OVER_FLOOR_TARGET:g}x of a floor above that: "
+              f"{'met' if jitter_target_met(st, floor) else 'NOT met'}")
     lat = rt.get("odometry_to_command_latency_s") or {}
     if lat.get("count"):
         print(f"  odometry -> command latency: p50 {1e3 * lat['p50_s']:.2f} ms, "
@@ -352,6 +399,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="untimed round trips before them")
     ap.add_argument("--realtime-duration", type=float, default=10.0,
                     help="seconds of the realtime graph run (0 to skip)")
+    ap.add_argument("--jitter-floor-duration", type=float, default=FLOOR_DURATION_S,
+                    help="seconds of each realtime loop's floor (the idle loop)")
     ap.add_argument("--skip-offline", action="store_true",
                     help="do not measure the offline simulator")
     ap.add_argument("--workdir", metavar="DIR",
@@ -362,7 +411,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    for name in ("duration", "campaign_duration", "lockstep_duration", "realtime_duration"):
+    for name in ("duration", "campaign_duration", "lockstep_duration", "realtime_duration",
+                 "jitter_floor_duration"):
         if getattr(args, name) < 0:
             print(f"error: --{name.replace('_', '-')} must be >= 0", file=sys.stderr)
             return 2
@@ -446,6 +496,7 @@ def measure(args, workdir: Path, figures: dict) -> int:
     if args.realtime_duration > 0:
         try:
             rt = figures["realtime"] = realtime_figures(args.realtime_duration, workdir)
+            rt["jitter_floor"] = jitter_floor_figures(rt["loops"], args.jitter_floor_duration)
             print_realtime(rt)
         except RuntimeError as exc:
             print(f"realtime: {exc}", file=sys.stderr)
@@ -454,6 +505,12 @@ def measure(args, workdir: Path, figures: dict) -> int:
         {n: st["jitter_p99_frac"] for n, st in rt["loops"].items()
          if st and "jitter_p99_frac" in st}
         if rt else None)
+    figures["realtime_jitter_floor_p99_frac"] = (
+        {n: f["jitter_p99_frac"] for n, f in rt["jitter_floor"].items()} if rt else None)
+    figures["realtime_jitter_over_floor"] = (
+        {n: rt["loops"][n]["jitter_p99_s"] / f["jitter_p99_s"]
+         for n, f in rt["jitter_floor"].items()
+         if rt["loops"].get(n) and f["jitter_p99_s"] > 0} if rt else None)
     sizes = [int(v) for v in args.campaign_sizes.split(",") if v]
     if sizes:
         print(f"Monte Carlo campaign, DOBC slalom {args.campaign_duration:g} s at 1 kHz, "

@@ -275,15 +275,21 @@ def performance_block(bench: dict) -> str:
                 f"≥ {targets.OFFLINE_RTF_TARGET:g}x real time" if first else "",
                 f["rtf"] >= targets.OFFLINE_RTF_TARGET if first else None)
     rt = bench.get("realtime") or {}
+    floors = rt.get("jitter_floor") or {}
     for name, st in (rt.get("loops") or {}).items():
         if not st or "jitter_p99_frac" not in st:
             continue
-        held = abs(st["achieved_rate_hz"] / st["nominal_rate_hz"] - 1.0) <= targets.RATE_TOLERANCE
+        floor = floors.get(name)
         row(f"realtime {name.replace('_', ' ')}",
             f"{st['achieved_rate_hz']:.1f} of {st['nominal_rate_hz']:g} Hz, "
-            f"period error p99 {100 * st['jitter_p99_frac']:.0f} % of the period",
-            f"rate held, p99 < {100 * targets.JITTER_P99_TARGET:g} %",
-            held and st["jitter_p99_frac"] < targets.JITTER_P99_TARGET)
+            f"period error p99 {100 * st['jitter_p99_frac']:.0f} % of the period"
+            + (f", {st['jitter_p99_s'] / floor['jitter_p99_s']:.1f}x its floor" if floor else ""),
+            f"rate held, p99 < {100 * targets.JITTER_P99_TARGET:g} % "
+            f"(or ≤ {targets.JITTER_OVER_FLOOR_TARGET:g}x a floor above it)",
+            targets.jitter_target_met(st, floor))
+        if floor:
+            row(f"its floor: the same loop idle at {st['nominal_rate_hz']:g} Hz, no ROS",
+                f"period error p99 {100 * floor['jitter_p99_frac']:.1f} % of the period")
     lat = rt.get("odometry_to_command_latency_s") or {}
     if lat.get("count"):
         row("realtime odometry → command latency",
@@ -291,7 +297,9 @@ def performance_block(bench: dict) -> str:
     for n, f in (bench.get("campaign") or {}).items():
         row(f"Monte Carlo campaign of the slalom, N = {n} runs",
             f"{f['wall_s']:.1f} s wall, {f['runs_per_s']:.1f} runs/s",
-            "< 5 min" if n == "1000" else "", f["wall_s"] < 300 if n == "1000" else None)
+            *((f"≥ {targets.CAMPAIGN_RUNS_PER_S_TARGET:g} runs/s",
+               f["runs_per_s"] >= targets.CAMPAIGN_RUNS_PER_S_TARGET)
+              if n == "10000" else ("", None)))
     mach = bench["machine"]
     load = " ".join(f"{v:.1f}" for v in mach["load_average"])
     end = " ".join(f"{v:.1f}" for v in mach.get("load_average_end", []))

@@ -1,0 +1,65 @@
+"""``python -m heli_control.tools.jitter_floor --rate-hz 1000 --duration 5``: the realtime loops'
+timing floor.
+
+The realtime plant's clock is a :class:`heli_msgs_py.runtime.periodic_loop.PeriodicLoop` (absolute
+deadlines, 1 µs timer slack, a short GIL switch interval); the controller computes on each
+odometry the plant publishes from it. This runs the same loop with nothing to do (no ROS, no
+callback work) for ``--duration`` seconds and prints its period statistics
+(:func:`heli_msgs_py.runtime.jitter.period_stats`) as one JSON line: what this machine's
+scheduler and timers give a loop before the stack adds anything. The bench starts it with the
+scheduling the launcher gives the plant (SCHED_FIFO where permitted), in the same run as the
+realtime graph, and reports each loop's p99 period error as a ratio to it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import threading
+
+from heli_msgs_py.runtime.jitter import period_stats
+from heli_msgs_py.runtime.periodic_loop import PeriodicLoop
+
+
+def measure(rate_hz: float, duration_s: float) -> dict:
+    """Period statistics of an idle PeriodicLoop at ``rate_hz`` over ``duration_s``."""
+    period_s = 1.0 / rate_hz
+    n_ticks = max(3, int(round(duration_s * rate_hz)))
+    done = threading.Event()
+    loop: PeriodicLoop
+
+    def tick(_now: float) -> bool:
+        if len(loop.ticks) >= n_ticks:
+            done.set()
+            return False
+        return True
+
+    loop = PeriodicLoop(period_s, tick, "jitter-floor").start()
+    if not done.wait(duration_s * 3 + 5.0):
+        loop.stop()
+        raise RuntimeError(f"the loop made {len(loop.ticks)} of {n_ticks} ticks in "
+                           f"{duration_s * 3 + 5.0:g} s")
+    loop.stop()
+    return period_stats(loop.ticks, period_s)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m heli_control.tools.jitter_floor",
+                                 description=__doc__.split("\n\n")[1])
+    ap.add_argument("--rate-hz", type=float, required=True, help="loop rate (Hz), > 0")
+    ap.add_argument("--duration", type=float, default=5.0, help="seconds of ticks (> 0)")
+    args = ap.parse_args(argv)
+    if not args.rate_hz > 0 or not args.duration > 0:
+        ap.error("--rate-hz and --duration must be > 0")
+    try:
+        stats = measure(args.rate_hz, args.duration)
+    except RuntimeError as exc:
+        print(f"jitter_floor: error: {exc}", file=sys.stderr)
+        return 1
+    print(json.dumps(stats))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,49 @@
+"""The realtime loops' timing floor (heli_control.tools.jitter_floor) and the bench's jitter
+target, without ROS."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from heli_control.tools import bench
+from heli_control.tools.jitter_floor import measure
+
+
+def test_the_floor_is_the_idle_loop_at_its_rate():
+    st = measure(200.0, 0.5)
+    assert st["ticks"] == 100 and st["nominal_rate_hz"] == 200.0
+    # absolute deadlines: 99 periods of 5 ms from the first tick to the last, give or take
+    # what a late last tick adds (it cannot come early)
+    assert 99 * 0.005 <= (st["ticks"] - 1) / st["achieved_rate_hz"] < 99 * 0.005 + 0.05
+    assert 0 <= st["jitter_p50_s"] <= st["jitter_p99_s"] <= st["jitter_max_s"]
+
+
+def test_the_command_prints_one_json_line_or_one_error():
+    ok = subprocess.run([sys.executable, "-m", "heli_control.tools.jitter_floor", "--rate-hz",
+                         "1000", "--duration", "0.2"], capture_output=True, text=True, timeout=60)
+    assert ok.returncode == 0, ok.stderr
+    assert json.loads(ok.stdout)["ticks"] == 200
+    bad = subprocess.run([sys.executable, "-m", "heli_control.tools.jitter_floor", "--rate-hz",
+                          "0"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "--rate-hz and --duration must be > 0" in bad.stderr
+
+
+def _loop(rate_hz: float, p99_frac: float, achieved_frac: float = 1.0) -> dict:
+    return {"nominal_rate_hz": rate_hz, "achieved_rate_hz": rate_hz * achieved_frac,
+            "jitter_p99_frac": p99_frac, "jitter_p99_s": p99_frac / rate_hz}
+
+
+@pytest.mark.parametrize("loop, floor, met", [
+    (_loop(1000, 0.05), None, True),                       # under 10 %: met, floor or not
+    (_loop(1000, 0.05, achieved_frac=0.9), None, False),   # the rate not held
+    (_loop(1000, 0.15), None, False),                      # over 10 %, no floor to excuse it
+    (_loop(1000, 0.15), _loop(1000, 0.05), False),         # the floor is under 10 %: no excuse
+    (_loop(1000, 0.15), _loop(1000, 0.12), True),          # 1.25x a floor above 10 %
+    (_loop(1000, 0.20), _loop(1000, 0.12), False),         # 1.67x: too far above the floor
+])
+def test_the_jitter_target(loop, floor, met):
+    assert bench.jitter_target_met(loop, floor) is met
