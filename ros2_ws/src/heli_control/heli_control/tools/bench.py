@@ -486,8 +486,8 @@ def measure(args, workdir: Path, figures: dict) -> int:
         print(f"  compiled / python at 1 kHz: {p['wall_s'] / c['wall_s']:.0f}x faster, "
               f"the same numbers (tests/test_compiled_loop.py); first run in this process "
               f"(with loading or compiling the module): "
-              f"{off['compiled_first_call_s']:.2f} s; target >= 50x real time: "
-              f"{'met' if c['rtf'] >= OFFLINE_RTF_TARGET else 'NOT met'}")
+              f"{off['compiled_first_call_s']:.2f} s; target >= {OFFLINE_RTF_TARGET:g}x real "
+              f"time: {'met' if c['rtf'] >= OFFLINE_RTF_TARGET else 'NOT met'}")
         figures["offline"] = off
         figures["offline_rtf_1khz"] = c["rtf"]     # simulate()'s default engine
         figures["offline_rtf_1khz_python"] = p["rtf"]
