@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import socket
 
 from heli_control.graph.processes import keep_dds_local
 
@@ -19,3 +20,10 @@ def isolated_env(offset: int) -> dict:
     keep_dds_local(env)
     env["ROS_DOMAIN_ID"] = str(domain(offset))
     return env
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on now (for a server the test starts)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]

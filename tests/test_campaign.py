@@ -83,13 +83,6 @@ def test_dask_local_cluster_gives_the_same_table():
     assert len(via_dask) == 6 and via_dask == local
 
 
-def _free_port() -> int:
-    import socket
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def test_a_scheduler_without_workers_is_reported_and_given_up(tmp_path, capsys):
     import time
 
@@ -110,7 +103,8 @@ def test_a_scheduler_without_workers_is_reported_and_given_up(tmp_path, capsys):
 
 
 def test_an_unreachable_scheduler_is_one_error_line(tmp_path, capsys):
-    address = f"tcp://127.0.0.1:{_free_port()}"
+    from ros_env import free_port
+    address = f"tcp://127.0.0.1:{free_port()}"
     code = main(["--runs", "2", "--duration", "1", "--scheduler", address,
                  "--worker-timeout", "1", "--out", str(tmp_path), "--no-progress"])
     err = capsys.readouterr().err

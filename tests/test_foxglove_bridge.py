@@ -32,7 +32,6 @@ import os
 from pathlib import Path
 import re
 import signal
-import socket
 import struct
 import subprocess
 import sys
@@ -110,12 +109,6 @@ def client_main(argv: list[str]) -> int:
 
 
 # --- helpers ------------------------------------------------------------------------------------
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
 
 class _Output:
     """A process's merged stdout/stderr, read line by line in a thread."""
@@ -230,11 +223,11 @@ def test_lockstep_run_is_live_on_foxglove(tmp_path):
     from nav_msgs.msg import Odometry
     import numpy as np
     from rclpy.serialization import deserialize_message
-    from ros_env import isolated_env
+    from ros_env import free_port, isolated_env
     from test_dds_exposure import exposed
     from test_external_setpoints import LAYOUT, _layout_paths
     env = isolated_env(85)
-    out, result, port = tmp_path / "run", tmp_path / "seen.json", _free_port()
+    out, result, port = tmp_path / "run", tmp_path / "seen.json", free_port()
     url = f"ws://127.0.0.1:{port}"
     t0 = time.time_ns()
     run = _Output(_popen([REPO / "scripts" / "run_sil.sh", "--mode", "lockstep", "--duration",
@@ -302,9 +295,9 @@ def test_lockstep_run_is_live_on_foxglove(tmp_path):
 
 @pytest.mark.ros
 def test_realtime_run_is_live_on_foxglove(tmp_path):
-    from ros_env import isolated_env
+    from ros_env import free_port, isolated_env
     env = isolated_env(86)
-    out, result, port = tmp_path / "run", tmp_path / "seen.json", _free_port()
+    out, result, port = tmp_path / "run", tmp_path / "seen.json", free_port()
     url = f"ws://127.0.0.1:{port}"
     run = _Output(_popen([REPO / "scripts" / "run_sil.sh", "--mode", "realtime", "--duration",
                           "4", "--foxglove", port, "--no-record", "--no-visualization",
@@ -353,12 +346,12 @@ while rclpy.ok():
 @pytest.mark.ros
 def test_bridge_by_hand_forwards_the_published_bytes(tmp_path):
     from rclpy.serialization import deserialize_message, serialize_message
-    from ros_env import isolated_env
+    from ros_env import free_port, isolated_env
     from std_msgs.msg import String
 
     from heli_control.graph.processes import node_command
     env = isolated_env(87)
-    port, result = _free_port(), tmp_path / "seen.json"
+    port, result = free_port(), tmp_path / "seen.json"
     text = json.dumps({"state": "flying", "t": 1.25})
     bridge_cmd = [*node_command("heli_control", "foxglove_bridge"), "--ros-args",
                   "-p", f"port:={port}", "-p", "topics:=stack"]

@@ -26,6 +26,7 @@ RMS distributions, DOBC vs BSMC run by run, control total variation).
 from __future__ import annotations
 
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import ExitStack, contextmanager
 import csv
 import json
 import math
@@ -158,16 +159,14 @@ class SchedulerError(RuntimeError):
     """A Dask scheduler that cannot run the campaign (unreachable, or no worker joined)."""
 
 
+@contextmanager
 def _dask_client(scheduler: str, workers: int, worker_timeout_s: float, say):
-    """A connected Dask client with at least one worker (a context manager), or SchedulerError.
+    """A connected Dask client with at least one worker, or SchedulerError.
 
     ``scheduler``: an address (``tcp://host:8786``) or :data:`LOCAL_SCHEDULER` (a LocalCluster of
     ``workers`` single-threaded processes, on 127.0.0.1, without dashboards)."""
-    from contextlib import ExitStack
-
     from dask.distributed import Client, LocalCluster
-    stack = ExitStack()
-    try:
+    with ExitStack() as stack:
         if scheduler == LOCAL_SCHEDULER:
             cluster = stack.enter_context(LocalCluster(
                 n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
@@ -188,10 +187,7 @@ def _dask_client(scheduler: str, workers: int, worker_timeout_s: float, say):
                                      f"{client.scheduler.address} within {worker_timeout_s:g} s"
                                      f" (start one: dask worker {client.scheduler.address})"
                                      ) from None
-    except BaseException:
-        stack.close()
-        raise
-    return stack, client
+        yield client
 
 
 def run_campaign(runs: int, controllers: Sequence[str] = CONTROLLERS,
@@ -224,8 +220,7 @@ def run_campaign(runs: int, controllers: Sequence[str] = CONTROLLERS,
     try:
         if scheduler:
             from dask.distributed import as_completed as dask_completed
-            stack, client = _dask_client(scheduler, workers, worker_timeout_s, bar.write)
-            with stack:
+            with _dask_client(scheduler, workers, worker_timeout_s, bar.write) as client:
                 futures = [client.submit(run_chunk, base, c, ch, engine, pure=False)
                            for c, ch in jobs]
                 for fut in dask_completed(futures):
