@@ -250,30 +250,41 @@ class BlendedTrajectory(Trajectory):
         return value
 
     def _axis_array(self, pieces, t: np.ndarray) -> list[np.ndarray]:
-        """:meth:`_axis` for many times: each entry takes the branch the float code takes."""
-        value = [np.broadcast_to(v, t.shape) for v in pieces[0][1](t)]
-        stopped = np.zeros(t.shape, dtype=bool)
+        """:meth:`_axis` for many times: each entry takes the branch the float code takes, and
+        a blend is computed only at the times inside it (the same arithmetic per entry)."""
+        value = [np.array(np.broadcast_to(v, t.shape), dtype=float) for v in pieces[0][1](t)]
+        live = np.ones(t.shape, dtype=bool)     # not yet stopped by the float code's break
         for entry in pieces[1:]:
             t_switch, piece = entry[0], entry[1]
             width = entry[2] if len(entry) > 2 else self.width_s
             s = (t - t_switch) / width + 0.5
-            stopped = stopped | (s <= 0.0)                       # the float code's break
-            new = piece(t)
-            blended = _blend(value, new, _scaled_smootherstep(s, width))
-            value = [np.where(stopped, v, np.where(s >= 1.0, nv, b))
-                     for v, nv, b in zip(value, new, blended)]
+            live &= s > 0.0
+            if not live.any():
+                break
+            new = [np.broadcast_to(v, t.shape) for v in piece(t)]
+            done, mid = live & (s >= 1.0), live & (s < 1.0)
+            for v, nv in zip(value, new):
+                v[done] = nv[done]
+            if mid.any():
+                blended = _blend([v[mid] for v in value], [nv[mid] for nv in new],
+                                 _scaled_smootherstep(s[mid], width))
+                for v, b in zip(value, blended):
+                    v[mid] = b
         return value
 
     def derivatives(self, t: float) -> np.ndarray:
         cols = [self._axis(p, t) for p in self.axes]
         if self.start is not None:
-            if isinstance(t, np.ndarray):
-                sig = _scaled_smootherstep(t / self.start_blend_s, self.start_blend_s)
-                blended = [_blend([float(self.start[i])] + [0.0] * MAX_ORDER, cols[i], sig)
-                           for i in range(4)]
+            if isinstance(t, np.ndarray):   # the blend computed at the early times only
                 early = t < self.start_blend_s
-                cols = [[np.where(early, b, c) for b, c in zip(blended[i], cols[i])]
-                        for i in range(4)]
+                sig = _scaled_smootherstep(t[early] / self.start_blend_s, self.start_blend_s)
+                cols = [[np.array(np.broadcast_to(v, t.shape), dtype=float) for v in c]
+                        for c in cols]
+                for i in range(4):
+                    blended = _blend([float(self.start[i])] + [0.0] * MAX_ORDER,
+                                     [v[early] for v in cols[i]], sig)
+                    for v, b in zip(cols[i], blended):
+                        v[early] = b
             elif t < self.start_blend_s:
                 sig = _scaled_smootherstep(t / self.start_blend_s, self.start_blend_s)
                 cols = [_blend([float(self.start[i])] + [0.0] * MAX_ORDER, cols[i], sig)

@@ -81,35 +81,48 @@ controller_first, controller_next = _traced("controller_first"), _traced("contro
 plant_rhs = _traced("plant_rhs")
 
 
-def disturbance(t, x, delta, us, ws, amp, omega):
-    """d(t, x) = us·Δx + ws·d_wind(t), CompoundedDisturbance.__call__'s expression; ``amp`` is
-    None when off."""
+def disturbance_into(t, x, delta, us, ws, amp, omega, dx, out):
+    """out = d(t, x) = us·Δx + ws·d_wind(t), CompoundedDisturbance.__call__'s expression,
+    element by element; ``dx``: room for Δx; ``amp`` is None when off."""
     if amp is None:
-        return np.zeros(6)
-    return us * np.dot(delta, x) + ws * (amp * math.sin(omega * t))
+        out[:] = 0.0
+        return
+    np.dot(delta, x, dx)    # the BLAS gemv of numpy's ``delta @ x``, into dx
+    s = math.sin(omega * t)
+    for i in range(6):
+        out[i] = us * dx[i] + ws * (amp[i] * s)
 
 
-def plant_f(t, x, u, p, delta, us, ws, amp, omega):
-    """ẋ of (12)-(15) with d(t, x) inside, as HelicopterPlant.rhs; ``p``: the plant's
-    coefficients."""
-    d = disturbance(t, x, delta, us, ws, amp, omega)
-    out = np.empty(12)
-    plant_rhs(p, x, u, d, out)
-    return out
+def plant_f_into(t, x, u, p, delta, us, ws, amp, omega, work, out):
+    """out = ẋ of (12)-(15) with d(t, x) inside, as HelicopterPlant.rhs; ``p``: the plant's
+    coefficients; ``work`` rows 5 and 6: room for Δx and d."""
+    disturbance_into(t, x, delta, us, ws, amp, omega, work[5, :6], work[6, :6])
+    plant_rhs(p, x, u, work[6, :6], out)
 
 
-def rk4_held(t0, x, u, period_s, substeps, p, delta, us, ws, amp, omega):
-    """integrator.integrate_held of integrator.rk4_step on plant_f: (x, t)."""
+def rk4_held(t0, x, u, period_s, substeps, p, delta, us, ws, amp, omega, work):
+    """integrator.integrate_held of integrator.rk4_step on the plant, in place: x becomes
+    the state at the end, the end time is returned. Each element is computed as numpy
+    computes rk4_step's array expressions (the same operations in the same order), without
+    allocating: ``work`` (7, 12) holds k1..k4, the stage state and plant_f_into's room."""
     dt = period_s / substeps
     t = t0
+    k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
     for i in range(substeps):
-        k1 = plant_f(t, x, u, p, delta, us, ws, amp, omega)
-        k2 = plant_f(t + 0.5 * dt, x + (0.5 * dt) * k1, u, p, delta, us, ws, amp, omega)
-        k3 = plant_f(t + 0.5 * dt, x + (0.5 * dt) * k2, u, p, delta, us, ws, amp, omega)
-        k4 = plant_f(t + dt, x + dt * k3, u, p, delta, us, ws, amp, omega)
-        x = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        plant_f_into(t, x, u, p, delta, us, ws, amp, omega, work, k1)
+        for j in range(12):
+            xs[j] = x[j] + (0.5 * dt) * k1[j]
+        plant_f_into(t + 0.5 * dt, xs, u, p, delta, us, ws, amp, omega, work, k2)
+        for j in range(12):
+            xs[j] = x[j] + (0.5 * dt) * k2[j]
+        plant_f_into(t + 0.5 * dt, xs, u, p, delta, us, ws, amp, omega, work, k3)
+        for j in range(12):
+            xs[j] = x[j] + dt * k3[j]
+        plant_f_into(t + dt, xs, u, p, delta, us, ws, amp, omega, work, k4)
+        for j in range(12):
+            x[j] = x[j] + (dt / 6.0) * (((k1[j] + 2.0 * k2[j]) + 2.0 * k3[j]) + k4[j])
         t = t0 + (i + 1) * dt
-    return x, t
+    return t
 
 
 def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_prev, o_state,
@@ -131,11 +144,12 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
     x_path = np.zeros(12)
     x_wire = np.zeros(12)
     ref_wire = np.zeros(12)
+    work = np.zeros((7, 12))    # rk4_held's and disturbance_into's room
     for k in range(k0, k_stop):
         if not (resume and k == k0):
             t = (k * period_ns) * 1e-9
             ref = ref_tab[k]
-            out_d[k] = disturbance(t, x, delta, us, ws, amp, omega)
+            disturbance_into(t, x, delta, us, ws, amp, omega, work[5, :6], out_d[k])
             if wire:    # what the nodes decode from Odometry and MultiDOFJointTrajectory
                 state_through_wire_into(x, x_wire)
                 reference_through_wire_into(ref, ref_wire)
@@ -184,7 +198,8 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
             if feas:
                 x_path[0:6] = ref[0:6]
                 x_path[8] = ref[9]
-                dp = disturbance(t, x_path, delta, us, ws, amp, omega)
+                dp = work[6, :6]
+                disturbance_into(t, x_path, delta, us, ws, amp, omega, work[5, :6], dp)
                 ax, ay, az = ref[6] - dp[0], ref[7] - dp[1], ref[8] - g - dp[2]
                 na = math.sqrt(ax * ax + ay * ay + az * az)
                 may = may or na == 0.0 or -az / (na if na > 0.0 else 1.0) < feas_cos + 1e-9
@@ -199,14 +214,12 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
         else:
             scal[REJECTED] += 1.0
         if k < n - 1:
-            x_new, t_new = rk4_held(scal[T_PLANT], x, u_valid, h, substeps, p_plant, delta,
-                                    us, ws, amp, omega)
-            x[:] = x_new
-            scal[T_PLANT] = t_new
+            scal[T_PLANT] = rk4_held(scal[T_PLANT], x, u_valid, h, substeps, p_plant, delta,
+                                     us, ws, amp, omega, work)
     return DONE, k_stop
 
 
-LOOP_FUNCTIONS = (disturbance, plant_f, rk4_held, run_steps)
+LOOP_FUNCTIONS = (disturbance_into, plant_f_into, rk4_held, run_steps)
 #: The ROS wire conversions the loop calls, heli_msgs_py.wire.frames' own functions (copied
 #: into the module): on scalars, so a step allocates no array for them.
 FRAME_FUNCTIONS = ("rotation_of_euler_zyx_scalars", "euler_zyx_of_matrix_scalars",
