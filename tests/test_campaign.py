@@ -56,17 +56,43 @@ def test_table_rows_equal_single_runs(engine, single_runs):
             assert t["tv_lon"] == pytest.approx(m["control_total_variation"]["lon"], rel=1e-9)
 
 
-def test_cli_writes_table_summary_and_plot(tmp_path, capsys):
-    assert main(["--runs", "4", "--duration", "6", "--workers", "2", "--out", str(tmp_path),
+def test_cli_writes_table_summary_and_plot(tmp_path, capsys, monkeypatch):
+    from heli_control.sim import campaign
+    monkeypatch.setattr(campaign, "COMPILED_CHUNK_RUNS", 2)     # several chunks per controller
+    assert main(["--runs", "5", "--duration", "6", "--workers", "2", "--out", str(tmp_path),
                  "--no-progress"]) == 0
     with open(tmp_path / "results.csv") as fh:
         rows = list(csv.DictReader(fh))
-    assert len(rows) == 8 and {r["controller"] for r in rows} == {"dobc", "bsmc"}
+    # streamed as the chunks finished, written in run order
+    assert [(r["controller"], int(r["run"])) for r in rows] == [
+        (c, i) for c in ("dobc", "bsmc") for i in range(5)]
     assert all(float(r["rms_pos_error_m"]) > 0 for r in rows)
     s = json.loads((tmp_path / "summary.json").read_text())
-    assert s["summary"]["dobc"]["runs"] == 4 and s["runs_per_s"] > 0
+    assert s["summary"]["dobc"]["runs"] == 5 and s["runs_per_s"] > 0
+    # the summary is the table's: recomputed here from results.csv
+    dobc = np.array([float(r["rms_pos_error_m"]) for r in rows if r["controller"] == "dobc"])
+    assert s["summary"]["dobc"]["rms_pos_error_m"]["p50"] == float(np.percentile(dobc, 50))
+    assert s["summary"]["dobc"]["completed"] == sum(
+        r["end_reason"] == "completed" for r in rows if r["controller"] == "dobc")
+    # a Python process with numpy and numba loaded is > 50 MiB, a campaign this small < 2 GiB
+    assert 50 < s["peak_rss_mib"]["main"] < 2048
+    assert 50 < s["peak_rss_mib"]["worker"] < 2048
     assert (tmp_path / "errors.png").stat().st_size > 10_000
-    assert "8 runs" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "10 runs in " in out and "peak RSS" in out
+
+
+def test_rows_pass_on_in_job_order_whatever_the_completion_order():
+    from heli_control.sim.campaign import _InOrder
+    got = []
+    ordered = _InOrder(got.append)
+    ordered.put(2, ["c1", "c2"])
+    ordered.put(1, ["b"])
+    assert got == [] and len(ordered.waiting) == 2      # job 0 not in yet: nothing passes
+    ordered.put(0, ["a"])
+    assert got == ["a", "b", "c1", "c2"] and not ordered.waiting
+    ordered.put(3, ["d"])
+    assert got[-1] == "d"
 
 
 def test_cli_rejects_bad_input(tmp_path, capsys):
@@ -80,7 +106,8 @@ def test_dask_local_cluster_gives_the_same_table():
               duration_s=2.0, progress=False, campaign_seed=4)
     via_dask = run_campaign(scheduler="local", workers=2, **kw)
     local = run_campaign(workers=2, **kw)
-    assert len(via_dask) == 6 and via_dask == local
+    assert len(via_dask.rows) == 6 and via_dask.rows == local.rows
+    assert via_dask.summary == local.summary and via_dask.peak_rss_mib["worker"] is None
 
 
 def test_a_scheduler_without_workers_is_reported_and_given_up(tmp_path, capsys):
@@ -119,7 +146,7 @@ def test_api_campaign_equals_the_command_line(tmp_path):
                  "--out", str(tmp_path / "cli"), "--no-progress"]) == 0
     with open(tmp_path / "cli" / "results.csv") as fh:
         cli = list(csv.DictReader(fh))
-    api = campaign(runs=3, duration_s=6.0, vary=("seed", "wind"), workers=1, progress=False)
+    api = campaign(runs=3, duration_s=6.0, vary=("seed", "wind"), workers=1, progress=False).rows
     assert len(api) == len(cli) == 6
     for a, c in zip(api, cli):
         assert ((a["controller"], str(a["seed"]), a["end_reason"])

@@ -35,6 +35,10 @@ CASES = {
                                                actuator_limit_rad=0.08,
                                                plant_params=NOMINAL.with_mass_factor(1.2),
                                                model_params=NOMINAL),
+    # the loop of the nominal runs above (cached), given a lighter plant's coefficients
+    "lighter-plant": BASE.with_(seed=3, duration_s=5.0,
+                                plant_params=NOMINAL.with_mass_factor(0.85),
+                                model_params=NOMINAL),
     "other-gains-and-guards": BASE.with_(seed=5, duration_s=6.0, divergence_tilt_rad=1.2,
                                          dobc_gains=replace(BASE.dobc_gains, k_z=2.0,
                                                             lam_omega1=0.8, k1_68=25.0,
@@ -109,10 +113,20 @@ def test_simulate_takes_the_compiled_engine_unless_the_run_has_faults(monkeypatc
 
 
 def test_one_module_serves_every_gain_rate_and_mass():
-    from heli_control.sim.compiled_loop import build
+    from heli_control.sim import compiled_loop
+
+    def build(cfg):     # traced anew each time: the same text gives the same module
+        compiled_loop._CACHE.clear()
+        return compiled_loop.build(cfg)
+
     same = [BASE, CASES["dobc-200Hz"], CASES["other-gains-and-guards"], CASES["paper-diverges"],
             BASE.with_(plant_params=NOMINAL.with_mass_factor(1.3))]
     assert len({id(build(c).module) for c in same}) == 1
+    # the plant's Table 1 reaches the cached loop as its input p_plant
+    heavy = BASE.with_(plant_params=NOMINAL.with_mass_factor(1.3), model_params=NOMINAL)
+    np.testing.assert_array_equal(compiled_loop.build(heavy).p_plant,
+                                  build(heavy).p_plant)
+    assert not np.array_equal(compiled_loop.build(heavy).p_plant, build(BASE).p_plant)
     # the structure decides: another law (BSMC) or an extra guard (actuator limit) is another
     # module
     others = [CASES["bsmc"], CASES["heavier-plant-actuator-limit"]]

@@ -13,14 +13,15 @@ draw, so DOBC and BSMC are compared run by run. What ``--vary`` draws, from
   model, so this is model mismatch) (else 1).
 
 Each chunk of runs (a worker's job) runs on one of two engines that compute the
-same numbers (tests/test_batch.py, tests/test_compiled_loop.py): the vectorised
-batch (:mod:`heli_control.sim.batch`, numpy across the runs) or the compiled loop
-one run after another (:mod:`heli_control.sim.compiled_loop`). ``engine="auto"``
-takes the batch from :data:`MIN_BATCH` runs per chunk, where it is the faster.
+same numbers (tests/test_batch.py, tests/test_compiled_loop.py): the compiled loop
+one run after another (:mod:`heli_control.sim.compiled_loop`, the default and the
+faster) or the vectorised batch (:mod:`heli_control.sim.batch`, numpy across the runs).
 
-Outputs in DIR: ``results.csv`` (one row per run), ``summary.json``
-(distribution figures per controller, throughput) and ``errors.png`` (position
-RMS distributions, DOBC vs BSMC run by run, control total variation).
+Outputs in DIR: ``results.csv`` (one row per run, written as the chunks finish, in
+run order), ``summary.json`` (distribution figures per controller, throughput,
+peak memory) and ``errors.png`` (position RMS distributions, DOBC vs BSMC run by
+run, control total variation). With DIR the rows are not held in memory: the
+summary and the figure keep seven numbers per run.
 """
 
 from __future__ import annotations
@@ -28,16 +29,19 @@ from __future__ import annotations
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import ExitStack, contextmanager
 import csv
+from dataclasses import dataclass
 import json
 import math
 import os
 from pathlib import Path
+from resource import RUSAGE_CHILDREN, RUSAGE_SELF, getrusage
 import sys
 import time
 from typing import Any, Sequence
 
 import numpy as np
 
+from heli_control.control.trajectories import Trajectory
 from heli_control.sim.batch import simulate_batch
 from heli_control.sim.config import CONTROLLERS, RunConfig
 from heli_control.sim.engines import simulate
@@ -52,6 +56,7 @@ COLUMNS = ("run", "controller", "seed", "wind_scale", "mass_factor", "end_reason
            "rms_pos_error_vs_paper_m", "rms_yaw_error_rad", "max_abs_roll_rad",
            "max_abs_pitch_rad", "tv_col", "tv_lon", "tv_lat", "tv_ped", "observer_rms_dV",
            "observer_rms_dOmega")
+TV_COLUMNS = ("tv_col", "tv_lon", "tv_lat", "tv_ped")
 
 
 def draws(runs: int, vary: Sequence[str], campaign_seed: int = 0) -> list[dict]:
@@ -78,11 +83,15 @@ def _configs(base: RunConfig, controller: str, rows: list[dict]) -> list[RunConf
             for r in rows]
 
 
-#: From this many runs per chunk the vectorised batch beats the compiled loop run by run
-#: (measured, one core, 5 s DOBC slalom at 1 kHz without the wire: batch 0.069 / 0.023 /
-#: 0.013 s per run at N = 50 / 200 / 500, compiled 0.016 s per run); the results are the same.
-MIN_BATCH = 400
-ENGINES = ("auto", "batch", "compiled")
+#: ``compiled`` (default): the compiled loop run by run; ``batch``: numpy across a chunk's runs.
+#: Measured, one core, DOBC slalom at 1 kHz without the wire: compiled 0.014 s per 2 s run
+#: (0.21 s per 25 s run), batch 0.092 / 0.030 s per 2 s run at N = 100 / 400 (its per-step cost
+#: grows with N from there); the results are the same.
+ENGINES = ("compiled", "batch")
+#: Runs per chunk of the compiled engine: small, so that rows reach results.csv (and the progress
+#: bar) steadily and few finished chunks wait for an earlier one; large enough that a chunk's
+#: fixed cost (sampling the reference, ~60 ms) stays near 1 %.
+COMPILED_CHUNK_RUNS = 20
 
 
 def _check_engine(engine: str) -> None:
@@ -90,19 +99,42 @@ def _check_engine(engine: str) -> None:
         raise ParameterError(f"--engine: unknown '{engine}' (choose from {', '.join(ENGINES)})")
 
 
-def _outcomes(cfgs: list[RunConfig], engine: str = "auto"):
-    if engine == "batch" or (engine == "auto" and len(cfgs) >= MIN_BATCH):
+class _SampledOnce(Trajectory):
+    """``trajectory`` whose table of samples is computed once per array of times."""
+
+    vectorised = True
+
+    def __init__(self, trajectory: Trajectory):
+        self.trajectory = trajectory
+        self._times: np.ndarray | None = None
+        self._rows: np.ndarray | None = None
+
+    def derivatives(self, t):
+        return self.trajectory.derivatives(t)
+
+    def sample_array(self, ts: np.ndarray) -> np.ndarray:
+        ts = np.asarray(ts, dtype=float)
+        if self._times is None or not np.array_equal(ts, self._times):
+            self._times, self._rows = ts.copy(), self.trajectory.sample_array(ts)
+        return self._rows.copy()
+
+
+def _outcomes(cfgs: list[RunConfig], engine: str = "compiled"):
+    if engine == "batch":
         for o in simulate_batch(cfgs, record=False):
             yield o.end_reason, o.diverged, o.t_end_s, o.metrics
         return
+    # The draws change neither the start nor the scenario: every run of the chunk flies the
+    # same reference, sampled once.
+    reference = _SampledOnce(cfgs[0].trajectory()) if cfgs else None
     for cfg in cfgs:
-        res = simulate(cfg.with_(wire_roundtrip=False), engine="compiled")
+        res = simulate(cfg.with_(wire_roundtrip=False), reference, engine="compiled")
         m = run_metrics(res)
         yield res.end_reason, res.diverged, float(res.t[-1]), m
 
 
 def run_chunk(base: RunConfig, controller: str, rows: list[dict],
-              engine: str = "auto") -> list[dict]:
+              engine: str = "compiled") -> list[dict]:
     """One chunk: the table rows of ``rows`` flown by ``controller`` (a worker's job), on
     ``engine``."""
     _check_engine(engine)
@@ -112,14 +144,17 @@ def run_chunk(base: RunConfig, controller: str, rows: list[dict],
         tv, obs = m["control_total_variation"], m["observer_rms_error"] or {}
         out.append({**r, **{k: m[k] for k in COLUMNS if k in m}, "controller": controller,
                     "end_reason": end_reason, "diverged": diverged, "t_end_s": t_end,
-                    **{f"tv_{c}": tv[c] for c in ("col", "lon", "lat", "ped")},
+                    **{col: tv[col[3:]] for col in TV_COLUMNS},
                     "observer_rms_dV": obs.get("dV"),
                     "observer_rms_dOmega": obs.get("dOmega")})
     return out
 
 
-def _chunks(rows: list[dict], n: int) -> list[list[dict]]:
+def _chunks(rows: list[dict], n: int, max_size: int | None = None) -> list[list[dict]]:
+    """``rows`` in order, in about ``n`` chunks of at most ``max_size`` rows."""
     size = max(1, math.ceil(len(rows) / n))
+    if max_size is not None:
+        size = min(size, max_size)
     return [rows[i:i + size] for i in range(0, len(rows), size)]
 
 
@@ -190,20 +225,94 @@ def _dask_client(scheduler: str, workers: int, worker_timeout_s: float, say):
         yield client
 
 
+@dataclass
+class CampaignResult:
+    """What a campaign gives back: per-controller summary, throughput, peak memory, and the
+    rows (only when they were not streamed to an output directory)."""
+
+    summary: dict[str, Any]
+    runs: int                   # table rows: draws x controllers
+    wall_time_s: float
+    #: peak resident set size, MiB: "main" (this process), "worker" (the largest local worker
+    #: process; None on a Dask scheduler, whose workers are not ours to measure)
+    peak_rss_mib: dict[str, float | None]
+    rows: list[dict] | None
+
+    @property
+    def runs_per_s(self) -> float:
+        return self.runs / self.wall_time_s if self.wall_time_s > 0 else math.inf
+
+
+class _Tally:
+    """What the summary and the figure need of each row (seven numbers), row by row."""
+
+    def __init__(self):
+        self.by: dict[str, dict[str, list]] = {}
+
+    def add(self, row: dict) -> None:
+        t = self.by.setdefault(row["controller"], {k: [] for k in (
+            "run", "rms", "end_reason", "diverged", *TV_COLUMNS)})
+        t["run"].append(row["run"])
+        t["rms"].append(row["rms_pos_error_m"])
+        t["end_reason"].append(row["end_reason"])
+        t["diverged"].append(bool(row["diverged"]))
+        for k in TV_COLUMNS:
+            t[k].append(row[k])
+
+    def summary(self) -> dict[str, Any]:
+        """Per controller: completed/diverged/infeasible counts and position-RMS percentiles."""
+        out = {}
+        for c in sorted(self.by):
+            t = self.by[c]
+            rms = np.array([v for v in t["rms"] if v is not None], dtype=float)
+            out[c] = {"runs": len(t["run"]),
+                      "completed": sum(e == "completed" for e in t["end_reason"]),
+                      "diverged": sum(t["diverged"]),
+                      "infeasible": sum(e.startswith("infeasible") for e in t["end_reason"]),
+                      "rms_pos_error_m": (
+                          ({f"p{q}": float(np.percentile(rms, q)) for q in (5, 50, 95)}
+                           | {"mean": float(rms.mean())}) if rms.size else None)}
+        return out
+
+
+class _InOrder:
+    """Rows of finished jobs passed on in job order: a job that finishes before an earlier one
+    waits here (so results.csv is in run order whatever the completion order)."""
+
+    def __init__(self, sink):
+        self.sink, self.next, self.waiting = sink, 0, {}
+
+    def put(self, job: int, rows: list[dict]) -> None:
+        self.waiting[job] = rows
+        while self.next in self.waiting:
+            for r in self.waiting.pop(self.next):
+                self.sink(r)
+            self.next += 1
+
+
+def _csv_value(v) -> Any:
+    return "" if v is None else v
+
+
+def _peak_rss_mib(who: int) -> float:
+    return getrusage(who).ru_maxrss / 1024.0     # Linux: KiB
+
+
 def run_campaign(runs: int, controllers: Sequence[str] = CONTROLLERS,
                  vary: Sequence[str] = VARY, duration_s: float = 25.0,
                  control_rate_hz: float = 1000.0, workers: int | None = None,
                  scheduler: str | None = None, out: str | Path | None = None,
                  campaign_seed: int = 0, chunks_per_worker: int = 2, progress: bool = True,
-                 base: RunConfig | None = None, engine: str = "auto",
-                 worker_timeout_s: float = WORKER_TIMEOUT_S) -> list[dict]:
-    """Run the campaign and return the results table (one dict per run, keys :data:`COLUMNS`).
+                 base: RunConfig | None = None, engine: str = "compiled",
+                 worker_timeout_s: float = WORKER_TIMEOUT_S) -> CampaignResult:
+    """Run the campaign; its rows (one dict per run, keys :data:`COLUMNS`) in run order.
 
     ``workers``: processes on this machine (default: all cores); ``scheduler``: a Dask
     distributed scheduler address (``tcp://host:8786``) to run the chunks on instead, or
     ``"local"`` for a Dask LocalCluster of ``workers`` processes here; a scheduler without a
-    worker after ``worker_timeout_s`` raises :class:`SchedulerError`. With ``out``, writes
-    results.csv, summary.json and errors.png there. ``engine``: see the module docstring.
+    worker after ``worker_timeout_s`` raises :class:`SchedulerError`. With ``out``, the rows go
+    to results.csv there as they come (not kept: ``rows`` is None), then summary.json and
+    errors.png; without it they are returned. ``engine``: see the module docstring.
     """
     _check_engine(engine)
     for c in controllers:
@@ -211,100 +320,95 @@ def run_campaign(runs: int, controllers: Sequence[str] = CONTROLLERS,
             raise ParameterError(f"--controller: unknown '{c}' "
                                  f"(choose from {', '.join(CONTROLLERS)})")
     base = base or RunConfig.from_files(duration_s=duration_s, control_rate_hz=control_rate_hz)
-    rows = draws(runs, vary, campaign_seed)
+    draws_ = draws(runs, vary, campaign_seed)
     workers = workers or os.cpu_count() or 1
-    jobs = [(c, ch) for c in controllers for ch in _chunks(rows, workers * chunks_per_worker)]
+    max_size = COMPILED_CHUNK_RUNS if engine == "compiled" else None
+    jobs = [(c, ch) for c in controllers
+            for ch in _chunks(draws_, workers * chunks_per_worker, max_size)]
+    tally, kept = _Tally(), ([] if out is None else None)
     bar = _Bar(runs * len(controllers), progress)
     wall0 = time.perf_counter()
-    table: list[dict] = []
-    try:
+    with ExitStack() as stack:
+        writers: list[csv.DictWriter] = []
+
+        def sink(row: dict) -> None:
+            tally.add(row)
+            if kept is not None:
+                kept.append(row)
+                return
+            if not writers:     # opened with the first row: a campaign that never ran writes none
+                out_dir = Path(out)
+                out_dir.mkdir(parents=True, exist_ok=True)
+                fh = stack.enter_context(open(out_dir / "results.csv", "w", newline=""))
+                writers.append(csv.DictWriter(fh, fieldnames=COLUMNS))
+                writers[0].writeheader()
+            writers[0].writerow({k: _csv_value(row.get(k)) for k in COLUMNS})
+
+        ordered = _InOrder(sink)
+
+        def done(job: int, rows: list[dict]) -> None:
+            ordered.put(job, rows)
+            bar.update(len(rows))
+
+        stack.callback(bar.close)
+        worker_rss: float | None = None
         if scheduler:
             from dask.distributed import as_completed as dask_completed
-            with _dask_client(scheduler, workers, worker_timeout_s, bar.write) as client:
-                futures = [client.submit(run_chunk, base, c, ch, engine, pure=False)
-                           for c, ch in jobs]
-                for fut in dask_completed(futures):
-                    res = fut.result()
-                    table += res
-                    bar.update(len(res))
+            client = stack.enter_context(
+                _dask_client(scheduler, workers, worker_timeout_s, bar.write))
+            futures = {client.submit(run_chunk, base, c, ch, engine, pure=False): i
+                       for i, (c, ch) in enumerate(jobs)}
+            for fut in dask_completed(futures):
+                done(futures[fut], fut.result())
+                fut.release()
         elif workers == 1:
-            for c, ch in jobs:
-                res = run_chunk(base, c, ch, engine)
-                table += res
-                bar.update(len(res))
+            for i, (c, ch) in enumerate(jobs):
+                done(i, run_chunk(base, c, ch, engine))
+            worker_rss = _peak_rss_mib(RUSAGE_SELF)
         else:
             with ProcessPoolExecutor(workers) as pool:
-                futures = [pool.submit(run_chunk, base, c, ch, engine) for c, ch in jobs]
+                futures = {pool.submit(run_chunk, base, c, ch, engine): i
+                           for i, (c, ch) in enumerate(jobs)}
                 for fut in as_completed(futures):
-                    res = fut.result()
-                    table += res
-                    bar.update(len(res))
-    finally:
-        bar.close()
+                    done(futures.pop(fut), fut.result())
+            worker_rss = _peak_rss_mib(RUSAGE_CHILDREN)  # the pool's processes, now joined
     wall = time.perf_counter() - wall0
-    table.sort(key=lambda r: (controllers.index(r["controller"]), r["run"]))
+    result = CampaignResult(tally.summary(), runs * len(controllers), wall,
+                            {"main": _peak_rss_mib(RUSAGE_SELF), "worker": worker_rss}, kept)
     if out is not None:
-        write_outputs(table, Path(out), {
+        out = Path(out)
+        (out / "summary.json").write_text(json.dumps({
             "runs": runs, "controllers": list(controllers), "vary": list(vary),
             "duration_s": base.duration_s, "control_rate_hz": base.control_rate_hz,
             "workers": workers, "scheduler": scheduler, "engine": engine,
-            "wall_time_s": wall,
-            "runs_per_s": len(table) / wall if wall > 0 else None})
-    return table
+            "wall_time_s": wall, "runs_per_s": result.runs_per_s,
+            "peak_rss_mib": result.peak_rss_mib, "summary": result.summary}, indent=1) + "\n")
+        plot_summary(tally, out / "errors.png")
+    return result
 
 
-def summary(table: list[dict]) -> dict[str, Any]:
-    """Per controller: completed/diverged/infeasible counts and position-RMS percentiles."""
-    out = {}
-    for c in sorted({r["controller"] for r in table}):
-        rows = [r for r in table if r["controller"] == c]
-        rms = np.array([r["rms_pos_error_m"] for r in rows if r["rms_pos_error_m"] is not None],
-                       dtype=float)
-        out[c] = {"runs": len(rows),
-                  "completed": sum(r["end_reason"] == "completed" for r in rows),
-                  "diverged": sum(bool(r["diverged"]) for r in rows),
-                  "infeasible": sum(r["end_reason"].startswith("infeasible") for r in rows),
-                  "rms_pos_error_m": (
-                      ({f"p{q}": float(np.percentile(rms, q)) for q in (5, 50, 95)}
-                       | {"mean": float(rms.mean())}) if rms.size else None)}
-    return out
-
-
-def write_outputs(table: list[dict], out: Path, meta: dict) -> None:
-    out.mkdir(parents=True, exist_ok=True)
-    with open(out / "results.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=COLUMNS)
-        w.writeheader()
-        for r in table:
-            w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in COLUMNS})
-    (out / "summary.json").write_text(
-        json.dumps({**meta, "summary": summary(table)}, indent=1) + "\n")
-    plot_summary(table, out / "errors.png")
-
-
-def plot_summary(table: list[dict], path: Path) -> None:
+def plot_summary(tally: _Tally, path: Path) -> None:
     """Position RMS histograms per controller, DOBC vs BSMC run by run, and control total
     variation."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    ctrls = sorted({r["controller"] for r in table})
+    by = tally.by
+    ctrls = sorted(by)
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     for c in ctrls:
-        v = [r["rms_pos_error_m"] for r in table
-             if r["controller"] == c and r["rms_pos_error_m"] is not None]
+        v = [r for r in by[c]["rms"] if r is not None]
         axes[0].hist(v, bins=40, alpha=0.6, label=f"{c.upper()} (n={len(v)})")
     axes[0].set(xlabel="position RMS error (m), t >= 5 s", ylabel="runs",
                 title="Error distributions")
     axes[0].legend()
-    by = {c: {r["run"]: r for r in table if r["controller"] == c} for c in ctrls}
     if {"dobc", "bsmc"} <= set(ctrls):
-        common = [i for i in by["dobc"]
-                  if i in by["bsmc"] and by["dobc"][i]["rms_pos_error_m"] is not None
-                  and by["bsmc"][i]["rms_pos_error_m"] is not None]
-        d = [by["dobc"][i]["rms_pos_error_m"] for i in common]
-        b = [by["bsmc"][i]["rms_pos_error_m"] for i in common]
+        rms = {c: dict(zip(by[c]["run"], by[c]["rms"])) for c in ("dobc", "bsmc")}
+        common = [i for i, v in rms["dobc"].items()
+                  if v is not None and rms["bsmc"].get(i) is not None]
+        d = [rms["dobc"][i] for i in common]
+        b = [rms["bsmc"][i] for i in common]
         axes[1].scatter(b, d, s=6)
         hi = max(d + b) if common else 1.0
         axes[1].plot([0, hi], [0, hi], "k--", lw=0.8)
@@ -312,12 +416,11 @@ def plot_summary(table: list[dict], path: Path) -> None:
                     title="DOBC vs BSMC, same draw")
     else:
         axes[1].set_axis_off()
-    chans = ("col", "lon", "lat", "ped")
     for k, c in enumerate(ctrls):
-        med = [np.nanmedian([r[f"tv_{ch}"] if r[f"tv_{ch}"] is not None else np.nan
-                             for r in table if r["controller"] == c]) for ch in chans]
+        med = [np.nanmedian([np.nan if v is None else v for v in by[c][col]])
+               for col in TV_COLUMNS]
         axes[2].bar(np.arange(4) + 0.4 * k, med, width=0.4, label=c.upper())
-    axes[2].set_xticks(np.arange(4) + 0.2, chans)
+    axes[2].set_xticks(np.arange(4) + 0.2, [col[3:] for col in TV_COLUMNS])
     axes[2].set(yscale="log", ylabel="median total variation (rad)",
                 title="Control activity (chattering)")
     axes[2].legend()

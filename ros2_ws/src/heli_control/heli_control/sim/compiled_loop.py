@@ -37,6 +37,7 @@ second.
 from __future__ import annotations
 
 from collections.abc import Callable
+import dataclasses
 from dataclasses import dataclass
 import inspect
 import math
@@ -323,15 +324,23 @@ def _zeros_like(template):
     return column_compiler.rebuild(template, [0.0] * len(column_compiler.flatten(template)))[0]
 
 
+def flatten_plant(cfg: RunConfig) -> list[float]:
+    """The plant's coefficients as plant_rhs takes them (p_plant)."""
+    return column_compiler.flatten(cfg.plant_config().true_params.coefficients)
+
+
 def build(cfg: RunConfig, jit: bool = True) -> CompiledLoop:
     """The compiled loop of ``cfg``'s controller, observer and plant (cached per process and on
     disk)."""
+    # The plant's Table 1 is not in the key: its coefficients are inputs of plant_rhs (p_plant,
+    # read below for every call), so runs that differ only in the plant (a campaign's mass
+    # draws) share one loop (tests/test_compiled_loop.py checks the module is the same).
     key = repr((cfg.controller, cfg.variant, cfg.control_period_ns, cfg.dobc_gains,
                 cfg.bsmc_gains, cfg.active_corrections, cfg.actuator_limit_rad,
-                cfg.divergence_tilt_rad, cfg.model_params or cfg.plant_params, cfg.plant_params,
-                jit))
+                cfg.divergence_tilt_rad, cfg.model_params or cfg.plant_params, jit))
+    p_plant = np.array(flatten_plant(cfg))
     if key in _CACHE:
-        return _CACHE[key]
+        return dataclasses.replace(_CACHE[key], p_plant=p_plant)
     trace, flatten, rebuild = (column_compiler.trace, column_compiler.flatten,
                                column_compiler.rebuild)
     controller, observer = cfg.build_controller(), cfg.build_observer()
@@ -387,13 +396,12 @@ def build(cfg: RunConfig, jit: bool = True) -> CompiledLoop:
 
     # plant (12)-(15): p = the plant's ModelCoefficients
     p_coeff = plant.params.coefficients
-    p_plant = flatten(p_coeff)
 
     def rhs(xp, p, x, u, d):
         return (list(derivative_columns(xp, rebuild(p_coeff, p)[0], list(x), list(u),
                                         list(d))),)
 
-    sources.append(trace(rhs, (p_plant, x12, u4, d6), "plant_rhs").source)
+    sources.append(trace(rhs, (flatten(p_coeff), x12, u4, d6), "plant_rhs").source)
     sources.append("\n".join(f"{k} = {v!r}" for k, v in LOOP_CONSTANTS.items()) + "\n")
     sources += [inspect.getsource(f) for f in LOOP_FUNCTIONS] + _frames_source()
     jit_names = ["controller_first", "controller_next", "observer_first", "observer_next",
@@ -401,7 +409,7 @@ def build(cfg: RunConfig, jit: bool = True) -> CompiledLoop:
                  *FRAME_ALIASES]
     module = column_compiler.load_module(cfg.controller, sources, jit_names, jit=jit)
     out = CompiledLoop(module, list(names), o_size, c_first.result_sizes[1], observer is not None,
-                       np.array(p_controller), np.array(p_observer), np.array(p_plant))
+                       np.array(p_controller), np.array(p_observer), p_plant)
     _CACHE[key] = out
     return out
 

@@ -38,7 +38,7 @@ import tempfile
 import threading
 import time
 
-from heli_control.sim import campaign
+from heli_control.sim.campaign import COMPILED_CHUNK_RUNS
 from heli_control.sim.config import RunConfig
 from heli_control.sim.engines import simulate
 
@@ -69,15 +69,21 @@ def offline_figures(duration_s: float, repeats: int) -> dict:
 
 
 def campaign_figures(sizes: list[int], duration_s: float) -> dict:
+    """Each campaign size run as ``scripts/campaign.sh`` runs it: rows streamed to a
+    results.csv (in a temporary directory), all cores."""
+    import tempfile
+
     from heli_control.sim.campaign import run_campaign
     out: dict = {}
     for n in sizes:
-        t0 = time.perf_counter()
-        table = run_campaign(n, ["dobc"], ["seed", "wind", "mass"], duration_s=duration_s,
-                             progress=False)
-        wall = time.perf_counter() - t0
-        out[str(n)] = {"runs": len(table), "wall_s": wall, "runs_per_s": len(table) / wall,
-                       "completed": sum(r["end_reason"] == "completed" for r in table)}
+        with tempfile.TemporaryDirectory(prefix="heli_bench_campaign_") as tmp:
+            t0 = time.perf_counter()
+            res = run_campaign(n, ["dobc"], ["seed", "wind", "mass"], duration_s=duration_s,
+                               progress=False, out=tmp)
+            wall = time.perf_counter() - t0
+        out[str(n)] = {"runs": res.runs, "wall_s": wall, "runs_per_s": res.runs / wall,
+                       "completed": res.summary["dobc"]["completed"],
+                       "peak_rss_mib": res.peak_rss_mib}
     return out
 
 
@@ -514,13 +520,15 @@ def measure(args, workdir: Path, figures: dict) -> int:
     sizes = [int(v) for v in args.campaign_sizes.split(",") if v]
     if sizes:
         print(f"Monte Carlo campaign, DOBC slalom {args.campaign_duration:g} s at 1 kHz, "
-              f"{os.cpu_count()} cores (engine auto: the vectorised batch for chunks of "
-              f"{campaign.MIN_BATCH}+ runs, else the compiled loop run by run):")
+              f"{os.cpu_count()} cores (the compiled loop run by run, {COMPILED_CHUNK_RUNS} "
+              f"runs per chunk, rows streamed to results.csv):")
         camp = campaign_figures(sizes, args.campaign_duration)
         for n, f in camp.items():
+            rss = f["peak_rss_mib"]
             print(f"  N = {n:>5}: {f['wall_s']:7.1f} s wall, {f['runs_per_s']:7.2f} runs/s "
                   f"({f['runs_per_s'] / camp[str(sizes[0])]['runs_per_s']:.1f}x "
-                  f"the N = {sizes[0]} rate)")
+                  f"the N = {sizes[0]} rate); peak RSS {rss['main']:.0f} MiB main, "
+                  f"{rss['worker']:.0f} MiB largest worker")
         figures["campaign"] = camp
         figures["campaign_runs_per_s"] = {n: f["runs_per_s"] for n, f in camp.items()}
     figures.setdefault("campaign_runs_per_s", None)

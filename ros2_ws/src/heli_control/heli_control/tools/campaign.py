@@ -5,18 +5,15 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 
 from heli_control.sim.campaign import (
     ENGINES,
     LOCAL_SCHEDULER,
     MASS_RANGE,
-    MIN_BATCH,
     WIND_RANGE,
     WORKER_TIMEOUT_S,
     SchedulerError,
     run_campaign,
-    summary,
 )
 from heli_msgs_py.params.param_file import ParameterError
 
@@ -49,30 +46,30 @@ def main(argv: list[str] | None = None) -> int:
                          f"(default {WORKER_TIMEOUT_S:g})")
     ap.add_argument("--campaign-seed", type=int, default=0,
                     help="seed of the draws of wind and mass")
-    ap.add_argument("--engine", choices=ENGINES, default="auto",
-                    help=f"batch: numpy across the runs of a chunk; compiled: the compiled loop "
-                         f"run by run; auto (default): batch for chunks of {MIN_BATCH} runs or "
-                         f"more, where it is faster")
+    ap.add_argument("--engine", choices=ENGINES, default=ENGINES[0],
+                    help="compiled (default): the compiled loop run by run; batch: numpy "
+                         "across the runs of a chunk (the same numbers, slower)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
     try:
         controllers = [c for c in args.controller.split(",") if c]
         vary = [v for v in args.vary.split(",") if v]
-        t0 = time.perf_counter()
-        table = run_campaign(args.runs, controllers, vary, args.duration, args.rate,
-                             args.workers, args.scheduler, args.out, args.campaign_seed,
-                             progress=not args.no_progress, engine=args.engine,
-                             worker_timeout_s=args.worker_timeout)
-        wall = time.perf_counter() - t0
+        result = run_campaign(args.runs, controllers, vary, args.duration, args.rate,
+                              args.workers, args.scheduler, args.out, args.campaign_seed,
+                              progress=not args.no_progress, engine=args.engine,
+                              worker_timeout_s=args.worker_timeout)
     except ParameterError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except SchedulerError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
-    print(f"{len(table)} runs in {wall:.1f} s ({len(table) / wall:.2f} runs/s); "
+    rss = result.peak_rss_mib
+    worker = "" if rss["worker"] is None else f", largest worker {rss['worker']:.0f} MiB"
+    print(f"{result.runs} runs in {result.wall_time_s:.1f} s ({result.runs_per_s:.2f} runs/s; "
+          f"peak RSS {rss['main']:.0f} MiB{worker}); "
           f"wrote {args.out}/results.csv, summary.json, errors.png")
-    for c, s in summary(table).items():
+    for c, s in result.summary.items():
         r = s["rms_pos_error_m"] or {}
         print(f"  {c.upper()}: {s['completed']}/{s['runs']} completed, {s['diverged']} diverged, "
               f"{s['infeasible']} infeasible; "
