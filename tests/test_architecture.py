@@ -143,3 +143,21 @@ def test_every_module_and_class_has_a_docstring():
         missing += [f"{name}.{n.name}" for n in ast.walk(tree)
                     if isinstance(n, ast.ClassDef) and not ast.get_docstring(n)]
     assert missing == []
+
+
+def test_every_script_runs_a_module_that_runs():
+    """Each ``python -m MODULE`` of scripts/*.sh names a project module with a ``__main__``
+    block (a module without one would make the script exit 0 having done nothing)."""
+    scripts = sorted((SRC.parents[1] / "scripts").glob("*.sh"))
+    targets = {}
+    for script in scripts:
+        for line in script.read_text().splitlines():
+            words = line.split()
+            if not line.lstrip().startswith("#") and "-m" in words and "python" in words[0:2]:
+                module = words[words.index("-m") + 1]
+                if module.split(".")[0] in PACKAGES:
+                    targets.setdefault(module, []).append(script.name)
+    assert "heli_control.tools.campaign" in targets and len(targets) >= 5, targets
+    bad = {m: s for m, s in targets.items() if m not in MODULES
+           or '__name__ == "__main__"' not in MODULES[m].read_text()}
+    assert bad == {}
