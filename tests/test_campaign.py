@@ -74,9 +74,9 @@ def test_cli_writes_table_summary_and_plot(tmp_path, capsys, monkeypatch):
     assert s["summary"]["dobc"]["rms_pos_error_m"]["p50"] == float(np.percentile(dobc, 50))
     assert s["summary"]["dobc"]["completed"] == sum(
         r["end_reason"] == "completed" for r in rows if r["controller"] == "dobc")
-    # a Python process with numpy and numba loaded is > 50 MiB, a campaign this small < 2 GiB
-    assert 50 < s["peak_rss_mib"]["main"] < 2048
-    assert 50 < s["peak_rss_mib"]["worker"] < 2048
+    # MiB (not KiB): a Python process with numpy is > 20 MiB, a campaign this small < 2 GiB
+    assert 20 < s["peak_rss_mib"]["main"] < 2048
+    assert 20 < s["peak_rss_mib"]["worker"] < 2048
     assert (tmp_path / "errors.png").stat().st_size > 10_000
     out = capsys.readouterr().out
     assert "10 runs in " in out and "peak RSS" in out

@@ -24,6 +24,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 MAX_ORDER = 4  # derivatives kept: value, 1st ... 4th
+SAMPLE_ORDERS = 3  # what a ReferenceSample holds: value, 1st, 2nd
 
 
 @dataclass
@@ -71,13 +72,14 @@ class Trajectory:
         ts = np.asarray(ts, dtype=float)
         if not self.vectorised:
             return np.array([self.sample(float(t)).as_array() for t in ts]).reshape(len(ts), 12)
-        d = self.derivatives(ts)            # (MAX_ORDER+1, 4, n)
+        d = self.derivatives(ts, orders=SAMPLE_ORDERS)    # (3, 4, n)
         return np.stack([d[0, 0], d[0, 1], d[0, 2],
                          d[1, 0], d[1, 1], d[1, 2],
                          d[2, 0], d[2, 1], d[2, 2],
                          d[0, 3], d[1, 3], d[2, 3]], axis=1)
 
-    #: derivatives() also takes an array of times (giving (MAX_ORDER+1, 4, n)).
+    #: derivatives() also takes an array of times (giving (orders, 4, n)) and ``orders``, the
+    #: number of derivatives wanted (value first; default all): each as in the full stack.
     vectorised = False
 
 
@@ -149,26 +151,26 @@ class PaperSlalom(Trajectory):
     vectorised = True
 
     @staticmethod
-    def _eval(pieces, t: float) -> np.ndarray:
+    def _eval(pieces, t: float, orders: int) -> np.ndarray:
         # (95) uses "t <= b" for the left piece.
         if isinstance(t, np.ndarray):       # the first piece whose end is not passed, per entry
-            value = np.array(pieces[-1][1](t))
+            value = np.array(pieces[-1][1](t)[:orders])
             for end, f in reversed(pieces[:-1]):
-                value = np.where(t <= end, np.array(f(t)), value)
+                value = np.where(t <= end, np.array(f(t)[:orders]), value)
             return value
         for end, f in pieces:
             if t <= end:
-                return f(t)
+                return f(t)[:orders]
         raise AssertionError("unreachable")
 
-    def derivatives(self, t: float) -> np.ndarray:
-        out = np.zeros((MAX_ORDER + 1, 4, *np.shape(t)))
-        out[:, 0] = self._eval(self.X_PIECES, t)
-        out[:, 1] = self._eval(self.Y_PIECES, t)
+    def derivatives(self, t: float, orders: int = MAX_ORDER + 1) -> np.ndarray:
+        out = np.zeros((orders, 4, *np.shape(t)))
+        out[:, 0] = self._eval(self.X_PIECES, t, orders)
+        out[:, 1] = self._eval(self.Y_PIECES, t, orders)
         return out
 
 
-def smootherstep(s: float) -> list[float]:
+def smootherstep(s: float, orders: int = MAX_ORDER + 1) -> list[float]:
     """σ(s) = s⁵(126 - 420s + 540s² - 315s³ + 70s⁴) and its first 4 derivatives w.r.t. s.
 
     σ goes 0 → 1 on [0, 1] with its first four derivatives zero at both ends,
@@ -177,12 +179,12 @@ def smootherstep(s: float) -> list[float]:
     if isinstance(s, np.ndarray):  # many at once, each entry as the float branches below
         return [np.where(s <= 0.0, 0.0,
                          np.where(s >= 1.0, 1.0 if k == 0 else 0.0, _horner(p, s)))
-                for k, p in enumerate(_SMOOTHERSTEP_POLYS)]
+                for k, p in enumerate(_SMOOTHERSTEP_POLYS[:orders])]
     if s <= 0.0:
-        return [0.0] * (MAX_ORDER + 1)
+        return [0.0] * orders
     if s >= 1.0:
-        return [1.0] + [0.0] * MAX_ORDER
-    return [_horner(p, s) for p in _SMOOTHERSTEP_POLYS]
+        return [1.0] + [0.0] * (orders - 1)
+    return [_horner(p, s) for p in _SMOOTHERSTEP_POLYS[:orders]]
 
 
 _SMOOTHERSTEP_POLYS = _poly_derivative_coeffs(
@@ -190,18 +192,19 @@ _SMOOTHERSTEP_POLYS = _poly_derivative_coeffs(
 _BINOM = [[math.comb(n, k) for k in range(MAX_ORDER + 1)] for n in range(MAX_ORDER + 1)]
 
 
-def _scaled_smootherstep(s: float, width: float) -> list[float]:
-    """Derivatives of σ((t - t0)/width + c) with respect to t."""
-    sig = smootherstep(s)
+def _scaled_smootherstep(s: float, width: float, orders: int = MAX_ORDER + 1) -> list[float]:
+    """Derivatives of σ((t - t0)/width + c) with respect to t (the first ``orders``)."""
+    sig = smootherstep(s, orders)
     inv = 1.0 / width
     return [v * inv ** k for k, v in enumerate(sig)]
 
 
 def _blend(a: list[float], b: list[float], sigma: list[float]) -> list[float]:
-    """Derivative stack of (1-σ) a + σ b = a + σ (b - a), by the Leibniz rule."""
+    """Derivative stack of (1-σ) a + σ b = a + σ (b - a), by the Leibniz rule (as many orders as
+    ``sigma`` has)."""
     diff = [bi - ai for ai, bi in zip(a, b)]
     return [a[n] + sum(_BINOM[n][k] * sigma[k] * diff[n - k] for k in range(n + 1))
-            for n in range(MAX_ORDER + 1)]
+            for n in range(len(sigma))]
 
 
 class BlendedTrajectory(Trajectory):
@@ -233,10 +236,10 @@ class BlendedTrajectory(Trajectory):
 
     vectorised = True
 
-    def _axis(self, pieces, t: float) -> list[float]:
+    def _axis(self, pieces, t: float, orders: int) -> list[float]:
         if isinstance(t, np.ndarray):
-            return self._axis_array(pieces, t)
-        value = pieces[0][1](t)
+            return self._axis_array(pieces, t, orders)
+        value = pieces[0][1](t)[:orders]
         for entry in pieces[1:]:
             t_switch, piece = entry[0], entry[1]
             width = entry[2] if len(entry) > 2 else self.width_s  # optional per-switch width
@@ -244,15 +247,16 @@ class BlendedTrajectory(Trajectory):
             if s <= 0.0:
                 break  # switches are in time order: later ones have not begun
             if s >= 1.0:
-                value = piece(t)  # blend complete: the new piece alone
+                value = piece(t)[:orders]  # blend complete: the new piece alone
                 continue
-            value = _blend(value, piece(t), _scaled_smootherstep(s, width))
+            value = _blend(value, piece(t), _scaled_smootherstep(s, width, orders))
         return value
 
-    def _axis_array(self, pieces, t: np.ndarray) -> list[np.ndarray]:
+    def _axis_array(self, pieces, t: np.ndarray, orders: int) -> list[np.ndarray]:
         """:meth:`_axis` for many times: each entry takes the branch the float code takes, and
         a blend is computed only at the times inside it (the same arithmetic per entry)."""
-        value = [np.array(np.broadcast_to(v, t.shape), dtype=float) for v in pieces[0][1](t)]
+        value = [np.array(np.broadcast_to(v, t.shape), dtype=float)
+                 for v in pieces[0][1](t)[:orders]]
         live = np.ones(t.shape, dtype=bool)     # not yet stopped by the float code's break
         for entry in pieces[1:]:
             t_switch, piece = entry[0], entry[1]
@@ -261,23 +265,24 @@ class BlendedTrajectory(Trajectory):
             live &= s > 0.0
             if not live.any():
                 break
-            new = [np.broadcast_to(v, t.shape) for v in piece(t)]
+            new = [np.broadcast_to(v, t.shape) for v in piece(t)[:orders]]
             done, mid = live & (s >= 1.0), live & (s < 1.0)
             for v, nv in zip(value, new):
                 v[done] = nv[done]
             if mid.any():
                 blended = _blend([v[mid] for v in value], [nv[mid] for nv in new],
-                                 _scaled_smootherstep(s[mid], width))
+                                 _scaled_smootherstep(s[mid], width, orders))
                 for v, b in zip(value, blended):
                     v[mid] = b
         return value
 
-    def derivatives(self, t: float) -> np.ndarray:
-        cols = [self._axis(p, t) for p in self.axes]
+    def derivatives(self, t: float, orders: int = MAX_ORDER + 1) -> np.ndarray:
+        cols = [self._axis(p, t, orders) for p in self.axes]
         if self.start is not None:
             if isinstance(t, np.ndarray):   # the blend computed at the early times only
                 early = t < self.start_blend_s
-                sig = _scaled_smootherstep(t[early] / self.start_blend_s, self.start_blend_s)
+                sig = _scaled_smootherstep(t[early] / self.start_blend_s, self.start_blend_s,
+                                           orders)
                 cols = [[np.array(np.broadcast_to(v, t.shape), dtype=float) for v in c]
                         for c in cols]
                 for i in range(4):
@@ -286,7 +291,7 @@ class BlendedTrajectory(Trajectory):
                     for v, b in zip(cols[i], blended):
                         v[early] = b
             elif t < self.start_blend_s:
-                sig = _scaled_smootherstep(t / self.start_blend_s, self.start_blend_s)
+                sig = _scaled_smootherstep(t / self.start_blend_s, self.start_blend_s, orders)
                 cols = [_blend([float(self.start[i])] + [0.0] * MAX_ORDER, cols[i], sig)
                         for i in range(4)]
         if isinstance(t, np.ndarray):
@@ -321,8 +326,8 @@ class Hover(Trajectory):
 
     vectorised = True
 
-    def derivatives(self, t: float) -> np.ndarray:
-        return self._inner.derivatives(t)
+    def derivatives(self, t: float, orders: int = MAX_ORDER + 1) -> np.ndarray:
+        return self._inner.derivatives(t, orders)
 
 
 # ---------------------------------------------------------------------------

@@ -41,7 +41,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from heli_control.control.trajectories import Trajectory
+from heli_control.control.trajectories import MAX_ORDER, Trajectory
 from heli_control.sim.batch import simulate_batch
 from heli_control.sim.config import CONTROLLERS, RunConfig
 from heli_control.sim.engines import simulate
@@ -109,8 +109,8 @@ class _SampledOnce(Trajectory):
         self._times: np.ndarray | None = None
         self._rows: np.ndarray | None = None
 
-    def derivatives(self, t):
-        return self.trajectory.derivatives(t)
+    def derivatives(self, t, orders: int = MAX_ORDER + 1):
+        return self.trajectory.derivatives(t, orders)
 
     def sample_array(self, ts: np.ndarray) -> np.ndarray:
         ts = np.asarray(ts, dtype=float)

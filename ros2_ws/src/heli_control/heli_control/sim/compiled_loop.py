@@ -14,7 +14,7 @@ with the loop itself in machine code:
   closed loop's and :mod:`heli_sim.numerics.integrator`'s, written on arrays;
   numba compiles them together with the traced programs in one cached module;
 * the disturbance d = Δx + d_wind is :class:`CompoundedDisturbance`'s
-  expression (numba's ``np.dot`` calls the same BLAS gemv as numpy's ``@``);
+  expression, Δx summed in its fixed order (no BLAS call, whose order is its own);
 * the reference and the paper's reference are sampled by the trajectory
   objects before the loop (they depend on time only);
 * the end of the run is decided by :func:`run_result.end_condition` itself:
@@ -82,44 +82,47 @@ controller_first, controller_next = _traced("controller_first"), _traced("contro
 plant_rhs = _traced("plant_rhs")
 
 
-def disturbance_into(t, x, delta, us, ws, amp, omega, dx, out):
+def disturbance_into(t, x, delta, us, ws, amp, omega, out):
     """out = d(t, x) = us·Δx + ws·d_wind(t), CompoundedDisturbance.__call__'s expression,
-    element by element; ``dx``: room for Δx; ``amp`` is None when off."""
+    element by element (Δx summed left to right, as disturbance.uncertainty_product); ``amp``
+    is None when off."""
     if amp is None:
         out[:] = 0.0
         return
-    np.dot(delta, x, dx)    # the BLAS gemv of numpy's ``delta @ x``, into dx
     s = math.sin(omega * t)
     for i in range(6):
-        out[i] = us * dx[i] + ws * (amp[i] * s)
+        acc = delta[i, 0] * x[0]
+        for j in range(1, 12):
+            acc += delta[i, j] * x[j]
+        out[i] = us * acc + ws * (amp[i] * s)
 
 
-def plant_f_into(t, x, u, p, delta, us, ws, amp, omega, work, out):
+def plant_f_into(t, x, u, p, delta, us, ws, amp, omega, d, out):
     """out = ẋ of (12)-(15) with d(t, x) inside, as HelicopterPlant.rhs; ``p``: the plant's
-    coefficients; ``work`` rows 5 and 6: room for Δx and d."""
-    disturbance_into(t, x, delta, us, ws, amp, omega, work[5, :6], work[6, :6])
-    plant_rhs(p, x, u, work[6, :6], out)
+    coefficients; ``d``: room for d(t, x)."""
+    disturbance_into(t, x, delta, us, ws, amp, omega, d)
+    plant_rhs(p, x, u, d, out)
 
 
 def rk4_held(t0, x, u, period_s, substeps, p, delta, us, ws, amp, omega, work):
     """integrator.integrate_held of integrator.rk4_step on the plant, in place: x becomes
     the state at the end, the end time is returned. Each element is computed as numpy
     computes rk4_step's array expressions (the same operations in the same order), without
-    allocating: ``work`` (7, 12) holds k1..k4, the stage state and plant_f_into's room."""
+    allocating: ``work`` (6, 12) holds k1..k4, the stage state and room for d(t, x)."""
     dt = period_s / substeps
     t = t0
-    k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
+    k1, k2, k3, k4, xs, d = work[0], work[1], work[2], work[3], work[4], work[5, :6]
     for i in range(substeps):
-        plant_f_into(t, x, u, p, delta, us, ws, amp, omega, work, k1)
+        plant_f_into(t, x, u, p, delta, us, ws, amp, omega, d, k1)
         for j in range(12):
             xs[j] = x[j] + (0.5 * dt) * k1[j]
-        plant_f_into(t + 0.5 * dt, xs, u, p, delta, us, ws, amp, omega, work, k2)
+        plant_f_into(t + 0.5 * dt, xs, u, p, delta, us, ws, amp, omega, d, k2)
         for j in range(12):
             xs[j] = x[j] + (0.5 * dt) * k2[j]
-        plant_f_into(t + 0.5 * dt, xs, u, p, delta, us, ws, amp, omega, work, k3)
+        plant_f_into(t + 0.5 * dt, xs, u, p, delta, us, ws, amp, omega, d, k3)
         for j in range(12):
             xs[j] = x[j] + dt * k3[j]
-        plant_f_into(t + dt, xs, u, p, delta, us, ws, amp, omega, work, k4)
+        plant_f_into(t + dt, xs, u, p, delta, us, ws, amp, omega, d, k4)
         for j in range(12):
             x[j] = x[j] + (dt / 6.0) * (((k1[j] + 2.0 * k2[j]) + 2.0 * k3[j]) + k4[j])
         t = t0 + (i + 1) * dt
@@ -145,12 +148,12 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
     x_path = np.zeros(12)
     x_wire = np.zeros(12)
     ref_wire = np.zeros(12)
-    work = np.zeros((7, 12))    # rk4_held's and disturbance_into's room
+    work = np.zeros((6, 12))    # rk4_held's and disturbance_into's room
     for k in range(k0, k_stop):
         if not (resume and k == k0):
             t = (k * period_ns) * 1e-9
             ref = ref_tab[k]
-            disturbance_into(t, x, delta, us, ws, amp, omega, work[5, :6], out_d[k])
+            disturbance_into(t, x, delta, us, ws, amp, omega, out_d[k])
             if wire:    # what the nodes decode from Odometry and MultiDOFJointTrajectory
                 state_through_wire_into(x, x_wire)
                 reference_through_wire_into(ref, ref_wire)
@@ -199,8 +202,8 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
             if feas:
                 x_path[0:6] = ref[0:6]
                 x_path[8] = ref[9]
-                dp = work[6, :6]
-                disturbance_into(t, x_path, delta, us, ws, amp, omega, work[5, :6], dp)
+                dp = work[5, :6]
+                disturbance_into(t, x_path, delta, us, ws, amp, omega, dp)
                 ax, ay, az = ref[6] - dp[0], ref[7] - dp[1], ref[8] - g - dp[2]
                 na = math.sqrt(ax * ax + ay * ay + az * az)
                 may = may or na == 0.0 or -az / (na if na > 0.0 else 1.0) < feas_cos + 1e-9

@@ -46,4 +46,15 @@ class CompoundedDisturbance:
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
         if not self.enabled:
             return np.zeros(6)
-        return self.uncertainty_scale * (self.delta @ x) + self.wind_scale * wind(t)
+        return (self.uncertainty_scale * uncertainty_product(self.delta, x)
+                + self.wind_scale * wind(t))
+
+
+def uncertainty_product(delta: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Δx (6,), each entry the sum of its 12 products taken left to right.
+
+    ``np.add.accumulate`` is a sequential recurrence by definition, so the order is fixed and a
+    scalar loop (the compiled offline loop's) computes the same bits; a BLAS ``delta @ x``
+    picks its own order.
+    """
+    return np.add.accumulate(delta * x, axis=1)[:, -1]
