@@ -92,7 +92,7 @@ def test_corrected_dobc_tracks(dobc_run):
     assert np.all(np.isfinite(r.x)) and np.all(np.isfinite(r.u))
     win = r.t >= 5.0
     err = np.linalg.norm(r.x[win, 0:3] - r.ref[win, 0:3], axis=1)
-    assert _rms(err) < 0.0045          # measured 0.93 mm
+    assert _rms(err) < 0.0045          # measured 1.3 mm
     # The reference it tracks is the slalom: by t = 8 s it has travelled tens of metres.
     assert r.ref[-1, 0] > 25.0
     # It starts at the vehicle (corrected reference) and stays level within Assumption 5.
@@ -105,7 +105,7 @@ def test_dobc_smoother_and_more_accurate_than_bsmc(dobc_run, bsmc_run):
     md, mb = _metrics(dobc_run, True), _metrics(bsmc_run, False)
     for ch in ("col", "lon", "lat", "ped"):
         assert md["control_total_variation"][ch] < mb["control_total_variation"][ch], ch
-    # measured 0.93 mm against 0.254 m: 273 times smaller
+    # measured 1.3 mm against 0.254 m: 194 times smaller
     assert md["rms_pos_error_m"] * 90 < mb["rms_pos_error_m"]
     # The BSMC chatters: its collective reverses direction on most samples.
     du = np.diff(bsmc_run.u[:, 0])

@@ -128,7 +128,7 @@ def test_each_fault_over_dds(tmp_path, fault):
                                         control_rate_hz=200.0))
     assert m["end_reason"] == off.end_reason, (m["end_reason"], off.end_reason, text)
     if fault in DIVERGING:
-        # docs/faults.md at 1 kHz: the DOBC diverged at 15.07 s (stuck), 20.17 s (saturated);
+        # docs/faults.md at 1 kHz: the DOBC diverged at 14.27 s (stuck), 20.17 s (saturated);
         # at 200 Hz at 14.70 s and 20.16 s
         assert m["end_reason"].startswith("diverged: "), m["end_reason"]
         assert m["plant_end"]["state"] in ("done", "lost"), text

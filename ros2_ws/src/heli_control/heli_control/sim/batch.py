@@ -41,7 +41,7 @@ from heli_control.sim.metrics import CHANNELS
 from heli_control.sim.run_result import RunResult, end_condition, python_loop_only
 from heli_sim.numerics.columns import BATCH
 from heli_sim.numerics.integrator import integrate_held
-from heli_sim.physics.disturbance import wind
+from heli_sim.physics.disturbance import uncertainty_product, wind
 from heli_sim.physics.model import HelicopterParams, ModelCoefficients, derivative_columns
 from heli_sim.physics.safety import MAX_ABS_COMMAND_RAD
 
@@ -74,8 +74,8 @@ class BatchDisturbance:
 
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
         """(6, N) for states x (12, N)."""
-        # per run Δ @ x, the same sums as (6,12) @ (12,)
-        dx = np.matmul(self.delta, x.T[:, :, None])[:, :, 0].T
+        # per run Δx, the same sums in the same order as a single run's
+        dx = uncertainty_product(self.delta, x.T).T
         return self.uncertainty_scale * dx + self.wind_scale * wind(t)[:, None]
 
 

@@ -51,10 +51,11 @@ class CompoundedDisturbance:
 
 
 def uncertainty_product(delta: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Δx (6,), each entry the sum of its 12 products taken left to right.
+    """Δx, each entry the sum of its 12 products taken left to right: Δ (..., 6, 12) and
+    x (..., 12) give (..., 6) (one run, or N runs at once).
 
-    ``np.add.accumulate`` is a sequential recurrence by definition, so the order is fixed and a
-    scalar loop (the compiled offline loop's) computes the same bits; a BLAS ``delta @ x``
-    picks its own order.
+    ``np.add.accumulate`` is a sequential recurrence by definition, so the order is fixed: the
+    compiled offline loop's scalar loop and the batch compute the same bits; a BLAS
+    ``delta @ x`` would pick its own order.
     """
-    return np.add.accumulate(delta * x, axis=1)[:, -1]
+    return np.add.accumulate(delta * x[..., None, :], axis=-1)[..., -1]
