@@ -59,7 +59,7 @@ class Trajectory:
         raise NotImplementedError
 
     def sample(self, t: float) -> ReferenceSample:
-        d = self.derivatives(t)
+        d = self.derivatives(t, orders=SAMPLE_ORDERS) if self.vectorised else self.derivatives(t)
         return ReferenceSample(t, d[0, :3].copy(), d[1, :3].copy(), d[2, :3].copy(),
                                float(d[0, 3]), float(d[1, 3]), float(d[2, 3]))
 
@@ -98,6 +98,16 @@ def _poly_derivative_coeffs(coeffs_high_first: Sequence[float]) -> list[list[flo
     return polys
 
 
+def _sum(terms):
+    """The terms added left to right from 0, for floats and numpy arrays alike (Python 3.12's
+    built-in sum() compensates float round-off, so the float path would no longer give the
+    bits of the array path)."""
+    acc = 0
+    for v in terms:
+        acc = acc + v
+    return acc
+
+
 def _horner(p: list[float], t: float) -> float:
     acc = 0.0
     for c in p:
@@ -131,7 +141,7 @@ def constant_piece(value: float) -> Piece:
 
 def sum_piece(*pieces: Piece) -> Piece:
     """The sum of pieces (derivatives add)."""
-    return lambda t: [sum(vals) for vals in zip(*(p(t) for p in pieces))]
+    return lambda t: [_sum(vals) for vals in zip(*(p(t) for p in pieces))]
 
 
 # ---------------------------------------------------------------------------
@@ -203,7 +213,7 @@ def _blend(a: list[float], b: list[float], sigma: list[float]) -> list[float]:
     """Derivative stack of (1-σ) a + σ b = a + σ (b - a), by the Leibniz rule (as many orders as
     ``sigma`` has)."""
     diff = [bi - ai for ai, bi in zip(a, b)]
-    return [a[n] + sum(_BINOM[n][k] * sigma[k] * diff[n - k] for k in range(n + 1))
+    return [a[n] + _sum(_BINOM[n][k] * sigma[k] * diff[n - k] for k in range(n + 1))
             for n in range(len(sigma))]
 
 
@@ -418,7 +428,7 @@ class Rejoin:
         yaw_ref = self.yaw0 + math.remainder(ref.yaw - self.yaw0, 2.0 * math.pi)
         own_yaw, their_yaw = [self.yaw0, 0.0, 0.0], [yaw_ref, ref.yaw_rate, ref.yaw_acc]
         blend = lambda a, b: [  # noqa: E731
-            a[n] + sum(_BINOM[n][k] * sig[k] * (b[n - k] - a[n - k]) for k in range(n + 1))
+            a[n] + _sum(_BINOM[n][k] * sig[k] * (b[n - k] - a[n - k]) for k in range(n + 1))
             for n in range(3)]
         p, y = blend(own, theirs), blend(own_yaw, their_yaw)
         return ReferenceSample(ref.t, p[0], p[1], p[2], y[0], y[1], y[2])
