@@ -84,9 +84,10 @@ class Trajectory:
 
 
 # ---------------------------------------------------------------------------
-# Analytic pieces: functions t -> list of MAX_ORDER+1 derivatives (plain floats:
-# these run several times per control step, where numpy's per-call cost dominates).
-Piece = Callable[[float], np.ndarray]
+# Analytic pieces: functions (t, orders=MAX_ORDER+1) -> list of the first ``orders``
+# derivatives (plain floats: these run several times per control step, where numpy's per-call
+# cost dominates; or arrays of times).
+Piece = Callable[..., list]
 
 
 def _poly_derivative_coeffs(coeffs_high_first: Sequence[float]) -> list[list[float]]:
@@ -118,20 +119,22 @@ def _horner(p: list[float], t: float) -> float:
 def polynomial_piece(coeffs_high_first: Sequence[float]) -> Piece:
     """A polynomial in t (numpy.polyval order) with exact derivatives."""
     polys = _poly_derivative_coeffs(coeffs_high_first)
-    return lambda t: [_horner(p, t) for p in polys]
+    return lambda t, orders=MAX_ORDER + 1: [_horner(p, t) for p in polys[:orders]]
 
 
 def sine_piece(amplitude: float, omega: float, t0: float) -> Piece:
     """amplitude · sin(omega (t - t0)) with exact derivatives."""
-    def f(t: float) -> np.ndarray:
+    def f(t: float, orders: int = MAX_ORDER + 1) -> list:
         ph = omega * (t - t0)
         if isinstance(ph, np.ndarray):  # many times at once: numpy's sin/cos give libm's bits
             s, c = np.sin(ph), np.cos(ph)
         else:
             s, c = math.sin(ph), math.cos(ph)
         a = amplitude
-        return [a * s, a * omega * c, -a * omega ** 2 * s, -a * omega ** 3 * c,
-                a * omega ** 4 * s]
+        out = [a * s, a * omega * c, -a * omega ** 2 * s]
+        if orders > 3:
+            out += [-a * omega ** 3 * c, a * omega ** 4 * s]
+        return out[:orders]
     return f
 
 
@@ -141,7 +144,8 @@ def constant_piece(value: float) -> Piece:
 
 def sum_piece(*pieces: Piece) -> Piece:
     """The sum of pieces (derivatives add)."""
-    return lambda t: [_sum(vals) for vals in zip(*(p(t) for p in pieces))]
+    return lambda t, orders=MAX_ORDER + 1: [_sum(vals)
+                                             for vals in zip(*(p(t, orders) for p in pieces))]
 
 
 # ---------------------------------------------------------------------------
@@ -164,13 +168,13 @@ class PaperSlalom(Trajectory):
     def _eval(pieces, t: float, orders: int) -> np.ndarray:
         # (95) uses "t <= b" for the left piece.
         if isinstance(t, np.ndarray):       # the first piece whose end is not passed, per entry
-            value = np.array(pieces[-1][1](t)[:orders])
+            value = np.array(pieces[-1][1](t, orders))
             for end, f in reversed(pieces[:-1]):
-                value = np.where(t <= end, np.array(f(t)[:orders]), value)
+                value = np.where(t <= end, np.array(f(t, orders)), value)
             return value
         for end, f in pieces:
             if t <= end:
-                return f(t)[:orders]
+                return f(t, orders)
         raise AssertionError("unreachable")
 
     def derivatives(self, t: float, orders: int = MAX_ORDER + 1) -> np.ndarray:
@@ -249,7 +253,7 @@ class BlendedTrajectory(Trajectory):
     def _axis(self, pieces, t: float, orders: int) -> list[float]:
         if isinstance(t, np.ndarray):
             return self._axis_array(pieces, t, orders)
-        value = pieces[0][1](t)[:orders]
+        value = pieces[0][1](t, orders)
         for entry in pieces[1:]:
             t_switch, piece = entry[0], entry[1]
             width = entry[2] if len(entry) > 2 else self.width_s  # optional per-switch width
@@ -257,16 +261,17 @@ class BlendedTrajectory(Trajectory):
             if s <= 0.0:
                 break  # switches are in time order: later ones have not begun
             if s >= 1.0:
-                value = piece(t)[:orders]  # blend complete: the new piece alone
+                value = piece(t, orders)  # blend complete: the new piece alone
                 continue
-            value = _blend(value, piece(t), _scaled_smootherstep(s, width, orders))
+            value = _blend(value, piece(t, orders), _scaled_smootherstep(s, width, orders))
         return value
 
     def _axis_array(self, pieces, t: np.ndarray, orders: int) -> list[np.ndarray]:
-        """:meth:`_axis` for many times: each entry takes the branch the float code takes, and
-        a blend is computed only at the times inside it (the same arithmetic per entry)."""
+        """:meth:`_axis` for many times: each entry takes the branch the float code takes; a
+        piece is evaluated only at the times it reaches and a blend only inside it (the same
+        arithmetic per entry)."""
         value = [np.array(np.broadcast_to(v, t.shape), dtype=float)
-                 for v in pieces[0][1](t)[:orders]]
+                 for v in pieces[0][1](t, orders)]
         live = np.ones(t.shape, dtype=bool)     # not yet stopped by the float code's break
         for entry in pieces[1:]:
             t_switch, piece = entry[0], entry[1]
@@ -275,15 +280,17 @@ class BlendedTrajectory(Trajectory):
             live &= s > 0.0
             if not live.any():
                 break
-            new = [np.broadcast_to(v, t.shape) for v in piece(t)[:orders]]
-            done, mid = live & (s >= 1.0), live & (s < 1.0)
+            at = np.flatnonzero(live)            # the piece is evaluated where it counts
+            t_at, s_at = t[at], s[at]
+            new = [np.broadcast_to(v, t_at.shape) for v in piece(t_at, orders)]
+            done, mid = s_at >= 1.0, s_at < 1.0
             for v, nv in zip(value, new):
-                v[done] = nv[done]
+                v[at[done]] = nv[done]
             if mid.any():
-                blended = _blend([v[mid] for v in value], [nv[mid] for nv in new],
-                                 _scaled_smootherstep(s[mid], width, orders))
+                blended = _blend([v[at[mid]] for v in value], [nv[mid] for nv in new],
+                                 _scaled_smootherstep(s_at[mid], width, orders))
                 for v, b in zip(value, blended):
-                    v[mid] = b
+                    v[at[mid]] = b
         return value
 
     def derivatives(self, t: float, orders: int = MAX_ORDER + 1) -> np.ndarray:

@@ -224,6 +224,9 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
 
 
 LOOP_FUNCTIONS = (disturbance_into, plant_f_into, rk4_held, run_steps)
+#: Small functions called inside RK4, inlined by numba (a call passes each array with a
+#: reference count taken and dropped).
+INLINED = ("disturbance_into", "plant_f_into")
 #: The ROS wire conversions the loop calls, heli_msgs_py.wire.frames' own functions (copied
 #: into the module): on scalars, so a step allocates no array for them.
 FRAME_FUNCTIONS = ("rotation_of_euler_zyx_scalars", "euler_zyx_of_matrix_scalars",
@@ -410,7 +413,8 @@ def build(cfg: RunConfig, jit: bool = True) -> CompiledLoop:
     jit_names = ["controller_first", "controller_next", "observer_first", "observer_next",
                  "plant_rhs", *(f.__name__ for f in LOOP_FUNCTIONS), *FRAME_FUNCTIONS,
                  *FRAME_ALIASES]
-    module = column_compiler.load_module(cfg.controller, sources, jit_names, jit=jit)
+    module = column_compiler.load_module(cfg.controller, sources, jit_names, jit=jit,
+                                         inline_names=INLINED)
     out = CompiledLoop(module, list(names), o_size, c_first.result_sizes[1], observer is not None,
                        np.array(p_controller), np.array(p_observer), p_plant)
     _CACHE[key] = out

@@ -290,7 +290,8 @@ def kernel_cache_dir() -> Path:
     return base
 
 
-def load_module(tag: str, sources: list[str], jit_names: list[str], jit: bool = True):
+def load_module(tag: str, sources: list[str], jit_names: list[str], jit: bool = True,
+                inline_names: tuple[str, ...] = ()):
     """Import the module made of ``sources`` (function definitions), numba compiling ``jit_names``.
 
     The module is a file in :func:`kernel_cache_dir` named by the hash of its text,
@@ -304,7 +305,9 @@ def load_module(tag: str, sources: list[str], jit_names: list[str], jit: bool = 
     if jit:
         footer = ("\n\nimport numba  # noqa: E402\n\n"
                   f"for _name in {list(jit_names)!r}:\n"
-                  "    globals()[_name] = numba.njit(cache=True, nogil=True)(globals()[_name])\n")
+                  f"    _inline = 'always' if _name in {tuple(inline_names)!r} else 'never'\n"
+                  "    globals()[_name] = numba.njit(cache=True, nogil=True,\n"
+                  "                                  inline=_inline)(globals()[_name])\n")
     text = header + "\n\n".join(sources) + footer
     mod_name = f"heli_kernels_{tag}_{hashlib.sha256(text.encode()).hexdigest()[:16]}"
     if mod_name in sys.modules:
