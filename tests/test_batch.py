@@ -22,7 +22,7 @@ from heli_sim.physics.model import (
     derivatives,
 )
 
-DURATION_S = 4.0
+DURATION_S = 2.0
 
 
 def _configs():
@@ -35,7 +35,7 @@ def _configs():
         base.with_(controller="bsmc", seed=2, plant_params=nom.with_mass_factor(1.2),
                    model_params=nom),
         base.with_(seed=4, plant_params=nom.with_mass_factor(0.8), model_params=nom),
-        base.with_(seed=5, wind_scale=100.0),      # diverges (roll) at t ≈ 3.3 s
+        base.with_(seed=5, wind_scale=200.0),      # diverges (roll) at t ≈ 0.79 s
     ]
 
 

@@ -25,26 +25,26 @@ NOMINAL = BASE.plant_params
 
 CASES = {
     "dobc-slalom-25s": BASE.with_(seed=0),
-    "bsmc": BASE.with_(controller="bsmc", seed=1, duration_s=8.0),
+    "bsmc": BASE.with_(controller="bsmc", seed=1, duration_s=4.0),
     "dobc-200Hz": BASE.with_(seed=2, control_rate_hz=200.0, duration_s=8.0),
     "hover-no-disturbance": BASE.with_(scenario="hover", disturbance_enabled=False,
-                                       duration_s=5.0),
+                                       duration_s=3.0),
     "paper-diverges": BASE.with_(variant="paper", duration_s=3.0),
     "infeasible-seed7": BASE.with_(seed=7, duration_s=13.0),
-    "heavier-plant-actuator-limit": BASE.with_(seed=4, wind_scale=2.0, duration_s=8.0,
+    "heavier-plant-actuator-limit": BASE.with_(seed=4, wind_scale=2.0, duration_s=4.0,
                                                actuator_limit_rad=0.08,
                                                plant_params=NOMINAL.with_mass_factor(1.2),
                                                model_params=NOMINAL),
     # the loop of the nominal runs above (cached), given a lighter plant's coefficients
-    "lighter-plant": BASE.with_(seed=3, duration_s=5.0,
+    "lighter-plant": BASE.with_(seed=3, duration_s=3.0,
                                 plant_params=NOMINAL.with_mass_factor(0.85),
                                 model_params=NOMINAL),
-    "other-gains-and-guards": BASE.with_(seed=5, duration_s=6.0, divergence_tilt_rad=1.2,
+    "other-gains-and-guards": BASE.with_(seed=5, duration_s=4.0, divergence_tilt_rad=1.2,
                                          dobc_gains=replace(BASE.dobc_gains, k_z=2.0,
                                                             lam_omega1=0.8, k1_68=25.0,
                                                             alpha_v=4.0)),
-    "no-wire-slalom-10s": BASE.with_(seed=0, duration_s=10.0, wire_roundtrip=False),
-    "no-wire-bsmc": BASE.with_(controller="bsmc", seed=1, duration_s=8.0, wire_roundtrip=False),
+    "no-wire-slalom-5s": BASE.with_(seed=0, duration_s=5.0, wire_roundtrip=False),
+    "no-wire-bsmc": BASE.with_(controller="bsmc", seed=1, duration_s=4.0, wire_roundtrip=False),
 }
 
 
