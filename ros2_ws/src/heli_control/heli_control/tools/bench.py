@@ -16,7 +16,7 @@
   (heli_control.tools.jitter_floor) at the same rate, with the same scheduling,
   no ROS and no work, measured right after the graph;
 * Monte Carlo throughput (runs per second) of
-  :func:`heli_control.sim.campaign.run_campaign` at N = 1, 100, 1000 runs (DOBC
+  :func:`heli_control.sim.campaign.run_campaign` at N = 1, 1000, 10 000 runs (DOBC
   slalom, seed/wind/mass varied, all cores).
 
 Every ROS process runs on loopback only
@@ -383,16 +383,16 @@ def print_realtime(rt: dict) -> None:
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="scripts/bench.sh",
-        description="Benchmarks (printed as ratios; not a test). Default run: a few minutes on "
-                    "2 cores; shorter: --lockstep-duration 5 --campaign-sizes 1,100 --duration 5 "
-                    "--repeats 1.")
+        description="Benchmarks (printed as ratios; not a test). Default run: about 20 minutes "
+                    "on 2 cores, most of it the 10 000-run campaign; shorter: "
+                    "--lockstep-duration 5 --campaign-sizes 1,100 --duration 5 --repeats 1.")
     ap.add_argument("--duration", type=float, default=25.0,
                     help="simulated seconds per offline run")
     ap.add_argument("--repeats", type=int, default=2,
                     help="best of N: offline runs, and lockstep graph and floor runs "
                          "(alternating)")
     ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
-    ap.add_argument("--campaign-sizes", default="1,100,1000",
+    ap.add_argument("--campaign-sizes", default="1,1000,10000",
                     help="Monte Carlo N values ('' to skip)")
     ap.add_argument("--campaign-duration", type=float, default=25.0,
                     help="simulated seconds per campaign run")

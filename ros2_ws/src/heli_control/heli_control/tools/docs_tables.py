@@ -296,7 +296,10 @@ def performance_block(bench: dict) -> str:
             f"p50 {1e3 * lat['p50_s']:.2f} ms, p99 {1e3 * lat['p99_s']:.2f} ms")
     for n, f in (bench.get("campaign") or {}).items():
         row(f"Monte Carlo campaign of the slalom, N = {n} runs",
-            f"{f['wall_s']:.1f} s wall, {f['runs_per_s']:.1f} runs/s",
+            f"{f['wall_s']:.1f} s wall, {f['runs_per_s']:.1f} runs/s"
+            + (f", peak RSS {f['peak_rss_mib']['main']:.0f} MiB main, "
+               f"{f['peak_rss_mib']['worker']:.0f} MiB largest worker"
+               if f.get("peak_rss_mib") else ""),
             *((f"≥ {targets.CAMPAIGN_RUNS_PER_S_TARGET:g} runs/s",
                f["runs_per_s"] >= targets.CAMPAIGN_RUNS_PER_S_TARGET)
               if n == "10000" else ("", None)))
