@@ -108,7 +108,9 @@ def test_dask_local_cluster_gives_the_same_table():
     via_dask = run_campaign(scheduler="local", workers=2, **kw)
     local = run_campaign(workers=2, **kw)
     assert len(via_dask.rows) == 6 and via_dask.rows == local.rows
-    assert via_dask.summary == local.summary and via_dask.peak_rss_mib["worker"] is None
+    assert via_dask.summary == local.summary
+    # the Dask workers report their memory with their rows: MiB of a Python process with numpy
+    assert 20 < via_dask.peak_rss_mib["worker"] < 2048
 
 
 def test_a_scheduler_without_workers_is_reported_and_given_up(tmp_path, capsys):

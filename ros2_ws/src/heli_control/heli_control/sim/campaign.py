@@ -21,7 +21,7 @@ Outputs in DIR: ``results.csv`` (one row per run, written as the chunks finish, 
 run order), ``summary.json`` (distribution figures per controller, throughput,
 peak memory) and ``errors.png`` (position RMS distributions, DOBC vs BSMC run by
 run, control total variation). With DIR the rows are not held in memory: the
-summary and the figure keep seven numbers per run.
+summary and the figure keep eight values per run.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ import json
 import math
 import os
 from pathlib import Path
-from resource import RUSAGE_CHILDREN, RUSAGE_SELF, getrusage
+from resource import RUSAGE_SELF, getrusage
 import sys
 import time
 from typing import Any, Sequence
@@ -150,6 +150,13 @@ def run_chunk(base: RunConfig, controller: str, rows: list[dict],
     return out
 
 
+def _job(base: RunConfig, controller: str, rows: list[dict],
+         engine: str) -> tuple[list[dict], float]:
+    """A worker's job: :func:`run_chunk`'s rows, and the worker process's peak resident memory
+    so far (MiB)."""
+    return run_chunk(base, controller, rows, engine), _peak_rss_mib(RUSAGE_SELF)
+
+
 def _chunks(rows: list[dict], n: int, max_size: int | None = None) -> list[list[dict]]:
     """``rows`` in order, in about ``n`` chunks of at most ``max_size`` rows."""
     size = max(1, math.ceil(len(rows) / n))
@@ -233,9 +240,9 @@ class CampaignResult:
     summary: dict[str, Any]
     runs: int                   # table rows: draws x controllers
     wall_time_s: float
-    #: peak resident set size, MiB: "main" (this process), "worker" (the largest local worker
-    #: process; None on a Dask scheduler, whose workers are not ours to measure)
-    peak_rss_mib: dict[str, float | None]
+    #: peak resident set size, MiB: "main" (this process, over its whole life), "worker" (the
+    #: largest any worker process reached, as the workers report it with their rows)
+    peak_rss_mib: dict[str, float]
     rows: list[dict] | None
 
     @property
@@ -244,7 +251,7 @@ class CampaignResult:
 
 
 class _Tally:
-    """What the summary and the figure need of each row (seven numbers), row by row."""
+    """What the summary and the figure need of each row (eight values), row by row."""
 
     def __init__(self):
         self.by: dict[str, dict[str, list]] = {}
@@ -346,32 +353,34 @@ def run_campaign(runs: int, controllers: Sequence[str] = CONTROLLERS,
 
         ordered = _InOrder(sink)
 
-        def done(job: int, rows: list[dict]) -> None:
+        worker_rss = 0.0
+
+        def done(job: int, result: tuple[list[dict], float]) -> None:
+            nonlocal worker_rss
+            rows, rss = result
+            worker_rss = max(worker_rss, rss)
             ordered.put(job, rows)
             bar.update(len(rows))
 
         stack.callback(bar.close)
-        worker_rss: float | None = None
         if scheduler:
             from dask.distributed import as_completed as dask_completed
             client = stack.enter_context(
                 _dask_client(scheduler, workers, worker_timeout_s, bar.write))
-            futures = {client.submit(run_chunk, base, c, ch, engine, pure=False): i
+            futures = {client.submit(_job, base, c, ch, engine, pure=False): i
                        for i, (c, ch) in enumerate(jobs)}
             for fut in dask_completed(futures):
                 done(futures[fut], fut.result())
                 fut.release()
         elif workers == 1:
             for i, (c, ch) in enumerate(jobs):
-                done(i, run_chunk(base, c, ch, engine))
-            worker_rss = _peak_rss_mib(RUSAGE_SELF)
+                done(i, _job(base, c, ch, engine))
         else:
             with ProcessPoolExecutor(workers) as pool:
-                futures = {pool.submit(run_chunk, base, c, ch, engine): i
+                futures = {pool.submit(_job, base, c, ch, engine): i
                            for i, (c, ch) in enumerate(jobs)}
                 for fut in as_completed(futures):
                     done(futures.pop(fut), fut.result())
-            worker_rss = _peak_rss_mib(RUSAGE_CHILDREN)  # the pool's processes, now joined
     wall = time.perf_counter() - wall0
     result = CampaignResult(tally.summary(), runs * len(controllers), wall,
                             {"main": _peak_rss_mib(RUSAGE_SELF), "worker": worker_rss}, kept)

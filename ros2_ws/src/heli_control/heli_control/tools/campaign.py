@@ -65,9 +65,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     rss = result.peak_rss_mib
-    worker = "" if rss["worker"] is None else f", largest worker {rss['worker']:.0f} MiB"
     print(f"{result.runs} runs in {result.wall_time_s:.1f} s ({result.runs_per_s:.2f} runs/s; "
-          f"peak RSS {rss['main']:.0f} MiB{worker}); "
+          f"peak RSS {rss['main']:.0f} MiB main, {rss['worker']:.0f} MiB largest worker); "
           f"wrote {args.out}/results.csv, summary.json, errors.png")
     for c, s in result.summary.items():
         r = s["rms_pos_error_m"] or {}
