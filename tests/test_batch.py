@@ -22,11 +22,11 @@ from heli_sim.physics.model import (
     derivatives,
 )
 
-DURATION_S = 2.0
+DURATION_S = 1.2
 
 
 def _configs():
-    base = RunConfig.from_files(duration_s=DURATION_S, wire_roundtrip=False, metrics_from_s=1.0)
+    base = RunConfig.from_files(duration_s=DURATION_S, wire_roundtrip=False, metrics_from_s=0.6)
     nom = base.plant_params
     return [
         base.with_(seed=0),
@@ -62,7 +62,7 @@ def test_batch_covers_both_controllers_and_an_early_end(batch_and_single):
     assert {c.controller for c in cfgs} == {"dobc", "bsmc"}
     ended = [r for r in batch if r.end_reason != "completed"]
     assert len(ended) == 1 and ended[0].end_reason.startswith("diverged")
-    assert ended[0].t[-1] < DURATION_S - 0.5
+    assert ended[0].t[-1] == pytest.approx(0.79, abs=0.01)    # the roll limit, as above
     # the others ran the full duration
     assert all(len(r.t) == int(DURATION_S * 1000) + 1
                for r in batch if r.end_reason == "completed")

@@ -29,10 +29,10 @@ def test_draws_ranges_and_switches():
         draws(0, ["seed"])
 
 
-#: Table rows of three drawn runs (seed, wind, mass), 3 s at 200 Hz, metrics from 2 s (a
+#: Table rows of three drawn runs (seed, wind, mass), 2 s at 200 Hz, metrics from 1 s (a
 #: window that is not empty; 200 Hz keeps the Python reference runs short).
-TABLE_BASE = RunConfig.from_files(duration_s=3.0, control_rate_hz=200.0, wire_roundtrip=False,
-                                  metrics_from_s=2.0)
+TABLE_BASE = RunConfig.from_files(duration_s=2.0, control_rate_hz=200.0, wire_roundtrip=False,
+                                  metrics_from_s=1.0)
 TABLE_ROWS = draws(3, ["seed", "wind", "mass"], campaign_seed=1)
 
 

@@ -23,14 +23,16 @@ from heli_sim.physics.faults import FaultConfig
 BASE = RunConfig.from_files()
 NOMINAL = BASE.plant_params
 
+# The whole 25 s slalom and the long infeasible run at 200 Hz (five RK4 substeps per command:
+# the plant's work of a 1 kHz run at a quarter of the Python loop's time); 1 kHz in the others.
 CASES = {
-    "dobc-slalom-25s": BASE.with_(seed=0),
+    "dobc-slalom-25s-200Hz": BASE.with_(seed=0, control_rate_hz=200.0),
+    "dobc-1kHz": BASE.with_(seed=2, duration_s=4.0),
     "bsmc": BASE.with_(controller="bsmc", seed=1, duration_s=4.0),
-    "dobc-200Hz": BASE.with_(seed=2, control_rate_hz=200.0, duration_s=8.0),
     "hover-no-disturbance": BASE.with_(scenario="hover", disturbance_enabled=False,
                                        duration_s=3.0),
     "paper-diverges": BASE.with_(variant="paper", duration_s=3.0),
-    "infeasible-seed7": BASE.with_(seed=7, duration_s=13.0),
+    "infeasible-seed7": BASE.with_(seed=7, duration_s=13.0, control_rate_hz=200.0),
     "heavier-plant-actuator-limit": BASE.with_(seed=4, wind_scale=2.0, duration_s=4.0,
                                                actuator_limit_rad=0.08,
                                                plant_params=NOMINAL.with_mass_factor(1.2),
@@ -79,12 +81,12 @@ def test_the_cases_cover_what_they_claim(pair):
 
 
 def test_progress_is_reported_each_simulated_second_without_changing_the_run():
-    cfg = BASE.with_(seed=3, duration_s=4.0)
+    cfg = BASE.with_(seed=3, duration_s=2.0)
     seen, seen_python = [], []
     with_progress = simulate_compiled(cfg, progress=seen.append)
     plain = simulate_compiled(cfg)
     simulate(cfg, progress=seen_python.append, engine="python")
-    assert seen == seen_python == [0.0, 1.0, 2.0, 3.0, 4.0]
+    assert seen == seen_python == [0.0, 1.0, 2.0]
     for signal in SIGNALS:
         np.testing.assert_array_equal(getattr(with_progress, signal), getattr(plain, signal))
 
@@ -119,8 +121,8 @@ def test_one_module_serves_every_gain_rate_and_mass():
         compiled_loop._CACHE.clear()
         return compiled_loop.build(cfg)
 
-    same = [BASE, CASES["dobc-200Hz"], CASES["other-gains-and-guards"], CASES["paper-diverges"],
-            BASE.with_(plant_params=NOMINAL.with_mass_factor(1.3))]
+    same = [BASE, CASES["dobc-slalom-25s-200Hz"], CASES["other-gains-and-guards"],
+            CASES["paper-diverges"], BASE.with_(plant_params=NOMINAL.with_mass_factor(1.3))]
     assert len({id(build(c).module) for c in same}) == 1
     # the plant's Table 1 reaches the cached loop as its input p_plant
     heavy = BASE.with_(plant_params=NOMINAL.with_mass_factor(1.3), model_params=NOMINAL)

@@ -414,18 +414,20 @@ def test_command_check_refuses_exactly_the_non_finite_and_out_of_range(u):
 
 
 # --- a controller restarted mid-run: trajectories.Rejoin ------------------------------------
-def _restart_run(outage_s: float, rejoin: bool, seed: int = 1):
-    """Slalom at 200 Hz; the controller dies at 2 s, the plant holds trim (delta = 0) for
-    ``outage_s``, and a fresh controller takes over (the observer goes on, its input model on trim,
-    as the nodes do)."""
-    from heli_control.control.trajectories import Rejoin, rejoin_width_s
-    cfg = RunConfig.from_files(seed=seed, duration_s=20.0, control_rate_hz=200.0)
+def _restart_run(outage_s: float, rejoin: bool, seed: int = 1, end_s: float = 14.0):
+    """Slalom at 200 Hz until ``end_s``; the controller dies at 2 s, the plant holds trim
+    (delta = 0) for ``outage_s``, and a fresh controller takes over (the observer goes on, its
+    input model on trim, as the nodes do)."""
+    from heli_control.control.trajectories import ReferenceSample, Rejoin, rejoin_width_s
+    cfg = RunConfig.from_files(seed=seed, duration_s=end_s, control_rate_hz=200.0)
     parts = cfg.build()
     plant, obs, ctrl = parts.plant, parts.observer, parts.controller
     traj = cfg.trajectory(plant.x)
     h, kill, back = cfg.control_period_s, 2.0, 2.0 + outage_s
     rj, u = None, np.zeros(4)
-    for k in range(int(round(20.0 / h)) + 1):
+    n = int(round(end_s / h)) + 1
+    rows = traj.sample_array(np.arange(n) * h)      # row k: traj.sample(k h), to the bit
+    for k in range(n):
         t, x = k * h, plant.x
         if vehicle_lost(x):
             return None
@@ -433,18 +435,18 @@ def _restart_run(outage_s: float, rejoin: bool, seed: int = 1):
         if kill <= t < back - 1e-9:
             u = np.zeros(4)
         else:
+            ref = ReferenceSample.from_array(t, rows[k])
             if rj is None and t >= back - 1e-9:
                 ctrl = cfg.build_controller()
                 blend = cfg.reference_start_blend_s
-                rj = (Rejoin(t, x, rejoin_width_s(x, traj.sample(t), blend)) if rejoin
+                rj = (Rejoin(t, x, rejoin_width_s(x, ref, blend)) if rejoin
                       else (lambda r: r))
-            ref = traj.sample(t)
             u = ctrl.compute(x, rj(ref) if rj is not None else ref, d_hat)
             if not np.all(np.isfinite(u)) or np.max(np.abs(u)) > math.pi / 2:
                 return None                      # the plant would refuse it: as good as lost
         obs.set_command(u)
         plant.step(u, h)
-    return float(np.linalg.norm(plant.x[0:3] - traj.sample(20.0).pos))
+    return float(np.linalg.norm(plant.x[0:3] - traj.sample(end_s).pos))
 
 
 def test_restarted_controller_rejoins_under_the_disturbance():
@@ -454,8 +456,8 @@ def test_restarted_controller_rejoins_under_the_disturbance():
     for outage in (1.5, 2.0):
         assert _restart_run(outage, rejoin=False) is None
         final = _restart_run(outage, rejoin=True)
-        # 10 cm by t = 20 s, the rejoin done (lost without)
-        assert final is not None and final < 0.1, (outage, final)
+        # the rejoin done by t = 14 s (lost without): measured 2.5 / 1.8 cm
+        assert final is not None and final < 0.075, (outage, final)
 
 
 def test_rejoin_width_keeps_the_blend_within_its_acceleration():

@@ -13,6 +13,7 @@ import math
 from hypothesis import given, settings
 from hypothesis import strategies as st
 import numpy as np
+from numpy.polynomial import polynomial as P
 import pytest
 
 from heli_control.control.setpoint_planner import (
@@ -32,11 +33,21 @@ REST = Hover((1.0, -2.0, -3.0), 0.3)
 
 
 def _dense(traj, t0: float, t1: float, n: int | None = None) -> np.ndarray:
-    """``traj``'s derivatives at ``n`` instants from t0 to t1; by default four times as many as
-    the planner's own limit check samples (N_CHECK per segment)."""
+    """``traj``'s derivatives (orders 0..2) at ``n`` instants from t0 to t1, by default four times
+    as many as the planner's own limit check samples (N_CHECK per segment), evaluated from the
+    segments' coefficients with numpy.polynomial rather than the planner's own Horner sums."""
     if n is None:
         n = 4 * N_CHECK * len(traj.segments)
-    return np.array([traj.derivatives(t) for t in np.linspace(t0, t1, n)])
+    ts = np.linspace(t0, t1, n)
+    starts = np.array([seg.t_start for seg in traj.segments])
+    index = np.clip(np.searchsorted(starts, ts, side="right") - 1, 0, len(starts) - 1)
+    out = np.empty((n, 3, 4))
+    for i, seg in enumerate(traj.segments):
+        mine = index == i
+        s = np.clip((ts[mine] - seg.t_start) / seg.duration, 0.0, 1.0)
+        for k in range(3):  # d^k/dt^k = d^k/ds^k / duration^k; (4, m) -> (m, 4)
+            out[mine, k] = P.polyval(s, P.polyder(seg.coeffs, k, axis=0)).T / seg.duration ** k
+    return out
 
 
 def _assert_within_limits(traj, t0: float, t1: float, lim: SetpointLimits = LIM) -> None:

@@ -102,25 +102,27 @@ def _lyapunov_P_Q(lam, alpha, d1, d2):
 
 
 def _lyapunov_V(s, x2, lam, alpha):
-    n = float(np.linalg.norm(s))
-    xi1 = s / math.sqrt(n) if n > 0 else np.zeros_like(s)
-    return 2 * alpha * n + 0.5 * x2 @ x2 + 0.5 * np.sum((lam * xi1 - x2) ** 2)
+    """V of (24) for s and x2, or for rows of them (the last axis is the vector)."""
+    n = np.linalg.norm(s, axis=-1, keepdims=True)
+    xi1 = np.divide(s, np.sqrt(n), out=np.zeros_like(s), where=n > 0)
+    return (2 * alpha * n[..., 0] + 0.5 * np.sum(x2 * x2, axis=-1)
+            + 0.5 * np.sum((lam * xi1 - x2) ** 2, axis=-1))
 
 
 def _run_law(k_lin, duration=4.0):
     law = SuperTwistingLaw(2, LAM, ALPHA, k_lin)
     s = np.array([1.0, -0.5])
     n = int(round(duration / H_LAW))
-    norms = np.empty(n)
-    V = np.empty(n)
+    s_rows, z_rows = np.empty((n, 2)), np.empty((n, 2))
     t = 0.0
     for k in range(n):
         v = law(s, H_LAW)
         s = s + H_LAW * (v + _rho(t))
         t = (k + 1) * H_LAW
-        norms[k] = np.linalg.norm(s)
-        V[k] = _lyapunov_V(s, law.z + _rho(t), LAM, ALPHA)
-    return norms, V
+        s_rows[k], z_rows[k] = s, law.z
+    t_rows = np.arange(1, n + 1) * H_LAW
+    rho = RHO_AMP * np.sin(np.stack([t_rows, t_rows + 1.0], axis=1))    # _rho(t) per row
+    return np.linalg.norm(s_rows, axis=1), _lyapunov_V(s_rows, z_rows + rho, LAM, ALPHA)
 
 
 @pytest.fixture(scope="module")

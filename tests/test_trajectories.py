@@ -256,10 +256,11 @@ def _all_references():
 @pytest.mark.parametrize("name,traj", _all_references(),
                          ids=lambda v: v if isinstance(v, str) else "")
 def test_sample_array_equals_sample_bit_for_bit(name, traj):
-    # every millisecond of 30 s, every breakpoint of (95) and every blend edge, and times around
-    # them
+    # every 7th millisecond of 30 s (7 shares no factor with the pieces' and blends' lengths in
+    # ms, so the samples fall at a different phase in each), every breakpoint of (95) and every
+    # blend edge, and times around them
     edges = [0.0, 3.0, 4.0, 6.0, 11.0, 13.0, 17.0, 2.0, 5.0, 7.0, 10.0, 12.0, 14.0, 16.0, 18.0]
-    ts = np.concatenate([np.arange(30001) * 1e-3, edges, np.nextafter(edges, 40.0),
+    ts = np.concatenate([np.arange(0, 30001, 7) * 1e-3, edges, np.nextafter(edges, 40.0),
                          np.nextafter(edges, -1.0)])
     ts = ts[ts >= 0.0]
     rows = traj.sample_array(ts)

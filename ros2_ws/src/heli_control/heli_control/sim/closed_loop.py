@@ -53,11 +53,14 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
     x_meas0 = frames.state_through_wire(x_first) if cfg.wire_roundtrip else x_first
     # The corrected reference starts at the state as the trajectory node decodes it.
     traj = trajectory or cfg.trajectory(x_meas0)
-    paper_traj = parts.paper_trajectory
     period_ns = cfg.control_period_ns
     h = cfg.control_period_s
     n = int(round(cfg.duration_s * 1e9 / period_ns)) + 1
-    out = {k: [] for k in SIGNALS}
+    # The references at every stamp at once: row k of sample_array is traj.sample(t_k), what the
+    # trajectory node publishes, to the last bit (tests/test_trajectories.py).
+    stamps = (np.arange(n, dtype=np.int64) * period_ns) * 1e-9
+    ref_rows = traj.sample_array(stamps)
+    out = {k: [] for k in SIGNALS if k not in ("ref", "ref_paper")}     # those from ref_rows
     end_reason, diverged = "completed", False
     sat: dict[str, int] = {}
     every = max(1, int(round(1e9 / period_ns)))
@@ -66,13 +69,13 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
         t = (k * period_ns) * 1e-9  # the sample's stamp, as the nodes read it
         x = plant.x
         d_true = plant.disturbance(t, x)
-        ref = traj.sample(t)
+        ref = ReferenceSample.from_array(t, ref_rows[k])
         x_out = x_first if k == 0 else injector.measure(x)
         if cfg.wire_roundtrip:
             # What the nodes decode from Odometry and MultiDOFJointTrajectory
             # (ENU/FLU on the wire): same numbers, same round-off.
             x_meas = frames.state_through_wire(x_out)
-            ref_in = ReferenceSample.from_array(t, frames.reference_through_wire(ref.as_array()))
+            ref_in = ReferenceSample.from_array(t, frames.reference_through_wire(ref_rows[k]))
         else:
             x_meas, ref_in = x_out, ref
         if observer is not None:
@@ -87,8 +90,6 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
         out["u"].append(u)
         out["d_true"].append(d_true)
         out["d_hat"].append(d_hat.copy())
-        out["ref"].append(ref.as_array())
-        out["ref_paper"].append(paper_traj.sample(t).as_array())
         out["virtual"].append(np.concatenate([controller.status.r1d, controller.status.omega1d]))
         ended = end_condition(cfg, t, x, ref, plant.disturbance)
         if ended is not None:
@@ -107,6 +108,9 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
             plant.step(clamp_to_limits(injector.actuate(t, u_plant), limits, clamped), h)
     wall = time.perf_counter() - wall0
     arr = {k: np.asarray(v) for k, v in out.items()}
+    count = len(arr["t"])
+    arr["ref"] = ref_rows[:count]
+    arr["ref_paper"] = parts.paper_trajectory.sample_array(stamps[:count])
     return RunResult(cfg, arr["t"], arr["x"], arr["u"], arr["d_true"], arr["d_hat"], arr["ref"],
                      arr["ref_paper"], arr["virtual"], end_reason, diverged, wall, sat,
                      fault_counts(injector, clamped, rejected))
