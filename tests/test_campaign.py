@@ -102,11 +102,12 @@ def test_cli_rejects_bad_input(tmp_path, capsys):
 
 
 def test_dask_local_cluster_gives_the_same_table():
-    """--scheduler local: the chunks go through a Dask LocalCluster, the rows are the pool's."""
+    """--scheduler local: the chunks go through a Dask LocalCluster of two worker processes; rows
+    and summary equal those of the same campaign run in this process."""
     kw = dict(runs=3, controllers=["dobc", "bsmc"], vary=["seed", "wind", "mass"],
               duration_s=2.0, progress=False, campaign_seed=4)
     via_dask = run_campaign(scheduler="local", workers=2, **kw)
-    local = run_campaign(workers=2, **kw)
+    local = run_campaign(workers=1, **kw)       # in this process
     assert len(via_dask.rows) == 6 and via_dask.rows == local.rows
     assert via_dask.summary == local.summary
     # the Dask workers report their memory with their rows: MiB of a Python process with numpy

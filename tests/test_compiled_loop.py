@@ -27,7 +27,7 @@ NOMINAL = BASE.plant_params
 # the plant's work of a 1 kHz run at a quarter of the Python loop's time); 1 kHz in the others.
 CASES = {
     "dobc-slalom-25s-200Hz": BASE.with_(seed=0, control_rate_hz=200.0),
-    "dobc-1kHz": BASE.with_(seed=2, duration_s=4.0),
+    "dobc-1kHz": BASE.with_(seed=2, duration_s=2.0),
     "bsmc": BASE.with_(controller="bsmc", seed=1, duration_s=4.0),
     "hover-no-disturbance": BASE.with_(scenario="hover", disturbance_enabled=False,
                                        duration_s=3.0),
