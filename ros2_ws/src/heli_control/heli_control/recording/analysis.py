@@ -45,9 +45,14 @@ from heli_control.sim.config import RunConfig, default_parameter_files
 from heli_control.sim.run_files import run_metrics
 from heli_control.sim.run_result import RunResult
 from heli_msgs_py.params.param_file import merge_parameter_files
-from heli_msgs_py.wire import codecs, topics
+from heli_msgs_py.wire import cdr, codecs, topics
 
 RUN_PARAMS = "run/params"
+#: Topics decoded from their serialized bytes, as the nodes' raw subscriptions read them
+#: (heli_msgs_py.wire.codecs: the same values and checks as from rclpy's messages,
+#: tests/test_cdr.py) rather than through rclpy's deserialisation, ~10x dearer per message.
+RAW_DECODED = (topics.ODOMETRY, topics.ODOMETRY_TRUE, topics.COMMAND, topics.DISTURBANCE_TRUE,
+               topics.DISTURBANCE_ESTIMATE, topics.REFERENCE)
 #: Topics whose messages are stamped with the odometry sample they answer. Not the reference:
 #: it is a horizon of future points (chunks ahead in lockstep, a rolling horizon in realtime),
 #: published ahead of the odometry.
@@ -177,11 +182,14 @@ def load_bag(bag: str | Path, label: str | None = None) -> BagRun:
             tt.stamp.append(None)
             continue
         rel = by_topic.get(topic)
-        msg = deserialize_message(m.data, classes[topic])
+        if rel in RAW_DECODED and m.data[:4] == cdr.ENCAPSULATION:
+            msg = m.data            # plain little-endian CDR: read directly
+        else:
+            msg = deserialize_message(m.data, classes[topic])
         stamp = None
         try:
             if rel in (topics.ODOMETRY, topics.ODOMETRY_TRUE):
-                stamp, v = codecs.decode_odometry(msg)
+                stamp, v = codecs.decode_odometry_any(msg)
                 # With sensor faults the bag has the truth too: metrics on it, not on what the
                 # sensors gave.
                 if rel == topics.ODOMETRY_TRUE or names[topics.ODOMETRY_TRUE] is None:
@@ -196,7 +204,7 @@ def load_bag(bag: str | Path, label: str | None = None) -> BagRun:
                 stamp, v = codecs.decode_disturbance(msg)
                 d_hat[stamp] = v
             elif rel == topics.REFERENCE:
-                stamp = codecs.ns_from_stamp(msg.header.stamp)
+                stamp = codecs.header_stamp(msg, "reference")
                 for s, a in codecs.decode_reference(msg):
                     ref_rx.setdefault(s, a)
             elif rel == topics.CLOCK:
