@@ -56,6 +56,7 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
     period_ns = cfg.control_period_ns
     h = cfg.control_period_s
     n = int(round(cfg.duration_s * 1e9 / period_ns)) + 1
+    wall0 = time.perf_counter()
     # The references at every stamp at once: row k of sample_array is traj.sample(t_k), what the
     # trajectory node publishes, to the last bit (tests/test_trajectories.py).
     stamps = (np.arange(n, dtype=np.int64) * period_ns) * 1e-9
@@ -64,7 +65,6 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
     end_reason, diverged = "completed", False
     sat: dict[str, int] = {}
     every = max(1, int(round(1e9 / period_ns)))
-    wall0 = time.perf_counter()
     for k in range(n):
         t = (k * period_ns) * 1e-9  # the sample's stamp, as the nodes read it
         x = plant.x
@@ -106,11 +106,11 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
             observer.set_command(u_plant)
         if k < n - 1:
             plant.step(clamp_to_limits(injector.actuate(t, u_plant), limits, clamped), h)
-    wall = time.perf_counter() - wall0
     arr = {k: np.asarray(v) for k, v in out.items()}
     count = len(arr["t"])
     arr["ref"] = ref_rows[:count]
     arr["ref_paper"] = parts.paper_trajectory.sample_array(stamps[:count])
+    wall = time.perf_counter() - wall0
     return RunResult(cfg, arr["t"], arr["x"], arr["u"], arr["d_true"], arr["d_hat"], arr["ref"],
                      arr["ref_paper"], arr["virtual"], end_reason, diverged, wall, sat,
                      fault_counts(injector, clamped, rejected))
