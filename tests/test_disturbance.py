@@ -5,7 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from heli_sim.physics.disturbance import CompoundedDisturbance, draw_uncertainty, wind
+from heli_sim.physics.disturbance import (
+    CompoundedDisturbance,
+    draw_uncertainty,
+    uncertainty_product,
+    wind,
+)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 8, 12345])
@@ -68,3 +73,20 @@ def test_scales_act_linearly():
     # Linear in the state: d(t, 2x) - d(t, x) = Δ x.
     d = CompoundedDisturbance.from_seed(2)
     np.testing.assert_allclose(d(t, 2 * x) - d(t, x), unc, atol=1e-13)
+
+
+def test_call_has_the_bits_of_the_array_expression_the_batch_uses():
+    """d(t, x) is summed element by element in floats; the batch engine computes
+    us * uncertainty_product(Δ, x) + ws * wind(t) with arrays: the same bits, zeros' signs too."""
+    rng = np.random.default_rng(11)
+    for seed in range(8):
+        us, ws = rng.uniform(0.0, 3.0, 2)
+        d = CompoundedDisturbance.from_seed(seed, uncertainty_scale=us, wind_scale=ws)
+        for _ in range(100):
+            x = rng.normal(size=12) * 10.0 ** rng.uniform(-3, 2)
+            x[rng.random(12) < 0.3] = 0.0
+            t = rng.uniform(-100.0, 100.0)
+            want = us * uncertainty_product(d.delta, x) + ws * wind(t)
+            got = d(t, x)
+            np.testing.assert_array_equal(got, want)
+            np.testing.assert_array_equal(np.signbit(got), np.signbit(want))

@@ -12,8 +12,9 @@ from typing import Callable
 
 import numpy as np
 
+from heli_sim.numerics.columns import SCALAR
 from heli_sim.physics.disturbance import CompoundedDisturbance
-from heli_sim.physics.model import STATE_DIM, HelicopterParams, derivatives
+from heli_sim.physics.model import STATE_DIM, HelicopterParams, derivative_columns
 
 Rhs = Callable[[float, np.ndarray], np.ndarray]
 
@@ -71,8 +72,11 @@ class HelicopterPlant:
         self.t = float(t0)
 
     def rhs(self, u: np.ndarray) -> Rhs:
-        params, dist = self.params, self.disturbance
-        return lambda t, x: derivatives(params, x, u, dist(t, x))
+        """ẋ = f(t, x) with ``u`` held: ``model.derivatives`` with d(t, x) inside (u and the
+        coefficients taken as floats once, not in each of the four RK4 stages)."""
+        coefficients, dist, u_cols = self.params.coefficients, self.disturbance, u.tolist()
+        return lambda t, x: np.array(derivative_columns(SCALAR, coefficients, x.tolist(), u_cols,
+                                                        dist(t, x).tolist()))
 
     def substeps_for(self, period_s: float) -> int:
         """Whole RK4 substeps per control period, none longer than integration_step_s."""

@@ -43,11 +43,27 @@ class CompoundedDisturbance:
                   wind_scale: float = 1.0) -> "CompoundedDisturbance":
         return cls(draw_uncertainty(seed), enabled, uncertainty_scale, wind_scale)
 
+    def __post_init__(self):
+        # Δ's rows as floats: __call__ runs in every RK4 stage, where numpy's per-call cost on
+        # a (6, 12) product would be most of the work.
+        self._rows = tuple(tuple(row) for row in np.asarray(self.delta, dtype=float).tolist())
+        self._wind = tuple(WIND_AMPLITUDE.tolist())
+
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
+        """d(t, x) (6,), element by element as ``us * uncertainty_product(Δ, x) + ws * wind(t)``
+        computes it with arrays: the same operations in the same order, so the same bits."""
         if not self.enabled:
             return np.zeros(6)
-        return (self.uncertainty_scale * uncertainty_product(self.delta, x)
-                + self.wind_scale * wind(t))
+        x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11 = (
+            x.tolist() if isinstance(x, np.ndarray) else x)
+        s = math.sin(WIND_OMEGA_RAD_S * t)
+        us, ws = self.uncertainty_scale, self.wind_scale
+        # Each Δx entry written out: Python adds left to right, as uncertainty_product does.
+        return np.array([us * (r0 * x0 + r1 * x1 + r2 * x2 + r3 * x3 + r4 * x4 + r5 * x5
+                               + r6 * x6 + r7 * x7 + r8 * x8 + r9 * x9 + r10 * x10 + r11 * x11)
+                         + ws * (amp * s)
+                         for (r0, r1, r2, r3, r4, r5, r6, r7, r8, r9, r10, r11), amp
+                         in zip(self._rows, self._wind)])
 
 
 def uncertainty_product(delta: np.ndarray, x: np.ndarray) -> np.ndarray:
