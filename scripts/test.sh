@@ -3,7 +3,8 @@
 #
 #   scripts/test.sh                  ruff check, then every test (CI's command)
 #   scripts/test.sh --quick          ruff check, then every test without DDS (not marked ros),
-#                                    one test file per core (pytest-xdist)
+#                                    on every core (pytest-xdist; an idle core takes tests
+#                                    from a busy one)
 #   scripts/test.sh -k dobc -x       the same, extra arguments go to pytest
 #   scripts/test.sh tests/test_x.py  only the named test files or node ids, without the lint
 #
@@ -16,7 +17,7 @@ cd "$REPO"
 named=0 quick=()
 if [[ "${1:-}" == "--quick" ]]; then
     shift
-    quick=(-m "not ros" -n auto --dist loadfile)
+    quick=(-m "not ros" -n auto --dist worksteal)
 fi
 for arg in "$@"; do
     [[ "$arg" == tests/* || "$arg" == ./tests/* ]] && named=1

@@ -12,14 +12,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 import subprocess
-import sys
 
 import numpy as np
 import pytest
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 
-from heli_control.recording import analysis, bag_io, figures
+from heli_control.recording import analysis, bag_io
 from heli_control.sim.config import RunConfig, default_parameter_files
 from heli_control.sim.engines import simulate
 from heli_control.sim.run_files import run_metrics
@@ -125,6 +124,7 @@ def test_metrics_from_bag_equal_the_offline_run(bags, controller):
 
 
 def test_figures_one_curve_per_bag_with_units_and_legends(analysed):
+    from heli_control.recording import figures  # (matplotlib: not at collection)
     res, out = analysed
     assert [f.name for f in res.figures] == ["fig3_position.png", "fig4_euler.png",
                                              "fig5_inputs.png", "fig6_disturbance.png"]
@@ -164,7 +164,8 @@ def test_report_has_metrics_table_figures_and_timing(analysed, bags):
     assert hop["median"] == pytest.approx(0.04) and hop["max"] == pytest.approx(0.04)
 
 
-def test_analyze_sh_cli(bags, tmp_path):
+def test_analyze_sh_cli(bags, tmp_path, capsys):
+    from heli_control.tools.heli_analyze import main
     repo = Path(__file__).resolve().parents[1]
     out = subprocess.run(["bash", str(repo / "scripts" / "analyze.sh"), str(bags["dobc"][1]),
                           "--out", str(tmp_path / "a"), "--labels", "DOBC"],
@@ -172,10 +173,9 @@ def test_analyze_sh_cli(bags, tmp_path):
     assert out.returncode == 0, out.stderr
     assert "report:" in out.stderr and (tmp_path / "a" / "report.md").is_file()
     assert (tmp_path / "a" / "metrics_DOBC.json").is_file()
-    bad = subprocess.run([sys.executable, "-m", "heli_control.tools.heli_analyze",
-                          str(tmp_path / "nope"), "--out", str(tmp_path / "b")],
-                         capture_output=True, text=True, timeout=120)
-    assert bad.returncode == 1 and "no bag at" in bad.stderr
+    # (python -m heli_control.tools.heli_analyze exits with what main returns)
+    assert main([str(tmp_path / "nope"), "--out", str(tmp_path / "b")]) == 1
+    assert "no bag at" in capsys.readouterr().err
 
 
 def test_params_fall_back_to_run_params_yaml(bags, tmp_path):

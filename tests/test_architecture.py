@@ -10,6 +10,8 @@ from pathlib import Path
 import subprocess
 import sys
 
+import pytest
+
 SRC = Path(__file__).resolve().parents[1] / "ros2_ws" / "src"
 PACKAGES = ("heli_msgs_py", "heli_sim", "heli_control")
 
@@ -88,30 +90,38 @@ def under(module: str, folders) -> bool:
     return any(module == f or module.startswith(f + ".") for f in folders)
 
 
-MODULES = project_modules()
-GRAPH = import_graph(MODULES)
+@pytest.fixture(scope="module")
+def modules() -> dict[str, Path]:
+    """Every module of the three packages (see project_modules)."""
+    return project_modules()
 
 
-def test_the_graph_sees_the_whole_layout():
-    assert len(MODULES) > 60
-    assert GRAPH["heli_control.sim.engines"] >= {"heli_control.sim.closed_loop",
+@pytest.fixture(scope="module")
+def graph(modules) -> dict[str, set[str]]:
+    """The project's import graph (see import_graph)."""
+    return import_graph(modules)
+
+
+def test_the_graph_sees_the_whole_layout(modules, graph):
+    assert len(modules) > 60
+    assert graph["heli_control.sim.engines"] >= {"heli_control.sim.closed_loop",
                                                  "heli_control.sim.compiled_loop"}
     assert find_cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == [["a", "b", "c", "a"]]
 
 
-def test_no_import_cycle():
-    assert find_cycles(GRAPH) == []
+def test_no_import_cycle(graph):
+    assert find_cycles(graph) == []
 
 
-def test_pure_code_depends_on_nothing_ros_side():
+def test_pure_code_depends_on_nothing_ros_side(graph):
     bad = {m: sorted(d for d in deps if under(d, ROS_SIDE))
-           for m, deps in GRAPH.items() if under(m, PURE)}
+           for m, deps in graph.items() if under(m, PURE)}
     assert {m: d for m, d in bad.items() if d} == {}
 
 
-def test_pure_code_imports_no_ros_module():
+def test_pure_code_imports_no_ros_module(modules):
     """Every module under the pure folders, imported in a fresh interpreter: no ROS module."""
-    pure = sorted(m for m in MODULES if under(m, PURE))
+    pure = sorted(m for m in modules if under(m, PURE))
     assert len(pure) > 25
     code = ("import sys\n" + "".join(f"import {m}\n" for m in pure) +
             f"bad = sorted(m for m in sys.modules if m.split('.')[0] in {ROS_MODULES!r})\n"
@@ -120,23 +130,23 @@ def test_pure_code_imports_no_ros_module():
     assert r.returncode == 0, f"pure code imports ROS: {r.stdout} {r.stderr}"
 
 
-def test_nothing_but_a_tool_imports_a_tool():
+def test_nothing_but_a_tool_imports_a_tool(graph):
     bad = {m: sorted(d for d in deps if under(d, ("heli_control.tools",)))
-           for m, deps in GRAPH.items() if not under(m, ("heli_control.tools",))}
+           for m, deps in graph.items() if not under(m, ("heli_control.tools",))}
     assert {m: d for m, d in bad.items() if d} == {}
 
 
-def test_packages_depend_one_way():
+def test_packages_depend_one_way(graph):
     """heli_msgs_py <- heli_sim <- heli_control: a package never imports one above it."""
     rank = {pkg: i for i, pkg in enumerate(PACKAGES)}
-    bad = [(m, d) for m, deps in GRAPH.items() for d in deps
+    bad = [(m, d) for m, deps in graph.items() for d in deps
            if rank[d.split(".")[0]] > rank[m.split(".")[0]]]
     assert bad == []
 
 
-def test_every_module_and_class_has_a_docstring():
+def test_every_module_and_class_has_a_docstring(modules):
     missing = []
-    for name, path in MODULES.items():
+    for name, path in modules.items():
         tree = ast.parse(path.read_text())
         if not ast.get_docstring(tree):
             missing.append(name)
@@ -145,7 +155,7 @@ def test_every_module_and_class_has_a_docstring():
     assert missing == []
 
 
-def test_every_script_runs_a_module_that_runs():
+def test_every_script_runs_a_module_that_runs(modules):
     """Each ``python -m MODULE`` of scripts/*.sh names a project module with a ``__main__``
     block (a module without one would make the script exit 0 having done nothing)."""
     scripts = sorted((SRC.parents[1] / "scripts").glob("*.sh"))
@@ -158,6 +168,6 @@ def test_every_script_runs_a_module_that_runs():
                 if module.split(".")[0] in PACKAGES:
                     targets.setdefault(module, []).append(script.name)
     assert "heli_control.tools.campaign" in targets and len(targets) >= 5, targets
-    bad = {m: s for m, s in targets.items() if m not in MODULES
-           or '__name__ == "__main__"' not in MODULES[m].read_text()}
+    bad = {m: s for m, s in targets.items() if m not in modules
+           or '__name__ == "__main__"' not in modules[m].read_text()}
     assert bad == {}

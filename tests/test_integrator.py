@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
 from heli_sim.numerics.integrator import HelicopterPlant, rk4_step
 from heli_sim.physics.disturbance import CompoundedDisturbance
@@ -24,6 +23,7 @@ def _x0():
 @pytest.fixture(scope="module")
 def reference_solution():
     """x(1 s) of the open-loop plant, constant δ plus the Section 5 disturbance of seed 3."""
+    from scipy.integrate import solve_ivp  # (scipy only here: not at collection)
     dist = CompoundedDisturbance.from_seed(3)
     sol = solve_ivp(lambda t, x: derivatives(P, x, U, dist(t, x)), (0.0, 1.0), _x0(),
                     method="DOP853", rtol=1e-11, atol=1e-12)
