@@ -204,3 +204,15 @@ def test_offline_cli_bad_choice_is_argparse_error(tmp_path, capsys):
         offline_cli.main(["--controller", "pid", "--out", str(tmp_path)])
     assert exc.value.code == 2
     assert "pid" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("rate_hz,duration_s,count,period_ns", [
+    (1000.0, 25.0, 25001, 1_000_000), (300.0, 2.0, 601, 3_333_333), (50.0, 0.5, 26, 20_000_000)])
+def test_sample_stamps_are_the_wire_stamps_in_seconds(rate_hz, duration_s, count, period_ns):
+    """Sample k is stamped k·period_ns (integer ns, as on the wire) and read as the nodes read a
+    stamp; every offline engine samples its references there."""
+    cfg = RunConfig(control_rate_hz=rate_hz, duration_s=duration_s)
+    assert cfg.control_period_ns == period_ns and cfg.sample_count == count
+    stamps = cfg.sample_stamps_s()
+    assert stamps.shape == (count,)
+    assert stamps.tolist() == [(k * period_ns) * 1e-9 for k in range(count)]

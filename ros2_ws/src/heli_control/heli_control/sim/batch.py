@@ -196,7 +196,7 @@ def _run_group(cfgs: list[RunConfig], record: bool, progress) -> list:
     paper_traj = cfg0.paper_trajectory()
     period_ns, h = cfg0.control_period_ns, cfg0.control_period_s
     substeps = plant0.substeps_for(h)
-    n = int(round(cfg0.duration_s * 1e9 / period_ns)) + 1
+    n = cfg0.sample_count
 
     zeros = np.zeros(n_runs)
     X = np.repeat(x0[:, None], n_runs, axis=1)

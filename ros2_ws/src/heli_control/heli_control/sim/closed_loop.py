@@ -55,11 +55,11 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
     traj = trajectory or cfg.trajectory(x_meas0)
     period_ns = cfg.control_period_ns
     h = cfg.control_period_s
-    n = int(round(cfg.duration_s * 1e9 / period_ns)) + 1
+    n = cfg.sample_count
     wall0 = time.perf_counter()
     # The references at every stamp at once: row k of sample_array is traj.sample(t_k), what the
     # trajectory node publishes, to the last bit (tests/test_trajectories.py).
-    stamps = (np.arange(n, dtype=np.int64) * period_ns) * 1e-9
+    stamps = cfg.sample_stamps_s()
     ref_rows = traj.sample_array(stamps)
     out = {k: [] for k in SIGNALS if k not in ("ref", "ref_paper")}     # those from ref_rows
     end_reason, diverged = "completed", False

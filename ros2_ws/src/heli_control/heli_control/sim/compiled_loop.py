@@ -444,9 +444,8 @@ def simulate_compiled(cfg: RunConfig, trajectory=None,
                                         if cfg.wire_roundtrip else plant.x)
     paper = cfg.paper_trajectory()
     period_ns, h = cfg.control_period_ns, cfg.control_period_s
-    n = int(round(cfg.duration_s * 1e9 / period_ns)) + 1
-    # the stamps as closed_loop.simulate_python forms them
-    ts = (np.arange(n, dtype=np.int64) * period_ns) * 1e-9
+    n = cfg.sample_count
+    ts = cfg.sample_stamps_s()
     ref_tab = traj.sample_array(ts)
     paper_tab = paper.sample_array(ts)
     delta = np.ascontiguousarray(dist.delta, dtype=float)

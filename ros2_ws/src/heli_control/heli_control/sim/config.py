@@ -140,6 +140,16 @@ class RunConfig:
     def control_period_s(self) -> float:
         return self.control_period_ns * 1e-9
 
+    @property
+    def sample_count(self) -> int:
+        """Control samples of a run that completes: k = 0 .. duration / period."""
+        return int(round(self.duration_s * 1e9 / self.control_period_ns)) + 1
+
+    def sample_stamps_s(self) -> np.ndarray:
+        """t_k (s) of every control sample: stamp k·period_ns, read as the nodes read it
+        ((k·period_ns)·1e-9); what every offline engine samples the references at."""
+        return (np.arange(self.sample_count, dtype=np.int64) * self.control_period_ns) * 1e-9
+
     def plant_config(self) -> PlantConfig:
         return PlantConfig(self.plant_params, self.integration_step_s, self.disturbance_enabled,
                            self.seed, self.uncertainty_scale, self.wind_scale, self.x0_position_m,
