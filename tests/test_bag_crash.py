@@ -26,6 +26,9 @@ pytestmark = pytest.mark.ros  # node processes over DDS
 
 KILL_AFTER = 1500
 RATE_HZ = 200.0
+#: Bytes of an MCAP Message record besides its data: opcode 1, length 8, channel id 2,
+#: sequence 4, log time 8, publish time 8.
+MESSAGE_RECORD_OVERHEAD = 31
 
 
 def _env(offset: int) -> dict:
@@ -81,15 +84,22 @@ def test_sigkill_mid_run_then_repair(tmp_path):
     assert a == b
     recovered = sum(a.values())
     # Lost: what was written after the last closed chunk; never more than one chunk's worth
-    # (a chunk closes at chunk_size uncompressed bytes, or earlier on the flush timer).
-    *_, chunk_sizes, bad, dropped, _ = bag_io._scan(bag / "bag_0.mcap.broken")
-    summary = bag_io.read_summary(mcap)
-    bytes_per_msg = sum(c.uncompressed_size for c in summary.chunk_indexes) / recovered
-    one_chunk = bag_io.DEFAULT_CHUNK_SIZE / bytes_per_msg
+    # (a chunk closes at chunk_size uncompressed bytes, or earlier on the flush timer). How many
+    # messages fill a chunk: from the message records of the chunks written once the run was
+    # under way (>= 100 messages each; the first ones, flushed by the timer while the nodes
+    # started, hold the run's parameters and few other messages).
+    _, _, _, messages, _, chunk_sizes, bad, dropped, _ = bag_io._scan(
+        bag / "bag_0.mcap.broken")
+    ends = np.cumsum(chunk_sizes)
+    record_bytes = [np.mean([MESSAGE_RECORD_OVERHEAD + len(m.data)
+                             for m in messages[end - n:end]])
+                    for n, end in zip(chunk_sizes, ends) if n >= 100]
+    assert record_bytes, chunk_sizes
+    one_chunk = bag_io.DEFAULT_CHUNK_SIZE / min(record_bytes)
     lost = KILL_AFTER - recovered
     print(f"recovered {recovered} of {KILL_AFTER} messages in {len(chunk_sizes)} chunk(s) "
           f"{chunk_sizes}; lost {lost} (one chunk holds ~{one_chunk:.0f} messages of "
-          f"{bytes_per_msg:.0f} B); {dropped} bytes dropped")
+          f"{min(record_bytes):.0f} B); {dropped} bytes dropped")
     assert bad == 0 and recovered > 0
     assert 0 <= lost <= one_chunk + 1
     # What is kept is the start of the run, without holes.
