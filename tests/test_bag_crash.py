@@ -84,10 +84,11 @@ def test_sigkill_mid_run_then_repair(tmp_path):
     assert a == b
     recovered = sum(a.values())
     # Lost: what was written after the last closed chunk; never more than one chunk's worth
-    # (a chunk closes at chunk_size uncompressed bytes, or earlier on the flush timer). How many
-    # messages fill a chunk: from the message records of the chunks written once the run was
-    # under way (>= 100 messages each; the first ones, flushed by the timer while the nodes
-    # started, hold the run's parameters and few other messages).
+    # (a chunk closes once its records exceed chunk_size uncompressed bytes, or earlier on the
+    # flush timer). How many messages fill a chunk, estimated from the message records of the
+    # chunks written once the run was under way (>= 100 messages each, the same mix of topics
+    # as the lost tail; the first ones, flushed by the timer while the nodes started, hold the
+    # run's parameters and few other messages).
     _, _, _, messages, _, chunk_sizes, bad, dropped, _ = bag_io._scan(
         bag / "bag_0.mcap.broken")
     ends = np.cumsum(chunk_sizes)

@@ -90,3 +90,18 @@ def test_call_has_the_bits_of_the_array_expression_the_batch_uses():
             got = d(t, x)
             np.testing.assert_array_equal(got, want)
             np.testing.assert_array_equal(np.signbit(got), np.signbit(want))
+    # where the sums are zeros of either sign: zero states, zero scales, t = -0, a list state
+    x = rng.normal(size=12)
+    for us, ws, t, x in [(1.0, 1.0, 0.0, np.zeros(12)), (1.0, 1.0, -0.0, -np.zeros(12)),
+                         (0.0, 1.0, -3.0, x), (1.0, 0.0, 2.0, -x), (-0.0, -0.0, -0.0, -x),
+                         (2.0, 0.5, 1.5, list(x))]:
+        d = CompoundedDisturbance.from_seed(3, uncertainty_scale=us, wind_scale=ws)
+        want = us * uncertainty_product(d.delta, np.asarray(x)) + ws * wind(t)
+        got = d(t, x)
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(np.signbit(got), np.signbit(want))
+
+
+def test_uncertainty_matrix_of_another_shape_is_refused():
+    with pytest.raises(ValueError, match=r"\(6, 12\), got \(7, 12\)"):
+        CompoundedDisturbance(np.zeros((7, 12)))

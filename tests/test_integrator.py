@@ -78,7 +78,8 @@ def test_zero_order_hold_equals_repeated_rk4_steps(period, n_sub):
     for i in range(n_sub):
         x = rk4_step(f, t, x, dt)
         t = 2.0 + (i + 1) * dt
-    np.testing.assert_allclose(plant.x, x, rtol=1e-15, atol=1e-15)
+    # the plant's stages (floats, u taken once) are model.derivatives' arithmetic: the same bits
+    np.testing.assert_array_equal(plant.x, x)
     assert plant.t == pytest.approx(2.0 + period, abs=1e-15)
 
 

@@ -29,9 +29,12 @@ def wind(t: float) -> np.ndarray:
     return WIND_AMPLITUDE * math.sin(WIND_OMEGA_RAD_S * t)
 
 
-@dataclass
+@dataclass(frozen=True)
 class CompoundedDisturbance:
-    """d(t, x) = uncertainty_scale·Δ x + wind_scale·d_wind(t); ``enabled=False`` gives zero."""
+    """d(t, x) = uncertainty_scale·Δ x + wind_scale·d_wind(t); ``enabled=False`` gives zero.
+
+    Frozen: Δ is read into floats when the object is made (replace() makes a new one).
+    """
 
     delta: np.ndarray
     enabled: bool = True
@@ -44,10 +47,13 @@ class CompoundedDisturbance:
         return cls(draw_uncertainty(seed), enabled, uncertainty_scale, wind_scale)
 
     def __post_init__(self):
-        # Δ's rows as floats: __call__ runs in every RK4 stage, where numpy's per-call cost on
-        # a (6, 12) product would be most of the work.
-        self._rows = tuple(tuple(row) for row in np.asarray(self.delta, dtype=float).tolist())
-        self._wind = tuple(WIND_AMPLITUDE.tolist())
+        delta = np.asarray(self.delta, dtype=float)
+        if delta.shape != (6, 12):
+            raise ValueError(f"the uncertainty matrix must be (6, 12), got {delta.shape}")
+        # Δ's rows as floats, copied here: __call__ runs in every RK4 stage, where numpy's
+        # per-call cost on a (6, 12) product would be most of the work.
+        object.__setattr__(self, "_rows", tuple(tuple(row) for row in delta.tolist()))
+        object.__setattr__(self, "_wind", tuple(WIND_AMPLITUDE.tolist()))
 
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
         """d(t, x) (6,), element by element as ``us * uncertainty_product(Δ, x) + ws * wind(t)``
