@@ -61,6 +61,8 @@ from heli_sim.physics.safety import MAX_ABS_COMMAND_RAD
 
 # Index of the scalars the loop keeps between calls (array ``scal``).
 T_PLANT, REJECTED = 0, 1
+#: Rows of run_steps' scratch array ``room``.
+ROOM_ROWS = 11
 # What stopped run_steps.
 DONE, MAY_END = 0, 1
 
@@ -82,12 +84,19 @@ controller_first, controller_next = _traced("controller_first"), _traced("contro
 plant_rhs = _traced("plant_rhs")
 
 
+def copy_into(dst, src):
+    """dst[:] = src, element by element."""
+    for i in range(src.shape[0]):
+        dst[i] = src[i]
+
+
 def disturbance_into(t, x, delta, us, ws, amp, omega, out):
     """out = d(t, x) = us·Δx + ws·d_wind(t), CompoundedDisturbance.__call__'s expression,
     element by element (Δx summed left to right, as disturbance.uncertainty_product); ``amp``
     is None when off."""
     if amp is None:
-        out[:] = 0.0
+        for i in range(6):
+            out[i] = 0.0
         return
     s = math.sin(omega * t)
     for i in range(6):
@@ -132,23 +141,21 @@ def rk4_held(t0, x, u, period_s, substeps, p, delta, us, ws, amp, omega, work):
 def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_prev, o_state,
               c_state, scal, p_ctrl, p_obs, p_plant, wire, ref_tab, delta, us, ws, amp, omega,
               has_observer, limits, feas, g, feas_cos,
-              out_x, out_u, out_d, out_dhat, out_virt, flag_counts):
+              out_x, out_u, out_d, out_dhat, out_virt, flag_counts, room, flags):
     """Samples k0 .. k_stop-1 of closed_loop.simulate_python's loop; returns (status, k).
 
     ``resume``: sample k0's control part was done by the previous call (it stopped
     there with MAY_END and end_condition said no): only its plant step is left.
     ``limits`` = [tilt, position error, speed, distance] of end_condition; ``wire``:
     observer and controller see the state and reference through the ROS frame
-    conversions (heli_msgs_py.wire.frames).
+    conversions (heli_msgs_py.wire.frames). ``room`` (ROOM_ROWS, 12) and ``flags`` are the
+    loop's scratch, allocated by the caller: the module runs without numba's reference
+    counting (column_compiler.load_module), which is what allocates arrays.
     """
     n_flags = flag_counts.shape[0] - 1  # the last entry counts non_finite_input
-    d_hat = np.zeros(6)
-    flags = np.zeros(max(n_flags, 1))
-    virt = np.zeros(4)
-    x_path = np.zeros(12)
-    x_wire = np.zeros(12)
-    ref_wire = np.zeros(12)
-    work = np.zeros((6, 12))    # rk4_held's and disturbance_into's room
+    work = room[:6]    # rk4_held's and disturbance_into's
+    d_hat, virt, x_path = room[6, :6], room[7, :4], room[8]    # x_path: feasibility check's
+    x_wire, ref_wire = room[9], room[10]                        # as decoded from the wire
     for k in range(k0, k_stop):
         if not (resume and k == k0):
             t = (k * period_ns) * 1e-9
@@ -181,15 +188,16 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
                 for i in range(n_flags):
                     if flags[i] != 0.0:
                         flag_counts[i] += 1
-                u_prev[:] = u
+                copy_into(u_prev, u)
             else:   # BacksteppingController.compute's guard: hold the last command
                 flag_counts[n_flags] += 1
-                u[:] = u_prev
-                virt[:] = 0.0
-            out_x[k] = x
-            out_u[k] = u
-            out_dhat[k] = d_hat
-            out_virt[k] = virt
+                copy_into(u, u_prev)
+                for i in range(4):
+                    virt[i] = 0.0
+            copy_into(out_x[k], x)
+            copy_into(out_u[k], u)
+            copy_into(out_dhat[k], d_hat)
+            copy_into(out_virt[k], virt)
             # run_result.end_condition may fire here (batch._maybe_ended's checks): let it
             # decide
             may = not finite or abs(x[6]) > limits[0] or abs(x[7]) > limits[0]
@@ -200,7 +208,8 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
             may = may or math.sqrt(x[3] ** 2 + x[4] ** 2 + x[5] ** 2) > limits[2]
             may = may or math.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2) > limits[3]
             if feas:
-                x_path[0:6] = ref[0:6]
+                for i in range(6):
+                    x_path[i] = ref[i]
                 x_path[8] = ref[9]
                 dp = work[5, :6]
                 disturbance_into(t, x_path, delta, us, ws, amp, omega, dp)
@@ -214,7 +223,7 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
         for i in range(4):
             ok = ok and math.isfinite(u[i]) and abs(u[i]) <= MAX_ABS_COMMAND_RAD
         if ok:
-            u_valid[:] = u
+            copy_into(u_valid, u)
         else:
             scal[REJECTED] += 1.0
         if k < n - 1:
@@ -223,10 +232,9 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
     return DONE, k_stop
 
 
-LOOP_FUNCTIONS = (disturbance_into, plant_f_into, rk4_held, run_steps)
-#: Small functions called inside RK4, inlined by numba (a call passes each array with a
-#: reference count taken and dropped).
-INLINED = ("disturbance_into", "plant_f_into")
+LOOP_FUNCTIONS = (copy_into, disturbance_into, plant_f_into, rk4_held, run_steps)
+#: Small functions called in the hot loop, inlined by numba.
+INLINED = ("copy_into", "disturbance_into", "plant_f_into")
 #: The ROS wire conversions the loop calls, heli_msgs_py.wire.frames' own functions (copied
 #: into the module): on scalars, so a step allocates no array for them.
 FRAME_FUNCTIONS = ("rotation_of_euler_zyx_scalars", "euler_zyx_of_matrix_scalars",
@@ -463,6 +471,8 @@ def simulate_compiled(cfg: RunConfig, trajectory=None,
     out_dhat, out_virt = np.zeros((n, 6)), np.zeros((n, 4))
     flag_counts = np.zeros(len(loop.flag_names) + 1, dtype=np.int64)
     substeps = plant.substeps_for(h)
+    room = np.zeros((ROOM_ROWS, 12))
+    flags = np.zeros(max(len(loop.flag_names), 1))
     every = max(1, int(round(1e9 / period_ns)))
     feas_cos = math.cos(cfg.feasibility_max_tilt_rad)
 
@@ -471,7 +481,8 @@ def simulate_compiled(cfg: RunConfig, trajectory=None,
                            o_state, c_state, scal, loop.p_controller, loop.p_observer,
                            loop.p_plant, cfg.wire_roundtrip, ref_tab, delta, us, ws, amp,
                            WIND_OMEGA_RAD_S, loop.has_observer, limits, feas, g, feas_cos,
-                           out_x, out_u, out_d, out_dhat, out_virt, flag_counts)
+                           out_x, out_u, out_d, out_dhat, out_virt, flag_counts,
+                           room, flags)
 
     # No step: numba compiles the loop for these argument types, or loads it from its cache,
     # here (seconds the first time), so that the run's wall time is the run's.
