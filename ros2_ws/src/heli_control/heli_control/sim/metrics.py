@@ -21,6 +21,14 @@ def _rms(v: np.ndarray) -> float | None:
     return float(np.sqrt(np.mean(v ** 2))) if v.size else None
 
 
+def row_norms(v: np.ndarray) -> np.ndarray:
+    """Row norms of (n, 3) ``v``: ``np.linalg.norm(v, axis=1)``'s values to the bit (it adds the
+    three squares left to right), computed on columns, which numpy does several times faster
+    than a reduction over rows of three."""
+    a, b, c = v[:, 0], v[:, 1], v[:, 2]
+    return np.sqrt((a * a + b * b) + c * c)
+
+
 def _max(v: np.ndarray) -> float | None:
     return float(np.max(v)) if v.size else None
 
@@ -38,16 +46,16 @@ def compute_metrics(t: np.ndarray, x: np.ndarray, u: np.ndarray, ref: np.ndarray
     """
     t = np.asarray(t, dtype=float)
     win = t >= metrics_from_s
-    pos_err = np.linalg.norm(x[:, 0:3] - ref[:, 0:3], axis=1)
-    pos_err_paper = np.linalg.norm(x[:, 0:3] - ref_paper[:, 0:3], axis=1)
-    yaw_err = np.arctan2(np.sin(ref[:, 9] - x[:, 8]), np.cos(ref[:, 9] - x[:, 8]))
+    pos_err = row_norms(x[:, 0:3] - ref[:, 0:3])
+    yaw_diff = (ref[:, 9] - x[:, 8])[win]
+    yaw_err = np.arctan2(np.sin(yaw_diff), np.cos(yaw_diff))
     du = np.abs(np.diff(u, axis=0)) if len(u) > 1 else np.zeros((0, 4))
     m: dict[str, Any] = {
         "rms_pos_error_m": _rms(pos_err[win]),
-        "rms_pos_error_vs_paper_m": _rms(pos_err_paper[win]),
+        "rms_pos_error_vs_paper_m": _rms(row_norms(x[:, 0:3] - ref_paper[:, 0:3])[win]),
         "max_pos_error_m": _max(pos_err[win]),
         "final_pos_error_m": float(pos_err[-1]) if len(pos_err) else None,
-        "rms_yaw_error_rad": _rms(yaw_err[win]),
+        "rms_yaw_error_rad": _rms(yaw_err),
         "max_abs_roll_rad": float(np.max(np.abs(x[:, 6]))),
         "max_abs_pitch_rad": float(np.max(np.abs(x[:, 7]))),
         "control_total_variation": {c: float(du[:, i].sum()) for i, c in enumerate(CHANNELS)},
@@ -56,8 +64,8 @@ def compute_metrics(t: np.ndarray, x: np.ndarray, u: np.ndarray, ref: np.ndarray
     }
     if d_hat is not None and d_true is not None:
         e = d_hat - d_true
-        m["observer_rms_error"] = {"dV": _rms(np.linalg.norm(e[win, 0:3], axis=1)),
-                                   "dOmega": _rms(np.linalg.norm(e[win, 3:6], axis=1))}
+        m["observer_rms_error"] = {"dV": _rms(row_norms(e[:, 0:3])[win]),
+                                   "dOmega": _rms(row_norms(e[:, 3:6])[win])}
     return _finite_or_none(m)
 
 
