@@ -125,10 +125,12 @@ def _outcomes(cfgs: list[RunConfig], engine: str = "compiled"):
             yield o.end_reason, o.diverged, o.t_end_s, o.metrics
         return
     # The draws change neither the start nor the scenario: every run of the chunk flies the
-    # same reference, sampled once.
+    # same reference and is compared with the same raw one, each sampled once.
     reference = _SampledOnce(cfgs[0].trajectory()) if cfgs else None
+    paper = _SampledOnce(cfgs[0].paper_trajectory()) if cfgs else None
     for cfg in cfgs:
-        res = simulate(cfg.with_(wire_roundtrip=False), reference, engine="compiled")
+        res = simulate(cfg.with_(wire_roundtrip=False), reference, engine="compiled",
+                       paper_trajectory=paper)
         m = run_metrics(res)
         yield res.end_reason, res.diverged, float(res.t[-1]), m
 

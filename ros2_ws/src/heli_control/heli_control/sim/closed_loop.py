@@ -35,7 +35,8 @@ from heli_sim.physics.safety import command_problem
 
 
 def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
-                    progress: Callable[[float], None] | None = None) -> RunResult:
+                    progress: Callable[[float], None] | None = None,
+                    paper_trajectory: Trajectory | None = None) -> RunResult:
     """The offline loop in Python (:func:`heli_control.sim.engines.simulate` with
     ``engine="python"``)."""
     parts = cfg.build()
@@ -109,7 +110,7 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
     arr = {k: np.asarray(v) for k, v in out.items()}
     count = len(arr["t"])
     arr["ref"] = ref_rows[:count]
-    arr["ref_paper"] = parts.paper_trajectory.sample_array(stamps[:count])
+    arr["ref_paper"] = (paper_trajectory or parts.paper_trajectory).sample_array(stamps[:count])
     wall = time.perf_counter() - wall0
     return RunResult(cfg, arr["t"], arr["x"], arr["u"], arr["d_true"], arr["d_hat"], arr["ref"],
                      arr["ref_paper"], arr["virtual"], end_reason, diverged, wall, sat,

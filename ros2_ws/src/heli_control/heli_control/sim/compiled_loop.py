@@ -431,11 +431,11 @@ def build(cfg: RunConfig, jit: bool = True) -> CompiledLoop:
 
 def simulate_compiled(cfg: RunConfig, trajectory=None,
                       progress: Callable[[float], None] | None = None,
-                      jit: bool = True) -> RunResult:
+                      jit: bool = True, paper_trajectory=None) -> RunResult:
     """``closed_loop.simulate_python(cfg)``, compiled; the same RunResult, the same bits.
 
-    ``jit=False`` runs the generated module uncompiled (slow; for tests of the generator
-    itself).
+    ``trajectory`` and ``paper_trajectory`` as for ``engines.simulate``. ``jit=False`` runs the
+    generated module uncompiled (slow; for tests of the generator itself).
     """
     why = python_loop_only(cfg)
     if why is not None:
@@ -450,7 +450,7 @@ def simulate_compiled(cfg: RunConfig, trajectory=None,
     # The corrected reference starts at the state as the trajectory node decodes it.
     traj = trajectory or cfg.trajectory(frames.state_through_wire(plant.x)
                                         if cfg.wire_roundtrip else plant.x)
-    paper = cfg.paper_trajectory()
+    paper = paper_trajectory or cfg.paper_trajectory()
     period_ns, h = cfg.control_period_ns, cfg.control_period_s
     n = cfg.sample_count
     ts = cfg.sample_stamps_s()

@@ -13,8 +13,13 @@ ENGINES = ("auto", "compiled", "python")
 
 
 def simulate(cfg: RunConfig, trajectory: Trajectory | None = None,
-             progress: Callable[[float], None] | None = None, engine: str = "auto") -> RunResult:
+             progress: Callable[[float], None] | None = None, engine: str = "auto",
+             paper_trajectory: Trajectory | None = None) -> RunResult:
     """Run ``cfg`` and return the time series; ``progress(t)`` is called once per simulated second.
+
+    ``trajectory`` / ``paper_trajectory``: the reference given to the controller and the raw one
+    the run is also compared with (default: ``cfg.trajectory(...)`` and
+    ``cfg.paper_trajectory()``); a campaign passes each once for all the runs of a chunk.
 
     ``engine``: "python" runs the Python loop
     (:func:`heli_control.sim.closed_loop.simulate_python`); "compiled" runs the same loop and
@@ -29,5 +34,6 @@ def simulate(cfg: RunConfig, trajectory: Trajectory | None = None,
         from heli_control.sim import compiled_loop  # numba is imported only for this
         why = python_loop_only(cfg)
         if why is None or engine == "compiled":
-            return compiled_loop.simulate_compiled(cfg, trajectory, progress)
-    return simulate_python(cfg, trajectory, progress)
+            return compiled_loop.simulate_compiled(cfg, trajectory, progress,
+                                                   paper_trajectory=paper_trajectory)
+    return simulate_python(cfg, trajectory, progress, paper_trajectory)
