@@ -263,8 +263,12 @@ def test_sample_array_equals_sample_bit_for_bit(name, traj):
     ts = np.concatenate([np.arange(0, 30001, 7) * 1e-3, edges, np.nextafter(edges, 40.0),
                          np.nextafter(edges, -1.0)])
     ts = ts[ts >= 0.0]
-    rows = traj.sample_array(ts)
     want = np.array([traj.sample(float(t)).as_array() for t in ts])
-    assert rows.shape == (len(ts), 12)
-    np.testing.assert_array_equal(rows, want)
+    # in this order each piece and blend holds at scattered entries; in time order (as a run
+    # samples) at one run of entries each, which the array code takes as slices
+    order = np.argsort(ts, kind="stable")
+    for times, rows_want in ((ts, want), (ts[order], want[order])):
+        rows = traj.sample_array(times)
+        assert rows.shape == (len(times), 12)
+        np.testing.assert_array_equal(rows, rows_want)
     assert traj.vectorised

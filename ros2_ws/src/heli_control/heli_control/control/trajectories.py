@@ -72,15 +72,45 @@ class Trajectory:
         ts = np.asarray(ts, dtype=float)
         if not self.vectorised:
             return np.array([self.sample(float(t)).as_array() for t in ts]).reshape(len(ts), 12)
-        d = self.derivatives(ts, orders=SAMPLE_ORDERS)    # (3, 4, n)
-        return np.stack([d[0, 0], d[0, 1], d[0, 2],
-                         d[1, 0], d[1, 1], d[1, 2],
-                         d[2, 0], d[2, 1], d[2, 2],
-                         d[0, 3], d[1, 3], d[2, 3]], axis=1)
+        cols = self.derivative_columns(ts, SAMPLE_ORDERS)
+        out = np.empty((len(ts), 12))
+        for k in range(SAMPLE_ORDERS):     # [pos vel acc] of x y z, then ψ and its two rates
+            for i in range(3):
+                out[:, 3 * k + i] = cols[i][k]
+            out[:, 9 + k] = cols[3][k]
+        return out
+
+    def derivative_columns(self, t: np.ndarray, orders: int) -> list[list]:
+        """For x, y, z and ψ, the first ``orders`` derivatives at the times ``t`` (arrays, or
+        numbers that hold for all): the entries of ``derivatives(t, orders)`` before they are
+        stacked (vectorised trajectories)."""
+        d = self.derivatives(t, orders)
+        return [[d[k, i] for k in range(orders)] for i in range(4)]
 
     #: derivatives() also takes an array of times (giving (orders, 4, n)) and ``orders``, the
     #: number of derivatives wanted (value first; default all): each as in the full stack.
     vectorised = False
+
+
+def _index(mask: np.ndarray):
+    """Where ``mask`` holds: a slice when that is one run of entries (times in order give one
+    run for a piece or a blend: taking such entries copies nothing), else their indices."""
+    idx = np.flatnonzero(mask)
+    if idx.size == 0:
+        return slice(0, 0)
+    if idx[-1] - idx[0] + 1 == idx.size:
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    return idx
+
+
+def _within(at, sub):
+    """The index into the whole array of entries ``sub`` of the entries ``at`` (both from
+    :func:`_index`)."""
+    if isinstance(at, slice):
+        if isinstance(sub, slice):
+            return slice(at.start + sub.start, at.start + sub.stop)
+        return at.start + sub
+    return at[sub]
 
 
 # ---------------------------------------------------------------------------
@@ -165,17 +195,27 @@ class PaperSlalom(Trajectory):
     vectorised = True
 
     @staticmethod
-    def _eval(pieces, t: float, orders: int) -> np.ndarray:
+    def _eval(pieces, t: float, orders: int) -> list:
         # (95) uses "t <= b" for the left piece.
-        if isinstance(t, np.ndarray):       # the first piece whose end is not passed, per entry
-            value = np.array(pieces[-1][1](t, orders))
-            for end, f in reversed(pieces[:-1]):
-                value = np.where(t <= end, np.array(f(t, orders)), value)
+        if isinstance(t, np.ndarray):   # the first piece whose end is not passed, per entry,
+            value = [np.empty(t.shape) for _ in range(orders)]  # each evaluated where it holds
+            rest = np.ones(t.shape, dtype=bool)
+            for i, (end, f) in enumerate(pieces):
+                mine = rest & (t <= end) if i < len(pieces) - 1 else rest
+                at = _index(mine)
+                rest = rest & ~mine
+                for v, fv in zip(value, f(t[at], orders)):
+                    v[at] = fv
             return value
         for end, f in pieces:
             if t <= end:
                 return f(t, orders)
         raise AssertionError("unreachable")
+
+    def derivative_columns(self, t: np.ndarray, orders: int) -> list[list]:
+        zero = [0.0] * orders
+        return [self._eval(self.X_PIECES, t, orders), self._eval(self.Y_PIECES, t, orders),
+                zero, zero]
 
     def derivatives(self, t: float, orders: int = MAX_ORDER + 1) -> np.ndarray:
         out = np.zeros((orders, 4, *np.shape(t)))
@@ -280,40 +320,41 @@ class BlendedTrajectory(Trajectory):
             live &= s > 0.0
             if not live.any():
                 break
-            at = np.flatnonzero(live)            # the piece is evaluated where it counts
+            at = _index(live)                    # the piece is evaluated where it counts
             t_at, s_at = t[at], s[at]
             new = [np.broadcast_to(v, t_at.shape) for v in piece(t_at, orders)]
-            done, mid = s_at >= 1.0, s_at < 1.0
+            done, mid = _index(s_at >= 1.0), _index(s_at < 1.0)
+            done_all, mid_all = _within(at, done), _within(at, mid)
             for v, nv in zip(value, new):
-                v[at[done]] = nv[done]
-            if mid.any():
-                blended = _blend([v[at[mid]] for v in value], [nv[mid] for nv in new],
+                v[done_all] = nv[done]
+            if s_at[mid].size:
+                blended = _blend([v[mid_all] for v in value], [nv[mid] for nv in new],
                                  _scaled_smootherstep(s_at[mid], width, orders))
                 for v, b in zip(value, blended):
-                    v[at[mid]] = b
+                    v[mid_all] = b
         return value
 
+    def derivative_columns(self, t: np.ndarray, orders: int) -> list[list]:
+        # _axis_array's columns are arrays of their own: the start blend writes into them
+        cols = [self._axis_array(p, t, orders) for p in self.axes]
+        if self.start is not None:      # the blend computed at the early times only
+            early = _index(t < self.start_blend_s)
+            sig = _scaled_smootherstep(t[early] / self.start_blend_s, self.start_blend_s, orders)
+            for i in range(4):
+                blended = _blend([float(self.start[i])] + [0.0] * MAX_ORDER,
+                                 [v[early] for v in cols[i]], sig)
+                for v, b in zip(cols[i], blended):
+                    v[early] = b
+        return cols
+
     def derivatives(self, t: float, orders: int = MAX_ORDER + 1) -> np.ndarray:
-        cols = [self._axis(p, t, orders) for p in self.axes]
-        if self.start is not None:
-            if isinstance(t, np.ndarray):   # the blend computed at the early times only
-                early = t < self.start_blend_s
-                sig = _scaled_smootherstep(t[early] / self.start_blend_s, self.start_blend_s,
-                                           orders)
-                cols = [[np.array(np.broadcast_to(v, t.shape), dtype=float) for v in c]
-                        for c in cols]
-                for i in range(4):
-                    blended = _blend([float(self.start[i])] + [0.0] * MAX_ORDER,
-                                     [v[early] for v in cols[i]], sig)
-                    for v, b in zip(cols[i], blended):
-                        v[early] = b
-            elif t < self.start_blend_s:
-                sig = _scaled_smootherstep(t / self.start_blend_s, self.start_blend_s, orders)
-                cols = [_blend([float(self.start[i])] + [0.0] * MAX_ORDER, cols[i], sig)
-                        for i in range(4)]
         if isinstance(t, np.ndarray):
-            return np.array([[np.broadcast_to(v, t.shape) for v in c]
-                             for c in cols]).transpose(1, 0, 2)
+            return np.array(self.derivative_columns(t, orders)).transpose(1, 0, 2)
+        cols = [self._axis(p, t, orders) for p in self.axes]
+        if self.start is not None and t < self.start_blend_s:
+            sig = _scaled_smootherstep(t / self.start_blend_s, self.start_blend_s, orders)
+            cols = [_blend([float(self.start[i])] + [0.0] * MAX_ORDER, cols[i], sig)
+                    for i in range(4)]
         return np.array(cols).T
 
 
@@ -342,6 +383,9 @@ class Hover(Trajectory):
         self._inner = BlendedTrajectory(axes, 1.0, start, start_blend_s)
 
     vectorised = True
+
+    def derivative_columns(self, t: np.ndarray, orders: int) -> list[list]:
+        return self._inner.derivative_columns(t, orders)
 
     def derivatives(self, t: float, orders: int = MAX_ORDER + 1) -> np.ndarray:
         return self._inner.derivatives(t, orders)
