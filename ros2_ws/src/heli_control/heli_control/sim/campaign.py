@@ -45,6 +45,7 @@ from heli_control.control.trajectories import MAX_ORDER, Trajectory
 from heli_control.sim.batch import simulate_batch
 from heli_control.sim.config import CONTROLLERS, RunConfig
 from heli_control.sim.engines import simulate
+from heli_control.sim.process_memory import retain_freed_memory
 from heli_control.sim.run_files import run_metrics
 from heli_msgs_py.params.param_file import ParameterError
 
@@ -155,7 +156,8 @@ def run_chunk(base: RunConfig, controller: str, rows: list[dict],
 def _job(base: RunConfig, controller: str, rows: list[dict],
          engine: str) -> tuple[list[dict], float]:
     """A worker's job: :func:`run_chunk`'s rows, and the worker process's peak resident memory
-    so far (MiB)."""
+    so far (MiB). The process keeps freed memory for its next runs (process_memory)."""
+    retain_freed_memory()
     return run_chunk(base, controller, rows, engine), _peak_rss_mib(RUSAGE_SELF)
 
 

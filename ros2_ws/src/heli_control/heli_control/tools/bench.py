@@ -41,12 +41,15 @@ import time
 from heli_control.sim.campaign import COMPILED_CHUNK_RUNS
 from heli_control.sim.config import RunConfig
 from heli_control.sim.engines import simulate
+from heli_control.sim.process_memory import retain_freed_memory
 
 
 def offline_figures(duration_s: float, repeats: int) -> dict:
     """Wall time of ``simulate`` (the default configuration, wire round trip included) per engine
     and rate, best of ``repeats``; the compiled engine's first call in this process (module load
-    or compile) apart."""
+    or compile) apart. This process keeps freed memory, as a campaign's workers do
+    (process_memory)."""
+    retain_freed_memory()
     out: dict = {}
     cfg0 = RunConfig.from_files(seed=0, duration_s=duration_s)
     t0 = time.perf_counter()

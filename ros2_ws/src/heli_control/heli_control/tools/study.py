@@ -10,6 +10,7 @@ import os
 from pathlib import Path
 import sys
 
+from heli_control.sim.process_memory import retain_freed_memory
 from heli_control.sim.studies import jobs_for, markdown, run_job
 
 
@@ -25,7 +26,7 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     results: dict[str, dict] = {}
-    with ProcessPoolExecutor(args.workers) as pool:
+    with ProcessPoolExecutor(args.workers, initializer=retain_freed_memory) as pool:
         for i, (name, m) in enumerate(pool.map(run_job, jobs), 1):
             results[name] = m
             print(f"[{i}/{len(jobs)}] {name}: {m['end_reason']}", file=sys.stderr, flush=True)
