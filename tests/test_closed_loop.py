@@ -16,7 +16,7 @@ import pytest
 from heli_control.control.trajectories import smooth_slalom
 from heli_control.sim.config import RunConfig
 from heli_control.sim.engines import simulate
-from heli_control.sim.metrics import compute_metrics, row_norms
+from heli_control.sim.metrics import compute_metrics, row_distances
 from heli_control.sim.run_result import required_thrust_tilt
 from heli_control.tools import offline_sim as offline_cli
 
@@ -312,16 +312,20 @@ def _synthetic(n=11):
     return t, x, ref
 
 
-def test_row_norms_are_numpys_to_the_bit():
-    # The metrics take row norms on columns (faster); they must be np.linalg.norm's values,
-    # at magnitudes from 1e-150 to 1e150 and with zeros, infinities and NaN.
+def test_row_distances_are_numpys_to_the_bit():
+    # The metrics take distances column by column (faster); they must be np.linalg.norm's
+    # values, at magnitudes from 1e-150 to 1e150 and with zeros, infinities and NaN.
     rng = np.random.default_rng(3)
-    v = rng.normal(size=(20_000, 3)) * 10.0 ** rng.integers(-150, 150, size=(20_000, 1))
-    v[:5] = [[0.0, -0.0, 0.0], [np.inf, 1.0, 0.0], [np.nan, 0.0, 1.0], [1e300, 1e300, 0.0],
-             [-3.0, 4.0, 12.0]]
-    with np.errstate(over="ignore"):
-        got, want = row_norms(v), np.linalg.norm(v, axis=1)
-    assert np.array_equal(got, want, equal_nan=True)
+    scale = 10.0 ** rng.integers(-150, 150, size=(20_000, 1))
+    a, b = rng.normal(size=(20_000, 6)) * scale, rng.normal(size=(20_000, 6)) * scale
+    a[:5, 3:6] = [[0.0, -0.0, 0.0], [np.inf, 1.0, 0.0], [np.nan, 0.0, 1.0], [1e300, 1e300, 0.0],
+                  [-3.0, 4.0, 12.0]]
+    b[:5, 3:6] = 0.0
+    with np.errstate(over="ignore", invalid="ignore"):
+        for first in (0, 3):
+            got = row_distances(a, b, first)
+            want = np.linalg.norm(a[:, first:first + 3] - b[:, first:first + 3], axis=1)
+            assert np.array_equal(got, want, equal_nan=True)
     assert got[4] == 13.0
 
 

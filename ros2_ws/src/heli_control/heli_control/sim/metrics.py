@@ -21,12 +21,13 @@ def _rms(v: np.ndarray) -> float | None:
     return float(np.sqrt(np.mean(v ** 2))) if v.size else None
 
 
-def row_norms(v: np.ndarray) -> np.ndarray:
-    """Row norms of (n, 3) ``v``: ``np.linalg.norm(v, axis=1)``'s values to the bit (it adds the
-    three squares left to right), computed on columns, which numpy does several times faster
-    than a reduction over rows of three."""
-    a, b, c = v[:, 0], v[:, 1], v[:, 2]
-    return np.sqrt((a * a + b * b) + c * c)
+def row_distances(a: np.ndarray, b: np.ndarray, first: int) -> np.ndarray:
+    """|a_k - b_k| over columns first .. first+2 of (n, m) ``a`` and ``b``:
+    ``np.linalg.norm(a[:, first:first+3] - b[:, first:first+3], axis=1)``'s values to the bit
+    (it adds the three squares left to right), computed column by column, which numpy does
+    several times faster than operations on rows of three."""
+    e = [a[:, first + i] - b[:, first + i] for i in range(3)]
+    return np.sqrt((e[0] * e[0] + e[1] * e[1]) + e[2] * e[2])
 
 
 def _max(v: np.ndarray) -> float | None:
@@ -46,13 +47,13 @@ def compute_metrics(t: np.ndarray, x: np.ndarray, u: np.ndarray, ref: np.ndarray
     """
     t = np.asarray(t, dtype=float)
     win = t >= metrics_from_s
-    pos_err = row_norms(x[:, 0:3] - ref[:, 0:3])
+    pos_err = row_distances(x, ref, 0)
     yaw_diff = (ref[:, 9] - x[:, 8])[win]
     yaw_err = np.arctan2(np.sin(yaw_diff), np.cos(yaw_diff))
     du = np.abs(np.diff(u, axis=0)) if len(u) > 1 else np.zeros((0, 4))
     m: dict[str, Any] = {
         "rms_pos_error_m": _rms(pos_err[win]),
-        "rms_pos_error_vs_paper_m": _rms(row_norms(x[:, 0:3] - ref_paper[:, 0:3])[win]),
+        "rms_pos_error_vs_paper_m": _rms(row_distances(x, ref_paper, 0)[win]),
         "max_pos_error_m": _max(pos_err[win]),
         "final_pos_error_m": float(pos_err[-1]) if len(pos_err) else None,
         "rms_yaw_error_rad": _rms(yaw_err),
@@ -63,9 +64,8 @@ def compute_metrics(t: np.ndarray, x: np.ndarray, u: np.ndarray, ref: np.ndarray
         "observer_rms_error": None,
     }
     if d_hat is not None and d_true is not None:
-        e = d_hat - d_true
-        m["observer_rms_error"] = {"dV": _rms(row_norms(e[:, 0:3])[win]),
-                                   "dOmega": _rms(row_norms(e[:, 3:6])[win])}
+        m["observer_rms_error"] = {"dV": _rms(row_distances(d_hat, d_true, 0)[win]),
+                                   "dOmega": _rms(row_distances(d_hat, d_true, 3)[win])}
     return _finite_or_none(m)
 
 
