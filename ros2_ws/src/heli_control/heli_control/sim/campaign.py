@@ -101,7 +101,8 @@ def _check_engine(engine: str) -> None:
 
 
 class _SampledOnce(Trajectory):
-    """``trajectory`` whose table of samples is computed once per array of times."""
+    """``trajectory`` whose table of samples is computed once per array of times, and shared:
+    the runs of a chunk only read it, and their results are reduced to a row at once."""
 
     vectorised = True
 
@@ -117,7 +118,7 @@ class _SampledOnce(Trajectory):
         ts = np.asarray(ts, dtype=float)
         if self._times is None or not np.array_equal(ts, self._times):
             self._times, self._rows = ts.copy(), self.trajectory.sample_array(ts)
-        return self._rows.copy()
+        return self._rows
 
 
 def _outcomes(cfgs: list[RunConfig], engine: str = "compiled"):

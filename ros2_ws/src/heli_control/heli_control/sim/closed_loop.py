@@ -114,4 +114,4 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
     wall = time.perf_counter() - wall0
     return RunResult(cfg, arr["t"], arr["x"], arr["u"], arr["d_true"], arr["d_hat"], arr["ref"],
                      arr["ref_paper"], arr["virtual"], end_reason, diverged, wall, sat,
-                     fault_counts(injector, clamped, rejected))
+                     fault_counts(cfg.faults, injector.counters, clamped, rejected))

@@ -55,7 +55,7 @@ from heli_msgs_py.wire.frames import (  # the loop calls them (compiled copies)
 )
 from heli_sim.numerics import column_compiler
 from heli_sim.physics.disturbance import WIND_AMPLITUDE, WIND_OMEGA_RAD_S
-from heli_sim.physics.faults import FaultInjector
+from heli_sim.physics.faults import FaultCounters
 from heli_sim.physics.model import derivative_columns
 from heli_sim.physics.safety import MAX_ABS_COMMAND_RAD
 
@@ -513,5 +513,5 @@ def simulate_compiled(cfg: RunConfig, trajectory=None,
            for name, c in zip([*loop.flag_names, "non_finite_input"], flag_counts) if c}
     return RunResult(cfg, ts[:m_].copy(), out_x[:m_], out_u[:m_], out_d[:m_], out_dhat[:m_],
                      ref_tab[:m_], paper_tab[:m_], out_virt[:m_], end_reason, diverged, wall, sat,
-                     fault_counts(FaultInjector(cfg.faults, h), {}, int(scal[REJECTED])),
+                     fault_counts(cfg.faults, FaultCounters(), {}, int(scal[REJECTED])),
                      engine="compiled")

@@ -9,7 +9,7 @@ import math
 import numpy as np
 
 from heli_control.sim.config import RunConfig
-from heli_sim.physics.faults import FaultInjector
+from heli_sim.physics.faults import FaultConfig, FaultCounters
 from heli_sim.physics.model import POS, VEL
 from heli_sim.physics.safety import vehicle_lost
 
@@ -97,11 +97,10 @@ def python_loop_only(cfg: RunConfig) -> str | None:
     return None
 
 
-def fault_counts(injector: FaultInjector, clamped: dict[str, int],
+def fault_counts(faults: FaultConfig, c: FaultCounters, clamped: dict[str, int],
                  rejected: int) -> dict[str, object]:
-    """What the faults and the plant's limits did in a run (the plant node reports the
-    same)."""
-    c = injector.counters
-    return {"active": injector.cfg.active(), "odometry_dropped": c.odometry_dropped,
+    """What the faults ``faults`` (counted in ``c``) and the plant's limits did in a run (the
+    plant node reports the same)."""
+    return {"active": faults.active(), "odometry_dropped": c.odometry_dropped,
             "commands_dropped": c.commands_dropped, "commands_clamped": dict(clamped),
             "rejected_commands": rejected}
