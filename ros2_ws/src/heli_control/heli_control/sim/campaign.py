@@ -85,13 +85,13 @@ def _configs(base: RunConfig, controller: str, rows: list[dict]) -> list[RunConf
 
 
 #: ``compiled`` (default): the compiled loop run by run; ``batch``: numpy across a chunk's runs.
-#: Measured, one core, DOBC slalom at 1 kHz without the wire: compiled 0.014 s per 2 s run
-#: (0.21 s per 25 s run), batch 0.092 / 0.030 s per 2 s run at N = 100 / 400 (its per-step cost
-#: grows with N from there); the results are the same.
+#: Measured, one core, DOBC slalom at 1 kHz without the wire, in one chunk: compiled 5-6 ms per
+#: 2 s run (50-80 ms per 25 s run, as this machine's speed goes), batch 57 / 33 ms per 2 s run at
+#: N = 100 / 400 (its per-step cost grows with N from there); the results are the same.
 ENGINES = ("compiled", "batch")
 #: Runs per chunk of the compiled engine: small, so that rows reach results.csv (and the progress
 #: bar) steadily and few finished chunks wait for an earlier one; large enough that a chunk's
-#: fixed cost (sampling the reference, ~60 ms) stays near 1 %.
+#: fixed cost (sampling the two references, ~15 ms) stays near 1 %.
 COMPILED_CHUNK_RUNS = 20
 
 

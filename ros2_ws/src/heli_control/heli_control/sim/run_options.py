@@ -153,7 +153,7 @@ def build_parser(default_mode: str = DEFAULT_MODE, realtime_priority_default: in
     offline = p.add_argument_group("--mode offline only")
     p.add_mode_option(offline, "--engine", OFFLINE_MODES, DEFAULT_ENGINE, choices=ENGINES,
                       help="compiled: the loop compiled with numba (the same numbers to the last "
-                           "bit, ~40x faster; its first run on a machine compiles it, ~15 s, "
+                           "bit, over 100x faster; its first run on a machine compiles it, ~15 s, "
                            "cached in ~/.cache/heli_sil/kernels); python: the loop in Python; "
                            "auto: compiled unless faults or plant actuator limits are on "
                            f"(default: {DEFAULT_ENGINE})")
