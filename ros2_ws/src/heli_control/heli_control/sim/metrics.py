@@ -24,10 +24,11 @@ def _rms(v: np.ndarray) -> float | None:
 def row_distances(a: np.ndarray, b: np.ndarray, first: int) -> np.ndarray:
     """|a_k - b_k| over columns first .. first+2 of (n, m) ``a`` and ``b``:
     ``np.linalg.norm(a[:, first:first+3] - b[:, first:first+3], axis=1)``'s values to the bit
-    (it adds the three squares left to right), computed column by column, which numpy does
-    several times faster than operations on rows of three."""
-    e = [a[:, first + i] - b[:, first + i] for i in range(3)]
-    return np.sqrt((e[0] * e[0] + e[1] * e[1]) + e[2] * e[2])
+    (it adds the three squares left to right), the squares and sums taken column by column,
+    which numpy does several times faster than a reduction over rows of three."""
+    e = a[:, first:first + 3] - b[:, first:first + 3]
+    e0, e1, e2 = e[:, 0], e[:, 1], e[:, 2]
+    return np.sqrt((e0 * e0 + e1 * e1) + e2 * e2)
 
 
 def _max(v: np.ndarray) -> float | None:
