@@ -136,10 +136,12 @@ class PlantNode(Node):
         ``stamp_ns``."""
         x = self.plant.x
         # Sensor and odometry-link faults act on what is published, not on the truth: the
-        # transform is the published odometry's pose, encoded with it.
+        # transform is the published odometry's pose, encoded with it. /tf is volatile, as
+        # /clock below: it is encoded and sent only while a subscriber is matched.
+        with_tf = self.pub_tf is not None and self.pub_tf.get_subscription_count() > 0
         odom, tf = codecs.encode_odometry_tf_cdr(self.faults.measure(x), stamp_ns,
                                                  self.world_frame, self.body_frame,
-                                                 with_tf=self.pub_tf is not None)
+                                                 with_tf=with_tf)
         self.pub_odom.publish(odom)
         if tf is not None:
             self.pub_tf.publish(tf)
@@ -150,7 +152,8 @@ class PlantNode(Node):
         d = self.plant.disturbance(stamp_ns * 1e-9, x)
         self.pub_dist.publish(codecs.encode_disturbance_cdr(d, stamp_ns))
         # /clock is volatile: a subscriber matched later never gets earlier samples, so skipping
-        # them while nobody listens changes nothing for anyone (and saves ~50 us of CPU each).
+        # them while nobody listens changes nothing for anyone (and saves ~50 us of CPU each;
+        # /tf's encoding and sending, ~100 us).
         if self.pub_clock.get_subscription_count():
             self.pub_clock.publish(codecs.encode_clock_cdr(stamp_ns))
 
