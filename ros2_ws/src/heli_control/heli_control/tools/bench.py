@@ -28,6 +28,7 @@ measured and whether the targets below (``*_TARGET``) were met.
 from __future__ import annotations
 
 import argparse
+from concurrent.futures import ProcessPoolExecutor
 import json
 import os
 from pathlib import Path
@@ -43,12 +44,21 @@ from heli_control.sim.config import RunConfig
 from heli_control.sim.engines import simulate
 from heli_control.sim.process_memory import retain_freed_memory
 
+#: A compiled run of the slalom takes a tenth of a second: best of at least this many, so that
+#: an undisturbed one is among them on a shared machine.
+COMPILED_REPEATS = 10
+
+
+def offline_repeats(engine: str, repeats: int) -> int:
+    """How many runs ``offline_figures`` takes the best of, per engine."""
+    return max(repeats, COMPILED_REPEATS) if engine == "compiled" else repeats
+
 
 def offline_figures(duration_s: float, repeats: int) -> dict:
     """Wall time of ``simulate`` (the default configuration, wire round trip included) per engine
-    and rate, best of ``repeats``; the compiled engine's first call in this process (module load
-    or compile) apart. This process keeps freed memory, as a campaign's workers do
-    (process_memory)."""
+    and rate, best of ``offline_repeats``; every run's wall time is kept; the compiled engine's
+    first call in this process (module load or compile) apart. The process keeps freed memory
+    from here on, as a campaign's workers do (process_memory)."""
     retain_freed_memory()
     out: dict = {}
     cfg0 = RunConfig.from_files(seed=0, duration_s=duration_s)
@@ -58,7 +68,7 @@ def offline_figures(duration_s: float, repeats: int) -> dict:
     for engine in ("compiled", "python"):
         for rate in (1000.0, 200.0):
             walls = []
-            for _ in range(repeats):
+            for _ in range(offline_repeats(engine, repeats)):
                 cfg = cfg0.with_(control_rate_hz=rate)
                 t0 = time.perf_counter()
                 res = simulate(cfg, engine=engine)
@@ -67,7 +77,7 @@ def offline_figures(duration_s: float, repeats: int) -> dict:
             sim = float(res.t[-1])
             out.setdefault(engine, {})[f"{rate:g}"] = {
                 "sim_s": sim, "wall_s": wall, "wall_per_sim_s": wall / sim, "rtf": sim / wall,
-                "steps": len(res.t), "us_per_step": 1e6 * wall / len(res.t)}
+                "steps": len(res.t), "us_per_step": 1e6 * wall / len(res.t), "walls_s": walls}
     return out
 
 
@@ -392,8 +402,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--duration", type=float, default=25.0,
                     help="simulated seconds per offline run")
     ap.add_argument("--repeats", type=int, default=2,
-                    help="best of N: offline runs, and lockstep graph and floor runs "
-                         "(alternating)")
+                    help="best of N: lockstep graph and floor runs (alternating) and "
+                         "offline Python runs; compiled offline runs: best of at least "
+                         f"{COMPILED_REPEATS}")
     ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     ap.add_argument("--campaign-sizes", default="1,1000,10000",
                     help="Monte Carlo N values ('' to skip)")
@@ -483,8 +494,13 @@ def measure(args, workdir: Path, figures: dict) -> int:
     figures["floor_step_us"] = fl["step_us"] if fl else None
     figures["lockstep_over_floor"] = ls["step_us"] / fl["step_us"] if ls and fl else None
     if not args.skip_offline:
-        print(f"offline simulator, DOBC slalom {args.duration:g} s, best of {args.repeats}:")
-        off = offline_figures(args.duration, args.repeats)
+        print(f"offline simulator, DOBC slalom {args.duration:g} s, best of "
+              f"{offline_repeats('compiled', args.repeats)} (compiled) and "
+              f"{offline_repeats('python', args.repeats)} (python):")
+        # In a process of its own: it keeps freed memory (as an engine process does), which
+        # would otherwise stay in this one and count in the campaigns' peak memory below.
+        with ProcessPoolExecutor(1) as pool:
+            off = pool.submit(offline_figures, args.duration, args.repeats).result()
         for engine in ("compiled", "python"):
             for rate, f in off[engine].items():
                 print(f"  {engine:>8} loop, {rate:>5} Hz control: "
