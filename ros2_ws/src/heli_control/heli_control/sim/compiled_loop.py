@@ -149,8 +149,8 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
     ``limits`` = [tilt, position error, speed, distance] of end_condition; ``wire``:
     observer and controller see the state and reference through the ROS frame
     conversions (heli_msgs_py.wire.frames). ``room`` (ROOM_ROWS, 12) and ``flags`` are the
-    loop's scratch, allocated by the caller: the module runs without numba's reference
-    counting (column_compiler.load_module), which is what allocates arrays.
+    loop's scratch, allocated by the caller: the module is compiled without numba's runtime
+    (column_compiler.load_module), and only the runtime allocates arrays.
     """
     n_flags = flag_counts.shape[0] - 1  # the last entry counts non_finite_input
     work = room[:6]    # rk4_held's and disturbance_into's
