@@ -6,10 +6,11 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 
 import pytest
 
-from heli_control.tools import bench
+from heli_control.tools import bench, jitter_floor
 from heli_control.tools.jitter_floor import measure
 
 
@@ -21,6 +22,39 @@ def test_the_floor_is_the_idle_loop_at_its_rate():
     assert st["achieved_rate_hz"] > 0
     assert 0 <= st["jitter_p50_s"] <= st["jitter_p99_s"] <= st["jitter_max_s"]
     assert st["jitter_p99_frac"] == pytest.approx(st["jitter_p99_s"] * 200.0, rel=1e-12)
+
+
+class _LateToReturn(jitter_floor.PeriodicLoop):
+    """A loop whose starter is descheduled for 20 periods after starting it (a busy machine)."""
+
+    def start(self, t0=None):
+        out = super().start(t0)
+        time.sleep(20 * self.period_s)
+        return out
+
+
+class _FailingAtTick3(jitter_floor.PeriodicLoop):
+    """A loop whose third tick raises."""
+
+    def __init__(self, period_s, callback, name):
+        def failing(now):
+            if len(self.ticks) == 3:
+                raise OSError("tick 3 failed")
+            return callback(now)
+        super().__init__(period_s, failing, name)
+
+
+def test_the_floor_survives_a_late_starter_and_reports_a_failing_loop(monkeypatch):
+    # The loop's first ticks come before measure() has its loop back from start(): they must
+    # find it all the same (they once met an unassigned name, and the loop died after one tick).
+    monkeypatch.setattr(jitter_floor, "PeriodicLoop", _LateToReturn)
+    assert measure(1000.0, 0.1)["ticks"] == 100
+    # A loop that dies is reported with its error at once, not after the time limit.
+    monkeypatch.setattr(jitter_floor, "PeriodicLoop", _FailingAtTick3)
+    t0 = time.monotonic()
+    with pytest.raises(RuntimeError, match=r"made 3 of 100 ticks \(OSError\('tick 3 failed'\)\)"):
+        measure(1000.0, 0.1)
+    assert time.monotonic() - t0 < 1.0
 
 
 def test_the_command_prints_one_json_line_or_one_error():

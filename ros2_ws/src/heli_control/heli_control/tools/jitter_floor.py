@@ -17,6 +17,7 @@ import argparse
 import json
 import sys
 import threading
+import time
 
 from heli_msgs_py.runtime.jitter import period_stats
 from heli_msgs_py.runtime.periodic_loop import PeriodicLoop
@@ -35,11 +36,20 @@ def measure(rate_hz: float, duration_s: float) -> dict:
             return False
         return True
 
-    loop = PeriodicLoop(period_s, tick, "jitter-floor").start()
-    if not done.wait(duration_s * 3 + 5.0):
+    # Named before it starts: its first tick (one period on) reads it, whenever this thread
+    # gets the core back.
+    loop = PeriodicLoop(period_s, tick, "jitter-floor")
+    loop.start()
+    limit_s = duration_s * 3 + 5.0
+    give_up = time.monotonic() + limit_s
+    while not done.wait(0.05):
+        if loop.running and time.monotonic() < give_up:
+            continue
+        if done.is_set():
+            break
         loop.stop()
-        raise RuntimeError(f"the loop made {len(loop.ticks)} of {n_ticks} ticks in "
-                           f"{duration_s * 3 + 5.0:g} s")
+        why = f" ({loop.error!r})" if loop.error is not None else f" in {limit_s:g} s"
+        raise RuntimeError(f"the loop made {len(loop.ticks)} of {n_ticks} ticks{why}")
     loop.stop()
     return period_stats(loop.ticks, period_s)
 
