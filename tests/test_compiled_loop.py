@@ -133,3 +133,41 @@ def test_one_module_serves_every_gain_rate_and_mass():
     # module
     others = [CASES["bsmc"], CASES["heavier-plant-actuator-limit"]]
     assert len({id(build(c).module) for c in others + same[:1]}) == 3
+
+
+def _agree(streamed, recorded, rel, path="metrics"):
+    """Same keys; None where None; equal to ``rel`` (0: exactly)."""
+    if isinstance(recorded, dict):
+        assert streamed.keys() == recorded.keys(), path
+        for k in recorded:
+            _agree(streamed[k], recorded[k], rel, f"{path}.{k}")
+    elif recorded is None or streamed is None:
+        assert streamed is None and recorded is None, (path, streamed, recorded)
+    elif rel == 0:
+        assert streamed == recorded, (path, streamed, recorded)
+    else:
+        assert streamed == pytest.approx(recorded, rel=rel), path
+
+
+def test_a_run_reduced_as_it_flies_gives_the_recorded_runs_metrics(pair):
+    """fly_for_metrics (a campaign's run: no time series kept) against compute_metrics of the
+    Python loop's recorded run: the end, the maxima and the final error exactly; the sums of the
+    RMS errors and of the total variation, taken in time order instead of numpy's pairwise
+    order, within the bound of a sum of n positive terms (n x 2^-52, n samples)."""
+    from heli_control.sim.compiled_loop import fly_for_metrics
+    from heli_control.sim.metrics import compute_metrics
+    name, py, _ = pair
+    cfg = CASES[name]
+    o = fly_for_metrics(cfg)
+    assert (o.end_reason, o.diverged, o.t_end_s) == (py.end_reason, py.diverged, py.t[-1])
+    assert o.saturation_counts == py.saturation_counts and o.fault_counts == py.fault_counts
+    m = compute_metrics(py.t, py.x, py.u, py.ref, py.ref_paper, py.d_true,
+                        py.d_hat if cfg.controller == "dobc" else None,
+                        metrics_from_s=cfg.metrics_from_s)
+    assert o.metrics.keys() == m.keys()
+    summed = ("rms_pos_error_m", "rms_pos_error_vs_paper_m", "rms_yaw_error_rad",
+              "control_total_variation", "observer_rms_error")
+    for k in m:
+        _agree(o.metrics[k], m[k], len(py.t) * 2.0 ** -52 if k in summed else 0, k)
+    if name == "paper-diverges":   # ended before the window (t >= 5 s): no RMS, as recorded
+        assert m["rms_pos_error_m"] is None and m["max_pos_error_m"] is None

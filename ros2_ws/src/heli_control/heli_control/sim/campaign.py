@@ -44,9 +44,7 @@ import numpy as np
 from heli_control.control.trajectories import MAX_ORDER, Trajectory
 from heli_control.sim.batch import simulate_batch
 from heli_control.sim.config import CONTROLLERS, RunConfig
-from heli_control.sim.engines import simulate
 from heli_control.sim.process_memory import retain_freed_memory
-from heli_control.sim.run_files import run_metrics
 from heli_msgs_py.params.param_file import ParameterError
 
 VARY = ("seed", "wind", "mass")
@@ -126,15 +124,15 @@ def _outcomes(cfgs: list[RunConfig], engine: str = "compiled"):
         for o in simulate_batch(cfgs, record=False):
             yield o.end_reason, o.diverged, o.t_end_s, o.metrics
         return
+    from heli_control.sim.compiled_loop import fly_for_metrics  # numba: only for this engine
     # The draws change neither the start nor the scenario: every run of the chunk flies the
     # same reference and is compared with the same raw one, each sampled once.
     reference = _SampledOnce(cfgs[0].trajectory()) if cfgs else None
     paper = _SampledOnce(cfgs[0].paper_trajectory()) if cfgs else None
     for cfg in cfgs:
-        res = simulate(cfg.with_(wire_roundtrip=False), reference, engine="compiled",
-                       paper_trajectory=paper)
-        m = run_metrics(res)
-        yield res.end_reason, res.diverged, float(res.t[-1]), m
+        # reduced to its metrics as it flies: no time series kept (compiled_loop)
+        o = fly_for_metrics(cfg.with_(wire_roundtrip=False), reference, paper)
+        yield o.end_reason, o.diverged, o.t_end_s, o.metrics
 
 
 def run_chunk(base: RunConfig, controller: str, rows: list[dict],

@@ -47,6 +47,7 @@ import numpy as np
 
 from heli_control.control.trajectories import ReferenceSample
 from heli_control.sim.config import RunConfig
+from heli_control.sim.metrics import CHANNELS, finite_or_none
 from heli_control.sim.run_result import RunResult, end_condition, fault_counts, python_loop_only
 from heli_msgs_py.wire import frames
 from heli_msgs_py.wire.frames import (  # the loop calls them (compiled copies)
@@ -138,10 +139,59 @@ def rk4_held(t0, x, u, period_s, substeps, p, delta, us, ws, amp, omega, work):
     return t
 
 
+# Slots of run_steps' metric sums (``acc``, when it does not record the time series): what
+# metrics.compute_metrics reduces the series to, summed sample by sample.
+(ACC_COUNT, ACC_SQ_POS, ACC_MAX_POS, ACC_FINAL_POS, ACC_SQ_PAPER, ACC_SQ_YAW, ACC_MAX_ROLL,
+ ACC_MAX_PITCH, ACC_TV, ACC_MAX_U, ACC_SQ_OBS_V, ACC_SQ_OBS_W) = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12,
+                                                                  16, 17)
+ACC_SIZE = 18
+
+
+def max_keeping_nan(m, v):
+    """max(m, v), NaN once either is NaN (as numpy's max over a series holding one)."""
+    if m != m or v != v:
+        return math.nan
+    return v if v > m else m
+
+
+def row_distance(a, b, first):
+    """|a - b| over entries first .. first+2, as metrics.row_distances computes each row."""
+    e0, e1, e2 = a[first] - b[first], a[first + 1] - b[first + 1], a[first + 2] - b[first + 2]
+    return math.sqrt((e0 * e0 + e1 * e1) + e2 * e2)
+
+
+def metrics_add(k, k_from, x, ref, paper, u, u_before, d_true, d_hat, has_observer, acc):
+    """Sample k's part of metrics.compute_metrics, added to ``acc``: the tracking, yaw and
+    observer errors from sample ``k_from`` on (t >= metrics_from_s), maxima and total
+    variation over every sample; ``u_before`` is sample k-1's command (unused at k = 0)."""
+    pos = row_distance(x, ref, 0)
+    acc[ACC_FINAL_POS] = pos
+    acc[ACC_MAX_ROLL] = max_keeping_nan(acc[ACC_MAX_ROLL], abs(x[6]))
+    acc[ACC_MAX_PITCH] = max_keeping_nan(acc[ACC_MAX_PITCH], abs(x[7]))
+    for i in range(4):
+        acc[ACC_MAX_U + i] = max_keeping_nan(acc[ACC_MAX_U + i], abs(u[i]))
+        if k > 0:
+            acc[ACC_TV + i] += abs(u[i] - u_before[i])
+    if k >= k_from:
+        acc[ACC_COUNT] += 1.0
+        acc[ACC_SQ_POS] += pos * pos
+        acc[ACC_MAX_POS] = max_keeping_nan(acc[ACC_MAX_POS], pos)
+        paper_pos = row_distance(x, paper, 0)
+        acc[ACC_SQ_PAPER] += paper_pos * paper_pos
+        yaw_diff = ref[9] - x[8]
+        yaw = math.atan2(math.sin(yaw_diff), math.cos(yaw_diff))
+        acc[ACC_SQ_YAW] += yaw * yaw
+        if has_observer:
+            ev, ew = row_distance(d_hat, d_true, 0), row_distance(d_hat, d_true, 3)
+            acc[ACC_SQ_OBS_V] += ev * ev
+            acc[ACC_SQ_OBS_W] += ew * ew
+
+
 def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_prev, o_state,
               c_state, scal, p_ctrl, p_obs, p_plant, wire, ref_tab, delta, us, ws, amp, omega,
               has_observer, limits, feas, g, feas_cos,
-              out_x, out_u, out_d, out_dhat, out_virt, flag_counts, room, flags):
+              out_x, out_u, out_d, out_dhat, out_virt, flag_counts, room, flags,
+              record, paper_tab, k_from, acc):
     """Samples k0 .. k_stop-1 of closed_loop.simulate_python's loop; returns (status, k).
 
     ``resume``: sample k0's control part was done by the previous call (it stopped
@@ -151,6 +201,9 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
     conversions (heli_msgs_py.wire.frames). ``room`` (ROOM_ROWS, 12) and ``flags`` are the
     loop's scratch, allocated by the caller: the module is compiled without numba's runtime
     (column_compiler.load_module), and only the runtime allocates arrays.
+    ``record``: sample k goes to row k of out_*; else every sample goes to row 0 (the newest
+    sample) and its part of the run's metrics is added to ``acc`` (metrics_add, with the
+    paper's reference ``paper_tab`` and the first sample of the metrics' window ``k_from``).
     """
     n_flags = flag_counts.shape[0] - 1  # the last entry counts non_finite_input
     work = room[:6]    # rk4_held's and disturbance_into's
@@ -158,9 +211,10 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
     x_wire, ref_wire = room[9], room[10]                        # as decoded from the wire
     for k in range(k0, k_stop):
         if not (resume and k == k0):
+            row = k if record else 0
             t = (k * period_ns) * 1e-9
             ref = ref_tab[k]
-            disturbance_into(t, x, delta, us, ws, amp, omega, out_d[k])
+            disturbance_into(t, x, delta, us, ws, amp, omega, out_d[row])
             if wire:    # what the nodes decode from Odometry and MultiDOFJointTrajectory
                 state_through_wire_into(x, x_wire)
                 reference_through_wire_into(ref, ref_wire)
@@ -194,10 +248,13 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
                 copy_into(u, u_prev)
                 for i in range(4):
                     virt[i] = 0.0
-            copy_into(out_x[k], x)
-            copy_into(out_u[k], u)
-            copy_into(out_dhat[k], d_hat)
-            copy_into(out_virt[k], virt)
+            if not record:   # row 0 still holds sample k-1's command
+                metrics_add(k, k_from, x, ref, paper_tab[k], u, out_u[0], out_d[0], d_hat,
+                            has_observer, acc)
+            copy_into(out_x[row], x)
+            copy_into(out_u[row], u)
+            copy_into(out_dhat[row], d_hat)
+            copy_into(out_virt[row], virt)
             # run_result.end_condition may fire here (batch._maybe_ended's checks): let it
             # decide
             may = not finite or abs(x[6]) > limits[0] or abs(x[7]) > limits[0]
@@ -232,9 +289,11 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
     return DONE, k_stop
 
 
-LOOP_FUNCTIONS = (copy_into, disturbance_into, plant_f_into, rk4_held, run_steps)
+LOOP_FUNCTIONS = (copy_into, disturbance_into, plant_f_into, rk4_held, max_keeping_nan,
+                  row_distance, metrics_add, run_steps)
 #: Small functions called in the hot loop, inlined by numba.
-INLINED = ("copy_into", "disturbance_into", "plant_f_into")
+INLINED = ("copy_into", "disturbance_into", "plant_f_into", "max_keeping_nan", "row_distance",
+           "metrics_add")
 #: The ROS wire conversions the loop calls, heli_msgs_py.wire.frames' own functions (copied
 #: into the module): on scalars, so a step allocates no array for them.
 FRAME_FUNCTIONS = ("rotation_of_euler_zyx_scalars", "euler_zyx_of_matrix_scalars",
@@ -252,7 +311,8 @@ def _frames_source() -> list[str]:
 
 
 LOOP_CONSTANTS = {"T_PLANT": T_PLANT, "REJECTED": REJECTED, "DONE": DONE, "MAY_END": MAY_END,
-                  "MAX_ABS_COMMAND_RAD": MAX_ABS_COMMAND_RAD}
+                  "MAX_ABS_COMMAND_RAD": MAX_ABS_COMMAND_RAD,
+                  **{name: v for name, v in globals().items() if name.startswith("ACC_")}}
 
 
 # -- building the module for a configuration -----------------------------------------
@@ -437,81 +497,161 @@ def simulate_compiled(cfg: RunConfig, trajectory=None,
     ``trajectory`` and ``paper_trajectory`` as for ``engines.simulate``. ``jit=False`` runs the
     generated module uncompiled (slow; for tests of the generator itself).
     """
-    why = python_loop_only(cfg)
-    if why is not None:
-        raise ValueError("the compiled loop runs the fault-free plant without actuator limits; "
-                         f"for {why} use engines.simulate")
-    loop = build(cfg, jit)
-    m = loop.module
-    wall0 = time.perf_counter()
-    pcfg = cfg.plant_config()
-    plant = pcfg.build()
-    dist = plant.disturbance
-    # The corrected reference starts at the state as the trajectory node decodes it.
-    traj = trajectory or cfg.trajectory(frames.state_through_wire(plant.x)
-                                        if cfg.wire_roundtrip else plant.x)
-    paper = paper_trajectory or cfg.paper_trajectory()
-    period_ns, h = cfg.control_period_ns, cfg.control_period_s
-    n = cfg.sample_count
-    ts = cfg.sample_stamps_s()
-    ref_tab = traj.sample_array(ts)
-    paper_tab = paper.sample_array(ts)
-    delta = np.ascontiguousarray(dist.delta, dtype=float)
-    us, ws = float(dist.uncertainty_scale), float(dist.wind_scale)
-    amp = np.array(WIND_AMPLITUDE, dtype=float) if dist.enabled else None
-    x = plant.x.copy()
-    u, u_valid, u_prev = np.zeros(4), np.zeros(4), np.zeros(4)
-    o_state, c_state = np.zeros(loop.o_state_size), np.zeros(loop.c_state_size)
-    scal = np.array([plant.t, 0.0])
-    feas = bool(cfg.feasibility_check and cfg.disturbance_enabled)
-    limits = np.array([cfg.divergence_tilt_rad, cfg.divergence_position_m, cfg.lost_speed_m_s,
-                       cfg.lost_distance_m])
-    g = cfg.plant_params.gravity_m_s2
-    out_x, out_u, out_d = np.zeros((n, 12)), np.zeros((n, 4)), np.zeros((n, 6))
-    out_dhat, out_virt = np.zeros((n, 6)), np.zeros((n, 4))
-    flag_counts = np.zeros(len(loop.flag_names) + 1, dtype=np.int64)
-    substeps = plant.substeps_for(h)
-    room = np.zeros((ROOM_ROWS, 12))
-    flags = np.zeros(max(len(loop.flag_names), 1))
-    every = max(1, int(round(1e9 / period_ns)))
-    feas_cos = math.cos(cfg.feasibility_max_tilt_rad)
+    run = _CompiledRun(cfg, trajectory, paper_trajectory, jit, record=True)
+    end_reason, diverged, m_, wall = run.fly(progress)
+    out_x, out_u, out_d, out_dhat, out_virt = run.out
+    return RunResult(cfg, run.ts[:m_].copy(), out_x[:m_], out_u[:m_], out_d[:m_], out_dhat[:m_],
+                     run.ref_tab[:m_], run.paper_tab[:m_], out_virt[:m_], end_reason, diverged,
+                     wall, run.saturation_counts(), run.fault_counts(), engine="compiled")
 
-    def steps(k0: int, k_stop: int, resume: bool):
-        return m.run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_prev,
-                           o_state, c_state, scal, loop.p_controller, loop.p_observer,
-                           loop.p_plant, cfg.wire_roundtrip, ref_tab, delta, us, ws, amp,
-                           WIND_OMEGA_RAD_S, loop.has_observer, limits, feas, g, feas_cos,
-                           out_x, out_u, out_d, out_dhat, out_virt, flag_counts,
-                           room, flags)
 
-    # No step: numba compiles the loop for these argument types, or loads it from its cache,
-    # here (seconds the first time), so that the run's wall time is the run's.
-    t_load = time.perf_counter()
-    steps(0, 0, False)
-    load_s = time.perf_counter() - t_load
-    end_reason, diverged, k_end = "completed", False, n - 1
-    k, resume = 0, False
-    while k < n:
-        # with progress: stop after each sample k % every == 0, where
-        # closed_loop.simulate_python reports
-        k_stop = min(n, -(-k // every) * every + 1) if progress is not None else n
-        status, k = steps(k, k_stop, resume)
-        resume = False
-        if status == MAY_END:
-            why = end_condition(cfg, float(ts[k]), out_x[k].copy(),
-                                ReferenceSample.from_array(ts[k], ref_tab[k]), dist)
-            if why is not None:
-                (end_reason, diverged), k_end = why, k
-                break
-            resume = True  # the control part of sample k is done; its plant step is not
-            continue
-        if progress is not None and (k - 1) % every == 0:
-            progress(float(ts[k - 1]))
-    m_ = k_end + 1
-    wall = time.perf_counter() - wall0 - load_s
-    sat = {name: int(c)
-           for name, c in zip([*loop.flag_names, "non_finite_input"], flag_counts) if c}
-    return RunResult(cfg, ts[:m_].copy(), out_x[:m_], out_u[:m_], out_d[:m_], out_dhat[:m_],
-                     ref_tab[:m_], paper_tab[:m_], out_virt[:m_], end_reason, diverged, wall, sat,
-                     fault_counts(cfg.faults, FaultCounters(), {}, int(scal[REJECTED])),
-                     engine="compiled")
+@dataclass(frozen=True)
+class CompiledOutcome:
+    """What a run without its time series ends with (:func:`fly_for_metrics`)."""
+
+    end_reason: str
+    diverged: bool
+    t_end_s: float
+    metrics: dict
+    saturation_counts: dict
+    fault_counts: dict
+
+
+def fly_for_metrics(cfg: RunConfig, trajectory=None, paper_trajectory=None,
+                    jit: bool = True) -> CompiledOutcome:
+    """The run of :func:`simulate_compiled` reduced to ``metrics.compute_metrics``' keys as it
+    flies, without keeping its time series (a campaign's run: no 11 MB of arrays per 25 s at
+    1 kHz, no pass over them afterwards).
+
+    The same samples and bits as simulate_compiled's run; the sums of the root-mean-square
+    metrics are taken in time order instead of numpy's pairwise order, so those metrics agree
+    with compute_metrics of the recorded run to about 1e-15 relative (the tests), the maxima,
+    the final error and the end exactly.
+    """
+    run = _CompiledRun(cfg, trajectory, paper_trajectory, jit, record=False)
+    end_reason, diverged, m_, _ = run.fly(None)
+    return CompiledOutcome(end_reason, diverged, float(run.ts[m_ - 1]),
+                           metrics_of_sums(run.acc, has_observer=run.loop.has_observer),
+                           run.saturation_counts(), run.fault_counts())
+
+
+def metrics_of_sums(acc: np.ndarray, has_observer: bool) -> dict:
+    """compute_metrics' dictionary from run_steps' sums (``acc``, slots ACC_*)."""
+    n = acc[ACC_COUNT]
+
+    def rms(slot: int) -> float | None:
+        return math.sqrt(acc[slot] / n) if n > 0 else None
+
+    m = {
+        "rms_pos_error_m": rms(ACC_SQ_POS),
+        "rms_pos_error_vs_paper_m": rms(ACC_SQ_PAPER),
+        "max_pos_error_m": float(acc[ACC_MAX_POS]) if n > 0 else None,
+        "final_pos_error_m": float(acc[ACC_FINAL_POS]),
+        "rms_yaw_error_rad": rms(ACC_SQ_YAW),
+        "max_abs_roll_rad": float(acc[ACC_MAX_ROLL]),
+        "max_abs_pitch_rad": float(acc[ACC_MAX_PITCH]),
+        "control_total_variation": {c: float(acc[ACC_TV + i]) for i, c in enumerate(CHANNELS)},
+        "max_abs_control": {c: float(acc[ACC_MAX_U + i]) for i, c in enumerate(CHANNELS)},
+        "observer_rms_error": ({"dV": rms(ACC_SQ_OBS_V), "dOmega": rms(ACC_SQ_OBS_W)}
+                               if has_observer else None),
+    }
+    return finite_or_none(m)
+
+
+class _CompiledRun:
+    """One run's inputs, outputs and scratch for run_steps, and its loop of calls."""
+
+    def __init__(self, cfg: RunConfig, trajectory, paper_trajectory, jit: bool, record: bool):
+        why = python_loop_only(cfg)
+        if why is not None:
+            raise ValueError("the compiled loop runs the fault-free plant without actuator "
+                             f"limits; for {why} use engines.simulate")
+        self.cfg, self.record = cfg, record
+        self.loop = loop = build(cfg, jit)
+        self.wall0 = time.perf_counter()
+        plant = cfg.plant_config().build()
+        self.dist = dist = plant.disturbance
+        # The corrected reference starts at the state as the trajectory node decodes it.
+        traj = trajectory or cfg.trajectory(frames.state_through_wire(plant.x)
+                                            if cfg.wire_roundtrip else plant.x)
+        paper = paper_trajectory or cfg.paper_trajectory()
+        period_ns, h = cfg.control_period_ns, cfg.control_period_s
+        n = cfg.sample_count
+        self.ts = ts = cfg.sample_stamps_s()
+        self.ref_tab = ref_tab = traj.sample_array(ts)
+        self.paper_tab = paper_tab = paper.sample_array(ts)
+        delta = np.ascontiguousarray(dist.delta, dtype=float)
+        us, ws = float(dist.uncertainty_scale), float(dist.wind_scale)
+        amp = np.array(WIND_AMPLITUDE, dtype=float) if dist.enabled else None
+        self.x = x = plant.x.copy()
+        u, u_valid, u_prev = np.zeros(4), np.zeros(4), np.zeros(4)
+        o_state, c_state = np.zeros(loop.o_state_size), np.zeros(loop.c_state_size)
+        self.scal = scal = np.array([plant.t, 0.0])
+        feas = bool(cfg.feasibility_check and cfg.disturbance_enabled)
+        limits = np.array([cfg.divergence_tilt_rad, cfg.divergence_position_m,
+                           cfg.lost_speed_m_s, cfg.lost_distance_m])
+        g = cfg.plant_params.gravity_m_s2
+        rows = n if record else 1
+        self.out = out_x, out_u, out_d, out_dhat, out_virt = (
+            np.zeros((rows, 12)), np.zeros((rows, 4)), np.zeros((rows, 6)), np.zeros((rows, 6)),
+            np.zeros((rows, 4)))
+        self.flag_counts = flag_counts = np.zeros(len(loop.flag_names) + 1, dtype=np.int64)
+        substeps = plant.substeps_for(h)
+        room = np.zeros((ROOM_ROWS, 12))
+        flags = np.zeros(max(len(loop.flag_names), 1))
+        self.acc = acc = np.zeros(ACC_SIZE)
+        # compute_metrics' window t >= metrics_from_s, on the same sample times
+        k_from = int(np.searchsorted(ts, cfg.metrics_from_s, side="left"))
+        feas_cos = math.cos(cfg.feasibility_max_tilt_rad)
+        m = loop.module
+
+        # a closure of the locals, not of self (a cycle would keep a run's arrays until the
+        # garbage collector's next full pass)
+        def steps(k0: int, k_stop: int, resume: bool):
+            return m.run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid,
+                               u_prev, o_state, c_state, scal, loop.p_controller,
+                               loop.p_observer, loop.p_plant, cfg.wire_roundtrip, ref_tab,
+                               delta, us, ws, amp, WIND_OMEGA_RAD_S, loop.has_observer, limits,
+                               feas, g, feas_cos, out_x, out_u, out_d, out_dhat, out_virt,
+                               flag_counts, room, flags, record, paper_tab, k_from, acc)
+        self.steps = steps
+
+    def fly(self, progress) -> tuple[str, bool, int, float]:
+        """Run to the end: (end reason, diverged, samples flown, wall time of the run)."""
+        cfg, ts, steps = self.cfg, self.ts, self.steps
+        n = cfg.sample_count
+        # No step: numba compiles the loop for these argument types, or loads it from its
+        # cache, here (seconds the first time), so that the run's wall time is the run's.
+        t_load = time.perf_counter()
+        steps(0, 0, False)
+        load_s = time.perf_counter() - t_load
+        every = max(1, int(round(1e9 / cfg.control_period_ns)))
+        end_reason, diverged, k_end = "completed", False, n - 1
+        k, resume = 0, False
+        while k < n:
+            # with progress: stop after each sample k % every == 0, where
+            # closed_loop.simulate_python reports
+            k_stop = min(n, -(-k // every) * every + 1) if progress is not None else n
+            status, k = steps(k, k_stop, resume)
+            resume = False
+            if status == MAY_END:
+                x_k = self.out[0][k if self.record else 0].copy()
+                why = end_condition(cfg, float(ts[k]), x_k,
+                                    ReferenceSample.from_array(ts[k], self.ref_tab[k]),
+                                    self.dist)
+                if why is not None:
+                    (end_reason, diverged), k_end = why, k
+                    break
+                resume = True  # the control part of sample k is done; its plant step is not
+                continue
+            if progress is not None and (k - 1) % every == 0:
+                progress(float(ts[k - 1]))
+        wall = time.perf_counter() - self.wall0 - load_s
+        return end_reason, diverged, k_end + 1, wall
+
+    def saturation_counts(self) -> dict[str, int]:
+        return {name: int(c) for name, c in
+                zip([*self.loop.flag_names, "non_finite_input"], self.flag_counts) if c}
+
+    def fault_counts(self) -> dict:
+        return fault_counts(self.cfg.faults, FaultCounters(), {}, int(self.scal[REJECTED]))

@@ -67,13 +67,13 @@ def compute_metrics(t: np.ndarray, x: np.ndarray, u: np.ndarray, ref: np.ndarray
     if d_hat is not None and d_true is not None:
         m["observer_rms_error"] = {"dV": _rms(row_distances(d_hat, d_true, 0)[win]),
                                    "dOmega": _rms(row_distances(d_hat, d_true, 3)[win])}
-    return _finite_or_none(m)
+    return finite_or_none(m)
 
 
-def _finite_or_none(v):
+def finite_or_none(v):
     """NaN/inf → None at any depth, so metrics.json is always valid JSON."""
     if isinstance(v, dict):
-        return {k: _finite_or_none(x) for k, x in v.items()}
+        return {k: finite_or_none(x) for k, x in v.items()}
     if isinstance(v, float) and not math.isfinite(v):
         return None
     return v
