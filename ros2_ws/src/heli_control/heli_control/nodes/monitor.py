@@ -50,7 +50,6 @@ class MonitorNode(Node):
         self.u: dict[int, np.ndarray] = {}
         self.d_hat: dict[int, np.ndarray] = {}
         self.d_true: dict[int, np.ndarray] = {}
-        self.ref_rx: dict[int, np.ndarray] = {}
         self.first_wall = None
         self.last_wall = None
         self.plant_final: dict | None = None
@@ -63,8 +62,9 @@ class MonitorNode(Node):
             self.create_subscription(JointState, topics.COMMAND, self._on_command, qos, raw=True),
             self.create_subscription(AccelStamped, topics.DISTURBANCE_TRUE, self._on_dtrue, qos,
                                      raw=True),
-            self.create_subscription(MultiDOFJointTrajectory, topics.REFERENCE, self._on_ref, qos,
-                                     raw=True),
+            # matched for readiness only: the metrics' reference is the scenario's (rebuild_run)
+            self.create_subscription(MultiDOFJointTrajectory, topics.REFERENCE,
+                                     lambda msg: None, qos, raw=True),
         ]
         if self.cfg.controller == "dobc":
             self.subs.append(self.create_subscription(
@@ -131,15 +131,6 @@ class MonitorNode(Node):
         if bad:
             self.get_logger().warn(f"{bad} {what} message(s) not used: {reason}")
         return out
-
-    def _on_ref(self, msg):
-        try:
-            points = codecs.decode_reference(msg)
-        except codecs.MessageError as exc:
-            self.get_logger().warn(f"reference not recorded: {exc}", throttle_duration_sec=1.0)
-            return
-        for s, a in points:
-            self.ref_rx.setdefault(s, a)
 
     def _on_plant_status(self, msg):
         info = json.loads(msg.data)

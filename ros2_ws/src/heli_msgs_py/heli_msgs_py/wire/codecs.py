@@ -333,14 +333,17 @@ def decode_reference(msg, world_frame: str = WORLD_FRAME) -> list[tuple[int, np.
             raise MessageError(f"reference point {i} must have one transform, velocity and "
                                "acceleration")
         tf, tw, ac = tfs[0], tws[0], acs[0]
-        pos = _finite(f"reference point {i} position", tf[0:3])
-        q = _finite(f"reference point {i} rotation", tf[3:7])
-        if not np.linalg.norm(q) > 0.5:
+        if not all(map(math.isfinite, (*tf, *tw[0:3], tw[5], *ac[0:3], ac[5]))):
+            # which field: said as the per-field checks say it
+            _finite(f"reference point {i} position", tf[0:3])
+            _finite(f"reference point {i} rotation", tf[3:7])
+            _finite(f"reference point {i} velocity", tw[0:3])
+            _finite(f"reference point {i} acceleration", ac[0:3])
+            _finite(f"reference point {i} yaw rate/acc", [tw[5], ac[5]])
+        q = [float(c) for c in tf[3:7]]
+        if not math.sqrt(sum(c * c for c in q)) > 0.5:
             raise MessageError(f"reference point {i} rotation is not a unit quaternion")
-        vel = _finite(f"reference point {i} velocity", tw[0:3])
-        acc = _finite(f"reference point {i} acceleration", ac[0:3])
-        yr, ya = _finite(f"reference point {i} yaw rate/acc", [tw[5], ac[5]])
-        ref = frames.wire_to_reference(pos, vel, acc, q, float(yr), float(ya))
+        ref = frames.wire_to_reference(tf[0:3], tw[0:3], ac[0:3], q, float(tw[5]), float(ac[5]))
         out.append((base + dt_ns, ref))
     if any(b[0] < a[0] for a, b in zip(out, out[1:])):
         raise MessageError("reference points are not in time order")

@@ -229,9 +229,12 @@ def reference_to_wire(ref_array: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
 
 def wire_to_reference(pos, vel, acc, yaw_q: np.ndarray, yaw_rate: float,
                       yaw_acc: float) -> np.ndarray:
-    """Inverse of :func:`reference_to_wire`, with yaw carried as a quaternion as on the wire."""
-    return np.concatenate((enu_to_ned(pos), enu_to_ned(vel), enu_to_ned(acc),
-                           np.array([yaw_enu_to_ned(quaternion_yaw(yaw_q)), -yaw_rate, -yaw_acc])))
+    """Inverse of :func:`reference_to_wire`, with yaw carried as a quaternion as on the wire
+    (built from scalars: the lockstep controller decodes one such point per step)."""
+    return np.array([pos[1], pos[0], -pos[2], vel[1], vel[0], -vel[2], acc[1], acc[0], -acc[2],
+                     yaw_enu_to_ned(quaternion_yaw_scalars(float(yaw_q[0]), float(yaw_q[1]),
+                                                           float(yaw_q[2]), float(yaw_q[3]))),
+                     -yaw_rate, -yaw_acc], dtype=np.float64)
 
 
 def reference_through_wire_into(ref_array: np.ndarray, out: np.ndarray) -> None:
