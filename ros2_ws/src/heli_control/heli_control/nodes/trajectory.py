@@ -166,9 +166,7 @@ class TrajectoryNode(Node):
 
     # -- reference -----------------------------------------------------------
     def _publish(self, stamps: list[int], header_stamp: int) -> None:
-        # all points at once: the rows of sample_array are sample(t).as_array()'s, bit for bit
-        rows = self.planner.current.sample_array(np.array(stamps, dtype=np.int64) * 1e-9)
-        samples = list(zip(stamps, rows))
+        samples = [(s, self.planner.sample(s * 1e-9).as_array()) for s in stamps]
         if rclpy.ok():
             self.pub.publish(codecs.encode_reference_cdr(samples, header_stamp))
 

@@ -25,6 +25,8 @@ with the loop itself in machine code:
   those functions compiled from their own source.
 
 A run equals ``closed_loop.simulate_python(cfg)`` to the last bit (the tests).
+:func:`fly_for_metrics` flies the same run without keeping its time series, reduced to
+``metrics.compute_metrics``' values as it goes (a campaign's run).
 Faults and the plant's actuator limits are not compiled: such a run raises
 here, and ``engines.simulate`` (engine "auto") runs it in Python. Gains,
 rates and coefficients are run-time inputs, so there is one module per
