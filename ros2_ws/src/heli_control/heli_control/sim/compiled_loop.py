@@ -585,7 +585,7 @@ class _CompiledRun:
         delta = np.ascontiguousarray(dist.delta, dtype=float)
         us, ws = float(dist.uncertainty_scale), float(dist.wind_scale)
         amp = np.array(WIND_AMPLITUDE, dtype=float) if dist.enabled else None
-        self.x = x = plant.x.copy()
+        x = plant.x.copy()
         u, u_valid, u_prev = np.zeros(4), np.zeros(4), np.zeros(4)
         o_state, c_state = np.zeros(loop.o_state_size), np.zeros(loop.c_state_size)
         self.scal = scal = np.array([plant.t, 0.0])
