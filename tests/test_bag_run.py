@@ -1,9 +1,10 @@
 """A recorded lockstep run (the real node graph, recorder and analysis as run_sil.sh starts them).
 
 One short run (DOBC slalom, 6 s at 200 Hz, so the 5 s metrics window is not
-empty) is recorded to DIR/bag and analysed by the launcher. What the nodes
-published is known independently: the run monitor's timeseries.npz holds the
-decoded odometry, commands and disturbances by stamp, and the plant publishes
+empty, the nodes' clocks on /clock: ``--use-sim-time``) is recorded to DIR/bag and
+analysed by the launcher. What the nodes published is known independently: the run
+monitor's timeseries.npz holds the decoded odometry, commands and disturbances by
+stamp, and the plant publishes
 duration * rate + 1 samples. The bag must agree with it through two readers
 that share no code with the recorder (rosbags, mcap-ros2-support), the
 metrics recomputed from the bag must equal metrics.json, and a recorded run
@@ -58,7 +59,8 @@ def _env(offset: int) -> dict:
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("recorded") / "run"
     cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--mode", "lockstep",
-           "--duration", str(DURATION_S), "--control-rate-hz", str(RATE_HZ), "--out", str(out)]
+           "--duration", str(DURATION_S), "--control-rate-hz", str(RATE_HZ), "--out", str(out),
+           "--use-sim-time"]
     p = subprocess.Popen(cmd, env=_env(61), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                          text=True, start_new_session=True)
     try:
@@ -71,6 +73,21 @@ def run(tmp_path_factory):
     return {"out": out, "bag": out / "bag", "log": log,
             "metrics": json.loads((out / "metrics.json").read_text()),
             "ts": dict(np.load(out / "timeseries.npz"))}
+
+
+def test_with_use_sim_time_the_nodes_clocks_are_the_plants(run):
+    """--use-sim-time: every node's diagnostics are stamped in simulated time (its ROS clock
+    follows /clock; 0 before the first), not on the host's clock (the default's)."""
+    stamps: dict[str, list[float]] = {}
+    for topic, _, m in _rosbags_messages(run["bag"]):
+        if topic == "/diagnostics":
+            for status in m.status:
+                stamps.setdefault(status.name, []).append(
+                    m.header.stamp.sec + m.header.stamp.nanosec * 1e-9)
+    assert {"/plant", "/observer", "/controller", "/trajectory"} <= set(stamps), stamps.keys()
+    for name, ts in stamps.items():
+        assert 0.0 <= min(ts) and max(ts) <= DURATION_S, (name, ts)
+    assert max(max(ts) for ts in stamps.values()) > 0.0   # some of them on the running clock
 
 
 def _mcap_ros2_messages(mcap: Path):

@@ -139,6 +139,8 @@ def test_each_fault_over_dds(tmp_path, fault):
     msgs = _read_bag(out / "bag")
     _assert_bag_finite(msgs)
     diag = _diagnostics(msgs, "/plant")
+    # The nodes' clocks are the host's by default (no use_sim_time): diagnostics on wall time.
+    assert all(a.header.stamp.sec > 1e9 for a in msgs["/diagnostics"])
     # the fault is in the bag
     assert json.loads(diag["faults"]) == fault_config.active()
     if fault == "gust_1_cos":   # the analysis of the bag alone shows the fault

@@ -197,6 +197,8 @@ def test_sil_launch_arguments_are_the_run_options_with_the_files_defaults():
      "--seed", "3", "--duration", "4", "--control-rate-hz", "500"],
     ["--mode", "lockstep", "--controller", "dobc", "--variant", "corrected", "--scenario",
      "slalom", "--seed", "0", "--duration", "25", "--visualization", "--no-record"],
+    ["--mode", "lockstep", "--controller", "dobc", "--variant", "corrected", "--scenario",
+     "circle", "--seed", "2", "--duration", "5", "--use-sim-time"],
     ["--mode", "realtime", "--controller", "dobc", "--variant", "corrected", "--scenario",
      "circle", "--seed", "7", "--duration", "10", "--control-rate-hz", "200"],
     ["--mode", "realtime", "--controller", "bsmc", "--variant", "paper", "--scenario", "step",
@@ -217,8 +219,11 @@ def test_run_parameters_are_the_launchers_overrides(argv):
     rate = None if args.control_rate_hz is None else float(args.control_rate_hz)
     got = run_parameters(args.mode, args.controller, args.variant, args.scenario, args.seed,
                          float(args.duration), rate,
-                         not args.no_record, launch_sil.visualization_wanted(args))
+                         not args.no_record, launch_sil.visualization_wanted(args),
+                         args.use_sim_time)
     assert got == expected
+    # The nodes' clocks follow /clock only when asked (lockstep's --use-sim-time).
+    assert got["use_sim_time"] is ("--use-sim-time" in argv)
 
 
 def test_nodes_get_the_stacks_parameter_files_in_the_launchers_order(monkeypatch):

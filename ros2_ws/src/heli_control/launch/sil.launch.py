@@ -53,7 +53,7 @@ MONITOR_FINISH_S = 5.0
 
 
 def run_parameters(mode, controller, variant, scenario, seed, duration_s, control_rate_hz,
-                   record, visualization):
+                   record, visualization, use_sim_time=False):
     """The run's overrides of the parameter files, for every node (launch_sil's
     run_params.yaml). ``control_rate_hz`` None: the files' rate (1000 Hz, realtime 200 Hz)."""
     params = {
@@ -67,7 +67,8 @@ def run_parameters(mode, controller, variant, scenario, seed, duration_s, contro
         'timing.expected_subscribers': 4 + int(record) + int(visualization),
         'timing.wait_for_monitor': True,
         'timing.duration_s': duration_s,
-        'use_sim_time': mode == 'lockstep',
+        # The nodes compute on their inputs' stamps; their clocks follow /clock only if asked.
+        'use_sim_time': mode == 'lockstep' and use_sim_time,
     }
     if control_rate_hz is not None:
         params['timing.control_rate_hz'] = control_rate_hz
@@ -117,6 +118,7 @@ def _graph(context):
     mode, controller, seed = arg('mode'), arg('controller'), int(arg('seed'))
     rate = arg('control_rate_hz')
     record = _flag('record', arg('record'))
+    sim_time = _flag('use_sim_time', arg('use_sim_time'))
     shown = arg('visualization')
     visualization = mode == 'realtime' if shown == 'auto' else _flag('visualization', shown)
     namespace = arg('namespace').strip('/')
@@ -132,7 +134,7 @@ def _graph(context):
     files += [str(Path(f).resolve()) for f in shlex.split(arg('params_file'))]
     overrides = run_parameters(mode, controller, arg('variant'), arg('scenario'), seed,
                                float(arg('duration')), None if rate == 'auto' else float(rate),
-                               record, visualization)
+                               record, visualization, sim_time)
     rt_priority = processes.realtime_priority_allowed(int(arg('realtime_priority')))
 
     def vehicle(exe):
@@ -231,6 +233,12 @@ def generate_launch_description():
             description='start the visualization node (markers on visualization/markers); '
                         'auto: in realtime only (in lockstep its subscriptions cost every step '
                         '~0.45 ms of CPU)'),
+        DeclareLaunchArgument(
+            'use_sim_time', default_value='false', choices=['true', 'false'],
+            description="lockstep: every node's ROS clock follows the plant's /clock, so their "
+                        'diagnostics are stamped in simulated time; false: the nodes compute on '
+                        "their inputs' stamps and receive no /clock (one message per step and "
+                        'node less)'),
         DeclareLaunchArgument(
             'out', default_value='',
             description='output directory for metrics.json, timeseries.npz and the bag; '

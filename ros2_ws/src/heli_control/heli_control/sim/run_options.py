@@ -186,6 +186,13 @@ def build_parser(default_mode: str = DEFAULT_MODE, realtime_priority_default: in
                       help="start the visualization node in lockstep too (off by default there: "
                            "markers are for watching a run live, and its two subscriptions cost "
                            "every lockstep step ~0.45 ms of CPU)")
+    p.add_mode_option(graph, "--use-sim-time", ("lockstep",), action="store_true",
+                      help="lockstep: every node's ROS clock follows the plant's /clock "
+                           "(use_sim_time), so their diagnostics are stamped in simulated "
+                           "time. Off by default: the nodes compute on their inputs' stamps, "
+                           "not on their clocks, and /clock costs each node one message per "
+                           "step (~0.3 ms of CPU per step for the graph); the plant publishes "
+                           "it while anyone subscribes")
     p.add_mode_option(graph, "--foxglove", GRAPH_MODES, nargs="?", const=FOXGLOVE_PORT,
                       type=number(PORT_RANGE), metavar="PORT",
                       help="start the Foxglove bridge (heli_control foxglove_bridge): every topic "

@@ -86,7 +86,8 @@ def overrides_from(args) -> dict:
     if args.control_rate_hz is not None:
         timing["control_rate_hz"] = float(args.control_rate_hz)
     o["timing"] = timing
-    o["use_sim_time"] = args.mode == "lockstep"
+    # The nodes compute on their inputs' stamps; their clocks follow /clock only if asked.
+    o["use_sim_time"] = bool(getattr(args, "use_sim_time", False))
     return {"/**": {"ros__parameters": o}}
 
 
