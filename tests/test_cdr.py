@@ -1,14 +1,18 @@
 """The serialized (CDR) codecs of the hot path against rclpy's own serialisation.
 
 Encoders: rclpy deserialises our bytes into exactly the message the
-message-building encoder gives. Decoders: our bytes decoder gives exactly what
+message-building encoder gives (for the per-step messages: our bytes are rclpy's
+serialisation of it, to the bit). Decoders: our bytes decoder gives exactly what
 the message decoder gives on rclpy's serialisation of the same message, errors
-included; garbage raises MessageError and nothing else.
+included; garbage raises MessageError and nothing else. The one-pass reads of the
+per-step messages read what the general reader reads, on our bytes and on bytes
+with one byte changed, cut or lengthened.
 """
 
 from __future__ import annotations
 
 import math
+import struct
 
 from geometry_msgs.msg import AccelStamped
 from hypothesis import given, settings
@@ -22,7 +26,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from heli_msgs_py.wire import codecs
+from heli_msgs_py.wire import cdr, codecs, frames
 
 finite = st.floats(-1e6, 1e6, allow_nan=False, width=64)
 any_float = st.floats(allow_nan=True, allow_infinity=True, width=64)
@@ -188,3 +192,119 @@ def test_truncated_messages_are_refused_at_every_length():
         for n in range(len(raw) - 1):
             with pytest.raises(codecs.MessageError):
                 dec(raw[:n])
+
+
+# --- the one-pass layouts of the per-step messages against the general Writer and Reader ------
+# (rclpy's serialiser leaves its padding bytes unset, so the bit-for-bit reference of our bytes is
+# the general Writer, field by field, on the message encoders' conversions)
+def _writer_odometry(x, stamp, world, body):
+    pos, q, vel, rates = frames.state_to_wire(x)
+    w, t = cdr.Writer(), cdr.Writer()
+    w.time(stamp)
+    w.string(world)
+    w.string(body)
+    w.doubles((*pos, *q, *[0.0] * 36))
+    w.doubles((*vel, *rates, *[0.0] * 36))
+    t.u32(1)
+    t.time(stamp)
+    t.string(world)
+    t.string(body)
+    t.doubles((*pos, *q))
+    return w.bytes(), t.bytes()
+
+
+def _writer_disturbance(d, stamp, frame):
+    lin, ang = frames.disturbance_to_wire(d)
+    w = cdr.Writer()
+    w.time(stamp)
+    w.string(frame)
+    w.doubles((*lin, *ang))
+    return w.bytes()
+
+
+def _writer_command(u, stamp, frame):
+    w = cdr.Writer()
+    w.time(stamp)
+    w.string(frame)
+    w.strings(codecs.INPUT_NAMES)
+    w.double_seq([float(v) for v in u])
+    w.u32(0)
+    w.u32(0)
+    return w.bytes()
+
+
+def _bits(v):
+    """Fields with every float as its bit pattern (NaN and -0.0 compared exactly)."""
+    if isinstance(v, float):
+        return struct.pack("<d", v)
+    if isinstance(v, (tuple, list)):
+        return tuple(_bits(c) for c in v)
+    return v
+
+
+def _general(read, data):
+    try:
+        return read(data)
+    except codecs.MessageError:
+        return None
+
+
+def _mutations(raw: bytes, byte: int, cut: int):
+    """``raw`` with each of its bytes set to ``byte`` and to 0 (a length or a count of 0), and
+    cut or lengthened by a few bytes."""
+    for where in range(len(raw)):
+        for value in (byte, 0):
+            one = bytearray(raw)
+            one[where] = value
+            yield bytes(one)
+    yield raw[:len(raw) + cut] if cut < 0 else raw + bytes(cut)
+
+
+def _assert_one_pass_reads_as_the_general_reader(fast, read, raw, byte, cut):
+    assert fast(raw) is not None   # what the stack writes takes the one pass
+    for data in (raw, *_mutations(raw, byte, cut)):
+        got = fast(data)
+        if got is not None:
+            assert _bits(got) == _bits(_general(read, data))
+
+
+mutation = dict(byte=st.integers(0, 255), cut=st.integers(-9, 9))
+
+
+@settings(max_examples=100, deadline=None)
+@given(x=states(), stamp=stamps,
+       names=st.sampled_from([("odom", "base_link"), ("heli1/odom", "heli1/base_link"),
+                              ("", "b"), ("o" * 7, "")]), **mutation)
+def test_odometry_one_pass_equals_the_general_writer_and_reader(x, stamp, names, byte, cut):
+    raw, tf = codecs.encode_odometry_tf_cdr(x, stamp, *names)
+    assert (raw, tf) == _writer_odometry(x, stamp, *names)
+    _assert_one_pass_reads_as_the_general_reader(
+        codecs._odometry_fields, codecs._odometry_fields_read, raw, byte, cut)
+
+
+@settings(max_examples=100, deadline=None)
+@given(d=st.lists(any_float, min_size=6, max_size=6).map(np.array), stamp=stamps,
+       frame=st.sampled_from(["odom", "x", "abc", "abcd", ""]), **mutation)
+def test_disturbance_one_pass_equals_the_general_writer_and_reader(d, stamp, frame, byte, cut):
+    raw = codecs.encode_disturbance_cdr(d, stamp, frame)
+    assert raw == _writer_disturbance(d, stamp, frame)
+    _assert_one_pass_reads_as_the_general_reader(
+        codecs._disturbance_fields, codecs._disturbance_fields_read, raw, byte, cut)
+    if np.all(np.isfinite(d)):   # the decoded values, to the bit, as from the message
+        from_msg = codecs.decode_disturbance(codecs.encode_disturbance(d, stamp, frame))
+        got = codecs.decode_disturbance(raw)
+        assert got[0] == from_msg[0] and got[1].tobytes() == from_msg[1].tobytes()
+
+
+@settings(max_examples=100, deadline=None)
+@given(u=st.lists(any_float, min_size=4, max_size=4).map(np.array), stamp=stamps,
+       frame=st.sampled_from(["base_link", "b", "bl", "odom", "", "heli1/base_link"]),
+       **mutation)
+def test_command_one_pass_equals_the_general_writer_and_reader(u, stamp, frame, byte, cut):
+    raw = codecs.encode_command_cdr(u, stamp, frame)
+    assert raw == _writer_command(u, stamp, frame)
+    _assert_one_pass_reads_as_the_general_reader(
+        codecs._command_fields, codecs._command_fields_read, raw, byte, cut)
+    if np.all(np.isfinite(u)):
+        got = codecs.decode_command(raw)
+        assert got[0] == stamp and got[1].tobytes() == u.astype(float).tobytes()

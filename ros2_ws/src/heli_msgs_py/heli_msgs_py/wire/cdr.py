@@ -33,6 +33,33 @@ def doubles(n: int) -> struct.Struct:
     return s
 
 
+def time_bytes(ns: int) -> bytes:
+    """builtin_interfaces/Time or Duration from ns (sec floored, nanosec in [0, 1e9)), 4-aligned
+    where it is written."""
+    sec = ns // 1_000_000_000
+    if not -2 ** 31 <= sec < 2 ** 31:
+        raise CdrError(f"time {ns} ns is outside builtin_interfaces/Time (int32 seconds)")
+    return _TIME.pack(sec, ns % 1_000_000_000)
+
+
+def read_time(data, off: int) -> int:
+    """The builtin_interfaces/Time at byte ``off`` of ``data``, in ns (the caller checked the
+    length)."""
+    sec, nsec = _TIME.unpack_from(data, off)
+    return sec * 1_000_000_000 + nsec
+
+
+def read_u32(data, off: int) -> int:
+    """The uint32 at byte ``off`` of ``data`` (the caller checked the length)."""
+    return _U32.unpack_from(data, off)[0]
+
+
+def aligned(off: int, n: int) -> int:
+    """``off`` (from the start of the bytes) moved up to a multiple of ``n`` from the payload's
+    start, after the 4-byte encapsulation header."""
+    return off + (-(off - 4)) % n
+
+
 class Writer:
     """Appends CDR fields to a bytearray, aligning each to its size."""
 
@@ -51,12 +78,9 @@ class Writer:
         self.buf += _U32.pack(v)
 
     def time(self, ns: int) -> None:
-        """builtin_interfaces/Time or Duration from ns (sec floored, nanosec in [0, 1e9))."""
-        sec = ns // 1_000_000_000
-        if not -2 ** 31 <= sec < 2 ** 31:
-            raise CdrError(f"time {ns} ns is outside builtin_interfaces/Time (int32 seconds)")
+        """builtin_interfaces/Time or Duration from ns (:func:`time_bytes`)."""
         self.align(4)
-        self.buf += _TIME.pack(sec, ns % 1_000_000_000)
+        self.buf += time_bytes(ns)
 
     def string(self, s: str) -> None:
         data = s.encode("utf-8")

@@ -4,10 +4,18 @@ The frame conventions are those of :mod:`heli_msgs_py.wire.frames`; external set
 decoded in :mod:`heli_msgs_py.wire.setpoint_codecs`. Decoders validate what they read and raise
 :class:`MessageError` with the reason (non-finite value, wrong length, wrong names, wrong frame),
 so a node can reject a message without an exception escaping its callback.
+
+The serialized forms of the messages every lockstep step carries (odometry, disturbance,
+command) are written and read in one pass over a layout fixed by their frame ids: in the running
+graph the interpreter meets these functions with cold caches after every hop, where a
+field-by-field :class:`~heli_msgs_py.wire.cdr.Writer` or ``Reader`` costs 3-5x its time in a hot
+loop. They give the general path's bytes and values (tests/test_cdr.py compares them); bytes
+the one pass cannot take are read by the general path, which says what is wrong with them.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
 from builtin_interfaces.msg import Time
@@ -41,6 +49,11 @@ def ns_from_stamp(stamp: Time) -> int:
 
 
 def _finite(name: str, values) -> np.ndarray:
+    try:   # a few numbers per message: math is quicker than numpy here
+        if all(map(math.isfinite, values)):
+            return np.array(values, dtype=float)
+    except TypeError:   # not a flat sequence of numbers: numpy says what it is
+        pass
     a = np.asarray(values, dtype=float)
     if not np.all(np.isfinite(a)):
         raise MessageError(f"{name} has a non-finite value: {a.tolist()}")
@@ -144,30 +157,59 @@ def encode_odometry_tf_cdr(x: np.ndarray, stamp_ns: int, world_frame: str = WORL
     The TFMessage holds one TransformStamped ``world_frame`` → ``body_frame`` (REP 105 odom →
     base_link) with the odometry's stamp and pose: the frame conversion is done once for both.
     """
-    pos, q, vel, rates = frames.state_to_wire(x)
-    w = cdr.Writer()
-    w.time(stamp_ns)
-    w.string(world_frame)
-    w.string(body_frame)
-    header = bytes(w.buf[4:])
-    w.doubles((*pos, *q))
-    pose = bytes(w.buf[-56:])
-    w.raw(_ZERO_COVARIANCE)
-    w.doubles((*vel, *rates))
-    w.raw(_ZERO_COVARIANCE)
+    # floats, not numpy scalars: the same operations, the same bits, less time
+    wire = frames.state_to_wire_scalars(np.asarray(x, dtype=float).tolist())
+    time_field = cdr.time_bytes(stamp_ns)
+    odom_frames, tf_frames = _odometry_layout(world_frame, body_frame)
+    pose = _POSE.pack(*wire[0:7])   # position (3), orientation (x y z w)
+    odom = b"".join((cdr.ENCAPSULATION, time_field, odom_frames, pose, _ZERO_COVARIANCE,
+                     _TWIST.pack(*wire[7:13]), _ZERO_COVARIANCE))
     if not with_tf:
-        return w.bytes(), None
-    t = cdr.Writer()
-    t.u32(1)                    # transforms: sequence of one TransformStamped
-    # Header and child_frame_id as in the odometry; their offset moved by the 4-byte count,
-    # so the alignment before the 8-byte doubles is redone.
-    t.raw(header)
-    t.align(8)
-    t.raw(pose)                 # translation (x y z), rotation (x y z w)
-    return w.bytes(), t.bytes()
+        return odom, None
+    # transforms: a sequence of one TransformStamped, with the odometry's header, child frame
+    # and pose (translation, rotation)
+    return odom, b"".join((cdr.ENCAPSULATION, _ONE, time_field, tf_frames, pose))
 
 
 _ZERO_COVARIANCE = bytes(8 * 36)   # follows 8-aligned doubles: stays aligned
+_POSE, _TWIST = cdr.doubles(7), cdr.doubles(6)
+_ONE = b"\x01\x00\x00\x00"   # uint32 1
+
+
+@functools.lru_cache(maxsize=16)
+def _odometry_layout(world_frame: str, body_frame: str) -> tuple[bytes, bytes]:
+    """The bytes between the stamp and the pose of an Odometry and of its TFMessage (frame ids
+    and the padding to the 8-aligned doubles), written by the general Writer."""
+    w = cdr.Writer()
+    w.time(0)
+    w.string(world_frame)
+    w.string(body_frame)
+    w.align(8)
+    t = cdr.Writer()
+    t.u32(1)
+    t.time(0)
+    t.string(world_frame)
+    t.string(body_frame)
+    t.align(8)
+    return bytes(w.buf[12:]), bytes(t.buf[16:])
+
+
+def _odometry_fields(data: bytes):
+    """(stamp ns, frame_id, pose (7), twist (6)) of serialized Odometry in one pass, or None
+    where the general reader must read (or refuse) the bytes: its reads, in the same order."""
+    size = len(data)
+    if size < 16 or data[0:2] != cdr.ENCAPSULATION[0:2]:
+        return None
+    n_frame = cdr.read_u32(data, 12)
+    child = cdr.aligned(16 + n_frame, 4)
+    if n_frame == 0 or child + 4 > size:
+        return None
+    n_child = cdr.read_u32(data, child)
+    pose = cdr.aligned(child + 4 + n_child, 8)
+    if n_child == 0 or pose + 8 * (43 + 42) > size:
+        return None
+    return (cdr.read_time(data, 4), data[16:15 + n_frame].decode("utf-8", "replace"),
+            _POSE.unpack_from(data, pose), _TWIST.unpack_from(data, pose + 8 * 43))
 
 
 def decode_odometry_cdr(data: bytes, world_frame: str = WORLD_FRAME) -> tuple[int, np.ndarray]:
@@ -179,6 +221,15 @@ def decode_odometry_cdr(data: bytes, world_frame: str = WORLD_FRAME) -> tuple[in
     control step. Reads plain little-endian CDR (:mod:`heli_msgs_py.wire.cdr`);
     anything else raises MessageError.
     """
+    data = data if isinstance(data, bytes) else bytes(data)
+    stamp, frame_id, pose, twist = _odometry_fields(data) or _odometry_fields_read(data)
+    return _odometry_state(frame_id, stamp, pose[0:3], pose[3:7], twist[0:3], twist[3:6],
+                           world_frame)
+
+
+def _odometry_fields_read(data: bytes):
+    """:func:`_odometry_fields` by the general reader: MessageError where the bytes are
+    malformed."""
     try:
         r = cdr.Reader(data, "odometry")
         stamp = r.time()
@@ -188,8 +239,7 @@ def decode_odometry_cdr(data: bytes, world_frame: str = WORLD_FRAME) -> tuple[in
         twist = r.doubles(6 + 36)   # linear, angular, covariance
     except cdr.CdrError as exc:
         raise MessageError(str(exc)) from None
-    return _odometry_state(frame_id, stamp, pose[0:3], pose[3:7], twist[0:3], twist[3:6],
-                           world_frame)
+    return stamp, frame_id, pose[0:7], twist[0:6]
 
 
 def _is_raw(msg) -> bool:
@@ -210,24 +260,57 @@ def encode_disturbance(d: np.ndarray, stamp_ns: int, frame: str = WORLD_FRAME) -
 
 def encode_disturbance_cdr(d: np.ndarray, stamp_ns: int, frame: str = WORLD_FRAME) -> bytes:
     """:func:`encode_disturbance`, serialized."""
-    lin, ang = frames.disturbance_to_wire(d)
+    wire = frames.disturbance_to_wire_scalars(np.asarray(d, dtype=float).tolist())
+    return b"".join((cdr.ENCAPSULATION, cdr.time_bytes(stamp_ns), _frame_to_doubles(frame),
+                     _ACCEL.pack(*wire)))
+
+
+_ACCEL = cdr.doubles(6)
+
+
+@functools.lru_cache(maxsize=16)
+def _frame_to_doubles(frame: str) -> bytes:
+    """A header's frame_id after its stamp, and the padding to the 8-aligned doubles that
+    follow it (AccelStamped), written by the general Writer."""
     w = cdr.Writer()
-    w.time(stamp_ns)
+    w.time(0)
     w.string(frame)
-    w.doubles((*lin, *ang))
-    return w.bytes()
+    w.align(8)
+    return bytes(w.buf[12:])
+
+
+def _disturbance_fields(data: bytes):
+    """(stamp ns, linear (3) and angular (3)) of serialized AccelStamped in one pass, or None
+    where the general reader must read (or refuse) the bytes: its reads, in the same order."""
+    size = len(data)
+    if size < 16 or data[0:2] != cdr.ENCAPSULATION[0:2]:
+        return None
+    n_frame = cdr.read_u32(data, 12)
+    accel = cdr.aligned(16 + n_frame, 8)
+    if n_frame == 0 or accel + 48 > size:
+        return None
+    return cdr.read_time(data, 4), _ACCEL.unpack_from(data, accel)
+
+
+def _disturbance_fields_read(data: bytes):
+    """:func:`_disturbance_fields` by the general reader: MessageError where the bytes are
+    malformed."""
+    try:
+        r = cdr.Reader(data, "disturbance")
+        stamp = r.time()
+        r.string()
+        return stamp, r.doubles(6)
+    except cdr.CdrError as exc:
+        raise MessageError(str(exc)) from None
 
 
 def decode_disturbance(msg) -> tuple[int, np.ndarray]:
     """AccelStamped, message or serialized bytes → (stamp ns, [d_V d_Ω] NED/FRD)."""
     if _is_raw(msg):
-        try:
-            r = cdr.Reader(msg, "disturbance")
-            stamp = r.time()
-            r.string()
-            a = r.doubles(6)
-        except cdr.CdrError as exc:
-            raise MessageError(str(exc)) from None
+        data = msg if isinstance(msg, bytes) else bytes(msg)
+        stamp, a = _disturbance_fields(data) or _disturbance_fields_read(data)
+        if all(map(math.isfinite, a)):
+            return stamp, np.array(frames.wire_to_disturbance_scalars(a))
         lin, ang = a[0:3], a[3:6]
     else:
         stamp = ns_from_stamp(msg.header.stamp)
@@ -363,29 +446,86 @@ def encode_command(u: np.ndarray, stamp_ns: int, frame: str = BODY_FRAME) -> Joi
 
 def encode_command_cdr(u: np.ndarray, stamp_ns: int, frame: str = BODY_FRAME) -> bytes:
     """:func:`encode_command`, serialized."""
+    values = [float(v) for v in u]
+    if len(values) == len(INPUT_NAMES):
+        before, after = _command_layout(_string_field(frame))
+        return b"".join((cdr.ENCAPSULATION, cdr.time_bytes(stamp_ns), before,
+                         _POSITIONS.pack(*values), after))
     w = cdr.Writer()
     w.time(stamp_ns)
     w.string(frame)
     w.strings(INPUT_NAMES)
-    w.double_seq([float(v) for v in u])
+    w.double_seq(values)
     w.u32(0)                      # velocity
     w.u32(0)                      # effort
     return w.bytes()
 
 
+_POSITIONS = cdr.doubles(len(INPUT_NAMES))
+
+
+def _string_field(s: str) -> bytes:
+    """A CDR string's bytes after its length: UTF-8 and the terminating NUL."""
+    return s.encode("utf-8") + b"\x00"
+
+
+@functools.lru_cache(maxsize=16)
+def _command_layout(frame_field: bytes) -> tuple[bytes, bytes]:
+    """The bytes of our JointState between the stamp and the positions (frame_id, the
+    names, the count of positions and the padding to them) and after them (no velocity, no
+    effort), for one frame_id (:func:`_string_field`), written by the general Writer."""
+    w = cdr.Writer()
+    w.time(0)
+    w.u32(len(frame_field))
+    w.raw(frame_field)
+    w.strings(INPUT_NAMES)
+    w.u32(len(INPUT_NAMES))
+    w.align(8)
+    before = bytes(w.buf[12:])
+    w.u32(0)                      # velocity
+    w.u32(0)                      # effort
+    return before, bytes(w.buf[12 + len(before):])
+
+
+def _command_fields(data: bytes):
+    """(stamp ns, names, positions (4)) of a serialized JointState laid out as ours (its
+    names, four positions, no velocity, no effort; any frame_id) in one pass, or None for the
+    general reader."""
+    size = len(data)
+    if size < 16 or data[0:4] != cdr.ENCAPSULATION:
+        return None
+    n_frame = cdr.read_u32(data, 12)
+    if not 0 < n_frame <= 256 or 16 + n_frame > size:
+        return None
+    before, after = _command_layout(data[16:16 + n_frame])
+    positions = 12 + len(before)
+    if (size != positions + 8 * len(INPUT_NAMES) + len(after)
+            or data[12:positions] != before or not data.endswith(after)):
+        return None
+    return cdr.read_time(data, 4), INPUT_NAMES, _POSITIONS.unpack_from(data, positions)
+
+
+def _command_fields_read(data: bytes):
+    """(stamp ns, names, positions) of a serialized JointState by the general reader:
+    MessageError where the bytes are malformed."""
+    try:
+        r = cdr.Reader(data, "command")
+        stamp = r.time()
+        r.string()
+        names = tuple(r.strings())
+        position = r.double_seq()
+        r.double_seq()        # velocity
+        r.double_seq()        # effort
+    except cdr.CdrError as exc:
+        raise MessageError(str(exc)) from None
+    return stamp, names, position
+
+
 def decode_command(msg) -> tuple[int, np.ndarray]:
     """JointState, message or serialized bytes → (stamp ns, [δ_col δ_lon δ_lat δ_ped])."""
     if _is_raw(msg):
-        try:
-            r = cdr.Reader(msg, "command")
-            stamp = r.time()
-            r.string()
-            names = tuple(r.strings())
-            position = r.double_seq()
-            r.double_seq()        # velocity
-            r.double_seq()        # effort
-        except cdr.CdrError as exc:
-            raise MessageError(str(exc)) from None
+        data = msg if isinstance(msg, bytes) else bytes(msg)
+        stamp, names, position = _command_fields(data) or _command_fields_read(data)
     else:
         stamp = ns_from_stamp(msg.header.stamp)
         names, position = tuple(msg.name), msg.position

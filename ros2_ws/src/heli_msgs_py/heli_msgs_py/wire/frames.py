@@ -258,10 +258,21 @@ def reference_through_wire(ref_array: np.ndarray) -> np.ndarray:
     return out
 
 
+def disturbance_to_wire_scalars(d) -> tuple[float, ...]:
+    """[d_V (NED) d_Ω (FRD)] → linear ENU (3), angular FLU (3), exact (as ned_to_enu and
+    frd_to_flu)."""
+    return (d[1], d[0], -d[2], d[3], -d[4], -d[5])
+
+
 def disturbance_to_wire(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """[d_V (NED) d_Ω (FRD)] → (linear ENU, angular FLU), exact."""
     return ned_to_enu(d[0:3]), frd_to_flu(d[3:6])
 
 
 def wire_to_disturbance(linear_enu: np.ndarray, angular_flu: np.ndarray) -> np.ndarray:
+    """(linear ENU, angular FLU) → [d_V (NED) d_Ω (FRD)], exact."""
     return np.concatenate([enu_to_ned(linear_enu), flu_to_frd(angular_flu)])
+
+
+# the permutation and the signs are involutions: the same expression both ways
+wire_to_disturbance_scalars = disturbance_to_wire_scalars
