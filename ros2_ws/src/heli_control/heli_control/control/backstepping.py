@@ -38,7 +38,7 @@ from heli_sim.physics.model import (
     euler_rate_columns,
     rotation_columns,
 )
-from heli_sim.physics.safety import MAX_TILT_RAD
+from heli_sim.physics.safety import MAX_TILT_RAD, all_finite
 
 
 @dataclass
@@ -177,15 +177,15 @@ class BacksteppingController:
 
     def compute(self, x: np.ndarray, ref: ReferenceSample, d_hat: np.ndarray) -> np.ndarray:
         ref_a = ref.as_array()
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(d_hat))
-                and np.all(np.isfinite(ref_a))):
+        xs, ds = np.asarray(x, dtype=float).tolist(), np.asarray(d_hat, dtype=float).tolist()
+        rs = ref_a.tolist()
+        if not all_finite(xs + ds + rs):
             # Never let a NaN into the laws' or differentiators' states (it would stay
             # there for good): hold the last command and report it.
             self.status = ControllerStatus(saturated=["non_finite_input"])
             return self.u_prev.copy()
         u, self._state, flags, r1d, omega1d = self.compute_columns(
-            SCALAR, self.coefficients, self._state, np.asarray(x, dtype=float).tolist(),
-            ref_a.tolist(), np.asarray(d_hat, dtype=float).tolist(), self.u_prev.tolist())
+            SCALAR, self.coefficients, self._state, xs, rs, ds, self.u_prev.tolist())
         self.status = ControllerStatus([name for name, f in flags if f], np.array(r1d),
                                        np.array(omega1d))
         self.u_prev = np.array(u)

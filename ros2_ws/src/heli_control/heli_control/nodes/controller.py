@@ -26,6 +26,7 @@ from heli_msgs_py.runtime.health import ERROR, OK, WARN, NodeHealth, StampGuard
 from heli_msgs_py.runtime.jitter import period_stats
 from heli_msgs_py.runtime.node_runtime import run_node, wall_timer
 from heli_msgs_py.wire import codecs, topics
+from heli_sim.physics.safety import all_finite
 
 #: Realtime: a first odometry later than this means the controller (re)started mid-run, so it
 #: rejoins the reference smoothly.
@@ -185,7 +186,7 @@ class ControllerNode(Node):
             sample = self.rejoin(sample)
         u = self.controller.compute(x, sample, d_hat)
         self.ticks.append(time.monotonic())
-        if not np.all(np.isfinite(u)):
+        if not all_finite(u):
             # Never send a NaN to the plant: say so and stay silent (the plant holds, then trims).
             self.get_logger().error(f"t={stamp * 1e-9:.3f} s: the control law gave a non-finite "
                                     f"command {u}: not sent", throttle_duration_sec=1.0)

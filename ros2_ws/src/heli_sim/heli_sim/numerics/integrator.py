@@ -15,6 +15,7 @@ import numpy as np
 from heli_sim.numerics.columns import SCALAR
 from heli_sim.physics.disturbance import CompoundedDisturbance
 from heli_sim.physics.model import STATE_DIM, HelicopterParams, derivative_columns
+from heli_sim.physics.safety import all_finite
 
 Rhs = Callable[[float, np.ndarray], np.ndarray]
 
@@ -85,7 +86,7 @@ class HelicopterPlant:
     def step(self, u: np.ndarray, period_s: float) -> np.ndarray:
         """Hold ``u`` for ``period_s`` and integrate; returns the new state."""
         u = np.asarray(u, dtype=float)
-        if u.shape != (4,) or not np.all(np.isfinite(u)):
+        if u.shape != (4,) or not all_finite(u):
             raise ValueError(f"command must be 4 finite numbers, got {u!r}")
         self.x, self.t = integrate_held(self.rhs(u), self.t, self.x, period_s,
                                         self.substeps_for(period_s))

@@ -18,11 +18,19 @@ MAX_TILT_RAD = math.radians(85.0)
 MAX_ABS_COMMAND_RAD = math.pi / 2
 
 
+def all_finite(values) -> bool:
+    """Every entry of a short flat sequence finite: math on its floats, which for a handful of
+    numbers (a command, a state, once per step in every node) is several times quicker than
+    numpy's isfinite and all."""
+    return all(map(math.isfinite, values.tolist() if isinstance(values, np.ndarray) else values))
+
+
 def command_problem(u: np.ndarray) -> str | None:
     """Why the command u (4,) must not reach the rotor (non-finite or out of range), or None."""
-    if not np.all(np.isfinite(u)):
+    values = np.asarray(u, dtype=float).ravel().tolist()
+    if not all(map(math.isfinite, values)):
         return "non-finite command"
-    worst = float(np.max(np.abs(u)))
+    worst = max(map(abs, values))
     if worst > MAX_ABS_COMMAND_RAD:
         return f"out of range: |delta| = {worst:.3g} rad > {MAX_ABS_COMMAND_RAD:.3g} rad"
     return None
@@ -40,7 +48,7 @@ def vehicle_lost(x: np.ndarray, max_tilt_rad: float = MAX_TILT_RAD,
                  max_speed_m_s: float = DEFAULT_MAX_SPEED_M_S,
                  max_distance_m: float = DEFAULT_MAX_DISTANCE_M) -> str | None:
     """The reason the state x (12,) means a lost vehicle, or None."""
-    if not np.all(np.isfinite(x)):
+    if not all_finite(np.asarray(x, dtype=float).ravel()):
         return "non-finite state"
     speed = math.sqrt(float(x[3]) ** 2 + float(x[4]) ** 2 + float(x[5]) ** 2)
     if speed > max_speed_m_s:
