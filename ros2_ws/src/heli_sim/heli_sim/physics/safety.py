@@ -19,16 +19,16 @@ MAX_ABS_COMMAND_RAD = math.pi / 2
 
 
 def all_finite(values) -> bool:
-    """Every entry of a short flat sequence finite: math on its floats, which for a handful of
-    numbers (a command, a state, once per step in every node) is several times quicker than
-    numpy's isfinite and all."""
+    """Every entry of a short flat sequence (or 1-D array) finite: math on its floats, which for
+    a handful of numbers (a command, a state, once per step in every node) is several times
+    quicker than numpy's isfinite and all."""
     return all(map(math.isfinite, values.tolist() if isinstance(values, np.ndarray) else values))
 
 
 def command_problem(u: np.ndarray) -> str | None:
     """Why the command u (4,) must not reach the rotor (non-finite or out of range), or None."""
     values = np.asarray(u, dtype=float).ravel().tolist()
-    if not all(map(math.isfinite, values)):
+    if not all_finite(values):
         return "non-finite command"
     worst = max(map(abs, values))
     if worst > MAX_ABS_COMMAND_RAD:
