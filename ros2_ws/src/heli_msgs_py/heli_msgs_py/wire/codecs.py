@@ -194,21 +194,28 @@ def _odometry_layout(world_frame: str, body_frame: str) -> tuple[bytes, bytes]:
     return bytes(w.buf[12:]), bytes(t.buf[16:])
 
 
+def _header_end(data: bytes) -> int | None:
+    """Where the std_msgs/Header (stamp, frame_id) that starts a serialized message ends, or
+    None where the general reader must read the bytes: not plain little-endian CDR, or a
+    frame_id without its terminating NUL (the reader's checks, in its order)."""
+    if len(data) < 16 or data[0:2] != cdr.ENCAPSULATION[0:2]:
+        return None
+    n_frame = cdr.read_u32(data, 12)
+    return 16 + n_frame if n_frame > 0 else None
+
+
 def _odometry_fields(data: bytes):
     """(stamp ns, frame_id, pose (7), twist (6)) of serialized Odometry in one pass, or None
     where the general reader must read (or refuse) the bytes: its reads, in the same order."""
-    size = len(data)
-    if size < 16 or data[0:2] != cdr.ENCAPSULATION[0:2]:
+    end = _header_end(data)
+    if end is None or cdr.aligned(end, 4) + 4 > len(data):
         return None
-    n_frame = cdr.read_u32(data, 12)
-    child = cdr.aligned(16 + n_frame, 4)
-    if n_frame == 0 or child + 4 > size:
-        return None
+    child = cdr.aligned(end, 4)
     n_child = cdr.read_u32(data, child)
     pose = cdr.aligned(child + 4 + n_child, 8)
-    if n_child == 0 or pose + 8 * (43 + 42) > size:
+    if n_child == 0 or pose + 8 * (43 + 42) > len(data):
         return None
-    return (cdr.read_time(data, 4), data[16:15 + n_frame].decode("utf-8", "replace"),
+    return (cdr.read_time(data, 4), data[16:end - 1].decode("utf-8", "replace"),
             _POSE.unpack_from(data, pose), _TWIST.unpack_from(data, pose + 8 * 43))
 
 
@@ -282,14 +289,10 @@ def _frame_to_doubles(frame: str) -> bytes:
 def _disturbance_fields(data: bytes):
     """(stamp ns, linear (3) and angular (3)) of serialized AccelStamped in one pass, or None
     where the general reader must read (or refuse) the bytes: its reads, in the same order."""
-    size = len(data)
-    if size < 16 or data[0:2] != cdr.ENCAPSULATION[0:2]:
+    end = _header_end(data)
+    if end is None or cdr.aligned(end, 8) + 48 > len(data):
         return None
-    n_frame = cdr.read_u32(data, 12)
-    accel = cdr.aligned(16 + n_frame, 8)
-    if n_frame == 0 or accel + 48 > size:
-        return None
-    return cdr.read_time(data, 4), _ACCEL.unpack_from(data, accel)
+    return cdr.read_time(data, 4), _ACCEL.unpack_from(data, cdr.aligned(end, 8))
 
 
 def _disturbance_fields_read(data: bytes):
@@ -491,15 +494,12 @@ def _command_fields(data: bytes):
     """(stamp ns, names, positions (4)) of a serialized JointState laid out as ours (its
     names, four positions, no velocity, no effort; any frame_id) in one pass, or None for the
     general reader."""
-    size = len(data)
-    if size < 16 or data[0:4] != cdr.ENCAPSULATION:
+    end = _header_end(data)
+    if end is None or end > min(len(data), 16 + 256):   # a frame_id of up to 256 bytes
         return None
-    n_frame = cdr.read_u32(data, 12)
-    if not 0 < n_frame <= 256 or 16 + n_frame > size:
-        return None
-    before, after = _command_layout(data[16:16 + n_frame])
+    before, after = _command_layout(data[16:end])
     positions = 12 + len(before)
-    if (size != positions + 8 * len(INPUT_NAMES) + len(after)
+    if (len(data) != positions + 8 * len(INPUT_NAMES) + len(after)
             or data[12:positions] != before or not data.endswith(after)):
         return None
     return cdr.read_time(data, 4), INPUT_NAMES, _POSITIONS.unpack_from(data, positions)
