@@ -214,7 +214,7 @@ def _writer_odometry(x, stamp, world, body):
 
 
 def _writer_disturbance(d, stamp, frame):
-    lin, ang = frames.disturbance_to_wire(d)
+    lin, ang = frames.ned_to_enu(d[0:3]), frames.frd_to_flu(d[3:6])
     w = cdr.Writer()
     w.time(stamp)
     w.string(frame)

@@ -264,15 +264,17 @@ def disturbance_to_wire_scalars(d) -> tuple[float, ...]:
     return (d[1], d[0], -d[2], d[3], -d[4], -d[5])
 
 
+# the permutation and the signs are involutions: the same expression both ways
+wire_to_disturbance_scalars = disturbance_to_wire_scalars
+
+
 def disturbance_to_wire(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """[d_V (NED) d_Ω (FRD)] → (linear ENU, angular FLU), exact."""
-    return ned_to_enu(d[0:3]), frd_to_flu(d[3:6])
+    w = disturbance_to_wire_scalars(d)
+    return np.array(w[0:3], dtype=np.float64), np.array(w[3:6], dtype=np.float64)
 
 
 def wire_to_disturbance(linear_enu: np.ndarray, angular_flu: np.ndarray) -> np.ndarray:
     """(linear ENU, angular FLU) → [d_V (NED) d_Ω (FRD)], exact."""
-    return np.concatenate([enu_to_ned(linear_enu), flu_to_frd(angular_flu)])
-
-
-# the permutation and the signs are involutions: the same expression both ways
-wire_to_disturbance_scalars = disturbance_to_wire_scalars
+    return np.array(wire_to_disturbance_scalars((*linear_enu[0:3], *angular_flu[0:3])),
+                    dtype=np.float64)
