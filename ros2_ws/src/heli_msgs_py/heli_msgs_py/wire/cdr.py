@@ -60,6 +60,11 @@ def aligned(off: int, n: int) -> int:
     return off + (-(off - 4)) % n
 
 
+def string_field(s: str) -> bytes:
+    """A CDR string's bytes after its length: UTF-8 and the terminating NUL."""
+    return s.encode("utf-8") + b"\x00"
+
+
 class Writer:
     """Appends CDR fields to a bytearray, aligning each to its size."""
 
@@ -69,7 +74,7 @@ class Writer:
         self.buf = bytearray(ENCAPSULATION)
 
     def align(self, n: int) -> None:
-        pad = (-(len(self.buf) - 4)) % n
+        pad = aligned(len(self.buf), n) - len(self.buf)
         if pad:
             self.buf += b"\x00" * pad
 
@@ -83,9 +88,9 @@ class Writer:
         self.buf += time_bytes(ns)
 
     def string(self, s: str) -> None:
-        data = s.encode("utf-8")
-        self.u32(len(data) + 1)
-        self.buf += data + b"\x00"
+        data = string_field(s)
+        self.u32(len(data))
+        self.buf += data
 
     def strings(self, items) -> None:
         self.u32(len(items))
@@ -120,18 +125,17 @@ class Reader:
         self.data, self.off, self.what = data, 4, what
 
     def _need(self, size: int, align: int) -> int:
-        off = self.off + (-(self.off - 4)) % align
+        off = aligned(self.off, align)
         if off + size > len(self.data):
             raise CdrError(f"{self.what}: truncated serialized message")
         self.off = off + size
         return off
 
     def u32(self) -> int:
-        return _U32.unpack_from(self.data, self._need(4, 4))[0]
+        return read_u32(self.data, self._need(4, 4))
 
     def time(self) -> int:
-        sec, nsec = _TIME.unpack_from(self.data, self._need(8, 4))
-        return int(sec) * 1_000_000_000 + int(nsec)
+        return read_time(self.data, self._need(8, 4))
 
     def string(self) -> str:
         n = self.u32()

@@ -451,7 +451,7 @@ def encode_command_cdr(u: np.ndarray, stamp_ns: int, frame: str = BODY_FRAME) ->
     """:func:`encode_command`, serialized."""
     values = [float(v) for v in u]
     if len(values) == len(INPUT_NAMES):
-        before, after = _command_layout(_string_field(frame))
+        before, after = _command_layout(cdr.string_field(frame))
         return b"".join((cdr.ENCAPSULATION, cdr.time_bytes(stamp_ns), before,
                          _POSITIONS.pack(*values), after))
     w = cdr.Writer()
@@ -467,16 +467,12 @@ def encode_command_cdr(u: np.ndarray, stamp_ns: int, frame: str = BODY_FRAME) ->
 _POSITIONS = cdr.doubles(len(INPUT_NAMES))
 
 
-def _string_field(s: str) -> bytes:
-    """A CDR string's bytes after its length: UTF-8 and the terminating NUL."""
-    return s.encode("utf-8") + b"\x00"
-
-
 @functools.lru_cache(maxsize=16)
 def _command_layout(frame_field: bytes) -> tuple[bytes, bytes]:
     """The bytes of our JointState between the stamp and the positions (frame_id, the
     names, the count of positions and the padding to them) and after them (no velocity, no
-    effort), for one frame_id (:func:`_string_field`), written by the general Writer."""
+    effort), for one frame_id (:func:`heli_msgs_py.wire.cdr.string_field`), written by the
+    general Writer."""
     w = cdr.Writer()
     w.time(0)
     w.u32(len(frame_field))
