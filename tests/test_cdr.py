@@ -107,6 +107,36 @@ def test_reference_bytes_round_trip_both_ways(samples, stamp):
     assert all(np.array_equal(a, b) for (_, a), (_, b) in zip(got, want))
 
 
+def marker_shapes():
+    """Markers of every type the visualization uses, with 0..40 points, any finite pose."""
+    from visualization_msgs.msg import Marker
+
+    from heli_msgs_py.wire.markers import MarkerShape
+    floats = st.lists(finite, min_size=3, max_size=3).map(tuple)
+    return st.builds(
+        MarkerShape, ns=st.sampled_from(["vehicle", "flown_path", "", "a/b"]),
+        id=st.integers(-2 ** 31, 2 ** 31 - 1),
+        type=st.sampled_from([Marker.ARROW, Marker.CUBE, Marker.LINE_STRIP, Marker.SPHERE_LIST]),
+        pose=st.lists(finite, min_size=7, max_size=7).map(tuple), scale=floats,
+        color=st.lists(st.floats(0, 1), min_size=4, max_size=4).map(tuple),
+        points=st.integers(0, 40).flatmap(
+            lambda n: st.lists(finite, min_size=3 * n, max_size=3 * n)).map(
+            lambda v: np.array(v, dtype=float).reshape(-1, 3)))
+
+
+@settings(max_examples=150, deadline=None)
+@given(shapes=st.lists(marker_shapes(), max_size=5), stamp=stamps,
+       frame=st.sampled_from(["odom", "heli1/odom", ""]))
+def test_marker_array_bytes_are_the_message(shapes, stamp, frame):
+    from visualization_msgs.msg import MarkerArray
+
+    from heli_msgs_py.wire.markers import marker_array, marker_array_cdr
+    msg = marker_array(shapes, stamp, frame)
+    raw = marker_array_cdr(shapes, stamp, frame)
+    assert deserialize_message(raw, MarkerArray) == msg
+    assert len(raw) == len(serialize_message(msg))
+
+
 def assert_same_outcome(decode_message, decode_bytes, msg, equal) -> None:
     """decode_bytes(rclpy's serialisation of msg) gives what decode_message(msg) gives: the
     value, or the error."""
@@ -308,3 +338,24 @@ def test_command_one_pass_equals_the_general_writer_and_reader(u, stamp, frame, 
     if np.all(np.isfinite(u)):
         got = codecs.decode_command(raw)
         assert got[0] == stamp and got[1].tobytes() == u.astype(float).tobytes()
+
+
+def test_the_visualization_publishes_its_markers_as_these_bytes():
+    """What the node publishes (from its deque of positions and the goals' JSON lists) is the
+    MarkerArray of build_markers: the vehicle, both paths, the goals."""
+    from collections import deque
+
+    from visualization_msgs.msg import MarkerArray
+
+    from heli_control.nodes.visualization import build_markers, build_markers_cdr
+    flown = deque(np.array([i, 2.0 * i, -0.5]) for i in range(2000))
+    reference = deque(np.array([i, 0.0, 1.0]) for i in range(3))
+    args = (123_456_789, [1.0, 2.0, 3.0], [0.0, 0.0, 0.38268343, 0.92387953], flown, reference,
+            [[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]])
+    msg = build_markers(*args)
+    assert deserialize_message(build_markers_cdr(*args), MarkerArray) == msg
+    assert [(m.ns, m.id, len(m.points)) for m in msg.markers] == [
+        ("vehicle", 0, 0), ("vehicle", 1, 0), ("flown_path", 0, 2000), ("reference_path", 0, 3),
+        ("goals", 0, 2)]
+    assert msg.markers[2].points[1999].y == 3998.0 and msg.markers[4].points[1].z == 6.0
+    assert msg.markers[0].pose.orientation.z == 0.38268343

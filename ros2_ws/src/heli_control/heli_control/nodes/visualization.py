@@ -11,7 +11,9 @@ odometry stamps, so lockstep and realtime alike, and a bag replays it as flown):
 * ``goals`` — SPHERE_LIST of the goals of the last accepted external setpoint
   (from ``setpoint/status``).
 
-A thin node: the markers are built by :func:`build_markers` from plain arrays.
+A thin node: the markers are built by :func:`marker_shapes` from plain arrays and published
+as serialized bytes (:mod:`heli_msgs_py.wire.markers`: two 2000-point paths cost ~70 ms of CPU
+through rclpy's message conversion, well under 1 ms as bytes).
 """
 
 from __future__ import annotations
@@ -19,12 +21,12 @@ from __future__ import annotations
 from collections import deque
 import json
 
-from geometry_msgs.msg import Point
 from nav_msgs.msg import Odometry
+import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.node import Node
-from std_msgs.msg import ColorRGBA, String
+from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -33,54 +35,45 @@ from heli_control.nodes.common import declare_run_parameters
 from heli_msgs_py.params.param_file import ParameterError
 from heli_msgs_py.runtime.node_runtime import run_node
 from heli_msgs_py.wire import codecs, frames, topics
+from heli_msgs_py.wire.markers import MarkerShape, marker_array, marker_array_cdr
 
 COLORS = {"vehicle": (0.1, 0.4, 1.0, 1.0), "flown_path": (0.1, 0.8, 0.2, 1.0),
           "reference_path": (1.0, 0.2, 0.2, 0.8), "goals": (1.0, 0.85, 0.0, 0.9)}
+#: The vehicle's two markers: an arrow along body x, a box (Marker type, scale m).
+VEHICLE_SHAPES = ((Marker.ARROW, (1.0, 0.12, 0.12)), (Marker.CUBE, (0.6, 0.25, 0.25)))
+PATH_WIDTH_M = 0.05
+GOAL_DIAMETER_M = 0.3
 
 
-def _color(name: str) -> ColorRGBA:
-    r, g, b, a = COLORS[name]
-    return ColorRGBA(r=r, g=g, b=b, a=a)
-
-
-def _points(xyz) -> list[Point]:
-    return [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in xyz]
+def marker_shapes(pos_enu, quat_xyzw, flown_enu, reference_enu, goals_enu) -> list[MarkerShape]:
+    """The markers of one instant (positions ENU, m)."""
+    pose = (*(float(v) for v in pos_enu), *(float(c) for c in quat_xyzw))
+    shapes = [MarkerShape("vehicle", mid, mtype, pose, scale, COLORS["vehicle"])
+              for mid, (mtype, scale) in enumerate(VEHICLE_SHAPES)]
+    for ns, pts in (("flown_path", flown_enu), ("reference_path", reference_enu)):
+        if len(pts) >= 2:  # a LINE_STRIP needs two points
+            shapes.append(MarkerShape(ns, 0, Marker.LINE_STRIP, scale=(PATH_WIDTH_M, 0.0, 0.0),
+                                      color=COLORS[ns], points=np.asarray(pts, dtype=float)))
+    if len(goals_enu):
+        shapes.append(MarkerShape("goals", 0, Marker.SPHERE_LIST, scale=(GOAL_DIAMETER_M,) * 3,
+                                  color=COLORS["goals"],
+                                  points=np.asarray(goals_enu, dtype=float).reshape(-1, 3)))
+    return shapes
 
 
 def build_markers(stamp_ns: int, pos_enu, quat_xyzw, flown_enu, reference_enu, goals_enu,
                   frame: str = topics.WORLD_FRAME) -> MarkerArray:
-    """The MarkerArray of one instant (positions ENU, m)."""
-    stamp = codecs.stamp_from_ns(stamp_ns)
-    out = MarkerArray()
+    """The MarkerArray of one instant (positions ENU, m): what the node publishes, as a
+    message."""
+    return marker_array(marker_shapes(pos_enu, quat_xyzw, flown_enu, reference_enu, goals_enu),
+                        stamp_ns, frame)
 
-    def marker(ns: str, mid: int, mtype: int) -> Marker:
-        m = Marker()
-        m.header.frame_id, m.header.stamp = frame, stamp
-        m.ns, m.id, m.type, m.action = ns, mid, mtype, Marker.ADD
-        m.pose.orientation.w = 1.0
-        m.color = _color(ns.split("/")[0])
-        return m
 
-    shapes = ((Marker.ARROW, (1.0, 0.12, 0.12)), (Marker.CUBE, (0.6, 0.25, 0.25)))
-    for mid, (mtype, scale) in enumerate(shapes):
-        m = marker("vehicle", mid, mtype)
-        m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in pos_enu)
-        o = m.pose.orientation
-        o.x, o.y, o.z, o.w = (float(c) for c in quat_xyzw)
-        m.scale.x, m.scale.y, m.scale.z = scale
-        out.markers.append(m)
-    for ns, pts in (("flown_path", flown_enu), ("reference_path", reference_enu)):
-        if len(pts) >= 2:  # a LINE_STRIP needs two points
-            m = marker(ns, 0, Marker.LINE_STRIP)
-            m.scale.x = 0.05
-            m.points = _points(pts)
-            out.markers.append(m)
-    if len(goals_enu):
-        m = marker("goals", 0, Marker.SPHERE_LIST)
-        m.scale.x = m.scale.y = m.scale.z = 0.3
-        m.points = _points(goals_enu)
-        out.markers.append(m)
-    return out
+def build_markers_cdr(stamp_ns: int, pos_enu, quat_xyzw, flown_enu, reference_enu, goals_enu,
+                      frame: str = topics.WORLD_FRAME) -> bytes:
+    """:func:`build_markers`, serialized: what the node publishes."""
+    return marker_array_cdr(marker_shapes(pos_enu, quat_xyzw, flown_enu, reference_enu,
+                                          goals_enu), stamp_ns, frame)
 
 
 class VisualizationNode(Node):
@@ -155,8 +148,8 @@ class VisualizationNode(Node):
             ref = reference_at(self.latest_reference, stamp)
             self.reference.append(frames.ned_to_enu(ref[0:3]))
         if rclpy.ok():
-            self.pub.publish(build_markers(stamp, pos, q, list(self.flown), list(self.reference),
-                                           self.goals))
+            self.pub.publish(build_markers_cdr(stamp, pos, q, self.flown, self.reference,
+                                               self.goals))
             self.published += 1
 
 
