@@ -15,7 +15,8 @@ from __future__ import annotations
 import time
 
 import rclpy
-from rclpy.exceptions import InvalidHandle
+
+from heli_msgs_py.runtime.taking import take_waiting
 
 #: Pause between batches (s): a few ms of messages per batch, far below the readers' depth.
 BATCH_PAUSE_S = 0.002
@@ -29,16 +30,13 @@ def take_all(node, limit: int = 20000) -> int:
     taken."""
     n = 0
     for topic, sub in list(node.subs.items()):
-        while n < limit and not node.finished:
-            try:
-                with sub.handle:
-                    got = sub.handle.take_message(sub.msg_type, True)
-            except InvalidHandle:
-                break
-            if got is None:
-                break
-            node.record(topic, got[0], got[1])
+        if n >= limit or node.finished:
+            break
+        for data, info in take_waiting(sub):
+            node.record(topic, data, info)
             n += 1
+            if n >= limit or node.finished:
+                break
     return n
 
 

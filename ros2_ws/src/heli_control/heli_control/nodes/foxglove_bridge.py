@@ -35,7 +35,7 @@ import time
 import foxglove
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
-from rclpy.exceptions import InvalidHandle, ParameterException
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -43,6 +43,7 @@ from rclpy.parameter import Parameter
 from heli_control.recording import bag_io, foxglove_channels
 from heli_msgs_py.params.param_file import ParameterError
 from heli_msgs_py.runtime.node_runtime import StopSignals, init_rclpy, shutdown, wall_timer
+from heli_msgs_py.runtime.taking import take_waiting
 
 #: Name -> (default, description).
 PARAMETERS = {
@@ -208,17 +209,14 @@ class FoxgloveBridgeNode(Node):
         from their queues; how many."""
         n = 0
         for topic, sub in list(self.subs.items()):
+            if n >= limit:
+                break
             channel = self.channels[topic]
-            while n < limit:
-                try:
-                    with sub.handle:
-                        got = sub.handle.take_message(sub.msg_type, True)
-                except InvalidHandle:  # unsubscribed meanwhile
-                    break
-                if got is None:
-                    break
-                self._forward(channel, *got)
+            for data, info in take_waiting(sub):
+                self._forward(channel, data, info)
                 n += 1
+                if n >= limit:
+                    break
         return n
 
     def destroy_node(self):

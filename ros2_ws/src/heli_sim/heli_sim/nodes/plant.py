@@ -92,6 +92,8 @@ class PlantNode(Node):
         self.pub_status = self.create_publisher(String, topics.PLANT_STATUS, topics.STATUS_QOS)
         self.sub_command = self.create_subscription(JointState, topics.COMMAND, self._on_command,
                                                     qos, raw=True)
+        #: A subscription the executor does not serve (the realtime loop takes it itself).
+        self.loop_subscription = None
         self.finished = False
         self.finished_at: float | None = None
         self.exit_code = 0
@@ -114,6 +116,13 @@ class PlantNode(Node):
                                    "no /tf")
         for name, what in self.cfg.faults.active().items():
             self.get_logger().warn(f"fault injected: {name}: {what}")
+
+    @property
+    def subscriptions(self):
+        """The subscriptions an executor serves (it reads this property): all but
+        ``loop_subscription``, whose messages the realtime integration loop takes itself."""
+        skip = getattr(self, "loop_subscription", None)
+        return (s for s in super().subscriptions if s is not skip)
 
     # -- parameters ----------------------------------------------------------
     def _validate(self, merged):
@@ -181,6 +190,7 @@ class PlantNode(Node):
 
     # -- start and end -------------------------------------------------------
     def _on_command(self, msg) -> None:
+        """Lockstep (in realtime the loop takes the commands: ``loop_subscription``)."""
         if self.started and not self.finished:
             self.stepper.on_command(msg)
         else:

@@ -4,12 +4,14 @@ The plant integrates on its own clock (:class:`heli_msgs_py.runtime.periodic_loo
 ``timing.plant_rate_hz``), publishes odometry at ``timing.control_rate_hz`` and flies on the
 newest command. A command older than ``timing.command_timeout_s`` is stale (the last one is held,
 and said so); after ``timing.fallback_after_s`` without commands the plant holds trim (δ = 0).
+The loop takes the commands itself, from the subscription's queue at each tick: no executor
+callback then holds the interpreter's lock when a tick is due (:class:`PlantNode
+<heli_sim.nodes.plant.PlantNode>` leaves that subscription out of what its executor serves).
 The end status reports the loop's period jitter and the odometry-to-command latency.
 """
 
 from __future__ import annotations
 
-from collections import deque
 import math
 import time
 
@@ -18,6 +20,7 @@ import numpy as np
 from heli_msgs_py.runtime.health import OK, WARN, StampGuard
 from heli_msgs_py.runtime.node_runtime import wall_timer
 from heli_msgs_py.runtime.periodic_loop import PeriodicLoop
+from heli_msgs_py.runtime.taking import take_waiting
 from heli_msgs_py.wire import topics
 
 #: A late tick catches up at most this many substeps at once.
@@ -30,8 +33,9 @@ class RealtimeStepper:
     """Integrates the plant node's model on a wall-clock loop thread and flies the newest command.
 
     ``node`` is the :class:`heli_sim.nodes.plant.PlantNode` that owns it: its model, timing,
-    health, publishing and end of the run. Commands are noted by the executor thread
-    (:meth:`on_command`) and decoded and applied by the loop thread at its next tick.
+    health, publishing and end of the run. The loop thread takes the commands from the node's
+    ``sub_command`` at each tick, then decodes and applies them; the executor never runs a
+    callback for them (``node.loop_subscription``).
     """
 
     def __init__(self, node) -> None:
@@ -48,19 +52,25 @@ class RealtimeStepper:
         self.latencies: list[float] = []
         self.stale_count = 0   # ticks flown without a fresh command (held or trim)
         self._command_guard = StampGuard(max_ahead_ns=0)
-        self._inbox: deque = deque()   # (arrival time, raw command) from the executor thread
         # The integration clock: a thread on absolute deadlines, not an rclpy timer sharing the
         # executor with the command subscription.
         self.loop = PeriodicLoop(self.sub_dt, self._tick, "plant-loop")
         self.tick_wall = self.loop.ticks   # its wake-up times, for the jitter statistics
         self.t0_wall: float | None = None
+        #: Odometry stamp -> when it was published, on the system clock (s): the clock of the
+        #: reception times rmw gives the commands.
         self.sent_wall: dict[int, float] = {}
+        node.loop_subscription = node.sub_command
         self.status_timer = None
 
     def start(self) -> None:
         """t = 0: publish the first sample, start the loop and the once-a-second status."""
+        # What came before t = 0 (a controller of an earlier run) is checked and counted, as in
+        # lockstep, not flown.
+        for msg, _info in take_waiting(self.node.sub_command):
+            self.node.commands.decode(msg)
         self.t0_wall = time.monotonic()
-        self.sent_wall = {0: self.t0_wall}
+        self.sent_wall = {0: time.time()}
         self.node.publish_sample(0)
         self.loop.start(self.t0_wall)
         self.status_timer = wall_timer(self.node, 1.0, self._status)
@@ -69,22 +79,19 @@ class RealtimeStepper:
         """Stop the loop thread."""
         self.loop.stop()
 
-    def on_command(self, msg) -> None:
-        """Executor thread: only note it, so this callback holds the GIL as briefly as possible."""
-        self._inbox.append((time.monotonic(), msg))
-
     def on_progress(self, msg) -> None:
         """Realtime has no flow control: progress reports change nothing."""
 
-    def _take_commands(self) -> None:
+    def _take_commands(self, now: float) -> None:
         """Loop thread: the commands received since the last tick, in arrival order."""
-        while self._inbox:
-            arrived, msg = self._inbox.popleft()
+        for msg, info in take_waiting(self.node.sub_command):
             got = self.node.commands.decode(msg)
             if got is not None:
-                self._apply_command(*got, arrived)
+                self._apply_command(*got, now, info["received_timestamp"] * 1e-9)
 
-    def _apply_command(self, stamp_ns: int, u: np.ndarray, now: float) -> None:
+    def _apply_command(self, stamp_ns: int, u: np.ndarray, now: float,
+                       received: float) -> None:
+        """``now``: the tick (monotonic s); ``received``: its reception (system clock s)."""
         node = self.node
         bad = self._command_guard.check(stamp_ns, node.newest_odom_ns)
         if bad:
@@ -93,7 +100,7 @@ class RealtimeStepper:
         u = node.commands.actuate(stamp_ns * 1e-9, u)
         sent = self.sent_wall.pop(stamp_ns, None)
         if sent is not None:
-            self.latencies.append(now - sent)
+            self.latencies.append(received - sent)
         self.u = u
         self.u_last_wall = now
         if self.command_state != "fresh":
@@ -105,7 +112,7 @@ class RealtimeStepper:
         node = self.node
         if node.finished:
             return False
-        self._take_commands()
+        self._take_commands(now)
         age = math.inf if self.u_last_wall is None else now - self.u_last_wall
         u = self.u
         if age > node.timing.command_timeout_s:
@@ -129,7 +136,7 @@ class RealtimeStepper:
             self.tick += 1
             if self.tick % self.odom_every == 0:
                 stamp = int(round(self.tick * self.sub_dt * 1e9))
-                self.sent_wall[stamp] = time.monotonic()
+                self.sent_wall[stamp] = time.time()
                 if len(self.sent_wall) > SENT_TIMES_KEPT:
                     self.sent_wall.pop(next(iter(self.sent_wall)))
                 node.publish_sample(stamp)
