@@ -270,3 +270,49 @@ def test_lockstep_with_a_silent_controller_stops_after_the_timeout_naming_it(tmp
     exits = json.loads((out / "exit_codes.json").read_text())
     assert exits["plant"] == 3 and exits["monitor"] == 3, exits
     assert_no_orphans(out)
+
+
+_INTAKE_PROBE = """
+import json, sys, time
+import numpy as np, rclpy
+from sensor_msgs.msg import JointState
+from heli_msgs_py.runtime.node_runtime import make_executor
+from heli_msgs_py.runtime.taking import take_waiting
+from heli_msgs_py.wire import codecs, topics
+from heli_sim.nodes.plant import PlantNode
+rclpy.init(args=['--ros-args', '-p', 'timing.mode:=' + sys.argv[1],
+                 '-p', 'timing.wait_for_monitor:=true'])
+plant = PlantNode()
+served = set(plant.subscriptions)
+other = rclpy.create_node('command_source')
+pub = other.create_publisher(JointState, topics.COMMAND, topics.data_qos(sys.argv[1]))
+executor = make_executor()
+executor.add_node(plant)
+deadline = time.monotonic() + 30
+while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+    executor.spin_once(timeout_sec=0.05)
+pub.publish(codecs.encode_command_cdr(np.array([0.1, 0.2, 0.3, 0.4]), 0))
+end = time.monotonic() + 1.0
+while time.monotonic() < end:   # the executor runs whatever it serves
+    executor.spin_once(timeout_sec=0.05)
+left = [codecs.decode_command(m)[1].tolist() for m, _ in take_waiting(plant.sub_command)]
+print(json.dumps({"served": plant.sub_command in served,
+                  "served_topics": sorted(s.topic_name for s in served), "left_in_queue": left}))
+"""
+
+
+@pytest.mark.parametrize("mode", ["realtime", "lockstep"])
+def test_the_realtime_plant_executor_leaves_the_commands_to_the_loop(mode):
+    """Realtime: the executor (the stack's EventsExecutor) does not serve command/actuators, so a
+    command published to the plant waits in the queue for the integration loop; lockstep: the
+    executor serves it (the plant decodes it in its callback). The other subscriptions are served
+    in both."""
+    r = subprocess.run([sys.executable, "-c", _INTAKE_PROBE, mode], env=_env(45),
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    got = json.loads(r.stdout.strip().splitlines()[-1])
+    assert {"/monitor/status", "/run/progress"} <= set(got["served_topics"])
+    if mode == "realtime":
+        assert not got["served"] and got["left_in_queue"] == [[0.1, 0.2, 0.3, 0.4]]
+    else:
+        assert got["served"] and got["left_in_queue"] == []
