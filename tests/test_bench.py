@@ -74,6 +74,20 @@ def test_host_probe_is_the_best_time_per_iteration(monkeypatch):
     assert bench.host_probe_ns() == pytest.approx(1e9 * 0.010 / bench.HOST_PROBE_ITERATIONS)
 
 
+def test_cpus_kept_awake_are_busy_at_the_lowest_priority_and_gone_after():
+    with bench.CpusKeptAwake(2) as awake:
+        pids = [p.pid for p in awake.procs]
+        assert len(pids) == 2
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and not all(bench.cpu_seconds(p) for p in pids):
+            time.sleep(0.05)
+        for pid in pids:
+            assert os.sched_getscheduler(pid) == os.SCHED_IDLE
+            assert bench.cpu_seconds(pid) > 0          # spinning, not sleeping
+    assert awake.procs == []
+    assert all(bench.cpu_seconds(p) is None for p in pids)   # reaped: no /proc entry
+
+
 def test_floor_chain_round_trips(tmp_path):
     t0 = time.perf_counter()
     f = bench.floor_figures(steps=300, warmup=50, workdir=tmp_path, timeout_s=30.0)
@@ -128,6 +142,7 @@ def test_bench_json_has_every_headline_key(tmp_path, capsys):
         assert _number(fig["lockstep"]["cpu_us_per_step"][node]), node
         assert fig["lockstep"]["cpu_us_per_step"][node] > 0, node
     assert len(fig["machine"]["load_average"]) == 3
+    assert fig["realtime_cpus_kept_awake"] is False
     assert "lockstep / floor" in printed and "p99" in printed
     # offline: both engines at both rates, 0.5 s = 501 samples at 1 kHz, 101 at 200 Hz
     for engine in ("compiled", "python"):

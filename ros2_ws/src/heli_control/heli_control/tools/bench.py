@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 from concurrent.futures import ProcessPoolExecutor
+import contextlib
 import json
 import math
 import os
@@ -155,6 +156,42 @@ LOOP_EXECUTABLES = {"plant_loop": "plant", "controller_loop": "controller"}
 FLOOR_DURATION_S = 5.0
 RATE_TOLERANCE = 0.02           # "holds its rates": achieved within 2 % of nominal
 CAMPAIGN_RUNS_PER_S_TARGET = 33.0  # 10 000 runs of the 25 s slalom in 5 minutes
+
+
+class CpusKeptAwake:
+    """One busy process per CPU under SCHED_IDLE while in the ``with`` block, so no CPU ever goes
+    idle: what the kernel's ``idle=poll`` (or a VM guest's cpuidle-haltpoll) does.
+
+    On a virtual machine an idle virtual CPU halts, and the host wakes it on its next timer or
+    interrupt when it gets to it: a loop that sleeps to its deadline then wakes late by up to
+    milliseconds (measured here: the idle 1 kHz loop's p99 period error 177 % of the period,
+    2.2 % with these processes running). SCHED_IDLE runs them only when nothing else wants the
+    CPU, so they take no CPU from the stack, but they burn every idle cycle of the machine:
+    ``--keep-cpus-awake`` only.
+    """
+
+    def __init__(self, count: int | None = None) -> None:
+        self.count = count or os.cpu_count() or 1
+        self.procs: list[subprocess.Popen] = []
+
+    def __enter__(self) -> "CpusKeptAwake":
+        def lowest():
+            try:
+                os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+            except (OSError, AttributeError):
+                os.nice(19)
+        for _ in range(self.count):
+            self.procs.append(subprocess.Popen(
+                [sys.executable, "-c", "while True: pass"], preexec_fn=lowest,
+                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, start_new_session=True))
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for p in self.procs:
+            p.kill()
+        for p in self.procs:
+            p.wait()
+        self.procs = []
 
 
 def ros_env(offset: int) -> dict:
@@ -470,6 +507,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help="seconds of the realtime graph run (0 to skip)")
     ap.add_argument("--jitter-floor-duration", type=float, default=FLOOR_DURATION_S,
                     help="seconds of each realtime loop's floor (the idle loop)")
+    ap.add_argument("--keep-cpus-awake", action="store_true",
+                    help="during the realtime rounds (floors and graphs), one busy process per "
+                         "CPU at the lowest priority (SCHED_IDLE), so no CPU halts when idle: "
+                         "on a virtual machine, a halted CPU's wake-up is what the idle loop's "
+                         "floor is made of (burns the machine's idle time; off by default)")
     ap.add_argument("--skip-offline", action="store_true",
                     help="do not measure the offline simulator")
     ap.add_argument("--workdir", metavar="DIR",
@@ -645,9 +687,14 @@ def measure(args, workdir: Path, figures: dict) -> int:
     figures.setdefault("offline_rtf_1khz", None)
     rt = None
     if args.realtime_duration > 0:
-        print(f"realtime graph and its loops' floors, {args.rounds} rounds:")
+        awake = CpusKeptAwake() if args.keep_cpus_awake else contextlib.nullcontext()
+        figures["realtime_cpus_kept_awake"] = args.keep_cpus_awake
+        print(f"realtime graph and its loops' floors, {args.rounds} rounds"
+              + (", every CPU kept awake (SCHED_IDLE busy processes)"
+                 if args.keep_cpus_awake else "") + ":")
         try:
-            rounds = figures["realtime_rounds"] = realtime_rounds(args, workdir)
+            with awake:
+                rounds = figures["realtime_rounds"] = realtime_rounds(args, workdir)
             rt = figures["realtime"] = realtime_summary(rounds)
             for name in rt["loops"]:
                 print(f"  {name} p99 by round: " + ", ".join(

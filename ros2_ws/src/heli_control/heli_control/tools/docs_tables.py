@@ -279,6 +279,9 @@ def performance_block(bench: dict) -> str:
                 f["rtf"] >= targets.OFFLINE_RTF_TARGET if first else None)
     rt = bench.get("realtime") or {}
     floors = rt.get("jitter_floor") or {}
+    if rt and bench.get("realtime_cpus_kept_awake"):
+        row("realtime rounds (graphs and floors) with every CPU kept awake",
+            "--keep-cpus-awake: a SCHED_IDLE busy process per CPU")
     for name, st in (rt.get("loops") or {}).items():
         if not st or "jitter_p99_frac" not in st:
             continue
