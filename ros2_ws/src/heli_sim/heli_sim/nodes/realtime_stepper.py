@@ -53,7 +53,7 @@ class RealtimeStepper:
         self.stale_count = 0   # ticks flown without a fresh command (held or trim)
         self._command_guard = StampGuard(max_ahead_ns=0)
         # The integration clock: a thread on absolute deadlines, not an rclpy timer sharing the
-        # executor with the command subscription.
+        # executor with the node's other callbacks.
         self.loop = PeriodicLoop(self.sub_dt, self._tick, "plant-loop")
         self.tick_wall = self.loop.ticks   # its wake-up times, for the jitter statistics
         self.t0_wall: float | None = None
@@ -87,7 +87,9 @@ class RealtimeStepper:
         for msg, info in take_waiting(self.node.sub_command):
             got = self.node.commands.decode(msg)
             if got is not None:
-                self._apply_command(*got, now, info["received_timestamp"] * 1e-9)
+                # rmw's reception stamp (0 where an rmw gives none: then the time taken)
+                received_ns = info.get("received_timestamp") or time.time_ns()
+                self._apply_command(*got, now, received_ns * 1e-9)
 
     def _apply_command(self, stamp_ns: int, u: np.ndarray, now: float,
                        received: float) -> None:
