@@ -359,3 +359,13 @@ def test_the_visualization_publishes_its_markers_as_these_bytes():
         ("goals", 0, 2)]
     assert msg.markers[2].points[1999].y == 3998.0 and msg.markers[4].points[1].z == 6.0
     assert msg.markers[0].pose.orientation.z == 0.38268343
+
+
+def test_marker_points_that_are_not_n_by_3_are_refused_by_name():
+    from visualization_msgs.msg import Marker
+
+    from heli_msgs_py.wire.markers import MarkerShape, marker_array, marker_array_cdr
+    bad = [MarkerShape("flown_path", 0, Marker.LINE_STRIP, points=np.zeros((3, 2)))]
+    for encode in (marker_array, marker_array_cdr):
+        with pytest.raises(ValueError, match=r"'flown_path' 0: points must be \(n, 3\)"):
+            encode(bad, 0, "odom")

@@ -57,7 +57,7 @@ def marker_shapes(pos_enu, quat_xyzw, flown_enu, reference_enu, goals_enu) -> li
     if len(goals_enu):
         shapes.append(MarkerShape("goals", 0, Marker.SPHERE_LIST, scale=(GOAL_DIAMETER_M,) * 3,
                                   color=COLORS["goals"],
-                                  points=np.asarray(goals_enu, dtype=float).reshape(-1, 3)))
+                                  points=np.asarray(goals_enu, dtype=float)))
     return shapes
 
 
@@ -107,7 +107,7 @@ class VisualizationNode(Node):
         self.flown: deque = deque(maxlen=keep)
         self.reference: deque = deque(maxlen=keep)
         self.latest_reference = None
-        self.goals: list = []
+        self.goals = np.zeros((0, 3))   # the planned goals, ENU (m)
         self.next_ns = 0
         self.published = 0
         self.get_logger().info(f"visualization up: markers on "
@@ -127,8 +127,14 @@ class VisualizationNode(Node):
             doc = json.loads(msg.data)
         except ValueError:
             return
-        if doc.get("state") == "planned" and isinstance(doc.get("goals_enu"), list):
-            self.goals = doc["goals_enu"]
+        if doc.get("state") != "planned":
+            return
+        try:
+            goals = np.asarray(doc.get("goals_enu"), dtype=float)
+        except (TypeError, ValueError):
+            return
+        if goals.ndim == 2 and goals.shape[1] == 3 and np.isfinite(goals).all():
+            self.goals = goals   # (n, 3) ENU, m; anything else is not a list of goals
 
     def _on_odometry(self, msg: bytes) -> None:  # raw: codecs.decode_odometry_cdr
         try:

@@ -2,8 +2,8 @@
 
 A shape is a :class:`MarkerShape` (a pose, a scale, a colour and, for LINE_STRIP and
 SPHERE_LIST, an ``(n, 3)`` array of points). :func:`marker_array` makes the rclpy message;
-:func:`marker_array_cdr` writes the same message's bytes (equal to ``serialize_message`` of
-the former, tests/test_cdr.py), the points with one numpy copy. The difference is what a path
+:func:`marker_array_cdr` writes that message's bytes (rclpy deserializes them into the
+former, tests/test_cdr.py), the points with one numpy copy. The difference is what a path
 marker costs: rclpy builds and converts one Python ``Point`` per point, ~18 µs each (a
 MarkerArray of two 2000-point paths: ~70 ms of CPU, measured), where the bytes take well under
 a millisecond.
@@ -20,13 +20,10 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from heli_msgs_py.wire import cdr
+from heli_msgs_py.wire.codecs import stamp_from_ns
 
 _I32x3 = struct.Struct("<3i")
 _F32x4 = struct.Struct("<4f")
-#: The fields after ``frame_locked`` that these shapes leave empty: points and colours are
-#: written per shape; then texture_resource, texture (CompressedImage: stamp 0, frame_id and
-#: format empty, no data), uv_coordinates, text, mesh_resource, mesh_file (no file, no data).
-_NO_COLORS = 0
 
 
 @dataclass(frozen=True)
@@ -43,9 +40,20 @@ class MarkerShape:
     points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
 
+def _points(shape: MarkerShape) -> np.ndarray:
+    """The shape's points as a C-ordered little-endian (n, 3) float64 array; ValueError if they
+    are not (n, 3)."""
+    pts = np.ascontiguousarray(shape.points, dtype="<f8")
+    if pts.size == 0:
+        return pts.reshape(0, 3)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise ValueError(f"marker {shape.ns!r} {shape.id}: points must be (n, 3), "
+                         f"got shape {pts.shape}")
+    return pts
+
+
 def marker_array(shapes: list[MarkerShape], stamp_ns: int, frame: str) -> MarkerArray:
     """The MarkerArray message of ``shapes``, stamped ``stamp_ns`` in ``frame``."""
-    from heli_msgs_py.wire.codecs import stamp_from_ns
     stamp = stamp_from_ns(stamp_ns)
     out = MarkerArray()
     for s in shapes:
@@ -58,7 +66,7 @@ def marker_array(shapes: list[MarkerShape], stamp_ns: int, frame: str) -> Marker
         # float32 on the wire: the message holds what a subscriber gets
         r, g, b, a = (float(c) for c in np.float32(s.color))
         m.color = ColorRGBA(r=r, g=g, b=b, a=a)
-        m.points = [Point(x=float(q[0]), y=float(q[1]), z=float(q[2])) for q in s.points]
+        m.points = [Point(x=float(q[0]), y=float(q[1]), z=float(q[2])) for q in _points(s)]
         out.markers.append(m)
     return out
 
@@ -78,12 +86,12 @@ def marker_array_cdr(shapes: list[MarkerShape], stamp_ns: int, frame: str) -> by
         w.raw(_F32x4.pack(*s.color))
         w.time(0)                                 # lifetime: forever
         w.raw(b"\x00")                            # frame_locked
-        points = np.ascontiguousarray(s.points, dtype="<f8").reshape(-1, 3)
+        points = _points(s)
         w.u32(len(points))
         if len(points):
             w.align(8)
             w.raw(points.tobytes())
-        w.u32(_NO_COLORS)
+        w.u32(0)                                  # colors
         w.string("")                              # texture_resource
         w.time(0)                                 # texture: header, format, data
         w.string("")
