@@ -38,7 +38,7 @@ class _FailingAtTick3(jitter_floor.PeriodicLoop):
 
     def __init__(self, period_s, callback, name):
         def failing(now):
-            if len(self.ticks) == 3:
+            if self.stats.ticks == 3:
                 raise OSError("tick 3 failed")
             return callback(now)
         super().__init__(period_s, failing, name)

@@ -38,7 +38,7 @@ def test_ticks_stay_on_the_absolute_grid_after_an_overrun():
     assert all(g > 0.5 * period for g in gaps[4:])
     phases = [((t - t0) / period) % 1.0 for t in seen[5:]]
     assert all(min(p, 1 - p) < 0.4 for p in phases), phases
-    assert loop.ticks == seen and not loop.running
+    assert loop.stats.ticks == len(seen) and loop.stats.last == seen[-1] and not loop.running
 
 
 def test_a_failing_callback_stops_the_loop_and_is_kept():

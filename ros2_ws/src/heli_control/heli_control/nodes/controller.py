@@ -23,7 +23,7 @@ from heli_control.nodes.common import declare_run_parameters
 from heli_control.nodes.stamp_join import StampJoin
 from heli_control.sim.config import RunConfig
 from heli_msgs_py.runtime.health import ERROR, OK, WARN, NodeHealth, StampGuard
-from heli_msgs_py.runtime.jitter import period_stats
+from heli_msgs_py.runtime.jitter import PeriodStats
 from heli_msgs_py.runtime.node_runtime import run_node, wall_timer
 from heli_msgs_py.wire import codecs, topics
 from heli_sim.physics.safety import all_finite
@@ -82,7 +82,8 @@ class ControllerNode(Node):
         self._odom_guard = StampGuard()
         self.rejoin: Rejoin | None = None
         self._first_sample = True
-        self.ticks: list[float] = []
+        # when each command was computed: the control loop's period statistics
+        self.ticks = PeriodStats(self.period_ns * 1e-9)
         if self.lockstep:
             wall_timer(self, 0.5, self._check_inputs)
         else:
@@ -185,7 +186,7 @@ class ControllerNode(Node):
         if self.rejoin is not None:
             sample = self.rejoin(sample)
         u = self.controller.compute(x, sample, d_hat)
-        self.ticks.append(time.monotonic())
+        self.ticks.add(time.monotonic())
         if not all_finite(u):
             # Never send a NaN to the plant: say so and stay silent (the plant holds, then trims).
             self.get_logger().error(f"t={stamp * 1e-9:.3f} s: the control law gave a non-finite "
@@ -198,8 +199,7 @@ class ControllerNode(Node):
 
     def _publish_status(self) -> None:
         if rclpy.ok():
-            stats = period_stats(self.ticks[-20000:], self.period_ns * 1e-9)
-            status = {"node": "controller", "loop": stats,
+            status = {"node": "controller", "loop": self.ticks.summary(),
                       "rejected": self.health.total_rejected, "observer_silent": self.degraded}
             self.pub_status.publish(String(data=json.dumps(status)))
 

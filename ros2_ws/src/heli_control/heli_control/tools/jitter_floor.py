@@ -5,7 +5,7 @@ The realtime plant's clock is a :class:`heli_msgs_py.runtime.periodic_loop.Perio
 deadlines, 1 µs timer slack, a short GIL switch interval); the controller computes on each
 odometry the plant publishes from it. This runs the same loop with nothing to do (no ROS, no
 callback work) for ``--duration`` seconds and prints its period statistics
-(:func:`heli_msgs_py.runtime.jitter.period_stats`) as one JSON line: what this machine's
+(:class:`heli_msgs_py.runtime.jitter.PeriodStats`) as one JSON line: what this machine's
 scheduler and timers give a loop before the stack adds anything. The bench starts it with the
 scheduling the launcher gives the plant (SCHED_FIFO where permitted), in the same run as the
 realtime graph, and reports each loop's p99 period error as a ratio to it.
@@ -19,7 +19,6 @@ import sys
 import threading
 import time
 
-from heli_msgs_py.runtime.jitter import period_stats
 from heli_msgs_py.runtime.periodic_loop import PeriodicLoop
 
 
@@ -31,7 +30,7 @@ def measure(rate_hz: float, duration_s: float) -> dict:
     loop: PeriodicLoop
 
     def tick(_now: float) -> bool:
-        if len(loop.ticks) >= n_ticks:
+        if loop.stats.ticks >= n_ticks:
             done.set()
             return False
         return True
@@ -49,9 +48,9 @@ def measure(rate_hz: float, duration_s: float) -> dict:
             break
         loop.stop()
         why = f" ({loop.error!r})" if loop.error is not None else f" in {limit_s:g} s"
-        raise RuntimeError(f"the loop made {len(loop.ticks)} of {n_ticks} ticks{why}")
+        raise RuntimeError(f"the loop made {loop.stats.ticks} of {n_ticks} ticks{why}")
     loop.stop()
-    return period_stats(loop.ticks, period_s)
+    return loop.stats.summary()
 
 
 def main(argv: list[str] | None = None) -> int:

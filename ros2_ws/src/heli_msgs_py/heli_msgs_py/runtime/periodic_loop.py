@@ -29,6 +29,8 @@ import threading
 import time
 from typing import Callable
 
+from heli_msgs_py.runtime.jitter import PeriodStats
+
 _PR_SET_TIMERSLACK = 29
 #: GIL switch interval for a process that runs a periodic loop (s); Python's default is 5 ms.
 SWITCH_INTERVAL_S = 5e-5
@@ -60,18 +62,17 @@ def set_timer_slack(ns: int) -> bool:
 class PeriodicLoop:
     """Calls ``callback(now_monotonic_s)`` every ``period_s`` on absolute deadlines until stopped.
 
-    ``ticks`` holds the wake-up times (monotonic s) for the jitter statistics.
-    ``callback`` returning False stops the loop.
+    ``stats`` counts the wake-up times (monotonic s) into the jitter statistics, in fixed
+    memory however long the loop runs. ``callback`` returning False stops the loop.
     """
 
     def __init__(self, period_s: float, callback: Callable[[float], bool | None],
-                 name: str = "periodic-loop", max_ticks_kept: int = 1_000_000) -> None:
+                 name: str = "periodic-loop") -> None:
         if not period_s > 0.0:
             raise ValueError(f"period must be positive, got {period_s!r}")
         self.period_s = float(period_s)
         self.callback = callback
-        self.ticks: list[float] = []
-        self._max = max_ticks_kept
+        self.stats = PeriodStats(self.period_s)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self.error: BaseException | None = None
@@ -117,8 +118,7 @@ class PeriodicLoop:
                 now = time.monotonic()
                 if self._stop.is_set():
                     break
-                if len(self.ticks) < self._max:
-                    self.ticks.append(now)
+                self.stats.add(now)
                 if self.callback(now) is False:
                     break
         except BaseException as exc:  # reported by the owner (a node logs it and ends the run)

@@ -18,6 +18,7 @@ import time
 import numpy as np
 
 from heli_msgs_py.runtime.health import OK, WARN, StampGuard
+from heli_msgs_py.runtime.jitter import LatencyStats
 from heli_msgs_py.runtime.node_runtime import wall_timer
 from heli_msgs_py.runtime.periodic_loop import PeriodicLoop
 from heli_msgs_py.runtime.taking import take_waiting
@@ -49,13 +50,12 @@ class RealtimeStepper:
         self.u_last_wall: float | None = None
         self.command_state = "none"
         self.tick = 0
-        self.latencies: list[float] = []
+        self.latencies = LatencyStats()
         self.stale_count = 0   # ticks flown without a fresh command (held or trim)
         self._command_guard = StampGuard(max_ahead_ns=0)
         # The integration clock: a thread on absolute deadlines, not an rclpy timer sharing the
         # executor with the node's other callbacks.
         self.loop = PeriodicLoop(self.sub_dt, self._tick, "plant-loop")
-        self.tick_wall = self.loop.ticks   # its wake-up times, for the jitter statistics
         self.t0_wall: float | None = None
         #: Odometry stamp -> when it was published, on the system clock (s): the clock of the
         #: reception times rmw gives the commands.
@@ -102,7 +102,7 @@ class RealtimeStepper:
         u = node.commands.actuate(stamp_ns * 1e-9, u)
         sent = self.sent_wall.pop(stamp_ns, None)
         if sent is not None:
-            self.latencies.append(received - sent)
+            self.latencies.add(received - sent)
         self.u = u
         self.u_last_wall = now
         if self.command_state != "fresh":
@@ -153,9 +153,8 @@ class RealtimeStepper:
         return not node.finished
 
     def _timing_stats(self) -> dict:
-        from heli_msgs_py.runtime.jitter import latency_stats, period_stats
-        return {"plant_loop": period_stats(self.tick_wall, self.sub_dt),
-                "odometry_to_command_latency_s": latency_stats(self.latencies),
+        return {"plant_loop": self.loop.stats.summary(),
+                "odometry_to_command_latency_s": self.latencies.summary(),
                 "stale_ticks": self.stale_count, "command_state": self.command_state}
 
     def _status(self) -> None:
