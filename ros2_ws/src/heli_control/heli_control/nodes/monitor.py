@@ -8,7 +8,6 @@ import time
 
 from geometry_msgs.msg import AccelStamped
 from nav_msgs.msg import Odometry
-import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.node import Node
@@ -18,9 +17,33 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from heli_control.nodes.common import declare_run_parameters
 from heli_control.recording.run_record import NoCompleteSample, rebuild_run
+from heli_control.recording.sample_spool import SampleSpool
 from heli_control.sim.run_files import write_outputs
 from heli_msgs_py.runtime.node_runtime import run_node, wall_timer
 from heli_msgs_py.wire import codecs, topics
+
+#: Unmatched odometry stamps or commands kept before the run counts as incomplete (10 s at 1 kHz).
+UNMATCHED_KEPT = 10_000
+
+
+class _Series:
+    """One per-step topic: its decoder, the decoded samples spooled, what did not decode."""
+
+    def __init__(self, decode, width: int) -> None:
+        self.decode = decode
+        self.spool = SampleSpool(width)
+        self.rejected = 0
+        self.reason = ""
+
+    def keep(self, msg) -> int:
+        """Decode and spool ``msg``; its stamp (MessageError, counted, if it does not decode)."""
+        try:
+            stamp, values = self.decode(msg)
+        except codecs.MessageError as exc:
+            self.rejected, self.reason = self.rejected + 1, str(exc)
+            raise
+        self.spool.append(stamp, values)
+        return stamp
 
 
 class MonitorNode(Node):
@@ -29,9 +52,10 @@ class MonitorNode(Node):
     publishes monitor/status ("ready" once all its subscriptions are matched, "done" once the
     files are written) and run/progress every 10 commands (the lockstep plant's flow control).
 
-    It is the run supervisor of ``scripts/run_sil.sh``: it keeps the per-step topics by stamp,
-    and when the plant reports the end writes ``output_dir``/metrics.json and timeseries.npz with
-    the same keys and the same end conditions as the offline simulator.
+    It is the run supervisor of ``scripts/run_sil.sh``: it keeps the per-step topics by stamp
+    (decoded on arrival, spooled to disk) and when the plant reports the end writes
+    ``output_dir``/metrics.json and timeseries.npz with the same keys and the same end conditions
+    as the offline simulator.
     """
 
     def __init__(self):
@@ -46,10 +70,20 @@ class MonitorNode(Node):
             raise ParameterError("parameter 'output_dir': required (where metrics.json goes)")
         self.out = Path(out)
         qos = topics.data_qos(self.timing.mode)
-        self.x: dict[int, np.ndarray] = {}
-        self.u: dict[int, np.ndarray] = {}
-        self.d_hat: dict[int, np.ndarray] = {}
-        self.d_true: dict[int, np.ndarray] = {}
+        # The per-step series, decoded on arrival and spooled to disk in blocks: an hour-long
+        # run costs the monitor no more memory than a short one.
+        self.series = {
+            "odometry": _Series(codecs.decode_odometry_any, 12),
+            "command": _Series(codecs.decode_command, 4),
+            "true disturbance": _Series(codecs.decode_disturbance, 6),
+            "disturbance estimate": _Series(codecs.decode_disturbance, 6),
+        }
+        # Odometry stamps still waiting for their command and commands still waiting for their
+        # odometry: the end waits for them. Past UNMATCHED_KEPT of either, some will never come
+        # (a silent controller, dropped commands): the run is incomplete, and stays so.
+        self._uncommanded: set[int] = set()
+        self._commanded: set[int] = set()
+        self._incomplete = False
         self.first_wall = None
         self.last_wall = None
         self.plant_final: dict | None = None
@@ -86,51 +120,56 @@ class MonitorNode(Node):
         self.get_logger().info(f"monitor up: mode {self.timing.mode}; metrics to {self.out}")
 
     # -- recording ---------------------------------------------------------
-    # The per-step topics are kept as received (raw bytes by stamp) and decoded once, at the end:
-    # the monitor reads nothing of them during the run but their stamps, and decoding four
-    # messages per lockstep step would be most of its CPU time.
-    def _keep(self, into: dict, msg, what: str):
-        """Store ``msg`` by its header stamp; the stamp, or None (said) if it has none."""
+    def _keep(self, what: str, msg):
+        """Decode ``msg`` into its series; its stamp, or None (said) if it does not decode."""
+        series = self.series[what]
         try:
-            s = codecs.header_stamp(msg, what)
+            return series.keep(msg)
         except codecs.MessageError as exc:
             self.get_logger().warn(f"{what} not recorded: {exc}", throttle_duration_sec=1.0)
             return None
-        into[s] = msg
-        return s
 
     def _on_odom(self, msg):
         now = time.monotonic()
         self.first_wall = self.first_wall or now
         self.last_wall = now
-        self._keep(self.x, msg, "odometry")
+        s = self._keep("odometry", msg)
+        if s is not None:
+            self._match(s, self._commanded, self._uncommanded)
 
     def _on_command(self, msg):
-        s = self._keep(self.u, msg, "command")
+        s = self._keep("command", msg)
+        if s is None:
+            return
+        self._match(s, self._uncommanded, self._commanded)
         # Lockstep flow control: tell the plant how far we have received (every 10 steps).
-        if s is not None and s >= self._acked + 10 * self.cfg.control_period_ns and rclpy.ok():
+        if s >= self._acked + 10 * self.cfg.control_period_ns and rclpy.ok():
             self._acked = s
             self.pub_progress.publish(String(data=json.dumps({"node": "monitor", "stamp_ns": s})))
 
+    def _match(self, stamp: int, waiting: set, unmatched: set) -> None:
+        """Pair ``stamp`` with its counterpart in ``waiting``, or leave it in ``unmatched``."""
+        if stamp in waiting:
+            waiting.discard(stamp)
+            return
+        unmatched.add(stamp)
+        if len(unmatched) > UNMATCHED_KEPT:
+            unmatched.clear()
+            self._incomplete = True
+
     def _on_dhat(self, msg):
-        self._keep(self.d_hat, msg, "disturbance estimate")
+        self._keep("disturbance estimate", msg)
 
     def _on_dtrue(self, msg):
-        self._keep(self.d_true, msg, "true disturbance")
+        self._keep("true disturbance", msg)
 
-    def _decoded(self, raw: dict, decode, what: str) -> dict:
-        """{stamp: value} of the messages kept raw; the undecodable ones are left out (said)."""
-        out, bad, reason = {}, 0, ""
-        for s, msg in raw.items():
-            try:
-                stamp, v = decode(msg)
-            except codecs.MessageError as exc:
-                bad, reason = bad + 1, str(exc)
-                continue
-            out[stamp] = v
-        if bad:
-            self.get_logger().warn(f"{bad} {what} message(s) not used: {reason}")
-        return out
+    def _decoded(self, what: str) -> dict:
+        """{stamp: values} of one series; how many of its messages did not decode, said."""
+        series = self.series[what]
+        if series.rejected:
+            self.get_logger().warn(f"{series.rejected} {what} message(s) not used: "
+                                   f"{series.reason}")
+        return series.spool.by_stamp()
 
     def _on_plant_status(self, msg):
         info = json.loads(msg.data)
@@ -151,7 +190,7 @@ class MonitorNode(Node):
         if self._end_seen_at is None:
             self._end_seen_at = time.monotonic()
         # Give in-flight messages a moment: every odometry should have its command.
-        complete = all(s in self.u for s in self.x)
+        complete = not self._incomplete and not self._uncommanded
         if complete or time.monotonic() - self._end_seen_at > 2.0:
             self._write()
 
@@ -160,10 +199,7 @@ class MonitorNode(Node):
         try:
             result, extra = rebuild_run(
                 self.cfg, self.timing.mode,
-                self._decoded(self.x, codecs.decode_odometry_any, "odometry"),
-                self._decoded(self.u, codecs.decode_command, "command"),
-                self._decoded(self.d_true, codecs.decode_disturbance, "true disturbance"),
-                self._decoded(self.d_hat, codecs.decode_disturbance, "disturbance estimate"),
+                *(self._decoded(what) for what in self.series),
                 self.plant_final, self.controller_status, wall)
         except NoCompleteSample as exc:
             self.get_logger().error(f"{exc}: nothing to write")
