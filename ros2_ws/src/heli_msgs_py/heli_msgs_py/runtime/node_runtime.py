@@ -11,6 +11,7 @@ stop.
 
 from __future__ import annotations
 
+import gc
 import signal
 import sys
 from typing import Any, Callable
@@ -170,6 +171,9 @@ def run_node(factory: Callable[[], Any], args=None) -> int:
             return 2
         executor = make_executor()
         executor.add_node(node)
+        # What exists once the node is up (modules, parameters, the model) lives to the end: out
+        # of the collector's full passes, which otherwise walk it again and again in a long run.
+        gc.freeze()
         done = getattr(node, "ready_to_exit", None) or (lambda: getattr(node, "finished", False))
         profile = _profiler(node)
         try:
