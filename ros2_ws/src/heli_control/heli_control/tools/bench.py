@@ -512,6 +512,11 @@ def build_parser() -> argparse.ArgumentParser:
                          "CPU at the lowest priority (SCHED_IDLE), so no CPU halts when idle: "
                          "on a virtual machine, a halted CPU's wake-up is what the idle loop's "
                          "floor is made of (burns the machine's idle time; off by default)")
+    ap.add_argument("--soak", type=float, default=0.0, metavar="SECONDS",
+                    help="instead of the figures above: fly the realtime graph (hover, "
+                         "recorded) this long and report each node's RSS slope, each loop's "
+                         "p99 in its first and last minute and whether the bag reads back "
+                         "(heli_control.tools.soak; 1800 for the documented 30-minute soak)")
     ap.add_argument("--skip-offline", action="store_true",
                     help="do not measure the offline simulator")
     ap.add_argument("--workdir", metavar="DIR",
@@ -523,7 +528,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     for name in ("duration", "campaign_duration", "lockstep_duration", "realtime_duration",
-                 "jitter_floor_duration"):
+                 "jitter_floor_duration", "soak"):
         if getattr(args, name) < 0:
             print(f"error: --{name.replace('_', '-')} must be >= 0", file=sys.stderr)
             return 2
@@ -537,7 +542,8 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="heli_bench_") as tmp:
         workdir = Path(args.workdir).resolve() if args.workdir else Path(tmp)
         workdir.mkdir(parents=True, exist_ok=True)
-        code = measure(args, workdir, figures)
+        code = (measure_soak(args.soak, workdir, figures) if args.soak > 0
+                else measure(args, workdir, figures))
     end = host_state()
     figures["machine"]["load_average_end"] = end["load_average"]
     figures["machine"]["probe_ns_per_iteration_end"] = end["probe_ns_per_iteration"]
@@ -623,6 +629,21 @@ def realtime_summary(rounds: list[dict]) -> dict:
         if name in r["jitter_floor"]:
             out["jitter_floor"][name] = r["jitter_floor"][name]
     return out
+
+
+def measure_soak(duration_s: float, workdir: Path, figures: dict) -> int:
+    """The soak, into ``figures["soak"]``; 1 if the run failed."""
+    from heli_control.tools import soak
+    print(f"soak: the realtime graph for {duration_s:g} s (hover, recorded), RSS every "
+          f"{soak.RSS_PERIOD_S:g} s:", flush=True)
+    try:
+        figures["soak"] = soak.soak_figures(duration_s, workdir, ros_env(87))
+    except RuntimeError as exc:
+        print(f"soak: {exc}", file=sys.stderr)
+        return 1
+    figures["soak_targets_met"] = soak.targets_met(figures["soak"])
+    soak.print_soak(figures["soak"])
+    return 0
 
 
 def measure(args, workdir: Path, figures: dict) -> int:
