@@ -28,13 +28,15 @@ import numpy as np
 import pytest
 from ros_env import isolated_env
 
-from heli_msgs_py.wire import codecs
+from heli_msgs_py.wire import codecs, topics
 
 pytestmark = pytest.mark.ros  # node processes over DDS
 
 DURATION_S = 6.0
 RATE_HZ = 200.0
 N_SAMPLES = int(DURATION_S * RATE_HZ) + 1
+#: The player's default --pace-window: odometry messages it may have unanswered.
+PACE_WINDOW = topics.LOCKSTEP_WINDOW
 
 
 def _exe(pkg: str, name: str) -> list[str]:
@@ -254,11 +256,10 @@ def test_replay_into_a_fresh_observer_reproduces_the_estimates(run):
     estimates (0.5 s at rate 1) for it.
     """
     from geometry_msgs.msg import AccelStamped
+    from nav_msgs.msg import Odometry
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import HistoryPolicy, QoSProfile
-
-    from heli_msgs_py.wire import topics
 
     recorded = {s: d for s, d in zip(*_recorded_estimates(run["bag"]))}
     offset = 62
@@ -272,15 +273,21 @@ def test_replay_into_a_fresh_observer_reproduces_the_estimates(run):
     try:
         node = rclpy.create_node("replay_check", context=ctx)
         got: dict[int, np.ndarray] = {}
+        seen = {"odometry": 0, "estimates": 0}
 
         def on_est(msg):
             s, d = codecs.decode_disturbance(msg)
             got[s] = d
+            seen["estimates"] += 1
+
+        def on_odom(_msg):
+            seen["odometry"] += 1
         keep_all = QoSProfile(history=HistoryPolicy.KEEP_ALL,
                               reliability=topics.LOCKSTEP_QOS.reliability,
                               durability=topics.LOCKSTEP_QOS.durability)
         sub = node.create_subscription(AccelStamped, topics.DISTURBANCE_ESTIMATE, on_est,
                                        keep_all)
+        node.create_subscription(Odometry, topics.ODOMETRY, on_odom, keep_all, raw=True)
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
         deadline = time.monotonic() + 30
@@ -299,10 +306,16 @@ def test_replay_into_a_fresh_observer_reproduces_the_estimates(run):
         while len(got) < N_SAMPLES and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)
             if not stalled and len(got) >= N_SAMPLES // 3:
-                # The observer stalls for 1 s (four times its keep-last depth at 200 Hz): the
-                # paced player waits for it, nothing is lost.
+                # The observer stalls: the paced player goes on until the pace window's odometry
+                # messages are unanswered, then holds; it still holds 1 s later (four times
+                # the observer's keep-last depth at 200 Hz), and nothing is lost.
                 os.kill(obs.pid, signal.SIGSTOP)
-                time.sleep(1.0)
+                _spin_until(ex, lambda: seen["odometry"] - seen["estimates"] >= PACE_WINDOW,
+                            30.0, "the paced player reached its window")
+                held_until = time.monotonic() + 1.0
+                while time.monotonic() < held_until:
+                    ex.spin_once(timeout_sec=0.05)
+                    assert seen["odometry"] - seen["estimates"] <= PACE_WINDOW, seen
                 os.kill(obs.pid, signal.SIGCONT)
                 stalled = True
         out = player.communicate(timeout=30)[0]
@@ -319,6 +332,14 @@ def test_replay_into_a_fresh_observer_reproduces_the_estimates(run):
     assert sorted(got) == sorted(recorded)
     for s, d in recorded.items():
         assert np.array_equal(got[s], d), s
+
+
+def _spin_until(executor, condition, timeout_s: float, what: str) -> None:
+    """Spin ``executor`` until ``condition()`` holds; fail the test after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, f"not within {timeout_s:g} s: {what}"
+        executor.spin_once(timeout_sec=0.05)
 
 
 def _recorded_estimates(bag: Path):

@@ -181,18 +181,35 @@ def _node_sockets(procs: list[subprocess.Popen]) -> dict[int, list]:
     return {pid: bound_sockets(pid) for p in procs for pid in _group_pids(p.pid)}
 
 
-def _run_nodes(tmp_path: Path, env: dict, nodes) -> dict[int, list]:
-    """Start the nodes, let them discover each other, return the sockets of all their processes."""
+def _run_nodes(tmp_path: Path, env: dict, nodes, ready: tuple[str, str] | None = None,
+               timeout: float = 60.0) -> dict[int, list]:
+    """Start the nodes (``(package, executable, extra arguments)``), wait until each is up and,
+    with ``ready = (executable, text)``, until that node's log says ``text``; return every socket
+    each of their processes had bound, sampled every 0.1 s until then."""
     procs = []
+    seen: dict[int, set] = {}
+
+    def sample():
+        for pid, socks in _node_sockets(procs).items():
+            seen.setdefault(pid, set()).update(socks)
     try:
-        for pkg, name in nodes:
-            log = tmp_path / f"{name}.log"
-            procs.append(_start(_exe(pkg, name), env, log))
-        for p, (_, name) in zip(procs, nodes):
+        for pkg, name, extra in nodes:
+            procs.append(_start([*_exe(pkg, name), *extra], env, tmp_path / f"{name}.log"))
+        for p, (_, name, _) in zip(procs, nodes):
             _wait_up(p, tmp_path / f"{name}.log")
-        # discovery on loopback takes milliseconds; sockets for peers' locators exist by now
-        time.sleep(2.0)
-        return _node_sockets(procs)
+        sample()
+        if ready is not None:
+            log = tmp_path / f"{ready[0]}.log"
+            deadline = time.monotonic() + timeout
+            while ready[1] not in log.read_text(errors="replace"):
+                assert all(p.poll() is None for p in procs), "a node exited"
+                assert time.monotonic() < deadline, (
+                    f"{ready[0]} did not say {ready[1]!r} in {timeout:g} s:\n"
+                    f"{log.read_text(errors='replace')}")
+                sample()
+                time.sleep(0.1)
+            sample()
+        return {pid: sorted(socks, key=str) for pid, socks in seen.items()}
     finally:
         _stop(procs)
 
@@ -202,7 +219,14 @@ def test_default_environment_binds_loopback_only(tmp_path):
     env = _script_env(71)
     assert Path(env[PROFILE_VAR]) == PROFILE and PROFILE.is_file()
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
-    socks = _run_nodes(tmp_path, env, [("heli_control", "controller"), ("heli_sim", "plant")])
+    # The plant starts on the controller's subscription alone; the controller, once it has the
+    # plant's first odometry, names the reference it waits for: both have discovered each other
+    # and exchanged data, so every socket discovery and traffic open exists.
+    plant_alone = ["--ros-args", "-p", "timing.expected_subscribers:=1",
+                   "-p", "timing.wait_for_monitor:=false"]
+    socks = _run_nodes(tmp_path, env, [("heli_control", "controller", []),
+                                       ("heli_sim", "plant", plant_alone)],
+                       ready=("controller", "waiting for reference"))
     assert len(socks) >= 2
     for pid, s in socks.items():
         assert any(t.startswith("udp") for t, _, _ in s), (
@@ -215,7 +239,8 @@ def test_negative_control_without_profile_binds_every_interface(tmp_path):
     """Without the profile (LOCALHOST range, no profile): rmw_fastrtps' own UDPv4 transport binds
     0.0.0.0."""
     env = _script_env(72, **{PROFILE_VAR: None, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
-    socks = _run_nodes(tmp_path, env, [("heli_control", "controller")])
+    # a participant binds its sockets when it is created: up is the state to inspect
+    socks = _run_nodes(tmp_path, env, [("heli_control", "controller", [])])
     every = [s for v in socks.values() for s in v]
     assert any(addr == ipaddress.ip_address("0.0.0.0") for _, addr, _ in every), every
     assert exposed(every)
@@ -248,7 +273,11 @@ def test_launcher_children_bind_loopback_only(tmp_path):
                       for f in logs):
             assert time.monotonic() < deadline and p.poll() is None, "nodes not up"
             time.sleep(0.1)
-        time.sleep(1.0)  # the 2 s lockstep run takes several seconds of wall time: still running
+        # flying: every node has discovered its peers and data flows (the plant's log)
+        plant_log = out / "logs" / "plant.log"
+        while "commands arriving" not in plant_log.read_text(errors="replace"):
+            assert time.monotonic() < deadline and p.poll() is None, "the graph did not fly"
+            time.sleep(0.05)
         socks = {name: [s for pid in _group_pids(pgid) for s in bound_sockets(pid)]
                  for name, pgid in pids.items()}
         text, _ = p.communicate(timeout=180)
@@ -259,8 +288,9 @@ def test_launcher_children_bind_loopback_only(tmp_path):
     text = text.decode(errors="replace")
     assert p.returncode == 0, text
     assert json.loads((out / "metrics.json").read_text())["end_reason"] == "completed", text
-    assert any(socks.values()), f"no node sockets seen (run over before inspection?): {text}"
     for name, s in socks.items():
+        assert any(t.startswith("udp") for t, _, _ in s), (
+            f"{name}: no DDS socket seen (exited before inspection?): {s}\n{text}")
         assert not exposed(s), f"{name}: sockets off loopback: {exposed(s)} (all: {s})"
     for name, pgid in pids.items():
         assert not _group_pids(pgid), f"{name} left running"

@@ -13,9 +13,15 @@ import re
 import signal
 import subprocess
 import sys
-import time
 
-from graph_run import assert_no_orphans, finish, rosbags_messages, wait_until_flying
+from graph_run import (
+    assert_no_orphans,
+    finish,
+    realtime_plant_time_s,
+    rosbags_messages,
+    wait_for_realtime_plant_time,
+    wait_until_flying,
+)
 import numpy as np
 import pytest
 from ros_env import isolated_env
@@ -228,13 +234,6 @@ n.destroy_node(); rclpy.shutdown()
 """
 
 
-def _plant_time_s(out: Path) -> float:
-    """The plant's simulated time now, from its log: wall time since it started flying."""
-    log = (out / "logs" / "plant.log").read_text()
-    line = next(ln for ln in log.splitlines() if "commands arriving" in ln)
-    return time.time() - float(re.search(r"\[(\d+\.\d+)\]", line).group(1))
-
-
 def test_malformed_messages_rejected_counted_and_the_run_goes_on(tmp_path):
     """A rogue node publishes NaN odometry, odometry stamped in the past, NaN and out-of-range
     commands, commands with the wrong joint names and commands stamped in the future into a
@@ -249,7 +248,7 @@ def test_malformed_messages_rejected_counted_and_the_run_goes_on(tmp_path):
     rogue = subprocess.run([sys.executable, "-c", ROGUE, "5"], env=isolated_env(61),
                            capture_output=True, text=True, timeout=120)
     assert rogue.returncode == 0, rogue.stderr
-    rogue_done_s = _plant_time_s(out)
+    rogue_done_s = realtime_plant_time_s(out)
     finish(p, 180)
     m = json.loads((out / "metrics.json").read_text())
     assert rogue_done_s < m["t_end_s"], ("the rogue outlived the run", rogue_done_s)
@@ -285,9 +284,8 @@ def _kill_and_restart(launcher, out: Path, node: str, offset: int) -> float:
         realtime_priority_allowed,
         scheduling,
     )
-    pids = wait_until_flying(out)
-    time.sleep(max(0.0, SETTLED_S - _plant_time_s(out)))
-    killed_at = _plant_time_s(out)
+    pids = wait_until_flying(out, proc=launcher)
+    killed_at = wait_for_realtime_plant_time(out, SETTLED_S, proc=launcher)
     os.killpg(pids[node], signal.SIGKILL)
     cmd = json.loads((out / "commands.json").read_text())[node]
     with open(out / "logs" / f"{node}_restart.log", "w") as log:

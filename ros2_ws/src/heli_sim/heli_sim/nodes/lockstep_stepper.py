@@ -105,6 +105,9 @@ class LockstepStepper:
         plant = node.plant
         plant.step(node.commands.actuate(plant.t, u), self.period_ns * 1e-9)
         self.k += 1
+        if self.k == 1:
+            # as the realtime plant says it: the moment the flight starts, for whoever watches
+            node.get_logger().info("commands arriving: flying on them")
         lost = node.cfg.lost(plant.x)
         self.wait_since = time.monotonic()
         node.publish_sample(self.k * self.period_ns)
