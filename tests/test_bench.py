@@ -17,9 +17,6 @@ import pytest
 
 from heli_control.tools import bench
 
-#: The bench runs the node graph (lockstep, realtime, the bare chain) over DDS.
-pytestmark = pytest.mark.ros
-
 HEADLINE_KEYS = ("lockstep_rtf", "lockstep_step_us", "floor_step_us", "lockstep_over_floor",
                  "offline_rtf_1khz", "campaign_runs_per_s", "realtime_jitter_p99_frac", "machine")
 
@@ -88,6 +85,7 @@ def test_cpus_kept_awake_are_busy_at_the_lowest_priority_and_gone_after():
     assert all(bench.cpu_seconds(p) is None for p in pids)   # reaped: no /proc entry
 
 
+@pytest.mark.ros   # the bare rclpy chain over DDS
 def test_floor_chain_round_trips(tmp_path):
     t0 = time.perf_counter()
     f = bench.floor_figures(steps=300, warmup=50, workdir=tmp_path, timeout_s=30.0)
@@ -101,6 +99,7 @@ def test_floor_chain_round_trips(tmp_path):
     assert all(_number(v) and v > 0 for v in f["cpu_us_per_step"].values()), f
 
 
+@pytest.mark.ros   # the node graph (lockstep, realtime) and the bare chain over DDS
 def test_bench_json_has_every_headline_key(tmp_path, capsys):
     out = tmp_path / "bench.json"
     t0 = time.perf_counter()
@@ -169,3 +168,49 @@ def test_bench_json_has_every_headline_key(tmp_path, capsys):
             == rt_rounds[1]["jitter_floor"]["plant_loop"]["runs_jitter_p99_frac"][0])
     for name, frac in fig["realtime_jitter_p99_frac"].items():
         assert frac in [r["loops"][name]["jitter_p99_frac"] for r in rt_rounds], name
+
+
+def test_soak_slope_is_least_squares_after_the_settling_and_minutes_are_whole():
+    from heli_control.tools import soak
+    t0 = 1000.0
+    # 10 minutes, a sample every 2 s: 50 MB, +0.2 MB/min, and a start-up jump in the first minute
+    samples = [(t0 + t, int(50e6 + 0.2e6 * t / 60.0 + (30e6 if t < 60 else 0)))
+               for t in range(0, 600, 2)]
+    r = soak.rss_slope_mb_per_min(samples, t0, t0 + 600)
+    assert r["slope_mb_per_min"] == pytest.approx(0.2, rel=1e-6)
+    assert r["samples"] == 270 and r["rss_first_mb"] == pytest.approx(50.2, abs=1e-6)
+    windows = [{"length_s": 60.0, "jitter_p99_s": 1e-4, "jitter_p99_frac": 0.1},
+               {"length_s": 60.0, "jitter_p99_s": 1.2e-4, "jitter_p99_frac": 0.12},
+               {"length_s": 5.0, "jitter_p99_s": 9e-4, "jitter_p99_frac": 0.9}]
+    got = soak.loop_minutes({"per_minute": windows})
+    # the final, cut-short window is not "the last minute"
+    assert got["last_over_first"] == pytest.approx(1.2) and got["minutes"] == 3
+    assert soak.loop_minutes({"per_minute": windows[:1]})["last_over_first"] == 1.0
+    figures = {"rss": {"plant": r}, "loops": {"plant_loop": got}, "bag": {"readable": True}}
+    assert soak.targets_met(figures) == {"rss_slope": True, "loop_tails": True,
+                                         "bag_readable": True}
+    figures["rss"]["monitor"] = {"slope_mb_per_min": 0.6}
+    assert not soak.targets_met(figures)["rss_slope"]
+
+
+@pytest.mark.ros   # the realtime graph over DDS, recorded
+def test_soak_reports_every_node_each_loop_and_reads_the_bag(tmp_path, capsys):
+    out = tmp_path / "soak.json"
+    code = bench.main(["--soak", "12", "--json", str(out), "--workdir", str(tmp_path / "runs")])
+    printed = capsys.readouterr().out
+    assert code == 0, printed
+    fig = json.loads(out.read_text())["soak"]
+    assert fig["end_reason"] == "completed", printed
+    nodes = {"plant", "observer", "trajectory", "controller", "monitor", "recorder"}
+    assert nodes <= set(fig["rss"]), fig["rss"]
+    for name in nodes:
+        r = fig["rss"][name]
+        assert _number(r["slope_mb_per_min"]) and 20 < r["rss_last_mb"] < 1000, (name, r)
+    for name in ("plant_loop", "controller_loop"):
+        lp = fig["loops"][name]
+        assert lp["minutes"] == 1 and _number(lp["first_p99_frac"]), (name, lp)
+    bag = fig["bag"]
+    assert bag["readable"], bag
+    # 12 s of odometry at 200 Hz
+    assert 0.9 * 2400 <= bag["counts"]["/odometry"] <= 2401, bag["counts"]
+    assert "targets:" in printed

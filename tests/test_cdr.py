@@ -201,14 +201,45 @@ def test_malformed_references_give_the_same_error_from_bytes(vals, frame, n_tf):
                         lambda a, b: _same_stamped(a[0], b[0]))
 
 
-@given(st.binary(max_size=400), st.booleans(),
-       st.sampled_from([codecs.decode_command, codecs.decode_disturbance, codecs.decode_reference,
-                        codecs.decode_odometry_cdr]))
-def test_garbage_bytes_raise_message_error_only(data, with_header, decoder):
+#: Each raw decoder with an encoder of what the stack writes for it: (decode, encode(values,
+#: stamp), width of the values).
+RAW_CODECS = {
+    "command": (codecs.decode_command, codecs.encode_command_cdr, 4),
+    "disturbance": (codecs.decode_disturbance, codecs.encode_disturbance_cdr, 6),
+    "odometry": (codecs.decode_odometry_cdr, codecs.encode_odometry_cdr, 12),
+    "reference": (codecs.decode_reference,
+                  lambda v, stamp: codecs.encode_reference_cdr([(stamp, v)], stamp), 12),
+}
+
+
+def _well_formed(kind: str, got) -> bool:
+    """What a decoder may return: a stamp and finite values of its width (a reference: a list of
+    them)."""
+    samples = got if kind == "reference" else [got]
+    width = RAW_CODECS[kind][2]
+    return all(isinstance(stamp, int) and np.asarray(v).shape == (width,)
+               and np.all(np.isfinite(v)) for stamp, v in samples)
+
+
+@given(data=st.binary(max_size=400), with_header=st.booleans(),
+       kind=st.sampled_from(sorted(RAW_CODECS)),
+       values=st.lists(st.floats(-1.5, 1.5), min_size=12, max_size=12), stamp=stamps)
+def test_garbage_is_refused_with_message_error_and_what_the_stack_writes_decodes(
+        data, with_header, kind, values, stamp):
+    decode, encode, width = RAW_CODECS[kind]
+    # What the stack writes decodes (a decoder refusing everything fails here) ...
+    good = np.array(values[:width])
+    got = decode(encode(good, stamp))
+    assert _well_formed(kind, got)
+    first = got[0] if kind == "reference" else got
+    assert first[0] == stamp
+    # ... and bytes that are not a message raise MessageError and nothing else, or decode to
+    # a well-formed sample (never a NaN, never another exception).
     try:
-        decoder(b"\x00\x01\x00\x00" + data if with_header else data)
+        out = decode(b"\x00\x01\x00\x00" + data if with_header else data)
     except codecs.MessageError:
-        pass
+        return
+    assert _well_formed(kind, out), out
 
 
 def test_truncated_messages_are_refused_at_every_length():

@@ -176,26 +176,39 @@ def test_disturbance_codec():
 @settings(max_examples=200, deadline=None)
 @given(st.lists(st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-1e3, 1e3)),
                 min_size=0, max_size=8),
-       st.lists(st.text(max_size=10), min_size=0, max_size=6))
-def test_malformed_commands_raise_message_error_only(values, names):
+       st.one_of(st.just(list(codecs.INPUT_NAMES)),
+                 st.lists(st.text(max_size=10), min_size=0, max_size=6)))
+def test_the_command_decoder_accepts_exactly_the_well_formed(values, names):
+    """Four finite positions under the four input names decode to themselves; anything else
+    raises MessageError (and nothing else)."""
     from sensor_msgs.msg import JointState
     msg = JointState()
     msg.name = names
     msg.position = values
+    well_formed = (tuple(names) == codecs.INPUT_NAMES and len(values) == 4
+                   and all(math.isfinite(v) for v in values))
     try:
-        stamp, u = codecs.decode_command(msg)
+        _, u = codecs.decode_command(msg)
     except codecs.MessageError:
+        assert not well_formed, (names, values)
         return
-    assert u.shape == (4,) and np.all(np.isfinite(u))
+    assert well_formed and np.array_equal(u, values), (names, values)
 
 
 # --- the raw (CDR) odometry decoder rejects garbage ---------------------------------------
 # (the CDR odometry decoder against the message decoder: tests/test_cdr.py)
 
 
-@given(st.binary(max_size=600), st.booleans())
-def test_cdr_odometry_decoder_rejects_garbage_with_message_error(data, with_header):
+@given(st.binary(max_size=600), st.booleans(), st.integers(0, 2 ** 40))
+def test_cdr_odometry_decoder_rejects_garbage_with_message_error(data, with_header, stamp):
+    # what the plant writes decodes to its stamp and state (a decoder refusing all fails) ...
+    x = np.linspace(-1.0, 1.0, 12)
+    got_stamp, got = codecs.decode_odometry_cdr(codecs.encode_odometry_cdr(x, stamp))
+    assert got_stamp == stamp and np.allclose(got, x, atol=1e-12)
+    # ... and garbage raises MessageError only, or decodes to a finite state
     try:
-        codecs.decode_odometry_cdr(b"\x00\x01\x00\x00" + data if with_header else data)
+        _, state = codecs.decode_odometry_cdr(b"\x00\x01\x00\x00" + data if with_header
+                                              else data)
     except codecs.MessageError:
-        pass
+        return
+    assert state.shape == (12,) and np.all(np.isfinite(state))

@@ -75,8 +75,10 @@ def test_the_loop_thread_runs_one_level_above_its_process(fifo):
     import json
     import subprocess
     import sys
-    if fifo and not processes.realtime_priority_allowed(20):
-        pytest.skip("SCHED_FIFO not permitted here")
+    # CI runs as root; elsewhere the suite needs SCHED_FIFO permitted (root, CAP_SYS_NICE or an
+    # rtprio limit), as the realtime graph does to be judged
+    assert not fifo or processes.realtime_priority_allowed(20), (
+        "SCHED_FIFO is not permitted here: run as root, with CAP_SYS_NICE or an rtprio limit")
     out = subprocess.run([sys.executable, "-c", _LOOP_PRIORITY_PROBE.format(fifo=fifo)],
                          capture_output=True, text=True, timeout=30, check=True).stdout
     got = json.loads(out)
