@@ -14,7 +14,12 @@ import subprocess
 import sys
 import time
 
-from graph_run import assert_no_orphans, finish, wait_for_pids
+from graph_run import (
+    assert_no_orphans,
+    finish,
+    wait_for_realtime_plant_time,
+    wait_until_flying,
+)
 import numpy as np
 import pytest
 from ros_env import isolated_env
@@ -60,18 +65,12 @@ REALTIME_HOVER = ("--mode", "realtime", "--scenario", "hover", "--control-rate-h
 SETTLED_S = 6.0
 
 
-def _kill_once_flying(out: Path, node: str, after_s: float) -> None:
+def _kill_once_flying(p: subprocess.Popen, out: Path, node: str, after_s: float) -> None:
     """SIGKILL ``node``'s process group once the plant has flown ``after_s`` on commands (it
     first waits for discovery)."""
-    pids = wait_for_pids(out)
-    plant_log = out / "logs" / "plant.log"
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and "commands arriving" not in plant_log.read_text():
-        time.sleep(0.1)
-    line = next(ln for ln in plant_log.read_text().splitlines() if "commands arriving" in ln)
-    flying_since = float(line.split("[")[2].split("]")[0])
-    time.sleep(max(0.0, flying_since + after_s - time.time()))
-    os.killpg(json.loads(pids.read_text())[node], signal.SIGKILL)
+    pids = wait_until_flying(out, proc=p)
+    wait_for_realtime_plant_time(out, after_s, proc=p)
+    os.killpg(pids[node], signal.SIGKILL)
 
 
 def _offline(seed: int, duration: float) -> tuple[dict, np.ndarray]:
@@ -137,7 +136,7 @@ def test_two_namespaced_vehicles_do_not_cross_talk(tmp_path):
 def test_realtime_killed_controller_leaves_plant_flying_on_stale_command(tmp_path):
     out = tmp_path / "rt"
     p = _launch(out, *REALTIME_HOVER, "--no-disturbance", "--duration", "12", offset=14)
-    _kill_once_flying(out, "controller", SETTLED_S)
+    _kill_once_flying(p, out, "controller", SETTLED_S)
     text = finish(p, 120)
     m = json.loads((out / "metrics.json").read_text())
     # On trim in a settled hover the vehicle stays (offline: 1.5 m in 20 s): the run completes.
@@ -206,22 +205,33 @@ n.destroy_node(); rclpy.shutdown()
 def test_ctrl_c_stops_every_process(tmp_path):
     out = tmp_path / "int"
     p = _launch(out, "--mode", "lockstep", "--seed", "0", "--duration", "25", offset=16)
-    assert wait_for_pids(out).exists()
-    time.sleep(3.0)
+    wait_until_flying(out, proc=p)
     os.killpg(p.pid, signal.SIGINT)  # what Ctrl-C in a terminal sends to the foreground group
     try:
         text, _ = p.communicate(timeout=60)
     except subprocess.TimeoutExpired:
         os.killpg(p.pid, signal.SIGKILL)
         pytest.fail("launcher did not stop on SIGINT")
-    assert p.returncode in (0, 130), text
+    # the launcher's documented status for an interrupted run; every node stopped cleanly
+    assert p.returncode == 130, text
+    exits = json.loads((out / "exit_codes.json").read_text())
+    assert set(exits.values()) == {0}, exits
+    # The monitor kept what was flown: the series up to its last complete sample, the same as
+    # the offline loop's first samples (up to the wire's round-off), and where it stopped.
+    m = json.loads((out / "metrics.json").read_text())
+    ts = np.load(out / "timeseries.npz")
+    n = ts["t"].size
+    assert m["end_reason"] == f"interrupted at t = {ts['t'][-1]:.3f} s", (m["end_reason"], text)
+    assert 1 <= n < 25001 and m["samples_recorded"] == n
+    _, x_off = _offline(0, 25.0)
+    assert np.max(np.abs(ts["x"] - x_off[:n])) < 1e-9
     assert_no_orphans(out)
 
 
 def test_realtime_silent_observer_degrades_to_backstepping(tmp_path):
     out = tmp_path / "rt_obs"
     p = _launch(out, *REALTIME_HOVER, "--duration", "14", offset=17)
-    _kill_once_flying(out, "observer", SETTLED_S)
+    _kill_once_flying(p, out, "observer", SETTLED_S)
     text = finish(p, 120)
     m = json.loads((out / "metrics.json").read_text())
     log = (out / "logs" / "controller.log").read_text()
@@ -245,13 +255,7 @@ def test_lockstep_with_a_silent_controller_stops_after_the_timeout_naming_it(tmp
     # shorter one would end a slow start-up first)
     timeout = TimingConfig.lockstep_timeout_s
     p = _launch(out, "--mode", "lockstep", "--duration", "25", "--no-analysis", offset=19)
-    pids = json.loads(wait_for_pids(out).read_text())
-    monitor_log = out / "logs" / "monitor.log"
-    deadline = time.monotonic() + 60
-    while "monitor ready" not in monitor_log.read_text():
-        assert time.monotonic() < deadline and p.poll() is None, "the graph did not start"
-        time.sleep(0.1)
-    time.sleep(1.0)                                   # flying
+    pids = wait_until_flying(out, proc=p)   # past t = 0: complete samples exist
     silenced_at = time.time()
     os.killpg(pids["controller"], signal.SIGSTOP)
     try:

@@ -14,7 +14,12 @@ import sys
 import threading
 import time
 
-from graph_run import assert_no_orphans, rosbags_messages, wait_until_flying
+from graph_run import (
+    assert_no_orphans,
+    rosbags_messages,
+    wait_for_realtime_plant_time,
+    wait_until_flying,
+)
 import numpy as np
 import pytest
 from rclpy.serialization import serialize_message
@@ -180,15 +185,22 @@ def test_the_flying_graph_stops_cleanly(tmp_path, variant):
     launcher = _Output(subprocess.Popen(cmd, env=isolated_env(offset), stdout=subprocess.PIPE,
                                         stderr=subprocess.STDOUT, text=True,
                                         start_new_session=True))
-    pids = wait_until_flying(out)
+    pids = wait_until_flying(out, proc=launcher.proc)
     assert set(pids) >= {"plant", "observer", "trajectory", "controller", "monitor",
                          "visualization", "recorder"}, pids
-    time.sleep(1.0)   # flying for a second: the bag has something in it
+    # flying for a second: the bag and the monitor have something in them
+    wait_for_realtime_plant_time(out, 1.0, proc=launcher.proc)
     for name, pid in pids.items():
         _send(pid, VARIANTS[variant])
-    launcher.finish(120)
+    # the launcher itself got no signal: it exits with the monitor's status, 0
+    assert launcher.finish(120) == 0, launcher.text
     exits = json.loads((out / "exit_codes.json").read_text())
     assert exits == {name: 0 for name in pids}, (exits, launcher.text)
+    # the monitor wrote what was flown, up to its last complete sample
+    m = json.loads((out / "metrics.json").read_text())
+    t = np.load(out / "timeseries.npz")["t"]
+    assert m["end_reason"] == f"interrupted at t = {t[-1]:.3f} s", m["end_reason"]
+    assert 0.5 <= t[-1] < 60.0 and m["samples_recorded"] == t.size
     for name in pids:
         log = (out / "logs" / f"{name}.log").read_text()
         assert not [w for w in UNCLEAN if w in log], (name, log)

@@ -194,13 +194,19 @@ class MonitorNode(Node):
         if complete or time.monotonic() - self._end_seen_at > 2.0:
             self._write()
 
-    def _write(self):
+    def on_stop(self) -> None:
+        """Stopped (SIGINT, SIGTERM) before the files were written: write what was flown, up to
+        the last complete sample (end reason "interrupted at t = ... s")."""
+        if not self.finished:
+            self._write(interrupted=True)
+
+    def _write(self, interrupted: bool = False):
         wall = (self.last_wall - self.first_wall) if self.first_wall else 0.0
         try:
             result, extra = rebuild_run(
                 self.cfg, self.timing.mode,
                 *(self._decoded(what) for what in self.series),
-                self.plant_final, self.controller_status, wall)
+                self.plant_final, self.controller_status, wall, interrupted)
         except NoCompleteSample as exc:
             self.get_logger().error(f"{exc}: nothing to write")
             self.exit_code, self.finished, self._finished_at = 4, True, time.monotonic()

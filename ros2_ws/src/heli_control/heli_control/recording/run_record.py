@@ -21,8 +21,11 @@ class NoCompleteSample(ValueError):
 
 def rebuild_run(cfg: RunConfig, mode: str, x: dict, u: dict, d_true: dict, d_hat: dict,
                 plant_final: dict | None, controller_status: dict,
-                wall_s: float) -> tuple[RunResult, dict]:
-    """The run monitor's series and end conditions, from decoded samples keyed by stamp (ns)."""
+                wall_s: float, interrupted: bool = False) -> tuple[RunResult, dict]:
+    """The run monitor's series and end conditions, from decoded samples keyed by stamp (ns).
+
+    ``interrupted``: the run was stopped (SIGINT, SIGTERM) before the plant reported its end;
+    the series goes to its last complete sample, and the end reason says where it stopped."""
     stamps = sorted(s for s in x if s in u and s in d_true)
     if not stamps:
         raise NoCompleteSample(
@@ -47,7 +50,9 @@ def rebuild_run(cfg: RunConfig, mode: str, x: dict, u: dict, d_true: dict, d_hat
             break
     else:
         state = (plant_final or {}).get("state")
-        if state == "timeout":
+        if state is None and interrupted:
+            end_reason = f"interrupted at t = {stamps[-1] * 1e-9:.3f} s"
+        elif state == "timeout":
             end_reason, diverged = f"lockstep timeout: {plant_final.get('reason')}", False
         elif state == "lost":
             end_reason, diverged = f"diverged: {plant_final.get('reason')}", True

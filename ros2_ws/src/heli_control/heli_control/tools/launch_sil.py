@@ -222,9 +222,11 @@ def main(argv: list[str] | None = None) -> int:
             print("interrupted: stopping all nodes", file=sys.stderr)
             code = 130
     finally:
-        # The recorder last: on SIGINT it takes what is still queued and finishes the bag.
-        stop_all({n: p for n, p in procs.items() if n != "recorder"})
-        stop_all({n: p for n, p in procs.items() if n == "recorder"}, grace_s=15.0)
+        # The recorder and the monitor last: on SIGINT the recorder takes what is still queued
+        # and finishes the bag, the monitor writes what was flown.
+        last = ("recorder", "monitor")
+        stop_all({n: p for n, p in procs.items() if n not in last})
+        stop_all({n: p for n, p in procs.items() if n in last}, grace_s=15.0)
         for s, h in old.items():
             signal.signal(s, h)
         exits = {n: p.returncode for n, p in procs.items()}

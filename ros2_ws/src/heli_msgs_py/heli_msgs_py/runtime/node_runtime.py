@@ -184,6 +184,11 @@ def run_node(factory: Callable[[], Any], args=None) -> int:
                 profile()
         if stops:
             node.get_logger().info(f"stopping on {stops.describe()}")
+            # a node that keeps what it did (the monitor's files) finishes it now; more
+            # signals meanwhile are the same request
+            on_stop = getattr(node, "on_stop", None)
+            if on_stop is not None:
+                on_stop()
         code = 0 if stops else int(getattr(node, "exit_code", 0))
     except ExternalShutdownException:
         code = 0
