@@ -355,18 +355,25 @@ def _recorded_estimates(bag: Path):
     return stamps, vals
 
 
-@pytest.mark.parametrize("argv, said", [
-    (["--pace", "disturbance/estimate"], "--pace disturbance/estimate: expected REPLY=TRIGGER"),
-    (["--pace", "disturbance/estimate=nothing"], "nothing is not one played topic"),
-    (["--pace", "odometry=odometry"], "odometry must be one recorded topic that is not played"),
-    (["--pace", "disturbance/estimate=odometry", "--pace-window", "0"],
+@pytest.mark.parametrize("argv, status, said", [
+    (["--pace", "disturbance/estimate"], 2,
+     "--pace disturbance/estimate: expected REPLY=TRIGGER"),
+    (["--pace", "disturbance/estimate=nothing"], 2, "nothing is not one played topic"),
+    (["--pace", "odometry=odometry"], 2,
+     "odometry must be one recorded topic that is not played"),
+    (["--pace", "disturbance/estimate=odometry", "--pace-window", "0"], 2,
      "--pace-window 0: must be >= 1"),
-    (["--pace", "disturbance/estimate=odometry", "--wait-timeout", "1"],
+    (["--topics", "nowhere"], 2, "topic(s) nowhere not in the bag"),
+    (["--wait-for", "command/actuators"], 2, "--wait-for command/actuators: not a played topic"),
+    # arguments that are fine, a peer that is not there: the replay failed
+    (["--pace", "disturbance/estimate=odometry", "--wait-timeout", "1"], 1,
      "not matched within 1 s: /disturbance/estimate (no publisher)"),
 ])
-def test_a_pace_the_player_cannot_keep_is_one_error_line(run, argv, said):
+def test_a_pace_the_player_cannot_keep_is_one_error_line(run, argv, status, said):
+    """Bad arguments exit 2, a replay that cannot be done 1 (docs/integration.md), with one
+    error line and no traceback."""
     p = subprocess.run([*_exe("heli_control", "player"), str(run["bag"]), "--topics", "odometry",
                         *argv], env=_env(63), capture_output=True, text=True, timeout=60)
-    assert p.returncode == 1 and "Traceback" not in p.stderr, p.stderr
+    assert p.returncode == status and "Traceback" not in p.stderr, p.stderr
     assert p.stderr.strip().splitlines()[-1].startswith("player: error: "), p.stderr
     assert said in p.stderr, p.stderr

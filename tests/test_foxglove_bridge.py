@@ -366,8 +366,7 @@ def test_bridge_by_hand_forwards_the_published_bytes(tmp_path):
                                 timeout=120)
         assert second.returncode == 2, second.stdout + second.stderr
         assert second.stderr.count("\n") == 1 and "Traceback" not in second.stderr
-        assert second.stderr.startswith("foxglove_bridge: error: cannot listen on "
-                                        f"{url}: "), second.stderr
+        assert second.stderr.startswith(f"error: cannot listen on {url}: "), second.stderr
         # A first viewer: the topic is subscribed with its publisher's QoS, the latched
         # message arrives; when it goes, the topic is unsubscribed.
         watcher = _start_client(url, tmp_path / "first.json", "/plant/status", env=env)

@@ -29,20 +29,18 @@ from __future__ import annotations
 
 from collections import deque
 import ipaddress
-import sys
 import time
 
 import foxglove
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
-from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from heli_control.recording import bag_io, foxglove_channels
 from heli_msgs_py.params.param_file import ParameterError
-from heli_msgs_py.runtime.node_runtime import StopSignals, init_rclpy, shutdown, wall_timer
+from heli_msgs_py.runtime.node_runtime import StopSignals, shutdown, start_node, wall_timer
 from heli_msgs_py.runtime.taking import take_waiting
 
 #: Name -> (default, description).
@@ -234,18 +232,11 @@ def main(args=None) -> int:
     # A SingleThreadedExecutor: the EventsExecutor of node_runtime.run_node (rclpy 7.1) fails on
     # a raw subscription (SystemError) and does not serve one created while it spins.
     stops = StopSignals()
+    node, refused = start_node(FoxgloveBridgeNode, args, stops)
+    if node is None:
+        stops.ignore_from_now()
+        return refused
     try:
-        init_rclpy(args, stops)
-    except Exception as exc:  # rcl's parse error of the command line or a --params-file
-        print(f"foxglove_bridge: error: {exc}", file=sys.stderr)
-        return 2
-    node = None
-    try:
-        try:
-            node = FoxgloveBridgeNode()
-        except (ParameterError, ParameterException) as exc:
-            print(f"foxglove_bridge: error: {exc}", file=sys.stderr)
-            return 2
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         # Messages in batches, the executor only while idle (timers, the first message of a

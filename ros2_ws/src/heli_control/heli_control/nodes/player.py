@@ -72,6 +72,11 @@ def _matches(selector: str, topic: str) -> bool:
     return topic == "/" + selector or topic.endswith("/" + selector)
 
 
+class ArgumentError(ValueError):
+    """Arguments the bag cannot be played with (a topic it does not have, a malformed
+    ``--pace``): exit status 2, as for any bad argument."""
+
+
 def select_topics(available: list[str], topics: list[str] | None, exclude: list[str],
                   no_clock: bool) -> list[str]:
     """The bag's topics to play: ``topics`` (all if None) but not ``exclude`` (nor /clock)."""
@@ -79,7 +84,7 @@ def select_topics(available: list[str], topics: list[str] | None, exclude: list[
     if topics:
         unknown = [s for s in topics if not any(_matches(s, t) for t in available)]
         if unknown:
-            raise bag_io.BagError(f"topic(s) {', '.join(unknown)} not in the bag "
+            raise ArgumentError(f"topic(s) {', '.join(unknown)} not in the bag "
                                   f"(it has {', '.join(available)})")
     chosen = [t for t in chosen if not any(_matches(s, t) for s in exclude)]
     if no_clock:
@@ -101,17 +106,17 @@ class Pacer:
                  timeout_s: float) -> None:
         reply, sep, trigger = spec.partition("=")
         if not sep or not reply or not trigger:
-            raise bag_io.BagError(f"--pace {spec}: expected REPLY=TRIGGER")
+            raise ArgumentError(f"--pace {spec}: expected REPLY=TRIGGER")
         triggers = [t for t in chosen if _matches(trigger, t)]
         replies = [t for t in info if _matches(reply, t)]
         if len(triggers) != 1:
-            raise bag_io.BagError(f"--pace {spec}: {trigger} is not one played topic "
+            raise ArgumentError(f"--pace {spec}: {trigger} is not one played topic "
                                   f"({', '.join(chosen)})")
         if len(replies) != 1 or replies[0] in chosen:
-            raise bag_io.BagError(f"--pace {spec}: {reply} must be one recorded topic that is "
+            raise ArgumentError(f"--pace {spec}: {reply} must be one recorded topic that is "
                                   f"not played ({', '.join(sorted(info))})")
         if window < 1:
-            raise bag_io.BagError(f"--pace-window {window}: must be >= 1")
+            raise ArgumentError(f"--pace-window {window}: must be >= 1")
         self.node, self.trigger, self.reply = node, triggers[0], replies[0]
         self.window, self.timeout_s = window, timeout_s
         self.sent = self.answered = 0
@@ -157,7 +162,7 @@ def play(args, node, stops) -> int:
     info = bag_io.topics_of(args.bag)
     chosen = select_topics(sorted(info), args.topics, args.exclude, args.no_clock)
     if not chosen:
-        raise bag_io.BagError("no topic to play")
+        raise ArgumentError("no topic to play")
     pubs = {}
     for t in chosen:
         ti = info[t]
@@ -168,7 +173,7 @@ def play(args, node, stops) -> int:
         name, _, n = w.partition(":")
         targets = [t for t in chosen if _matches(name, t)]
         if not targets:
-            raise bag_io.BagError(f"--wait-for {name}: not a played topic ({', '.join(chosen)})")
+            raise ArgumentError(f"--wait-for {name}: not a played topic ({', '.join(chosen)})")
         waits += [(t, int(n or 1)) for t in targets]
     pacer = (Pacer(node, info, chosen, args.pace, args.pace_window, args.wait_timeout)
              if args.pace else None)
@@ -254,6 +259,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"player: stopped on {stops.describe()} before the end of the bag",
                   file=sys.stderr)
         return code
+    except ArgumentError as exc:
+        print(f"player: error: {exc}", file=sys.stderr)
+        return 2
     except bag_io.BagError as exc:
         print(f"player: error: {exc}", file=sys.stderr)
         return 1

@@ -19,7 +19,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import sys
 import time
 
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -38,9 +37,8 @@ from heli_control.recording.topic_recording import (
     TopicRecording,
     open_bag,
 )
-from heli_msgs_py.params.param_file import ParameterError
 from heli_msgs_py.runtime.node_params import current_values
-from heli_msgs_py.runtime.node_runtime import StopSignals, init_rclpy, shutdown, wall_timer
+from heli_msgs_py.runtime.node_runtime import StopSignals, shutdown, start_node, wall_timer
 from heli_msgs_py.wire import codecs, topics
 
 
@@ -183,15 +181,12 @@ class RecorderNode(Node):
 
 def main(args=None) -> int:
     stops = StopSignals()
-    init_rclpy(args, stops)
-    node = None
+    node, refused = start_node(RecorderNode, args, stops)
+    if node is None:
+        stops.ignore_from_now()
+        return refused
     code = 0
     try:
-        try:
-            node = RecorderNode()
-        except ParameterError as exc:
-            print(f"recorder: error: {exc}", file=sys.stderr)
-            return 2
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         try:

@@ -22,6 +22,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
 from heli_msgs_py.params.param_file import ParameterError, merge_parameter_files
 from heli_msgs_py.params.stack_files import STACK_FILES, stack_file_paths
+from heli_msgs_py.runtime import exit_status
 
 
 class StopSignals:
@@ -140,35 +141,49 @@ def _explain(exc: Exception, files: list[str]) -> str:
     return text
 
 
-def run_node(factory: Callable[[], Any], args=None) -> int:
-    """Create the node, spin until it finishes or is asked to stop (SIGINT, SIGTERM: exit code 0),
-    shut down cleanly; exit code of the node.
+def start_node(factory: Callable[[], Any], args, stops: StopSignals):
+    """``rclpy.init`` (``stops`` installed) and the node; ``(node, None)``, or ``(None, 2)``
+    after one line on stderr naming the bad parameter file, key or value (rclpy then shut
+    down again).
 
-    Bad parameters stop the node at start with exit code 2 and one line naming
-    the file, the key and the reason: a YAML syntax error, an unknown key of the
-    stack's sections, a wrong type, a value out of range.
+    Refused: a YAML syntax error, an unknown key of the stack's sections, a wrong type, a value
+    out of range.
     """
     argv = sys.argv if args is None else args
     files = params_files_in(argv)
-    stops = StopSignals()
     try:
         init_rclpy(args, stops)
     except Exception as exc:  # rcl's parse error of a --params-file (RCLError)
         if "params file" in str(exc) or "parse" in str(exc):
             print(f"error: invalid parameter file {' '.join(files) or '?'}: {exc}",
                   file=sys.stderr)
-            return 2
+            return None, exit_status.BAD_ARGUMENTS
         raise
-    node = None
-    code = 0
     try:
-        try:
-            node = factory()
-            check_overrides(node, files)
-        except (ParameterError, ParameterException) as exc:
-            # A bad value (ours or rclpy's type/range check): say which and stop.
-            print(f"error: {_explain(exc, files)}", file=sys.stderr)
-            return 2
+        node = factory()
+        check_overrides(node, files)
+    except (ParameterError, ParameterException) as exc:
+        # A bad value (ours or rclpy's type/range check): say which and stop.
+        print(f"error: {_explain(exc, files)}", file=sys.stderr)
+        shutdown(None)
+        return None, exit_status.BAD_ARGUMENTS
+    return node, None
+
+
+def run_node(factory: Callable[[], Any], args=None) -> int:
+    """Create the node, spin until it finishes or is asked to stop (SIGINT, SIGTERM: exit code 0),
+    shut down cleanly; exit code of the node.
+
+    Bad parameters stop the node at start with exit code 2 and one line naming
+    the file, the key and the reason (:func:`start_node`).
+    """
+    stops = StopSignals()
+    node, refused = start_node(factory, args, stops)
+    if node is None:
+        stops.ignore_from_now()
+        return refused
+    code = exit_status.OK
+    try:
         executor = make_executor()
         executor.add_node(node)
         # What exists once the node is up (modules, parameters, the model) lives to the end: out
@@ -189,9 +204,9 @@ def run_node(factory: Callable[[], Any], args=None) -> int:
             on_stop = getattr(node, "on_stop", None)
             if on_stop is not None:
                 on_stop()
-        code = 0 if stops else int(getattr(node, "exit_code", 0))
+        code = exit_status.OK if stops else int(getattr(node, "exit_code", exit_status.OK))
     except ExternalShutdownException:
-        code = 0
+        code = exit_status.OK
     finally:
         shutdown(node)
         stops.ignore_from_now()
