@@ -383,15 +383,30 @@ BAD_FILES = {
 }
 
 
+#: The Foxglove bridge declares none of the run's parameters: its own, wrongly set.
+BRIDGE_BAD_FILES = {
+    **{k: BAD_FILES[k] for k in ("syntax", "unknown_key")},
+    "wrong_type": ("/**:\n  ros__parameters:\n    port: fast\n", "parameter 'port'"),
+    "bad_value": ("/**:\n  ros__parameters:\n    port: -3\n", "parameter 'port'"),
+}
+#: What each node needs besides the bad file to get as far as reading it.
+#: (Not the bridge's port: a command-line value would win over the file's.)
+NODE_EXTRA = {"monitor": ["-p", "output_dir:={tmp}"], "recorder": ["-p", "bag_path:={tmp}/bag"]}
+
+
 @pytest.mark.parametrize("exe", [("heli_sim", "plant"), ("heli_control", "observer"),
                                  ("heli_control", "trajectory"), ("heli_control", "controller"),
-                                 ("heli_control", "monitor")])
+                                 ("heli_control", "monitor"), ("heli_control", "recorder"),
+                                 ("heli_control", "visualization"),
+                                 ("heli_control", "foxglove_bridge")],
+                         ids=lambda exe: exe[1])
 def test_bad_parameter_file_stops_each_node_naming_file_key_and_reason(tmp_path, exe):
     from heli_control.graph.processes import node_command
-    for name, (text, needle) in BAD_FILES.items():
+    files = BRIDGE_BAD_FILES if exe[1] == "foxglove_bridge" else BAD_FILES
+    for name, (text, needle) in files.items():
         f = tmp_path / f"{name}.yaml"
         f.write_text(text)
-        extra = ["-p", f"output_dir:={tmp_path}"] if exe[1] == "monitor" else []
+        extra = [a.format(tmp=tmp_path) for a in NODE_EXTRA.get(exe[1], [])]
         r = subprocess.run([*node_command(*exe), "--ros-args", "--params-file", str(f), *extra],
                            env=isolated_env(70), capture_output=True, text=True, timeout=60)
         assert r.returncode == 2, (name, r.stdout, r.stderr)

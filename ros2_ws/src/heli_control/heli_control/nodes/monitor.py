@@ -19,6 +19,7 @@ from heli_control.nodes.common import declare_run_parameters
 from heli_control.recording.run_record import NoCompleteSample, rebuild_run
 from heli_control.recording.sample_spool import SampleSpool
 from heli_control.sim.run_files import write_outputs
+from heli_msgs_py.runtime import exit_status
 from heli_msgs_py.runtime.node_runtime import run_node, wall_timer
 from heli_msgs_py.wire import codecs, topics
 
@@ -209,10 +210,12 @@ class MonitorNode(Node):
                 self.plant_final, self.controller_status, wall, interrupted)
         except NoCompleteSample as exc:
             self.get_logger().error(f"{exc}: nothing to write")
-            self.exit_code, self.finished, self._finished_at = 4, True, time.monotonic()
+            self.exit_code = exit_status.NOTHING_RECORDED
+            self.finished, self._finished_at = True, time.monotonic()
+            self.pub_status.publish(String(data=json.dumps({"state": "done"})))  # nothing more
             return
         if (self.plant_final or {}).get("state") == "timeout":
-            self.exit_code = 3
+            self.exit_code = exit_status.LOCKSTEP_TIMEOUT
         m = write_outputs(result, self.out, self.timing.mode, extra)
         self.get_logger().info(f"{m['end_reason']}: position RMS {m['rms_pos_error_m']} m; "
                                f"wrote {self.out / 'metrics.json'}")

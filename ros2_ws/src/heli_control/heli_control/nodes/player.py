@@ -29,6 +29,7 @@ import sys
 import time
 
 from heli_control.recording import bag_io
+from heli_msgs_py.runtime import exit_status
 from heli_msgs_py.wire import topics
 
 
@@ -95,7 +96,7 @@ def select_topics(available: list[str], topics: list[str] | None, exclude: list[
 #: The longest sleep between two checks for a stop request (s).
 STOP_CHECK_S = 0.05
 #: The exit code of a replay stopped by SIGINT or SIGTERM before the bag's end.
-STOPPED_EXIT_CODE = 130
+STOPPED_EXIT_CODE = exit_status.INTERRUPTED
 
 
 class Pacer:
@@ -248,7 +249,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(mine)
     if not args.rate > 0:
         print("player: error: --rate must be > 0", file=sys.stderr)
-        return 2
+        return exit_status.BAD_ARGUMENTS
     from heli_msgs_py.runtime.node_runtime import StopSignals, init_rclpy, shutdown
     stops = StopSignals()
     init_rclpy(["player", *ros], stops)
@@ -261,10 +262,10 @@ def main(argv: list[str] | None = None) -> int:
         return code
     except ArgumentError as exc:
         print(f"player: error: {exc}", file=sys.stderr)
-        return 2
+        return exit_status.BAD_ARGUMENTS
     except bag_io.BagError as exc:
         print(f"player: error: {exc}", file=sys.stderr)
-        return 1
+        return exit_status.FAILED
     finally:
         shutdown(node)
         stops.ignore_from_now()

@@ -37,6 +37,7 @@ from heli_control.recording.topic_recording import (
     TopicRecording,
     open_bag,
 )
+from heli_msgs_py.runtime import exit_status
 from heli_msgs_py.runtime.node_params import current_values
 from heli_msgs_py.runtime.node_runtime import StopSignals, shutdown, start_node, wall_timer
 from heli_msgs_py.wire import codecs, topics
@@ -154,7 +155,7 @@ class RecorderNode(Node):
         self.get_logger().error(f"{reason}: recording stopped after {self.count} messages; "
                                 f"'heli_bag repair {self.bag.dir}' recovers the chunks written "
                                 "so far")
-        self.exit_code = 1
+        self.exit_code = exit_status.FAILED
         self.finished = True
 
     # -- end ---------------------------------------------------------------
@@ -170,7 +171,7 @@ class RecorderNode(Node):
                                        lambda topic: self.count_publishers(topic) > 0)
         except (OSError, bag_io.BagError) as exc:
             self.get_logger().error(f"finishing {self.bag.path} failed: {exc}")
-            return 1
+            return exit_status.FAILED
         info = doc["rosbag2_bagfile_information"]
         size = self.bag.path.stat().st_size
         self.get_logger().info(f"bag written: {self.bag.dir} ({info['message_count']} messages "

@@ -355,6 +355,15 @@ def modules_block(package: str) -> str:
 # --- what each block needs ---------------------------------------------------------------------
 
 #: block name -> (jobs it needs, how it is written from the results)
+def exit_status_block() -> str:
+    """Every executable's exit statuses (heli_msgs_py.runtime.exit_status)."""
+    from heli_msgs_py.runtime import exit_status
+    return table(("executable", "status", "when"),
+                 [[f"`{exe}`" if "," not in exe else ", ".join(f"`{e.strip()}`"
+                                                              for e in exe.split(",")),
+                   str(code), when] for exe, code, when in exit_status.rows()])
+
+
 BLOCKS: dict[str, tuple[Callable[[], list], Callable[[dict], str]]] = {
     "seeds": (seed_jobs, seeds_block),
     "ablation": (lambda: jobs_for({"ablation"}), ablation_block),
@@ -366,6 +375,7 @@ BLOCKS: dict[str, tuple[Callable[[], list], Callable[[dict], str]]] = {
     "scenarios": (scenario_jobs, scenarios_block),
     "faults": (fault_jobs, faults_block),
     **{f"modules-{p}": (list, lambda _r, p=p: modules_block(p)) for p in PACKAGES},
+    "exit-statuses": (list, lambda _r: exit_status_block()),
 }
 
 

@@ -51,6 +51,7 @@ from heli_control.sim import run_options
 from heli_control.sim.fault_catalogue import FAULTS
 from heli_msgs_py.params.param_file import config_dir
 from heli_msgs_py.params.stack_files import REALTIME_FILE
+from heli_msgs_py.runtime import exit_status
 
 
 def build_parser() -> run_options.RunArgumentParser:
@@ -198,11 +199,11 @@ def main(argv: list[str] | None = None) -> int:
             if recorder_done and not recorder_reported:
                 recorder_reported = True
                 # 2: it could not start recording (e.g. an unwritable bag path)
-                if procs["recorder"].returncode == 2:
+                if procs["recorder"].returncode == exit_status.BAD_ARGUMENTS:
                     tail = (out / "logs" / "recorder.log").read_text().strip().splitlines()[-1:]
                     print(f"recorder failed at start: {' '.join(tail)}; stopping the run "
                           f"(--no-record runs without it)", file=sys.stderr)
-                    code = 2
+                    code = exit_status.BAD_ARGUMENTS
                     break
                 print(f"recorder exited early (code {procs['recorder'].returncode}): the run goes "
                       f"on unrecorded; see {out / 'logs' / 'recorder.log'}", file=sys.stderr)
@@ -211,7 +212,7 @@ def main(argv: list[str] | None = None) -> int:
                       file=sys.stderr)
             if time.monotonic() - t0 > timeout:
                 print(f"run exceeded {timeout:.0f} s of wall time: stopping", file=sys.stderr)
-                code = 124
+                code = exit_status.WALL_TIMEOUT
                 break
             elapsed = int(time.monotonic() - t0)
             if elapsed != last and elapsed % 5 == 0:
@@ -220,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
             time.sleep(0.05)
         if interrupted:
             print("interrupted: stopping all nodes", file=sys.stderr)
-            code = 130
+            code = exit_status.INTERRUPTED
     finally:
         # The recorder and the monitor last: on SIGINT the recorder takes what is still queued
         # and finishes the bag, the monitor writes what was flown.
@@ -252,7 +253,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _after_recording(rec_code, bag: Path, out: Path, args, code: int) -> int:
     """Say where the bag is; analyse it (unless --no-analysis). The exit code."""
-    if rec_code == 2:  # never started recording: already said
+    if rec_code == exit_status.BAD_ARGUMENTS:  # never started recording: already said
         return code or 2
     if rec_code != 0 or not (bag / "metadata.yaml").exists():
         print(f"the recording is incomplete (recorder exit code {rec_code}); "
@@ -260,7 +261,8 @@ def _after_recording(rec_code, bag: Path, out: Path, args, code: int) -> int:
               file=sys.stderr)
         return code or 1
     print(f"bag: {bag}", file=sys.stderr)
-    if args.no_analysis or code == 130:  # not asked for, or interrupted (Ctrl-C): no analysis
+    # not asked for, or interrupted (Ctrl-C): no analysis
+    if args.no_analysis or code == exit_status.INTERRUPTED:
         return code
     from heli_control.recording import analysis
     try:

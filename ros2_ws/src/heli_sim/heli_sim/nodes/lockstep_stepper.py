@@ -18,6 +18,7 @@ import time
 
 import numpy as np
 
+from heli_msgs_py.runtime import exit_status
 from heli_msgs_py.runtime.node_runtime import wall_timer
 from heli_msgs_py.wire import topics
 
@@ -125,4 +126,4 @@ class LockstepStepper:
                         f"lockstep: no command for t={t:.3f} s on "
                         f"'{node.resolve_topic_name(topics.COMMAND)}' within {waited:.1f} s: "
                         "the controller is silent, not running, or waiting for one of its inputs"
-                        " (its log names the missing one)", 3)
+                        " (its log names the missing one)", exit_status.LOCKSTEP_TIMEOUT)

@@ -19,6 +19,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from heli_msgs_py.params.timing import TimingConfig
+from heli_msgs_py.runtime import exit_status
 from heli_msgs_py.runtime.health import ERROR, NodeHealth
 from heli_msgs_py.runtime.node_params import (
     current_values,
@@ -210,7 +211,7 @@ class PlantNode(Node):
             self.stepper.start()
         elif self.gate.waited_s() > self.timing.lockstep_timeout_s:
             self.finish("timeout", f"waited {self.timing.lockstep_timeout_s:g} s at start "
-                                   f"for {missing}", 3)
+                                   f"for {missing}", exit_status.LOCKSTEP_TIMEOUT)
 
     def ready_to_exit(self) -> bool:
         """After the end, stay until the monitor has the final status, so it is delivered."""

@@ -17,6 +17,7 @@ import time
 
 import numpy as np
 
+from heli_msgs_py.runtime import exit_status
 from heli_msgs_py.runtime.health import OK, WARN, StampGuard
 from heli_msgs_py.runtime.jitter import LatencyStats
 from heli_msgs_py.runtime.node_runtime import wall_timer
@@ -160,7 +161,8 @@ class RealtimeStepper:
     def _status(self) -> None:
         node = self.node
         if self.loop.error is not None and not node.finished:
-            node.finish("error", f"realtime loop failed: {self.loop.error!r}", 1)
+            node.finish("error", f"realtime loop failed: {self.loop.error!r}",
+                        exit_status.FAILED)
         if not node.finished:
             node.status({"state": "running", "mode": "realtime", "t_s": node.plant.t,
                          "command_state": self.command_state, "stale_ticks": self.stale_count})
