@@ -1,6 +1,7 @@
 """The documentation: README length, working links, generated tables equal to what the code
 computes now, and no words of the project's history in any file of the repository."""
 
+import os
 from pathlib import Path
 import re
 import subprocess
@@ -75,25 +76,37 @@ def test_module_tables_list_every_module_with_its_docstring(package):
     assert blocks[f"modules-{package}"].rstrip("\n") == D.modules_block(package)
 
 
-def _table_rows(body: str) -> dict[str, list[str]]:
-    """First cell -> all cells, for each body row of a Markdown table."""
-    rows = {}
-    for line in body.strip().splitlines()[2:]:
-        cells = [c.strip() for c in re.split(r"(?<!\\)\|", line.strip())[1:-1]]
-        rows[cells[0]] = cells
-    return rows
+def _cell_differences(page: str, code: str) -> list[str]:
+    """Where a documented table differs from the code's, row by row and cell by cell."""
+    def rows(body):
+        return [[c.strip() for c in re.split(r"(?<!\\)\|", line.strip())[1:-1]]
+                for line in body.strip().splitlines()]
+    documented, computed = rows(page), rows(code)
+    out = [f"{len(documented)} rows in the page, {len(computed)} from the code"
+           ] if len(documented) != len(computed) else []
+    for i, (a, b) in enumerate(zip(documented, computed)):
+        out += [f"row {i} ({a[0] if a else ''}), column {j}: page {x!r}, code {y!r}"
+                for j, (x, y) in enumerate(zip(a, b)) if x != y]
+    return out
 
 
-def test_seed_table_equals_what_the_code_computes_now():
-    """Seeds 0, 2 and 8 (a completed run, the largest DOBC error, an infeasible seed) flown
-    again with the compiled loop, row by row, cell by cell."""
-    seeds = (0, 2, 8)
-    body = D.generated_blocks((REPO / "docs" / "paper-study.md").read_text())["seeds"]
-    assert body.strip().splitlines()[0] == D.table(D.SEED_HEADER, []).splitlines()[0]
-    documented = _table_rows(body)
-    results = D.run_all(D.seed_jobs(seeds), workers=1)
-    for row in D.seed_rows(results, seeds):
-        assert documented[row[0]] == row, f"seed {row[0]}: run scripts/make_docs.sh"
+def test_every_generated_block_equals_what_the_code_computes_now():
+    """Every block of README.md and docs/*.md that scripts/make_docs.sh writes (but the
+    performance figures, a measurement of one machine), computed again from the code (every
+    run once, on every core, on the compiled engine where it flies them) and compared cell by
+    cell with the page."""
+    pages = {name: (page, body) for page in PAGES
+             for name, body in D.generated_blocks(page.read_text()).items()
+             if name != "performance"}
+    assert set(pages) == set(D.BLOCKS), set(pages) ^ set(D.BLOCKS)
+    jobs = {name: kw for block in D.BLOCKS.values() for name, kw in block[0]()}
+    results = D.run_all(list(jobs.items()), workers=os.cpu_count() or 1)
+    stale = {}
+    for name, (page, body) in sorted(pages.items()):
+        code = D.BLOCKS[name][1](results)
+        if body.rstrip("\n") != code.rstrip("\n"):
+            stale[f"{page.name}: {name}"] = _cell_differences(body, code) or ["text differs"]
+    assert not stale, f"run scripts/make_docs.sh: {stale}"
 
 
 def _repository_text_files():

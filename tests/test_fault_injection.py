@@ -133,6 +133,11 @@ def test_each_fault_over_dds(tmp_path, fault):
     off = simulate(RunConfig.from_files(seed=1, duration_s=duration, faults=fault_config,
                                         control_rate_hz=200.0))
     assert m["end_reason"] == off.end_reason, (m["end_reason"], off.end_reason, text)
+    # the same flight: states up to the wire's round-off, commands to the bit
+    ts = np.load(out / "timeseries.npz")
+    assert ts["x"].shape == off.x.shape
+    assert np.max(np.abs(ts["x"] - off.x)) < 1e-9
+    assert np.array_equal(ts["u"], off.u)
     if fault in DIVERGING:
         # docs/faults.md at 1 kHz: the DOBC diverged at 14.27 s (stuck), 20.17 s (saturated);
         # at 200 Hz at 14.70 s and 20.16 s

@@ -79,23 +79,42 @@ def _offline(seed: int, duration: float) -> tuple[dict, np.ndarray]:
     return run_metrics(res), res.x
 
 
-def test_lockstep_equals_offline(tmp_path):
+#: Lockstep runs that must equal the offline loop: name -> (run options, duration, end).
+EQUAL_RUNS = {
+    "dobc-slalom": ({}, 6.0, "completed"),
+    "bsmc-slalom": ({"controller": "bsmc"}, 4.0, "completed"),
+    # the equations as printed tip over within 1.5 s (docs/paper-study.md): equal to the end
+    "paper-variant": ({"variant": "paper"}, 3.0, "diverged"),
+    "dobc-circle": ({"scenario": "circle"}, 4.0, "completed"),
+}
+
+
+@pytest.mark.parametrize("name", list(EQUAL_RUNS))
+def test_lockstep_equals_offline(tmp_path, name):
+    options, duration, end = EQUAL_RUNS[name]
+    from heli_control.api import run
     out = tmp_path / "ls"
-    text = finish(_launch(out, "--mode", "lockstep", "--seed", "1", "--duration", "6", offset=11),
-                  240)
+    flags = [a for k, v in options.items() for a in (f"--{k}", v)]
+    text = finish(_launch(out, "--mode", "lockstep", "--seed", "1", "--duration",
+                          f"{duration:g}", *flags, offset=11), 240)
     m = json.loads((out / "metrics.json").read_text())
     ts = np.load(out / "timeseries.npz")
-    m_off, x_off = _offline(1, 6.0)
-    assert m["end_reason"] == "completed", text
-    assert ts["x"].shape == x_off.shape
+    off = run(seed=1, duration_s=duration, **options)
+    assert m["end_reason"].startswith(end), text
+    assert m["end_reason"] == off.metrics["end_reason"]
+    assert ts["x"].shape == off.result.x.shape
     # The monitor records the state as decoded from Odometry (ENU/FLU on the wire);
     # the offline loop records the plant's own state: equal up to the conversions' round-off.
-    assert np.max(np.abs(ts["x"] - x_off)) < 1e-9
-    assert m["rms_pos_error_m"] == pytest.approx(m_off["rms_pos_error_m"], abs=1e-6)
-    assert m["rms_pos_error_m"] < 0.006  # and it tracks the slalom: measured 1.98 mm
+    assert np.max(np.abs(ts["x"] - off.result.x)) < 1e-9
+    # the controller flies on the decoded state in both: the same commands, bit for bit
+    assert np.array_equal(ts["u"], off.result.u)
+    for key in ("rms_pos_error_m", "max_pos_error_m", "t_end_s"):
+        want = off.metrics[key]   # None where the run is shorter than the metrics' window
+        assert (m[key] is None) if want is None else m[key] == pytest.approx(want, abs=1e-9), key
     for c in ("col", "lon", "lat", "ped"):
-        assert m["control_total_variation"][c] == pytest.approx(
-            m_off["control_total_variation"][c], rel=1e-9)
+        assert m["control_total_variation"][c] == off.metrics["control_total_variation"][c]
+    if name == "dobc-slalom":
+        assert m["rms_pos_error_m"] < 0.006  # and it tracks the slalom: measured 1.98 mm
     assert_no_orphans(out)
 
 
