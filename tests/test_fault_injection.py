@@ -177,8 +177,9 @@ def test_violent_gust_ends_with_vehicle_lost_report(tmp_path):
     text = finish(_launch(out, "--seed", "1", "--duration", "6", "--control-rate-hz", "200",
                           "--no-disturbance", offset=60, faults=faults), 300)
     m = json.loads((out / "metrics.json").read_text())
-    assert m["diverged"] or m["end_reason"].startswith("infeasible"), text
-    assert m["t_end_s"] < 6.0
+    # lockstep flies the offline loop's run: the roll passes 85 deg at t = 0.610 s (measured)
+    assert m["diverged"] and m["end_reason"].startswith("diverged: |roll| = "), text
+    assert m["t_end_s"] == pytest.approx(0.61, abs=0.01)
     msgs = _read_bag(out / "bag")
     _assert_bag_finite(msgs)
     assert_no_orphans(out)

@@ -377,8 +377,9 @@ def test_violent_gust_ends_the_run_with_a_report_not_nan():
                                              gust_duration_s=4.0,
                                              gust_amplitude_m_s2=[0.0, 0.0, -40.0]))
     res = simulate(cfg)
-    assert res.end_reason.startswith(("diverged", "infeasible")), res.end_reason
-    assert res.t[-1] < 5.0 and np.all(np.isfinite(res.u))
+    # measured: the roll passes 85 deg at t = 1.196 s, 0.2 s into the gust
+    assert res.end_reason.startswith("diverged: |roll| = "), res.end_reason
+    assert res.t[-1] == pytest.approx(1.196, abs=0.01) and np.all(np.isfinite(res.u))
 
 
 # --- property: the validators never fail with anything but ParameterError -------------

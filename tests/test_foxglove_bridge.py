@@ -317,8 +317,8 @@ def test_realtime_run_is_live_on_foxglove(tmp_path):
     stamps = [s for _, s, _ in odometry]
     # 200 Hz for 4 s: the viewer joined before the flight, so it saw most of it (a volatile
     # publisher: what came before the bridge's subscription matched is not for it). Measured
-    # 733 and 742 of 800.
-    assert len(odometry) >= 200, f"{len(odometry)} odometry messages"
+    # 733 and 742 of 800: at most three times the 67 missed may be missing.
+    assert len(odometry) >= 600, f"{len(odometry)} odometry messages"
     assert stamps == sorted(set(stamps))
     # Of the states the monitor recorded while the viewer watched, the viewer got (measured) all;
     # the monitor itself keeps about 60 % of the plant's steps in realtime.

@@ -173,5 +173,5 @@ def test_the_priority_probe_says_what_it_may_use(monkeypatch, capsys, permitted)
 def test_the_priority_probe_leaves_the_launcher_as_it_was():
     before = os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
     got = processes.realtime_priority_allowed(10)
-    assert got in (0, 10)
+    assert got == 10      # permitted here (test_the_loop_thread_runs_one_level_above_its_process)
     assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == before

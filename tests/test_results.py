@@ -54,12 +54,11 @@ def test_seeds_7_and_8_end_infeasible_for_both_controllers(seeds):
             reason = seeds[c, s]["end_reason"]
             if s in INFEASIBLE:
                 # the verdict belongs to the path, so the DOBC (which tracks it) reaches it;
-                # the BSMC may diverge before
-                assert reason.startswith("infeasible") or (c == "bsmc" and "diverged" in reason)
+                # the BSMC diverges before (seed 7 at 11.45 s, seed 8 at 10.45 s; measured)
+                want = "infeasible: " if c == "dobc" else "diverged: "
+                assert reason.startswith(want), (c, s, reason)
             else:
                 assert reason == "completed", (c, s, reason)
-        if s in INFEASIBLE:
-            assert seeds["dobc", s]["end_reason"].startswith("infeasible"), s
 
 
 def test_the_dobc_beats_the_bsmc_on_every_flyable_seed(seeds):
@@ -99,11 +98,16 @@ def test_the_flyable_seeds_need_less_than_56_degrees_of_tilt():
         assert tilts[s] > 80.0, (s, tilts[s])     # the simulator's feasibility limit
 
 
-@pytest.mark.parametrize("rate_hz", [500.0, 200.0, 100.0, 50.0])
+#: The largest RMS position error over the flyable seeds at each control rate (measured: 9.6 mm
+#: at 500 Hz, 30 mm at 200 Hz, 82 mm at 100 Hz, 0.157 m at 50 Hz), three times over.
+RMS_BOUND_M = {500.0: 0.03, 200.0: 0.09, 100.0: 0.25, 50.0: 0.47}
+
+
+@pytest.mark.parametrize("rate_hz", list(RMS_BOUND_M))
 def test_the_dobc_holds_every_flyable_seed_down_to_50_hz(rate_hz):
-    """docs/paper-study.md's rates table: every flyable seed completed, within 0.5 m RMS
-    (measured at most 0.16 m at 50 Hz, 82 mm at 100 Hz)."""
+    """docs/paper-study.md's rates table: every flyable seed completed, within three times the
+    largest RMS error measured at that rate."""
     for s in FLYABLE:
         m = _metrics(seed=s, control_rate_hz=rate_hz)
         assert m["end_reason"] == "completed", (rate_hz, s, m["end_reason"])
-        assert m["rms_pos_error_m"] < 0.5, (rate_hz, s, m["rms_pos_error_m"])
+        assert m["rms_pos_error_m"] < RMS_BOUND_M[rate_hz], (rate_hz, s, m["rms_pos_error_m"])
