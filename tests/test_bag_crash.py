@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections import Counter
 import os
 import signal
+import struct
 import subprocess
 import sys
 
@@ -103,6 +104,9 @@ def test_sigkill_mid_run_then_repair(tmp_path):
           f"{min(record_bytes):.0f} B); {dropped} bytes dropped")
     assert bad == 0 and recovered > 0
     assert 0 <= lost <= one_chunk + 1
+    # Exactly the messages of every chunk the recorder closed before it died, counted with the
+    # mcap library's own stream reader over the file as the SIGKILL left it.
+    assert recovered == _messages_in_closed_chunks(bag / "bag_0.mcap.broken") > 0
     # What is kept is the start of the run, without holes.
     period = int(1e9 / RATE_HZ)
     assert odom and odom[0] == 0 and np.array_equal(np.diff(odom), np.full(len(odom) - 1, period))
@@ -111,6 +115,22 @@ def test_sigkill_mid_run_then_repair(tmp_path):
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert meta["message_count"] == recovered
     assert sum(t["message_count"] for t in meta["topics_with_message_count"]) == recovered
+
+
+def _messages_in_closed_chunks(mcap) -> int:
+    """Message records inside the complete Chunk records of an MCAP file (mcap's reader)."""
+    from mcap.exceptions import McapError
+    from mcap.records import Chunk, Message
+    from mcap.stream_reader import StreamReader, breakup_chunk
+    n = 0
+    with open(mcap, "rb") as f:
+        try:
+            for rec in StreamReader(f, emit_chunks=True).records:
+                if isinstance(rec, Chunk):
+                    n += sum(isinstance(r, Message) for r in breakup_chunk(rec))
+        except (McapError, EOFError, ValueError, struct.error):   # the record cut off at the end
+            pass
+    return n
 
 
 def test_unwritable_bag_path_stops_the_run_at_start(tmp_path):
