@@ -414,18 +414,19 @@ def test_command_check_refuses_exactly_the_non_finite_and_out_of_range(u):
     assert (bad is None) == ok
 
 
-# --- a controller restarted mid-run: trajectories.Rejoin ------------------------------------
+# --- a controller restarted mid-run: control_step.ControlStep, as the node runs it ----------
 def _restart_run(outage_s: float, rejoin: bool, seed: int = 1, end_s: float = 14.0):
     """Slalom at 200 Hz until ``end_s``; the controller dies at 2 s, the plant holds trim
     (delta = 0) for ``outage_s``, and a fresh controller takes over (the observer goes on, its
-    input model on trim, as the nodes do)."""
-    from heli_control.control.trajectories import ReferenceSample, Rejoin, rejoin_width_s
+    input model on trim, as the nodes do): the controller node's own step
+    (:class:`ControlStep`, rejoining or, for comparison, not)."""
+    from heli_control.control.control_step import ControlStep
     cfg = RunConfig.from_files(seed=seed, duration_s=end_s, control_rate_hz=200.0)
     parts = cfg.build()
-    plant, obs, ctrl = parts.plant, parts.observer, parts.controller
+    plant, obs = parts.plant, parts.observer
     traj = cfg.trajectory(plant.x)
     h, kill, back = cfg.control_period_s, 2.0, 2.0 + outage_s
-    rj, u = None, np.zeros(4)
+    step, u = ControlStep(cfg, may_rejoin=False), np.zeros(4)
     n = int(round(end_s / h)) + 1
     rows = traj.sample_array(np.arange(n) * h)      # row k: traj.sample(k h), to the bit
     for k in range(n):
@@ -436,17 +437,15 @@ def _restart_run(outage_s: float, rejoin: bool, seed: int = 1, end_s: float = 14
         if kill <= t < back - 1e-9:
             u = np.zeros(4)
         else:
-            ref = ReferenceSample.from_array(t, rows[k])
-            if rj is None and t >= back - 1e-9:
-                ctrl = cfg.build_controller()
-                blend = cfg.reference_start_blend_s
-                rj = (Rejoin(t, x, rejoin_width_s(x, ref, blend)) if rejoin
-                      else (lambda r: r))
-            u = ctrl.compute(x, rj(ref) if rj is not None else ref, d_hat)
-            if not np.all(np.isfinite(u)) or np.max(np.abs(u)) > math.pi / 2:
+            if t >= back - 1e-9 and step.started.t_s < kill:   # the restarted controller
+                step = ControlStep(cfg, may_rejoin=rejoin)
+            u = step.compute(t, x, rows[k], d_hat)
+            if command_problem(u) is not None:
                 return None                      # the plant would refuse it: as good as lost
         obs.set_command(u)
         plant.step(u, h)
+    assert step.started.t_s == pytest.approx(back, abs=h)
+    assert (step.started.rejoin is not None) == rejoin
     return float(np.linalg.norm(plant.x[0:3] - traj.sample(end_s).pos))
 
 

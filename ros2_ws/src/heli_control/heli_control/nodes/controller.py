@@ -18,7 +18,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from heli_control.control.trajectories import ReferenceSample, Rejoin, reference_at, rejoin_width_s
+from heli_control.control.control_step import ControlStep
+from heli_control.control.trajectories import reference_at
 from heli_control.nodes.common import declare_run_parameters
 from heli_control.nodes.stamp_join import StampJoin
 from heli_control.sim.config import RunConfig
@@ -28,9 +29,6 @@ from heli_msgs_py.runtime.node_runtime import run_node, wall_timer
 from heli_msgs_py.wire import codecs, topics
 from heli_sim.physics.safety import all_finite
 
-#: Realtime: a first odometry later than this means the controller (re)started mid-run, so it
-#: rejoins the reference smoothly.
-REJOIN_AFTER_S = 0.5
 #: Lockstep: wall time without a complete set of inputs before the missing one is named (s).
 NAME_MISSING_AFTER_S = 2.0
 
@@ -51,8 +49,6 @@ class ControllerNode(Node):
     def __init__(self):
         super().__init__("controller")
         self.cfg, self.timing, _ = declare_run_parameters(self, on_accept=self._on_params)
-        self._rebuild: RunConfig | None = None
-        self.controller = self.cfg.build_controller()
         self.dobc = self.cfg.controller == "dobc"
         self.period_ns = self.cfg.control_period_ns
         self.lockstep = self.timing.mode == "lockstep"
@@ -80,8 +76,8 @@ class ControllerNode(Node):
         self.health.set(controller=self.cfg.controller, variant=self.cfg.variant,
                         mode=self.timing.mode)
         self._odom_guard = StampGuard()
-        self.rejoin: Rejoin | None = None
-        self._first_sample = True
+        # the law and the rules of a step around it; a restart rejoins the reference (realtime)
+        self.step = ControlStep(self.cfg, may_rejoin=not self.lockstep)
         # when each command was computed: the control loop's period statistics
         self.ticks = PeriodStats(self.period_ns * 1e-9)
         if self.lockstep:
@@ -92,7 +88,9 @@ class ControllerNode(Node):
                                f"mode {self.timing.mode}, {self.cfg.control_rate_hz:g} Hz")
 
     def _on_params(self, merged: dict) -> None:
-        self._rebuild = RunConfig.from_parameters(merged)
+        self.cfg = RunConfig.from_parameters(merged)
+        self.step.rebuild(self.cfg)
+        self.get_logger().info("parameters changed: controller rebuilt from the next sample")
 
     def _reject(self, topic: str, exc: Exception | str) -> None:
         self.health.reject(topic, str(exc))
@@ -168,24 +166,14 @@ class ControllerNode(Node):
                                    throttle_duration_sec=2.0)
 
     def _command(self, stamp: int, x: np.ndarray, ref: np.ndarray, d_hat: np.ndarray) -> None:
-        if self._rebuild is not None:
-            self.cfg, self._rebuild = self._rebuild, None
-            self.controller = self.cfg.build_controller()
-            self.get_logger().info("parameters changed: controller rebuilt")
-        sample = ReferenceSample.from_array(stamp * 1e-9, ref)
-        if self._first_sample:
-            self._first_sample = False
-            if not self.lockstep and stamp * 1e-9 > REJOIN_AFTER_S:
-                width = rejoin_width_s(x, sample, self.cfg.reference_start_blend_s)
-                self.rejoin = Rejoin(stamp * 1e-9, x, width)
-                err = float(np.linalg.norm(x[0:3] - sample.pos))
-                self.get_logger().warn(f"started mid-run at t={stamp * 1e-9:.3f} s "
-                                       f"({err:.2f} m from the reference): "
-                                       f"rejoining it over {width:.1f} s")
-                self.health.set(rejoined_at_s=stamp * 1e-9)
-        if self.rejoin is not None:
-            sample = self.rejoin(sample)
-        u = self.controller.compute(x, sample, d_hat)
+        first = self.step.started is None
+        u = self.step.compute(stamp * 1e-9, x, ref, d_hat)
+        if first and self.step.started.rejoin is not None:
+            started = self.step.started
+            self.get_logger().warn(f"started mid-run at t={started.t_s:.3f} s "
+                                   f"({started.offset_m:.2f} m from the reference): "
+                                   f"rejoining it over {started.rejoin.width:.1f} s")
+            self.health.set(rejoined_at_s=started.t_s)
         self.ticks.add(time.monotonic())
         if not all_finite(u):
             # Never send a NaN to the plant: say so and stay silent (the plant holds, then trims).
