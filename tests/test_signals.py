@@ -154,6 +154,42 @@ def test_each_executable_stops_cleanly_while_waiting(tmp_path, exe):
             bag_io.topics_of(rec)       # reads the MCAP summary: BagError if it is incomplete
 
 
+def _importing_with_signals_caught(pid: int) -> bool:
+    """Whether the process catches SIGTERM (its entry point's first act) while rclpy is not yet
+    loaded (its C extension not mapped): the executable is still importing."""
+    try:
+        with open(f"/proc/{pid}/status") as fh:
+            caught = next(int(ln.split()[1], 16) for ln in fh if ln.startswith("SigCgt:"))
+        with open(f"/proc/{pid}/maps") as fh:
+            rclpy_loaded = "_rclpy_pybind11" in fh.read()
+    except (OSError, StopIteration):
+        return False
+    return bool(caught & (1 << (signal.SIGTERM - 1))) and not rclpy_loaded
+
+
+@pytest.mark.parametrize("exe", list(WAITING_MARKER), ids=[e[1] for e in WAITING_MARKER])
+def test_each_executable_stops_cleanly_while_starting(tmp_path, exe):
+    """Each signal variant while the executable is still importing (its entry point catches the
+    signals first, rclpy is not loaded yet): the same clean stop as at any later moment."""
+    for i, (variant, signals) in enumerate(VARIANTS.items()):
+        tmp = tmp_path / variant
+        tmp.mkdir()
+        out = _Output(subprocess.Popen(_command(exe, tmp, waiting=True),
+                                       env=isolated_env(25 + i), stdout=subprocess.PIPE,
+                                       stderr=subprocess.STDOUT, text=True,
+                                       start_new_session=True))
+        deadline = time.monotonic() + 30
+        while not _importing_with_signals_caught(out.proc.pid):
+            assert out.proc.poll() is None and time.monotonic() < deadline, out.text
+            time.sleep(0.001)
+        _send(out.proc.pid, signals)
+        code = out.finish(EXIT_WITHIN_S)
+        assert code == STOPPED_STATUS.get(exe[1], 0), (variant, code, out.text)
+        assert not [w for w in UNCLEAN if w in out.text], (variant, out.text)
+        said = {"player": "stopped on ", "foxglove_bridge": "foxglove_bridge stopped"}
+        assert said.get(exe[1], "stopping on ") in out.text, (variant, out.text)
+
+
 def test_player_stops_cleanly_while_playing(tmp_path):
     """In the 60 s gap between two messages: stopped within the check interval, exit 130."""
     for i, (variant, signals) in enumerate(VARIANTS.items()):

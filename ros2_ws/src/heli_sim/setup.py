@@ -36,7 +36,7 @@ setup(
     license='MIT',
     entry_points={
         'console_scripts': [
-            'plant = heli_sim.nodes.plant:main',
+            'plant = heli_sim.executables:plant',
         ],
     },
 )

@@ -209,7 +209,10 @@ class MonitorNode(Node):
                 *(self._decoded(what) for what in self.series),
                 self.plant_final, self.controller_status, wall, interrupted)
         except NoCompleteSample as exc:
-            self.get_logger().error(f"{exc}: nothing to write")
+            if interrupted:   # stopped before the flight: nothing is wrong
+                self.get_logger().info("stopped before a complete sample: no files written")
+            else:
+                self.get_logger().error(f"{exc}: nothing to write")
             self.exit_code = exit_status.NOTHING_RECORDED
             self.finished, self._finished_at = True, time.monotonic()
             self.pub_status.publish(String(data=json.dumps({"state": "done"})))  # nothing more

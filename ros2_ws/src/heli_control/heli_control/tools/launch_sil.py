@@ -51,7 +51,7 @@ from heli_control.sim import run_options
 from heli_control.sim.fault_catalogue import FAULTS
 from heli_msgs_py.params.param_file import config_dir
 from heli_msgs_py.params.stack_files import REALTIME_FILE
-from heli_msgs_py.runtime import exit_status
+from heli_msgs_py.runtime import early_stops, exit_status
 
 
 def build_parser() -> run_options.RunArgumentParser:
@@ -148,6 +148,8 @@ def main(argv: list[str] | None = None) -> int:
         interrupted = True
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    # a Ctrl-C while the launcher was still importing (its entry point recorded it)
+    interrupted = interrupted or bool(early_stops.RECEIVED)
     how = "ros2 run" if ros2_available() else "installed executables"
     print(f"{args.mode} run ({how}), ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, "
           f"logs in {out / 'logs'}", file=sys.stderr)

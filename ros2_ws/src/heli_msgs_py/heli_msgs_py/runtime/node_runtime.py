@@ -22,7 +22,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
 from heli_msgs_py.params.param_file import ParameterError, merge_parameter_files
 from heli_msgs_py.params.stack_files import STACK_FILES, stack_file_paths
-from heli_msgs_py.runtime import exit_status
+from heli_msgs_py.runtime import early_stops, exit_status
 
 
 class StopSignals:
@@ -34,7 +34,7 @@ class StopSignals:
     (the recorder ends its drain on the second).
     """
 
-    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+    SIGNALS = early_stops.SIGNALS
 
     def __init__(self) -> None:
         self.received: list[int] = []
@@ -42,6 +42,10 @@ class StopSignals:
     def install(self) -> "StopSignals":
         for s in self.SIGNALS:
             signal.signal(s, self._on_signal)
+        # then the requests the executable's entry point recorded while it was importing
+        # (heli_msgs_py.runtime.early_stops), taken over once
+        self.received[:0] = early_stops.RECEIVED
+        early_stops.RECEIVED.clear()
         return self
 
     def _on_signal(self, signum, frame) -> None:
