@@ -16,6 +16,7 @@ import time
 
 from graph_run import (
     assert_no_orphans,
+    log_time,
     rosbags_messages,
     wait_for_realtime_plant_time,
     wait_until_flying,
@@ -36,9 +37,16 @@ VARIANTS = {"SIGINT": (signal.SIGINT,), "SIGINTx2": (signal.SIGINT, signal.SIGIN
             "SIGTERM": (signal.SIGTERM,)}
 #: Words that must never be in a stopping process's output.
 UNCLEAN = ("Traceback", "FATAL", "Aborted", "terminate called", "KeyboardInterrupt")
-#: Seconds a process may take to exit after the signal (a node finishes within one spin, 50 ms;
-#: the recorder drains its queues for up to 5 s; start-up of the interpreter is not included).
+#: Seconds after which a process still running after the signal has hung (fails the test).
 EXIT_WITHIN_S = 20.0
+#: A node's spin (s): it leaves its spin loop within one after a signal (docs/integration.md).
+SPIN_S = 0.05
+#: A node alone, waiting, exits (rclpy shut down, the interpreter gone) within this after the
+#: signal: measured 0.17-0.22 s (also with the other core busy), three times over; the others
+#: measured 0.57-0.68 s (the recorder, which finishes its bag), 0.32-0.43 s (the Foxglove
+#: bridge, which stops its server) and 0.27-0.37 s (the player).
+NODE_STOP_WITHIN_S = 0.7
+STOP_WITHIN_S = {"recorder": 2.0, "foxglove_bridge": 1.3, "player": 1.1}
 
 #: (package, executable) -> the line it prints once it is waiting for its peers or its data.
 WAITING_MARKER = {
@@ -69,6 +77,8 @@ class _Output:
         for line in self.proc.stdout:
             with self._lock:
                 self.text += line
+        #: when the process closed its output (it has exited): monotonic s
+        self.eof_at = time.monotonic()
 
     def wait_for(self, needle: str, timeout: float) -> None:
         deadline = time.monotonic() + timeout
@@ -88,11 +98,14 @@ class _Output:
         return code
 
 
-def _send(pgid: int, signals: tuple[int, ...]) -> None:
+def _send(pgid: int, signals: tuple[int, ...]) -> tuple[float, float]:
+    """Send ``signals`` 20 ms apart; when the first went (monotonic s, wall s)."""
+    sent = time.monotonic(), time.time()
     for i, s in enumerate(signals):
         if i:
             time.sleep(0.02)
         os.killpg(pgid, s)
+    return sent
 
 
 def _long_bag(path: Path) -> Path:
@@ -136,8 +149,7 @@ def test_each_executable_stops_cleanly_while_waiting(tmp_path, exe):
         runs[variant] = _Output(proc)
     for variant, out in runs.items():
         out.wait_for(WAITING_MARKER[exe], 60)
-    for variant, out in runs.items():
-        _send(out.proc.pid, VARIANTS[variant])
+    sent = {variant: _send(out.proc.pid, VARIANTS[variant]) for variant, out in runs.items()}
     for variant, out in runs.items():
         code = out.finish(EXIT_WITHIN_S)
         expected = STOPPED_STATUS.get(exe[1], 0)
@@ -145,6 +157,13 @@ def test_each_executable_stops_cleanly_while_waiting(tmp_path, exe):
         assert not [w for w in UNCLEAN if w in out.text], (variant, out.text)
         said = {"player": "stopped on ", "foxglove_bridge": "foxglove_bridge stopped"}
         assert said.get(exe[1], "stopping on ") in out.text, (variant, out.text)
+        # out of its spin loop within one spin (50 ms, docs/integration.md; 3x here), gone
+        # within three times what its whole exit was measured to take
+        took = out.eof_at - sent[variant][0]
+        assert took < STOP_WITHIN_S.get(exe[1], NODE_STOP_WITHIN_S), (variant, took, out.text)
+        if said.get(exe[1], "stopping on ") == "stopping on ":
+            line = next(ln for ln in out.text.splitlines() if "stopping on " in ln)
+            assert log_time(line) - sent[variant][1] < 3 * SPIN_S, (variant, line)
     if exe[1] == "player":
         assert all("before the end of the bag" in o.text for o in runs.values())
     if exe[1] == "recorder":  # a finished bag, not one left for repair

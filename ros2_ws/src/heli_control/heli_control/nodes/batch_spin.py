@@ -40,15 +40,18 @@ def take_all(node, limit: int = 20000) -> int:
     return n
 
 
-def spin_in_batches(node, executor, stops: list) -> None:
-    """Run until rclpy shuts down, a signal is in ``stops`` or the node has finished; then drain
-    the queues (a second signal ends the drain)."""
+def spin_in_batches(node, executor, stops: list, on_stop=None) -> None:
+    """Run until rclpy shuts down, a signal is in ``stops`` or the node has finished; call
+    ``on_stop()`` if a signal ended it; then drain the queues (a second signal ends the
+    drain)."""
     while rclpy.ok() and not stops and not node.finished:
         if take_all(node):
             executor.spin_once(timeout_sec=0.0)
             time.sleep(BATCH_PAUSE_S)
         else:
             executor.spin_once(timeout_sec=0.05)
+    if stops and on_stop is not None:
+        on_stop()
     last, quiet_since = node.count, time.monotonic()
     deadline = quiet_since + DRAIN_MAX_S
     while (rclpy.ok() and not node.finished and len(stops) < 2

@@ -191,11 +191,10 @@ def main(args=None) -> int:
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         try:
-            spin_in_batches(node, executor, stops)
+            spin_in_batches(node, executor, stops, on_stop=lambda: node.get_logger().info(
+                f"stopping on {stops.describe()}: finishing the bag"))
         except ExternalShutdownException:
             pass
-        if stops:
-            node.get_logger().info(f"stopping on {stops.describe()}: finishing the bag")
         code = node.close()
     finally:
         shutdown(node)
