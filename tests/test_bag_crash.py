@@ -25,7 +25,7 @@ from heli_control.recording import bag_io
 
 pytestmark = pytest.mark.ros  # node processes over DDS
 
-KILL_AFTER = 1500
+KILL_AFTER = 6000   # about 4 s of the run: several chunks closed by the flush timer before
 RATE_HZ = 200.0
 #: Bytes of an MCAP Message record besides its data: opcode 1, length 8, channel id 2,
 #: sequence 4, log time 8, publish time 8.
@@ -41,7 +41,7 @@ def test_sigkill_mid_run_then_repair(tmp_path):
     fault.write_text(yaml.safe_dump(
         {"/recorder": {"ros__parameters": {"fault": {"kill_after_messages": KILL_AFTER}}}}))
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--duration", "3",
+    cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--duration", "6",
            "--control-rate-hz", str(RATE_HZ), "--out", str(out), "--params-file", str(fault)]
     p = subprocess.Popen(cmd, env=_env(63), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                          text=True, start_new_session=True)

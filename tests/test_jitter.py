@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 import numpy as np
 import pytest
 
-from heli_control.recording.sample_spool import SampleSpool
+from heli_control.recording.sample_spool import SampleSpool, Series
 from heli_msgs_py.runtime.jitter import (
     LOWEST_S,
     RELATIVE_RESOLUTION,
@@ -133,13 +133,26 @@ def test_the_spool_gives_back_every_sample_bit_for_bit_the_last_of_a_stamp_winni
         row = rng.standard_normal(12) * 10.0 ** rng.integers(-300, 300, 12)
         spool.append(stamp, row)
         expected[stamp] = row
-    got = spool.by_stamp()
-    assert len(spool) == 1000 and list(got) == list(expected)
-    for stamp, row in expected.items():
-        assert got[stamp].tobytes() == row.tobytes()
+    got = spool.series()
+    assert len(spool) == 1000 and got.stamps.tolist() == sorted(expected)
+    for stamp, row in zip(got.stamps.tolist(), got.values):
+        assert row.tobytes() == expected[stamp].tobytes()
+    assert got.values.tobytes() == Series.from_dict(expected, 12).values.tobytes()
     spool.append(5, np.full(12, np.nan))        # more after reading: still in order
-    assert len(spool) == 1001 and np.isnan(spool.by_stamp()[5]).all()
+    again = spool.series()
+    assert len(spool) == 1001 and again.stamps[0] == 0 and again.stamps[1] == 5
+    assert np.isnan(again.values[1]).all()
     spool.close()
+
+
+def test_series_at_gives_the_rows_of_the_stamps_it_has_and_nan_elsewhere():
+    series = Series(np.array([10, 20, 30]), np.arange(6.0).reshape(3, 2))
+    values, found = series.at(np.array([5, 10, 30, 40]))
+    assert found.tolist() == [False, True, True, False]
+    assert np.array_equal(values, [[np.nan, np.nan], [0, 1], [4, 5], [np.nan, np.nan]],
+                          equal_nan=True)
+    empty = Series(np.zeros(0, np.int64), np.zeros((0, 2)))
+    assert not empty.at(np.array([1]))[1].any()
 
 
 def test_the_spool_holds_one_block_in_memory_however_many_samples():

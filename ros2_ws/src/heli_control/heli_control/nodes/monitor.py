@@ -17,7 +17,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from heli_control.nodes.common import declare_run_parameters
 from heli_control.recording.run_record import NoCompleteSample, rebuild_run
-from heli_control.recording.sample_spool import SampleSpool
+from heli_control.recording.sample_spool import SampleSpool, Series
 from heli_control.sim.run_files import write_outputs
 from heli_msgs_py.runtime import exit_status
 from heli_msgs_py.runtime.node_runtime import run_node, wall_timer
@@ -164,13 +164,13 @@ class MonitorNode(Node):
     def _on_dtrue(self, msg):
         self._keep("true disturbance", msg)
 
-    def _decoded(self, what: str) -> dict:
-        """{stamp: values} of one series; how many of its messages did not decode, said."""
+    def _decoded(self, what: str) -> Series:
+        """The samples of one topic by stamp; how many of its messages did not decode, said."""
         series = self.series[what]
         if series.rejected:
             self.get_logger().warn(f"{series.rejected} {what} message(s) not used: "
                                    f"{series.reason}")
-        return series.spool.by_stamp()
+        return series.spool.series()
 
     def _on_plant_status(self, msg):
         info = json.loads(msg.data)

@@ -24,8 +24,8 @@ PARAMETERS = {
     "chunk_size": (bag_io.DEFAULT_CHUNK_SIZE,
                    "uncompressed bytes per MCAP chunk (what a crash can lose)"),
     "compression": ("zstd", "chunk compression: zstd | lz4 | none"),
-    "flush_period_s": (0.25, "close the open chunk and hand it to the kernel at least this "
-                             "often (s)"),
+    "flush_period_s": (1.0, "close the open chunk and hand it to the kernel at least this "
+                            "often (s)"),
     "fsync": (True, "fsync the bag at every periodic flush"),
     "overwrite": (False, "replace an existing bag at bag_path"),
     "ready_timeout_s": (5.0, "subscribe odometry after this long even if some topic has no "

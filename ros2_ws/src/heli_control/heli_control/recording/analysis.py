@@ -41,6 +41,7 @@ import numpy as np
 
 from heli_control.recording import bag_io
 from heli_control.recording.run_record import NoCompleteSample, rebuild_run
+from heli_control.recording.sample_spool import Series
 from heli_control.sim.config import RunConfig, default_parameter_files
 from heli_control.sim.run_files import run_metrics
 from heli_control.sim.run_result import RunResult
@@ -225,8 +226,9 @@ def load_bag(bag: str | Path, label: str | None = None) -> BagRun:
     odom_log = times[names[topics.ODOMETRY]].log
     wall = (odom_log[-1] - odom_log[0]) * 1e-9 if len(odom_log) > 1 else 0.0
     try:
-        result, extra = rebuild_run(cfg, mode, x, u, d_true, d_hat, plant_final,
-                                    controller_status, wall)
+        result, extra = rebuild_run(cfg, mode, Series.from_dict(x, 12), Series.from_dict(u, 4),
+                                    Series.from_dict(d_true, 6), Series.from_dict(d_hat, 6),
+                                    plant_final, controller_status, wall)
     except NoCompleteSample as exc:
         raise bag_io.BagError(f"{exc} in {bag}") from exc
     metrics = run_metrics(result, mode)

@@ -48,11 +48,13 @@ ROS_DISTRO = "jazzy"
 METADATA_VERSION = 9
 PROFILE = "ros2"
 LIBRARY = "heli_sil recorder (mcap python Writer)"
-#: Uncompressed bytes per chunk. At most this much (plus one message) is lost
-#: when the recorder is killed: ~500 messages of this stack (~260 B each), ~70
-#: lockstep steps. (Chunk size hardly changes the file size: 64 KiB to 1 MiB
-#: chunks of a 25 s run give 11.9 to 11.6 MB.)
-DEFAULT_CHUNK_SIZE = 128 * 1024
+#: Uncompressed bytes per chunk. At most this much (plus one message) is lost when the recorder
+#: is killed: ~2000 messages of this stack (~260 B each), ~280 lockstep steps, or the recorder's
+#: flush period in realtime. The writer keeps an index entry per chunk until the bag is closed
+#: (the MCAP summary needs them): fewer, larger chunks keep an hour-long recording in bounded
+#: memory. (Chunk size hardly changes the file size: 64 KiB to 1 MiB chunks of a 25 s run give
+#: 11.9 to 11.6 MB.)
+DEFAULT_CHUNK_SIZE = 512 * 1024
 #: MCAP metadata record (and metadata.yaml custom_data prefix) for run information.
 RUN_METADATA = "heli_sil"
 SEPARATOR = "=" * 80

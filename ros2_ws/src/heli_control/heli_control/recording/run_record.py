@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from heli_control.control.trajectories import ReferenceSample
+from heli_control.recording.sample_spool import Series
 from heli_control.sim.config import RunConfig
 from heli_control.sim.run_result import RunResult, end_condition
 
@@ -19,34 +21,30 @@ class NoCompleteSample(ValueError):
     """Nothing to compute metrics from."""
 
 
-def rebuild_run(cfg: RunConfig, mode: str, x: dict, u: dict, d_true: dict, d_hat: dict,
+def rebuild_run(cfg: RunConfig, mode: str, x: Series, u: Series, d_true: Series, d_hat: Series,
                 plant_final: dict | None, controller_status: dict,
                 wall_s: float, interrupted: bool = False) -> tuple[RunResult, dict]:
-    """The run monitor's series and end conditions, from decoded samples keyed by stamp (ns).
+    """The run monitor's series and end conditions, from the samples of each topic by stamp.
 
     ``interrupted``: the run was stopped (SIGINT, SIGTERM) before the plant reported its end;
     the series goes to its last complete sample, and the end reason says where it stopped."""
-    stamps = sorted(s for s in x if s in u and s in d_true)
-    if not stamps:
+    stamps = np.intersect1d(np.intersect1d(x.stamps, u.stamps), d_true.stamps)
+    if not len(stamps):
         raise NoCompleteSample(
             "no complete sample (odometry + command + true disturbance) recorded")
-    traj, paper = cfg.trajectory(x[stamps[0]]), cfg.paper_trajectory()
+    arr = {"x": x.at(stamps)[0], "u": u.at(stamps)[0], "d_true": d_true.at(stamps)[0],
+           "d_hat": d_hat.at(stamps)[0] if len(d_hat) else np.full((len(stamps), 6), np.nan)}
+    arr["t"] = stamps * 1e-9
+    traj, paper = cfg.trajectory(arr["x"][0]), cfg.paper_trajectory()
     dist = cfg.plant_config().disturbance()
-    rows = {k: [] for k in ("t", "x", "u", "d_true", "d_hat", "ref", "ref_paper")}
-    end_reason, diverged = "completed", False
-    for s in stamps:
-        t = s * 1e-9
-        ref = traj.sample(t)
-        rows["t"].append(t)
-        rows["x"].append(x[s])
-        rows["u"].append(u[s])
-        rows["d_true"].append(d_true[s])
-        rows["d_hat"].append(d_hat.get(s, np.full(6, np.nan)))
-        rows["ref"].append(ref.as_array())
-        rows["ref_paper"].append(paper.sample(t).as_array())
-        ended = end_condition(cfg, t, x[s], ref, dist)
+    # row k of sample_array is sample(t_k), to the bit (tests/test_trajectories.py)
+    arr["ref"] = traj.sample_array(arr["t"])
+    end_reason, diverged, count = "completed", False, len(stamps)
+    for k, t in enumerate(arr["t"].tolist()):
+        ended = end_condition(cfg, t, arr["x"][k], ReferenceSample.from_array(t, arr["ref"][k]),
+                              dist)
         if ended is not None:
-            end_reason, diverged = ended
+            (end_reason, diverged), count = ended, k + 1
             break
     else:
         state = (plant_final or {}).get("state")
@@ -58,7 +56,8 @@ def rebuild_run(cfg: RunConfig, mode: str, x: dict, u: dict, d_true: dict, d_hat
             end_reason, diverged = f"diverged: {plant_final.get('reason')}", True
         elif state == "error":
             end_reason, diverged = f"plant error: {plant_final.get('reason')}", False
-    arr = {k: np.asarray(v) for k, v in rows.items()}
+    arr = {k: v[:count] for k, v in arr.items()}
+    arr["ref_paper"] = paper.sample_array(arr["t"])
     pf = plant_final or {}
     # What the faults did, as the plant reported it (the offline loop counts the same).
     faults = {"active": pf.get("faults", cfg.faults.active()),

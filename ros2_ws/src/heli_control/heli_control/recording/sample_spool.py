@@ -9,6 +9,7 @@ the end, bit for bit.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import tempfile
 
 import numpy as np
@@ -17,11 +18,38 @@ import numpy as np
 BLOCK_ROWS = 2048
 
 
+@dataclass
+class Series:
+    """Samples of one topic by stamp: increasing unique stamps (ns) and their values, one row
+    each."""
+
+    stamps: np.ndarray
+    values: np.ndarray
+
+    @classmethod
+    def from_dict(cls, samples: dict, width: int) -> "Series":
+        """From ``{stamp: values}``."""
+        stamps = np.array(sorted(samples), dtype=np.int64)
+        values = np.array([samples[s] for s in stamps.tolist()], dtype=float)
+        return cls(stamps, values.reshape(len(stamps), width))
+
+    def __len__(self) -> int:
+        return len(self.stamps)
+
+    def at(self, stamps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The values at ``stamps`` (NaN rows where there is none) and where there is one."""
+        i = np.minimum(np.searchsorted(self.stamps, stamps), max(len(self.stamps) - 1, 0))
+        found = (self.stamps[i] == stamps) if len(self.stamps) else np.zeros(len(stamps), bool)
+        out = np.full((len(stamps), self.values.shape[1]), np.nan)
+        out[found] = self.values[i[found]]
+        return out, found
+
+
 class SampleSpool:
     """Samples ``(stamp_ns, float64[width])`` in arrival order, in memory one block at a time.
 
-    :meth:`by_stamp` gives them back as ``{stamp: values}``, the last sample of a stamp winning
-    (as a dict filled in arrival order). The file is anonymous: it goes when the spool is closed
+    :meth:`series` gives them back by stamp, the last sample of a stamp winning (as a dict
+    filled in arrival order would). The file is anonymous: it goes when the spool is closed
     or the process ends, however it ends.
     """
 
@@ -62,10 +90,11 @@ class SampleSpool:
         parts.append(self._block[:self._fill].copy())
         return np.concatenate(parts)
 
-    def by_stamp(self) -> dict[int, np.ndarray]:
-        """``{stamp_ns: values}``; of several samples with one stamp, the last."""
-        rows = self.rows()
-        return dict(zip(rows["stamp"].tolist(), rows["values"]))
+    def series(self) -> Series:
+        """The samples by stamp; of several samples with one stamp, the last."""
+        newest_first = self.rows()[::-1]
+        stamps, first = np.unique(newest_first["stamp"], return_index=True)
+        return Series(stamps, newest_first["values"][first])
 
     def close(self) -> None:
         if self._file is not None:

@@ -2,8 +2,9 @@
 
 The realtime graph (recorder on, no analysis) hovers for ``SECONDS``; every few seconds each
 node's resident memory is read from ``/proc/<pid>/statm``. Reported: each node's RSS slope (MB per
-minute, least squares over the samples after the first minute, start-up excluded; after the
-first quarter of a soak shorter than four minutes), each realtime loop's p99 period error in its
+minute, least squares over the flight's samples after its first minute, start-up excluded; after
+the first quarter of a soak shorter than four minutes; the flight from the plant's first command
+to its end, as its log stamps them), each realtime loop's p99 period error in its
 first and last minute (metrics.json's ``per_minute``, same run) and whether the bag reads back
 whole.
 """
@@ -106,6 +107,15 @@ def bag_check(bag: Path) -> dict:
     return {"readable": True, "messages": sum(counts.values()), "counts": counts}
 
 
+def _log_stamp(log: Path, text: str) -> float | None:
+    """The wall-clock stamp of the first line of a ROS log that contains ``text``
+    (``[LEVEL] [stamp] [node]: ...``), or None."""
+    for line in log.read_text(errors="replace").splitlines():
+        if text in line:
+            return float(line.split("[")[2].split("]")[0])
+    return None
+
+
 def soak_figures(duration_s: float, workdir: Path, env: dict) -> dict:
     """Fly the realtime graph ``duration_s`` (hover, seed 1, recorded) and measure it."""
     out = workdir / "soak"
@@ -135,11 +145,17 @@ def soak_figures(duration_s: float, workdir: Path, env: dict) -> dict:
         raise RuntimeError(f"soak run failed (launcher exit code {code}); "
                            f"see {workdir / 'soak_launcher.log'} and {out / 'logs'}")
     m = json.loads(metrics_file.read_text())
+    # The flight, from the plant's log: from its first command to its end (the monitor's writing
+    # of the files afterwards, a peak of its own, is not the flight's memory).
     end = metrics_file.stat().st_mtime
-    start = end - m["wall_time_s"]
+    start = _log_stamp(out / "logs" / "plant.log", "commands arriving") or end - m["wall_time_s"]
+    end = _log_stamp(out / "logs" / "plant.log", "in realtime") or end
     return {"duration_s": duration_s, "end_reason": m["end_reason"],
             "rms_pos_error_m": m.get("rms_pos_error_m"),
             "rss": {n: rss_slope_mb_per_min(s, start, end) for n, s in sampler.samples.items()},
+            # every sample, for a plot: (s from the flight's start, MB)
+            "rss_samples": {n: [(round(t - start, 1), round(r / 1e6, 2)) for t, r in s]
+                            for n, s in sampler.samples.items()},
             "loops": {name: loop_minutes(m.get(name)) for name in LOOPS},
             "bag": bag_check(out / "bag")}
 
