@@ -221,11 +221,22 @@ n.destroy_node(); rclpy.shutdown()
     return [tuple(x) for x in json.loads(r.stdout.strip().splitlines()[-1])]
 
 
-def test_ctrl_c_stops_every_process(tmp_path):
+#: Stop requests as a terminal or a supervisor sends them: the signals, 20 ms apart.
+STOP_VARIANTS = {"SIGINT": (signal.SIGINT,), "SIGINTx2": (signal.SIGINT, signal.SIGINT),
+                 "SIGTERM": (signal.SIGTERM,)}
+
+
+@pytest.mark.parametrize("variant", list(STOP_VARIANTS))
+def test_ctrl_c_stops_every_process(tmp_path, variant):
+    """Lockstep, flying: the launcher gets the signal(s) (a terminal's Ctrl-C reaches its
+    foreground group), stops every node, exits 130, and the monitor keeps what was flown."""
     out = tmp_path / "int"
     p = _launch(out, "--mode", "lockstep", "--seed", "0", "--duration", "25", offset=16)
     wait_until_flying(out, proc=p)
-    os.killpg(p.pid, signal.SIGINT)  # what Ctrl-C in a terminal sends to the foreground group
+    for i, sig in enumerate(STOP_VARIANTS[variant]):
+        if i:
+            time.sleep(0.02)
+        os.killpg(p.pid, sig)
     try:
         text, _ = p.communicate(timeout=60)
     except subprocess.TimeoutExpired:
@@ -244,6 +255,32 @@ def test_ctrl_c_stops_every_process(tmp_path):
     assert 1 <= n < 25001 and m["samples_recorded"] == n
     _, x_off = _offline(0, 25.0)
     assert np.max(np.abs(ts["x"] - x_off[:n])) < 1e-9
+    assert_no_orphans(out)
+
+
+def test_a_node_that_does_not_stop_is_killed_after_the_grace_periods(tmp_path):
+    """The observer is frozen (SIGSTOP) when the launcher is interrupted: it gets SIGINT, SIGTERM
+    5 s later and SIGKILL 2 s after that (docs/integration.md); every other node stops on the
+    first, and nothing is left."""
+    out = tmp_path / "frozen"
+    p = _launch(out, "--mode", "lockstep", "--seed", "0", "--duration", "25", "--no-analysis",
+                offset=18)
+    pids = wait_until_flying(out, proc=p)
+    os.killpg(pids["observer"], signal.SIGSTOP)
+    t0 = time.monotonic()
+    os.killpg(p.pid, signal.SIGINT)
+    try:
+        text, _ = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    took = time.monotonic() - t0
+    assert p.returncode == 130, text
+    exits = json.loads((out / "exit_codes.json").read_text())
+    assert exits.pop("observer") == -signal.SIGKILL, (exits, text)
+    assert set(exits.values()) == {0}, exits
+    # the 5 s and 2 s of grace, and the others' own stop (measured 7.4 s in all)
+    assert 7.0 <= took < 10.0, took
     assert_no_orphans(out)
 
 

@@ -261,6 +261,42 @@ class CpuSampler(threading.Thread):
         return out
 
 
+def pids_of(out: Path):
+    """A callable giving the launcher's ``{node: pid}`` of a run in ``out`` (None before it has
+    written them)."""
+    pids_file = out / "pids.json"
+    pids_file.unlink(missing_ok=True)
+
+    def pids():
+        try:
+            return json.loads(pids_file.read_text())
+        except (OSError, ValueError):
+            return None
+    return pids
+
+
+def fly_graph(options: list[str], out: Path, env: dict, log: Path, samplers=()) -> dict:
+    """Fly the node graph with heli_control.tools.launch_sil and ``options``, the ``samplers``
+    (threads with ``stop()``, reading :func:`pids_of` ``out``) running meanwhile; its
+    metrics.json (RuntimeError if the run failed)."""
+    cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--no-analysis",
+           "--out", str(out), *options]
+    for sampler in samplers:
+        sampler.start()
+    try:
+        with open(log, "w") as fh:
+            code = subprocess.run(cmd, env=env, stdout=fh, stderr=subprocess.STDOUT,
+                                  stdin=subprocess.DEVNULL).returncode
+    finally:
+        for sampler in samplers:
+            sampler.stop()
+    metrics_file = out / "metrics.json"
+    if code != 0 or not metrics_file.exists():
+        raise RuntimeError(f"{' '.join(options[:2])} run failed (launcher exit code {code}); "
+                           f"see {log} and {out / 'logs'}")
+    return json.loads(metrics_file.read_text())
+
+
 def run_graph(mode: str, duration_s: float, workdir: Path, env: dict,
               extra: list[str] | None = None,
               timeout_s: float | None = None) -> tuple[dict, dict[str, float], float]:
@@ -272,34 +308,13 @@ def run_graph(mode: str, duration_s: float, workdir: Path, env: dict,
     excluded.
     """
     out = workdir / mode
-    pids_file = out / "pids.json"
-    pids_file.unlink(missing_ok=True)
-
-    def pids():
-        try:
-            return json.loads(pids_file.read_text())
-        except (OSError, ValueError):
-            return None
-
-    cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--mode", mode, "--no-record",
-           "--no-analysis", "--duration", f"{duration_s:g}", "--out", str(out), *(extra or [])]
+    sampler = CpuSampler(pids_of(out))
+    options = ["--mode", mode, "--no-record", "--duration", f"{duration_s:g}", *(extra or [])]
     if timeout_s:
-        cmd += ["--timeout", f"{timeout_s:g}"]
-    sampler = CpuSampler(pids)
-    sampler.start()
+        options += ["--timeout", f"{timeout_s:g}"]
     t0 = time.time()
-    try:
-        with open(workdir / f"{mode}_launcher.log", "w") as log:
-            code = subprocess.run(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
-                                  stdin=subprocess.DEVNULL).returncode
-    finally:
-        sampler.stop()
-    metrics_file = out / "metrics.json"
-    if code != 0 or not metrics_file.exists():
-        raise RuntimeError(f"{mode} run failed (launcher exit code {code}); "
-                           f"see {workdir / f'{mode}_launcher.log'} and {out / 'logs'}")
-    m = json.loads(metrics_file.read_text())
-    end = metrics_file.stat().st_mtime
+    m = fly_graph(options, out, env, workdir / f"{mode}_launcher.log", [sampler])
+    end = (out / "metrics.json").stat().st_mtime
     rates = sampler.rates(end - m["wall_time_s"], end)
     return m, rates, time.time() - t0
 

@@ -11,11 +11,8 @@ whole.
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
-import subprocess
-import sys
 import threading
 import time
 
@@ -118,33 +115,13 @@ def _log_stamp(log: Path, text: str) -> float | None:
 
 def soak_figures(duration_s: float, workdir: Path, env: dict) -> dict:
     """Fly the realtime graph ``duration_s`` (hover, seed 1, recorded) and measure it."""
+    from heli_control.tools.bench import fly_graph, pids_of
     out = workdir / "soak"
-    pids_file = out / "pids.json"
-    pids_file.unlink(missing_ok=True)
-
-    def pids():
-        try:
-            return json.loads(pids_file.read_text())
-        except (OSError, ValueError):
-            return None
-
-    cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--mode", "realtime",
-           "--scenario", "hover", "--seed", "1", "--no-analysis",
-           "--duration", f"{duration_s:g}", "--out", str(out)]
-    sampler = RssSampler(pids)
-    sampler.start()
-    out.mkdir(parents=True, exist_ok=True)
-    try:
-        with open(workdir / "soak_launcher.log", "w") as log:
-            code = subprocess.run(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
-                                  stdin=subprocess.DEVNULL).returncode
-    finally:
-        sampler.stop()
+    sampler = RssSampler(pids_of(out))
+    m = fly_graph(["--mode", "realtime", "--scenario", "hover", "--seed", "1",
+                   "--duration", f"{duration_s:g}"], out, env, workdir / "soak_launcher.log",
+                  [sampler])
     metrics_file = out / "metrics.json"
-    if code != 0 or not metrics_file.exists():
-        raise RuntimeError(f"soak run failed (launcher exit code {code}); "
-                           f"see {workdir / 'soak_launcher.log'} and {out / 'logs'}")
-    m = json.loads(metrics_file.read_text())
     # The flight, from the plant's log: from its first command to its end (the monitor's writing
     # of the files afterwards, a peak of its own, is not the flight's memory).
     end = metrics_file.stat().st_mtime
