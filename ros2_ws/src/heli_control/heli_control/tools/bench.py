@@ -51,6 +51,7 @@ from heli_control.sim.campaign import COMPILED_CHUNK_RUNS
 from heli_control.sim.config import RunConfig
 from heli_control.sim.engines import simulate
 from heli_control.sim.process_memory import retain_freed_memory
+from heli_control.tools.soak import fly_graph, pids_of
 
 #: A compiled run of the slalom takes a tenth of a second: best of at least this many, so that
 #: an undisturbed one is among them on a shared machine.
@@ -259,42 +260,6 @@ class CpuSampler(threading.Thread):
             if a is not None and b is not None and b[0] > a[0]:
                 out[n] = (b[1] - a[1]) / (b[0] - a[0])
         return out
-
-
-def pids_of(out: Path):
-    """A callable giving the launcher's ``{node: pid}`` of a run in ``out`` (None before it has
-    written them)."""
-    pids_file = out / "pids.json"
-    pids_file.unlink(missing_ok=True)
-
-    def pids():
-        try:
-            return json.loads(pids_file.read_text())
-        except (OSError, ValueError):
-            return None
-    return pids
-
-
-def fly_graph(options: list[str], out: Path, env: dict, log: Path, samplers=()) -> dict:
-    """Fly the node graph with heli_control.tools.launch_sil and ``options``, the ``samplers``
-    (threads with ``stop()``, reading :func:`pids_of` ``out``) running meanwhile; its
-    metrics.json (RuntimeError if the run failed)."""
-    cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--no-analysis",
-           "--out", str(out), *options]
-    for sampler in samplers:
-        sampler.start()
-    try:
-        with open(log, "w") as fh:
-            code = subprocess.run(cmd, env=env, stdout=fh, stderr=subprocess.STDOUT,
-                                  stdin=subprocess.DEVNULL).returncode
-    finally:
-        for sampler in samplers:
-            sampler.stop()
-    metrics_file = out / "metrics.json"
-    if code != 0 or not metrics_file.exists():
-        raise RuntimeError(f"{' '.join(options[:2])} run failed (launcher exit code {code}); "
-                           f"see {log} and {out / 'logs'}")
-    return json.loads(metrics_file.read_text())
 
 
 def run_graph(mode: str, duration_s: float, workdir: Path, env: dict,

@@ -6,13 +6,16 @@ minute, least squares over the flight's samples after its first minute, start-up
 the first quarter of a soak shorter than four minutes; the flight from the plant's first command
 to its end, as its log stamps them), each realtime loop's p99 period error in its
 first and last minute (metrics.json's ``per_minute``, same run) and whether the bag reads back
-whole.
+whole. The bench flies its other graph runs the same way (:func:`fly_graph`).
 """
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
+import subprocess
+import sys
 import threading
 import time
 
@@ -113,9 +116,44 @@ def _log_stamp(log: Path, text: str) -> float | None:
     return None
 
 
+def pids_of(out: Path):
+    """A callable giving the launcher's ``{node: pid}`` of a run in ``out`` (None before it has
+    written them)."""
+    pids_file = out / "pids.json"
+    pids_file.unlink(missing_ok=True)
+
+    def pids():
+        try:
+            return json.loads(pids_file.read_text())
+        except (OSError, ValueError):
+            return None
+    return pids
+
+
+def fly_graph(options: list[str], out: Path, env: dict, log: Path, samplers=()) -> dict:
+    """Fly the node graph with heli_control.tools.launch_sil and ``options``, the ``samplers``
+    (threads with ``stop()``, reading :func:`pids_of` ``out``) running meanwhile; its
+    metrics.json (RuntimeError if the run failed)."""
+    cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--no-analysis",
+           "--out", str(out), *options]
+    for sampler in samplers:
+        sampler.start()
+    try:
+        with open(log, "w") as fh:
+            code = subprocess.run(cmd, env=env, stdout=fh, stderr=subprocess.STDOUT,
+                                  stdin=subprocess.DEVNULL).returncode
+    finally:
+        for sampler in samplers:
+            sampler.stop()
+    metrics_file = out / "metrics.json"
+    if code != 0 or not metrics_file.exists():
+        raise RuntimeError(f"{' '.join(options[:2])} run failed (launcher exit code {code}); "
+                           f"see {log} and {out / 'logs'}")
+    return json.loads(metrics_file.read_text())
+
+
 def soak_figures(duration_s: float, workdir: Path, env: dict) -> dict:
     """Fly the realtime graph ``duration_s`` (hover, seed 1, recorded) and measure it."""
-    from heli_control.tools.bench import fly_graph, pids_of
     out = workdir / "soak"
     sampler = RssSampler(pids_of(out))
     m = fly_graph(["--mode", "realtime", "--scenario", "hover", "--seed", "1",
