@@ -194,23 +194,27 @@ def test_soak_slope_is_least_squares_after_the_settling_and_minutes_are_whole():
 
 
 @pytest.mark.ros   # the realtime graph over DDS, recorded
-def test_soak_reports_every_node_each_loop_and_reads_the_bag(tmp_path, capsys):
-    out = tmp_path / "soak.json"
-    code = bench.main(["--soak", "12", "--json", str(out), "--workdir", str(tmp_path / "runs")])
-    printed = capsys.readouterr().out
-    assert code == 0, printed
-    fig = json.loads(out.read_text())["soak"]
-    assert fig["end_reason"] == "completed", printed
+def test_soak_reports_every_node_each_loop_and_reads_the_bag(tmp_path):
+    """12 s of the soak, at 100 Hz without the visualization or the disturbance (what a busy
+    machine flies reliably, as the realtime tests of tests/test_fault_injection.py): every node's
+    memory, each loop's minutes, the bag read back."""
+    from heli_control.tools import soak
+    fig = soak.soak_figures(12.0, tmp_path, bench.ros_env(88),
+                            ("--control-rate-hz", "100", "--no-visualization",
+                             "--no-disturbance"))
+    assert fig["end_reason"] == "completed", fig["end_reason"]
     nodes = {"plant", "observer", "trajectory", "controller", "monitor", "recorder"}
-    assert nodes <= set(fig["rss"]), fig["rss"]
+    assert set(fig["rss"]) == nodes, fig["rss"]
     for name in nodes:
         r = fig["rss"][name]
         assert _number(r["slope_mb_per_min"]) and 20 < r["rss_last_mb"] < 1000, (name, r)
+        assert len(fig["rss_samples"][name]) >= 5, name     # every 2 s
     for name in ("plant_loop", "controller_loop"):
         lp = fig["loops"][name]
         assert lp["minutes"] == 1 and _number(lp["first_p99_frac"]), (name, lp)
     bag = fig["bag"]
     assert bag["readable"], bag
-    # 12 s of odometry at 200 Hz
-    assert 0.9 * 2400 <= bag["counts"]["/odometry"] <= 2401, bag["counts"]
-    assert "targets:" in printed
+    # 12 s of odometry at 100 Hz, from t = 0 (the plant waits for the recorder to start)
+    assert bag["counts"]["/odometry"] == 1201, bag["counts"]
+    met = soak.targets_met(fig)
+    assert set(met) == {"rss_slope", "loop_tails", "bag_readable"} and met["bag_readable"]

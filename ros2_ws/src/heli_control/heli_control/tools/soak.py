@@ -152,13 +152,15 @@ def fly_graph(options: list[str], out: Path, env: dict, log: Path, samplers=()) 
     return json.loads(metrics_file.read_text())
 
 
-def soak_figures(duration_s: float, workdir: Path, env: dict) -> dict:
-    """Fly the realtime graph ``duration_s`` (hover, seed 1, recorded) and measure it."""
+def soak_figures(duration_s: float, workdir: Path, env: dict,
+                 options: tuple[str, ...] = ()) -> dict:
+    """Fly the realtime graph ``duration_s`` (hover, seed 1, recorded; more launcher
+    ``options`` if given) and measure it."""
     out = workdir / "soak"
     sampler = RssSampler(pids_of(out))
     m = fly_graph(["--mode", "realtime", "--scenario", "hover", "--seed", "1",
-                   "--duration", f"{duration_s:g}"], out, env, workdir / "soak_launcher.log",
-                  [sampler])
+                   "--duration", f"{duration_s:g}", *options], out, env,
+                  workdir / "soak_launcher.log", [sampler])
     metrics_file = out / "metrics.json"
     # The flight, from the plant's log: from its first command to its end (the monitor's writing
     # of the files afterwards, a peak of its own, is not the flight's memory).
