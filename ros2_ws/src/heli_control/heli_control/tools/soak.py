@@ -107,11 +107,15 @@ def bag_check(bag: Path) -> dict:
     return {"readable": True, "messages": sum(counts.values()), "counts": counts}
 
 
-def _log_stamp(log: Path, text: str) -> float | None:
-    """The wall-clock stamp of the first line of a ROS log that contains ``text``
+#: What the realtime plant logs when its flight ends (completed, lost, its loop failed).
+FLIGHT_ENDS = ("s in realtime", "vehicle lost at", "realtime loop failed")
+
+
+def _log_stamp(log: Path, *texts: str) -> float | None:
+    """The wall-clock stamp of the first line of a ROS log that contains one of ``texts``
     (``[LEVEL] [stamp] [node]: ...``), or None."""
     for line in log.read_text(errors="replace").splitlines():
-        if text in line:
+        if any(t in line for t in texts):
             return float(line.split("[")[2].split("]")[0])
     return None
 
@@ -166,7 +170,7 @@ def soak_figures(duration_s: float, workdir: Path, env: dict,
     # of the files afterwards, a peak of its own, is not the flight's memory).
     end = metrics_file.stat().st_mtime
     start = _log_stamp(out / "logs" / "plant.log", "commands arriving") or end - m["wall_time_s"]
-    end = _log_stamp(out / "logs" / "plant.log", "in realtime") or end
+    end = _log_stamp(out / "logs" / "plant.log", *FLIGHT_ENDS) or end
     return {"duration_s": duration_s, "end_reason": m["end_reason"],
             "rms_pos_error_m": m.get("rms_pos_error_m"),
             "rss": {n: rss_slope_mb_per_min(s, start, end) for n, s in sampler.samples.items()},
