@@ -51,6 +51,7 @@ from heli_control.sim.campaign import COMPILED_CHUNK_RUNS
 from heli_control.sim.config import RunConfig
 from heli_control.sim.engines import simulate
 from heli_control.sim.process_memory import retain_freed_memory
+from heli_control.tools.host_probe import host_line, host_state
 from heli_control.tools.soak import fly_graph, pids_of
 
 #: A compiled run of the slalom takes a tenth of a second: best of at least this many, so that
@@ -107,35 +108,6 @@ def campaign_figures(sizes: list[int], duration_s: float) -> dict:
                        "completed": res.summary["dobc"]["completed"],
                        "peak_rss_mib": res.peak_rss_mib}
     return out
-
-
-#: Iterations of the host probe's fixed pure-Python loop (about 10 ms on an idle core).
-HOST_PROBE_ITERATIONS = 200_000
-
-
-def host_probe_ns() -> float:
-    """Nanoseconds per iteration of a fixed pure-Python loop, best of 3: how fast this host runs
-    the interpreter at the moment (another tenant's load on a shared host does not show in the
-    load average, but it shows here)."""
-    best = math.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        acc = 0
-        for i in range(HOST_PROBE_ITERATIONS):
-            acc += i & 7
-        best = min(best, time.perf_counter() - t0)
-    return 1e9 * best / HOST_PROBE_ITERATIONS
-
-
-def host_state() -> dict:
-    """The load average and the host probe, now."""
-    return {"load_average": list(os.getloadavg()), "probe_ns_per_iteration": host_probe_ns()}
-
-
-def host_line(state: dict) -> str:
-    """``host_state`` as printed with each round."""
-    return (f"load average {' '.join(f'{v:.1f}' for v in state['load_average'])}, "
-            f"host probe {state['probe_ns_per_iteration']:.0f} ns per Python loop iteration")
 
 
 def machine() -> dict:

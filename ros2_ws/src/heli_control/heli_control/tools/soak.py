@@ -21,6 +21,8 @@ import time
 
 import numpy as np
 
+from heli_control.tools.host_probe import cpu_pressure_us, host_probe_ns
+
 #: Seconds between two memory samples.
 RSS_PERIOD_S = 2.0
 #: Samples before this (s after the first) are start-up, left out of the slope.
@@ -28,6 +30,8 @@ SETTLE_S = 60.0
 #: Targets of a soak: RSS slope per node (MB/min), last minute's p99 against the first's.
 RSS_SLOPE_TARGET_MB_PER_MIN = 0.5
 TAIL_GROWTH_TARGET = 1.5
+#: Seconds between two samples of the host (probe and CPU pressure).
+HOST_PERIOD_S = 10.0
 #: The realtime loops the soak reports (metrics.json keys).
 LOOPS = ("plant_loop", "controller_loop")
 
@@ -63,6 +67,43 @@ class RssSampler(threading.Thread):
     def stop(self) -> None:
         self._halt.set()
         self.join()
+
+
+class HostSampler(threading.Thread):
+    """Samples the host every ``period_s``: one host probe (ns per Python loop iteration) and the
+    machine's CPU pressure (µs waited for a CPU since boot). Per minute of the flight, the
+    fastest probe says how fast the host ran the interpreter, the pressure how long this
+    machine's tasks queued for its cores: a loop tail that rises with either is the machine's
+    load, one that rises alone is the run's."""
+
+    def __init__(self, period_s: float = HOST_PERIOD_S) -> None:
+        super().__init__(daemon=True)
+        self.period_s = period_s
+        #: [(time.time(), probe ns, pressure µs or None), ...]
+        self.samples: list[tuple[float, float, float | None]] = []
+        self._halt = threading.Event()
+
+    def run(self) -> None:
+        while not self._halt.is_set():
+            self.samples.append((time.time(), host_probe_ns(repeats=1), cpu_pressure_us()))
+            self._halt.wait(self.period_s)
+
+    def stop(self) -> None:
+        self._halt.set()
+        self.join()
+
+    def per_minute(self, t0: float, minutes: int) -> list[dict]:
+        """Minute by minute from ``t0``: the fastest probe and the share of the minute some task
+        waited for a CPU (None where a minute has too few samples)."""
+        out = []
+        for i in range(minutes):
+            inside = [s for s in self.samples if t0 + 60 * i <= s[0] < t0 + 60 * (i + 1)]
+            probe = min((s[1] for s in inside), default=None)
+            waits = [s for s in inside if s[2] is not None]
+            pressure = ((waits[-1][2] - waits[0][2]) / 1e6 / (waits[-1][0] - waits[0][0])
+                        if len(waits) >= 2 and waits[-1][0] > waits[0][0] else None)
+            out.append({"probe_ns": probe, "cpu_pressure": pressure})
+        return out
 
 
 def rss_slope_mb_per_min(samples: list[tuple[float, int]], t0: float, t1: float) -> dict:
@@ -161,23 +202,27 @@ def soak_figures(duration_s: float, workdir: Path, env: dict,
     """Fly the realtime graph ``duration_s`` (hover, seed 1, recorded; more launcher
     ``options`` if given) and measure it."""
     out = workdir / "soak"
-    sampler = RssSampler(pids_of(out))
+    sampler, host = RssSampler(pids_of(out)), HostSampler()
     m = fly_graph(["--mode", "realtime", "--scenario", "hover", "--seed", "1",
                    "--duration", f"{duration_s:g}", *options], out, env,
-                  workdir / "soak_launcher.log", [sampler])
+                  workdir / "soak_launcher.log", [sampler, host])
     metrics_file = out / "metrics.json"
     # The flight, from the plant's log: from its first command to its end (the monitor's writing
     # of the files afterwards, a peak of its own, is not the flight's memory).
     end = metrics_file.stat().st_mtime
     start = _log_stamp(out / "logs" / "plant.log", "commands arriving") or end - m["wall_time_s"]
     end = _log_stamp(out / "logs" / "plant.log", *FLIGHT_ENDS) or end
+    loops = {name: loop_minutes(m.get(name)) for name in LOOPS}
     return {"duration_s": duration_s, "end_reason": m["end_reason"],
             "rms_pos_error_m": m.get("rms_pos_error_m"),
             "rss": {n: rss_slope_mb_per_min(s, start, end) for n, s in sampler.samples.items()},
             # every sample, for a plot: (s from the flight's start, MB)
             "rss_samples": {n: [(round(t - start, 1), round(r / 1e6, 2)) for t, r in s]
                             for n, s in sampler.samples.items()},
-            "loops": {name: loop_minutes(m.get(name)) for name in LOOPS},
+            "loops": loops,
+            # the machine minute by minute, beside the loops' minutes
+            "host_per_minute": host.per_minute(start, max((lp.get("minutes", 0)
+                                                          for lp in loops.values()), default=0)),
             "bag": bag_check(out / "bag")}
 
 
@@ -188,6 +233,23 @@ def targets_met(soak: dict) -> dict:
     return {"rss_slope": all(s is not None and s < RSS_SLOPE_TARGET_MB_PER_MIN for s in slopes),
             "loop_tails": all(t is not None and t <= TAIL_GROWTH_TARGET for t in tails),
             "bag_readable": soak["bag"]["readable"]}
+
+
+def print_minutes(soak: dict) -> None:
+    """Minute by minute: each loop's p99 (% of its period) beside the host probe and the CPU
+    pressure, to tell the run's degradation from the machine's load."""
+    host = soak.get("host_per_minute") or []
+    if not host:
+        return
+    names = [n for n, lp in soak["loops"].items() if lp]
+    print("  minute  " + "  ".join(f"{n.split('_')[0]:>10} p99" for n in names)
+          + "   host probe   CPU pressure")
+    for i, h in enumerate(host):
+        p99 = [soak["loops"][n]["p99_frac_per_minute"] for n in names]
+        cells = [f"{100 * p[i]:12.1f} %" if i < len(p) else f"{'':14}" for p in p99]
+        probe = "     -" if h["probe_ns"] is None else f"{h['probe_ns']:6.0f}"
+        waits = "     -" if h["cpu_pressure"] is None else f"{100 * h['cpu_pressure']:6.1f} %"
+        print(f"  {i + 1:6d}  " + "  ".join(cells) + f"   {probe} ns    {waits}")
 
 
 def print_soak(soak: dict) -> None:
@@ -205,6 +267,7 @@ def print_soak(soak: dict) -> None:
             print(f"  {name}: p99 {100 * lp['first_p99_frac']:.1f} % of the period in the first "
                   f"minute, {100 * lp['last_p99_frac']:.1f} % in the last "
                   f"({'n/a' if ratio is None else f'{ratio:.2f}x'}; {lp['minutes']} minutes)")
+    print_minutes(soak)
     bag = soak["bag"]
     print(f"  bag: {bag['messages']} messages read back" if bag["readable"]
           else f"  bag: NOT readable ({bag['error']})")
