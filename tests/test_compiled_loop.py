@@ -5,8 +5,8 @@ and compiles them with the loop; it must equal ``engines.simulate(cfg)``
 exactly: every series, the end sample and reason, the guard counts and the
 plant's counters, for both controllers, other rates (RK4 substeps), early
 ends (divergence, infeasible path), disturbance off, a heavier plant than the
-model, the controller's actuator limit, and with and without the ROS wire's
-frame conversions.
+model, the controller's actuator limit, the plant's actuator limits, and with
+and without the ROS wire's frame conversions.
 """
 
 from dataclasses import replace
@@ -37,6 +37,10 @@ CASES = {
                                                actuator_limit_rad=0.08,
                                                plant_params=NOMINAL.with_mass_factor(1.2),
                                                model_params=NOMINAL),
+    # the plant's command gate with its actuator limits on, tight enough to clamp lon and lat
+    "plant-actuator-limits": BASE.with_(seed=4, duration_s=4.0,
+                                        plant_actuator_limits_enabled=True,
+                                        plant_actuator_limits_rad=(0.35, 0.02, 0.02, 0.26)),
     # the loop of the nominal runs above (cached), given a lighter plant's coefficients
     "lighter-plant": BASE.with_(seed=3, duration_s=3.0,
                                 plant_params=NOMINAL.with_mass_factor(0.85),
@@ -76,6 +80,10 @@ def test_the_cases_cover_what_they_claim(pair):
         assert py.end_reason.startswith("infeasible") and 11.0 < py.t[-1] < 13.0
     elif name == "heavier-plant-actuator-limit":
         assert py.saturation_counts.get("actuator", 0) > 0
+    elif name == "plant-actuator-limits":
+        clamped = py.fault_counts["commands_clamped"]
+        assert clamped.get("delta_lon", 0) > 0 and clamped.get("delta_lat", 0) > 0
+        assert py.end_reason == "completed"
     else:
         assert py.end_reason == "completed"
 
@@ -95,8 +103,6 @@ def test_faults_are_refused_by_name():
     cfg = BASE.with_(duration_s=1.0, faults=FaultConfig(odometry_drop_rate=0.1))
     with pytest.raises(ValueError, match=r"faults \(odometry.*engines.simulate"):
         simulate_compiled(cfg)
-    with pytest.raises(ValueError, match="actuator_limits_enabled"):
-        simulate_compiled(BASE.with_(duration_s=1.0, plant_actuator_limits_enabled=True))
 
 
 def test_simulate_takes_the_compiled_engine_unless_the_run_has_faults(monkeypatch):

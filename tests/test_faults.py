@@ -14,12 +14,12 @@ from heli_control.sim.config import RunConfig
 from heli_control.sim.engines import simulate
 from heli_control.sim.fault_catalogue import FAULTS, config_for
 from heli_msgs_py.params.param_file import ParameterError
+from heli_sim.physics.command_gate import CommandGate
 from heli_sim.physics.faults import (
     PARAMETER_NAMES,
     FaultConfig,
     FaultInjector,
     Gust,
-    clamp_to_limits,
 )
 from heli_sim.physics.model import HelicopterParams, derivatives, initial_state
 from heli_sim.physics.plant_config import PlantConfig
@@ -188,15 +188,6 @@ def test_command_delay_drop_stuck_and_saturation():
             and np.all(np.array([v[3] for v in u]) == -1.0))
 
 
-def test_plant_actuator_limits_clamp_and_count():
-    counts: dict[str, int] = {}
-    lim = np.array([0.35, 0.26, 0.26, 0.26])
-    out = clamp_to_limits(np.array([0.5, -0.3, 0.1, 0.0]), lim, counts)
-    np.testing.assert_array_equal(out, [0.35, -0.26, 0.1, 0.0])
-    assert counts == {"delta_col": 1, "delta_lon": 1}
-    assert clamp_to_limits(np.array([9.0, 0, 0, 0]), None, counts)[0] == 9.0
-
-
 def test_vehicle_lost_on_speed_and_distance_bounds():
     x = initial_state()
     assert vehicle_lost(x) is None
@@ -260,7 +251,7 @@ def _replay(cfg: RunConfig, x: np.ndarray, applied: np.ndarray, **plant_changes)
     plant = pcfg.build()
     out = [plant.x.copy()]
     for k in range(len(x) - 1):
-        plant.step(clamp_to_limits(applied[k], pcfg.actuator_limits, {}), H)
+        plant.step(CommandGate(pcfg.actuator_limits).clamp(applied[k]), H)
         out.append(plant.x.copy())
     return np.array(out)
 

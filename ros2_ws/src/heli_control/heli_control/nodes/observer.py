@@ -16,7 +16,7 @@ from heli_control.nodes.stamp_join import StampJoin
 from heli_msgs_py.runtime.health import NodeHealth, StampGuard
 from heli_msgs_py.runtime.node_runtime import run_node
 from heli_msgs_py.wire import codecs, topics
-from heli_sim.physics.safety import command_problem
+from heli_sim.physics.command_gate import CommandGate
 
 
 class ObserverNode(Node):
@@ -48,7 +48,8 @@ class ObserverNode(Node):
         self.health = NodeHealth(self)
         self._odom_guard = StampGuard()
         self._command_wall: float | None = None
-        self._u_valid = np.zeros(4)
+        # the plant's gate, so that the model's input is what the plant flies
+        self._gate = CommandGate()
         self._on_trim = False
         self.get_logger().info(f"observer up: mode {self.timing.mode}, "
                                f"{self.cfg.control_rate_hz:g} Hz")
@@ -61,22 +62,19 @@ class ObserverNode(Node):
             stamp, u = codecs.decode_command(msg)
         except codecs.MessageError as exc:
             return self._reject(topics.COMMAND, exc)
-        bad = command_problem(u)
+        u, bad = self._gate.admit(u)
         if bad:  # the plant refuses it and keeps its last valid command: so does this model
             self._reject(topics.COMMAND, bad)
             if not self.lockstep:
                 return
-            u = self._u_valid
-        self._u_valid = u
         if self.lockstep:
             self.join.put(topics.COMMAND, stamp, u)
         else:
             if self._on_trim:
                 # Back from the trim fallback. While a (re)started controller's commands were
                 # flying the plant but had not yet reached us (discovery takes up to seconds),
-                # (31)-(32) ran on trim and took the difference for a disturbance: measured,
-                # d̂_Ω of 12-15 rad/s² that took the rest of the run to unwind. Start again
-                # from the measured state instead.
+                # (31)-(32) ran on trim and took the difference for a disturbance, which takes
+                # seconds to unwind (docs/faults.md). Start again from the measured state.
                 self.observer.reset()
                 self.get_logger().info("commands back after the trim fallback: estimate "
                                        "restarted from the measured state")

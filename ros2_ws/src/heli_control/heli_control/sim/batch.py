@@ -14,8 +14,8 @@ scenario, rate, gains, ...) are grouped and each group is run vectorised. The
 reference is the same for a group, so it is sampled once per step.
 
 Each run ends on its own, at the sample :func:`run_result.end_condition`
-would end it (the reason text is that function's); finished runs stay in the
-arrays, unrecorded.
+would end it (the candidates from :func:`run_result.end_candidates_columns`, the
+reason text from end_condition); finished runs stay in the arrays, unrecorded.
 
 The batch passes no signal through the ROS wire conversions: each run is
 ``simulate(cfg.with_(wire_roundtrip=False))``, and equals it to the last bit
@@ -29,7 +29,6 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
-import math
 import time
 
 import numpy as np
@@ -37,13 +36,23 @@ import numpy as np
 from heli_control.control.backstepping import BacksteppingCoefficients
 from heli_control.control.trajectories import ReferenceSample
 from heli_control.sim.config import RunConfig
-from heli_control.sim.metrics import CHANNELS
-from heli_control.sim.run_result import RunResult, end_condition, python_loop_only
+from heli_control.sim.metrics import SUMS, metrics_of_sums, metrics_step_columns
+from heli_control.sim.run_result import (
+    RunResult,
+    end_candidates_columns,
+    end_condition,
+    end_limits,
+    fault_counts,
+    path_state,
+    python_loop_only,
+)
+from heli_msgs_py.wire.frames import INPUT_NAMES
 from heli_sim.numerics.columns import BATCH
 from heli_sim.numerics.integrator import integrate_held
+from heli_sim.physics.command_gate import clamp_columns, gate_columns
 from heli_sim.physics.disturbance import uncertainty_product, wind
+from heli_sim.physics.faults import FaultCounters
 from heli_sim.physics.model import HelicopterParams, ModelCoefficients, derivative_columns
-from heli_sim.physics.safety import MAX_ABS_COMMAND_RAD
 
 #: RunConfig fields that may differ between the runs of one vectorised group.
 PER_RUN_FIELDS = ("seed", "uncertainty_scale", "wind_scale", "plant_params", "model_params")
@@ -79,71 +88,6 @@ class BatchDisturbance:
         return self.uncertainty_scale * dx + self.wind_scale * wind(t)[:, None]
 
 
-class StreamingMetrics:
-    """The tracking/control/observer metrics of :func:`heli_control.sim.metrics.compute_metrics`,
-    accumulated sample by sample for N runs (no time series kept); the test checks both agree."""
-
-    def __init__(self, n: int, metrics_from_s: float, with_observer: bool):
-        z = lambda: np.zeros(n)  # noqa: E731
-        self.from_s, self.with_observer = metrics_from_s, with_observer
-        self.count, self.sq_pos, self.sq_paper, self.sq_yaw = z(), z(), z(), z()
-        self.max_pos, self.final_pos, self.max_roll, self.max_pitch = z(), z(), z(), z()
-        self.sq_obs_v, self.sq_obs_w = z(), z()
-        self.tv = np.zeros((4, n))
-        self.max_u = np.zeros((4, n))
-        self.u_last: np.ndarray | None = None
-
-    def add(self, t: float, rec: np.ndarray, x, u, ref: np.ndarray, ref_paper: np.ndarray,
-            d_true, d_hat) -> None:
-        """One sample; ``rec`` (N,) bool: runs that record this sample."""
-        pos_err = np.sqrt(sum((x[i] - ref[i]) ** 2 for i in range(3)))
-        self.final_pos = np.where(rec, pos_err, self.final_pos)
-        self.max_roll = np.where(rec, np.maximum(self.max_roll, np.abs(x[6])), self.max_roll)
-        self.max_pitch = np.where(rec, np.maximum(self.max_pitch, np.abs(x[7])), self.max_pitch)
-        u = np.asarray(u)
-        if self.u_last is not None:
-            self.tv += np.where(rec, np.abs(u - self.u_last), 0.0)
-        self.u_last = u
-        self.max_u = np.where(rec, np.maximum(self.max_u, np.abs(u)), self.max_u)
-        if t < self.from_s:
-            return
-        # ended runs may hold NaN: never multiply
-        add = lambda v: np.where(rec, v, 0.0)  # noqa: E731
-        self.count += add(1.0)
-        self.sq_pos += add(pos_err ** 2)
-        self.max_pos = np.where(rec, np.maximum(self.max_pos, pos_err), self.max_pos)
-        self.sq_paper += add(sum((x[i] - ref_paper[i]) ** 2 for i in range(3)))
-        yaw_err = np.arctan2(np.sin(ref[9] - x[8]), np.cos(ref[9] - x[8]))
-        self.sq_yaw += add(yaw_err ** 2)
-        if self.with_observer:
-            e = [a - b for a, b in zip(d_hat, d_true)]
-            self.sq_obs_v += add(e[0] ** 2 + e[1] ** 2 + e[2] ** 2)
-            self.sq_obs_w += add(e[3] ** 2 + e[4] ** 2 + e[5] ** 2)
-
-    def result(self, i: int) -> dict:
-        n = self.count[i]
-        rms = (lambda s: _finite(math.sqrt(s[i] / n))) if n > 0 else (lambda s: None)
-        return {
-            "rms_pos_error_m": rms(self.sq_pos),
-            "rms_pos_error_vs_paper_m": rms(self.sq_paper),
-            "max_pos_error_m": _finite(self.max_pos[i]) if n > 0 else None,
-            "final_pos_error_m": _finite(self.final_pos[i]),
-            "rms_yaw_error_rad": rms(self.sq_yaw),
-            "max_abs_roll_rad": _finite(self.max_roll[i]),
-            "max_abs_pitch_rad": _finite(self.max_pitch[i]),
-            "control_total_variation": {c: _finite(self.tv[k, i])
-                                        for k, c in enumerate(CHANNELS)},
-            "max_abs_control": {c: _finite(self.max_u[k, i]) for k, c in enumerate(CHANNELS)},
-            "observer_rms_error": ({"dV": rms(self.sq_obs_v), "dOmega": rms(self.sq_obs_w)}
-                                   if self.with_observer else None),
-        }
-
-
-def _finite(v) -> float | None:
-    v = float(v)
-    return v if math.isfinite(v) else None
-
-
 @dataclass
 class BatchOutcome:
     """How one run of a batch ended, with its streamed metrics (``record=False``)."""
@@ -154,6 +98,7 @@ class BatchOutcome:
     t_end_s: float
     metrics: dict
     saturation_counts: dict
+    fault_counts: dict
 
 
 def simulate_batch(cfgs: Sequence[RunConfig], record: bool = True,
@@ -168,8 +113,8 @@ def simulate_batch(cfgs: Sequence[RunConfig], record: bool = True,
     for c in cfgs:
         why = python_loop_only(c)
         if why is not None:
-            raise ValueError("simulate_batch runs the fault-free plant without actuator limits; "
-                             f"for {why} use engines.simulate")
+            raise ValueError(f"simulate_batch runs the fault-free plant; for {why} use "
+                             "engines.simulate")
     cfgs = [c.with_(wire_roundtrip=False) for c in cfgs]
     groups: dict[str, list[int]] = {}
     for i, c in enumerate(cfgs):
@@ -182,139 +127,164 @@ def simulate_batch(cfgs: Sequence[RunConfig], record: bool = True,
 
 
 def _run_group(cfgs: list[RunConfig], record: bool, progress) -> list:
-    cfg0 = cfgs[0]
-    n_runs = len(cfgs)
-    controller = cfg0.build_controller()
-    observer = cfg0.build_observer()
-    cc = BacksteppingCoefficients.stack([c.model_params or c.plant_params for c in cfgs])
-    pc = ModelCoefficients.stack([c.plant_params for c in cfgs])
-    dist = BatchDisturbance.of(cfgs)
-    scalar_dist = [c.plant_config().disturbance() for c in cfgs]
-    plant0 = cfg0.plant_config().build()
-    x0 = plant0.x
-    traj = cfg0.trajectory(x0)
-    paper_traj = cfg0.paper_trajectory()
-    period_ns, h = cfg0.control_period_ns, cfg0.control_period_s
-    substeps = plant0.substeps_for(h)
-    n = cfg0.sample_count
-
-    zeros = np.zeros(n_runs)
-    X = np.repeat(x0[:, None], n_runs, axis=1)
-    t_plant = plant0.t
-    u_prev = [zeros] * 4
-    # what the plant applies: the last command that passed safety.command_problem
-    u_valid = [zeros] * 4
-    c_state = controller.initial_state(zeros)
-    o_state = observer.initial_state() if observer is not None else None
-    active = np.ones(n_runs, dtype=bool)
-    end = [("completed", False)] * n_runs
-    last_k = np.full(n_runs, n - 1)
-    sat = [dict() for _ in range(n_runs)]
-    g = np.array([c.plant_params.gravity_m_s2 for c in cfgs])
-    feas = cfg0.feasibility_check and cfg0.disturbance_enabled
-    series = {k: [] for k in ("x", "u", "d_true", "d_hat", "virtual")} if record else None
-    shared = {"t": [], "ref": [], "ref_paper": []}
-    stream = (None if record
-              else StreamingMetrics(n_runs, cfg0.metrics_from_s, observer is not None))
+    """The runs of one group, vectorised, in engines.simulate's order of a step."""
+    group = _Group(cfgs, record)
+    n = group.n
     wall0 = time.perf_counter()
     with np.errstate(all="ignore"):   # runs that have ended keep being integrated, unrecorded
         for k in range(n):
-            t = (k * period_ns) * 1e-9
-            ref = traj.sample(t)
-            ref_arr = ref.as_array()
-            ref_in = ref_arr.tolist()
-            ref_paper = paper_traj.sample(t).as_array()
-            xs = list(X)
-            d_true = dist(t, X)
-            if observer is not None:
-                d_hat, o_state = observer.update_columns(BATCH, cc.model, o_state, xs, u_valid)
-            else:
-                d_hat = [zeros] * 6
-            u, c_state, flags, r1d, om1d = controller.compute_columns(
-                BATCH, cc, c_state, xs, ref_in, d_hat, u_prev)
-            # The controller's non-finite-input guard: hold the last command.
-            bad_in = ~(np.isfinite(X).all(axis=0) & np.isfinite(np.array(d_hat)).all(axis=0))
-            u = [np.where(bad_in, a, b) for a, b in zip(u_prev, u)]
-            for name, f in ([("non_finite_input", bad_in)]
-                            + [(nm, np.asarray(f) & ~bad_in) for nm, f in flags]):
-                hit = np.flatnonzero(np.asarray(f) & active)
-                for i in hit:
-                    sat[i][name] = sat[i].get(name, 0) + 1
-            shared["t"].append(t)
-            if record:
-                shared["ref"].append(ref_arr)
-                shared["ref_paper"].append(ref_paper)
-                series["x"].append(X.T.copy())
-                series["u"].append(np.array(u).T)
-                series["d_true"].append(d_true.T)
-                series["d_hat"].append(np.array(d_hat).T)
-                series["virtual"].append(np.array([*r1d, *om1d]).T)
-            else:
-                stream.add(t, active, X, u, ref_arr, ref_paper, d_true, d_hat)
-            # End conditions, vectorised; the reason text is end_condition's for that run.
-            ended = _maybe_ended(cfg0, X, ref, d_true, dist, t, g, feas) & active
-            for i in np.flatnonzero(ended):
-                why = end_condition(cfgs[i], t, X[:, i].copy(), ref, scalar_dist[i])
-                if why is not None:
-                    end[i], active[i], last_k[i] = why, False, k
-                    if progress is not None:
-                        progress(1)
-            if not active.any():
+            t = (k * group.period_ns) * 1e-9
+            ref = group.traj.sample(t)
+            u, d_true, d_hat = group.control(t, ref)
+            group.keep_sample(k, t, ref, u, d_true, d_hat)
+            for _ in range(group.end_runs(k, t, ref)):
+                if progress is not None:
+                    progress(1)
+            if not group.active.any():
                 break
-            # The plant refuses non-finite or out-of-range commands and keeps the last valid
-            # one.
-            U = np.array(u)
-            refused = ~(np.isfinite(U).all(axis=0)
-                        & (np.abs(U) <= MAX_ABS_COMMAND_RAD).all(axis=0))
-            u_valid = [np.where(refused, a, b) for a, b in zip(u_valid, u)]
-            if k < n - 1:
-                u_held = u_valid
-
-                def f(tt, xx, u_held=u_held):
-                    return np.array(derivative_columns(BATCH, pc, list(xx), u_held, dist(tt, xx)))
-
-                X, t_plant = integrate_held(f, t_plant, X, h, substeps)
-                u_prev = u
+            group.fly(u, last=k == n - 1)
     wall = time.perf_counter() - wall0
-    if progress is not None and active.any():
-        progress(int(active.sum()))
-    results = []
-    for i, cfg in enumerate(cfgs):
-        reason, diverged = end[i]
-        m = last_k[i] + 1
-        if record:
-            results.append(RunResult(
-                cfg, np.asarray(shared["t"][:m]),
-                np.array([a[i] for a in series["x"][:m]]),
-                np.array([a[i] for a in series["u"][:m]]),
-                np.array([a[i] for a in series["d_true"][:m]]),
-                np.array([a[i] for a in series["d_hat"][:m]]),
-                np.asarray(shared["ref"][:m]), np.asarray(shared["ref_paper"][:m]),
-                np.array([a[i] for a in series["virtual"][:m]]),
-                reason, diverged, wall / n_runs, sat[i], engine="batch"))
+    if progress is not None and group.active.any():
+        progress(int(group.active.sum()))
+    return group.results(wall)
+
+
+class _Group:
+    """The state of one group of runs between samples, and the parts of a step."""
+
+    def __init__(self, cfgs: list[RunConfig], record: bool) -> None:
+        self.cfgs, self.record = cfgs, record
+        cfg0 = cfgs[0]
+        self.cfg0, n_runs = cfg0, len(cfgs)
+        self.controller, self.observer = cfg0.build_controller(), cfg0.build_observer()
+        self.cc = BacksteppingCoefficients.stack([c.model_params or c.plant_params for c in cfgs])
+        self.pc = ModelCoefficients.stack([c.plant_params for c in cfgs])
+        self.dist = BatchDisturbance.of(cfgs)
+        self.scalar_dist = [c.plant_config().disturbance() for c in cfgs]
+        plant0 = cfg0.plant_config().build()
+        self.traj, self.paper_traj = cfg0.trajectory(plant0.x), cfg0.paper_trajectory()
+        self.period_ns, self.h = cfg0.control_period_ns, cfg0.control_period_s
+        self.substeps, self.n = plant0.substeps_for(self.h), cfg0.sample_count
+        self.zeros = zeros = np.zeros(n_runs)
+        self.X, self.t_plant = np.repeat(plant0.x[:, None], n_runs, axis=1), plant0.t
+        self.u_prev = [zeros] * 4
+        # what the plant applies: the last command its gate accepted (trim before the first)
+        self.u_valid = [zeros] * 4
+        self.act_limits = cfg0.plant_config().actuator_limits
+        self.refused, self.clamped = np.zeros(n_runs, dtype=int), np.zeros((4, n_runs), dtype=int)
+        self.c_state = self.controller.initial_state(zeros)
+        self.o_state = self.observer.initial_state() if self.observer is not None else None
+        self.active = np.ones(n_runs, dtype=bool)
+        self.end = [("completed", False)] * n_runs
+        self.last_k = np.full(n_runs, self.n - 1)
+        self.sat: list[dict[str, int]] = [dict() for _ in range(n_runs)]
+        # end_condition's thresholds, g per run (the plants' Table 1 may differ)
+        self.ends = end_limits(cfg0)
+        self.ends[4] = np.array([c.plant_params.gravity_m_s2 for c in cfgs])
+        self.series = ({k: [] for k in ("x", "u", "d_true", "d_hat", "virtual")} if record
+                       else None)
+        self.shared: dict[str, list] = {"t": [], "ref": [], "ref_paper": []}
+        # record=False: each run's metrics as it flies (metrics.metrics_step_columns)
+        self.sums = [zeros] * len(SUMS)
+
+    def control(self, t: float, ref: ReferenceSample):
+        """The observer (31)-(32) and the controller at sample t: (u, d(t, x), d̂) columns."""
+        xs, zeros = list(self.X), self.zeros
+        d_true = self.dist(t, self.X)
+        if self.observer is not None:
+            d_hat, self.o_state = self.observer.update_columns(BATCH, self.cc.model, self.o_state,
+                                                               xs, self.u_valid)
         else:
-            results.append(BatchOutcome(cfg, reason, diverged, float(shared["t"][m - 1]),
-                                        stream.result(i), sat[i]))
-    return results
+            d_hat = [zeros] * 6
+        u, self.c_state, flags, r1d, om1d = self.controller.compute_columns(
+            BATCH, self.cc, self.c_state, xs, ref.as_array().tolist(), d_hat, self.u_prev)
+        self.virtual = [*r1d, *om1d]
+        # The controller's non-finite-input guard: hold the last command.
+        bad_in = ~(np.isfinite(self.X).all(axis=0) & np.isfinite(np.array(d_hat)).all(axis=0))
+        u = [np.where(bad_in, a, b) for a, b in zip(self.u_prev, u)]
+        for name, f in ([("non_finite_input", bad_in)]
+                        + [(nm, np.asarray(f) & ~bad_in) for nm, f in flags]):
+            for i in np.flatnonzero(np.asarray(f) & self.active):
+                self.sat[i][name] = self.sat[i].get(name, 0) + 1
+        return u, d_true, d_hat
 
+    def keep_sample(self, k: int, t: float, ref: ReferenceSample, u, d_true, d_hat) -> None:
+        """Sample k recorded, or added to each run's metrics."""
+        ref_arr = ref.as_array()
+        ref_paper = self.paper_traj.sample(t).as_array()
+        self.shared["t"].append(t)
+        if self.record:
+            series = self.series
+            self.shared["ref"].append(ref_arr)
+            self.shared["ref_paper"].append(ref_paper)
+            series["x"].append(self.X.T.copy())
+            series["u"].append(np.array(u).T)
+            series["d_true"].append(d_true.T)
+            series["d_hat"].append(np.array(d_hat).T)
+            series["virtual"].append(np.array(self.virtual).T)
+        else:
+            self.sums = metrics_step_columns(
+                BATCH, self.sums, list(self.X), ref_arr.tolist(), ref_paper.tolist(), u,
+                self.u_prev, list(d_true), d_hat,
+                (self.active, k > 0, t >= self.cfg0.metrics_from_s), self.observer is not None)
 
-def _maybe_ended(cfg: RunConfig, X: np.ndarray, ref: ReferenceSample, d_true,
-                 dist: BatchDisturbance, t: float, g: np.ndarray,
-                 feasibility: bool) -> np.ndarray:
-    """Runs for which :func:`run_result.end_condition` may fire at this sample (it decides)."""
-    tilt = cfg.divergence_tilt_rad
-    cand = ~np.isfinite(X).all(axis=0) | (np.abs(X[6]) > tilt) | (np.abs(X[7]) > tilt)
-    err = np.sqrt(sum((X[i] - ref.pos[i]) ** 2 for i in range(3)))
-    cand |= err > cfg.divergence_position_m
-    cand |= np.sqrt(X[3] ** 2 + X[4] ** 2 + X[5] ** 2) > cfg.lost_speed_m_s
-    cand |= np.sqrt(X[0] ** 2 + X[1] ** 2 + X[2] ** 2) > cfg.lost_distance_m
-    if feasibility:
-        x_path = np.zeros((12, 1))
-        x_path[0:3, 0], x_path[3:6, 0], x_path[8, 0] = ref.pos, ref.vel, ref.yaw
-        d_path = dist(t, np.repeat(x_path, X.shape[1], axis=1))
-        a = [ref.acc[0] - d_path[0], ref.acc[1] - d_path[1], ref.acc[2] - g - d_path[2]]
-        n = np.sqrt(a[0] ** 2 + a[1] ** 2 + a[2] ** 2)
-        # tilt > limit  <=>  -a_z/|a| < cos(limit); margin so that round-off never hides a case
-        cand |= (n == 0.0) | (-a[2] / np.where(n > 0, n, 1.0)
-                              < math.cos(cfg.feasibility_max_tilt_rad) + 1e-9)
-    return cand
+    def end_runs(self, k: int, t: float, ref: ReferenceSample) -> int:
+        """End the runs end_condition ends at sample k (candidates from
+        end_candidates_columns; the reason is end_condition's); how many ended."""
+        n_runs = len(self.cfgs)
+        d_path = (self.dist(t, np.repeat(path_state(ref)[:, None], n_runs, axis=1))
+                  if self.ends[6] != 0.0 else np.zeros((6, n_runs)))
+        may = end_candidates_columns(BATCH, list(self.X), ref.as_array().tolist(), list(d_path),
+                                     self.ends) & self.active
+        ended = 0
+        for i in np.flatnonzero(may):
+            why = end_condition(self.cfgs[i], t, self.X[:, i].copy(), ref, self.scalar_dist[i])
+            if why is not None:
+                self.end[i], self.active[i], self.last_k[i] = why, False, k
+                ended += 1
+        return ended
+
+    def fly(self, u, last: bool) -> None:
+        """The plant's gate on the commands u, then (but after the last sample) the plant
+        integrated over the period with what it flies."""
+        self.u_valid, accepted = gate_columns(BATCH, u, self.u_valid)
+        self.refused += self.active & ~accepted
+        if last:
+            return
+        u_held = self.u_valid
+        if self.act_limits is not None:
+            u_held, hits = clamp_columns(BATCH, self.u_valid, self.act_limits.tolist())
+            self.clamped += np.array(hits) & self.active
+        pc, dist = self.pc, self.dist
+
+        def f(tt, xx):
+            return np.array(derivative_columns(BATCH, pc, list(xx), u_held, dist(tt, xx)))
+
+        self.X, self.t_plant = integrate_held(f, self.t_plant, self.X, self.h, self.substeps)
+        self.u_prev = u
+
+    def results(self, wall: float) -> list:
+        """Each run's RunResult (record) or BatchOutcome, in the group's order."""
+        out, n_runs = [], len(self.cfgs)
+        shared, series = self.shared, self.series
+        for i, cfg in enumerate(self.cfgs):
+            reason, diverged = self.end[i]
+            m = self.last_k[i] + 1
+            counts = fault_counts(
+                cfg.faults, FaultCounters(),
+                {c: int(v) for c, v in zip(INPUT_NAMES, self.clamped[:, i]) if v},
+                int(self.refused[i]))
+            if self.record:
+                def run(name, i=i, m=m):
+                    return np.array([a[i] for a in series[name][:m]])
+                out.append(RunResult(
+                    cfg, np.asarray(shared["t"][:m]), run("x"), run("u"), run("d_true"),
+                    run("d_hat"), np.asarray(shared["ref"][:m]),
+                    np.asarray(shared["ref_paper"][:m]), run("virtual"), reason, diverged,
+                    wall / n_runs, self.sat[i], counts, engine="batch"))
+            else:
+                out.append(BatchOutcome(
+                    cfg, reason, diverged, float(shared["t"][m - 1]),
+                    metrics_of_sums([a[i] for a in self.sums], self.observer is not None),
+                    self.sat[i], counts))
+        return out

@@ -30,8 +30,8 @@ from heli_control.sim.config import RunConfig
 from heli_control.sim.run_result import SIGNALS, RunResult, end_condition, fault_counts
 from heli_msgs_py.wire import frames
 from heli_sim.numerics.integrator import HelicopterPlant
-from heli_sim.physics.faults import FaultInjector, clamp_to_limits
-from heli_sim.physics.safety import command_problem
+from heli_sim.physics.command_gate import CommandGate
+from heli_sim.physics.faults import FaultInjector
 
 
 def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
@@ -47,9 +47,7 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
     # publishes and on the command it integrates (heli_sim.physics.faults).
     pcfg = cfg.plant_config()
     injector = FaultInjector(cfg.faults, cfg.control_period_s)
-    limits = pcfg.actuator_limits
-    clamped: dict[str, int] = {}
-    u_valid, rejected = np.zeros(4), 0
+    gate = CommandGate(pcfg.actuator_limits)
     x_first = injector.measure(plant.x)
     x_meas0 = frames.state_through_wire(x_first) if cfg.wire_roundtrip else x_first
     # The corrected reference starts at the state as the trajectory node decodes it.
@@ -98,15 +96,11 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
             break
         if progress is not None and k % every == 0:
             progress(t)
-        if command_problem(u):          # as the plant node: refused, the last valid command kept
-            rejected += 1
-            u_plant = u_valid
-        else:
-            u_plant = u_valid = u
+        u_plant, _ = gate.admit(u)      # as the plant node: refused, the last valid one flies
         if observer is not None:        # the observer's model of the input: what the plant applies
             observer.set_command(u_plant)
         if k < n - 1:
-            plant.step(clamp_to_limits(injector.actuate(t, u_plant), limits, clamped), h)
+            plant.step(gate.clamp(injector.actuate(t, u_plant)), h)
     arr = {k: np.asarray(v) for k, v in out.items()}
     count = len(arr["t"])
     arr["ref"] = ref_rows[:count]
@@ -114,4 +108,4 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
     wall = time.perf_counter() - wall0
     return RunResult(cfg, arr["t"], arr["x"], arr["u"], arr["d_true"], arr["d_hat"], arr["ref"],
                      arr["ref_paper"], arr["virtual"], end_reason, diverged, wall, sat,
-                     fault_counts(cfg.faults, injector.counters, clamped, rejected))
+                     fault_counts(cfg.faults, injector.counters, gate.clamped, gate.refused))

@@ -13,13 +13,15 @@ with the loop itself in machine code:
 * the loop below (:func:`run_steps`) and its RK4 (:func:`rk4_held`) are the
   closed loop's and :mod:`heli_sim.numerics.integrator`'s, written on arrays;
   numba compiles them together with the traced programs in one cached module;
+* the command gate (a refused command leaves the last valid one flying; the plant's actuator
+  limits) is :mod:`heli_sim.physics.command_gate`'s, traced as well;
 * the disturbance d = Δx + d_wind is :class:`CompoundedDisturbance`'s
   expression, Δx summed in its fixed order (no BLAS call, whose order is its own);
 * the reference and the paper's reference are sampled by the trajectory
   objects before the loop (they depend on time only);
 * the end of the run is decided by :func:`run_result.end_condition` itself:
-  the loop stops at every sample where it may fire (the checks of
-  :func:`heli_control.sim.batch._maybe_ended`) and resumes if it does not;
+  the loop stops at every sample where it may fire
+  (:func:`run_result.end_candidates_columns`, traced) and resumes if it does not;
 * with ``wire_roundtrip`` (the default) the observer and controller see the
   state and reference through :mod:`heli_msgs_py.wire.frames`' conversions,
   those functions compiled from their own source.
@@ -27,13 +29,12 @@ with the loop itself in machine code:
 A run equals ``closed_loop.simulate_python(cfg)`` to the last bit (the tests).
 :func:`fly_for_metrics` flies the same run without keeping its time series, reduced to
 ``metrics.compute_metrics``' values as it goes (a campaign's run).
-Faults and the plant's actuator limits are not compiled: such a run raises
-here, and ``engines.simulate`` (engine "auto") runs it in Python. Gains,
-rates and coefficients are run-time inputs, so there is one module per
-controller structure; the first run on a machine compiles it (about 16 s
-for the DOBC, 9 s for the BSMC here), later processes load it from the cache
-(:func:`heli_sim.numerics.column_compiler.kernel_cache_dir`) in under a
-second.
+Faults are not compiled: such a run raises here, and ``engines.simulate``
+(engine "auto") runs it in Python. Gains, rates, coefficients and actuator
+limits are run-time inputs, so there is one module per controller structure;
+the first run on a machine compiles it, later processes load it from the
+cache (:func:`heli_sim.numerics.column_compiler.kernel_cache_dir`); the
+times are in docs/performance.md.
 """
 
 from __future__ import annotations
@@ -49,23 +50,33 @@ import numpy as np
 
 from heli_control.control.trajectories import ReferenceSample
 from heli_control.sim.config import RunConfig
-from heli_control.sim.metrics import CHANNELS, finite_or_none
-from heli_control.sim.run_result import RunResult, end_condition, fault_counts, python_loop_only
+from heli_control.sim.metrics import SUMS, metrics_of_sums, metrics_step_columns
+from heli_control.sim.run_result import (
+    RunResult,
+    end_candidates_columns,
+    end_condition,
+    end_limits,
+    fault_counts,
+    python_loop_only,
+)
 from heli_msgs_py.wire import frames
 from heli_msgs_py.wire.frames import (  # the loop calls them (compiled copies)
+    INPUT_NAMES,
     reference_through_wire_into,
     state_through_wire_into,
 )
 from heli_sim.numerics import column_compiler
+from heli_sim.physics.command_gate import clamp_columns, gate_columns
 from heli_sim.physics.disturbance import WIND_AMPLITUDE, WIND_OMEGA_RAD_S
 from heli_sim.physics.faults import FaultCounters
 from heli_sim.physics.model import derivative_columns
-from heli_sim.physics.safety import MAX_ABS_COMMAND_RAD
 
-# Index of the scalars the loop keeps between calls (array ``scal``).
-T_PLANT, REJECTED = 0, 1
+# Index of the scalars the loop keeps between calls (array ``scal``): the plant's time, the
+# commands refused, the samples clamped to the actuator limits per channel (4).
+T_PLANT, REJECTED, CLAMPED = 0, 1, 2
+SCAL_SIZE = 6
 #: Rows of run_steps' scratch array ``room``.
-ROOM_ROWS = 11
+ROOM_ROWS = 12
 # What stopped run_steps.
 DONE, MAY_END = 0, 1
 
@@ -85,6 +96,8 @@ def _traced(name: str):
 observer_first, observer_next = _traced("observer_first"), _traced("observer_next")
 controller_first, controller_next = _traced("controller_first"), _traced("controller_next")
 plant_rhs = _traced("plant_rhs")
+command_gate, actuator_clamp = _traced("command_gate"), _traced("actuator_clamp")
+end_candidates, metrics_step = _traced("end_candidates"), _traced("metrics_step")
 
 
 def copy_into(dst, src):
@@ -141,76 +154,30 @@ def rk4_held(t0, x, u, period_s, substeps, p, delta, us, ws, amp, omega, work):
     return t
 
 
-# Slots of run_steps' metric sums (``acc``, when it does not record the time series): what
-# metrics.compute_metrics reduces the series to, summed sample by sample.
-(ACC_COUNT, ACC_SQ_POS, ACC_MAX_POS, ACC_FINAL_POS, ACC_SQ_PAPER, ACC_SQ_YAW, ACC_MAX_ROLL,
- ACC_MAX_PITCH, ACC_TV, ACC_MAX_U, ACC_SQ_OBS_V, ACC_SQ_OBS_W) = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12,
-                                                                  16, 17)
-ACC_SIZE = 18
-
-
-def max_keeping_nan(m, v):
-    """max(m, v), NaN once either is NaN (as numpy's max over a series holding one)."""
-    if m != m or v != v:
-        return math.nan
-    return v if v > m else m
-
-
-def row_distance(a, b, first):
-    """|a - b| over entries first .. first+2, as metrics.row_distances computes each row."""
-    e0, e1, e2 = a[first] - b[first], a[first + 1] - b[first + 1], a[first + 2] - b[first + 2]
-    return math.sqrt((e0 * e0 + e1 * e1) + e2 * e2)
-
-
-def metrics_add(k, k_from, x, ref, paper, u, u_before, d_true, d_hat, has_observer, acc):
-    """Sample k's part of metrics.compute_metrics, added to ``acc``: the tracking, yaw and
-    observer errors from sample ``k_from`` on (t >= metrics_from_s), maxima and total
-    variation over every sample; ``u_before`` is sample k-1's command (unused at k = 0)."""
-    pos = row_distance(x, ref, 0)
-    acc[ACC_FINAL_POS] = pos
-    acc[ACC_MAX_ROLL] = max_keeping_nan(acc[ACC_MAX_ROLL], abs(x[6]))
-    acc[ACC_MAX_PITCH] = max_keeping_nan(acc[ACC_MAX_PITCH], abs(x[7]))
-    for i in range(4):
-        acc[ACC_MAX_U + i] = max_keeping_nan(acc[ACC_MAX_U + i], abs(u[i]))
-        if k > 0:
-            acc[ACC_TV + i] += abs(u[i] - u_before[i])
-    if k >= k_from:
-        acc[ACC_COUNT] += 1.0
-        acc[ACC_SQ_POS] += pos * pos
-        acc[ACC_MAX_POS] = max_keeping_nan(acc[ACC_MAX_POS], pos)
-        paper_pos = row_distance(x, paper, 0)
-        acc[ACC_SQ_PAPER] += paper_pos * paper_pos
-        yaw_diff = ref[9] - x[8]
-        yaw = math.atan2(math.sin(yaw_diff), math.cos(yaw_diff))
-        acc[ACC_SQ_YAW] += yaw * yaw
-        if has_observer:
-            ev, ew = row_distance(d_hat, d_true, 0), row_distance(d_hat, d_true, 3)
-            acc[ACC_SQ_OBS_V] += ev * ev
-            acc[ACC_SQ_OBS_W] += ew * ew
-
-
 def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_prev, o_state,
               c_state, scal, p_ctrl, p_obs, p_plant, wire, ref_tab, delta, us, ws, amp, omega,
-              has_observer, limits, feas, g, feas_cos,
+              has_observer, ends, act_limits,
               out_x, out_u, out_d, out_dhat, out_virt, flag_counts, room, flags,
               record, paper_tab, k_from, acc):
     """Samples k0 .. k_stop-1 of closed_loop.simulate_python's loop; returns (status, k).
 
     ``resume``: sample k0's control part was done by the previous call (it stopped
     there with MAY_END and end_condition said no): only its plant step is left.
-    ``limits`` = [tilt, position error, speed, distance] of end_condition; ``wire``:
+    ``ends``: end_condition's thresholds (run_result.end_limits); ``act_limits``: the
+    plant's actuator limits (4,), +inf where off; ``wire``:
     observer and controller see the state and reference through the ROS frame
     conversions (heli_msgs_py.wire.frames). ``room`` (ROOM_ROWS, 12) and ``flags`` are the
     loop's scratch, allocated by the caller: the module is compiled without numba's runtime
     (column_compiler.load_module), and only the runtime allocates arrays.
     ``record``: sample k goes to row k of out_*; else every sample goes to row 0 (the newest
-    sample) and its part of the run's metrics is added to ``acc`` (metrics_add, with the
+    sample) and its part of the run's metrics is added to ``acc`` (metrics_step, with the
     paper's reference ``paper_tab`` and the first sample of the metrics' window ``k_from``).
     """
-    n_flags = flag_counts.shape[0] - 1  # the last entry counts non_finite_input
     work = room[:6]    # rk4_held's and disturbance_into's
     d_hat, virt, x_path = room[6, :6], room[7, :4], room[8]    # x_path: feasibility check's
     x_wire, ref_wire = room[9], room[10]                        # as decoded from the wire
+    u_fly, clamped, accepted = room[11, :4], room[11, 4:8], room[11, 8:9]   # the gate's
+    may_end, d_path, m_flags = room[11, 9:10], work[5, 6:12], room[11, 10:12]
     for k in range(k0, k_stop):
         if not (resume and k == k0):
             row = k if record else 0
@@ -223,79 +190,90 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
                 x_in, ref_in = x_wire, ref_wire
             else:
                 x_in, ref_in = x, ref
-            if has_observer:
-                if k == 0:
-                    observer_first(p_obs, x_in, u_valid, d_hat, o_state)
-                else:
-                    observer_next(p_obs, o_state, x_in, u_valid, d_hat, o_state)
-            finite = True
-            for i in range(12):
-                finite = finite and math.isfinite(x_in[i])
-            for i in range(6):
-                finite = finite and math.isfinite(d_hat[i])
-            for i in range(12):
-                finite = finite and math.isfinite(ref_in[i])
-            if finite:
-                if k == 0:
-                    controller_first(p_ctrl, x_in, ref_in, d_hat, u_prev, u, c_state, flags, virt)
-                else:
-                    controller_next(p_ctrl, c_state, x_in, ref_in, d_hat, u_prev, u, c_state,
-                                    flags, virt)
-                for i in range(n_flags):
-                    if flags[i] != 0.0:
-                        flag_counts[i] += 1
-                copy_into(u_prev, u)
-            else:   # BacksteppingController.compute's guard: hold the last command
-                flag_counts[n_flags] += 1
-                copy_into(u, u_prev)
-                for i in range(4):
-                    virt[i] = 0.0
+            finite = control_sample(k, p_ctrl, p_obs, has_observer, x_in, ref_in, u, u_valid,
+                                    u_prev, o_state, c_state, d_hat, flags, virt, flag_counts)
             if not record:   # row 0 still holds sample k-1's command
-                metrics_add(k, k_from, x, ref, paper_tab[k], u, out_u[0], out_d[0], d_hat,
-                            has_observer, acc)
+                m_flags[0] = 1.0 if k > 0 else 0.0
+                m_flags[1] = 1.0 if k >= k_from else 0.0
+                metrics_step(acc, x, ref, paper_tab[k], u, out_u[0], out_d[0], d_hat, m_flags,
+                             acc)
             copy_into(out_x[row], x)
             copy_into(out_u[row], u)
             copy_into(out_dhat[row], d_hat)
             copy_into(out_virt[row], virt)
-            # run_result.end_condition may fire here (batch._maybe_ended's checks): let it
-            # decide
-            may = not finite or abs(x[6]) > limits[0] or abs(x[7]) > limits[0]
-            for i in range(12):
-                may = may or not math.isfinite(x[i])
-            ex, ey, ez = x[0] - ref[0], x[1] - ref[1], x[2] - ref[2]
-            may = may or math.sqrt(ex * ex + ey * ey + ez * ez) > limits[1]
-            may = may or math.sqrt(x[3] ** 2 + x[4] ** 2 + x[5] ** 2) > limits[2]
-            may = may or math.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2) > limits[3]
-            if feas:
-                for i in range(6):
-                    x_path[i] = ref[i]
-                x_path[8] = ref[9]
-                dp = work[5, :6]
-                disturbance_into(t, x_path, delta, us, ws, amp, omega, dp)
-                ax, ay, az = ref[6] - dp[0], ref[7] - dp[1], ref[8] - g - dp[2]
-                na = math.sqrt(ax * ax + ay * ay + az * az)
-                may = may or na == 0.0 or -az / (na if na > 0.0 else 1.0) < feas_cos + 1e-9
-            if may:
+            # run_result.end_condition may fire here (end_candidates): let it decide
+            if not finite or may_end_at(t, x, ref, delta, us, ws, amp, omega, ends, x_path,
+                                        d_path, may_end):
                 return MAY_END, k
-        # the plant refuses a non-finite or out-of-range command and keeps the last valid one
-        ok = True
-        for i in range(4):
-            ok = ok and math.isfinite(u[i]) and abs(u[i]) <= MAX_ABS_COMMAND_RAD
-        if ok:
-            copy_into(u_valid, u)
-        else:
+        # the plant's gate: a refused command leaves the last valid one flying
+        command_gate(u, u_valid, u_valid, accepted)
+        if accepted[0] == 0.0:
             scal[REJECTED] += 1.0
         if k < n - 1:
-            scal[T_PLANT] = rk4_held(scal[T_PLANT], x, u_valid, h, substeps, p_plant, delta,
+            actuator_clamp(u_valid, act_limits, u_fly, clamped)
+            for i in range(4):
+                if clamped[i] != 0.0:
+                    scal[CLAMPED + i] += 1.0
+            scal[T_PLANT] = rk4_held(scal[T_PLANT], x, u_fly, h, substeps, p_plant, delta,
                                      us, ws, amp, omega, work)
     return DONE, k_stop
 
 
-LOOP_FUNCTIONS = (copy_into, disturbance_into, plant_f_into, rk4_held, max_keeping_nan,
-                  row_distance, metrics_add, run_steps)
+def control_sample(k, p_ctrl, p_obs, has_observer, x_in, ref_in, u, u_valid, u_prev, o_state,
+                   c_state, d_hat, flags, virt, flag_counts):
+    """The observer and the controller at sample k (u, d_hat, virt and the states in place);
+    False when an input is not finite (the command is then held, BacksteppingController.compute's
+    guard)."""
+    n_flags = flag_counts.shape[0] - 1  # the last entry counts non_finite_input
+    if has_observer:
+        if k == 0:
+            observer_first(p_obs, x_in, u_valid, d_hat, o_state)
+        else:
+            observer_next(p_obs, o_state, x_in, u_valid, d_hat, o_state)
+    finite = True
+    for i in range(12):
+        finite = finite and math.isfinite(x_in[i])
+    for i in range(6):
+        finite = finite and math.isfinite(d_hat[i])
+    for i in range(12):
+        finite = finite and math.isfinite(ref_in[i])
+    if not finite:
+        flag_counts[n_flags] += 1
+        copy_into(u, u_prev)
+        for i in range(4):
+            virt[i] = 0.0
+        return False
+    if k == 0:
+        controller_first(p_ctrl, x_in, ref_in, d_hat, u_prev, u, c_state, flags, virt)
+    else:
+        controller_next(p_ctrl, c_state, x_in, ref_in, d_hat, u_prev, u, c_state, flags, virt)
+    for i in range(n_flags):
+        if flags[i] != 0.0:
+            flag_counts[i] += 1
+    copy_into(u_prev, u)
+    return True
+
+
+def may_end_at(t, x, ref, delta, us, ws, amp, omega, ends, x_path, d_path, may_end):
+    """Whether run_result.end_condition may fire at (t, x): end_candidates, with the
+    disturbance along the path as end_condition takes it when feasibility is checked."""
+    if ends[6] != 0.0:
+        for i in range(6):
+            x_path[i] = ref[i]
+        x_path[8] = ref[9]
+        disturbance_into(t, x_path, delta, us, ws, amp, omega, d_path)
+    else:
+        for i in range(6):
+            d_path[i] = 0.0
+    end_candidates(x, ref, d_path, ends, may_end)
+    return may_end[0] != 0.0
+
+
+LOOP_FUNCTIONS = (copy_into, disturbance_into, plant_f_into, rk4_held, control_sample,
+                  may_end_at, run_steps)
 #: Small functions called in the hot loop, inlined by numba.
-INLINED = ("copy_into", "disturbance_into", "plant_f_into", "max_keeping_nan", "row_distance",
-           "metrics_add")
+INLINED = ("copy_into", "disturbance_into", "plant_f_into", "command_gate", "actuator_clamp",
+           "end_candidates", "metrics_step", "control_sample", "may_end_at")
 #: The ROS wire conversions the loop calls, heli_msgs_py.wire.frames' own functions (copied
 #: into the module): on scalars, so a step allocates no array for them.
 FRAME_FUNCTIONS = ("rotation_of_euler_zyx_scalars", "euler_zyx_of_matrix_scalars",
@@ -312,9 +290,8 @@ def _frames_source() -> list[str]:
             "".join(f"{a} = {n}\n" for a, n in FRAME_ALIASES.items())]
 
 
-LOOP_CONSTANTS = {"T_PLANT": T_PLANT, "REJECTED": REJECTED, "DONE": DONE, "MAY_END": MAY_END,
-                  "MAX_ABS_COMMAND_RAD": MAX_ABS_COMMAND_RAD,
-                  **{name: v for name, v in globals().items() if name.startswith("ACC_")}}
+LOOP_CONSTANTS = {"T_PLANT": T_PLANT, "REJECTED": REJECTED, "CLAMPED": CLAMPED, "DONE": DONE,
+                  "MAY_END": MAY_END}
 
 
 # -- building the module for a configuration -----------------------------------------
@@ -417,78 +394,101 @@ def build(cfg: RunConfig, jit: bool = True) -> CompiledLoop:
     p_plant = np.array(flatten_plant(cfg))
     if key in _CACHE:
         return dataclasses.replace(_CACHE[key], p_plant=p_plant)
-    trace, flatten, rebuild = (column_compiler.trace, column_compiler.flatten,
-                               column_compiler.rebuild)
     controller, observer = cfg.build_controller(), cfg.build_observer()
-    plant = cfg.plant_config().build()
-    x12, r12, d6, u4 = [0.0] * 12, [0.0] * 12, [0.0] * 6, [0.0] * 4
+    c_sources, p_controller, flag_names, c_size = _trace_controller(controller)
+    o_sources, p_observer, o_size = _trace_observer(observer)
+    sources = [*c_sources, *o_sources, *_trace_step_rules(cfg, observer is not None),
+               "\n".join(f"{k} = {v!r}" for k, v in LOOP_CONSTANTS.items()) + "\n",
+               *(inspect.getsource(f) for f in LOOP_FUNCTIONS), *_frames_source()]
+    jit_names = [*TRACED_PROGRAMS, *(f.__name__ for f in LOOP_FUNCTIONS), *FRAME_FUNCTIONS,
+                 *FRAME_ALIASES]
+    module = column_compiler.load_module(cfg.controller, sources, jit_names, jit=jit,
+                                         inline_names=INLINED)
+    out = CompiledLoop(module, flag_names, o_size, c_size, observer is not None,
+                       np.array(p_controller), np.array(p_observer), p_plant)
+    _CACHE[key] = out
+    return out
 
-    # controller (40)-(89): p = [gains..., BacksteppingCoefficients...]
+
+#: The traced programs of a module, by name.
+TRACED_PROGRAMS = ("controller_first", "controller_next", "observer_first", "observer_next",
+                   "plant_rhs", "command_gate", "actuator_clamp", "end_candidates",
+                   "metrics_step")
+X12, R12, D6, U4 = [0.0] * 12, [0.0] * 12, [0.0] * 6, [0.0] * 4
+
+
+def _trace_controller(controller) -> tuple[list[str], list[float], list[str], int]:
+    """controller_first/next, the step (40)-(89) with p = [gains..., BacksteppingCoefficients...]:
+    (sources, p, the guard flags' names, the state's size)."""
     c_paths = controller_parameter_paths(controller)
     c_coeff = controller.coefficients
-    p_controller = parameter_values(controller, c_paths) + flatten(c_coeff)
-    n_c = len(p_controller) - len(flatten(c_coeff))
+    flat = column_compiler.flatten(c_coeff)
+    p_controller = parameter_values(controller, c_paths) + flat
+    n_c = len(p_controller) - len(flat)
     names: list[str] = []
 
     def c_step(xp, p, state, x, ref, d_hat, u_prev):
         ctrl = with_symbols(controller, c_paths, p[:n_c])
-        coeff = rebuild(c_coeff, p[n_c:])[0]
+        coeff = column_compiler.rebuild(c_coeff, p[n_c:])[0]
         state = ctrl.initial_state(0.0) if state is None else state
         u, state2, flags, r1d, om1d = ctrl.compute_columns(xp, coeff, state, list(x), list(ref),
                                                            list(d_hat), list(u_prev))
         names[:] = [nm for nm, _ in flags]
         return u, state2, [f for _, f in flags], [*r1d, *om1d]
 
-    c_first = trace(
+    c_first = column_compiler.trace(
         lambda xp, p, x, ref, d_hat, u_prev: c_step(xp, p, None, x, ref, d_hat, u_prev),
-        (p_controller, x12, r12, d6, u4), "controller_first", flag_results=(2,))
+        (p_controller, X12, R12, D6, U4), "controller_first", flag_results=(2,))
     c_state0 = _zeros_like(c_first.result_templates[1])
-    c_next = trace(c_step, (p_controller, c_state0, x12, r12, d6, u4), "controller_next",
-                   flag_results=(2,))
-    sources = [c_first.source, c_next.source]
+    c_next = column_compiler.trace(c_step, (p_controller, c_state0, X12, R12, D6, U4),
+                                   "controller_next", flag_results=(2,))
+    return [c_first.source, c_next.source], p_controller, list(names), c_first.result_sizes[1]
 
-    # observer (31)-(32): p = [h, gains..., ModelCoefficients...]
-    p_observer = [0.0]
-    o_size = 1
-    if observer is not None:
-        o_coeff = observer.params.coefficients
-        p_observer = parameter_values(observer, OBSERVER_PARAMETERS) + flatten(o_coeff)
-        n_o = len(OBSERVER_PARAMETERS)
 
-        def o_step(xp, p, state, x, u_prev):
-            obs = with_symbols(observer, OBSERVER_PARAMETERS, p[:n_o])
-            return obs.update_columns(xp, rebuild(o_coeff, p[n_o:])[0], state, list(x),
-                                      list(u_prev))
+def _trace_observer(observer) -> tuple[list[str], list[float], int]:
+    """observer_first/next, (31)-(32) with p = [h, gains..., ModelCoefficients...]: (sources, p,
+    the state's size); for the BSMC (no observer, d̂ = 0) stubs the loop never calls."""
+    if observer is None:
+        return (["def observer_first(a0, a1, a2, o0, o1):\n    return 0\n",
+                 "def observer_next(a0, a1, a2, a3, o0, o1):\n    return 0\n"], [0.0], 1)
+    o_coeff = observer.params.coefficients
+    p_observer = parameter_values(observer, OBSERVER_PARAMETERS) + column_compiler.flatten(o_coeff)
+    n_o = len(OBSERVER_PARAMETERS)
 
-        o_first = trace(lambda xp, p, x, u_prev: o_step(xp, p, None, x, u_prev),
-                        (p_observer, x12, u4), "observer_first")
-        o_next = trace(o_step, (p_observer, _zeros_like(o_first.result_templates[1]), x12, u4),
-                       "observer_next")
-        sources += [o_first.source, o_next.source]
-        o_size = o_first.result_sizes[1]
-    else:   # BSMC: d̂ = 0; the loop never calls these
-        sources += ["def observer_first(a0, a1, a2, o0, o1):\n    return 0\n",
-                    "def observer_next(a0, a1, a2, a3, o0, o1):\n    return 0\n"]
+    def o_step(xp, p, state, x, u_prev):
+        obs = with_symbols(observer, OBSERVER_PARAMETERS, p[:n_o])
+        return obs.update_columns(xp, column_compiler.rebuild(o_coeff, p[n_o:])[0], state,
+                                  list(x), list(u_prev))
 
-    # plant (12)-(15): p = the plant's ModelCoefficients
-    p_coeff = plant.params.coefficients
+    o_first = column_compiler.trace(lambda xp, p, x, u_prev: o_step(xp, p, None, x, u_prev),
+                                    (p_observer, X12, U4), "observer_first")
+    o_next = column_compiler.trace(
+        o_step, (p_observer, _zeros_like(o_first.result_templates[1]), X12, U4), "observer_next")
+    return [o_first.source, o_next.source], p_observer, o_first.result_sizes[1]
+
+
+def _trace_step_rules(cfg: RunConfig, with_observer: bool) -> list[str]:
+    """The other rules of a step, each the core's own on columns: the plant (12)-(15) with p =
+    its ModelCoefficients, its command gate and actuator limits, when the run may end, and a
+    run's metrics as it flies (the loop records every sample)."""
+    trace, rebuild = column_compiler.trace, column_compiler.rebuild
+    p_coeff = cfg.plant_config().build().params.coefficients
 
     def rhs(xp, p, x, u, d):
         return (list(derivative_columns(xp, rebuild(p_coeff, p)[0], list(x), list(u),
                                         list(d))),)
 
-    sources.append(trace(rhs, (flatten(p_coeff), x12, u4, d6), "plant_rhs").source)
-    sources.append("\n".join(f"{k} = {v!r}" for k, v in LOOP_CONSTANTS.items()) + "\n")
-    sources += [inspect.getsource(f) for f in LOOP_FUNCTIONS] + _frames_source()
-    jit_names = ["controller_first", "controller_next", "observer_first", "observer_next",
-                 "plant_rhs", *(f.__name__ for f in LOOP_FUNCTIONS), *FRAME_FUNCTIONS,
-                 *FRAME_ALIASES]
-    module = column_compiler.load_module(cfg.controller, sources, jit_names, jit=jit,
-                                         inline_names=INLINED)
-    out = CompiledLoop(module, list(names), o_size, c_first.result_sizes[1], observer is not None,
-                       np.array(p_controller), np.array(p_observer), p_plant)
-    _CACHE[key] = out
-    return out
+    def m_step(xp, acc, x, ref, paper, u, u_before, d_true, d_hat, f):
+        return (metrics_step_columns(xp, acc, x, ref, paper, u, u_before, d_true, d_hat,
+                                     (True, f[0] != 0.0, f[1] != 0.0), with_observer),)
+
+    return [trace(rhs, (column_compiler.flatten(p_coeff), X12, U4, D6), "plant_rhs").source,
+            trace(gate_columns, (U4, U4), "command_gate", flag_results=(1,)).source,
+            trace(clamp_columns, (U4, U4), "actuator_clamp", flag_results=(1,)).source,
+            trace(lambda *a: (end_candidates_columns(*a),), (X12, R12, D6, [0.0] * 7),
+                  "end_candidates", flag_results=(0,)).source,
+            trace(m_step, ([0.0] * len(SUMS), X12, R12, R12, U4, U4, D6, D6, [0.0] * 2),
+                  "metrics_step").source]
 
 
 def simulate_compiled(cfg: RunConfig, trajectory=None,
@@ -537,29 +537,6 @@ def fly_for_metrics(cfg: RunConfig, trajectory=None, paper_trajectory=None,
                            run.saturation_counts(), run.fault_counts())
 
 
-def metrics_of_sums(acc: np.ndarray, has_observer: bool) -> dict:
-    """compute_metrics' dictionary from run_steps' sums (``acc``, slots ACC_*)."""
-    n = acc[ACC_COUNT]
-
-    def rms(slot: int) -> float | None:
-        return math.sqrt(acc[slot] / n) if n > 0 else None
-
-    m = {
-        "rms_pos_error_m": rms(ACC_SQ_POS),
-        "rms_pos_error_vs_paper_m": rms(ACC_SQ_PAPER),
-        "max_pos_error_m": float(acc[ACC_MAX_POS]) if n > 0 else None,
-        "final_pos_error_m": float(acc[ACC_FINAL_POS]),
-        "rms_yaw_error_rad": rms(ACC_SQ_YAW),
-        "max_abs_roll_rad": float(acc[ACC_MAX_ROLL]),
-        "max_abs_pitch_rad": float(acc[ACC_MAX_PITCH]),
-        "control_total_variation": {c: float(acc[ACC_TV + i]) for i, c in enumerate(CHANNELS)},
-        "max_abs_control": {c: float(acc[ACC_MAX_U + i]) for i, c in enumerate(CHANNELS)},
-        "observer_rms_error": ({"dV": rms(ACC_SQ_OBS_V), "dOmega": rms(ACC_SQ_OBS_W)}
-                               if has_observer else None),
-    }
-    return finite_or_none(m)
-
-
 class _CompiledRun:
     """One run's inputs, outputs and scratch for run_steps, and its loop of calls."""
 
@@ -588,11 +565,12 @@ class _CompiledRun:
         x = plant.x.copy()
         u, u_valid, u_prev = np.zeros(4), np.zeros(4), np.zeros(4)
         o_state, c_state = np.zeros(loop.o_state_size), np.zeros(loop.c_state_size)
-        self.scal = scal = np.array([plant.t, 0.0])
-        feas = bool(cfg.feasibility_check and cfg.disturbance_enabled)
-        limits = np.array([cfg.divergence_tilt_rad, cfg.divergence_position_m,
-                           cfg.lost_speed_m_s, cfg.lost_distance_m])
-        g = cfg.plant_params.gravity_m_s2
+        self.scal = scal = np.zeros(SCAL_SIZE)
+        scal[T_PLANT] = plant.t
+        act_limits = np.full(4, math.inf)    # clip(v, -inf, inf) is v, to the bit
+        if cfg.plant_config().actuator_limits is not None:
+            act_limits[:] = cfg.plant_config().actuator_limits
+        ends = np.array(end_limits(cfg))
         rows = n if record else 1
         self.out = out_x, out_u, out_d, out_dhat, out_virt = (
             np.zeros((rows, 12)), np.zeros((rows, 4)), np.zeros((rows, 6)), np.zeros((rows, 6)),
@@ -601,10 +579,9 @@ class _CompiledRun:
         substeps = plant.substeps_for(h)
         room = np.zeros((ROOM_ROWS, 12))
         flags = np.zeros(max(len(loop.flag_names), 1))
-        self.acc = acc = np.zeros(ACC_SIZE)
+        self.acc = acc = np.zeros(len(SUMS))
         # compute_metrics' window t >= metrics_from_s, on the same sample times
         k_from = int(np.searchsorted(ts, cfg.metrics_from_s, side="left"))
-        feas_cos = math.cos(cfg.feasibility_max_tilt_rad)
         m = loop.module
 
         # a closure of the locals, not of self (a cycle would keep a run's arrays until the
@@ -613,8 +590,8 @@ class _CompiledRun:
             return m.run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid,
                                u_prev, o_state, c_state, scal, loop.p_controller,
                                loop.p_observer, loop.p_plant, cfg.wire_roundtrip, ref_tab,
-                               delta, us, ws, amp, WIND_OMEGA_RAD_S, loop.has_observer, limits,
-                               feas, g, feas_cos, out_x, out_u, out_d, out_dhat, out_virt,
+                               delta, us, ws, amp, WIND_OMEGA_RAD_S, loop.has_observer, ends,
+                               act_limits, out_x, out_u, out_d, out_dhat, out_virt,
                                flag_counts, room, flags, record, paper_tab, k_from, acc)
         self.steps = steps
 
@@ -656,4 +633,6 @@ class _CompiledRun:
                 zip([*self.loop.flag_names, "non_finite_input"], self.flag_counts) if c}
 
     def fault_counts(self) -> dict:
-        return fault_counts(self.cfg.faults, FaultCounters(), {}, int(self.scal[REJECTED]))
+        clamped = {name: int(c) for name, c in
+                   zip(INPUT_NAMES, self.scal[CLAMPED:CLAMPED + 4]) if c}
+        return fault_counts(self.cfg.faults, FaultCounters(), clamped, int(self.scal[REJECTED]))

@@ -24,9 +24,9 @@ def simulate(cfg: RunConfig, trajectory: Trajectory | None = None,
     ``engine``: "python" runs the Python loop
     (:func:`heli_control.sim.closed_loop.simulate_python`); "compiled" runs the same loop and
     equations compiled (:mod:`heli_control.sim.compiled_loop`: the same RunResult to
-    the last bit, over 100x faster at 1 kHz; the first run on a machine compiles it,
-    ~15 s); "auto" (default) takes the compiled one unless the run has faults
-    or plant actuator limits, which only the Python loop models.
+    the last bit, many times faster; the first run on a machine compiles it, docs/performance.md
+    says how long); "auto" (default) takes the compiled one unless the run has faults, which only
+    the Python loop models.
     """
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")

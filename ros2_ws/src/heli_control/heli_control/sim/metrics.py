@@ -1,7 +1,10 @@
 """Run metrics (the keys of metrics.json), computed from time series alone.
 
 The same function serves the offline simulator, the node graph and the bag
-analyser, so a metric means the same thing everywhere. Errors are taken
+analyser, so a metric means the same thing everywhere. A run that keeps no time
+series (a campaign's) is reduced to the same values as it flies, sample by
+sample, by :func:`metrics_step_columns` on columns (the batch's runs, the compiled
+loop's traced program), and :func:`metrics_of_sums` makes the dictionary. Errors are taken
 over t ∈ [metrics_from_s, end] (5 s by default, after the start transient).
 Values that cannot be computed (a run that ended before 5 s) are ``None``,
 never NaN, so the JSON stays valid.
@@ -77,3 +80,91 @@ def finite_or_none(v):
     if isinstance(v, float) and not math.isfinite(v):
         return None
     return v
+
+
+#: The sums a run's metrics reduce to as it flies: the slots of :func:`metrics_step_columns`'
+#: accumulator, one column each.
+SUMS = ("count", "sq_pos", "max_pos", "final_pos", "sq_paper", "sq_yaw", "max_roll", "max_pitch",
+        *(f"tv_{c}" for c in CHANNELS), *(f"max_u_{c}" for c in CHANNELS), "sq_obs_v",
+        "sq_obs_w")
+SUM = {name: i for i, name in enumerate(SUMS)}
+
+
+def _max_keeping_nan(xp, m, v):
+    """max(m, v), NaN once either is NaN (as numpy's max over a series holding one)."""
+    return xp.where((m != m) | (v != v), math.nan, xp.where(v > m, v, m))
+
+
+def _distance(xp, a, b, first):
+    """|a - b| over entries first .. first+2, as :func:`row_distances` computes each row."""
+    e0, e1, e2 = a[first] - b[first], a[first + 1] - b[first + 1], a[first + 2] - b[first + 2]
+    return xp.sqrt((e0 * e0 + e1 * e1) + e2 * e2)
+
+
+def metrics_step_columns(xp, acc, x, ref, paper, u, u_before, d_true, d_hat, flags,
+                         with_observer: bool):
+    """The accumulator ``acc`` (columns, slots :data:`SUMS`) after one more sample: what
+    :func:`compute_metrics` reduces the series to, taken in time order.
+
+    ``flags`` = (record, not first, in window): the run records this sample (a batch's ended
+    runs do not); it is not the first sample (the total variation needs ``u_before``, the
+    previous command); t >= metrics_from_s (the errors' window). Maxima and the final error
+    are exact; the sums of squares differ from numpy's pairwise sums by round-off only.
+    """
+    record, not_first, in_window = flags
+    out = list(acc)
+
+    def keep(slot, value, when=record):
+        out[SUM[slot]] = xp.where(when, value, acc[SUM[slot]])
+
+    def add(slot, value, when):
+        keep(slot, acc[SUM[slot]] + value, when)
+
+    def peak(slot, value, when=record):
+        keep(slot, _max_keeping_nan(xp, acc[SUM[slot]], value), when)
+
+    pos = _distance(xp, x, ref, 0)
+    keep("final_pos", pos)
+    peak("max_roll", xp.abs(x[6]))
+    peak("max_pitch", xp.abs(x[7]))
+    for i, c in enumerate(CHANNELS):
+        peak(f"max_u_{c}", xp.abs(u[i]))
+        add(f"tv_{c}", xp.abs(u[i] - u_before[i]), record & not_first)
+    windowed = record & in_window
+    add("count", 1.0, windowed)
+    add("sq_pos", pos * pos, windowed)
+    peak("max_pos", pos, windowed)
+    paper_pos = _distance(xp, x, paper, 0)
+    add("sq_paper", paper_pos * paper_pos, windowed)
+    yaw_diff = ref[9] - x[8]
+    yaw = xp.atan2(xp.sin(yaw_diff), xp.cos(yaw_diff))
+    add("sq_yaw", yaw * yaw, windowed)
+    if with_observer:
+        ev, ew = _distance(xp, d_hat, d_true, 0), _distance(xp, d_hat, d_true, 3)
+        add("sq_obs_v", ev * ev, windowed)
+        add("sq_obs_w", ew * ew, windowed)
+    return out
+
+
+def metrics_of_sums(acc, has_observer: bool) -> dict[str, Any]:
+    """compute_metrics' dictionary from one run's sums (``acc``, slots :data:`SUMS`)."""
+    acc = [float(v) for v in acc]
+    n = acc[SUM["count"]]
+
+    def rms(slot: str) -> float | None:
+        return math.sqrt(acc[SUM[slot]] / n) if n > 0 else None
+
+    m = {
+        "rms_pos_error_m": rms("sq_pos"),
+        "rms_pos_error_vs_paper_m": rms("sq_paper"),
+        "max_pos_error_m": acc[SUM["max_pos"]] if n > 0 else None,
+        "final_pos_error_m": acc[SUM["final_pos"]],
+        "rms_yaw_error_rad": rms("sq_yaw"),
+        "max_abs_roll_rad": acc[SUM["max_roll"]],
+        "max_abs_pitch_rad": acc[SUM["max_pitch"]],
+        "control_total_variation": {c: acc[SUM[f"tv_{c}"]] for c in CHANNELS},
+        "max_abs_control": {c: acc[SUM[f"max_u_{c}"]] for c in CHANNELS},
+        "observer_rms_error": ({"dV": rms("sq_obs_v"), "dOmega": rms("sq_obs_w")}
+                               if has_observer else None),
+    }
+    return finite_or_none(m)

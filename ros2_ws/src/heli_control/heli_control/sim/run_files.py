@@ -10,6 +10,7 @@ import numpy as np
 
 from heli_control.sim.metrics import compute_metrics
 from heli_control.sim.run_result import RunResult
+from heli_msgs_py.wire.frames import INPUT_NAMES
 
 STATE_COLUMNS = ("x", "y", "z", "u", "v", "w", "phi", "theta", "psi", "p", "q", "r")
 
@@ -47,8 +48,7 @@ def write_outputs(result: RunResult, out: Path, mode: str = "offline",
                         d_true=result.d_true, d_hat=result.d_hat, ref=result.ref,
                         ref_paper=result.ref_paper, virtual=result.virtual,
                         state_columns=np.array(STATE_COLUMNS), ref_columns=np.array(REF_COLUMNS),
-                        input_columns=np.array(("delta_col", "delta_lon", "delta_lat",
-                                                "delta_ped")),
+                        input_columns=np.array(INPUT_NAMES),
                         virtual_columns=np.array(("r13_d", "r23_d", "p_d", "q_d")),
                         frame=np.array("NED world / FRD body (paper frames), SI units"))
     tmp = out / "metrics.json.tmp"

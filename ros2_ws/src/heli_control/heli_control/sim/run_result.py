@@ -70,9 +70,7 @@ def end_condition(cfg: RunConfig, t: float, x: np.ndarray, ref,
         # Disturbance along the path: d at the reference position, velocity
         # and heading, level and not rotating, so the verdict is a property
         # of the seed and the path, the same for every controller.
-        x_path = np.zeros(12)
-        x_path[POS], x_path[VEL], x_path[8] = ref.pos, ref.vel, ref.yaw
-        d_path = disturbance(t, x_path)
+        d_path = disturbance(t, path_state(ref))
         g = cfg.plant_params.gravity_m_s2
         tilt, mag = required_thrust_tilt(ref.acc, d_path[:3], g)
         if tilt > cfg.feasibility_max_tilt_rad:
@@ -84,16 +82,55 @@ def end_condition(cfg: RunConfig, t: float, x: np.ndarray, ref,
     return None
 
 
-def python_loop_only(cfg: RunConfig) -> str | None:
-    """What of ``cfg`` only the Python loop models (faults, the plant's actuator limits), or
-    None.
+def end_limits(cfg: RunConfig) -> list[float]:
+    """The thresholds of :func:`end_candidates_columns` for ``cfg``: [tilt (rad), position
+    error (m), speed (m/s), distance (m), g (m/s²), cos of the feasibility tilt, feasibility
+    on (1 or 0)]."""
+    return [cfg.divergence_tilt_rad, cfg.divergence_position_m, cfg.lost_speed_m_s,
+            cfg.lost_distance_m, cfg.plant_params.gravity_m_s2,
+            math.cos(cfg.feasibility_max_tilt_rad),
+            1.0 if cfg.feasibility_check and cfg.disturbance_enabled else 0.0]
 
-    The compiled loop and the batch engine run the fault-free plant without limits.
+
+def end_candidates_columns(xp, x, ref, d_path, limits):
+    """True where :func:`end_condition` may fire at this sample, on columns (the batch's runs,
+    the compiled loop's traced program), which then decides and words the reason: the same
+    thresholds (``limits``, :func:`end_limits`), the feasibility test with a margin so that
+    round-off never hides a case. ``ref``: the reference row (ReferenceSample.as_array);
+    ``d_path``: the disturbance along the path (end_condition's), zeros when feasibility is
+    off."""
+    tilt, pos_limit, speed_limit, distance_limit, g, feas_cos, feas_on = limits
+    may = xp.nonfinite(x[0])
+    for v in x[1:]:
+        may = may | xp.nonfinite(v)
+    may = may | (xp.abs(x[6]) > tilt) | (xp.abs(x[7]) > tilt)
+    ex, ey, ez = x[0] - ref[0], x[1] - ref[1], x[2] - ref[2]
+    may = may | (xp.sqrt(ex * ex + ey * ey + ez * ez) > pos_limit)
+    may = may | (xp.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5]) > speed_limit)
+    may = may | (xp.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]) > distance_limit)
+    # the thrust the path needs tilted beyond the limit: -a_z/|a| < cos(limit), a of
+    # required_thrust_tilt
+    ax, ay, az = ref[6] - d_path[0], ref[7] - d_path[1], ref[8] - g - d_path[2]
+    na = xp.sqrt(ax * ax + ay * ay + az * az)
+    infeasible = (na == 0.0) | (-az / xp.where(na > 0.0, na, 1.0) < feas_cos + 1e-9)
+    return may | ((feas_on != 0.0) & infeasible)
+
+
+def path_state(ref) -> np.ndarray:
+    """The state end_condition evaluates the disturbance at along the path: the reference's
+    position, velocity and heading, level and not rotating."""
+    x_path = np.zeros(12)
+    x_path[POS], x_path[VEL], x_path[8] = ref.pos, ref.vel, ref.yaw
+    return x_path
+
+
+def python_loop_only(cfg: RunConfig) -> str | None:
+    """What of ``cfg`` only the Python loop models (faults), or None.
+
+    The compiled loop and the batch engine run the fault-free plant.
     """
     if cfg.faults.active():
         return f"faults ({', '.join(cfg.faults.active())})"
-    if cfg.plant_actuator_limits_enabled:
-        return "plant.actuator_limits_enabled"
     return None
 
 

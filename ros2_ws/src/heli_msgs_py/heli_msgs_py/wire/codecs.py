@@ -28,9 +28,9 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from heli_msgs_py.wire import cdr, frames
+from heli_msgs_py.wire.frames import INPUT_NAMES
 from heli_msgs_py.wire.topics import BODY_FRAME, WORLD_FRAME
 
-INPUT_NAMES = ("delta_col", "delta_lon", "delta_lat", "delta_ped")
 JOINT_NAME = "heli_reference"
 #: At most this many points are read from a serialized reference (a corrupt count is refused).
 REFERENCE_MAX_POINTS = 10000

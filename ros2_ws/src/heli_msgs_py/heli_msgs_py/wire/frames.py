@@ -26,6 +26,10 @@ import math
 
 import numpy as np
 
+#: The command's channels in order: the paper's inputs [δ_col, δ_lon, δ_lat, δ_ped] of (12)-(15),
+#: the joint names the command's JointState carries, the columns of timeseries.npz's ``u``.
+INPUT_NAMES = ("delta_col", "delta_lon", "delta_lat", "delta_ped")
+
 #: NED ↔ ENU world permutation (its own inverse).
 W = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 #: FRD ↔ FLU body flip (its own inverse).

@@ -1,9 +1,9 @@
-"""What the plant does to a command before it flies: checks, faults, actuator limits.
+"""What the plant node does to a command before it flies: decode, gate, faults, limits.
 
-A command is decoded and checked (:func:`heli_sim.physics.safety.command_problem`); a refused one
-is counted on the node's health and the plant keeps the last valid command. What passes goes
-through the injected command-link and actuator faults, then the actuator limits, each clamped
-channel reported once.
+A command is decoded, then passed through the plant's command gate
+(:class:`heli_sim.physics.command_gate.CommandGate`: a refused command is counted on the node's
+health and the last valid one keeps flying); what flies goes through the injected command-link and
+actuator faults, then the actuator limits, each clamped channel reported once.
 """
 
 from __future__ import annotations
@@ -14,23 +14,24 @@ import numpy as np
 
 from heli_msgs_py.runtime.health import NodeHealth
 from heli_msgs_py.wire import codecs, topics
-from heli_sim.physics.faults import FaultInjector, clamp_to_limits
-from heli_sim.physics.safety import command_problem
+from heli_sim.physics.command_gate import CommandGate
+from heli_sim.physics.faults import FaultInjector
 
 
 class CommandPath:
-    """Decodes, checks and actuates the plant's commands; counts what it refuses and clamps."""
+    """Decodes, gates and actuates the plant's commands; counts what it refuses and clamps."""
 
     def __init__(self, faults: FaultInjector, limits: np.ndarray | None, health: NodeHealth,
                  logger) -> None:
         self.faults = faults
-        self.limits = limits
+        self.gate = CommandGate(limits)
         self.health = health
         self.logger = logger
-        #: Commands clamped to the actuator limits, per channel.
-        self.clamped: dict[str, int] = {}
-        #: The last command that passed the checks (trim before the first one).
-        self.u_valid = np.zeros(4)
+
+    @property
+    def clamped(self) -> dict[str, int]:
+        """Commands clamped to the actuator limits, per channel."""
+        return self.gate.clamped
 
     def decode(self, msg, hold_at_ns: int | None = None):
         """(stamp, u) of a command, or None if it is refused (counted, logged). A refused command
@@ -40,19 +41,18 @@ class CommandPath:
         except codecs.MessageError as exc:
             self.health.reject(topics.COMMAND, str(exc))
             return None
-        bad = command_problem(u)
+        flies, bad = self.gate.admit(u)
         if bad:
             self.health.reject(topics.COMMAND, bad)
-            return (stamp, self.u_valid) if stamp == hold_at_ns else None
-        self.u_valid = u
-        return stamp, u
+            return (stamp, flies) if stamp == hold_at_ns else None
+        return stamp, flies
 
     def actuate(self, t: float, u: np.ndarray) -> np.ndarray:
         """Command-link and actuator faults, then the actuator limits (counted, reported once
         per channel)."""
         u = self.faults.actuate(t, u)
         before = set(self.clamped)
-        u = clamp_to_limits(u, self.limits, self.clamped)
+        u = self.gate.clamp(u)
         for name in set(self.clamped) - before:
             self.logger.warn(f"command {name} clamped to the actuator limit "
                              f"(first at t={t:.3f} s)")

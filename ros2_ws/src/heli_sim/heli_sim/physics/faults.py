@@ -47,8 +47,9 @@ from heli_msgs_py.params.param_file import (
     check_unknown,
 )
 from heli_msgs_py.params.ranges import Range
+from heli_msgs_py.wire.frames import INPUT_NAMES
 
-CHANNELS = ("none", "delta_col", "delta_lon", "delta_lat", "delta_ped")
+CHANNELS = ("none", *INPUT_NAMES)
 GUST_TYPES = ("none", "step", "one_minus_cos", "dryden")
 NOISE_GROUPS = ("position_m", "velocity_m_s", "attitude_rad", "rate_rad_s")
 
@@ -305,14 +306,3 @@ class FaultInjector:
             lim = c.actuator_saturation_rad
             u[self._sat_idx] = min(lim, max(-lim, u[self._sat_idx]))
         return u
-
-
-def clamp_to_limits(u: np.ndarray, limits: np.ndarray | None, counts: dict[str, int],
-                    names=CHANNELS[1:]) -> np.ndarray:
-    """Clamp each channel to ±limit (plant actuator limits); count each clamped channel by name."""
-    if limits is None:
-        return u
-    out = np.clip(u, -limits, limits)
-    for i in np.flatnonzero(out != u):
-        counts[names[i]] = counts.get(names[i], 0) + 1
-    return out

@@ -34,7 +34,6 @@ ATT = slice(6, 9)
 RATE = slice(9, 12)
 STATE_DIM = 12
 INPUT_DIM = 4
-INPUT_NAMES = ("delta_col", "delta_lon", "delta_lat", "delta_ped")
 
 #: Table 1 and Section 5's initial state as heli_sim/config/helicopter.yaml declares them.
 _TABLE1 = yaml_defaults("heli_sim", "helicopter.yaml", "helicopter.")
