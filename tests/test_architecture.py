@@ -156,6 +156,23 @@ def test_every_module_and_class_has_a_docstring(modules):
     assert missing == []
 
 
+#: The longest a function may be (lines, its signature and docstring included): beyond it a part
+#: of it wants a name of its own.
+MAX_FUNCTION_LINES = 80
+
+
+def test_no_function_is_longer_than_a_screen():
+    """Every function in ros2_ws/src: the packages, their launch files and setup scripts."""
+    long = []
+    for path in sorted(SRC.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                lines = node.end_lineno - node.lineno + 1
+                if lines > MAX_FUNCTION_LINES:
+                    long.append(f"{path.relative_to(SRC)}:{node.lineno} {node.name}: {lines}")
+    assert not long, long
+
+
 def test_every_script_runs_a_module_that_runs(modules):
     """Each ``python -m MODULE`` of scripts/*.sh names a project module with a ``__main__``
     block (a module without one would make the script exit 0 having done nothing)."""

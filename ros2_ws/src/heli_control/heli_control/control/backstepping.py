@@ -107,6 +107,20 @@ class BacksteppingCoefficients(NamedTuple):
                    col(lambda c: c.n_col), col(lambda c: c.n_ped), col(lambda c: c.n_r))
 
 
+class _Attitude(NamedTuple):
+    """The attitude one control step computes with: ψ, the state with the guarded angles,
+    cos/sin of φ and θ, the first two rows of R(Θ) and the guarded r33."""
+
+    psi: Any
+    x_c: list
+    cf: Any
+    sf: Any
+    ct: Any
+    st: Any
+    rotation: tuple
+    r33: Any
+
+
 class BacksteppingController:
     """u = u_equ + u_smc (88) for the state x, the reference ``ref`` and the estimate ``d_hat``.
 
@@ -196,35 +210,45 @@ class BacksteppingController:
 
         ``x``: 12 state columns; ``ref``: the 12 entries of ReferenceSample.as_array (floats);
         ``d_hat``: 6 columns; ``u_prev``: the last command (4 columns); ``state``: from
-        :meth:`initial_state` or the previous call.
+        :meth:`initial_state` or the previous call. The subsystems in the paper's order, each
+        its own method: altitude (40)-(50), horizontal (59)-(79), yaw (51)-(58).
         """
-        m, h, g = c.model, self.h, c.model.g
         z_alt, z_yaw, z_om1, s_r1d, s_om1d = state
-        flags = []
-        P, V, Omega = x[0:3], x[3:6], x[9:12]
+        flags: list = []
+        att = self._attitude(xp, x, flags)
+        d_col, thrust, z_alt = self._altitude(xp, c, att, x, ref, d_hat, z_alt, flags)
+        u_lon, u_lat, r1d, omega1d, omega1d_dot, s_r1d, s_om1d, z_om1 = self._horizontal(
+            xp, c, att, x, ref, d_hat, thrust, (s_r1d, s_om1d, z_om1), flags)
+        d_ped, z_yaw = self._yaw(xp, c, att, x, ref, d_hat, d_col, omega1d_dot, z_yaw)
+        u = self._command_guards(xp, [d_col, u_lon, u_lat, d_ped], u_prev, flags)
+        return u, (z_alt, z_yaw, z_om1, s_r1d, s_om1d), flags, r1d, omega1d
+
+    def _attitude(self, xp, x, flags) -> "_Attitude":
+        """The attitude the controller's own algebra uses (guarded) and R(Θ) of (2)."""
         # Guard: Assumption 5. Beyond the limit the angles are clipped for the
         # controller's own algebra (Π, 1/cosθ), never for the plant.
         lim = self.guards.max_abs_tilt_rad
         phi, th, psi = x[6], x[7], x[8]
         flags.append(("attitude_beyond_assumption_5", (xp.abs(phi) > lim) | (xp.abs(th) > lim)))
         phi, th = xp.clip(phi, -lim, lim), xp.clip(th, -lim, lim)
-        x_c = [*x[0:6], phi, th, psi, *Omega]
+        x_c = [*x[0:6], phi, th, psi, *x[9:12]]
         cf, sf, ct, st = xp.cos(phi), xp.sin(phi), xp.cos(th), xp.sin(th)
         R00, R01, R02, R10, R11, R12, _, _, r33 = rotation_columns(xp, phi, th, psi)   # R(Θ), (2)
         min_r33 = self.guards.min_abs_r33
         low = xp.abs(r33) < min_r33
         flags.append(("r33", low))
         r33 = xp.where(low, xp.copysign(min_r33, r33), r33)
-        w = V[2]
-        d_V, d_Om = d_hat[0:3], d_hat[3:6]
-        ref_pos, ref_vel, ref_acc = ref[0:3], ref[3:6], ref[6:9]
-        ref_yaw, ref_yaw_rate, ref_yaw_acc = ref[9], ref[10], ref[11]
+        return _Attitude(psi, x_c, cf, sf, ct, st, (R00, R01, R02, R10, R11, R12), r33)
 
-        # --- Altitude subsystem (40)-(50) ---------------------------------
-        e_z = ref_pos[2] - P[2]                                   # (40)
-        w_d = ref_vel[2] + self.k_z * e_z                         # (44)
+    def _altitude(self, xp, c, att: "_Attitude", x, ref, d_hat, z_alt, flags):
+        """δ_col of (47), (80) and the thrust T of (13) the horizontal loop divides by:
+        (δ_col, T, the altitude law's state')."""
+        m, h, g = c.model, self.h, c.model.g
+        w, d_V, r33 = x[5], d_hat[0:3], att.r33
+        e_z = ref[2] - x[2]                                       # (40)
+        w_d = ref[5] + self.k_z * e_z                             # (44)
         e_w = w_d - w                                             # (41)
-        w_d_dot = ref_acc[2] + self.k_z * (ref_vel[2] - w)        # d/dt of (44)
+        w_d_dot = ref[8] + self.k_z * (ref[5] - w)                # d/dt of (44)
         denom = r33 * m.z_col
         d_col_equ = (w_d_dot - g - r33 * (-g + m.z_w * w) - d_V[2]) / denom   # (48)
         v_w, z_alt = self.altitude_law.advance(xp, [e_w], z_alt, h)  # (85) on s_w = e_w (50)
@@ -238,13 +262,20 @@ class BacksteppingController:
         low = xp.abs(thrust) < min_t
         flags.append(("thrust", low))
         thrust = xp.where(low, xp.copysign(min_t, xp.where(thrust != 0.0, thrust, -1.0)), thrust)
+        return d_col, thrust, z_alt
 
-        # --- Horizontal subsystem (59)-(79) ----------------------------------
+    def _horizontal(self, xp, c, att: "_Attitude", x, ref, d_hat, thrust, states, flags):
+        """δ_lon, δ_lat of (76)-(77), (82), with R_1d (68), Ω_1d (73) and its derivative (89):
+        (δ_lon, δ_lat, R_1d, Ω_1d, Ω̇_1d, the differentiators' and the Ω1 law's states')."""
+        s_r1d, s_om1d, z_om1 = states
+        m, h = c.model, self.h
+        P, V, Omega, d_V, d_Om = x[0:3], x[3:6], x[9:12], d_hat[0:3], d_hat[3:6]
+        R00, R01, R02, R10, R11, R12 = att.rotation
         k_p1, k_v1, k_r1 = self.k_p1.tolist(), self.k_v1.tolist(), self.k_r1.tolist()
-        e_p1 = [ref_pos[i] - P[i] for i in (0, 1)]                                # (59)
-        v1d = [ref_vel[i] + k_p1[i] * e_p1[i] for i in (0, 1)]                    # (63)
+        e_p1 = [ref[i] - P[i] for i in (0, 1)]                                    # (59)
+        v1d = [ref[3 + i] + k_p1[i] * e_p1[i] for i in (0, 1)]                    # (63)
         e_v1 = [v1d[i] - V[i] for i in (0, 1)]                                    # (60)
-        v1d_dot = [ref_acc[i] + k_p1[i] * (ref_vel[i] - V[i]) for i in (0, 1)]
+        v1d_dot = [ref[6 + i] + k_p1[i] * (ref[3 + i] - V[i]) for i in (0, 1)]
         r1d = [(v1d_dot[i] - d_V[i] + k_v1[i] * e_v1[i] + e_p1[i]) / thrust
                for i in (0, 1)]                                                   # (68)
         tl = self.corrections.tilt_limit_rad
@@ -257,6 +288,7 @@ class BacksteppingController:
         e_r1 = [r1d[0] - R02, r1d[1] - R12]                      # (66), r1 = [r13 r23]
         r1d_dot, s_r1d = self.diff_r1d.advance(xp, r1d, s_r1d, h)    # (89) on (68)
         # Π1 = [[-r12, r11], [-r22, r21]]; det Π1 = r33 (up to round-off)
+        min_r33 = self.guards.min_abs_r33
         det = (-R01) * R10 - R00 * (-R11)
         low = xp.abs(det) < min_r33
         flags.append(("pi1", low))
@@ -274,10 +306,15 @@ class BacksteppingController:
         # (77), (76), (82)
         u_lon = (bi00 * inner[0] + bi01 * inner[1]) - (bi00 * v_om1[0] + bi01 * v_om1[1])
         u_lat = (bi10 * inner[0] + bi11 * inner[1]) - (bi10 * v_om1[0] + bi11 * v_om1[1])
+        return u_lon, u_lat, r1d, omega1d, omega1d_dot, s_r1d, s_om1d, z_om1
 
-        # --- Yaw subsystem (51)-(58) ---------------------------------------
-        theta_dot = euler_rate_columns(xp, x_c)                   # Π(Θ) Ω, (14)
-        p_, q, r = Omega
+    def _yaw(self, xp, c, att: "_Attitude", x, ref, d_hat, d_col, omega1d_dot, z_yaw):
+        """δ_ped of (55), (81): (δ_ped, the yaw law's state')."""
+        m, h = c.model, self.h
+        psi, cf, sf, ct, st = att.psi, att.cf, att.sf, att.ct, att.st
+        ref_yaw, ref_yaw_rate, ref_yaw_acc = ref[9], ref[10], ref[11]
+        theta_dot = euler_rate_columns(xp, att.x_c)              # Π(Θ) Ω, (14)
+        p_, q, r = x[9:12]
         e_psi = xp.atan2(xp.sin(ref_yaw - psi), xp.cos(ref_yaw - psi))   # wrapped to (-π, π]
         a_yaw = ref_yaw_rate + self.k_psi * e_psi
         r_d = (ct / cf) * a_yaw - (sf / cf) * q                   # (52)
@@ -289,13 +326,14 @@ class BacksteppingController:
         r_d_dot = (ct_cf_dot * a_yaw + (ct / cf) * a_yaw_dot
                    - theta_dot[0] / (cf * cf) * q - (sf / cf) * omega1d_dot[1])
         coupling = (m.jy - m.jx) / m.jz * p_ * q
-        d_ped_equ = (r_d_dot + coupling - c.n_r * r - c.n_col * d_col - d_Om[2]) / c.n_ped   # (56)
+        d_ped_equ = (r_d_dot + coupling - c.n_r * r - c.n_col * d_col - d_hat[5]) / c.n_ped  # (56)
         v_r, z_yaw = self.yaw_law.advance(xp, [e_r], z_yaw, h)   # (85) on s_r = e_r (58)
-        d_ped = d_ped_equ - v_r[0] / c.n_ped                      # (55), (81)
+        return d_ped_equ - v_r[0] / c.n_ped, z_yaw                # (55), (81)
 
-        u = [d_col, u_lon, u_lat, d_ped]                          # (88): [δ_col δ_lon δ_lat δ_ped]
-        # Never hand a NaN to the plant: hold the last command and say so.
-        bad = xp.nonfinite(d_col) | xp.nonfinite(u_lon) | xp.nonfinite(u_lat) | xp.nonfinite(d_ped)
+    def _command_guards(self, xp, u, u_prev, flags):
+        """u (88) = [δ_col δ_lon δ_lat δ_ped], never NaN (the last command held, and said), held
+        to the controller's actuator limit when it has one."""
+        bad = xp.nonfinite(u[0]) | xp.nonfinite(u[1]) | xp.nonfinite(u[2]) | xp.nonfinite(u[3])
         flags.append(("non_finite_command", bad))
         u = [xp.where(bad, a, b) for a, b in zip(u_prev, u)]
         lim_u = self.actuator_limit_rad
@@ -304,4 +342,4 @@ class BacksteppingController:
             flags.append(("actuator", (clipped[0] != u[0]) | (clipped[1] != u[1])
                           | (clipped[2] != u[2]) | (clipped[3] != u[3])))
             u = clipped
-        return u, (z_alt, z_yaw, z_om1, s_r1d, s_om1d), flags, r1d, omega1d
+        return u

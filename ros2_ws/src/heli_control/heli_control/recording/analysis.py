@@ -138,19 +138,9 @@ def _params_from(bag: Path, first_run_params: str | None) -> tuple[dict, str]:
 
 def load_bag(bag: str | Path, label: str | None = None) -> BagRun:
     """Decode a bag and rebuild the run's series and metrics from its messages alone."""
-    from rclpy.serialization import deserialize_message
-
     bag = Path(bag)
     info = bag_io.topics_of(bag)
-    # run/params first (one message): it says the namespace.
-    rp_topic = next((t for t in info if t.endswith("/" + RUN_PARAMS)), None)
-    rp = None
-    if rp_topic:
-        from std_msgs.msg import String
-        for _, _, m in bag_io.iter_messages(bag, [rp_topic]):
-            rp = deserialize_message(m.data, String).data
-            break
-    params, namespace = _params_from(bag, rp)
+    params, namespace = _params_from(bag, _run_params_text(bag, info))
     cfg = RunConfig.from_parameters(params)
     mode = str(params.get("timing.mode", "lockstep"))
     names = {rel: _find(info, namespace, rel) for rel in
@@ -160,85 +150,116 @@ def load_bag(bag: str | Path, label: str | None = None) -> BagRun:
     if names[topics.ODOMETRY] is None or names[topics.COMMAND] is None:
         raise bag_io.BagError(f"{bag}: no odometry/command topics "
                               f"(it has {', '.join(sorted(info))})")
-    by_topic = {v: k for k, v in names.items() if v is not None}
-    classes = {t: bag_io.message_class(ti.msgtype) for t, ti in info.items()}
-    x: dict[int, np.ndarray] = {}
-    u: dict[int, np.ndarray] = {}
-    d_true: dict[int, np.ndarray] = {}
-    d_hat: dict[int, np.ndarray] = {}
-    ref_rx: dict[int, np.ndarray] = {}
-    plant_final = None
-    controller_status: dict = {}
-    times: dict[str, TopicTimes] = {t: TopicTimes() for t in info}
-    errors: dict[str, int] = {}
-    # counted, not decoded: /tf is one transform per odometry sample (tests/test_tf.py)
-    timing_only = {t for t, ti in info.items()
-                   if ti.msgtype in ("std_msgs/msg/Float64MultiArray", "tf2_msgs/msg/TFMessage")}
-    # reception order per topic
-    for topic, _, m in bag_io.iter_messages(bag, log_time_order=False):
-        tt = times[topic]
-        tt.log.append(m.log_time)
-        tt.pub.append(m.publish_time)
-        if topic in timing_only:
-            tt.stamp.append(None)
-            continue
-        rel = by_topic.get(topic)
-        if rel in RAW_DECODED and m.data[:4] == cdr.ENCAPSULATION:
-            msg = m.data            # plain little-endian CDR: read directly
-        else:
-            msg = deserialize_message(m.data, classes[topic])
-        stamp = None
-        try:
-            if rel in (topics.ODOMETRY, topics.ODOMETRY_TRUE):
-                stamp, v = codecs.decode_odometry_any(msg)
-                # With sensor faults the bag has the truth too: metrics on it, not on what the
-                # sensors gave.
-                if rel == topics.ODOMETRY_TRUE or names[topics.ODOMETRY_TRUE] is None:
-                    x[stamp] = v
-            elif rel == topics.COMMAND:
-                stamp, v = codecs.decode_command(msg)
-                u[stamp] = v
-            elif rel == topics.DISTURBANCE_TRUE:
-                stamp, v = codecs.decode_disturbance(msg)
-                d_true[stamp] = v
-            elif rel == topics.DISTURBANCE_ESTIMATE:
-                stamp, v = codecs.decode_disturbance(msg)
-                d_hat[stamp] = v
-            elif rel == topics.REFERENCE:
-                stamp = codecs.header_stamp(msg, "reference")
-                for s, a in codecs.decode_reference(msg):
-                    ref_rx.setdefault(s, a)
-            elif rel == topics.CLOCK:
-                stamp = codecs.ns_from_stamp(msg.clock)
-            elif rel == topics.PLANT_STATUS:
-                st = json.loads(msg.data)
-                if st.get("state") in topics.PLANT_FINAL_STATES:
-                    plant_final = st
-            elif rel == topics.CONTROLLER_STATUS:
-                controller_status = json.loads(msg.data)
-            elif hasattr(msg, "header"):
-                stamp = codecs.ns_from_stamp(msg.header.stamp)
-        except (codecs.MessageError, ValueError) as exc:
-            errors[topic] = errors.get(topic, 0) + 1
-            if errors[topic] == 1:
-                print(f"warning: {topic}: message not used: {exc}", file=sys.stderr)
-        tt.stamp.append(stamp)
-    odom_log = times[names[topics.ODOMETRY]].log
+    got = _BagContents(info, names)
+    for topic, _, m in bag_io.iter_messages(bag, log_time_order=False):   # reception order
+        got.take(topic, m)
+    odom_log = got.times[names[topics.ODOMETRY]].log
     wall = (odom_log[-1] - odom_log[0]) * 1e-9 if len(odom_log) > 1 else 0.0
     try:
-        result, extra = rebuild_run(cfg, mode, Series.from_dict(x, 12), Series.from_dict(u, 4),
-                                    Series.from_dict(d_true, 6), Series.from_dict(d_hat, 6),
-                                    plant_final, controller_status, wall)
+        result, extra = rebuild_run(cfg, mode, Series.from_dict(got.x, 12),
+                                    Series.from_dict(got.u, 4), Series.from_dict(got.d_true, 6),
+                                    Series.from_dict(got.d_hat, 6), got.plant_final,
+                                    got.controller_status, wall)
     except NoCompleteSample as exc:
         raise bag_io.BagError(f"{exc} in {bag}") from exc
     metrics = run_metrics(result, mode)
     metrics.update(extra)
-    rx = np.array([ref_rx.get(s, np.full(12, np.nan))
+    rx = np.array([got.ref_rx.get(s, np.full(12, np.nan))
                    for s in _stamps_of(result, cfg)]).reshape(-1, 12)
-    run = BagRun(bag, label or "", params, cfg, mode, namespace, result, metrics, times, rx,
-                 decode_errors=errors)
+    run = BagRun(bag, label or "", params, cfg, mode, namespace, result, metrics, got.times, rx,
+                 decode_errors=got.errors)
     run.timing = timing_analysis(run, names)
     return run
+
+
+def _run_params_text(bag: Path, info: dict) -> str | None:
+    """The run/params message of a bag (it says the namespace), or None."""
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import String
+    rp_topic = next((t for t in info if t.endswith("/" + RUN_PARAMS)), None)
+    if rp_topic:
+        for _, _, m in bag_io.iter_messages(bag, [rp_topic]):
+            return deserialize_message(m.data, String).data
+    return None
+
+
+class _BagContents:
+    """What a bag's messages say, taken one at a time: each series by stamp, the plant's final
+    status, the controller's last status, every topic's times and the messages not used."""
+
+    def __init__(self, info: dict, names: dict) -> None:
+        self.names = names
+        self.by_topic = {v: k for k, v in names.items() if v is not None}
+        self.classes = {t: bag_io.message_class(ti.msgtype) for t, ti in info.items()}
+        self.x: dict[int, np.ndarray] = {}
+        self.u: dict[int, np.ndarray] = {}
+        self.d_true: dict[int, np.ndarray] = {}
+        self.d_hat: dict[int, np.ndarray] = {}
+        self.ref_rx: dict[int, np.ndarray] = {}
+        self.plant_final = None
+        self.controller_status: dict = {}
+        self.times: dict[str, TopicTimes] = {t: TopicTimes() for t in info}
+        self.errors: dict[str, int] = {}
+        # counted, not decoded: /tf is one transform per odometry sample (tests/test_tf.py)
+        self.timing_only = {t for t, ti in info.items() if ti.msgtype in (
+            "std_msgs/msg/Float64MultiArray", "tf2_msgs/msg/TFMessage")}
+
+    def take(self, topic: str, m) -> None:
+        """One message of the bag (an MCAP message on ``topic``)."""
+        from rclpy.serialization import deserialize_message
+        tt = self.times[topic]
+        tt.log.append(m.log_time)
+        tt.pub.append(m.publish_time)
+        if topic in self.timing_only:
+            tt.stamp.append(None)
+            return
+        rel = self.by_topic.get(topic)
+        if rel in RAW_DECODED and m.data[:4] == cdr.ENCAPSULATION:
+            msg = m.data            # plain little-endian CDR: read directly
+        else:
+            msg = deserialize_message(m.data, self.classes[topic])
+        stamp = None
+        try:
+            stamp = self._decode(rel, msg)
+        except (codecs.MessageError, ValueError) as exc:
+            self.errors[topic] = self.errors.get(topic, 0) + 1
+            if self.errors[topic] == 1:
+                print(f"warning: {topic}: message not used: {exc}", file=sys.stderr)
+        tt.stamp.append(stamp)
+
+    def _decode(self, rel: str | None, msg) -> int | None:
+        """Keep what ``msg`` (on the stack's topic ``rel``) says; its stamp, or None."""
+        if rel in (topics.ODOMETRY, topics.ODOMETRY_TRUE):
+            stamp, v = codecs.decode_odometry_any(msg)
+            # With sensor faults the bag has the truth too: metrics on it, not on what the
+            # sensors gave.
+            if rel == topics.ODOMETRY_TRUE or self.names[topics.ODOMETRY_TRUE] is None:
+                self.x[stamp] = v
+            return stamp
+        if rel == topics.COMMAND:
+            stamp, v = codecs.decode_command(msg)
+            self.u[stamp] = v
+            return stamp
+        if rel in (topics.DISTURBANCE_TRUE, topics.DISTURBANCE_ESTIMATE):
+            stamp, v = codecs.decode_disturbance(msg)
+            (self.d_true if rel == topics.DISTURBANCE_TRUE else self.d_hat)[stamp] = v
+            return stamp
+        if rel == topics.REFERENCE:
+            stamp = codecs.header_stamp(msg, "reference")
+            for s, a in codecs.decode_reference(msg):
+                self.ref_rx.setdefault(s, a)
+            return stamp
+        if rel == topics.CLOCK:
+            return codecs.ns_from_stamp(msg.clock)
+        if rel == topics.PLANT_STATUS:
+            st = json.loads(msg.data)
+            if st.get("state") in topics.PLANT_FINAL_STATES:
+                self.plant_final = st
+            return None
+        if rel == topics.CONTROLLER_STATUS:
+            self.controller_status = json.loads(msg.data)
+            return None
+        return codecs.ns_from_stamp(msg.header.stamp) if hasattr(msg, "header") else None
 
 
 def _stamps_of(result: RunResult, cfg: RunConfig) -> list[int]:

@@ -82,14 +82,12 @@ def _configs(base: RunConfig, controller: str, rows: list[dict]) -> list[RunConf
             for r in rows]
 
 
-#: ``compiled`` (default): the compiled loop run by run; ``batch``: numpy across a chunk's runs.
-#: Measured, one core, DOBC slalom at 1 kHz without the wire, in one chunk: compiled 5-6 ms per
-#: 2 s run (50-80 ms per 25 s run, as this machine's speed goes), batch 57 / 33 ms per 2 s run at
-#: N = 100 / 400 (its per-step cost grows with N from there); the results are the same.
+#: ``compiled`` (default): the compiled loop run by run; ``batch``: numpy across a chunk's runs
+#: (the same results; the compiled loop is the quicker, docs/performance.md gives both).
 ENGINES = ("compiled", "batch")
 #: Runs per chunk of the compiled engine: small, so that rows reach results.csv (and the progress
 #: bar) steadily and few finished chunks wait for an earlier one; large enough that a chunk's
-#: fixed cost (sampling the two references, ~15 ms) stays near 1 %.
+#: fixed cost (sampling the two references) stays small against its runs.
 COMPILED_CHUNK_RUNS = 20
 
 
@@ -335,27 +333,11 @@ def run_campaign(runs: int, controllers: Sequence[str] = CONTROLLERS,
     max_size = COMPILED_CHUNK_RUNS if engine == "compiled" else None
     jobs = [(c, ch) for c in controllers
             for ch in _chunks(draws_, workers * chunks_per_worker, max_size)]
-    tally, kept = _Tally(), ([] if out is None else None)
     bar = _Bar(runs * len(controllers), progress)
     wall0 = time.perf_counter()
     with ExitStack() as stack:
-        writers: list[csv.DictWriter] = []
-
-        def sink(row: dict) -> None:
-            tally.add(row)
-            if kept is not None:
-                kept.append(row)
-                return
-            if not writers:     # opened with the first row: a campaign that never ran writes none
-                out_dir = Path(out)
-                out_dir.mkdir(parents=True, exist_ok=True)
-                fh = stack.enter_context(open(out_dir / "results.csv", "w", newline=""))
-                writers.append(csv.DictWriter(fh, fieldnames=COLUMNS))
-                writers[0].writeheader()
-            writers[0].writerow({k: _csv_value(row.get(k)) for k in COLUMNS})
-
-        ordered = _InOrder(sink)
-
+        rows_out = _RowSink(out, stack)
+        ordered = _InOrder(rows_out.take)
         worker_rss = 0.0
 
         def done(job: int, result: tuple[list[dict], float]) -> None:
@@ -366,27 +348,12 @@ def run_campaign(runs: int, controllers: Sequence[str] = CONTROLLERS,
             bar.update(len(rows))
 
         stack.callback(bar.close)
-        if scheduler:
-            from dask.distributed import as_completed as dask_completed
-            client = stack.enter_context(
-                _dask_client(scheduler, workers, worker_timeout_s, bar.write))
-            futures = {client.submit(_job, base, c, ch, engine, pure=False): i
-                       for i, (c, ch) in enumerate(jobs)}
-            for fut in dask_completed(futures):
-                done(futures[fut], fut.result())
-                fut.release()
-        elif workers == 1:
-            for i, (c, ch) in enumerate(jobs):
-                done(i, _job(base, c, ch, engine))
-        else:
-            with ProcessPoolExecutor(workers) as pool:
-                futures = {pool.submit(_job, base, c, ch, engine): i
-                           for i, (c, ch) in enumerate(jobs)}
-                for fut in as_completed(futures):
-                    done(futures.pop(fut), fut.result())
+        _execute(jobs, base, engine, scheduler, workers, worker_timeout_s, done, stack, bar)
     wall = time.perf_counter() - wall0
+    tally = rows_out.tally
     result = CampaignResult(tally.summary(), runs * len(controllers), wall,
-                            {"main": _peak_rss_mib(RUSAGE_SELF), "worker": worker_rss}, kept)
+                            {"main": _peak_rss_mib(RUSAGE_SELF), "worker": worker_rss},
+                            rows_out.kept)
     if out is not None:
         out = Path(out)
         (out / "summary.json").write_text(json.dumps({
@@ -397,6 +364,55 @@ def run_campaign(runs: int, controllers: Sequence[str] = CONTROLLERS,
             "peak_rss_mib": result.peak_rss_mib, "summary": result.summary}, indent=1) + "\n")
         plot_summary(tally, out / "errors.png")
     return result
+
+
+class _RowSink:
+    """Where a campaign's rows go, in run order: tallied, then kept (no ``out``) or written to
+    results.csv in ``out``, the file opened with the first row (a campaign that never ran
+    writes none)."""
+
+    def __init__(self, out: str | Path | None, stack: ExitStack) -> None:
+        self.out, self.stack = out, stack
+        self.tally = _Tally()
+        self.kept: list[dict] | None = [] if out is None else None
+        self.writer: csv.DictWriter | None = None
+
+    def take(self, row: dict) -> None:
+        self.tally.add(row)
+        if self.kept is not None:
+            self.kept.append(row)
+            return
+        if self.writer is None:
+            out_dir = Path(self.out)
+            out_dir.mkdir(parents=True, exist_ok=True)
+            fh = self.stack.enter_context(open(out_dir / "results.csv", "w", newline=""))
+            self.writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+            self.writer.writeheader()
+        self.writer.writerow({k: _csv_value(row.get(k)) for k in COLUMNS})
+
+
+def _execute(jobs, base: RunConfig, engine: str, scheduler: str | None, workers: int,
+             worker_timeout_s: float, done, stack: ExitStack, bar) -> None:
+    """Run every job (controller, chunk of draws), on Dask, in this process or on a pool of
+    ``workers`` processes; ``done(job index, result)`` as each finishes."""
+    if scheduler:
+        from dask.distributed import as_completed as dask_completed
+        client = stack.enter_context(
+            _dask_client(scheduler, workers, worker_timeout_s, bar.write))
+        futures = {client.submit(_job, base, c, ch, engine, pure=False): i
+                   for i, (c, ch) in enumerate(jobs)}
+        for fut in dask_completed(futures):
+            done(futures[fut], fut.result())
+            fut.release()
+    elif workers == 1:
+        for i, (c, ch) in enumerate(jobs):
+            done(i, _job(base, c, ch, engine))
+    else:
+        with ProcessPoolExecutor(workers) as pool:
+            futures = {pool.submit(_job, base, c, ch, engine): i
+                       for i, (c, ch) in enumerate(jobs)}
+            for fut in as_completed(futures):
+                done(futures.pop(fut), fut.result())
 
 
 def plot_summary(tally: _Tally, path: Path) -> None:

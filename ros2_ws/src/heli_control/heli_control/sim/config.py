@@ -232,86 +232,8 @@ class RunConfig:
                  if not k.startswith(known_prefixes) and k != "controller_type"]
         if stray:
             raise ParameterError(f"unknown parameter(s): {', '.join(sorted(stray))}")
-        plant = PlantConfig.from_parameters(params)
-        kw: dict[str, Any] = {
-            "plant_params": plant.params, "integration_step_s": plant.integration_step_s,
-            "disturbance_enabled": plant.disturbance_enabled, "seed": plant.seed,
-            "uncertainty_scale": plant.uncertainty_scale, "wind_scale": plant.wind_scale,
-            "x0_position_m": plant.x0_position_m, "x0_euler_rad": plant.x0_euler_rad,
-            "plant_actuator_limits_enabled": plant.actuator_limits_enabled,
-            "plant_actuator_limits_rad": plant.actuator_limits_rad, "faults": plant.faults,
-            "lost_speed_m_s": plant.lost_speed_m_s, "lost_distance_m": plant.lost_distance_m}
-        timing = TimingConfig.from_parameters(params)
-        kw["control_rate_hz"], kw["duration_s"] = timing.control_rate_hz, timing.duration_s
-        if "controller_type" in params:
-            kw["controller"] = as_choice("controller_type", params["controller_type"],
-                                         CONTROLLERS)
-        sec = section(params, "controller.", {"variant", "actuator_limit_rad"})
-        if "variant" in sec:
-            kw["variant"] = as_choice("controller.variant", sec["variant"], VARIANTS)
-        if "actuator_limit_rad" in sec:
-            kw["actuator_limit_rad"] = as_float("controller.actuator_limit_rad",
-                                                sec["actuator_limit_rad"], nonnegative=True)
-        kw["dobc_gains"] = _gains(DobcGains, params, "dobc.")
-        kw["bsmc_gains"] = _gains(BsmcGains, params, "bsmc.")
-        sec = section(params, "corrections.", {"smooth_reference", "omega1_linear_gain",
-                                                "tilt_limit_rad", "cross_term_scale"})
-        corr = {}
-        if "smooth_reference" in sec:
-            kw["smooth_reference"] = as_bool("corrections.smooth_reference",
-                                             sec["smooth_reference"])
-        if "omega1_linear_gain" in sec:
-            corr["omega1_linear_gain"] = as_float("corrections.omega1_linear_gain",
-                                                  sec["omega1_linear_gain"], nonnegative=True)
-        if "tilt_limit_rad" in sec:
-            tl = as_float("corrections.tilt_limit_rad", sec["tilt_limit_rad"],
-                          nonnegative=True)
-            if tl >= math.pi / 2:
-                raise ParameterError("parameter 'corrections.tilt_limit_rad': must be < pi/2")
-            corr["tilt_limit_rad"] = tl
-        if "cross_term_scale" in sec:
-            corr["cross_term_scale"] = as_float("corrections.cross_term_scale",
-                                                sec["cross_term_scale"], nonnegative=True)
-        kw["corrections"] = Corrections(**corr)
-        sec = section(params, "reference.", {"scenario", "blend_width_s", "start_blend_s",
-                                             "hover_point_m", "size_m", "period_s",
-                                             "waypoints_file"})
-        if "size_m" in sec:
-            kw["scenario_size_m"] = as_float("reference.size_m", sec["size_m"],
-                                             positive=True)
-        if "period_s" in sec:
-            kw["scenario_period_s"] = as_float("reference.period_s", sec["period_s"],
-                                               positive=True)
-        if "waypoints_file" in sec:
-            if not isinstance(sec["waypoints_file"], str):
-                raise ParameterError("parameter 'reference.waypoints_file': expected a path")
-            kw["waypoints_file"] = sec["waypoints_file"]
-        if "scenario" in sec:
-            kw["scenario"] = as_choice("reference.scenario", sec["scenario"], SCENARIOS)
-        if "blend_width_s" in sec:
-            kw["reference_blend_width_s"] = as_float("reference.blend_width_s",
-                                                     sec["blend_width_s"], positive=True)
-        if "start_blend_s" in sec:
-            kw["reference_start_blend_s"] = as_float("reference.start_blend_s",
-                                                     sec["start_blend_s"], positive=True)
-        if "hover_point_m" in sec:
-            kw["hover_point_m"] = tuple(as_vector("reference.hover_point_m",
-                                                  sec["hover_point_m"], 3))
-        sec = section(params, "safety.", {"divergence_tilt_rad", "divergence_position_m",
-                                           "feasibility_check", "feasibility_max_tilt_rad"})
-        if "divergence_tilt_rad" in sec:
-            kw["divergence_tilt_rad"] = as_float("safety.divergence_tilt_rad",
-                                                 sec["divergence_tilt_rad"], positive=True)
-        if "divergence_position_m" in sec:
-            kw["divergence_position_m"] = as_float("safety.divergence_position_m",
-                                                   sec["divergence_position_m"], positive=True)
-        if "feasibility_check" in sec:
-            kw["feasibility_check"] = as_bool("safety.feasibility_check",
-                                              sec["feasibility_check"])
-        if "feasibility_max_tilt_rad" in sec:
-            kw["feasibility_max_tilt_rad"] = as_float("safety.feasibility_max_tilt_rad",
-                                                      sec["feasibility_max_tilt_rad"],
-                                                      positive=True)
+        kw: dict[str, Any] = {**_plant_fields(params), **_controller_fields(params),
+                              **_reference_fields(params), **_safety_fields(params)}
         kw["setpoint_limits"] = SetpointLimits.from_parameters(
             section(params, "setpoints.", SetpointLimits.NAMES))
         kw.update(overrides)
@@ -376,3 +298,107 @@ def _gains(cls, params: Mapping[str, Any], prefix: str):
         else:
             kw[f.name] = as_float(prefix + f.name, sec[f.name], positive=True)
     return cls(**kw)
+
+
+def _plant_fields(params: Mapping[str, Any]) -> dict[str, Any]:
+    """RunConfig's fields from the plant's and the timing's parameters."""
+    plant = PlantConfig.from_parameters(params)
+    kw: dict[str, Any] = {
+        "plant_params": plant.params, "integration_step_s": plant.integration_step_s,
+        "disturbance_enabled": plant.disturbance_enabled, "seed": plant.seed,
+        "uncertainty_scale": plant.uncertainty_scale, "wind_scale": plant.wind_scale,
+        "x0_position_m": plant.x0_position_m, "x0_euler_rad": plant.x0_euler_rad,
+        "plant_actuator_limits_enabled": plant.actuator_limits_enabled,
+        "plant_actuator_limits_rad": plant.actuator_limits_rad, "faults": plant.faults,
+        "lost_speed_m_s": plant.lost_speed_m_s, "lost_distance_m": plant.lost_distance_m}
+    timing = TimingConfig.from_parameters(params)
+    kw["control_rate_hz"], kw["duration_s"] = timing.control_rate_hz, timing.duration_s
+    return kw
+
+
+def _controller_fields(params: Mapping[str, Any]) -> dict[str, Any]:
+    """RunConfig's fields from controller_type, controller.*, dobc.*, bsmc.* and
+    corrections.*."""
+    kw: dict[str, Any] = {}
+    if "controller_type" in params:
+        kw["controller"] = as_choice("controller_type", params["controller_type"],
+                                     CONTROLLERS)
+    sec = section(params, "controller.", {"variant", "actuator_limit_rad"})
+    if "variant" in sec:
+        kw["variant"] = as_choice("controller.variant", sec["variant"], VARIANTS)
+    if "actuator_limit_rad" in sec:
+        kw["actuator_limit_rad"] = as_float("controller.actuator_limit_rad",
+                                            sec["actuator_limit_rad"], nonnegative=True)
+    kw["dobc_gains"] = _gains(DobcGains, params, "dobc.")
+    kw["bsmc_gains"] = _gains(BsmcGains, params, "bsmc.")
+    sec = section(params, "corrections.", {"smooth_reference", "omega1_linear_gain",
+                                            "tilt_limit_rad", "cross_term_scale"})
+    corr = {}
+    if "smooth_reference" in sec:
+        kw["smooth_reference"] = as_bool("corrections.smooth_reference",
+                                         sec["smooth_reference"])
+    if "omega1_linear_gain" in sec:
+        corr["omega1_linear_gain"] = as_float("corrections.omega1_linear_gain",
+                                              sec["omega1_linear_gain"], nonnegative=True)
+    if "tilt_limit_rad" in sec:
+        tl = as_float("corrections.tilt_limit_rad", sec["tilt_limit_rad"],
+                      nonnegative=True)
+        if tl >= math.pi / 2:
+            raise ParameterError("parameter 'corrections.tilt_limit_rad': must be < pi/2")
+        corr["tilt_limit_rad"] = tl
+    if "cross_term_scale" in sec:
+        corr["cross_term_scale"] = as_float("corrections.cross_term_scale",
+                                            sec["cross_term_scale"], nonnegative=True)
+    kw["corrections"] = Corrections(**corr)
+    return kw
+
+
+def _reference_fields(params: Mapping[str, Any]) -> dict[str, Any]:
+    """RunConfig's fields from reference.*."""
+    kw: dict[str, Any] = {}
+    sec = section(params, "reference.", {"scenario", "blend_width_s", "start_blend_s",
+                                         "hover_point_m", "size_m", "period_s",
+                                         "waypoints_file"})
+    if "size_m" in sec:
+        kw["scenario_size_m"] = as_float("reference.size_m", sec["size_m"],
+                                         positive=True)
+    if "period_s" in sec:
+        kw["scenario_period_s"] = as_float("reference.period_s", sec["period_s"],
+                                           positive=True)
+    if "waypoints_file" in sec:
+        if not isinstance(sec["waypoints_file"], str):
+            raise ParameterError("parameter 'reference.waypoints_file': expected a path")
+        kw["waypoints_file"] = sec["waypoints_file"]
+    if "scenario" in sec:
+        kw["scenario"] = as_choice("reference.scenario", sec["scenario"], SCENARIOS)
+    if "blend_width_s" in sec:
+        kw["reference_blend_width_s"] = as_float("reference.blend_width_s",
+                                                 sec["blend_width_s"], positive=True)
+    if "start_blend_s" in sec:
+        kw["reference_start_blend_s"] = as_float("reference.start_blend_s",
+                                                 sec["start_blend_s"], positive=True)
+    if "hover_point_m" in sec:
+        kw["hover_point_m"] = tuple(as_vector("reference.hover_point_m",
+                                              sec["hover_point_m"], 3))
+    return kw
+
+
+def _safety_fields(params: Mapping[str, Any]) -> dict[str, Any]:
+    """RunConfig's fields from safety.*."""
+    kw: dict[str, Any] = {}
+    sec = section(params, "safety.", {"divergence_tilt_rad", "divergence_position_m",
+                                       "feasibility_check", "feasibility_max_tilt_rad"})
+    if "divergence_tilt_rad" in sec:
+        kw["divergence_tilt_rad"] = as_float("safety.divergence_tilt_rad",
+                                             sec["divergence_tilt_rad"], positive=True)
+    if "divergence_position_m" in sec:
+        kw["divergence_position_m"] = as_float("safety.divergence_position_m",
+                                               sec["divergence_position_m"], positive=True)
+    if "feasibility_check" in sec:
+        kw["feasibility_check"] = as_bool("safety.feasibility_check",
+                                          sec["feasibility_check"])
+    if "feasibility_max_tilt_rad" in sec:
+        kw["feasibility_max_tilt_rad"] = as_float("safety.feasibility_max_tilt_rad",
+                                                  sec["feasibility_max_tilt_rad"],
+                                                  positive=True)
+    return kw

@@ -120,6 +120,14 @@ def build_parser(default_mode: str = DEFAULT_MODE, realtime_priority_default: in
                "                    (plant, observer, trajectory, controller, monitor\n"
                "                    processes)\n"
                "Every mode writes DIR/metrics.json and DIR/timeseries.npz.")
+    _add_common_options(p, default_mode)
+    _add_offline_options(p)
+    _add_graph_options(p, realtime_priority_default)
+    return p
+
+
+def _add_common_options(p: RunArgumentParser, default_mode: str) -> None:
+    """The options of every mode: what to fly, for how long, from which parameters, where."""
     ranges = RunConfig.RANGES
     p.add_argument("--mode", choices=MODES, default=default_mode,
                    help=f"{_MODE_HELP} (default: {default_mode})")
@@ -150,20 +158,26 @@ def build_parser(default_mode: str = DEFAULT_MODE, realtime_priority_default: in
     p.add_argument("--out", metavar="DIR",
                    help="output directory (default: runs/<mode>-<controller>-seed<N>)")
 
+
+def _add_offline_options(p: RunArgumentParser) -> None:
+    """The options of --mode offline."""
     offline = p.add_argument_group("--mode offline only")
     p.add_mode_option(offline, "--engine", OFFLINE_MODES, DEFAULT_ENGINE, choices=ENGINES,
                       help="compiled: the loop compiled with numba (the same numbers to the last "
-                           "bit, over 100x faster; its first run on a machine compiles it, ~15 s, "
+                           "bit, many times faster; its first run on a machine compiles it, "
                            "cached in ~/.cache/heli_sil/kernels); python: the loop in Python; "
-                           "auto: compiled unless faults or plant actuator limits are on "
+                           "auto: compiled unless faults are on "
                            f"(default: {DEFAULT_ENGINE})")
-    step = ranges["integration_step_s"]
+    step = RunConfig.RANGES["integration_step_s"]
     p.add_mode_option(offline, "--integration-step", OFFLINE_MODES, type=number(step),
                       metavar="S", help=f"RK4 step of the plant, s, {_range_words(step)} "
                                         f"(default: {PlantConfig.integration_step_s:g})")
     p.add_mode_option(offline, "--quiet", OFFLINE_MODES, action="store_true",
                       help="no progress on stderr")
 
+
+def _add_graph_options(p: RunArgumentParser, realtime_priority_default: int) -> None:
+    """The options of the node graph, --mode lockstep and realtime."""
     graph = p.add_argument_group("--mode lockstep|realtime only")
     p.add_mode_option(graph, "--fault", GRAPH_MODES, choices=FAULT_NAMES, metavar="NAME",
                       help="inject one fault of the catalogue (heli_control/sim/"
@@ -184,15 +198,14 @@ def build_parser(default_mode: str = DEFAULT_MODE, realtime_priority_default: in
                            "visualization/markers); realtime starts it by default")
     p.add_mode_option(graph, "--visualization", GRAPH_MODES, action="store_true",
                       help="start the visualization node in lockstep too (off by default there: "
-                           "markers are for watching a run live, and its two subscriptions cost "
-                           "every lockstep step ~0.45 ms of CPU)")
+                           "markers are for watching a run live, and its two subscriptions add "
+                           "two receptions to every lockstep step)")
     p.add_mode_option(graph, "--use-sim-time", ("lockstep",), action="store_true",
                       help="lockstep: every node's ROS clock follows the plant's /clock "
                            "(use_sim_time), so their diagnostics are stamped in simulated "
                            "time. Off by default: the nodes compute on their inputs' stamps, "
                            "not on their clocks, and /clock costs each node one message per "
-                           "step (~0.3 ms of CPU per step for the graph); the plant publishes "
-                           "it while anyone subscribes")
+                           "step; the plant publishes it while anyone subscribes")
     p.add_mode_option(graph, "--foxglove", GRAPH_MODES, nargs="?", const=FOXGLOVE_PORT,
                       type=number(PORT_RANGE), metavar="PORT",
                       help="start the Foxglove bridge (heli_control foxglove_bridge): every topic "
@@ -209,7 +222,6 @@ def build_parser(default_mode: str = DEFAULT_MODE, realtime_priority_default: in
                            "modes; 0: normal scheduling. Needs CAP_SYS_NICE or an rtprio limit; "
                            "without it the run goes on with normal scheduling (and says so) "
                            f"(default: {realtime_priority_default})")
-    return p
 
 
 def parse_args(parser: RunArgumentParser, argv: Sequence[str] | None,

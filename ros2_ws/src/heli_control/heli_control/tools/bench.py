@@ -137,8 +137,8 @@ class CpusKeptAwake:
 
     On a virtual machine an idle virtual CPU halts, and the host wakes it on its next timer or
     interrupt when it gets to it: a loop that sleeps to its deadline then wakes late by up to
-    milliseconds (measured here: the idle 1 kHz loop's p99 period error 177 % of the period,
-    2.2 % with these processes running). SCHED_IDLE runs them only when nothing else wants the
+    milliseconds (docs/performance.md gives the idle loop's floor with and without these
+    processes). SCHED_IDLE runs them only when nothing else wants the
     CPU, so they take no CPU from the stack, but they burn every idle cycle of the machine:
     ``--keep-cpus-awake`` only.
     """
@@ -601,6 +601,20 @@ def measure_soak(duration_s: float, workdir: Path, figures: dict) -> int:
 def measure(args, workdir: Path, figures: dict) -> int:
     """Every figure asked for, into ``figures``; 1 if a ROS run failed (the others are still
     measured)."""
+    code = measure_lockstep(args, workdir, figures)
+    if not args.skip_offline:
+        measure_offline(args, figures)
+    figures.setdefault("offline_rtf_1khz", None)
+    code = measure_realtime(args, workdir, figures) or code
+    sizes = [int(v) for v in args.campaign_sizes.split(",") if v]
+    if sizes:
+        measure_campaigns(sizes, args.campaign_duration, figures)
+    figures.setdefault("campaign_runs_per_s", None)
+    return code
+
+
+def measure_lockstep(args, workdir: Path, figures: dict) -> int:
+    """The lockstep graph against its rclpy floor, into ``figures``; 1 if a run failed."""
     code = 0
     ls = fl = None
     # --rounds rounds, each graph run between two floor runs; the headline is the round with the
@@ -634,31 +648,38 @@ def measure(args, workdir: Path, figures: dict) -> int:
     figures["lockstep_step_us"] = ls["step_us"] if ls else None
     figures["floor_step_us"] = fl["step_us"] if fl else None
     figures["lockstep_over_floor"] = ls["step_us"] / fl["step_us"] if ls and fl else None
-    if not args.skip_offline:
-        print(f"offline simulator, DOBC slalom {args.duration:g} s, best of "
-              f"{offline_repeats('compiled', args.repeats)} (compiled) and "
-              f"{offline_repeats('python', args.repeats)} (python):")
-        # In a process of its own: it keeps freed memory (as an engine process does), which
-        # would otherwise stay in this one and count in the campaigns' peak memory below.
-        with ProcessPoolExecutor(1) as pool:
-            off = pool.submit(offline_figures, args.duration, args.repeats).result()
-        for engine in ("compiled", "python"):
-            for rate, f in off[engine].items():
-                print(f"  {engine:>8} loop, {rate:>5} Hz control: "
-                      f"{f['wall_per_sim_s'] * 1e3:7.1f} ms wall per simulated s "
-                      f"(real-time factor {f['rtf']:6.1f}x, "
-                      f"{f['us_per_step']:6.1f} us per control step)")
-        c, p = off["compiled"]["1000"], off["python"]["1000"]
-        print(f"  compiled / python at 1 kHz: {p['wall_s'] / c['wall_s']:.0f}x faster, "
-              f"the same numbers (tests/test_compiled_loop.py); first run in this process "
-              f"(with loading or compiling the module): "
-              f"{off['compiled_first_call_s']:.2f} s; target >= {OFFLINE_RTF_TARGET:g}x real "
-              f"time: {'met' if c['rtf'] >= OFFLINE_RTF_TARGET else 'NOT met'}")
-        figures["offline"] = off
-        figures["offline_rtf_1khz"] = c["rtf"]     # simulate()'s default engine
-        figures["offline_rtf_1khz_python"] = p["rtf"]
-    figures.setdefault("offline_rtf_1khz", None)
-    rt = None
+    return code
+
+
+def measure_offline(args, figures: dict) -> None:
+    """The offline loops' speed (compiled and Python, two rates), into ``figures``."""
+    print(f"offline simulator, DOBC slalom {args.duration:g} s, best of "
+          f"{offline_repeats('compiled', args.repeats)} (compiled) and "
+          f"{offline_repeats('python', args.repeats)} (python):")
+    # In a process of its own: it keeps freed memory (as an engine process does), which
+    # would otherwise stay in this one and count in the campaigns' peak memory below.
+    with ProcessPoolExecutor(1) as pool:
+        off = pool.submit(offline_figures, args.duration, args.repeats).result()
+    for engine in ("compiled", "python"):
+        for rate, f in off[engine].items():
+            print(f"  {engine:>8} loop, {rate:>5} Hz control: "
+                  f"{f['wall_per_sim_s'] * 1e3:7.1f} ms wall per simulated s "
+                  f"(real-time factor {f['rtf']:6.1f}x, "
+                  f"{f['us_per_step']:6.1f} us per control step)")
+    c, p = off["compiled"]["1000"], off["python"]["1000"]
+    print(f"  compiled / python at 1 kHz: {p['wall_s'] / c['wall_s']:.0f}x faster, "
+          f"the same numbers (tests/test_compiled_loop.py); first run in this process "
+          f"(with loading or compiling the module): "
+          f"{off['compiled_first_call_s']:.2f} s; target >= {OFFLINE_RTF_TARGET:g}x real "
+          f"time: {'met' if c['rtf'] >= OFFLINE_RTF_TARGET else 'NOT met'}")
+    figures["offline"] = off
+    figures["offline_rtf_1khz"] = c["rtf"]     # simulate()'s default engine
+    figures["offline_rtf_1khz_python"] = p["rtf"]
+
+
+def measure_realtime(args, workdir: Path, figures: dict) -> int:
+    """The realtime graph's loops against their floors, into ``figures``; 1 if a run failed."""
+    code, rt = 0, None
     if args.realtime_duration > 0:
         awake = CpusKeptAwake() if args.keep_cpus_awake else contextlib.nullcontext()
         figures["realtime_cpus_kept_awake"] = args.keep_cpus_awake
@@ -689,22 +710,23 @@ def measure(args, workdir: Path, figures: dict) -> int:
         {n: rt["loops"][n]["jitter_p99_s"] / f["jitter_p99_s"]
          for n, f in rt["jitter_floor"].items()
          if rt["loops"].get(n) and f["jitter_p99_s"] > 0} if rt else None)
-    sizes = [int(v) for v in args.campaign_sizes.split(",") if v]
-    if sizes:
-        print(f"Monte Carlo campaign, DOBC slalom {args.campaign_duration:g} s at 1 kHz, "
-              f"{os.cpu_count()} cores (the compiled loop run by run, {COMPILED_CHUNK_RUNS} "
-              f"runs per chunk, rows streamed to results.csv):")
-        camp = campaign_figures(sizes, args.campaign_duration)
-        for n, f in camp.items():
-            rss = f["peak_rss_mib"]
-            print(f"  N = {n:>5}: {f['wall_s']:7.1f} s wall, {f['runs_per_s']:7.2f} runs/s "
-                  f"({f['runs_per_s'] / camp[str(sizes[0])]['runs_per_s']:.1f}x "
-                  f"the N = {sizes[0]} rate); peak RSS {rss['main']:.0f} MiB main, "
-                  f"{rss['worker']:.0f} MiB largest worker")
-        figures["campaign"] = camp
-        figures["campaign_runs_per_s"] = {n: f["runs_per_s"] for n, f in camp.items()}
-    figures.setdefault("campaign_runs_per_s", None)
     return code
+
+
+def measure_campaigns(sizes: list[int], duration_s: float, figures: dict) -> None:
+    """Campaigns of each size, their rate and memory, into ``figures``."""
+    print(f"Monte Carlo campaign, DOBC slalom {duration_s:g} s at 1 kHz, "
+          f"{os.cpu_count()} cores (the compiled loop run by run, {COMPILED_CHUNK_RUNS} "
+          f"runs per chunk, rows streamed to results.csv):")
+    camp = campaign_figures(sizes, duration_s)
+    for n, f in camp.items():
+        rss = f["peak_rss_mib"]
+        print(f"  N = {n:>5}: {f['wall_s']:7.1f} s wall, {f['runs_per_s']:7.2f} runs/s "
+              f"({f['runs_per_s'] / camp[str(sizes[0])]['runs_per_s']:.1f}x "
+              f"the N = {sizes[0]} rate); peak RSS {rss['main']:.0f} MiB main, "
+              f"{rss['worker']:.0f} MiB largest worker")
+    figures["campaign"] = camp
+    figures["campaign_runs_per_s"] = {n: f["runs_per_s"] for n, f in camp.items()}
 
 
 if __name__ == "__main__":

@@ -124,6 +124,43 @@ def main(argv: list[str] | None = None) -> int:
         args.control_rate_hz = run_options.REALTIME_CONTROL_RATE_HZ
     keep_dds_local()  # for the child processes, as scripts/_env.sh does
     out = Path(args.out or default_out(args)).resolve()
+    ros_args = _prepare_run(args, out)
+    timeout = args.timeout or run_options.wall_timeout_s(args.mode, args.duration)
+    stops = _Stops()
+    old = {s: signal.signal(s, stops.on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    # a Ctrl-C while the launcher was still importing (its entry point recorded it)
+    stops.interrupted = bool(early_stops.RECEIVED)
+    how = "ros2 run" if ros2_available() else "installed executables"
+    print(f"{args.mode} run ({how}), ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, "
+          f"logs in {out / 'logs'}", file=sys.stderr)
+    code = 1
+    procs: dict[str, subprocess.Popen] = {}
+    try:
+        _start_nodes(args, out, ros_args, procs)
+        code = _watch(procs, args, out, timeout, stops)
+    finally:
+        _stop_nodes(procs, out)
+        for s, h in old.items():
+            signal.signal(s, h)
+    code = _report_metrics(out, code)
+    if "recorder" in procs:
+        code = _after_recording(procs["recorder"].returncode, out / "bag", out, args, code)
+    return code
+
+
+class _Stops:
+    """Whether a SIGINT or SIGTERM reached the launcher (its handler only records it)."""
+
+    def __init__(self) -> None:
+        self.interrupted = False
+
+    def on_signal(self, signum, frame) -> None:
+        self.interrupted = True
+
+
+def _prepare_run(args, out: Path) -> list[str]:
+    """The output folder made ready (logs, no stale metrics, the run's own parameter file);
+    the ``--ros-args`` every node is started with."""
     (out / "logs").mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").unlink(missing_ok=True)
     overrides = out / "run_params.yaml"
@@ -139,117 +176,112 @@ def main(argv: list[str] | None = None) -> int:
         # /clock is absolute by ROS design: give each vehicle its own.
         ros_args += ["-r", f"__ns:={args.namespace}",
                      "-r", f"/clock:={args.namespace.rstrip('/')}/clock"]
-    timeout = args.timeout or run_options.wall_timeout_s(args.mode, args.duration)
-    procs: dict[str, subprocess.Popen] = {}
-    interrupted = False
+    return ros_args
 
-    def on_signal(signum, frame):
-        nonlocal interrupted
-        interrupted = True
 
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    # a Ctrl-C while the launcher was still importing (its entry point recorded it)
-    interrupted = interrupted or bool(early_stops.RECEIVED)
-    how = "ros2 run" if ros2_available() else "installed executables"
-    print(f"{args.mode} run ({how}), ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, "
-          f"logs in {out / 'logs'}", file=sys.stderr)
-    code = 1
-    bag = out / "bag"
+def _start_nodes(args, out: Path, ros_args: list[str], procs: dict) -> None:
+    """Start the run's nodes into ``procs`` (so that those started are stopped if one fails to
+    start), each in its own session with its scheduling; pids.json and commands.json."""
     nodes = NODES if args.no_record else [*NODES[:-1], RECORDER, NODES[-1]]
     if visualization_wanted(args):
         nodes = [VISUALIZATION, *nodes]
     if args.foxglove is not None:  # first: listening before the flight starts
         nodes = [FOXGLOVE_BRIDGE, *nodes]
-    recorder_reported = False
-    foxglove_reported = args.foxglove is None
     rt_priority = realtime_priority_allowed(args.realtime_priority)
-    try:
-        for pkg, exe in nodes:
-            cmd = node_command(pkg, exe) + ros_args
-            if exe == "monitor":
-                cmd += ["-p", f"output_dir:={out}"]
-            if exe == "recorder":
-                cmd += ["-p", f"bag_path:={bag}", "-p", "overwrite:=true"]
-            if exe == "foxglove_bridge":
-                cmd += ["-p", f"port:={args.foxglove}"]
-            log = open(out / "logs" / f"{exe}.log", "w")
-            procs[exe] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
-                                          stdin=subprocess.DEVNULL, start_new_session=True,
-                                          preexec_fn=scheduling(exe, args.mode, rt_priority))
-        (out / "pids.json").write_text(json.dumps({n: p.pid for n, p in procs.items()}))
-        # How each node was started: restart one by hand (or from a test) exactly as it was.
-        (out / "commands.json").write_text(json.dumps({n: p.args for n, p in procs.items()},
-                                                      indent=1))
-        t0 = time.monotonic()
-        last = -1
-        while not interrupted:
-            mon, plant = procs["monitor"].poll(), procs["plant"].poll()
-            if mon is not None:
-                code = mon
+    for pkg, exe in nodes:
+        cmd = node_command(pkg, exe) + ros_args
+        if exe == "monitor":
+            cmd += ["-p", f"output_dir:={out}"]
+        if exe == "recorder":
+            cmd += ["-p", f"bag_path:={out / 'bag'}", "-p", "overwrite:=true"]
+        if exe == "foxglove_bridge":
+            cmd += ["-p", f"port:={args.foxglove}"]
+        log = open(out / "logs" / f"{exe}.log", "w")
+        procs[exe] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
+                                      stdin=subprocess.DEVNULL, start_new_session=True,
+                                      preexec_fn=scheduling(exe, args.mode, rt_priority))
+    (out / "pids.json").write_text(json.dumps({n: p.pid for n, p in procs.items()}))
+    # How each node was started: restart one by hand (or from a test) exactly as it was.
+    (out / "commands.json").write_text(json.dumps({n: p.args for n, p in procs.items()},
+                                                  indent=1))
+
+
+#: Nodes whose early exit the watch reports or handles itself.
+_WATCHED_APART = ("monitor", "plant", "recorder", "visualization", "foxglove_bridge")
+
+
+def _watch(procs: dict, args, out: Path, timeout: float, stops: _Stops) -> int:
+    """Wait for the run to end (the monitor exits), reporting what happens meanwhile; the exit
+    code (the monitor's, or the launcher's own for a timeout, a recorder that could not start
+    or an interruption)."""
+    code, t0, last = 1, time.monotonic(), -1
+    recorder_reported, foxglove_reported = False, args.foxglove is None
+    while not stops.interrupted:
+        mon, plant = procs["monitor"].poll(), procs["plant"].poll()
+        if mon is not None:
+            code = mon
+            break
+        dead = [n for n, p in procs.items() if n not in _WATCHED_APART and p.poll() is not None]
+        if not foxglove_reported:
+            news = foxglove_news(procs["foxglove_bridge"], out / "logs" / "foxglove_bridge.log")
+            if news:
+                print(news, file=sys.stderr)
+                foxglove_reported = True
+        recorder_done = "recorder" in procs and procs["recorder"].poll() is not None
+        if recorder_done and not recorder_reported:
+            recorder_reported = True
+            # 2: it could not start recording (e.g. an unwritable bag path)
+            if procs["recorder"].returncode == exit_status.BAD_ARGUMENTS:
+                tail = (out / "logs" / "recorder.log").read_text().strip().splitlines()[-1:]
+                print(f"recorder failed at start: {' '.join(tail)}; stopping the run "
+                      f"(--no-record runs without it)", file=sys.stderr)
+                code = exit_status.BAD_ARGUMENTS
                 break
-            dead = [n for n, p in procs.items()
-                    if n not in ("monitor", "plant", "recorder", "visualization",
-                                 "foxglove_bridge")
-                    and p.poll() is not None]
-            if not foxglove_reported:
-                news = foxglove_news(procs["foxglove_bridge"],
-                                     out / "logs" / "foxglove_bridge.log")
-                if news:
-                    print(news, file=sys.stderr)
-                    foxglove_reported = True
-            recorder_done = "recorder" in procs and procs["recorder"].poll() is not None
-            if recorder_done and not recorder_reported:
-                recorder_reported = True
-                # 2: it could not start recording (e.g. an unwritable bag path)
-                if procs["recorder"].returncode == exit_status.BAD_ARGUMENTS:
-                    tail = (out / "logs" / "recorder.log").read_text().strip().splitlines()[-1:]
-                    print(f"recorder failed at start: {' '.join(tail)}; stopping the run "
-                          f"(--no-record runs without it)", file=sys.stderr)
-                    code = exit_status.BAD_ARGUMENTS
-                    break
-                print(f"recorder exited early (code {procs['recorder'].returncode}): the run goes "
-                      f"on unrecorded; see {out / 'logs' / 'recorder.log'}", file=sys.stderr)
-            if dead and args.mode == "lockstep" and plant is None:
-                print(f"node(s) {', '.join(dead)} exited early; see {out / 'logs'}",
-                      file=sys.stderr)
-            if time.monotonic() - t0 > timeout:
-                print(f"run exceeded {timeout:.0f} s of wall time: stopping", file=sys.stderr)
-                code = exit_status.WALL_TIMEOUT
-                break
-            elapsed = int(time.monotonic() - t0)
-            if elapsed != last and elapsed % 5 == 0:
-                print(f"  running... {elapsed} s", file=sys.stderr)
-                last = elapsed
-            time.sleep(0.05)
-        if interrupted:
-            print("interrupted: stopping all nodes", file=sys.stderr)
-            code = exit_status.INTERRUPTED
-    finally:
-        # The recorder and the monitor last: on SIGINT the recorder takes what is still queued
-        # and finishes the bag, the monitor writes what was flown.
-        last = ("recorder", "monitor")
-        stop_all({n: p for n, p in procs.items() if n not in last})
-        stop_all({n: p for n, p in procs.items() if n in last}, grace_s=15.0)
-        for s, h in old.items():
-            signal.signal(s, h)
-        exits = {n: p.returncode for n, p in procs.items()}
-        (out / "exit_codes.json").write_text(json.dumps(exits, indent=1))
-        failed = {n: c for n, c in exits.items() if c}
-        if failed:
-            print("node exit codes: " + ", ".join(f"{n} {c}" for n, c in failed.items())
-                  + f" (logs in {out / 'logs'})", file=sys.stderr)
+            print(f"recorder exited early (code {procs['recorder'].returncode}): the run goes "
+                  f"on unrecorded; see {out / 'logs' / 'recorder.log'}", file=sys.stderr)
+        if dead and args.mode == "lockstep" and plant is None:
+            print(f"node(s) {', '.join(dead)} exited early; see {out / 'logs'}",
+                  file=sys.stderr)
+        if time.monotonic() - t0 > timeout:
+            print(f"run exceeded {timeout:.0f} s of wall time: stopping", file=sys.stderr)
+            code = exit_status.WALL_TIMEOUT
+            break
+        elapsed = int(time.monotonic() - t0)
+        if elapsed != last and elapsed % 5 == 0:
+            print(f"  running... {elapsed} s", file=sys.stderr)
+            last = elapsed
+        time.sleep(0.05)
+    if stops.interrupted:
+        print("interrupted: stopping all nodes", file=sys.stderr)
+        code = exit_status.INTERRUPTED
+    return code
+
+
+def _stop_nodes(procs: dict, out: Path) -> None:
+    """Stop every node, the recorder and the monitor last: on SIGINT the recorder takes what is
+    still queued and finishes the bag, the monitor writes what was flown. exit_codes.json."""
+    last = ("recorder", "monitor")
+    stop_all({n: p for n, p in procs.items() if n not in last})
+    stop_all({n: p for n, p in procs.items() if n in last}, grace_s=15.0)
+    exits = {n: p.returncode for n, p in procs.items()}
+    (out / "exit_codes.json").write_text(json.dumps(exits, indent=1))
+    failed = {n: c for n, c in exits.items() if c}
+    if failed:
+        print("node exit codes: " + ", ".join(f"{n} {c}" for n, c in failed.items())
+              + f" (logs in {out / 'logs'})", file=sys.stderr)
+
+
+def _report_metrics(out: Path, code: int) -> int:
+    """Print the run's end and RMS from metrics.json; the exit code (1 if there is none)."""
     metrics = out / "metrics.json"
-    if metrics.exists():
-        m = json.loads(metrics.read_text())
-        rms = m.get("rms_pos_error_m")
-        print(f"{m['end_reason']}; position RMS {'n/a' if rms is None else f'{rms:.4f} m'}; "
-              f"wall {m['wall_time_s']:.1f} s", file=sys.stderr)
-        print(f"wrote {metrics} and {out / 'timeseries.npz'}", file=sys.stderr)
-    else:
+    if not metrics.exists():
         print(f"no metrics written; see {out / 'logs'}", file=sys.stderr)
-        code = code or 1
-    if "recorder" in procs:
-        code = _after_recording(procs["recorder"].returncode, bag, out, args, code)
+        return code or 1
+    m = json.loads(metrics.read_text())
+    rms = m.get("rms_pos_error_m")
+    print(f"{m['end_reason']}; position RMS {'n/a' if rms is None else f'{rms:.4f} m'}; "
+          f"wall {m['wall_time_s']:.1f} s", file=sys.stderr)
+    print(f"wrote {metrics} and {out / 'timeseries.npz'}", file=sys.stderr)
     return code
 
 
