@@ -228,8 +228,8 @@ def generate_launch_description():
         DeclareLaunchArgument(
             'visualization', default_value='auto', choices=['auto', 'true', 'false'],
             description='start the visualization node (markers on visualization/markers); '
-                        'auto: in realtime only (in lockstep its subscriptions cost every step '
-                        '~0.45 ms of CPU)'),
+                        'auto: in realtime only (in lockstep its subscriptions add two '
+                        'receptions to every step)'),
         DeclareLaunchArgument(
             'use_sim_time', default_value='false', choices=['true', 'false'],
             description="lockstep: every node's ROS clock follows the plant's /clock, so their "

@@ -75,9 +75,9 @@ OFF_CRITICAL_PATH = ("monitor", "trajectory", "foxglove_bridge")
 
 #: Consumers that must see every sample and are not flow-controlled, so must not fall behind
 #: the writers' history (LOCKSTEP_QOS keeps 100 samples): with the chain under SCHED_FIFO, a
-#: niced recorder gets too little CPU and loses 3 % of a fast lockstep run's commands, a niced
-#: visualization node 7 % of its markers (measured). They run under SCHED_FIFO too, below the
-#: chain: they take what the chain leaves first.
+#: niced recorder gets too little CPU and loses commands of a fast lockstep run, a niced
+#: visualization node markers (docs/performance.md, "The measurements behind the code"). They
+#: run under SCHED_FIFO too, below the chain: they take what the chain leaves first.
 EVERY_SAMPLE = ("recorder", "visualization")
 
 
@@ -88,9 +88,8 @@ BACKGROUND_NICENESS = 10
 
 
 #: The step's critical path, run under SCHED_FIFO (--realtime-priority): in realtime it holds
-#: the rates (the plant's p99 period error 33 % of the period with it, 116 % without); in
-#: lockstep the chain does not wait for a core behind the monitor and the trajectory (1141 us
-#: per step with it, 1760 us without; measured).
+#: the rates; in lockstep the chain does not wait for a core behind the monitor and the
+#: trajectory (the figures with and without: docs/performance.md).
 CRITICAL_PATH = ("plant", "observer", "controller")
 
 
@@ -176,7 +175,6 @@ def keep_dds_local(env=os.environ) -> None:
         env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     # Publish in the caller's thread: rmw_fastrtps' asynchronous default hands every sample to a
-    # sender thread (a context switch per message). Measured with the bare 3-hop floor: 664 us
-    # per round trip instead of 823, CPU per hop 240 us instead of 300. A value already set is
-    # kept.
+    # sender thread, a context switch per message (what it costs the bare 3-hop floor:
+    # docs/performance.md). A value already set is kept.
     env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")

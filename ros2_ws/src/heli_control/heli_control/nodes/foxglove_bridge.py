@@ -240,9 +240,9 @@ def main(args=None) -> int:
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         # Messages in batches, the executor only while idle (timers, the first message of a
-        # burst): a lockstep run watched on 5 topics forwards ~8000 messages in 10 s, at 0.41 ms
-        # of CPU each through the executor (the niced bridge then fell behind and lost 9 % of
-        # them), 0.14 ms in batches (none lost; measured).
+        # burst): through the executor each message costs about three times the CPU, and a
+        # niced bridge watching a lockstep run fell behind and lost messages
+        # (docs/performance.md, "The measurements behind the code").
         while rclpy.ok() and not stops:
             if node.forward_waiting():
                 executor.spin_once(timeout_sec=0.0)

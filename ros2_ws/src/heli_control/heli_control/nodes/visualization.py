@@ -12,8 +12,8 @@ odometry stamps, so lockstep and realtime alike, and a bag replays it as flown):
   (from ``setpoint/status``).
 
 A thin node: the markers are built by :func:`marker_shapes` from plain arrays and published
-as serialized bytes (:mod:`heli_msgs_py.wire.markers`: two 2000-point paths cost ~70 ms of CPU
-through rclpy's message conversion, well under 1 ms as bytes).
+as serialized bytes (:mod:`heli_msgs_py.wire.markers`): rclpy's message conversion of two
+2000-point paths costs a hundred times more CPU than writing their bytes (docs/performance.md).
 """
 
 from __future__ import annotations

@@ -3,8 +3,8 @@
 A 25 s run at 1 kHz holds about 11 MB of results (states, commands, disturbances,
 references). With glibc's defaults, blocks that large are mapped fresh for a run and
 unmapped when freed, or trimmed off the heap's top, so each run touches some 2800 new
-pages; a page fault costs several microseconds on a virtual machine (4-7 µs measured on the
-project's 2-core machines: 10-20 ms per run, a sixth of a compiled run). With
+pages; a page fault costs microseconds on a virtual machine, a sizeable part of a compiled
+run (docs/performance.md). With
 :func:`retain_freed_memory`, blocks up to 32 MiB come from the heap and the heap is not
 trimmed, so a process's later runs fault in no page: its memory stays at its peak.
 

@@ -11,7 +11,7 @@ import math
 import os
 import time
 
-#: Iterations of the host probe's fixed pure-Python loop (about 10 ms on an idle core).
+#: Iterations of the host probe's fixed pure-Python loop (milliseconds on an idle core).
 HOST_PROBE_ITERATIONS = 200_000
 
 

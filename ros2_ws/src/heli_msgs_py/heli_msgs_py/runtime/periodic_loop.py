@@ -1,9 +1,9 @@
 """A fixed-rate loop on absolute deadlines, in its own thread: the realtime plant's clock.
 
-Why not an rclpy wall timer: measured here, a 1 kHz rclpy timer in an
-EventsExecutor ticked at ~830-880 Hz with a p99 period error of 2-3 ms (over
-200 % of the period): its callback shares the executor with every
-subscription, and each late tick shifts the next one. This loop sleeps to the
+Why not an rclpy wall timer: a 1 kHz rclpy timer in an EventsExecutor ticks
+well below its rate with period errors of several periods (docs/performance.md):
+its callback shares the executor with every subscription, and each late tick
+shifts the next one. This loop sleeps to the
 absolute deadline t0 + k T (``time.sleep`` is ``clock_nanosleep`` on Linux), so
 a late tick does not move the following ones; the thread's timer slack is set
 to 1 µs (Linux' default of 50 µs is added to every wake-up); and the

@@ -162,8 +162,8 @@ class PlantNode(Node):
         d = self.plant.disturbance(stamp_ns * 1e-9, x)
         self.pub_dist.publish(codecs.encode_disturbance_cdr(d, stamp_ns))
         # /clock is volatile: a subscriber matched later never gets earlier samples, so skipping
-        # them while nobody listens changes nothing for anyone (and saves ~50 us of CPU each;
-        # /tf's encoding and sending, ~100 us).
+        # them while nobody listens changes nothing for anyone and saves an encoding and a send
+        # per sample (docs/performance.md, "The measurements behind the code").
         if self.pub_clock.get_subscription_count():
             self.pub_clock.publish(codecs.encode_clock_cdr(stamp_ns))
 
