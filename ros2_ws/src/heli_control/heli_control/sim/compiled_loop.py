@@ -76,7 +76,7 @@ from heli_sim.physics.model import derivative_columns
 T_PLANT, REJECTED, CLAMPED = 0, 1, 2
 SCAL_SIZE = 6
 #: Rows of run_steps' scratch array ``room``.
-ROOM_ROWS = 12
+ROOM_ROWS = 13
 # What stopped run_steps.
 DONE, MAY_END = 0, 1
 
@@ -176,8 +176,9 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
     work = room[:6]    # rk4_held's and disturbance_into's
     d_hat, virt, x_path = room[6, :6], room[7, :4], room[8]    # x_path: feasibility check's
     x_wire, ref_wire = room[9], room[10]                        # as decoded from the wire
-    u_fly, clamped, accepted = room[11, :4], room[11, 4:8], room[11, 8:9]   # the gate's
-    may_end, d_path, m_flags = room[11, 9:10], work[5, 6:12], room[11, 10:12]
+    # the gate's; u_fly a whole row, so that the plant's programs read it as a contiguous array
+    u_fly, clamped, accepted = room[12], room[11, 4:8], room[11, 8:9]
+    may_end, d_path, m_flags = room[11, 9:10], work[5, :6], room[11, 10:12]
     for k in range(k0, k_stop):
         if not (resume and k == k0):
             row = k if record else 0
