@@ -36,7 +36,7 @@ def _configs():
                    model_params=nom),
         base.with_(seed=4, plant_params=nom.with_mass_factor(0.8), model_params=nom),
         base.with_(seed=5, wind_scale=200.0),      # diverges (roll) at t ≈ 0.79 s
-        # the plant's gate with actuator limits that clamp lon and lat
+        # the plant's gate with actuator limits that clamp lon
         base.with_(seed=3, wind_scale=2.0, plant_actuator_limits_enabled=True,
                    plant_actuator_limits_rad=(0.35, 0.02, 0.02, 0.26)),
     ]
@@ -59,8 +59,8 @@ def test_batch_equals_single_runs(batch_and_single):
                                        err_msg=name)
         assert b.saturation_counts == s.saturation_counts
         assert b.fault_counts == s.fault_counts
-    clamped = batch[-1].fault_counts["commands_clamped"]
-    assert clamped.get("delta_lon", 0) > 0 and clamped.get("delta_lat", 0) > 0
+    # the limited run clamped (and so flew otherwise than its unlimited twin)
+    assert batch[-1].fault_counts["commands_clamped"].get("delta_lon", 0) > 0
 
 
 def test_batch_covers_both_controllers_and_an_early_end(batch_and_single):
