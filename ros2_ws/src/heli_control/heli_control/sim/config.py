@@ -353,30 +353,27 @@ def _controller_fields(params: Mapping[str, Any]) -> dict[str, Any]:
     return kw
 
 
+def _positive_floats(sec: Mapping[str, Any], prefix: str, fields: dict[str, str]) -> dict:
+    """``{RunConfig field: value}`` of the parameters ``prefix + name`` present in ``sec``, each
+    a float > 0 (``fields``: parameter name -> field)."""
+    return {field: as_float(prefix + name, sec[name], positive=True)
+            for name, field in fields.items() if name in sec}
+
+
 def _reference_fields(params: Mapping[str, Any]) -> dict[str, Any]:
     """RunConfig's fields from reference.*."""
-    kw: dict[str, Any] = {}
     sec = section(params, "reference.", {"scenario", "blend_width_s", "start_blend_s",
                                          "hover_point_m", "size_m", "period_s",
                                          "waypoints_file"})
-    if "size_m" in sec:
-        kw["scenario_size_m"] = as_float("reference.size_m", sec["size_m"],
-                                         positive=True)
-    if "period_s" in sec:
-        kw["scenario_period_s"] = as_float("reference.period_s", sec["period_s"],
-                                           positive=True)
+    kw = _positive_floats(sec, "reference.", {
+        "size_m": "scenario_size_m", "period_s": "scenario_period_s",
+        "blend_width_s": "reference_blend_width_s", "start_blend_s": "reference_start_blend_s"})
     if "waypoints_file" in sec:
         if not isinstance(sec["waypoints_file"], str):
             raise ParameterError("parameter 'reference.waypoints_file': expected a path")
         kw["waypoints_file"] = sec["waypoints_file"]
     if "scenario" in sec:
         kw["scenario"] = as_choice("reference.scenario", sec["scenario"], SCENARIOS)
-    if "blend_width_s" in sec:
-        kw["reference_blend_width_s"] = as_float("reference.blend_width_s",
-                                                 sec["blend_width_s"], positive=True)
-    if "start_blend_s" in sec:
-        kw["reference_start_blend_s"] = as_float("reference.start_blend_s",
-                                                 sec["start_blend_s"], positive=True)
     if "hover_point_m" in sec:
         kw["hover_point_m"] = tuple(as_vector("reference.hover_point_m",
                                               sec["hover_point_m"], 3))
@@ -385,20 +382,11 @@ def _reference_fields(params: Mapping[str, Any]) -> dict[str, Any]:
 
 def _safety_fields(params: Mapping[str, Any]) -> dict[str, Any]:
     """RunConfig's fields from safety.*."""
-    kw: dict[str, Any] = {}
     sec = section(params, "safety.", {"divergence_tilt_rad", "divergence_position_m",
                                        "feasibility_check", "feasibility_max_tilt_rad"})
-    if "divergence_tilt_rad" in sec:
-        kw["divergence_tilt_rad"] = as_float("safety.divergence_tilt_rad",
-                                             sec["divergence_tilt_rad"], positive=True)
-    if "divergence_position_m" in sec:
-        kw["divergence_position_m"] = as_float("safety.divergence_position_m",
-                                               sec["divergence_position_m"], positive=True)
+    kw = _positive_floats(sec, "safety.", {name: name for name in (
+        "divergence_tilt_rad", "divergence_position_m", "feasibility_max_tilt_rad")})
     if "feasibility_check" in sec:
         kw["feasibility_check"] = as_bool("safety.feasibility_check",
                                           sec["feasibility_check"])
-    if "feasibility_max_tilt_rad" in sec:
-        kw["feasibility_max_tilt_rad"] = as_float("safety.feasibility_max_tilt_rad",
-                                                  sec["feasibility_max_tilt_rad"],
-                                                  positive=True)
     return kw
