@@ -65,10 +65,27 @@ def test_floors_between_are_the_means_of_the_runs_around():
 
 
 def test_host_probe_is_the_best_time_per_iteration(monkeypatch):
+    from heli_control.tools import host_probe
     # a clock that reads 30, 10 and 20 ms for the three timed loops: the best, per iteration
     readings = iter([0.0, 0.030, 1.0, 1.010, 2.0, 2.020])
-    monkeypatch.setattr(bench.time, "perf_counter", lambda: next(readings))
-    assert bench.host_probe_ns() == pytest.approx(1e9 * 0.010 / bench.HOST_PROBE_ITERATIONS)
+    monkeypatch.setattr(host_probe.time, "perf_counter", lambda: next(readings))
+    assert host_probe.host_probe_ns() == pytest.approx(
+        1e9 * 0.010 / host_probe.HOST_PROBE_ITERATIONS)
+
+
+def test_the_soak_samples_the_host_minute_by_minute():
+    """Per minute: the fastest probe and the share of the minute waited for a CPU, from the
+    pressure counter's growth (µs) over the minute's first to last sample."""
+    from heli_control.tools import soak
+    host = soak.HostSampler()
+    t0 = 100.0
+    # minute 1: probes 80, 60, 70 ns, 30 s of waiting over 50 s; minute 2: one sample only
+    host.samples = [(t0 + 5, 80.0, 1e6), (t0 + 30, 60.0, 16e6), (t0 + 55, 70.0, 31e6),
+                    (t0 + 65, 90.0, None)]
+    got = host.per_minute(t0, 3)
+    assert got[0] == {"probe_ns": 60.0, "cpu_pressure": pytest.approx(30.0 / 50.0)}
+    assert got[1] == {"probe_ns": 90.0, "cpu_pressure": None}
+    assert got[2] == {"probe_ns": None, "cpu_pressure": None}
 
 
 def test_cpus_kept_awake_are_busy_at_the_lowest_priority_and_gone_after():
@@ -212,6 +229,9 @@ def test_soak_reports_every_node_each_loop_and_reads_the_bag(tmp_path):
     for name in ("plant_loop", "controller_loop"):
         lp = fig["loops"][name]
         assert lp["minutes"] == 1 and _number(lp["first_p99_frac"]), (name, lp)
+    # the host beside each loop minute: a probe in tens to hundreds of ns per iteration
+    (minute,) = fig["host_per_minute"]
+    assert 1.0 < minute["probe_ns"] < 1e4, minute
     bag = fig["bag"]
     assert bag["readable"], bag
     # 12 s of odometry at 100 Hz, from t = 0 (the plant waits for the recorder to start)
