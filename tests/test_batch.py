@@ -130,3 +130,10 @@ def test_mass_factor_scales_per_unit_mass_coefficients():
     assert q.gravity_m_s2 / -q.z_col == pytest.approx(2 * p.gravity_m_s2 / -p.z_col)
     with pytest.raises(ValueError, match="mass factor"):
         p.with_mass_factor(0.0)
+
+
+def test_the_batch_refuses_faults_by_name():
+    from heli_sim.physics.faults import FaultConfig
+    cfg = RunConfig.from_files(duration_s=0.1, faults=FaultConfig(odometry_drop_rate=0.1))
+    with pytest.raises(ValueError, match=r"faults \(odometry.*engines.simulate"):
+        simulate_batch([cfg])

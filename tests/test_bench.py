@@ -123,7 +123,7 @@ def test_bench_json_has_every_headline_key(tmp_path, capsys):
     code = bench.main(["--lockstep-duration", "0.5", "--floor-steps", "300",
                        "--floor-warmup", "50", "--realtime-duration", "3", "--duration", "0.5",
                        "--rounds", "2", "--repeats", "1", "--campaign-sizes", "1,2",
-                       "--campaign-duration", "0.2",
+                       "--campaign-duration", "0.2", "--fault-campaign", "4",
                        "--jitter-floor-duration", "1",
                        "--json", str(out), "--workdir", str(tmp_path / "runs")])
     elapsed = time.perf_counter() - t0
@@ -142,6 +142,9 @@ def test_bench_json_has_every_headline_key(tmp_path, capsys):
     assert 0.5 / fig["lockstep_rtf"] < elapsed
     assert set(fig["campaign_runs_per_s"]) == {"1", "2"}
     assert all(_number(v) and v > 0 for v in fig["campaign_runs_per_s"].values())
+    fc = fig["fault_campaign"]
+    assert fc["runs"] == 4 and set(fc["runs_per_s"]) == {"none", "gust_1_cos"}
+    assert fc["ratio"] == pytest.approx(fc["runs_per_s"]["gust_1_cos"] / fc["runs_per_s"]["none"])
     assert set(fig["realtime_jitter_p99_frac"]) == {"plant_loop", "controller_loop"}
     assert all(_number(v) and v >= 0 for v in fig["realtime_jitter_p99_frac"].values())
     # each loop's floor: the idle loop at the loop's own rate for 1 s, and the ratio to it

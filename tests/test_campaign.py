@@ -57,6 +57,32 @@ def test_table_rows_equal_single_runs(engine, single_runs):
             assert t["tv_lon"] == pytest.approx(m["control_total_variation"]["lon"], rel=1e-9)
 
 
+def test_a_fault_flies_every_draw_and_its_rows_say_so():
+    """A chunk flown with the catalogue's gust_step (8-10 s) equals the Python loop's faulted
+    runs, and differs from the fault-free chunk; a campaign with --fault none --fault
+    gust_1_cos flies every draw twice and its summary keeps them apart."""
+    from heli_control.sim.fault_catalogue import fault_config
+    base = TABLE_BASE.with_(duration_s=9.0)
+    gusty = run_chunk(base, "dobc", TABLE_ROWS, "compiled", "gust_step")
+    calm = run_chunk(base, "dobc", TABLE_ROWS, "compiled")
+    nom = base.plant_params
+    for t, c, r in zip(gusty, calm, TABLE_ROWS, strict=True):
+        faulted = run_metrics(simulate(base.with_(
+            seed=r["seed"], wind_scale=r["wind_scale"], faults=fault_config("gust_step"),
+            plant_params=nom.with_mass_factor(r["mass_factor"]), model_params=nom),
+            engine="python"))
+        assert (t["fault"], c["fault"]) == ("gust_step", "none")
+        assert t["rms_pos_error_m"] == pytest.approx(faulted["rms_pos_error_m"], rel=1e-9)
+        assert t["rms_pos_error_m"] > 1.5 * c["rms_pos_error_m"]
+    result = run_campaign(2, ["dobc"], ["seed"], workers=1, progress=False,
+                          faults=("none", "gust_1_cos"), base=TABLE_BASE)
+    assert set(result.summary) == {"dobc", "dobc+gust_1_cos"} and result.runs == 4
+    with pytest.raises(ParameterError, match="--engine batch flies no faults"):
+        run_campaign(1, ["dobc"], ["seed"], engine="batch", faults=("gust_1_cos",))
+    with pytest.raises(ParameterError, match="--fault: unknown 'hail'"):
+        run_campaign(1, ["dobc"], ["seed"], faults=("hail",))
+
+
 def test_cli_writes_table_summary_and_plot(tmp_path, capsys, monkeypatch):
     from heli_control.sim import campaign
     monkeypatch.setattr(campaign, "COMPILED_CHUNK_RUNS", 2)     # several chunks per controller

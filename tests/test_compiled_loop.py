@@ -5,8 +5,8 @@ and compiles them with the loop; it must equal ``engines.simulate(cfg)``
 exactly: every series, the end sample and reason, the guard counts and the
 plant's counters, for both controllers, other rates (RK4 substeps), early
 ends (divergence, infeasible path), disturbance off, a heavier plant than the
-model, the controller's actuator limit, the plant's actuator limits, and with
-and without the ROS wire's frame conversions.
+model, the controller's actuator limit, the plant's actuator limits, every
+fault of the catalogue, and with and without the ROS wire's frame conversions.
 """
 
 from dataclasses import replace
@@ -17,6 +17,7 @@ import pytest
 from heli_control.sim.compiled_loop import simulate_compiled
 from heli_control.sim.config import RunConfig
 from heli_control.sim.engines import simulate
+from heli_control.sim.fault_catalogue import FAULTS, config_for
 from heli_control.sim.run_result import SIGNALS
 from heli_sim.physics.faults import FaultConfig
 
@@ -99,13 +100,45 @@ def test_progress_is_reported_each_simulated_second_without_changing_the_run():
         np.testing.assert_array_equal(getattr(with_progress, signal), getattr(plain, signal))
 
 
-def test_faults_are_refused_by_name():
-    cfg = BASE.with_(duration_s=1.0, faults=FaultConfig(odometry_drop_rate=0.1))
-    with pytest.raises(ValueError, match=r"faults \(odometry.*engines.simulate"):
-        simulate_compiled(cfg)
+#: Each catalogue fault 3 s at 500 Hz under seed 1, onsets moved into the run and a saturation
+#: that bites in it (as tests/test_faults.py flies them in the Python loop).
+FAULT_ONSETS = {"gust_start_s": 1.0, "actuator_stuck_at_s": 1.0, "actuator_saturation_rad": 0.005}
 
 
-def test_simulate_takes_the_compiled_engine_unless_the_run_has_faults(monkeypatch):
+def _fault_case(fault: str, controller: str) -> RunConfig:
+    cfg = config_for(fault, controller, seed=1, duration_s=3.0, control_rate_hz=500.0)
+    params, _ = FAULTS[fault]
+    moved = {k: v for k, v in FAULT_ONSETS.items() if k in params or k == "gust_start_s"}
+    return cfg.with_(faults=replace(cfg.faults, **moved))
+
+
+@pytest.mark.parametrize("fault", [f for f in FAULTS if f != "none"])
+def test_every_catalogue_fault_flies_compiled_as_in_python_bit_for_bit(fault):
+    cfg = _fault_case(fault, "dobc")
+    py, jit = simulate(cfg, engine="python"), simulate_compiled(cfg)
+    assert (jit.end_reason, jit.diverged) == (py.end_reason, py.diverged)
+    for signal in SIGNALS:
+        np.testing.assert_array_equal(getattr(jit, signal), getattr(py, signal),
+                                      err_msg=f"{fault}: {signal}")
+    assert jit.fault_counts == py.fault_counts and jit.saturation_counts == py.saturation_counts
+    assert py.fault_counts["active"], fault
+    if "drop" in fault:     # the drops happened, at their rate's order (20 % of 1500 samples)
+        counted = py.fault_counts["odometry_dropped"] + py.fault_counts["commands_dropped"]
+        assert 200 < counted < 400, py.fault_counts
+
+
+def test_a_fault_with_the_bsmc_and_a_run_reduced_as_it_flies():
+    from heli_control.sim.compiled_loop import fly_for_metrics
+    cfg = _fault_case("command_drop_20pct", "bsmc")
+    cfg = cfg.with_(faults=replace(cfg.faults, odometry_delay_s=0.01))     # and a delay
+    py, jit = simulate(cfg, engine="python"), simulate_compiled(cfg)
+    for signal in SIGNALS:
+        np.testing.assert_array_equal(getattr(jit, signal), getattr(py, signal), err_msg=signal)
+    o = fly_for_metrics(cfg)
+    assert o.fault_counts == py.fault_counts and o.end_reason == py.end_reason
+
+
+def test_simulate_takes_the_compiled_engine_unless_told_otherwise(monkeypatch):
     from heli_control.sim import compiled_loop, engines
     calls = []
     monkeypatch.setattr(compiled_loop, "simulate_compiled",
@@ -115,7 +148,7 @@ def test_simulate_takes_the_compiled_engine_unless_the_run_has_faults(monkeypatc
     simulate(BASE)
     simulate(faulty)
     simulate(BASE, engine="python")
-    assert calls == ["compiled", "python", "python"]
+    assert calls == ["compiled", "compiled", "python"]
     with pytest.raises(ValueError, match="engine must be one of auto, compiled, python"):
         simulate(BASE, engine="fast")
 

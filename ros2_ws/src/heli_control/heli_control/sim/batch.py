@@ -39,12 +39,12 @@ from heli_control.sim.config import RunConfig
 from heli_control.sim.metrics import SUMS, metrics_of_sums, metrics_step_columns
 from heli_control.sim.run_result import (
     RunResult,
+    batch_unsupported,
     end_candidates_columns,
     end_condition,
     end_limits,
     fault_counts,
     path_state,
-    python_loop_only,
 )
 from heli_msgs_py.wire.frames import INPUT_NAMES
 from heli_sim.numerics.columns import BATCH
@@ -111,7 +111,7 @@ def simulate_batch(cfgs: Sequence[RunConfig], record: bool = True,
     finished.
     """
     for c in cfgs:
-        why = python_loop_only(c)
+        why = batch_unsupported(c)
         if why is not None:
             raise ValueError(f"simulate_batch runs the fault-free plant; for {why} use "
                              "engines.simulate")

@@ -17,6 +17,11 @@ same numbers (tests/test_batch.py, tests/test_compiled_loop.py): the compiled lo
 one run after another (:mod:`heli_control.sim.compiled_loop`, the default and the
 faster) or the vectorised batch (:mod:`heli_control.sim.batch`, numpy across the runs).
 
+With ``--fault NAME`` (repeatable, the catalogue's names, heli_control/sim/fault_catalogue.py)
+every draw is also flown with each fault, and the rows say which (column ``fault``; ``none``
+for the fault-free runs, which ``--fault none`` keeps among them). Faults fly on the compiled
+loop.
+
 Outputs in DIR: ``results.csv`` (one row per run, written as the chunks finish, in
 run order), ``summary.json`` (distribution figures per controller, throughput,
 peak memory) and ``errors.png`` (position RMS distributions, DOBC vs BSMC run by
@@ -44,14 +49,15 @@ import numpy as np
 from heli_control.control.trajectories import MAX_ORDER, Trajectory
 from heli_control.sim.batch import simulate_batch
 from heli_control.sim.config import CONTROLLERS, RunConfig
+from heli_control.sim.fault_catalogue import FAULTS, fault_config
 from heli_control.sim.process_memory import retain_freed_memory
 from heli_msgs_py.params.param_file import ParameterError
 
 VARY = ("seed", "wind", "mass")
 WIND_RANGE = (0.5, 2.0)
 MASS_RANGE = (0.8, 1.2)
-COLUMNS = ("run", "controller", "seed", "wind_scale", "mass_factor", "end_reason", "diverged",
-           "t_end_s", "rms_pos_error_m", "max_pos_error_m", "final_pos_error_m",
+COLUMNS = ("run", "controller", "fault", "seed", "wind_scale", "mass_factor", "end_reason",
+           "diverged", "t_end_s", "rms_pos_error_m", "max_pos_error_m", "final_pos_error_m",
            "rms_pos_error_vs_paper_m", "rms_yaw_error_rad", "max_abs_roll_rad",
            "max_abs_pitch_rad", "tv_col", "tv_lon", "tv_lat", "tv_ped", "observer_rms_dV",
            "observer_rms_dOmega")
@@ -74,11 +80,14 @@ def draws(runs: int, vary: Sequence[str], campaign_seed: int = 0) -> list[dict]:
              "mass_factor": float(mass[i]) if "mass" in vary else 1.0} for i in range(runs)]
 
 
-def _configs(base: RunConfig, controller: str, rows: list[dict]) -> list[RunConfig]:
+def _configs(base: RunConfig, controller: str, rows: list[dict],
+             fault: str = "none") -> list[RunConfig]:
     nominal = base.plant_params
+    # "none": the base's own faults (faults.yaml's, none by default)
+    faults = base.faults if fault == "none" else fault_config(fault)
     return [base.with_(controller=controller, seed=r["seed"], wind_scale=r["wind_scale"],
                        plant_params=nominal.with_mass_factor(r["mass_factor"]),
-                       model_params=nominal)
+                       model_params=nominal, faults=faults)
             for r in rows]
 
 
@@ -134,15 +143,16 @@ def _outcomes(cfgs: list[RunConfig], engine: str = "compiled"):
 
 
 def run_chunk(base: RunConfig, controller: str, rows: list[dict],
-              engine: str = "compiled") -> list[dict]:
-    """One chunk: the table rows of ``rows`` flown by ``controller`` (a worker's job), on
-    ``engine``."""
+              engine: str = "compiled", fault: str = "none") -> list[dict]:
+    """One chunk: the table rows of ``rows`` flown by ``controller`` with the catalogue's
+    ``fault`` (a worker's job), on ``engine``."""
     _check_engine(engine)
     out = []
     for r, (end_reason, diverged, t_end, m) in zip(
-            rows, _outcomes(_configs(base, controller, rows), engine)):
+            rows, _outcomes(_configs(base, controller, rows, fault), engine)):
         tv, obs = m["control_total_variation"], m["observer_rms_error"] or {}
         out.append({**r, **{k: m[k] for k in COLUMNS if k in m}, "controller": controller,
+                    "fault": fault,
                     "end_reason": end_reason, "diverged": diverged, "t_end_s": t_end,
                     **{col: tv[col[3:]] for col in TV_COLUMNS},
                     "observer_rms_dV": obs.get("dV"),
@@ -150,12 +160,12 @@ def run_chunk(base: RunConfig, controller: str, rows: list[dict],
     return out
 
 
-def _job(base: RunConfig, controller: str, rows: list[dict],
+def _job(base: RunConfig, controller: str, fault: str, rows: list[dict],
          engine: str) -> tuple[list[dict], float]:
     """A worker's job: :func:`run_chunk`'s rows, and the worker process's peak resident memory
     so far (MiB). The process keeps freed memory for its next runs (process_memory)."""
     retain_freed_memory()
-    return run_chunk(base, controller, rows, engine), _peak_rss_mib(RUSAGE_SELF)
+    return run_chunk(base, controller, rows, engine, fault), _peak_rss_mib(RUSAGE_SELF)
 
 
 def _chunks(rows: list[dict], n: int, max_size: int | None = None) -> list[list[dict]]:
@@ -239,7 +249,7 @@ class CampaignResult:
     rows (only when they were not streamed to an output directory)."""
 
     summary: dict[str, Any]
-    runs: int                   # table rows: draws x controllers
+    runs: int                   # table rows: draws x controllers x faults
     wall_time_s: float
     #: peak resident set size, MiB: "main" (this process, over its whole life), "worker" (the
     #: largest any worker process reached, as the workers report it with their rows)
@@ -257,8 +267,14 @@ class _Tally:
     def __init__(self):
         self.by: dict[str, dict[str, list]] = {}
 
+    @staticmethod
+    def group(row: dict) -> str:
+        """A row's group in the summary: its controller, with its fault if it has one."""
+        fault = row.get("fault", "none")
+        return row["controller"] if fault == "none" else f"{row['controller']}+{fault}"
+
     def add(self, row: dict) -> None:
-        t = self.by.setdefault(row["controller"], {k: [] for k in (
+        t = self.by.setdefault(self.group(row), {k: [] for k in (
             "run", "rms", "end_reason", "diverged", *TV_COLUMNS)})
         t["run"].append(row["run"])
         t["rms"].append(row["rms_pos_error_m"])
@@ -268,7 +284,8 @@ class _Tally:
             t[k].append(row[k])
 
     def summary(self) -> dict[str, Any]:
-        """Per controller: completed/diverged/infeasible counts and position-RMS percentiles."""
+        """Per controller (and fault): completed/diverged/infeasible counts and position-RMS
+        percentiles."""
         out = {}
         for c in sorted(self.by):
             t = self.by[c]
@@ -312,7 +329,8 @@ def run_campaign(runs: int, controllers: Sequence[str] = CONTROLLERS,
                  scheduler: str | None = None, out: str | Path | None = None,
                  campaign_seed: int = 0, chunks_per_worker: int = 2, progress: bool = True,
                  base: RunConfig | None = None, engine: str = "compiled",
-                 worker_timeout_s: float = WORKER_TIMEOUT_S) -> CampaignResult:
+                 worker_timeout_s: float = WORKER_TIMEOUT_S,
+                 faults: Sequence[str] = ("none",)) -> CampaignResult:
     """Run the campaign; its rows (one dict per run, keys :data:`COLUMNS`) in run order.
 
     ``workers``: processes on this machine (default: all cores); ``scheduler``: a Dask
@@ -321,19 +339,26 @@ def run_campaign(runs: int, controllers: Sequence[str] = CONTROLLERS,
     worker after ``worker_timeout_s`` raises :class:`SchedulerError`. With ``out``, the rows go
     to results.csv there as they come (not kept: ``rows`` is None), then summary.json and
     errors.png; without it they are returned. ``engine``: see the module docstring.
+    ``faults``: the catalogue's faults every draw is flown with (``none``: fault-free).
     """
     _check_engine(engine)
     for c in controllers:
         if c not in CONTROLLERS:
             raise ParameterError(f"--controller: unknown '{c}' "
                                  f"(choose from {', '.join(CONTROLLERS)})")
+    for f in faults:
+        if f not in FAULTS:
+            raise ParameterError(f"--fault: unknown '{f}' (choose from {', '.join(FAULTS)})")
+    if engine == "batch" and any(f != "none" for f in faults):
+        raise ParameterError("--engine batch flies no faults: use --engine compiled")
     base = base or RunConfig.from_files(duration_s=duration_s, control_rate_hz=control_rate_hz)
     draws_ = draws(runs, vary, campaign_seed)
     workers = workers or os.cpu_count() or 1
     max_size = COMPILED_CHUNK_RUNS if engine == "compiled" else None
-    jobs = [(c, ch) for c in controllers
+    jobs = [(c, f, ch) for c in controllers for f in faults
             for ch in _chunks(draws_, workers * chunks_per_worker, max_size)]
-    bar = _Bar(runs * len(controllers), progress)
+    flown = runs * len(controllers) * len(faults)
+    bar = _Bar(flown, progress)
     wall0 = time.perf_counter()
     with ExitStack() as stack:
         rows_out = _RowSink(out, stack)
@@ -351,13 +376,14 @@ def run_campaign(runs: int, controllers: Sequence[str] = CONTROLLERS,
         _execute(jobs, base, engine, scheduler, workers, worker_timeout_s, done, stack, bar)
     wall = time.perf_counter() - wall0
     tally = rows_out.tally
-    result = CampaignResult(tally.summary(), runs * len(controllers), wall,
+    result = CampaignResult(tally.summary(), flown, wall,
                             {"main": _peak_rss_mib(RUSAGE_SELF), "worker": worker_rss},
                             rows_out.kept)
     if out is not None:
         out = Path(out)
         (out / "summary.json").write_text(json.dumps({
-            "runs": runs, "controllers": list(controllers), "vary": list(vary),
+            "runs": runs, "controllers": list(controllers), "faults": list(faults),
+            "vary": list(vary),
             "duration_s": base.duration_s, "control_rate_hz": base.control_rate_hz,
             "workers": workers, "scheduler": scheduler, "engine": engine,
             "wall_time_s": wall, "runs_per_s": result.runs_per_s,
@@ -399,18 +425,18 @@ def _execute(jobs, base: RunConfig, engine: str, scheduler: str | None, workers:
         from dask.distributed import as_completed as dask_completed
         client = stack.enter_context(
             _dask_client(scheduler, workers, worker_timeout_s, bar.write))
-        futures = {client.submit(_job, base, c, ch, engine, pure=False): i
-                   for i, (c, ch) in enumerate(jobs)}
+        futures = {client.submit(_job, base, c, f, ch, engine, pure=False): i
+                   for i, (c, f, ch) in enumerate(jobs)}
         for fut in dask_completed(futures):
             done(futures[fut], fut.result())
             fut.release()
     elif workers == 1:
-        for i, (c, ch) in enumerate(jobs):
-            done(i, _job(base, c, ch, engine))
+        for i, (c, f, ch) in enumerate(jobs):
+            done(i, _job(base, c, f, ch, engine))
     else:
         with ProcessPoolExecutor(workers) as pool:
-            futures = {pool.submit(_job, base, c, ch, engine): i
-                       for i, (c, ch) in enumerate(jobs)}
+            futures = {pool.submit(_job, base, c, f, ch, engine): i
+                       for i, (c, f, ch) in enumerate(jobs)}
             for fut in as_completed(futures):
                 done(futures.pop(fut), fut.result())
 
@@ -444,11 +470,12 @@ def plot_summary(tally: _Tally, path: Path) -> None:
                     title="DOBC vs BSMC, same draw")
     else:
         axes[1].set_axis_off()
+    width = 0.8 / max(len(ctrls), 1)
     for k, c in enumerate(ctrls):
         med = [np.nanmedian([np.nan if v is None else v for v in by[c][col]])
                for col in TV_COLUMNS]
-        axes[2].bar(np.arange(4) + 0.4 * k, med, width=0.4, label=c.upper())
-    axes[2].set_xticks(np.arange(4) + 0.2, [col[3:] for col in TV_COLUMNS])
+        axes[2].bar(np.arange(4) + width * k, med, width=width, label=c.upper())
+    axes[2].set_xticks(np.arange(4) + 0.4 - width / 2, [col[3:] for col in TV_COLUMNS])
     axes[2].set(yscale="log", ylabel="median total variation (rad)",
                 title="Control activity (chattering)")
     axes[2].legend()

@@ -29,9 +29,12 @@ with the loop itself in machine code:
 A run equals ``closed_loop.simulate_python(cfg)`` to the last bit (the tests).
 :func:`fly_for_metrics` flies the same run without keeping its time series, reduced to
 ``metrics.compute_metrics``' values as it goes (a campaign's run).
-Faults are not compiled: such a run raises here, and ``engines.simulate``
-(engine "auto") runs it in Python. Gains, rates, coefficients and actuator
-limits are run-time inputs, so there is one module per controller structure;
+The faults are heli_sim.physics.faults' own: the first sample measured by the
+run's FaultInjector, the rest from its arrays (FaultInjector.as_arrays: the same
+delay lines and the same seeded draws, taken ahead) by :func:`measure_into`,
+:func:`actuate_into` and the gust in :func:`disturbance_into`, which repeat its
+operations. Gains, rates, coefficients, actuator limits and faults are run-time
+inputs, so there is one module per controller structure;
 the first run on a machine compiles it, later processes load it from the
 cache (:func:`heli_sim.numerics.column_compiler.kernel_cache_dir`); the
 times are in docs/performance.md.
@@ -57,7 +60,6 @@ from heli_control.sim.run_result import (
     end_condition,
     end_limits,
     fault_counts,
-    python_loop_only,
 )
 from heli_msgs_py.wire import frames
 from heli_msgs_py.wire.frames import (  # the loop calls them (compiled copies)
@@ -68,15 +70,18 @@ from heli_msgs_py.wire.frames import (  # the loop calls them (compiled copies)
 from heli_sim.numerics import column_compiler
 from heli_sim.physics.command_gate import clamp_columns, gate_columns
 from heli_sim.physics.disturbance import WIND_AMPLITUDE, WIND_OMEGA_RAD_S
-from heli_sim.physics.faults import FaultCounters
+from heli_sim.physics.faults import DisturbanceWithGust, FaultCounters, FaultInjector
 from heli_sim.physics.model import derivative_columns
 
 # Index of the scalars the loop keeps between calls (array ``scal``): the plant's time, the
-# commands refused, the samples clamped to the actuator limits per channel (4).
+# commands refused, the samples clamped to the actuator limits per channel (4); the faults'
+# delay lines' counts, whether an odometry sample was delivered yet, the stuck channel's value
+# (and whether it is set), the samples the faults dropped.
 T_PLANT, REJECTED, CLAMPED = 0, 1, 2
-SCAL_SIZE = 6
+ODOM_COUNT, CMD_COUNT, DELIVERED, STUCK_SET, STUCK_VALUE, ODOM_DROPPED, CMD_DROPPED = range(6, 13)
+SCAL_SIZE = 13
 #: Rows of run_steps' scratch array ``room``.
-ROOM_ROWS = 13
+ROOM_ROWS = 15
 # What stopped run_steps.
 DONE, MAY_END = 0, 1
 
@@ -106,30 +111,108 @@ def copy_into(dst, src):
         dst[i] = src[i]
 
 
-def disturbance_into(t, x, delta, us, ws, amp, omega, out):
+def disturbance_into(t, x, delta, us, ws, amp, omega, gust, gust_tab, out):
     """out = d(t, x) = us·Δx + ws·d_wind(t), CompoundedDisturbance.__call__'s expression,
     element by element (Δx summed left to right, as disturbance.uncertainty_product); ``amp``
-    is None when off."""
+    is None when off. With a gust (``gust``, ``gust_tab``: faults.Gust.as_arrays), its d_V
+    added, as faults.DisturbanceWithGust does."""
     if amp is None:
         for i in range(6):
             out[i] = 0.0
+    else:
+        s = math.sin(omega * t)
+        for i in range(6):
+            acc = delta[i, 0] * x[0]
+            for j in range(1, 12):
+                acc += delta[i, j] * x[j]
+            out[i] = us * acc + ws * (amp[i] * s)
+    if gust[0] != 0.0:
+        gust_add(t, gust, gust_tab, out)
+
+
+def gust_add(t, gust, tab, out):
+    """out[:3] += faults.Gust(t), its operations: zero outside the window, the step, the
+    1 - cos pulse, or the Dryden samples interpolated."""
+    s = t - gust[1]
+    if s < 0.0 or s >= gust[2]:
+        for i in range(3):
+            out[i] = out[i] + 0.0
+    elif gust[0] == 1.0:
+        for i in range(3):
+            out[i] = out[i] + gust[3 + i]
+    elif gust[0] == 2.0:
+        c = 0.5 * (1.0 - math.cos(2.0 * math.pi * s / gust[2]))
+        for i in range(3):
+            out[i] = out[i] + gust[3 + i] * c
+    else:
+        g = t / gust[6]
+        i0 = min(int(g), tab.shape[0] - 2)
+        f = g - i0
+        for i in range(3):
+            out[i] = out[i] + ((1.0 - f) * tab[i0, i] + f * tab[i0 + 1, i])
+
+
+def measure_into(k, x, fa, scal, out):
+    """faults.FaultInjector.measure for sample k >= 1 (the first is measured before the loop),
+    its operations on its arrays ``fa`` (FaultInjector.as_arrays): out = the state delivered as
+    odometry."""
+    fp, model, noise, odom_drops, _, line, _, last, _ = fa
+    if fp[0] == 0.0:
+        copy_into(out, x)
         return
-    s = math.sin(omega * t)
-    for i in range(6):
-        acc = delta[i, 0] * x[0]
-        for j in range(1, 12):
-            acc += delta[i, j] * x[j]
-        out[i] = us * acc + ws * (amp[i] * s)
+    size = line.shape[0]
+    m = line[int(scal[ODOM_COUNT]) % size]
+    if fp[1] != 0.0:
+        for i in range(12):
+            m[i] = (x[i] + model[0, i]) + model[1, i] * noise[k - 1, i]
+    else:
+        copy_into(m, x)
+    scal[ODOM_COUNT] += 1.0
+    count = int(scal[ODOM_COUNT])
+    delivered = line[count % size if count >= size else 0]
+    if fp[2] > 0.0 and odom_drops[k - 1] < fp[2] and scal[DELIVERED] != 0.0:
+        scal[ODOM_DROPPED] += 1.0
+        copy_into(out, last)
+        return
+    copy_into(last, delivered)
+    scal[DELIVERED] = 1.0
+    copy_into(out, delivered)
 
 
-def plant_f_into(t, x, u, p, delta, us, ws, amp, omega, d, out):
+def actuate_into(k, t, u, fa, scal, out):
+    """faults.FaultInjector.actuate of the command u answering sample k, its operations on its
+    arrays ``fa``: out = what the rotor gets over the next period."""
+    fp, _, _, _, cmd_drops, _, line, _, last_applied = fa
+    size = line.shape[0]
+    pos = int(scal[CMD_COUNT]) % size
+    if fp[3] > 0.0 and cmd_drops[k] < fp[3]:
+        scal[CMD_DROPPED] += 1.0
+        copy_into(line[pos], last_applied)
+    else:
+        copy_into(line[pos], u)
+    scal[CMD_COUNT] += 1.0
+    count = int(scal[CMD_COUNT])
+    copy_into(out, line[count % size if count >= size else 0])
+    copy_into(last_applied, line[pos])
+    j = int(fp[4])
+    if j >= 0 and t >= fp[5] - 1e-12:
+        if scal[STUCK_SET] == 0.0:
+            scal[STUCK_VALUE], scal[STUCK_SET] = out[j], 1.0
+        out[j] = scal[STUCK_VALUE]
+    j = int(fp[6])
+    if j >= 0:
+        v = out[j] if out[j] > -fp[7] else -fp[7]      # min(lim, max(-lim, v)), as Python's
+        out[j] = v if v < fp[7] else fp[7]
+
+
+def plant_f_into(t, x, u, p, delta, us, ws, amp, omega, gust, gust_tab, d, out):
     """out = ẋ of (12)-(15) with d(t, x) inside, as HelicopterPlant.rhs; ``p``: the plant's
     coefficients; ``d``: room for d(t, x)."""
-    disturbance_into(t, x, delta, us, ws, amp, omega, d)
+    disturbance_into(t, x, delta, us, ws, amp, omega, gust, gust_tab, d)
     plant_rhs(p, x, u, d, out)
 
 
-def rk4_held(t0, x, u, period_s, substeps, p, delta, us, ws, amp, omega, work):
+def rk4_held(t0, x, u, period_s, substeps, p, delta, us, ws, amp, omega, gust, gust_tab, work):
     """integrator.integrate_held of integrator.rk4_step on the plant, in place: x becomes
     the state at the end, the end time is returned. Each element is computed as numpy
     computes rk4_step's array expressions (the same operations in the same order), without
@@ -138,16 +221,18 @@ def rk4_held(t0, x, u, period_s, substeps, p, delta, us, ws, amp, omega, work):
     t = t0
     k1, k2, k3, k4, xs, d = work[0], work[1], work[2], work[3], work[4], work[5, :6]
     for i in range(substeps):
-        plant_f_into(t, x, u, p, delta, us, ws, amp, omega, d, k1)
+        plant_f_into(t, x, u, p, delta, us, ws, amp, omega, gust, gust_tab, d, k1)
         for j in range(12):
             xs[j] = x[j] + (0.5 * dt) * k1[j]
-        plant_f_into(t + 0.5 * dt, xs, u, p, delta, us, ws, amp, omega, d, k2)
+        plant_f_into(t + 0.5 * dt, xs, u, p, delta, us, ws, amp, omega, gust, gust_tab, d,
+                     k2)
         for j in range(12):
             xs[j] = x[j] + (0.5 * dt) * k2[j]
-        plant_f_into(t + 0.5 * dt, xs, u, p, delta, us, ws, amp, omega, d, k3)
+        plant_f_into(t + 0.5 * dt, xs, u, p, delta, us, ws, amp, omega, gust, gust_tab, d,
+                     k3)
         for j in range(12):
             xs[j] = x[j] + dt * k3[j]
-        plant_f_into(t + dt, xs, u, p, delta, us, ws, amp, omega, d, k4)
+        plant_f_into(t + dt, xs, u, p, delta, us, ws, amp, omega, gust, gust_tab, d, k4)
         for j in range(12):
             x[j] = x[j] + (dt / 6.0) * (((k1[j] + 2.0 * k2[j]) + 2.0 * k3[j]) + k4[j])
         t = t0 + (i + 1) * dt
@@ -156,7 +241,7 @@ def rk4_held(t0, x, u, period_s, substeps, p, delta, us, ws, amp, omega, work):
 
 def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_prev, o_state,
               c_state, scal, p_ctrl, p_obs, p_plant, wire, ref_tab, delta, us, ws, amp, omega,
-              has_observer, ends, act_limits,
+              gust, gust_tab, fa, has_observer, ends, act_limits,
               out_x, out_u, out_d, out_dhat, out_virt, flag_counts, room, flags,
               record, paper_tab, k_from, acc):
     """Samples k0 .. k_stop-1 of closed_loop.simulate_python's loop; returns (status, k).
@@ -164,7 +249,10 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
     ``resume``: sample k0's control part was done by the previous call (it stopped
     there with MAY_END and end_condition said no): only its plant step is left.
     ``ends``: end_condition's thresholds (run_result.end_limits); ``act_limits``: the
-    plant's actuator limits (4,), +inf where off; ``wire``:
+    plant's actuator limits (4,), +inf where off; ``gust``, ``gust_tab``: the gust
+    (faults.Gust.as_arrays); ``fa``: the sensor, link and actuator faults
+    (faults.FaultInjector.as_arrays, after the first sample's measurement, whose result the
+    caller leaves in room[13]); ``wire``:
     observer and controller see the state and reference through the ROS frame
     conversions (heli_msgs_py.wire.frames). ``room`` (ROOM_ROWS, 12) and ``flags`` are the
     loop's scratch, allocated by the caller: the module is compiled without numba's runtime
@@ -179,18 +267,21 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
     # the gate's; u_fly a whole row, so that the plant's programs read it as a contiguous array
     u_fly, clamped, accepted = room[12], room[11, 4:8], room[11, 8:9]
     may_end, d_path, m_flags = room[11, 9:10], work[5, :6], room[11, 10:12]
+    x_meas, u_act = room[13], room[14]     # the odometry as the faults deliver it; the rotor's
     for k in range(k0, k_stop):
+        t = (k * period_ns) * 1e-9
         if not (resume and k == k0):
             row = k if record else 0
-            t = (k * period_ns) * 1e-9
             ref = ref_tab[k]
-            disturbance_into(t, x, delta, us, ws, amp, omega, out_d[row])
+            disturbance_into(t, x, delta, us, ws, amp, omega, gust, gust_tab, out_d[row])
+            if k > 0:
+                measure_into(k, x, fa, scal, x_meas)
             if wire:    # what the nodes decode from Odometry and MultiDOFJointTrajectory
-                state_through_wire_into(x, x_wire)
+                state_through_wire_into(x_meas, x_wire)
                 reference_through_wire_into(ref, ref_wire)
                 x_in, ref_in = x_wire, ref_wire
             else:
-                x_in, ref_in = x, ref
+                x_in, ref_in = x_meas, ref
             finite = control_sample(k, p_ctrl, p_obs, has_observer, x_in, ref_in, u, u_valid,
                                     u_prev, o_state, c_state, d_hat, flags, virt, flag_counts)
             if not record:   # row 0 still holds sample k-1's command
@@ -203,20 +294,24 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
             copy_into(out_dhat[row], d_hat)
             copy_into(out_virt[row], virt)
             # run_result.end_condition may fire here (end_candidates): let it decide
-            if not finite or may_end_at(t, x, ref, delta, us, ws, amp, omega, ends, x_path,
-                                        d_path, may_end):
+            if not finite or may_end_at(t, x, ref, delta, us, ws, amp, omega, gust, gust_tab,
+                                        ends, x_path, d_path, may_end):
                 return MAY_END, k
         # the plant's gate: a refused command leaves the last valid one flying
         command_gate(u, u_valid, u_valid, accepted)
         if accepted[0] == 0.0:
             scal[REJECTED] += 1.0
         if k < n - 1:
-            actuator_clamp(u_valid, act_limits, u_fly, clamped)
+            if fa[0][8] != 0.0:    # the command-link and actuator faults, then the limits
+                actuate_into(k, t, u_valid, fa, scal, u_act)
+                actuator_clamp(u_act, act_limits, u_fly, clamped)
+            else:
+                actuator_clamp(u_valid, act_limits, u_fly, clamped)
             for i in range(4):
                 if clamped[i] != 0.0:
                     scal[CLAMPED + i] += 1.0
             scal[T_PLANT] = rk4_held(scal[T_PLANT], x, u_fly, h, substeps, p_plant, delta,
-                                     us, ws, amp, omega, work)
+                                     us, ws, amp, omega, gust, gust_tab, work)
     return DONE, k_stop
 
 
@@ -255,14 +350,15 @@ def control_sample(k, p_ctrl, p_obs, has_observer, x_in, ref_in, u, u_valid, u_p
     return True
 
 
-def may_end_at(t, x, ref, delta, us, ws, amp, omega, ends, x_path, d_path, may_end):
+def may_end_at(t, x, ref, delta, us, ws, amp, omega, gust, gust_tab, ends, x_path, d_path,
+               may_end):
     """Whether run_result.end_condition may fire at (t, x): end_candidates, with the
     disturbance along the path as end_condition takes it when feasibility is checked."""
     if ends[6] != 0.0:
         for i in range(6):
             x_path[i] = ref[i]
         x_path[8] = ref[9]
-        disturbance_into(t, x_path, delta, us, ws, amp, omega, d_path)
+        disturbance_into(t, x_path, delta, us, ws, amp, omega, gust, gust_tab, d_path)
     else:
         for i in range(6):
             d_path[i] = 0.0
@@ -270,10 +366,11 @@ def may_end_at(t, x, ref, delta, us, ws, amp, omega, ends, x_path, d_path, may_e
     return may_end[0] != 0.0
 
 
-LOOP_FUNCTIONS = (copy_into, disturbance_into, plant_f_into, rk4_held, control_sample,
-                  may_end_at, run_steps)
+LOOP_FUNCTIONS = (copy_into, disturbance_into, gust_add, measure_into, actuate_into,
+                  plant_f_into, rk4_held, control_sample, may_end_at, run_steps)
 #: Small functions called in the hot loop, inlined by numba.
-INLINED = ("copy_into", "disturbance_into", "plant_f_into", "command_gate", "actuator_clamp",
+INLINED = ("copy_into", "disturbance_into", "gust_add", "plant_f_into", "command_gate",
+           "actuator_clamp",
            "end_candidates", "metrics_step", "control_sample", "may_end_at")
 #: The ROS wire conversions the loop calls, heli_msgs_py.wire.frames' own functions (copied
 #: into the module): on scalars, so a step allocates no array for them.
@@ -292,7 +389,9 @@ def _frames_source() -> list[str]:
 
 
 LOOP_CONSTANTS = {"T_PLANT": T_PLANT, "REJECTED": REJECTED, "CLAMPED": CLAMPED, "DONE": DONE,
-                  "MAY_END": MAY_END}
+                  "MAY_END": MAY_END, "ODOM_COUNT": ODOM_COUNT, "CMD_COUNT": CMD_COUNT,
+                  "DELIVERED": DELIVERED, "STUCK_SET": STUCK_SET, "STUCK_VALUE": STUCK_VALUE,
+                  "ODOM_DROPPED": ODOM_DROPPED, "CMD_DROPPED": CMD_DROPPED}
 
 
 # -- building the module for a configuration -----------------------------------------
@@ -542,21 +641,19 @@ class _CompiledRun:
     """One run's inputs, outputs and scratch for run_steps, and its loop of calls."""
 
     def __init__(self, cfg: RunConfig, trajectory, paper_trajectory, jit: bool, record: bool):
-        why = python_loop_only(cfg)
-        if why is not None:
-            raise ValueError("the compiled loop runs the fault-free plant without actuator "
-                             f"limits; for {why} use engines.simulate")
         self.cfg, self.record = cfg, record
         self.loop = loop = build(cfg, jit)
         self.wall0 = time.perf_counter()
         plant = cfg.plant_config().build()
-        self.dist = dist = plant.disturbance
+        self.dist = plant.disturbance
+        n = cfg.sample_count
+        x_first, gust, gust_tab, fa, counts = _fault_inputs(cfg, plant, n)
+        dist = plant.disturbance.base if gust[0] != 0.0 else plant.disturbance
         # The corrected reference starts at the state as the trajectory node decodes it.
-        traj = trajectory or cfg.trajectory(frames.state_through_wire(plant.x)
-                                            if cfg.wire_roundtrip else plant.x)
+        traj = trajectory or cfg.trajectory(frames.state_through_wire(x_first)
+                                            if cfg.wire_roundtrip else x_first)
         paper = paper_trajectory or cfg.paper_trajectory()
         period_ns, h = cfg.control_period_ns, cfg.control_period_s
-        n = cfg.sample_count
         self.ts = ts = cfg.sample_stamps_s()
         self.ref_tab = ref_tab = traj.sample_array(ts)
         self.paper_tab = paper_tab = paper.sample_array(ts)
@@ -568,6 +665,7 @@ class _CompiledRun:
         o_state, c_state = np.zeros(loop.o_state_size), np.zeros(loop.c_state_size)
         self.scal = scal = np.zeros(SCAL_SIZE)
         scal[T_PLANT] = plant.t
+        scal[ODOM_COUNT], scal[CMD_COUNT], scal[DELIVERED] = counts
         act_limits = np.full(4, math.inf)    # clip(v, -inf, inf) is v, to the bit
         if cfg.plant_config().actuator_limits is not None:
             act_limits[:] = cfg.plant_config().actuator_limits
@@ -579,6 +677,7 @@ class _CompiledRun:
         self.flag_counts = flag_counts = np.zeros(len(loop.flag_names) + 1, dtype=np.int64)
         substeps = plant.substeps_for(h)
         room = np.zeros((ROOM_ROWS, 12))
+        room[13] = x_first    # the first sample's odometry, as the faults deliver it
         flags = np.zeros(max(len(loop.flag_names), 1))
         self.acc = acc = np.zeros(len(SUMS))
         # compute_metrics' window t >= metrics_from_s, on the same sample times
@@ -591,7 +690,8 @@ class _CompiledRun:
             return m.run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid,
                                u_prev, o_state, c_state, scal, loop.p_controller,
                                loop.p_observer, loop.p_plant, cfg.wire_roundtrip, ref_tab,
-                               delta, us, ws, amp, WIND_OMEGA_RAD_S, loop.has_observer, ends,
+                               delta, us, ws, amp, WIND_OMEGA_RAD_S, gust, gust_tab, fa,
+                               loop.has_observer, ends,
                                act_limits, out_x, out_u, out_d, out_dhat, out_virt,
                                flag_counts, room, flags, record, paper_tab, k_from, acc)
         self.steps = steps
@@ -634,6 +734,23 @@ class _CompiledRun:
                 zip([*self.loop.flag_names, "non_finite_input"], self.flag_counts) if c}
 
     def fault_counts(self) -> dict:
-        clamped = {name: int(c) for name, c in
-                   zip(INPUT_NAMES, self.scal[CLAMPED:CLAMPED + 4]) if c}
-        return fault_counts(self.cfg.faults, FaultCounters(), clamped, int(self.scal[REJECTED]))
+        scal = self.scal
+        clamped = {name: int(c) for name, c in zip(INPUT_NAMES, scal[CLAMPED:CLAMPED + 4]) if c}
+        counters = FaultCounters(int(scal[ODOM_DROPPED]), int(scal[CMD_DROPPED]))
+        return fault_counts(self.cfg.faults, counters, clamped, int(scal[REJECTED]))
+
+
+def _fault_inputs(cfg: RunConfig, plant, samples: int):
+    """The faults of ``cfg`` as the loop takes them: (the first sample's odometry, measured by
+    the run's FaultInjector, the gust's arrays, the injector's arrays after that measurement,
+    the counts of its delay lines and whether it delivered an odometry sample)."""
+    injector = FaultInjector(cfg.faults, cfg.control_period_s)
+    x_first = injector.measure(plant.x)
+    dist = plant.disturbance
+    gust, gust_tab = (dist.gust.as_arrays() if isinstance(dist, DisturbanceWithGust)
+                      else (np.zeros(7), np.zeros((2, 3))))
+    a = injector.as_arrays(samples)
+    fa = (a.params, a.noise_model, a.noise, a.odometry_drops, a.command_drops, a.odometry_line,
+          a.command_line, a.last_delivered, a.last_applied)
+    counts = (a.odometry_count, a.command_count, 1.0 if a.delivered_once else 0.0)
+    return np.array(x_first, dtype=float), gust, gust_tab, fa, counts

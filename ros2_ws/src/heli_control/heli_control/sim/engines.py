@@ -7,7 +7,7 @@ from collections.abc import Callable
 from heli_control.control.trajectories import Trajectory
 from heli_control.sim.closed_loop import simulate_python
 from heli_control.sim.config import RunConfig
-from heli_control.sim.run_result import RunResult, python_loop_only
+from heli_control.sim.run_result import RunResult
 
 ENGINES = ("auto", "compiled", "python")
 
@@ -25,15 +25,13 @@ def simulate(cfg: RunConfig, trajectory: Trajectory | None = None,
     (:func:`heli_control.sim.closed_loop.simulate_python`); "compiled" runs the same loop and
     equations compiled (:mod:`heli_control.sim.compiled_loop`: the same RunResult to
     the last bit, many times faster; the first run on a machine compiles it, docs/performance.md
-    says how long); "auto" (default) takes the compiled one unless the run has faults, which only
-    the Python loop models.
+    says how long); "auto" (default) is the compiled one, which flies every configuration the
+    Python loop flies (faults and actuator limits included).
     """
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     if engine != "python":
         from heli_control.sim import compiled_loop  # numba is imported only for this
-        why = python_loop_only(cfg)
-        if why is None or engine == "compiled":
-            return compiled_loop.simulate_compiled(cfg, trajectory, progress,
-                                                   paper_trajectory=paper_trajectory)
+        return compiled_loop.simulate_compiled(cfg, trajectory, progress,
+                                               paper_trajectory=paper_trajectory)
     return simulate_python(cfg, trajectory, progress, paper_trajectory)

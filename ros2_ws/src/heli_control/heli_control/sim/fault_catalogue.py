@@ -46,7 +46,12 @@ FAULTS: dict[str, tuple[dict, str]] = {
 }
 
 
-def config_for(fault: str, controller: str, **overrides) -> RunConfig:
+def fault_config(fault: str) -> FaultConfig:
+    """The catalogue's ``fault`` over faults.yaml's defaults (``none``: no fault)."""
     params, _ = FAULTS[fault]
-    faults = FaultConfig.from_parameters({f"faults.{k}": v for k, v in params.items()})
-    return RunConfig.from_files(controller=controller, faults=faults, **overrides)
+    return FaultConfig.from_parameters({f"faults.{k}": v for k, v in params.items()})
+
+
+def config_for(fault: str, controller: str, **overrides) -> RunConfig:
+    """The stack's run with the catalogue's ``fault``, flown by ``controller``."""
+    return RunConfig.from_files(controller=controller, faults=fault_config(fault), **overrides)

@@ -152,6 +152,10 @@ def _add_common_options(p: RunArgumentParser, default_mode: str) -> None:
                         "realtime.yaml)")
     p.add_argument("--no-disturbance", action="store_true",
                    help="switch the disturbance d = Delta x + d_wind off")
+    p.add_argument("--fault", choices=FAULT_NAMES, metavar="NAME",
+                   help="inject one fault of the catalogue (heli_control/sim/"
+                        f"fault_catalogue.py): {', '.join(FAULT_NAMES)}; any faults.* "
+                        "parameter can also be set with --params-file (default: none)")
     p.add_argument("--params-file", action="append", default=[], metavar="YAML",
                    help="extra ROS parameter file applied over the packages' defaults, for "
                         "every node (repeatable)")
@@ -166,7 +170,7 @@ def _add_offline_options(p: RunArgumentParser) -> None:
                       help="compiled: the loop compiled with numba (the same numbers to the last "
                            "bit, many times faster; its first run on a machine compiles it, "
                            "cached in ~/.cache/heli_sil/kernels); python: the loop in Python; "
-                           "auto: compiled unless faults are on "
+                           "auto: compiled "
                            f"(default: {DEFAULT_ENGINE})")
     step = RunConfig.RANGES["integration_step_s"]
     p.add_mode_option(offline, "--integration-step", OFFLINE_MODES, type=number(step),
@@ -179,10 +183,6 @@ def _add_offline_options(p: RunArgumentParser) -> None:
 def _add_graph_options(p: RunArgumentParser, realtime_priority_default: int) -> None:
     """The options of the node graph, --mode lockstep and realtime."""
     graph = p.add_argument_group("--mode lockstep|realtime only")
-    p.add_mode_option(graph, "--fault", GRAPH_MODES, choices=FAULT_NAMES, metavar="NAME",
-                      help="inject one fault of the catalogue (heli_control/sim/"
-                           f"fault_catalogue.py): {', '.join(FAULT_NAMES)}; any faults.* "
-                           "parameter can also be set with --params-file (default: none)")
     p.add_mode_option(graph, "--namespace", GRAPH_MODES, "", metavar="NS",
                       help="ROS namespace of the vehicle, e.g. /heli1 (default: none)")
     per_s = ", ".join(f"{k:g} ({m})" for m, k in TIMEOUT_PER_SIMULATED_S.items())

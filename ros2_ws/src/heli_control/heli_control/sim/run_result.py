@@ -124,11 +124,9 @@ def path_state(ref) -> np.ndarray:
     return x_path
 
 
-def python_loop_only(cfg: RunConfig) -> str | None:
-    """What of ``cfg`` only the Python loop models (faults), or None.
-
-    The compiled loop and the batch engine run the fault-free plant.
-    """
+def batch_unsupported(cfg: RunConfig) -> str | None:
+    """What of ``cfg`` the batch engine does not model (faults: the Python and the compiled
+    loop do), or None."""
     if cfg.faults.active():
         return f"faults ({', '.join(cfg.faults.active())})"
     return None

@@ -129,6 +129,9 @@ LOOP_EXECUTABLES = {"plant_loop": "plant", "controller_loop": "controller"}
 FLOOR_DURATION_S = 5.0
 RATE_TOLERANCE = 0.02           # "holds its rates": achieved within 2 % of nominal
 CAMPAIGN_RUNS_PER_S_TARGET = 33.0  # 10 000 runs of the 25 s slalom in 5 minutes
+FAULT_CAMPAIGN_RATIO_TARGET = 0.5  # a faulted campaign at least half the fault-free one's rate
+#: The fault of the bench's faulted campaign (the catalogue's).
+FAULT_CAMPAIGN_FAULT = "gust_1_cos"
 
 
 class CpusKeptAwake:
@@ -448,6 +451,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="Monte Carlo N values ('' to skip)")
     ap.add_argument("--campaign-duration", type=float, default=25.0,
                     help="simulated seconds per campaign run")
+    ap.add_argument("--fault-campaign", type=int, default=1000, metavar="N",
+                    help=f"runs of the campaign flown with and without {FAULT_CAMPAIGN_FAULT} "
+                         "(--vary seed,wind), their rates compared (0 to skip)")
     ap.add_argument("--lockstep-duration", type=float, default=25.0,
                     help="simulated seconds of the lockstep graph run (1 kHz: 1000 steps per s; "
                          "0 to skip)")
@@ -610,6 +616,9 @@ def measure(args, workdir: Path, figures: dict) -> int:
     if sizes:
         measure_campaigns(sizes, args.campaign_duration, figures)
     figures.setdefault("campaign_runs_per_s", None)
+    if args.fault_campaign > 0:
+        measure_fault_campaign(args.fault_campaign, args.campaign_duration, figures)
+    figures.setdefault("fault_campaign", None)
     return code
 
 
@@ -727,6 +736,29 @@ def measure_campaigns(sizes: list[int], duration_s: float, figures: dict) -> Non
               f"{rss['worker']:.0f} MiB largest worker")
     figures["campaign"] = camp
     figures["campaign_runs_per_s"] = {n: f["runs_per_s"] for n, f in camp.items()}
+
+
+def measure_fault_campaign(runs: int, duration_s: float, figures: dict) -> None:
+    """The same campaign (``--vary seed,wind``, DOBC) without and with the catalogue's
+    FAULT_CAMPAIGN_FAULT, on the compiled engine: each one's rate and their ratio."""
+    import tempfile
+
+    from heli_control.sim.campaign import run_campaign
+    print(f"Monte Carlo campaign with a fault, {runs} runs of the DOBC slalom {duration_s:g} s, "
+          f"--vary seed,wind, without and with {FAULT_CAMPAIGN_FAULT}:")
+    rates = {}
+    for fault in ("none", FAULT_CAMPAIGN_FAULT):
+        with tempfile.TemporaryDirectory(prefix="heli_bench_campaign_") as tmp:
+            t0 = time.perf_counter()
+            res = run_campaign(runs, ["dobc"], ["seed", "wind"], duration_s=duration_s,
+                               progress=False, out=tmp, faults=(fault,))
+            rates[fault] = res.runs / (time.perf_counter() - t0)
+        print(f"  {fault:>12}: {rates[fault]:7.2f} runs/s")
+    ratio = rates[FAULT_CAMPAIGN_FAULT] / rates["none"]
+    print(f"  with / without: {ratio:.2f}x (target >= {FAULT_CAMPAIGN_RATIO_TARGET:g}x: "
+          f"{'met' if ratio >= FAULT_CAMPAIGN_RATIO_TARGET else 'NOT met'})")
+    figures["fault_campaign"] = {"runs": runs, "fault": FAULT_CAMPAIGN_FAULT,
+                                 "runs_per_s": rates, "ratio": ratio}
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@ from heli_control.sim.campaign import (
     SchedulerError,
     run_campaign,
 )
+from heli_control.sim.fault_catalogue import FAULTS
 from heli_msgs_py.params.param_file import ParameterError
 
 
@@ -49,6 +50,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--engine", choices=ENGINES, default=ENGINES[0],
                     help="compiled (default): the compiled loop run by run; batch: numpy "
                          "across the runs of a chunk (the same numbers, slower)")
+    ap.add_argument("--fault", action="append", choices=list(FAULTS), metavar="NAME",
+                    help="fly every draw with this fault of the catalogue too "
+                         "(heli_control/sim/fault_catalogue.py; repeatable; 'none': the "
+                         f"fault-free runs): {', '.join(FAULTS)} (default: none)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
     try:
@@ -57,7 +62,8 @@ def main(argv: list[str] | None = None) -> int:
         result = run_campaign(args.runs, controllers, vary, args.duration, args.rate,
                               args.workers, args.scheduler, args.out, args.campaign_seed,
                               progress=not args.no_progress, engine=args.engine,
-                              worker_timeout_s=args.worker_timeout)
+                              worker_timeout_s=args.worker_timeout,
+                              faults=args.fault or ("none",))
     except ParameterError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

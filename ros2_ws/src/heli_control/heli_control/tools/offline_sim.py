@@ -10,6 +10,7 @@ refuses the node graph's modes and options.
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from pathlib import Path
 import sys
 
@@ -17,6 +18,7 @@ from heli_control.graph.processes import DEFAULT_RT_PRIORITY
 from heli_control.sim import run_options
 from heli_control.sim.config import RunConfig, default_parameter_files
 from heli_control.sim.engines import simulate
+from heli_control.sim.fault_catalogue import FAULTS, fault_config
 from heli_control.sim.run_files import write_outputs
 from heli_msgs_py.params.param_file import ParameterError
 
@@ -39,7 +41,12 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
             overrides[key] = v
     if args.no_disturbance:
         overrides["disturbance_enabled"] = False
-    return RunConfig.from_files([*default_parameter_files(), *args.params_file], **overrides)
+    cfg = RunConfig.from_files([*default_parameter_files(), *args.params_file], **overrides)
+    if args.fault:      # the catalogue's faults.* over the files', as the node graph takes them
+        params, _ = FAULTS[args.fault]
+        cfg = cfg.with_(faults=replace(cfg.faults, **{
+            k: getattr(fault_config(args.fault), k) for k in params}))
+    return cfg
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -60,9 +67,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  simulated {t:6.1f} / {cfg.duration_s:.1f} s", file=sys.stderr, flush=True)
 
     progress = None if args.quiet else show_progress
+    active = cfg.faults.active()
     print(f"offline run: {cfg.controller} ({cfg.variant}), {cfg.scenario}, seed {cfg.seed}, "
-          f"{cfg.control_rate_hz:g} Hz, disturbance {'on' if cfg.disturbance_enabled else 'off'}",
-          file=sys.stderr)
+          f"{cfg.control_rate_hz:g} Hz, disturbance {'on' if cfg.disturbance_enabled else 'off'}"
+          + (f", faults: {', '.join(active)}" if active else ""), file=sys.stderr)
     result = simulate(cfg, progress=progress, engine=args.engine)
     if progress and sys.stderr.isatty():
         print(file=sys.stderr)

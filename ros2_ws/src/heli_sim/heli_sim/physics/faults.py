@@ -205,6 +205,18 @@ class Gust:
                 seq[i] = a * seq[i - 1] + w[i]
             self.samples = seq * self.amp
 
+    #: The gust kinds by number, as the compiled loop takes them (:meth:`as_arrays`).
+    KINDS = ("none", "step", "one_minus_cos", "dryden")
+
+    def as_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """(the gust as numbers: [kind (index in KINDS), start, duration, amplitude (3), grid
+        step], the Dryden samples (m, 3), or one row of zeros) for the compiled loop, which
+        computes :meth:`__call__`'s values from them with the same operations."""
+        dryden = self.kind == "dryden"
+        head = np.array([float(self.KINDS.index(self.kind)), self.start, self.duration,
+                         *self.amp.tolist(), self.grid_dt if dryden else 0.0])
+        return head, (np.ascontiguousarray(self.samples) if dryden else np.zeros((2, 3)))
+
     def __call__(self, t: float) -> np.ndarray:
         s = t - self.start
         if self.kind == "none" or s < 0.0 or s >= self.duration:
@@ -244,6 +256,32 @@ class FaultCounters:
     commands_clamped: dict[str, int] = field(default_factory=dict)
 
 
+@dataclass
+class FaultArrays:
+    """A FaultInjector's parameters and state as arrays (:meth:`FaultInjector.as_arrays`).
+
+    ``params``: [measurement faulted, noisy, odometry drop rate, command drop rate, stuck
+    channel index (-1 none), stuck from (s), saturated channel index (-1 none), its limit
+    (rad), actuation faulted]; ``noise_model``: (2, 12) bias and noise std per state entry;
+    ``noise``, ``odometry_drops``, ``command_drops``: the next samples' draws, row or entry i
+    for the i-th sample from here; the delay lines' contents (oldest first) and how many they
+    hold; the last odometry delivered (and whether there is one) and the last command applied.
+    """
+
+    params: np.ndarray
+    noise_model: np.ndarray
+    noise: np.ndarray
+    odometry_drops: np.ndarray
+    command_drops: np.ndarray
+    odometry_line: np.ndarray
+    odometry_count: int
+    command_line: np.ndarray
+    command_count: int
+    last_delivered: np.ndarray
+    delivered_once: bool
+    last_applied: np.ndarray
+
+
 class FaultInjector:
     """The sensor, link and actuator faults of one run, applied once per control sample k.
 
@@ -271,6 +309,35 @@ class FaultInjector:
         self._stuck_idx = CHANNELS.index(cfg.actuator_stuck_channel) - 1
         self._stuck_value: float | None = None
         self._sat_idx = CHANNELS.index(cfg.actuator_saturated_channel) - 1
+
+    def as_arrays(self, samples: int) -> "FaultArrays":
+        """Everything the compiled loop needs to go on from here as :meth:`measure` and
+        :meth:`actuate` would, for the next ``samples`` samples: the parameters as numbers,
+        the delay lines' contents, and each random stream's next draws (taken from the same
+        generators in the same order: a block of draws equals the draws one at a time)."""
+        c = self.cfg
+        params = np.array([
+            1.0 if c.affects_measurement else 0.0, 1.0 if self._noisy else 0.0,
+            c.odometry_drop_rate, c.command_drop_rate, float(self._stuck_idx),
+            c.actuator_stuck_at_s, float(self._sat_idx), c.actuator_saturation_rad,
+            1.0 if (c.command_drop_rate > 0 or self._cmd_hist.maxlen > 1 or self._stuck_idx >= 0
+                    or self._sat_idx >= 0) else 0.0])
+        odom = np.zeros((self._odom_hist.maxlen, 12))
+        for i, m in enumerate(self._odom_hist):
+            odom[i] = m
+        cmd = np.zeros((self._cmd_hist.maxlen, 4))
+        for i, u in enumerate(self._cmd_hist):
+            cmd[i] = u
+        noise = (self._rng_noise.standard_normal((samples, 12)) if self._noisy
+                 else np.zeros((1, 12)))
+        odom_drops = (self._rng_odom_drop.random(samples) if c.odometry_drop_rate > 0
+                      else np.zeros(1))
+        cmd_drops = self._rng_cmd_drop.random(samples) if c.command_drop_rate > 0 else np.zeros(1)
+        last = self._last_delivered
+        return FaultArrays(params, np.stack([self._bias, self._noise_std]), noise, odom_drops,
+                           cmd_drops, odom, len(self._odom_hist), cmd, len(self._cmd_hist),
+                           np.zeros(12) if last is None else last.copy(), last is not None,
+                           np.array(self._last_applied, dtype=float))
 
     def measure(self, x: np.ndarray) -> np.ndarray:
         """The state delivered as odometry for this sample."""
