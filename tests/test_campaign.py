@@ -58,7 +58,7 @@ def test_table_rows_equal_single_runs(engine, single_runs):
 
 
 def test_a_fault_flies_every_draw_and_its_rows_say_so():
-    """A chunk flown with the catalogue's gust_step (8-10 s) equals the Python loop's faulted
+    """A chunk flown with the catalogue's gust_step (from 8 s) equals the Python loop's faulted
     runs, and differs from the fault-free chunk; a campaign with --fault none --fault
     gust_1_cos flies every draw twice and its summary keeps them apart."""
     from heli_control.sim.fault_catalogue import fault_config
@@ -73,7 +73,8 @@ def test_a_fault_flies_every_draw_and_its_rows_say_so():
             engine="python"))
         assert (t["fault"], c["fault"]) == ("gust_step", "none")
         assert t["rms_pos_error_m"] == pytest.approx(faulted["rms_pos_error_m"], rel=1e-9)
-        assert t["rms_pos_error_m"] > 1.5 * c["rms_pos_error_m"]
+        # the gust's second (8-9 s) doubles the largest error of the run (1.9-2.5x here)
+        assert t["max_pos_error_m"] > 1.5 * c["max_pos_error_m"]
     result = run_campaign(2, ["dobc"], ["seed"], workers=1, progress=False,
                           faults=("none", "gust_1_cos"), base=TABLE_BASE)
     assert set(result.summary) == {"dobc", "dobc+gust_1_cos"} and result.runs == 4
