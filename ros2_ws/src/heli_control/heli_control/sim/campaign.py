@@ -442,8 +442,8 @@ def _execute(jobs, base: RunConfig, engine: str, scheduler: str | None, workers:
 
 
 def plot_summary(tally: _Tally, path: Path) -> None:
-    """Position RMS histograms per controller, DOBC vs BSMC run by run, and control total
-    variation."""
+    """Position RMS histograms per controller (and fault), DOBC vs BSMC (or each fault against
+    none) run by run, and control total variation."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -457,17 +457,26 @@ def plot_summary(tally: _Tally, path: Path) -> None:
     axes[0].set(xlabel="position RMS error (m), t >= 5 s", ylabel="runs",
                 title="Error distributions")
     axes[0].legend()
-    if {"dobc", "bsmc"} <= set(ctrls):
-        rms = {c: dict(zip(by[c]["run"], by[c]["rms"])) for c in ("dobc", "bsmc")}
-        common = [i for i, v in rms["dobc"].items()
-                  if v is not None and rms["bsmc"].get(i) is not None]
-        d = [rms["dobc"][i] for i in common]
-        b = [rms["bsmc"][i] for i in common]
-        axes[1].scatter(b, d, s=6)
-        hi = max(d + b) if common else 1.0
-        axes[1].plot([0, hi], [0, hi], "k--", lw=0.8)
-        axes[1].set(xlabel="BSMC position RMS (m)", ylabel="DOBC position RMS (m)",
-                    title="DOBC vs BSMC, same draw")
+    # run by run, the same draw: DOBC against BSMC, or else each fault against no fault
+    pairs = ([("bsmc", "dobc")] if {"dobc", "bsmc"} <= set(ctrls)
+             else [(c.split("+")[0], c) for c in ctrls if "+" in c and c.split("+")[0] in by])
+    hi = 0.0
+    for x_group, y_group in pairs:
+        rms = {c: dict(zip(by[c]["run"], by[c]["rms"])) for c in (x_group, y_group)}
+        common = [i for i, v in rms[y_group].items()
+                  if v is not None and rms[x_group].get(i) is not None]
+        xs, ys = [rms[x_group][i] for i in common], [rms[y_group][i] for i in common]
+        axes[1].scatter(xs, ys, s=6, label=y_group.upper())
+        hi = max([hi, *xs, *ys])
+    if pairs:
+        axes[1].plot([0, hi or 1.0], [0, hi or 1.0], "k--", lw=0.8)
+        faults = pairs[0] != ("bsmc", "dobc")
+        axes[1].set(xlabel=f"{'without the fault' if faults else 'BSMC'}: position RMS (m)",
+                    ylabel=f"{'with the fault' if faults else 'DOBC'}: position RMS (m)",
+                    title="Same draw: " + ("with and without each fault" if faults
+                                           else "DOBC vs BSMC"))
+        if faults:
+            axes[1].legend()
     else:
         axes[1].set_axis_off()
     width = 0.8 / max(len(ctrls), 1)
