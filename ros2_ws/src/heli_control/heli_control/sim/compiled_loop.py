@@ -30,14 +30,15 @@ A run equals ``closed_loop.simulate_python(cfg)`` to the last bit (the tests).
 :func:`fly_for_metrics` flies the same run without keeping its time series, reduced to
 ``metrics.compute_metrics``' values as it goes (a campaign's run).
 The faults are heli_sim.physics.faults' own: the first sample measured by the
-run's FaultInjector, the rest from its arrays (FaultInjector.as_arrays: the same
-delay lines and the same seeded draws, taken ahead) by :func:`measure_into`,
-:func:`actuate_into` and the gust in :func:`disturbance_into`, which repeat its
-operations. Gains, rates, coefficients, actuator limits and faults are run-time
-inputs, so there is one module per controller structure;
-the first run on a machine compiles it, later processes load it from the
-cache (:func:`heli_sim.numerics.column_compiler.kernel_cache_dir`); the
-times are in docs/performance.md.
+run's FaultInjector, the rest by the functions it calls (faults.measure_into,
+actuate_into, copied into the module) on its arrays (FaultInjector.as_arrays:
+the same delay lines and the same seeded draws, taken ahead), and the gust by
+faults.gust_add, as the Python plant adds it. Gains, rates,
+coefficients, actuator limits and faults are run-time inputs, so there is one
+module per controller structure; the first run on a machine compiles it,
+later processes load it from the cache
+(:func:`heli_sim.numerics.column_compiler.kernel_cache_dir`); the times are in
+docs/performance.md.
 """
 
 from __future__ import annotations
@@ -68,18 +69,23 @@ from heli_msgs_py.wire.frames import (  # the loop calls them (compiled copies)
     state_through_wire_into,
 )
 from heli_sim.numerics import column_compiler
+from heli_sim.physics import faults
 from heli_sim.physics.command_gate import clamp_columns, gate_columns
 from heli_sim.physics.disturbance import WIND_AMPLITUDE, WIND_OMEGA_RAD_S
-from heli_sim.physics.faults import DisturbanceWithGust, FaultCounters, FaultInjector
+from heli_sim.physics.faults import (  # the loop calls the last three (compiled copies)
+    DisturbanceWithGust,
+    FaultCounters,
+    FaultInjector,
+    actuate_into,
+    gust_add,
+    measure_into,
+)
 from heli_sim.physics.model import derivative_columns
 
 # Index of the scalars the loop keeps between calls (array ``scal``): the plant's time, the
-# commands refused, the samples clamped to the actuator limits per channel (4); the faults'
-# delay lines' counts, whether an odometry sample was delivered yet, the stuck channel's value
-# (and whether it is set), the samples the faults dropped.
+# commands refused, the samples clamped to the actuator limits per channel (4).
 T_PLANT, REJECTED, CLAMPED = 0, 1, 2
-ODOM_COUNT, CMD_COUNT, DELIVERED, STUCK_SET, STUCK_VALUE, ODOM_DROPPED, CMD_DROPPED = range(6, 13)
-SCAL_SIZE = 13
+SCAL_SIZE = 6
 #: Rows of run_steps' scratch array ``room``.
 ROOM_ROWS = 15
 # What stopped run_steps.
@@ -115,7 +121,7 @@ def disturbance_into(t, x, delta, us, ws, amp, omega, gust, gust_tab, out):
     """out = d(t, x) = us·Δx + ws·d_wind(t), CompoundedDisturbance.__call__'s expression,
     element by element (Δx summed left to right, as disturbance.uncertainty_product); ``amp``
     is None when off. With a gust (``gust``, ``gust_tab``: faults.Gust.as_arrays), its d_V
-    added, as faults.DisturbanceWithGust does."""
+    added by faults.gust_add, as faults.DisturbanceWithGust adds it."""
     if amp is None:
         for i in range(6):
             out[i] = 0.0
@@ -128,81 +134,6 @@ def disturbance_into(t, x, delta, us, ws, amp, omega, gust, gust_tab, out):
             out[i] = us * acc + ws * (amp[i] * s)
     if gust[0] != 0.0:
         gust_add(t, gust, gust_tab, out)
-
-
-def gust_add(t, gust, tab, out):
-    """out[:3] += faults.Gust(t), its operations: zero outside the window, the step, the
-    1 - cos pulse, or the Dryden samples interpolated."""
-    s = t - gust[1]
-    if s < 0.0 or s >= gust[2]:
-        for i in range(3):
-            out[i] = out[i] + 0.0
-    elif gust[0] == 1.0:
-        for i in range(3):
-            out[i] = out[i] + gust[3 + i]
-    elif gust[0] == 2.0:
-        c = 0.5 * (1.0 - math.cos(2.0 * math.pi * s / gust[2]))
-        for i in range(3):
-            out[i] = out[i] + gust[3 + i] * c
-    else:
-        g = t / gust[6]
-        i0 = min(int(g), tab.shape[0] - 2)
-        f = g - i0
-        for i in range(3):
-            out[i] = out[i] + ((1.0 - f) * tab[i0, i] + f * tab[i0 + 1, i])
-
-
-def measure_into(k, x, fa, scal, out):
-    """faults.FaultInjector.measure for sample k >= 1 (the first is measured before the loop),
-    its operations on its arrays ``fa`` (FaultInjector.as_arrays): out = the state delivered as
-    odometry."""
-    fp, model, noise, odom_drops, _, line, _, last, _ = fa
-    if fp[0] == 0.0:
-        copy_into(out, x)
-        return
-    size = line.shape[0]
-    m = line[int(scal[ODOM_COUNT]) % size]
-    if fp[1] != 0.0:
-        for i in range(12):
-            m[i] = (x[i] + model[0, i]) + model[1, i] * noise[k - 1, i]
-    else:
-        copy_into(m, x)
-    scal[ODOM_COUNT] += 1.0
-    count = int(scal[ODOM_COUNT])
-    delivered = line[count % size if count >= size else 0]
-    if fp[2] > 0.0 and odom_drops[k - 1] < fp[2] and scal[DELIVERED] != 0.0:
-        scal[ODOM_DROPPED] += 1.0
-        copy_into(out, last)
-        return
-    copy_into(last, delivered)
-    scal[DELIVERED] = 1.0
-    copy_into(out, delivered)
-
-
-def actuate_into(k, t, u, fa, scal, out):
-    """faults.FaultInjector.actuate of the command u answering sample k, its operations on its
-    arrays ``fa``: out = what the rotor gets over the next period."""
-    fp, _, _, _, cmd_drops, _, line, _, last_applied = fa
-    size = line.shape[0]
-    pos = int(scal[CMD_COUNT]) % size
-    if fp[3] > 0.0 and cmd_drops[k] < fp[3]:
-        scal[CMD_DROPPED] += 1.0
-        copy_into(line[pos], last_applied)
-    else:
-        copy_into(line[pos], u)
-    scal[CMD_COUNT] += 1.0
-    count = int(scal[CMD_COUNT])
-    copy_into(out, line[count % size if count >= size else 0])
-    copy_into(last_applied, line[pos])
-    j = int(fp[4])
-    if j >= 0 and t >= fp[5] - 1e-12:
-        if scal[STUCK_SET] == 0.0:
-            scal[STUCK_VALUE], scal[STUCK_SET] = out[j], 1.0
-        out[j] = scal[STUCK_VALUE]
-    j = int(fp[6])
-    if j >= 0:
-        v = out[j] if out[j] > -fp[7] else -fp[7]      # min(lim, max(-lim, v)), as Python's
-        out[j] = v if v < fp[7] else fp[7]
 
 
 def plant_f_into(t, x, u, p, delta, us, ws, amp, omega, gust, gust_tab, d, out):
@@ -251,8 +182,8 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
     ``ends``: end_condition's thresholds (run_result.end_limits); ``act_limits``: the
     plant's actuator limits (4,), +inf where off; ``gust``, ``gust_tab``: the gust
     (faults.Gust.as_arrays); ``fa``: the sensor, link and actuator faults
-    (faults.FaultInjector.as_arrays, after the first sample's measurement, whose result the
-    caller leaves in room[13]); ``wire``:
+    (faults.FaultArrays' fields, after the first sample's measurement, whose result the caller
+    leaves in room[13]); ``wire``:
     observer and controller see the state and reference through the ROS frame
     conversions (heli_msgs_py.wire.frames). ``room`` (ROOM_ROWS, 12) and ``flags`` are the
     loop's scratch, allocated by the caller: the module is compiled without numba's runtime
@@ -274,8 +205,11 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
             row = k if record else 0
             ref = ref_tab[k]
             disturbance_into(t, x, delta, us, ws, amp, omega, gust, gust_tab, out_d[row])
-            if k > 0:
-                measure_into(k, x, fa, scal, x_meas)
+            if k > 0:      # faults.measure_into, with sample k's draws
+                fp, model, noise, odom_drops, _, odom_line, _, f_state, last, _ = fa
+                measure_into(x, fp, model, noise[min(k - 1, noise.shape[0] - 1)],
+                             odom_drops[min(k - 1, odom_drops.shape[0] - 1)], odom_line,
+                             f_state, last, x_meas)
             if wire:    # what the nodes decode from Odometry and MultiDOFJointTrajectory
                 state_through_wire_into(x_meas, x_wire)
                 reference_through_wire_into(ref, ref_wire)
@@ -303,7 +237,9 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
             scal[REJECTED] += 1.0
         if k < n - 1:
             if fa[0][8] != 0.0:    # the command-link and actuator faults, then the limits
-                actuate_into(k, t, u_valid, fa, scal, u_act)
+                fp, _, _, _, cmd_drops, _, cmd_line, f_state, _, last_applied = fa
+                actuate_into(t, u_valid, fp, cmd_drops[min(k, cmd_drops.shape[0] - 1)],
+                             cmd_line, f_state, last_applied, u_act)
                 actuator_clamp(u_act, act_limits, u_fly, clamped)
             else:
                 actuator_clamp(u_valid, act_limits, u_fly, clamped)
@@ -389,9 +325,10 @@ def _frames_source() -> list[str]:
 
 
 LOOP_CONSTANTS = {"T_PLANT": T_PLANT, "REJECTED": REJECTED, "CLAMPED": CLAMPED, "DONE": DONE,
-                  "MAY_END": MAY_END, "ODOM_COUNT": ODOM_COUNT, "CMD_COUNT": CMD_COUNT,
-                  "DELIVERED": DELIVERED, "STUCK_SET": STUCK_SET, "STUCK_VALUE": STUCK_VALUE,
-                  "ODOM_DROPPED": ODOM_DROPPED, "CMD_DROPPED": CMD_DROPPED}
+                  "MAY_END": MAY_END,
+                  # the slots faults.measure_into and actuate_into read and write
+                  **{name: getattr(faults, name) for name in dir(faults)
+                     if name[:2] in ("P_", "S_") and name[2:].isupper()}}
 
 
 # -- building the module for a configuration -----------------------------------------
@@ -647,7 +584,8 @@ class _CompiledRun:
         plant = cfg.plant_config().build()
         self.dist = plant.disturbance
         n = cfg.sample_count
-        x_first, gust, gust_tab, fa, counts = _fault_inputs(cfg, plant, n)
+        x_first, gust, gust_tab, fa = _fault_inputs(cfg, plant, n)
+        self.fault_state = fa[7]
         dist = plant.disturbance.base if gust[0] != 0.0 else plant.disturbance
         # The corrected reference starts at the state as the trajectory node decodes it.
         traj = trajectory or cfg.trajectory(frames.state_through_wire(x_first)
@@ -665,7 +603,6 @@ class _CompiledRun:
         o_state, c_state = np.zeros(loop.o_state_size), np.zeros(loop.c_state_size)
         self.scal = scal = np.zeros(SCAL_SIZE)
         scal[T_PLANT] = plant.t
-        scal[ODOM_COUNT], scal[CMD_COUNT], scal[DELIVERED] = counts
         act_limits = np.full(4, math.inf)    # clip(v, -inf, inf) is v, to the bit
         if cfg.plant_config().actuator_limits is not None:
             act_limits[:] = cfg.plant_config().actuator_limits
@@ -736,14 +673,15 @@ class _CompiledRun:
     def fault_counts(self) -> dict:
         scal = self.scal
         clamped = {name: int(c) for name, c in zip(INPUT_NAMES, scal[CLAMPED:CLAMPED + 4]) if c}
-        counters = FaultCounters(int(scal[ODOM_DROPPED]), int(scal[CMD_DROPPED]))
+        fs = self.fault_state
+        counters = FaultCounters(int(fs[faults.S_ODOM_DROPPED]), int(fs[faults.S_CMD_DROPPED]))
         return fault_counts(self.cfg.faults, counters, clamped, int(scal[REJECTED]))
 
 
 def _fault_inputs(cfg: RunConfig, plant, samples: int):
     """The faults of ``cfg`` as the loop takes them: (the first sample's odometry, measured by
-    the run's FaultInjector, the gust's arrays, the injector's arrays after that measurement,
-    the counts of its delay lines and whether it delivered an odometry sample)."""
+    the run's FaultInjector, the gust's arrays, the injector's arrays after that measurement:
+    faults.FaultArrays' fields in order)."""
     injector = FaultInjector(cfg.faults, cfg.control_period_s)
     x_first = injector.measure(plant.x)
     dist = plant.disturbance
@@ -751,6 +689,5 @@ def _fault_inputs(cfg: RunConfig, plant, samples: int):
                       else (np.zeros(7), np.zeros((2, 3))))
     a = injector.as_arrays(samples)
     fa = (a.params, a.noise_model, a.noise, a.odometry_drops, a.command_drops, a.odometry_line,
-          a.command_line, a.last_delivered, a.last_applied)
-    counts = (a.odometry_count, a.command_count, 1.0 if a.delivered_once else 0.0)
-    return np.array(x_first, dtype=float), gust, gust_tab, fa, counts
+          a.command_line, a.state, a.last_delivered, a.last_applied)
+    return np.array(x_first, dtype=float), gust, gust_tab, fa

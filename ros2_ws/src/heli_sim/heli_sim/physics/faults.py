@@ -33,7 +33,6 @@ Nothing here imports ROS.
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass, field
 import math
 from typing import Any, Callable, Mapping
@@ -205,30 +204,44 @@ class Gust:
                 seq[i] = a * seq[i - 1] + w[i]
             self.samples = seq * self.amp
 
-    #: The gust kinds by number, as the compiled loop takes them (:meth:`as_arrays`).
-    KINDS = ("none", "step", "one_minus_cos", "dryden")
-
     def as_arrays(self) -> tuple[np.ndarray, np.ndarray]:
-        """(the gust as numbers: [kind (index in KINDS), start, duration, amplitude (3), grid
+        """(the gust as numbers: [kind (index in GUST_TYPES), start, duration, amplitude (3), grid
         step], the Dryden samples (m, 3), or one row of zeros) for the compiled loop, which
         computes :meth:`__call__`'s values from them with the same operations."""
         dryden = self.kind == "dryden"
-        head = np.array([float(self.KINDS.index(self.kind)), self.start, self.duration,
+        head = np.array([float(GUST_TYPES.index(self.kind)), self.start, self.duration,
                          *self.amp.tolist(), self.grid_dt if dryden else 0.0])
         return head, (np.ascontiguousarray(self.samples) if dryden else np.zeros((2, 3)))
 
     def __call__(self, t: float) -> np.ndarray:
-        s = t - self.start
-        if self.kind == "none" or s < 0.0 or s >= self.duration:
-            return np.zeros(3)
-        if self.kind == "step":
-            return self.amp.copy()
-        if self.kind == "one_minus_cos":
-            return self.amp * (0.5 * (1.0 - math.cos(2.0 * math.pi * s / self.duration)))
-        i = t / self.grid_dt
-        i0 = min(int(i), len(self.samples) - 2)
-        f = i - i0
-        return (1.0 - f) * self.samples[i0] + f * self.samples[i0 + 1]
+        """d_V of the gust at t (3,)."""
+        out = np.zeros(3)
+        if self.kind != "none":
+            gust_add(t, *self.as_arrays(), out)
+        return out
+
+
+def gust_add(t, gust, tab, out):
+    """out[:3] += the gust at t (``gust``, ``tab``: Gust.as_arrays): zero outside its window,
+    the step, the 1 - cos pulse, or the Dryden samples interpolated. The one definition, for
+    the Python plant (DisturbanceWithGust) and the compiled loop (a copy in its module)."""
+    s = t - gust[1]
+    if s < 0.0 or s >= gust[2]:
+        for i in range(3):
+            out[i] = out[i] + 0.0
+    elif gust[0] == 1.0:
+        for i in range(3):
+            out[i] = out[i] + gust[3 + i]
+    elif gust[0] == 2.0:
+        c = 0.5 * (1.0 - math.cos(2.0 * math.pi * s / gust[2]))
+        for i in range(3):
+            out[i] = out[i] + gust[3 + i] * c
+    else:
+        g = t / gust[6]
+        i0 = min(int(g), tab.shape[0] - 2)
+        f = g - i0
+        for i in range(3):
+            out[i] = out[i] + ((1.0 - f) * tab[i0, i] + f * tab[i0 + 1, i])
 
 
 @dataclass
@@ -242,8 +255,11 @@ class DisturbanceWithGust:
         d = self.base(t, x)
         if self.gust.kind != "none":
             d = d.copy()
-            d[:3] += self.gust(t)
+            gust_add(t, self._head, self._tab, d)
         return d
+
+    def __post_init__(self) -> None:
+        self._head, self._tab = self.gust.as_arrays()
 
 
 # ---------------------------------------------------------------------------
@@ -256,17 +272,82 @@ class FaultCounters:
     commands_clamped: dict[str, int] = field(default_factory=dict)
 
 
+# -- the per-sample effect, on arrays: one definition for FaultInjector (the plant node, the
+# Python loop) and the compiled loop, which copies these functions into its module. ``params``:
+# FaultInjector.params; ``state``: the slots below; the delay lines hold their samples in a ring.
+
+#: FaultInjector.params' entries.
+(P_MEASURED, P_NOISY, P_ODOM_DROP, P_CMD_DROP, P_STUCK, P_STUCK_AT, P_SATURATED, P_SATURATION,
+ P_ACTUATED) = range(9)
+#: State slots: samples the delay lines took, an odometry sample delivered yet (1/0), the stuck
+#: channel's value set (1/0) and that value, samples dropped.
+S_ODOM_COUNT, S_CMD_COUNT, S_DELIVERED, S_STUCK_SET, S_STUCK_VALUE, S_ODOM_DROPPED, \
+    S_CMD_DROPPED = range(7)
+
+
+def measure_into(x, params, model, z, drop_draw, line, state, last, out):
+    """out = the state delivered as odometry for the true state x: plus bias and noise
+    (``model`` (2, 12) bias and std, ``z`` this sample's 12 normal draws), through the delay
+    line, and lost (the last delivered kept) when this sample's uniform ``drop_draw`` is under
+    the drop rate."""
+    if params[P_MEASURED] == 0.0:
+        for i in range(12):
+            out[i] = x[i]
+        return
+    size = line.shape[0]
+    m = line[int(state[S_ODOM_COUNT]) % size]
+    for i in range(12):
+        m[i] = (x[i] + model[0, i]) + model[1, i] * z[i] if params[P_NOISY] != 0.0 else x[i]
+    state[S_ODOM_COUNT] += 1.0
+    count = int(state[S_ODOM_COUNT])
+    delivered = line[count % size if count >= size else 0]   # delayed by size - 1 samples
+    if (params[P_ODOM_DROP] > 0.0 and drop_draw < params[P_ODOM_DROP]
+            and state[S_DELIVERED] != 0.0):
+        state[S_ODOM_DROPPED] += 1.0
+        for i in range(12):
+            out[i] = last[i]
+        return
+    for i in range(12):
+        last[i] = delivered[i]
+        out[i] = delivered[i]
+    state[S_DELIVERED] = 1.0
+
+
+def actuate_into(t, u, params, drop_draw, line, state, last_applied, out):
+    """out = what the rotor gets over the next period for the command u at time t: lost (the
+    last applied kept) when ``drop_draw`` is under the drop rate, delayed, a channel stuck from
+    its onset, a channel saturated."""
+    size = line.shape[0]
+    pos = int(state[S_CMD_COUNT]) % size
+    dropped = params[P_CMD_DROP] > 0.0 and drop_draw < params[P_CMD_DROP]
+    if dropped:
+        state[S_CMD_DROPPED] += 1.0
+    for i in range(4):
+        line[pos, i] = last_applied[i] if dropped else u[i]
+    state[S_CMD_COUNT] += 1.0
+    count = int(state[S_CMD_COUNT])
+    oldest = count % size if count >= size else 0
+    for i in range(4):
+        out[i] = line[oldest, i]
+        last_applied[i] = line[pos, i]
+    j = int(params[P_STUCK])
+    if j >= 0 and t >= params[P_STUCK_AT] - 1e-12:
+        if state[S_STUCK_SET] == 0.0:
+            state[S_STUCK_VALUE], state[S_STUCK_SET] = out[j], 1.0
+        out[j] = state[S_STUCK_VALUE]
+    j = int(params[P_SATURATED])
+    if j >= 0:
+        lim = params[P_SATURATION]
+        v = out[j] if out[j] > -lim else -lim       # min(lim, max(-lim, v))
+        out[j] = v if v < lim else lim
+
+
 @dataclass
 class FaultArrays:
-    """A FaultInjector's parameters and state as arrays (:meth:`FaultInjector.as_arrays`).
-
-    ``params``: [measurement faulted, noisy, odometry drop rate, command drop rate, stuck
-    channel index (-1 none), stuck from (s), saturated channel index (-1 none), its limit
-    (rad), actuation faulted]; ``noise_model``: (2, 12) bias and noise std per state entry;
-    ``noise``, ``odometry_drops``, ``command_drops``: the next samples' draws, row or entry i
-    for the i-th sample from here; the delay lines' contents (oldest first) and how many they
-    hold; the last odometry delivered (and whether there is one) and the last command applied.
-    """
+    """What the compiled loop takes to go on as a FaultInjector would
+    (:meth:`FaultInjector.as_arrays`): its parameters, noise model, delay lines, state, last
+    odometry delivered and last command applied (copies), and each random stream's next draws:
+    row or entry i for the i-th sample from here (one row of zeros for a stream not drawn)."""
 
     params: np.ndarray
     noise_model: np.ndarray
@@ -274,11 +355,9 @@ class FaultArrays:
     odometry_drops: np.ndarray
     command_drops: np.ndarray
     odometry_line: np.ndarray
-    odometry_count: int
     command_line: np.ndarray
-    command_count: int
+    state: np.ndarray
     last_delivered: np.ndarray
-    delivered_once: bool
     last_applied: np.ndarray
 
 
@@ -287,89 +366,72 @@ class FaultInjector:
 
     Call :meth:`measure` with the true state at sample k (what the plant
     publishes), and :meth:`actuate` with the command answering sample k
-    (what the plant integrates over [t_k, t_k+1]).
+    (what the plant integrates over [t_k, t_k+1]). Both take this sample's draws from their
+    seeded streams and call the array functions above.
     """
 
     def __init__(self, cfg: FaultConfig, period_s: float):
         self.cfg = cfg
         self.period_s = period_s
         self.counters = FaultCounters()
-        self._noise_std = np.repeat(np.asarray(cfg.odometry_noise_std, dtype=float), 3)
-        self._bias = np.asarray(cfg.odometry_bias, dtype=float)
-        self._noisy = bool(np.any(self._noise_std)) or bool(np.any(self._bias))
+        noise_std = np.repeat(np.asarray(cfg.odometry_noise_std, dtype=float), 3)
+        bias = np.asarray(cfg.odometry_bias, dtype=float)
+        self._noisy = bool(np.any(noise_std)) or bool(np.any(bias))
+        self._model = np.stack([bias, noise_std])
         self._rng_noise = np.random.default_rng([cfg.seed, _STREAM_NOISE])
         self._rng_odom_drop = np.random.default_rng([cfg.seed, _STREAM_ODOM_DROP])
         self._rng_cmd_drop = np.random.default_rng([cfg.seed, _STREAM_CMD_DROP])
         n_od = cfg.delay_steps(cfg.odometry_delay_s, period_s)
         n_cd = cfg.delay_steps(cfg.command_delay_s, period_s)
-        self._odom_hist: deque[np.ndarray] = deque(maxlen=n_od + 1)
-        self._cmd_hist: deque[np.ndarray] = deque([np.zeros(4)] * n_cd, maxlen=n_cd + 1)
-        self._last_delivered: np.ndarray | None = None
-        self._last_applied = np.zeros(4)
-        self._stuck_idx = CHANNELS.index(cfg.actuator_stuck_channel) - 1
-        self._stuck_value: float | None = None
-        self._sat_idx = CHANNELS.index(cfg.actuator_saturated_channel) - 1
+        stuck = CHANNELS.index(cfg.actuator_stuck_channel) - 1
+        saturated = CHANNELS.index(cfg.actuator_saturated_channel) - 1
+        #: The parameters as numbers (P_* entries).
+        self.params = np.array([
+            1.0 if cfg.affects_measurement else 0.0, 1.0 if self._noisy else 0.0,
+            cfg.odometry_drop_rate, cfg.command_drop_rate, float(stuck), cfg.actuator_stuck_at_s,
+            float(saturated), cfg.actuator_saturation_rad,
+            1.0 if (cfg.command_drop_rate > 0 or n_cd > 0 or stuck >= 0 or saturated >= 0)
+            else 0.0])
+        # the delay lines: n + 1 samples, the command's filled with n trims
+        self._odom_line, self._cmd_line = np.zeros((n_od + 1, 12)), np.zeros((n_cd + 1, 4))
+        self._state = np.zeros(7)
+        self._state[S_CMD_COUNT] = n_cd
+        self._last_delivered, self._last_applied = np.zeros(12), np.zeros(4)
+        self._no_draws = np.zeros(12)
 
-    def as_arrays(self, samples: int) -> "FaultArrays":
-        """Everything the compiled loop needs to go on from here as :meth:`measure` and
-        :meth:`actuate` would, for the next ``samples`` samples: the parameters as numbers,
-        the delay lines' contents, and each random stream's next draws (taken from the same
-        generators in the same order: a block of draws equals the draws one at a time)."""
+    def as_arrays(self, samples: int) -> FaultArrays:
+        """Its arrays and state, and the next ``samples`` samples' draws of each stream, taken
+        from the same generators (a block of draws equals the same draws one at a time)."""
         c = self.cfg
-        params = np.array([
-            1.0 if c.affects_measurement else 0.0, 1.0 if self._noisy else 0.0,
-            c.odometry_drop_rate, c.command_drop_rate, float(self._stuck_idx),
-            c.actuator_stuck_at_s, float(self._sat_idx), c.actuator_saturation_rad,
-            1.0 if (c.command_drop_rate > 0 or self._cmd_hist.maxlen > 1 or self._stuck_idx >= 0
-                    or self._sat_idx >= 0) else 0.0])
-        odom = np.zeros((self._odom_hist.maxlen, 12))
-        for i, m in enumerate(self._odom_hist):
-            odom[i] = m
-        cmd = np.zeros((self._cmd_hist.maxlen, 4))
-        for i, u in enumerate(self._cmd_hist):
-            cmd[i] = u
         noise = (self._rng_noise.standard_normal((samples, 12)) if self._noisy
                  else np.zeros((1, 12)))
         odom_drops = (self._rng_odom_drop.random(samples) if c.odometry_drop_rate > 0
                       else np.zeros(1))
         cmd_drops = self._rng_cmd_drop.random(samples) if c.command_drop_rate > 0 else np.zeros(1)
-        last = self._last_delivered
-        return FaultArrays(params, np.stack([self._bias, self._noise_std]), noise, odom_drops,
-                           cmd_drops, odom, len(self._odom_hist), cmd, len(self._cmd_hist),
-                           np.zeros(12) if last is None else last.copy(), last is not None,
-                           np.array(self._last_applied, dtype=float))
+        return FaultArrays(self.params, self._model, noise, odom_drops, cmd_drops,
+                           self._odom_line.copy(), self._cmd_line.copy(), self._state.copy(),
+                           self._last_delivered.copy(), self._last_applied.copy())
 
     def measure(self, x: np.ndarray) -> np.ndarray:
         """The state delivered as odometry for this sample."""
         if not self.cfg.affects_measurement:
             return x
-        m = x.copy()
-        if self._noisy:
-            m = m + self._bias + self._noise_std * self._rng_noise.standard_normal(12)
-        self._odom_hist.append(m)
-        m = self._odom_hist[0]   # delayed by len-1 samples (until full: the first)
-        if self.cfg.odometry_drop_rate > 0:
-            dropped = self._rng_odom_drop.random() < self.cfg.odometry_drop_rate
-            if dropped and self._last_delivered is not None:
-                self.counters.odometry_dropped += 1
-                return self._last_delivered
-        self._last_delivered = m
-        return m
+        z = self._rng_noise.standard_normal(12) if self._noisy else self._no_draws
+        drop = self._rng_odom_drop.random() if self.cfg.odometry_drop_rate > 0 else 1.0
+        out = np.empty(12)
+        measure_into(np.asarray(x, dtype=float), self.params, self._model, z, drop,
+                     self._odom_line, self._state, self._last_delivered, out)
+        self.counters.odometry_dropped = int(self._state[S_ODOM_DROPPED])
+        return out
 
     def actuate(self, t: float, u: np.ndarray) -> np.ndarray:
         """The command the rotor actually gets over the next period."""
         c = self.cfg
-        if c.command_drop_rate > 0 and self._rng_cmd_drop.random() < c.command_drop_rate:
-            self.counters.commands_dropped += 1
-            u = self._last_applied
-        self._cmd_hist.append(np.array(u, dtype=float))
-        u = self._cmd_hist[0].copy()
-        self._last_applied = self._cmd_hist[-1]
-        if self._stuck_idx >= 0 and t >= c.actuator_stuck_at_s - 1e-12:
-            if self._stuck_value is None:
-                self._stuck_value = float(u[self._stuck_idx])
-            u[self._stuck_idx] = self._stuck_value
-        if self._sat_idx >= 0:
-            lim = c.actuator_saturation_rad
-            u[self._sat_idx] = min(lim, max(-lim, u[self._sat_idx]))
-        return u
+        if self.params[P_ACTUATED] == 0.0:
+            return np.array(u, dtype=float)
+        drop = self._rng_cmd_drop.random() if c.command_drop_rate > 0 else 1.0
+        out = np.empty(4)
+        actuate_into(t, np.asarray(u, dtype=float), self.params, drop, self._cmd_line,
+                     self._state, self._last_applied, out)
+        self.counters.commands_dropped = int(self._state[S_CMD_DROPPED])
+        return out
