@@ -73,6 +73,7 @@ from heli_sim.physics import faults
 from heli_sim.physics.command_gate import clamp_columns, gate_columns
 from heli_sim.physics.disturbance import WIND_AMPLITUDE, WIND_OMEGA_RAD_S
 from heli_sim.physics.faults import (  # the loop calls the last three (compiled copies)
+    P_ACTUATED,
     DisturbanceWithGust,
     FaultCounters,
     FaultInjector,
@@ -236,7 +237,7 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
         if accepted[0] == 0.0:
             scal[REJECTED] += 1.0
         if k < n - 1:
-            if fa[0][8] != 0.0:    # the command-link and actuator faults, then the limits
+            if fa[0][P_ACTUATED] != 0.0:    # the link and actuator faults, then the limits
                 fp, _, _, _, cmd_drops, _, cmd_line, f_state, _, last_applied = fa
                 actuate_into(t, u_valid, fp, cmd_drops[min(k, cmd_drops.shape[0] - 1)],
                              cmd_line, f_state, last_applied, u_act)
