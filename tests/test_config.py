@@ -119,15 +119,15 @@ BAD = [
      ["helicopter.b_matrix", "singular"]),
     ("helicopter:\n  b_matrix: [1, 2, 3]\n", ["helicopter.b_matrix", "12 values"]),
     ("disturbance:\n  seed: 1.5\n", ["disturbance.seed", "integer"]),
-    ("disturbance:\n  seed: -1\n", ["disturbance.seed", ">= 0"]),
+    ("disturbance:\n  seed: -1\n", ["disturbance.seed", "0 to 2147483647"]),
     ("disturbance:\n  enabled: 1\n", ["disturbance.enabled", "true or false"]),
     ("controller:\n  variant: fixed\n", ["controller.variant", "corrected"]),
     ("controller:\n  rate: 10.0\n", ["controller", "rate", "unknown"]),
-    ("timing:\n  control_rate_hz: 0.0\n", ["timing.control_rate_hz", "> 0"]),
+    ("timing:\n  control_rate_hz: 0.0\n", ["timing.control_rate_hz", "1 to 10000"]),
     ("initial_state:\n  euler_rad: [0.0, 1.6, 0.0]\n", ["initial_state.euler_rad", "pi/2"]),
-    ("corrections:\n  tilt_limit_rad: 2.0\n", ["corrections.tilt_limit_rad", "pi/2"]),
+    ("corrections:\n  tilt_limit_rad: 2.0\n", ["corrections.tilt_limit_rad", "0 to 1.57"]),
     ("reference:\n  scenario: loop\n", ["reference.scenario", "slalom"]),
-    ("plant:\n  integration_step_s: -0.001\n", ["plant.integration_step_s", "> 0"]),
+    ("plant:\n  integration_step_s: -0.001\n", ["plant.integration_step_s", "1e-06 to 0.1"]),
 ]
 
 

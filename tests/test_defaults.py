@@ -203,11 +203,13 @@ def test_the_list_of_parameter_files_is_defined_once():
 
 
 def test_every_user_of_the_list_takes_it_from_stack_files():
-    from heli_control.nodes import common
+    from heli_control.control.parameters import CONTROLLER
     from heli_msgs_py.runtime import node_runtime
     from heli_sim.nodes import plant_params
-    assert common.PARAMETER_FILES is STACK_FILES
-    assert plant_params.PARAMETER_FILES is PLANT_FILES
+    # The plant declares what its files hold; the other nodes, the controller's schema too.
+    plant_files = merge_parameter_files(stack_file_paths(PLANT_FILES))
+    assert [p.name for p in plant_params.RUN_PARAMETERS] == list(plant_files)
+    assert [p.name for p in (*plant_params.RUN_PARAMETERS, *CONTROLLER)] == list(YAML)
     assert set(PLANT_FILES) <= set(STACK_FILES)
     assert default_parameter_files() == stack_file_paths()
     assert set(node_runtime.defaults_from(STACK_FILES)) == set(YAML)

@@ -16,8 +16,8 @@ from heli_control.sim import run_options
 from heli_control.sim.config import CONTROLLERS, SCENARIOS, VARIANTS, RunConfig
 from heli_control.sim.engines import ENGINES
 from heli_control.tools import launch_sil, offline_sim
-from heli_msgs_py.params.timing import TimingConfig
-from heli_sim.physics.plant_config import PlantConfig
+from heli_msgs_py.params.timing import TIMING, TimingConfig
+from heli_sim.physics.parameters import HELICOPTER
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -61,22 +61,23 @@ def test_run_sil_help_is_the_parsers(monkeypatch):
 
 def test_the_ranges_are_the_parameter_checks():
     opts = _options(launch_sil.build_parser())
-    assert opts["duration"].type.range is TimingConfig.RANGES["duration_s"]
-    assert opts["control_rate_hz"].type.range is TimingConfig.RANGES["control_rate_hz"]
-    assert opts["seed"].type.range is PlantConfig.RANGES["disturbance.seed"]
-    assert opts["integration_step"].type.range is PlantConfig.RANGES["plant.integration_step_s"]
-    assert RunConfig.RANGES["seed"] is PlantConfig.RANGES["disturbance.seed"]
+    assert opts["duration"].type.range is TIMING["timing.duration_s"].allowed
+    assert opts["control_rate_hz"].type.range is TIMING["timing.control_rate_hz"].allowed
+    assert opts["seed"].type.range is HELICOPTER["disturbance.seed"].allowed
+    assert opts["integration_step"].type.range is HELICOPTER["plant.integration_step_s"].allowed
+    assert RunConfig.RANGES["seed"] is HELICOPTER["disturbance.seed"].allowed
     assert run_options.REALTIME_PRIORITY_RANGE.problem(DEFAULT_RT_PRIORITY) is None
 
 
 BAD = [
-    (["--duration", "0"], "--duration", "0", "> 0"),
-    (["--duration", "-1"], "--duration", "-1", "> 0"),
-    (["--duration", "nan"], "--duration", "nan", "> 0"),
-    (["--control-rate-hz", "0"], "--control-rate-hz", "0", "> 0"),
-    (["--seed", "-1"], "--seed", "-1", ">= 0"),
+    (["--duration", "0"], "--duration", "0", "0.001 to 1e+06"),
+    (["--duration", "-1"], "--duration", "-1", "0.001 to 1e+06"),
+    (["--duration", "nan"], "--duration", "nan", "finite number 0.001 to 1e+06"),
+    (["--control-rate-hz", "0"], "--control-rate-hz", "0", "1 to 10000"),
+    (["--seed", "-1"], "--seed", "-1", "0 to 2147483647"),
     (["--seed", "1.5"], "--seed", "1.5", "integer"),
-    (["--mode", "offline", "--integration-step", "0"], "--integration-step", "0", "> 0"),
+    (["--mode", "offline", "--integration-step", "0"], "--integration-step", "0",
+     "1e-06 to 0.1"),
     (["--timeout", "0"], "--timeout", "0", "> 0"),
     (["--realtime-priority", "100"], "--realtime-priority", "100", "0 to 99"),
     (["--scenario", "loop"], "--scenario", "loop", "external"),
@@ -135,6 +136,6 @@ def test_run_sil_refuses_a_bad_value_before_starting(tmp_path):
                         "-2", "--out", str(out)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2
     assert r.stderr.strip().splitlines() == [
-        "run_sil.sh: error: argument --duration: -2 is out of range: must be > 0 "
+        "run_sil.sh: error: argument --duration: -2 is out of range: must be 0.001 to 1e+06 "
         "(--help lists the options)"]
     assert not out.exists()

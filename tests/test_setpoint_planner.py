@@ -161,12 +161,12 @@ def test_limits_from_parameter_files(tmp_path):
     assert cfg.setpoint_limits == SetpointLimits(2.0, 1.0, 1.0, 0.35, 0.5, 1.0)
     f = tmp_path / "bad.yaml"
     f.write_text("/**:\n  ros__parameters:\n    setpoints:\n      max_speed_m_s: -1.0\n")
-    with pytest.raises(ParameterError, match="setpoints.max_speed_m_s.*> 0"):
+    with pytest.raises(ParameterError, match="setpoints.max_speed_m_s.*0.001 to 100"):
         RunConfig.from_files([*_defaults(), f])
     f.write_text("/**:\n  ros__parameters:\n    setpoints:\n      max_sped: 1.0\n")
     with pytest.raises(ParameterError, match="max_sped"):
         RunConfig.from_files([*_defaults(), f])
-    with pytest.raises(ParameterError, match="max_tilt_rad.*pi/2"):
+    with pytest.raises(ParameterError, match="max_tilt_rad.*0.001 to 1.57"):
         SetpointLimits(max_tilt_rad=1.6)
 
 

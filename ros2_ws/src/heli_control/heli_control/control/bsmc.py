@@ -18,20 +18,20 @@ from dataclasses import dataclass
 
 from heli_control.control.backstepping import BacksteppingController, Corrections, GuardRails
 from heli_control.control.dobc import DobcGains
+from heli_control.control.parameters import CONTROLLER
 from heli_control.control.super_twisting import SignLaw
-from heli_msgs_py.params.stack_files import yaml_defaults
 from heli_sim.physics.model import HelicopterParams
 
-_YAML = yaml_defaults("heli_control", "controller.yaml", "bsmc.")
+_DEFAULTS = CONTROLLER.defaults("bsmc.")
 
 
 @dataclass(frozen=True)
 class BsmcGains:
-    """Switching gains of the baseline (controller.yaml's ``bsmc.*``); the others are Table 2's."""
+    """Switching gains of the baseline (the schema's ``bsmc.*``); the others are Table 2's."""
 
-    k_sw_w: float = _YAML["k_sw_w"]            # m/s², altitude channel (80)
-    k_sw_r: float = _YAML["k_sw_r"]            # rad/s², yaw channel (81)
-    k_sw_omega1: float = _YAML["k_sw_omega1"]  # rad/s², p, q channel (82)
+    k_sw_w: float = _DEFAULTS["k_sw_w"]            # m/s², altitude channel (80)
+    k_sw_r: float = _DEFAULTS["k_sw_r"]            # rad/s², yaw channel (81)
+    k_sw_omega1: float = _DEFAULTS["k_sw_omega1"]  # rad/s², p, q channel (82)
 
 
 def make_bsmc(params: HelicopterParams, backstepping: DobcGains, gains: BsmcGains, period_s: float,

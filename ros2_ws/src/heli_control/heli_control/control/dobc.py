@@ -10,17 +10,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from heli_control.control.backstepping import BacksteppingController, Corrections, GuardRails
+from heli_control.control.parameters import CONTROLLER
 from heli_control.control.super_twisting import SuperTwistingLaw
-from heli_msgs_py.params.stack_files import yaml_defaults
 from heli_sim.physics.model import HelicopterParams
 
-#: Table 2 as heli_control/config/controller.yaml declares it (``dobc.*``).
-_TABLE2 = yaml_defaults("heli_control", "controller.yaml", "dobc.")
+#: Table 2 as the controller's schema declares it (``dobc.*``).
+_TABLE2 = CONTROLLER.defaults("dobc.")
 
 
 @dataclass(frozen=True)
 class DobcGains:
-    """Table 2 of the paper; the defaults are controller.yaml's ``dobc.*``."""
+    """Table 2 of the paper; the defaults are the schema's ``dobc.*``
+    (heli_control/control/parameters.py)."""
 
     k_z: float = _TABLE2["k_z"]                          # (44)
     k_psi: float = _TABLE2["k_psi"]                      # (52)

@@ -51,13 +51,13 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from heli_control.control.parameters import CONTROLLER
 from heli_control.control.trajectories import (
     MAX_ORDER,
     Trajectory,
     _horner,
     _poly_derivative_coeffs,
 )
-from heli_msgs_py.params.param_file import ParameterError, as_float
 
 G = 9.81
 ORDER = MAX_ORDER + 1          # boundary conditions per end: value and 4 derivatives
@@ -75,24 +75,23 @@ DIRECT_STRETCH = 4.0
 SETTLE_STEPS = 12             # settle durations tried: min_segment_s · 1.25^k, k < SETTLE_STEPS
 
 
+_LIMITS = CONTROLLER.defaults("setpoints.")
+
+
 @dataclass(frozen=True)
 class SetpointLimits:
-    """Limits the planner keeps (``setpoints.*`` in controller.yaml)."""
+    """Limits the planner keeps (``setpoints.*`` of the controller's schema)."""
 
-    max_speed_m_s: float = 2.0
-    max_vertical_speed_m_s: float = 1.0
-    max_acceleration_m_s2: float = 1.0
-    max_tilt_rad: float = 0.35
-    max_yaw_rate_rad_s: float = 0.5
-    min_segment_s: float = 1.0
+    max_speed_m_s: float = _LIMITS["max_speed_m_s"]
+    max_vertical_speed_m_s: float = _LIMITS["max_vertical_speed_m_s"]
+    max_acceleration_m_s2: float = _LIMITS["max_acceleration_m_s2"]
+    max_tilt_rad: float = _LIMITS["max_tilt_rad"]
+    max_yaw_rate_rad_s: float = _LIMITS["max_yaw_rate_rad_s"]
+    min_segment_s: float = _LIMITS["min_segment_s"]
 
     def __post_init__(self) -> None:
-        for f in ("max_speed_m_s", "max_vertical_speed_m_s", "max_acceleration_m_s2",
-                  "max_tilt_rad", "max_yaw_rate_rad_s", "min_segment_s"):
-            as_float(f"setpoints.{f}", getattr(self, f), positive=True)
-        if self.max_tilt_rad >= math.pi / 2:
-            raise ParameterError("parameter 'setpoints.max_tilt_rad': must be < pi/2, "
-                                 f"got {self.max_tilt_rad}")
+        for name in _LIMITS:
+            CONTROLLER["setpoints." + name].check(getattr(self, name))
 
     @property
     def horizontal_acceleration_m_s2(self) -> float:
@@ -100,16 +99,13 @@ class SetpointLimits:
         level flight."""
         return min(self.max_acceleration_m_s2, G * math.tan(self.max_tilt_rad))
 
-    NAMES = ("max_speed_m_s", "max_vertical_speed_m_s", "max_acceleration_m_s2",
-             "max_tilt_rad", "max_yaw_rate_rad_s", "min_segment_s")
+    NAMES = tuple(_LIMITS)
 
     @classmethod
-    def from_parameters(cls, sec: Mapping[str, Any]) -> "SetpointLimits":
-        """From the ``setpoints.*`` section (prefix removed); every value checked."""
-        unknown = sorted(set(sec) - set(cls.NAMES))
-        if unknown:
-            raise ParameterError(f"'setpoints.*': unknown parameter(s): {', '.join(unknown)}")
-        return cls(**{k: as_float(f"setpoints.{k}", v, positive=True) for k, v in sec.items()})
+    def from_parameters(cls, params: Mapping[str, Any]) -> "SetpointLimits":
+        """From flattened parameters (``setpoints.*``; other names are ignored), each
+        checked."""
+        return cls(**CONTROLLER.checked(params, "setpoints."))
 
 
 @dataclass(frozen=True)

@@ -1,15 +1,12 @@
-"""Run configuration: Table 1, Table 2, variant and scenario, read from the ROS parameter files.
+"""Run configuration: Table 1, Table 2, variant and scenario, from the ROS parameters.
 
-Default files (installed under each package's ``share/<pkg>/config``):
-
-* ``heli_msgs_py/config/timing.yaml`` — ``timing.*`` (mode, rates, duration);
-* ``heli_sim/config/helicopter.yaml`` — ``helicopter.*`` (Table 1), ``plant.*``,
-  ``disturbance.*``, ``initial_state.*``;
-* ``heli_control/config/controller.yaml`` — ``controller.*``, ``dobc.*`` (Table 2),
-  ``bsmc.*``, ``corrections.*``, ``reference.*``, ``safety.*``, ``setpoints.*``.
-
-The list of files is heli_msgs_py.params.stack_files.STACK_FILES; the defaults of
-:class:`RunConfig` are these files' values. Every value is checked; a bad one raises
+The parameters are declared by the packages' schemas: ``timing.*`` in
+heli_msgs_py/params/timing.py; ``helicopter.*`` (Table 1), ``plant.*``, ``disturbance.*``,
+``initial_state.*``, ``faults.*`` in heli_sim/physics/parameters.py; ``controller.*``,
+``dobc.*`` (Table 2), ``bsmc.*``, ``corrections.*``, ``reference.*``, ``safety.*``,
+``setpoints.*`` in heli_control/control/parameters.py. The defaults of :class:`RunConfig`
+are theirs, and the parameter files generated from them (heli_msgs_py.params.stack_files
+.STACK_FILES) hold the same values. Every value is checked; a bad one raises
 :class:`ParameterError` naming it.
 """
 
@@ -27,33 +24,30 @@ from heli_control.control.backstepping import Corrections, GuardRails
 from heli_control.control.bsmc import BsmcGains, make_bsmc
 from heli_control.control.disturbance_observer import DisturbanceObserver
 from heli_control.control.dobc import DobcGains, make_dobc
+from heli_control.control.parameters import CONTROLLER, CONTROLLERS, SCENARIOS, VARIANTS
 from heli_control.control.setpoint_planner import SetpointLimits
 from heli_control.control.trajectories import Hover, PaperSlalom, Trajectory, smooth_slalom
 from heli_msgs_py.params.param_file import (
     ParameterError,
-    as_bool,
     as_choice,
-    as_float,
     as_vector,
     merge_parameter_files,
 )
 from heli_msgs_py.params.ranges import Range
-from heli_msgs_py.params.stack_files import stack_file_paths, yaml_defaults
-from heli_msgs_py.params.timing import TimingConfig
+from heli_msgs_py.params.stack_files import stack_file_paths
+from heli_msgs_py.params.timing import TIMING, TimingConfig
 from heli_sim.numerics.integrator import HelicopterPlant
 from heli_sim.physics.faults import FaultConfig
 from heli_sim.physics.model import HelicopterParams
-from heli_sim.physics.plant_config import PLANT_PREFIXES, PlantConfig, section
+from heli_sim.physics.parameters import HELICOPTER
+from heli_sim.physics.plant_config import PLANT_PREFIXES, PlantConfig
 from heli_sim.physics.safety import MAX_TILT_RAD
 
-CONTROLLERS = ("dobc", "bsmc")
-VARIANTS = ("paper", "corrected")
-SCENARIOS = ("slalom", "hover", "step", "circle", "figure8", "waypoints", "external")
 CONTROL_PREFIXES = ("controller.", "dobc.", "bsmc.", "corrections.", "reference.", "safety.",
                     "setpoints.")
 
-#: controller.yaml's parameters: the defaults of everything RunConfig adds to the plant.
-_YAML = yaml_defaults("heli_control", "controller.yaml")
+#: The controller's parameters: the defaults of everything RunConfig adds to the plant.
+_YAML = CONTROLLER.defaults()
 
 
 def default_parameter_files() -> list[Path]:
@@ -62,7 +56,7 @@ def default_parameter_files() -> list[Path]:
 
 
 def _yaml_corrections() -> Corrections:
-    """controller.yaml's ``corrections.*`` (the corrected variant's values)."""
+    """The schema's ``corrections.*`` (the corrected variant's values)."""
     return Corrections(**{f.name: _YAML["corrections." + f.name] for f in fields(Corrections)})
 
 
@@ -70,9 +64,8 @@ def _yaml_corrections() -> Corrections:
 class RunConfig:
     """Everything one closed-loop run needs. Defaults are the paper's Section 5.
 
-    Each default is the parameter files' (controller.yaml here, timing.yaml and
-    helicopter.yaml through TimingConfig and PlantConfig); the few fields that are
-    not parameters say so.
+    Each default is the schemas' (the controller's here, the timing's and the plant's
+    through TimingConfig and PlantConfig); the few fields that are not parameters say so.
     """
 
     controller: str = _YAML["controller_type"]
@@ -114,13 +107,13 @@ class RunConfig:
     lost_speed_m_s: float = PlantConfig.lost_speed_m_s
     lost_distance_m: float = PlantConfig.lost_distance_m
 
-    #: Allowed values of the numeric settings, as the parameter files' checks have them
-    #: (the command line checks the same).
+    #: Allowed values of the numeric settings: their parameters' (the command line checks the
+    #: same).
     RANGES: ClassVar[dict[str, Range]] = {
-        "seed": PlantConfig.RANGES["disturbance.seed"],
-        "duration_s": TimingConfig.RANGES["duration_s"],
-        "control_rate_hz": TimingConfig.RANGES["control_rate_hz"],
-        "integration_step_s": PlantConfig.RANGES["plant.integration_step_s"],
+        "seed": HELICOPTER["disturbance.seed"].allowed,
+        "duration_s": TIMING["timing.duration_s"].allowed,
+        "control_rate_hz": TIMING["timing.control_rate_hz"].allowed,
+        "integration_step_s": HELICOPTER["plant.integration_step_s"].allowed,
     }
 
     def __post_init__(self) -> None:
@@ -234,8 +227,7 @@ class RunConfig:
             raise ParameterError(f"unknown parameter(s): {', '.join(sorted(stray))}")
         kw: dict[str, Any] = {**_plant_fields(params), **_controller_fields(params),
                               **_reference_fields(params), **_safety_fields(params)}
-        kw["setpoint_limits"] = SetpointLimits.from_parameters(
-            section(params, "setpoints.", SetpointLimits.NAMES))
+        kw["setpoint_limits"] = SetpointLimits.from_parameters(params)
         kw.update(overrides)
         return cls(**kw)
 
@@ -286,18 +278,8 @@ class RunParts:
 
 
 def _gains(cls, params: Mapping[str, Any], prefix: str):
-    """A gains dataclass from ``prefix.*``: every gain must be > 0; vectors have 2 entries."""
-    sec = section(params, prefix, {f.name for f in fields(cls)})
-    kw = {}
-    for f in fields(cls):
-        if f.name not in sec:
-            continue
-        if isinstance(f.default, tuple):
-            kw[f.name] = tuple(as_vector(prefix + f.name, sec[f.name], len(f.default),
-                                         positive=True))
-        else:
-            kw[f.name] = as_float(prefix + f.name, sec[f.name], positive=True)
-    return cls(**kw)
+    """A gains dataclass from ``prefix*``, each gain checked by its parameter."""
+    return cls(**CONTROLLER.checked(params, prefix))
 
 
 def _plant_fields(params: Mapping[str, Any]) -> dict[str, Any]:
@@ -321,72 +303,25 @@ def _controller_fields(params: Mapping[str, Any]) -> dict[str, Any]:
     corrections.*."""
     kw: dict[str, Any] = {}
     if "controller_type" in params:
-        kw["controller"] = as_choice("controller_type", params["controller_type"],
-                                     CONTROLLERS)
-    sec = section(params, "controller.", {"variant", "actuator_limit_rad"})
-    if "variant" in sec:
-        kw["variant"] = as_choice("controller.variant", sec["variant"], VARIANTS)
-    if "actuator_limit_rad" in sec:
-        kw["actuator_limit_rad"] = as_float("controller.actuator_limit_rad",
-                                            sec["actuator_limit_rad"], nonnegative=True)
+        kw["controller"] = CONTROLLER["controller_type"].check(params["controller_type"])
+    kw.update(CONTROLLER.checked(params, "controller."))
     kw["dobc_gains"] = _gains(DobcGains, params, "dobc.")
     kw["bsmc_gains"] = _gains(BsmcGains, params, "bsmc.")
-    sec = section(params, "corrections.", {"smooth_reference", "omega1_linear_gain",
-                                            "tilt_limit_rad", "cross_term_scale"})
-    corr = {}
-    if "smooth_reference" in sec:
-        kw["smooth_reference"] = as_bool("corrections.smooth_reference",
-                                         sec["smooth_reference"])
-    if "omega1_linear_gain" in sec:
-        corr["omega1_linear_gain"] = as_float("corrections.omega1_linear_gain",
-                                              sec["omega1_linear_gain"], nonnegative=True)
-    if "tilt_limit_rad" in sec:
-        tl = as_float("corrections.tilt_limit_rad", sec["tilt_limit_rad"],
-                      nonnegative=True)
-        if tl >= math.pi / 2:
-            raise ParameterError("parameter 'corrections.tilt_limit_rad': must be < pi/2")
-        corr["tilt_limit_rad"] = tl
-    if "cross_term_scale" in sec:
-        corr["cross_term_scale"] = as_float("corrections.cross_term_scale",
-                                            sec["cross_term_scale"], nonnegative=True)
+    corr = CONTROLLER.checked(params, "corrections.")
+    if "smooth_reference" in corr:
+        kw["smooth_reference"] = corr.pop("smooth_reference")
     kw["corrections"] = Corrections(**corr)
     return kw
 
 
-def _positive_floats(sec: Mapping[str, Any], prefix: str, fields: dict[str, str]) -> dict:
-    """``{RunConfig field: value}`` of the parameters ``prefix + name`` present in ``sec``, each
-    a float > 0 (``fields``: parameter name -> field)."""
-    return {field: as_float(prefix + name, sec[name], positive=True)
-            for name, field in fields.items() if name in sec}
-
-
 def _reference_fields(params: Mapping[str, Any]) -> dict[str, Any]:
     """RunConfig's fields from reference.*."""
-    sec = section(params, "reference.", {"scenario", "blend_width_s", "start_blend_s",
-                                         "hover_point_m", "size_m", "period_s",
-                                         "waypoints_file"})
-    kw = _positive_floats(sec, "reference.", {
-        "size_m": "scenario_size_m", "period_s": "scenario_period_s",
-        "blend_width_s": "reference_blend_width_s", "start_blend_s": "reference_start_blend_s"})
-    if "waypoints_file" in sec:
-        if not isinstance(sec["waypoints_file"], str):
-            raise ParameterError("parameter 'reference.waypoints_file': expected a path")
-        kw["waypoints_file"] = sec["waypoints_file"]
-    if "scenario" in sec:
-        kw["scenario"] = as_choice("reference.scenario", sec["scenario"], SCENARIOS)
-    if "hover_point_m" in sec:
-        kw["hover_point_m"] = tuple(as_vector("reference.hover_point_m",
-                                              sec["hover_point_m"], 3))
-    return kw
+    renamed = {"size_m": "scenario_size_m", "period_s": "scenario_period_s",
+               "blend_width_s": "reference_blend_width_s",
+               "start_blend_s": "reference_start_blend_s"}
+    return {renamed.get(k, k): v for k, v in CONTROLLER.checked(params, "reference.").items()}
 
 
 def _safety_fields(params: Mapping[str, Any]) -> dict[str, Any]:
     """RunConfig's fields from safety.*."""
-    sec = section(params, "safety.", {"divergence_tilt_rad", "divergence_position_m",
-                                       "feasibility_check", "feasibility_max_tilt_rad"})
-    kw = _positive_floats(sec, "safety.", {name: name for name in (
-        "divergence_tilt_rad", "divergence_position_m", "feasibility_max_tilt_rad")})
-    if "feasibility_check" in sec:
-        kw["feasibility_check"] = as_bool("safety.feasibility_check",
-                                          sec["feasibility_check"])
-    return kw
+    return CONTROLLER.checked(params, "safety.")

@@ -21,9 +21,8 @@ from heli_control.sim.config import CONTROLLERS, SCENARIOS, VARIANTS, RunConfig
 from heli_control.sim.engines import ENGINES, simulate
 from heli_control.sim.fault_catalogue import FAULTS
 from heli_msgs_py.params.ranges import POSITIVE, Range
-from heli_msgs_py.params.stack_files import REALTIME_FILE, yaml_defaults
 from heli_msgs_py.params.timing import MODES as GRAPH_MODES
-from heli_msgs_py.params.timing import TimingConfig
+from heli_msgs_py.params.timing import REALTIME, TimingConfig
 from heli_sim.physics.plant_config import PlantConfig
 
 #: offline: one process, no DDS; lockstep, realtime: the ROS 2 node graph (timing.mode).
@@ -33,7 +32,7 @@ OFFLINE_MODES = ("offline",)
 DEFAULT_MODE = TimingConfig.mode
 DEFAULT_ENGINE = inspect.signature(simulate).parameters["engine"].default
 #: The control rate realtime runs at unless told (realtime.yaml's timing.control_rate_hz).
-REALTIME_CONTROL_RATE_HZ = yaml_defaults(*REALTIME_FILE, "timing.")["control_rate_hz"]
+REALTIME_CONTROL_RATE_HZ = REALTIME["timing.control_rate_hz"]
 FAULT_NAMES = tuple(name for name in FAULTS if name != "none")
 #: SCHED_FIFO priorities (0: normal scheduling).
 REALTIME_PRIORITY_RANGE = Range(0, 99, integer=True)

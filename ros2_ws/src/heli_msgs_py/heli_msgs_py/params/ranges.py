@@ -29,14 +29,15 @@ class Range:
 
     def describe(self) -> str:
         """The allowed values in words: ``> 0``, ``>= 0``, ``0 to 99``."""
-        low = self.minimum
-        if low is not None and self.maximum is not None and not self.exclusive_minimum:
-            return f"{low:g} to {self.maximum:g}"
+        low, high = self.minimum, self.maximum
+        word = (lambda v: str(int(v))) if self.integer else (lambda v: f"{v:g}")
+        if low is not None and high is not None and not self.exclusive_minimum:
+            return f"{word(low)} to {word(high)}"
         parts = []
         if low is not None:
-            parts.append(f"{'>' if self.exclusive_minimum else '>='} {low:g}")
-        if self.maximum is not None:
-            parts.append(f"<= {self.maximum:g}")
+            parts.append(f"{'>' if self.exclusive_minimum else '>='} {word(low)}")
+        if high is not None:
+            parts.append(f"<= {word(high)}")
         return " and ".join(parts) or "finite"
 
     def problem(self, value: float) -> str | None:

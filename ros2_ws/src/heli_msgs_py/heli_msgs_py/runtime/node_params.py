@@ -1,15 +1,16 @@
-"""Declaring ROS parameters from the packages' YAML defaults: descriptions, ranges, validation.
+"""Declaring ROS parameters from the packages' schemas: descriptions, ranges, validation.
 
-Each node declares every parameter of its YAML files (so ``ros2 param list``
-shows them with descriptions), reads them back as the flat dictionary the core
-builders take, and refuses a ``set_parameters`` call whose result would not
-pass the same validation, with the validator's reason.
+Each node declares every parameter of the schemas it reads (so ``ros2 param list`` and
+``ros2 param describe`` show them with their meaning, unit, allowed values and whether they
+may change), reads them back as the flat dictionary the core builders take, and refuses a
+``set_parameters`` call whose result would not pass the same validation, with the
+validator's reason.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Iterable
 
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -19,23 +20,37 @@ from rcl_interfaces.msg import (
 )
 
 from heli_msgs_py.params.param_file import ParameterError
-
-#: (description, (low, high) or None). Lookup by full name, then by last component.
-Docs = Mapping[str, tuple[str, tuple[float, float] | None]]
+from heli_msgs_py.params.schema import Parameter
 
 
-def declare_from_defaults(node, defaults: Mapping[str, Any], docs: Docs,
-                          read_only: Callable[[str], bool] = lambda name: False) -> None:
-    for name, value in defaults.items():
-        desc, rng = (docs.get(name) or docs.get(name.rsplit(".", 1)[-1])
-                     or ("see the package's config YAML", None))
-        d = ParameterDescriptor(name=name, description=desc, read_only=read_only(name))
-        if rng is not None and isinstance(value, float):
-            d.floating_point_range = [FloatingPointRange(from_value=float(rng[0]),
-                                                         to_value=float(rng[1]), step=0.0)]
-        elif rng is not None and isinstance(value, int) and not isinstance(value, bool):
-            d.integer_range = [IntegerRange(from_value=int(rng[0]), to_value=int(rng[1]), step=1)]
-        node.declare_parameter(name, value, d)
+def descriptor(p: Parameter, read_only: bool) -> ParameterDescriptor:
+    """The ROS descriptor of ``p``: its summary, its allowed values in words and, for a scalar
+    number with closed bounds, the range ROS itself enforces."""
+    d = ParameterDescriptor(name=p.name, description=p.summary(),
+                            additional_constraints=p.constraints(), read_only=read_only)
+    r = p.allowed
+    closed = (r is not None and r.minimum is not None and r.maximum is not None
+              and not r.exclusive_minimum)
+    if closed and isinstance(p.default, float):
+        d.floating_point_range = [FloatingPointRange(from_value=float(r.minimum),
+                                                     to_value=float(r.maximum), step=0.0)]
+    elif closed and isinstance(p.default, int) and not isinstance(p.default, bool):
+        d.integer_range = [IntegerRange(from_value=int(r.minimum), to_value=int(r.maximum),
+                                        step=1)]
+    return d
+
+
+def declare_parameters(node, own: Iterable[Parameter],
+                       others: Iterable[Parameter] = ()) -> list[str]:
+    """Declare ``own`` (read-only as their schema says) and ``others`` (parameters of other
+    nodes this one reads to know the run: always read-only); returns the names, in order."""
+    names = []
+    for params, fixed in ((own, False), (others, True)):
+        for p in params:
+            value = list(p.default) if isinstance(p.default, tuple) else p.default
+            node.declare_parameter(p.name, value, descriptor(p, fixed or p.read_only))
+            names.append(p.name)
+    return names
 
 
 def current_values(node, names) -> dict[str, Any]:

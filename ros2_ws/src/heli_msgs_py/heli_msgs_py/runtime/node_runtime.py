@@ -1,4 +1,4 @@
-"""What every node's ``main`` does: init, parameters from the YAML defaults, spin, clean
+"""What every node's ``main`` does: init, parameters from the schemas and files, spin, clean
 shutdown.
 
 Stopping: SIGINT and SIGTERM, once or several times, are requests to stop (:class:`StopSignals`).

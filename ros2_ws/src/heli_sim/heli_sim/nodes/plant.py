@@ -23,14 +23,14 @@ from heli_msgs_py.runtime import exit_status
 from heli_msgs_py.runtime.health import ERROR, NodeHealth
 from heli_msgs_py.runtime.node_params import (
     current_values,
-    declare_from_defaults,
+    declare_parameters,
     install_validator,
 )
-from heli_msgs_py.runtime.node_runtime import defaults_from, run_node, wall_timer
+from heli_msgs_py.runtime.node_runtime import run_node, wall_timer
 from heli_msgs_py.wire import codecs, topics
 from heli_sim.nodes.command_path import CommandPath
 from heli_sim.nodes.lockstep_stepper import LockstepStepper
-from heli_sim.nodes.plant_params import DOCS, NODE_DEFAULTS, PARAMETER_FILES
+from heli_sim.nodes.plant_params import FRAME_PREFIX, PARAMETERS
 from heli_sim.nodes.realtime_stepper import RealtimeStepper
 from heli_sim.nodes.start_gate import StartGate
 from heli_sim.physics.faults import FaultInjector
@@ -44,7 +44,7 @@ except ImportError:
 
 def _plant_parameters(params: dict) -> dict:
     return {k: v for k, v in params.items()
-            if not k.startswith("timing.") and k not in NODE_DEFAULTS}
+            if not k.startswith("timing.") and k != FRAME_PREFIX.name}
 
 
 class PlantNode(Node):
@@ -61,10 +61,7 @@ class PlantNode(Node):
 
     def __init__(self):
         super().__init__("plant")
-        defaults = {**defaults_from(PARAMETER_FILES), **NODE_DEFAULTS}
-        self._names = list(defaults)
-        declare_from_defaults(self, defaults, DOCS,
-                              read_only=lambda n: not n.startswith("disturbance."))
+        self._names = declare_parameters(self, PARAMETERS)
         params = current_values(self, self._names)
         self.cfg = PlantConfig.from_parameters(_plant_parameters(params))
         self.timing = TimingConfig.from_parameters(params)
@@ -78,7 +75,7 @@ class PlantNode(Node):
                         actuator_limits=str(list(limits)) if limits is not None else "off")
         self.commands = CommandPath(self.faults, limits, self.health, self.get_logger())
         self.newest_odom_ns = 0
-        prefix = str(params["frame_prefix"])
+        prefix = str(params[FRAME_PREFIX.name])
         self.world_frame = topics.prefixed_frame(prefix, topics.WORLD_FRAME)
         self.body_frame = topics.prefixed_frame(prefix, topics.BODY_FRAME)
         mode = self.timing.mode

@@ -39,104 +39,49 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from heli_msgs_py.params.param_file import (
-    as_choice,
-    as_int,
-    as_vector,
-    check_unknown,
-)
-from heli_msgs_py.params.ranges import Range
-from heli_msgs_py.wire.frames import INPUT_NAMES
+from heli_sim.physics.parameters import CHANNELS, FAULTS, GUST_TYPES
 
-CHANNELS = ("none", *INPUT_NAMES)
-GUST_TYPES = ("none", "step", "one_minus_cos", "dryden")
 NOISE_GROUPS = ("position_m", "velocity_m_s", "attitude_rad", "rate_rad_s")
 
 # One random stream per fault (SeedSequence entropy [seed, stream]): switching
 # one fault on does not change the draws of another.
 _STREAM_NOISE, _STREAM_ODOM_DROP, _STREAM_CMD_DROP, _STREAM_GUST = 1, 2, 3, 4
 
-PARAMETER_NAMES = (
-    "seed", "odometry_noise_std", "odometry_bias", "odometry_drop_rate", "odometry_delay_s",
-    "command_drop_rate", "command_delay_s", "actuator_stuck_channel", "actuator_stuck_at_s",
-    "actuator_saturated_channel", "actuator_saturation_rad", "gust_type", "gust_start_s",
-    "gust_duration_s", "gust_amplitude_m_s2", "gust_length_scale_m", "gust_airspeed_m_s",
-    "plant_mass_factor", "plant_inertia_factor")
-
-
-#: Allowed range of every numeric ``faults.*`` parameter (each entry of a vector alike): the one
-#: definition the offline configuration checks and the plant node declares. Wider than any
-#: sensible fault, narrow enough that every accepted value keeps the plant's arithmetic finite
-#: and a delay's buffer small (10 s at 1 kHz: 10 000 samples).
-RANGES: dict[str, Range] = {
-    "odometry_noise_std": Range(0.0, 100.0),
-    "odometry_bias": Range(-1e3, 1e3),
-    "odometry_drop_rate": Range(0.0, 0.999),
-    "odometry_delay_s": Range(0.0, 10.0),
-    "command_drop_rate": Range(0.0, 0.999),
-    "command_delay_s": Range(0.0, 10.0),
-    "actuator_stuck_at_s": Range(0.0, 1e6),
-    "actuator_saturation_rad": Range(0.0, 10.0),
-    "gust_start_s": Range(0.0, 1e6),
-    "gust_duration_s": Range(1e-3, 1e6),
-    "gust_amplitude_m_s2": Range(-1e3, 1e3),
-    "gust_length_scale_m": Range(1e-3, 1e6),
-    "gust_airspeed_m_s": Range(1e-3, 1e4),
-    "plant_mass_factor": Range(0.01, 100.0),
-    "plant_inertia_factor": Range(0.01, 100.0),
-}
-VECTOR_LENGTHS = {"odometry_noise_std": 4, "odometry_bias": 12, "gust_amplitude_m_s2": 3}
-SCALAR_NAMES = tuple(k for k in RANGES if k not in VECTOR_LENGTHS)
+#: The ``faults.*`` names without the prefix (heli_sim/physics/parameters.py FAULTS).
+PARAMETER_NAMES = tuple(FAULTS.defaults("faults."))
+_DEFAULTS = FAULTS.defaults("faults.")
 
 
 @dataclass(frozen=True)
 class FaultConfig:
-    """The ``faults.*`` parameters (heli_sim/config/faults.yaml). All off by default."""
+    """The ``faults.*`` parameters (:data:`~heli_sim.physics.parameters.FAULTS`). All off by
+    default."""
 
-    seed: int = 0
+    seed: int = _DEFAULTS["seed"]
     #: One standard deviation per NOISE_GROUPS entry.
-    odometry_noise_std: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
-    odometry_bias: tuple[float, ...] = (0.0,) * 12        # state order, NED/FRD
-    odometry_drop_rate: float = 0.0
-    odometry_delay_s: float = 0.0
-    command_drop_rate: float = 0.0
-    command_delay_s: float = 0.0
-    actuator_stuck_channel: str = "none"
-    actuator_stuck_at_s: float = 0.0
-    actuator_saturated_channel: str = "none"
-    actuator_saturation_rad: float = 0.0
-    gust_type: str = "none"
-    gust_start_s: float = 0.0
-    gust_duration_s: float = 1.0
-    gust_amplitude_m_s2: tuple[float, float, float] = (0.0, 0.0, 0.0)   # NED
-    gust_length_scale_m: float = 50.0
-    gust_airspeed_m_s: float = 5.0
-    plant_mass_factor: float = 1.0
-    plant_inertia_factor: float = 1.0
+    odometry_noise_std: tuple[float, float, float, float] = _DEFAULTS["odometry_noise_std"]
+    odometry_bias: tuple[float, ...] = _DEFAULTS["odometry_bias"]     # state order, NED/FRD
+    odometry_drop_rate: float = _DEFAULTS["odometry_drop_rate"]
+    odometry_delay_s: float = _DEFAULTS["odometry_delay_s"]
+    command_drop_rate: float = _DEFAULTS["command_drop_rate"]
+    command_delay_s: float = _DEFAULTS["command_delay_s"]
+    actuator_stuck_channel: str = _DEFAULTS["actuator_stuck_channel"]
+    actuator_stuck_at_s: float = _DEFAULTS["actuator_stuck_at_s"]
+    actuator_saturated_channel: str = _DEFAULTS["actuator_saturated_channel"]
+    actuator_saturation_rad: float = _DEFAULTS["actuator_saturation_rad"]
+    gust_type: str = _DEFAULTS["gust_type"]
+    gust_start_s: float = _DEFAULTS["gust_start_s"]
+    gust_duration_s: float = _DEFAULTS["gust_duration_s"]
+    gust_amplitude_m_s2: tuple[float, float, float] = _DEFAULTS["gust_amplitude_m_s2"]   # NED
+    gust_length_scale_m: float = _DEFAULTS["gust_length_scale_m"]
+    gust_airspeed_m_s: float = _DEFAULTS["gust_airspeed_m_s"]
+    plant_mass_factor: float = _DEFAULTS["plant_mass_factor"]
+    plant_inertia_factor: float = _DEFAULTS["plant_inertia_factor"]
 
     @classmethod
-    def from_parameters(cls, params: Mapping[str, Any], prefix: str = "faults.") -> "FaultConfig":
-        mine = {k[len(prefix):]: v for k, v in params.items() if k.startswith(prefix)}
-        check_unknown(mine, PARAMETER_NAMES, where=f"'{prefix}*': ")
-        kw: dict[str, Any] = {}
-        name = lambda k: prefix + k  # noqa: E731
-
-        if "seed" in mine:
-            kw["seed"] = as_int(name("seed"), mine["seed"], minimum=0)
-        for k in VECTOR_LENGTHS:
-            if k in mine:
-                values = as_vector(name(k), mine[k], VECTOR_LENGTHS[k])
-                kw[k] = tuple(RANGES[k].check(f"{name(k)}[{i}]", v)
-                              for i, v in enumerate(values))
-        for k in SCALAR_NAMES:
-            if k in mine:
-                kw[k] = RANGES[k].check(name(k), mine[k])
-        for k in ("actuator_stuck_channel", "actuator_saturated_channel"):
-            if k in mine:
-                kw[k] = as_choice(name(k), mine[k], CHANNELS)
-        if "gust_type" in mine:
-            kw["gust_type"] = as_choice(name("gust_type"), mine["gust_type"], GUST_TYPES)
-        return cls(**kw)
+    def from_parameters(cls, params: Mapping[str, Any]) -> "FaultConfig":
+        """From flattened parameters (``faults.*``; other names are ignored), each checked."""
+        return cls(**FAULTS.checked(params, "faults."))
 
     # -- what is on ----------------------------------------------------------
     def active(self) -> dict[str, str]:

@@ -22,10 +22,10 @@ from typing import Any, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
-from heli_msgs_py.params.param_file import ParameterError, as_float, as_vector, check_unknown
-from heli_msgs_py.params.stack_files import yaml_defaults
+from heli_msgs_py.params.param_file import ParameterError
 from heli_msgs_py.wire.frames import euler_zyx_to_matrix
 from heli_sim.numerics.columns import SCALAR
+from heli_sim.physics.parameters import HELICOPTER
 
 #: Index slices of the state vector.
 POS = slice(0, 3)
@@ -35,11 +35,11 @@ RATE = slice(9, 12)
 STATE_DIM = 12
 INPUT_DIM = 4
 
-#: Table 1 and Section 5's initial state as heli_sim/config/helicopter.yaml declares them.
-_TABLE1 = yaml_defaults("heli_sim", "helicopter.yaml", "helicopter.")
-_X0 = yaml_defaults("heli_sim", "helicopter.yaml", "initial_state.")
+#: Table 1 and Section 5's initial state as the plant's schema declares them.
+_TABLE1 = HELICOPTER.defaults("helicopter.")
+_X0 = HELICOPTER.defaults("initial_state.")
 
-#: Section 5: P0 = [8 2 1] m, Θ0 = [0 0 0.2] rad (``initial_state.*`` of helicopter.yaml).
+#: Section 5: P0 = [8 2 1] m, Θ0 = [0 0 0.2] rad (``initial_state.*``).
 INITIAL_POSITION_M: tuple[float, float, float] = _X0["position_m"]
 INITIAL_EULER_RAD: tuple[float, float, float] = _X0["euler_rad"]
 
@@ -53,7 +53,7 @@ def _rows(flat: tuple[float, ...], width: int) -> tuple[tuple[float, ...], ...]:
 class HelicopterParams:
     """Table 1 of the paper. ``A`` is the diagonal of the coefficient matrix in (9).
 
-    The defaults are helicopter.yaml's ``helicopter.*``.
+    The defaults are the schema's ``helicopter.*`` (heli_sim/physics/parameters.py).
     """
 
     mass_kg: float = _TABLE1["mass_kg"]
@@ -76,33 +76,20 @@ class HelicopterParams:
         object.__setattr__(self, "coefficients", ModelCoefficients.of(self))
 
     # Names as they appear in the ROS parameter file.
-    PARAMETER_NAMES = ("mass_kg", "gravity_m_s2", "z_w", "z_col", "inertia_kg_m2", "a_diag",
-                       "b_matrix")
+    PARAMETER_NAMES = tuple(_TABLE1)
 
     @classmethod
-    def from_parameters(cls, params: Mapping[str, Any],
-                        prefix: str = "helicopter.") -> "HelicopterParams":
+    def from_parameters(cls, params: Mapping[str, Any]) -> "HelicopterParams":
         """Build from flattened ROS parameters (``helicopter.mass_kg`` ...), checking each value.
 
         ``b_matrix`` is the row-major 3x4 matrix B of (10) as 12 numbers.
         """
-        mine = {k[len(prefix):]: v for k, v in params.items() if k.startswith(prefix)}
-        check_unknown(mine, cls.PARAMETER_NAMES, where=f"'{prefix}*': ")
-        kw: dict[str, Any] = {}
-        for name in ("mass_kg", "gravity_m_s2"):
-            if name in mine:
-                kw[name] = as_float(prefix + name, mine[name], positive=True)
-        if "z_w" in mine:
-            kw["z_w"] = as_float(prefix + "z_w", mine["z_w"])
-        if "z_col" in mine:
-            kw["z_col"] = as_float(prefix + "z_col", mine["z_col"], nonzero=True)
-        if "inertia_kg_m2" in mine:
-            kw["inertia_kg_m2"] = tuple(as_vector(prefix + "inertia_kg_m2", mine["inertia_kg_m2"],
-                                                  3, positive=True))
-        if "a_diag" in mine:
-            kw["a_diag"] = tuple(as_vector(prefix + "a_diag", mine["a_diag"], 3))
-        if "b_matrix" in mine:
-            kw["b_matrix"] = _rows(tuple(as_vector(prefix + "b_matrix", mine["b_matrix"], 12)), 4)
+        prefix = "helicopter."
+        kw = HELICOPTER.checked(params, prefix)
+        if kw.get("z_col", 1.0) == 0.0:
+            raise ParameterError(f"parameter '{prefix}z_col': must be non-zero")
+        if "b_matrix" in kw:
+            kw["b_matrix"] = _rows(kw["b_matrix"], 4)
         p = cls(**kw)
         if abs(np.linalg.det(p.B[:2, 1:3])) < 1e-9:
             raise ParameterError(f"parameter '{prefix}b_matrix': B1 (rows 1-2, columns lon/lat) "

@@ -9,18 +9,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
-from typing import Any, ClassVar, Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
-from heli_msgs_py.params.param_file import (
-    ParameterError,
-    as_bool,
-    as_vector,
-    check_unknown,
-)
-from heli_msgs_py.params.ranges import NON_NEGATIVE, NON_NEGATIVE_INT, POSITIVE, Range
-from heli_msgs_py.params.stack_files import yaml_defaults
+from heli_msgs_py.params.param_file import ParameterError, check_unknown
 from heli_sim.numerics.integrator import HelicopterPlant
 from heli_sim.physics.disturbance import CompoundedDisturbance
 from heli_sim.physics.faults import DisturbanceWithGust, FaultConfig, Gust
@@ -30,11 +23,12 @@ from heli_sim.physics.model import (
     HelicopterParams,
     initial_state,
 )
+from heli_sim.physics.parameters import HELICOPTER
 from heli_sim.physics.safety import DEFAULT_MAX_DISTANCE_M, DEFAULT_MAX_SPEED_M_S, vehicle_lost
 
 PLANT_PREFIXES = ("helicopter.", "plant.", "disturbance.", "initial_state.", "faults.")
 
-_YAML = yaml_defaults("heli_sim", "helicopter.yaml")
+_DEFAULTS = HELICOPTER.defaults()
 
 
 def section(params: Mapping[str, Any], prefix: str, known) -> dict[str, Any]:
@@ -49,66 +43,40 @@ class PlantConfig:
     """The plant's parameters (helicopter.yaml, faults.yaml): model, integration, disturbance and
     faults.
 
-    The defaults are helicopter.yaml's and faults.yaml's.
+    The defaults and checks are the schema's (heli_sim/physics/parameters.py: HELICOPTER,
+    FAULTS).
     """
 
     params: HelicopterParams = field(default_factory=HelicopterParams)
-    integration_step_s: float = _YAML["plant.integration_step_s"]
-    disturbance_enabled: bool = _YAML["disturbance.enabled"]
-    seed: int = _YAML["disturbance.seed"]
-    uncertainty_scale: float = _YAML["disturbance.uncertainty_scale"]
-    wind_scale: float = _YAML["disturbance.wind_scale"]
+    integration_step_s: float = _DEFAULTS["plant.integration_step_s"]
+    disturbance_enabled: bool = _DEFAULTS["disturbance.enabled"]
+    seed: int = _DEFAULTS["disturbance.seed"]
+    uncertainty_scale: float = _DEFAULTS["disturbance.uncertainty_scale"]
+    wind_scale: float = _DEFAULTS["disturbance.wind_scale"]
     x0_position_m: tuple[float, float, float] = INITIAL_POSITION_M
     x0_euler_rad: tuple[float, float, float] = INITIAL_EULER_RAD
-    actuator_limits_enabled: bool = _YAML["plant.actuator_limits_enabled"]
-    actuator_limits_rad: tuple[float, float, float, float] = _YAML["plant.actuator_limits_rad"]
+    actuator_limits_enabled: bool = _DEFAULTS["plant.actuator_limits_enabled"]
+    actuator_limits_rad: tuple[float, float, float, float] = _DEFAULTS["plant.actuator_limits_rad"]
     faults: FaultConfig = field(default_factory=FaultConfig)
     lost_speed_m_s: float = DEFAULT_MAX_SPEED_M_S       # vehicle lost beyond this speed
     lost_distance_m: float = DEFAULT_MAX_DISTANCE_M     # ... or this distance from the origin
 
-    #: Allowed values of the numeric parameters (the command line checks the same).
-    RANGES: ClassVar[dict[str, Range]] = {
-        "plant.integration_step_s": POSITIVE, "plant.lost_speed_m_s": POSITIVE,
-        "plant.lost_distance_m": POSITIVE, "disturbance.seed": NON_NEGATIVE_INT,
-        "disturbance.uncertainty_scale": NON_NEGATIVE, "disturbance.wind_scale": NON_NEGATIVE}
-
-    @classmethod
-    def _checked(cls, sec: Mapping[str, Any], prefix: str, names) -> dict[str, Any]:
-        """The entries ``names`` of ``sec`` present, each checked against its range."""
-        return {k: cls.RANGES[prefix + k].check(prefix + k, sec[k]) for k in names if k in sec}
-
     @classmethod
     def from_parameters(cls, params: Mapping[str, Any]) -> "PlantConfig":
-        kw: dict[str, Any] = {"params": HelicopterParams.from_parameters(params, "helicopter.")}
-        sec = section(params, "plant.", {"integration_step_s", "actuator_limits_enabled",
-                                         "actuator_limits_rad", "lost_speed_m_s",
-                                         "lost_distance_m"})
-        kw.update(cls._checked(sec, "plant.",
-                               ("lost_speed_m_s", "lost_distance_m", "integration_step_s")))
-        if "actuator_limits_enabled" in sec:
-            kw["actuator_limits_enabled"] = as_bool("plant.actuator_limits_enabled",
-                                                    sec["actuator_limits_enabled"])
-        if "actuator_limits_rad" in sec:
-            kw["actuator_limits_rad"] = tuple(as_vector("plant.actuator_limits_rad",
-                                                        sec["actuator_limits_rad"], 4,
-                                                        positive=True))
-        kw["faults"] = FaultConfig.from_parameters(params)
-        sec = section(params, "disturbance.",
-                      {"enabled", "seed", "uncertainty_scale", "wind_scale"})
-        if "enabled" in sec:
-            kw["disturbance_enabled"] = as_bool("disturbance.enabled", sec["enabled"])
-        kw.update(cls._checked(sec, "disturbance.", ("seed", "uncertainty_scale", "wind_scale")))
-        sec = section(params, "initial_state.", {"position_m", "euler_rad"})
-        if "position_m" in sec:
-            kw["x0_position_m"] = tuple(as_vector("initial_state.position_m", sec["position_m"],
-                                                  3))
-        if "euler_rad" in sec:
-            e = as_vector("initial_state.euler_rad", sec["euler_rad"], 3)
-            if abs(e[0]) >= math.pi / 2 or abs(e[1]) >= math.pi / 2:
-                raise ParameterError("parameter 'initial_state.euler_rad': |roll|, |pitch| must "
-                                     "be < pi/2 (Assumption 5)")
-            kw["x0_euler_rad"] = tuple(e)
-        return cls(**kw)
+        """From flattened parameters (``helicopter.*``, ``plant.*``, ``disturbance.*``,
+        ``initial_state.*``, ``faults.*``; other names are ignored), each checked."""
+        plant = HELICOPTER.checked(params, "plant.")
+        disturbance = HELICOPTER.checked(params, "disturbance.")
+        x0 = HELICOPTER.checked(params, "initial_state.")
+        euler = x0.get("euler_rad", INITIAL_EULER_RAD)
+        if abs(euler[0]) >= math.pi / 2 or abs(euler[1]) >= math.pi / 2:
+            raise ParameterError("parameter 'initial_state.euler_rad': |roll|, |pitch| must "
+                                 "be < pi/2 (Assumption 5)")
+        renamed = {"enabled": "disturbance_enabled", "position_m": "x0_position_m",
+                   "euler_rad": "x0_euler_rad"}
+        return cls(params=HelicopterParams.from_parameters(params),
+                   faults=FaultConfig.from_parameters(params),
+                   **{renamed.get(k, k): v for k, v in {**plant, **disturbance, **x0}.items()})
 
     def x0(self):
         return initial_state(self.x0_position_m, self.x0_euler_rad)

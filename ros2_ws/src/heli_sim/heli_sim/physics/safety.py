@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from heli_msgs_py.params.stack_files import yaml_defaults
+from heli_sim.physics.parameters import HELICOPTER
 
 #: Beyond this roll or pitch Assumption 5 is as good as broken: the run ends, and the
 #: controller treats Π(Θ) of (3) as singular. The one definition of the 85° limit.
@@ -36,12 +36,10 @@ def command_problem(u: np.ndarray) -> str | None:
     return None
 
 
-_PLANT = yaml_defaults("heli_sim", "helicopter.yaml", "plant.")
-
 #: Beyond these the numbers mean nothing any more (the vehicle left the test area):
-#: ``plant.lost_speed_m_s`` and ``plant.lost_distance_m`` of helicopter.yaml.
-DEFAULT_MAX_SPEED_M_S: float = _PLANT["lost_speed_m_s"]
-DEFAULT_MAX_DISTANCE_M: float = _PLANT["lost_distance_m"]
+#: the defaults of ``plant.lost_speed_m_s`` and ``plant.lost_distance_m``.
+DEFAULT_MAX_SPEED_M_S: float = HELICOPTER["plant.lost_speed_m_s"].default
+DEFAULT_MAX_DISTANCE_M: float = HELICOPTER["plant.lost_distance_m"].default
 
 
 def vehicle_lost(x: np.ndarray, max_tilt_rad: float = MAX_TILT_RAD,
