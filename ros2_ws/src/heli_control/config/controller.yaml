@@ -35,9 +35,9 @@
       k_sw_omega1: 20.0                      # switching gain, p and q channel (rad/s^2); eq. (82)
     corrections:                             # variant corrected only, each one switchable
       smooth_reference: true                 # C4 reference that starts at the vehicle's initial state
-      omega1_linear_gain: 100.0              # linear term of ref. [23] in the Omega1 law (0 = off) (1/s)
-      tilt_limit_rad: 0.0                    # saturate |R_1d| <= sin(limit) (0 = off) (rad)
-      cross_term_scale: 0.2                  # scale c of the e_V1*T term (1 = paper): weight 1/c on e_R1 in V3
+      omega1_linear_gain: 100.0              # linear term of ref. [23] in the Omega1 law (0 = off) (1/s); eq. (82)
+      tilt_limit_rad: 0.0                    # saturate |R_1d| <= sin(limit) (0 = off) (rad); eq. (68)
+      cross_term_scale: 0.2                  # scale c of the e_V1*T term (1 = paper): weight 1/c on e_R1 in V3; eq. (73)
     reference:
       scenario: slalom                       # the reference flown; external: hold the start until a setpoint arrives; slalom: (95)
       blend_width_s: 2.0                     # C4 blend around each breakpoint of (95) (s)

@@ -5,11 +5,11 @@
 /**:
   ros__parameters:
     helicopter:                              # Table 1 (the paper's NED/FRD frames, SI units)
-      mass_kg: 8.2                           # m (kg)
+      mass_kg: 8.2                           # m (kg); Table 1
       gravity_m_s2: 9.81                     # g (m/s^2)
       z_w: -0.7615                           # Z_w, linkage gain of thrust to w (1/s); eq. (13), Table 1
       z_col: -131.4125                       # Z_col, linkage gain of thrust to delta_col, non-zero (m/(rad s^2)); eq. (13), Table 1
-      inertia_kg_m2: [0.18, 0.34, 0.28]      # diag(Jxx, Jyy, Jzz) (kg m^2)
+      inertia_kg_m2: [0.18, 0.34, 0.28]      # diag(Jxx, Jyy, Jzz) (kg m^2); Table 1
       a_diag: [-48.1757, -25.5048, -0.9808]  # diagonal of A (1/s); eq. (9), Table 1
       b_matrix: [0.0, 0.0, 1689.5, 0.0, 0.0, 894.5, 0.0, 0.0, -0.3705, 0.0, 0.0, 135.8] # B, row-major 3x4, columns [col lon lat ped]; B1 (rows 1-2, lon/lat) regular, N_ped non-zero (1/s^2); eq. (9)-(10), Table 1
     plant:

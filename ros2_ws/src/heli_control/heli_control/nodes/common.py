@@ -27,7 +27,7 @@ def declare_run_parameters(node, on_accept=None) -> tuple[RunConfig, TimingConfi
     """Declare, read and validate; returns (run config, timing, parameter names)."""
     # Structure (mode, rates, model) is fixed for a run; gains and corrections may change
     # (the controller's schema says which).
-    names = declare_parameters(node, CONTROLLER, RUN_PARAMETERS)
+    names = declare_parameters(node, (*RUN_PARAMETERS, *CONTROLLER), own=CONTROLLER)
     params = current_values(node, names)
     cfg = validate(params)
     timing = TimingConfig.from_parameters(params)

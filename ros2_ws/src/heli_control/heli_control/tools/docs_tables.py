@@ -31,6 +31,7 @@ from heli_control.sim.engines import simulate
 from heli_control.sim.fault_catalogue import FAULTS, config_for
 from heli_control.sim.run_files import run_metrics
 from heli_control.sim.studies import SEEDS, jobs_for, run_job
+from heli_control.tools.parameter_files import SCHEMAS, parameter_table
 
 REPO = Path(__file__).resolve().parents[5]
 SRC = REPO / "ros2_ws" / "src"
@@ -376,6 +377,9 @@ BLOCKS: dict[str, tuple[Callable[[], list], Callable[[dict], str]]] = {
     "faults": (fault_jobs, faults_block),
     **{f"modules-{p}": (list, lambda _r, p=p: modules_block(p)) for p in PACKAGES},
     "exit-statuses": (list, lambda _r: exit_status_block()),
+    **{f"parameters-{name.removesuffix('.yaml')}": (list, lambda _r, k=(package, name):
+                                                     parameter_table(SCHEMAS[k][0]))
+       for package, name in SCHEMAS},
 }
 
 

@@ -63,7 +63,7 @@ class Range:
 
 #: A rate, a duration, a step: > 0.
 POSITIVE = Range(0.0, exclusive_minimum=True)
-#: A scale, an offset: >= 0.
-NON_NEGATIVE = Range(0.0)
-#: A seed, a count: an integer >= 0.
+#: A count: an integer >= 0.
 NON_NEGATIVE_INT = Range(0, integer=True)
+#: A seed: what numpy's SeedSequence and a ROS integer parameter both take.
+SEED = Range(0, 2 ** 31 - 1, integer=True)

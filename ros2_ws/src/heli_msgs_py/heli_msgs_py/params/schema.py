@@ -44,13 +44,15 @@ class Parameter:
     description: str
     unit: str = ""
     allowed: Range | None = None
-    choices: tuple[str, ...] | None = None
     equation: str = ""
+    choices: tuple[str, ...] | None = None
     read_only: bool = True
 
     def __post_init__(self) -> None:
         if isinstance(self.default, list):
             object.__setattr__(self, "default", tuple(self.default))
+        if self.choices and not isinstance(self.default, str):
+            raise ValueError(f"parameter {self.name}: only a string has choices")
         self.check(self.default)   # a schema whose default it would refuse is a bug
 
     @property

@@ -40,17 +40,19 @@ def descriptor(p: Parameter, read_only: bool) -> ParameterDescriptor:
     return d
 
 
-def declare_parameters(node, own: Iterable[Parameter],
-                       others: Iterable[Parameter] = ()) -> list[str]:
-    """Declare ``own`` (read-only as their schema says) and ``others`` (parameters of other
-    nodes this one reads to know the run: always read-only); returns the names, in order."""
-    names = []
-    for params, fixed in ((own, False), (others, True)):
-        for p in params:
-            value = list(p.default) if isinstance(p.default, tuple) else p.default
-            node.declare_parameter(p.name, value, descriptor(p, fixed or p.read_only))
-            names.append(p.name)
-    return names
+def declare_parameters(node, parameters: Iterable[Parameter],
+                       own: Iterable[Parameter] | None = None) -> list[str]:
+    """Declare ``parameters`` in order; returns their names.
+
+    ``own``: the parameters this node owns (default: all), read-only as their schema says; the
+    others are parameters of other nodes this one reads to know the run, always read-only.
+    """
+    parameters = list(parameters)
+    owned = {p.name for p in (parameters if own is None else own)}
+    for p in parameters:
+        value = list(p.default) if isinstance(p.default, tuple) else p.default
+        node.declare_parameter(p.name, value, descriptor(p, p.read_only or p.name not in owned))
+    return [p.name for p in parameters]
 
 
 def current_values(node, names) -> dict[str, Any]:

@@ -9,14 +9,10 @@ Frames and units are the core's: NED world, FRD body, m, m/s, rad, rad/s, m/s².
 
 from __future__ import annotations
 
-from heli_msgs_py.params.ranges import Range
+from heli_msgs_py.params.ranges import POSITIVE, SEED, Range
 from heli_msgs_py.params.schema import Parameter, Schema
 from heli_msgs_py.wire.frames import INPUT_NAMES
 
-#: A seed: what numpy's SeedSequence and a ROS integer parameter both take.
-SEED = Range(0, 2 ** 31 - 1, integer=True)
-#: A quantity that must be > 0 (no natural upper bound).
-POSITIVE = Range(0.0, exclusive_minimum=True)
 #: The actuator channels a fault may name.
 CHANNELS = ("none", *INPUT_NAMES)
 GUST_TYPES = ("none", "step", "one_minus_cos", "dryden")
