@@ -16,7 +16,7 @@ from heli_msgs_py.params.param_file import (
     merge_parameter_files,
 )
 from heli_msgs_py.params.ranges import NON_NEGATIVE_INT, POSITIVE, Range
-from heli_msgs_py.params.stack_files import STACK_FILES, stack_file_paths, yaml_defaults
+from heli_msgs_py.params.stack_files import STACK_FILES, stack_file_paths
 
 
 def _write(tmp_path, name, text):
@@ -207,9 +207,8 @@ def test_range_checks_and_words():
         assert words in str(exc.value)
 
 
-def test_yaml_defaults_of_a_package_file():
-    table1 = yaml_defaults("heli_sim", "helicopter.yaml", "helicopter.")
-    assert table1["mass_kg"] == 8.2 and table1["inertia_kg_m2"] == (0.18, 0.34, 0.28)
-    assert all(not isinstance(v, list) for v in table1.values())
-    assert set(yaml_defaults("heli_msgs_py", "timing.yaml", "timing.")) >= {"mode", "duration_s"}
-    assert [p.name for p in stack_file_paths()] == [name for _, name in STACK_FILES]
+def test_the_stack_files_are_found_in_their_packages():
+    paths = stack_file_paths()
+    assert [p.name for p in paths] == [name for _, name in STACK_FILES]
+    assert [p.parent.parent.name for p in paths] == [package for package, _ in STACK_FILES]
+    assert load_parameter_file(paths[1])["helicopter.mass_kg"] == 8.2

@@ -332,11 +332,10 @@ def realtime_figures(duration_s: float, workdir: Path) -> dict:
 def realtime_loop_rates() -> dict[str, float]:
     """The realtime loops' nominal rates (Hz) at the default parameters: the plant's integration
     clock and the control rate (heli_msgs_py/config/realtime.yaml over timing.yaml)."""
-    from heli_msgs_py.params.stack_files import REALTIME_FILE, yaml_defaults
-    from heli_msgs_py.params.timing import TimingConfig
-    rt = yaml_defaults(*REALTIME_FILE, "timing.")
-    return {"plant_loop": float(rt.get("plant_rate_hz", TimingConfig.plant_rate_hz)),
-            "controller_loop": float(rt.get("control_rate_hz", TimingConfig.control_rate_hz))}
+    from heli_msgs_py.params.timing import REALTIME, TimingConfig
+    return {"plant_loop": float(REALTIME.get("timing.plant_rate_hz", TimingConfig.plant_rate_hz)),
+            "controller_loop": float(REALTIME.get("timing.control_rate_hz",
+                                                  TimingConfig.control_rate_hz))}
 
 
 def jitter_floor_figures(rates_hz: dict[str, float],
