@@ -18,7 +18,7 @@ import pytest
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 
-from heli_control.recording import analysis, bag_io
+from heli_control.recording import analysis, bag_qos, bag_writer
 from heli_control.sim.config import RunConfig, default_parameter_files
 from heli_control.sim.engines import simulate
 from heli_control.sim.run_files import run_metrics
@@ -48,8 +48,8 @@ def _plant_fault_report(result) -> dict:
 def write_bag(result, params: dict, bag: Path) -> None:
     """The messages the node graph publishes for ``result``, into a bag (log time = 1 ms after the
     stamp)."""
-    q = [bag_io.qos_to_dict(topics.LOCKSTEP_QOS)]
-    w = bag_io.BagWriter(bag)
+    q = [bag_qos.qos_to_dict(topics.LOCKSTEP_QOS)]
+    w = bag_writer.BagWriter(bag)
     types = {"/odometry": "nav_msgs/msg/Odometry",
              "/disturbance/true": "geometry_msgs/msg/AccelStamped",
              "/disturbance/estimate": "geometry_msgs/msg/AccelStamped",
@@ -191,8 +191,8 @@ def test_params_fall_back_to_run_params_yaml(bags, tmp_path):
         msgs = [(ch.topic, sc.name, m)
                 for sc, ch, m in make_reader(f).iter_messages(log_time_order=False)]
     shutil.rmtree(src / "bag")
-    w = bag_io.BagWriter(src / "bag")
-    q = [bag_io.qos_to_dict(topics.LOCKSTEP_QOS)]
+    w = bag_writer.BagWriter(src / "bag")
+    q = [bag_qos.qos_to_dict(topics.LOCKSTEP_QOS)]
     for topic, ty, m in msgs:
         if topic == "/run/params":
             continue

@@ -21,7 +21,7 @@ import pytest
 from ros_env import isolated_env
 import yaml
 
-from heli_control.recording import bag_io
+from heli_control.recording import bag_format, bag_reader, bag_repair, bag_writer
 
 pytestmark = pytest.mark.ros  # node processes over DDS
 
@@ -59,8 +59,8 @@ def test_sigkill_mid_run_then_repair(tmp_path):
     assert f"heli_bag repair {bag}" in log and p.returncode == 1, log
     mcap = bag / "bag_0.mcap"
     assert mcap.is_file() and not (bag / "metadata.yaml").exists()
-    with pytest.raises(bag_io.BagError, match="repair"):
-        bag_io.read_summary(mcap)
+    with pytest.raises(bag_format.BagError, match="repair"):
+        bag_reader.read_summary(mcap)
 
     rep = subprocess.run([sys.executable, "-m", "heli_control.tools.heli_bag", "repair", str(bag)],
                          capture_output=True, text=True, timeout=120)
@@ -90,14 +90,14 @@ def test_sigkill_mid_run_then_repair(tmp_path):
     # chunks written once the run was under way (>= 100 messages each, the same mix of topics
     # as the lost tail; the first ones, flushed by the timer while the nodes started, hold the
     # run's parameters and few other messages).
-    _, _, _, messages, _, chunk_sizes, bad, dropped, _ = bag_io._scan(
+    _, _, _, messages, _, chunk_sizes, bad, dropped, _ = bag_repair._scan(
         bag / "bag_0.mcap.broken")
     ends = np.cumsum(chunk_sizes)
     record_bytes = [np.mean([MESSAGE_RECORD_OVERHEAD + len(m.data)
                              for m in messages[end - n:end]])
                     for n, end in zip(chunk_sizes, ends) if n >= 100]
     assert record_bytes, chunk_sizes
-    one_chunk = bag_io.DEFAULT_CHUNK_SIZE / min(record_bytes)
+    one_chunk = bag_writer.DEFAULT_CHUNK_SIZE / min(record_bytes)
     lost = KILL_AFTER - recovered
     print(f"recovered {recovered} of {KILL_AFTER} messages in {len(chunk_sizes)} chunk(s) "
           f"{chunk_sizes}; lost {lost} (one chunk holds ~{one_chunk:.0f} messages of "

@@ -1,4 +1,4 @@
-"""Bag writer, reader helpers and repair without ROS traffic (heli_control.recording.bag_io).
+"""Bag writer, readers, metadata and repair without ROS traffic (heli_control.recording.bag_*).
 
 Expectations come from the formats' own readers: rosbags (rosbag2 directory
 reader with its MCAP storage) and mcap-ros2-support decode what BagWriter
@@ -19,7 +19,14 @@ import pytest
 from rclpy.serialization import serialize_message
 import yaml
 
-from heli_control.recording import bag_io
+from heli_control.recording import (
+    bag_format,
+    bag_qos,
+    bag_reader,
+    bag_repair,
+    bag_schemas,
+    bag_writer,
+)
 from heli_msgs_py.wire import codecs, topics
 
 ODOM = "nav_msgs/msg/Odometry"
@@ -27,13 +34,13 @@ CMD = "sensor_msgs/msg/JointState"
 
 
 def _qos(q):
-    return [bag_io.qos_to_dict(q)]
+    return [bag_qos.qos_to_dict(q)]
 
 
 def _write_bag(path: Path, n: int, chunk_size: int = 4096,
                flush_every: int = 0) -> list[tuple[str, bytes]]:
     """n odometry + n commands, stamped k ms; returns what was written, in order."""
-    w = bag_io.BagWriter(path, chunk_size=chunk_size)
+    w = bag_writer.BagWriter(path, chunk_size=chunk_size)
     w.add_topic("/odometry", ODOM, _qos(topics.LOCKSTEP_QOS))
     w.add_topic("/command/actuators", CMD, _qos(topics.LOCKSTEP_QOS))
     written = []
@@ -67,8 +74,9 @@ def _mcap_ros2_read(mcap: Path) -> Counter:
 
 
 def test_message_definitions_are_complete_ros2msg():
-    d = bag_io.message_definition(ODOM)
-    assert d.startswith(Path(bag_io._interface_file("nav_msgs", "Odometry", "msg")).read_text())
+    d = bag_schemas.message_definition(ODOM)
+    odometry_msg = bag_schemas._interface_file("nav_msgs", "Odometry", "msg")
+    assert d.startswith(Path(odometry_msg).read_text())
     deps = [line[5:] for line in d.splitlines() if line.startswith("MSG: ")]
     assert set(deps) == {"std_msgs/Header", "builtin_interfaces/Time",
                          "geometry_msgs/PoseWithCovariance", "geometry_msgs/Pose",
@@ -83,17 +91,17 @@ def test_message_definitions_are_complete_ros2msg():
     for name in ("nav_msgs/msg/Odometry", "geometry_msgs/msg/PoseWithCovariance",
                  "std_msgs/msg/Header"):
         assert [f[0] for f in parsed[name][1]] == [f[0] for f in ref.fielddefs[name][1]], name
-    assert bag_io.type_hash(ODOM).startswith("RIHS01_")
+    assert bag_schemas.type_hash(ODOM).startswith("RIHS01_")
 
 
 def test_qos_dict_round_trip():
     for q in (topics.LOCKSTEP_QOS, topics.REALTIME_QOS, topics.STATUS_QOS):
-        d = bag_io.qos_to_dict(q)
-        assert bag_io.parse_qos_yaml(bag_io.qos_yaml([d])) == [d]
-        back = bag_io.qos_from_dict(d)
+        d = bag_qos.qos_to_dict(q)
+        assert bag_qos.parse_qos_yaml(bag_qos.qos_yaml([d])) == [d]
+        back = bag_qos.qos_from_dict(d)
         assert (back.reliability, back.durability, back.history, back.depth) == \
             (q.reliability, q.durability, q.history, q.depth)
-    d = bag_io.qos_to_dict(topics.LOCKSTEP_QOS)
+    d = bag_qos.qos_to_dict(topics.LOCKSTEP_QOS)
     assert d["reliability"] == "reliable" and d["durability"] == "transient_local"
     assert d["deadline"] == {"sec": 0, "nsec": 0}
 
@@ -112,7 +120,7 @@ def test_written_bag_reads_back_with_both_readers(tmp_path):
     assert _rosbags_read(bag) == written          # every message, byte for byte, in order
     assert (_mcap_ros2_read(bag / "b_0.mcap")
             == Counter({"/odometry": 300, "/command/actuators": 300}))
-    summary = bag_io.read_summary(bag / "b_0.mcap")
+    summary = bag_reader.read_summary(bag / "b_0.mcap")
     assert (summary.statistics.chunk_count > 5
             and all(c.compression == "zstd" for c in summary.chunk_indexes))
     assert summary.chunk_indexes and all(c.message_index_offsets for c in summary.chunk_indexes)
@@ -128,17 +136,17 @@ def test_written_bag_reads_back_with_both_readers(tmp_path):
 def test_unwritable_paths_fail_at_start(tmp_path):
     f = tmp_path / "file"
     f.write_text("x")
-    with pytest.raises(bag_io.BagError, match="cannot create bag directory"):
-        bag_io.BagWriter(f / "bag")
-    with pytest.raises(bag_io.BagError, match="not a directory"):
-        bag_io.BagWriter(f)
+    with pytest.raises(bag_format.BagError, match="cannot create bag directory"):
+        bag_writer.BagWriter(f / "bag")
+    with pytest.raises(bag_format.BagError, match="not a directory"):
+        bag_writer.BagWriter(f)
     full = tmp_path / "existing"
     full.mkdir()
     (full / "something").write_text("x")
-    with pytest.raises(bag_io.BagError, match="not empty"):
-        bag_io.BagWriter(full)
-    with pytest.raises(bag_io.BagError, match="cannot create bag directory"):
-        bag_io.BagWriter("/proc/heli_bag_test/bag")
+    with pytest.raises(bag_format.BagError, match="not empty"):
+        bag_writer.BagWriter(full)
+    with pytest.raises(bag_format.BagError, match="cannot create bag directory"):
+        bag_writer.BagWriter("/proc/heli_bag_test/bag")
 
 
 def test_disk_full_fails_at_first_failed_write_and_is_repairable(tmp_path):
@@ -148,13 +156,13 @@ def test_disk_full_fails_at_first_failed_write_and_is_repairable(tmp_path):
         import resource, signal, sys
         import numpy as np
         from rclpy.serialization import serialize_message
-        from heli_control.recording import bag_io
+        from heli_control.recording import bag_qos, bag_writer
         from heli_msgs_py.wire import codecs, topics
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         resource.setrlimit(resource.RLIMIT_FSIZE, (65536, 65536))
-        w = bag_io.BagWriter({str(bag)!r}, chunk_size=4096)
+        w = bag_writer.BagWriter({str(bag)!r}, chunk_size=4096)
         w.add_topic("/odometry", "nav_msgs/msg/Odometry",
-                    [bag_io.qos_to_dict(topics.LOCKSTEP_QOS)])
+                    [bag_qos.qos_to_dict(topics.LOCKSTEP_QOS)])
         for k in range(100000):
             try:
                 w.write("/odometry", serialize_message(codecs.encode_odometry(np.zeros(12), k)),
@@ -169,7 +177,7 @@ def test_disk_full_fails_at_first_failed_write_and_is_repairable(tmp_path):
     assert "FAILED" in out.stdout, out.stdout + out.stderr
     k, errno_ = map(int, out.stdout.split()[1:3])
     assert errno_ == 27  # EFBIG: the write that crossed the limit raised at once
-    rep = bag_io.repair(bag)
+    rep = bag_repair.repair(bag)
     # Writes 0..k-1 returned; write k raised, but it may have been the one that flushed the chunk
     # holding message k, with only the records after the chunk refused: k + 1 at most.
     assert not rep.was_complete and 0 < rep.messages <= k + 1
@@ -203,16 +211,16 @@ def test_repair_of_a_truncated_recording(tmp_path, cut):
     complete_before = sum(n for end, n in ends if end <= at)
     with open(mcap, "r+b") as f:
         f.truncate(at)
-    with pytest.raises(bag_io.BagError):
-        bag_io.read_summary(mcap)
-    rep = bag_io.repair(bag)
+    with pytest.raises(bag_format.BagError):
+        bag_reader.read_summary(mcap)
+    rep = bag_repair.repair(bag)
     assert not rep.was_complete and rep.backup.exists()
     got = _rosbags_read(bag)
     assert got == written[:len(got)]            # a prefix of what was written, byte for byte
     assert len(got) == complete_before          # every complete chunk before the cut, nothing else
     assert max(n for _, n in ends) == rep.max_chunk_messages or len(got) == 0
     assert sum(_mcap_ros2_read(mcap).values()) == len(got) == rep.messages
-    again = bag_io.repair(bag)                  # idempotent
+    again = bag_repair.repair(bag)                  # idempotent
     assert again.was_complete and again.messages == len(got)
 
 
@@ -221,7 +229,7 @@ def test_repair_of_a_complete_bag_only_rewrites_metadata(tmp_path):
     w, written = _write_bag(bag, 50)
     w.close()
     (bag / "metadata.yaml").unlink()
-    rep = bag_io.repair(bag)
+    rep = bag_repair.repair(bag)
     assert rep.was_complete and rep.messages == 100
     assert _rosbags_read(bag) == written
 

@@ -183,8 +183,8 @@ def test_the_two_readers_agree_message_for_message(run):
 
 
 def test_bag_is_chunked_compressed_indexed_with_qos(run):
-    from heli_control.recording import bag_io
-    summary = bag_io.read_summary(run["bag"] / "bag_0.mcap")
+    from heli_control.recording import bag_reader, bag_writer
+    summary = bag_reader.read_summary(run["bag"] / "bag_0.mcap")
     assert (summary.statistics.message_count
             == sum(summary.statistics.channel_message_counts.values()))
     assert summary.statistics.chunk_count == len(summary.chunk_indexes) > 3
@@ -195,8 +195,8 @@ def test_bag_is_chunked_compressed_indexed_with_qos(run):
     largest = len(codecs.encode_reference_cdr(
         [(k, np.zeros(12)) for k in range(lockstep_reference_chunk(int(1e9 / RATE_HZ)))], 0))
     assert (max(c.uncompressed_size for c in summary.chunk_indexes)
-            <= bag_io.DEFAULT_CHUNK_SIZE + largest + 512)
-    info = bag_io.topics_of(run["bag"])
+            <= bag_writer.DEFAULT_CHUNK_SIZE + largest + 512)
+    info = bag_reader.topics_of(run["bag"])
     odom = info["/odometry"]
     assert (odom.qos and odom.qos[0]["reliability"] == "reliable"
             and odom.qos[0]["durability"] == "transient_local")
@@ -346,9 +346,9 @@ def _recorded_estimates(bag: Path):
     from geometry_msgs.msg import AccelStamped
     from rclpy.serialization import deserialize_message
 
-    from heli_control.recording import bag_io
+    from heli_control.recording import bag_reader
     stamps, vals = [], []
-    for _, _, m in bag_io.iter_messages(bag, ["/disturbance/estimate"]):
+    for _, _, m in bag_reader.iter_messages(bag, ["/disturbance/estimate"]):
         s, d = codecs.decode_disturbance(deserialize_message(m.data, AccelStamped))
         stamps.append(s)
         vals.append(d)

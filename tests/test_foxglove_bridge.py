@@ -204,15 +204,15 @@ def _as_recorded(out: Path, odometry: list) -> tuple[int, int]:
 
 def _check_channels(seen: dict) -> None:
     """Every topic of the run is advertised with the schema a bag carries for it."""
-    from heli_control.recording import bag_io
+    from heli_control.recording import bag_schemas
     from heli_control.recording.topic_recording import RECORDED
     for name, cls, _ in RECORDED:
-        topic, msgtype = "/" + name.lstrip("/"), bag_io.type_name_of(cls)
+        topic, msgtype = "/" + name.lstrip("/"), bag_schemas.type_name_of(cls)
         channel = seen["channels"].get(topic)
         assert channel is not None, f"{topic} not advertised: {sorted(seen['channels'])}"
         assert (channel["encoding"], channel["schemaName"], channel["schemaEncoding"]) == (
             "cdr", msgtype, "ros2msg"), channel
-        assert channel["schema"] == bag_io.message_definition(msgtype), topic
+        assert channel["schema"] == bag_schemas.message_definition(msgtype), topic
 
 
 # --- a run with --foxglove ----------------------------------------------------------------------

@@ -27,7 +27,7 @@ from rclpy.serialization import serialize_message
 from ros_env import isolated_env
 
 from heli_control.graph.processes import node_command
-from heli_control.recording import bag_io
+from heli_control.recording import bag_qos, bag_reader, bag_writer
 from heli_msgs_py.wire import codecs, topics
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(300)]
@@ -110,9 +110,9 @@ def _send(pgid: int, signals: tuple[int, ...]) -> tuple[float, float]:
 
 def _long_bag(path: Path) -> Path:
     """A bag of two odometry samples 60 s apart: the player waits in between."""
-    w = bag_io.BagWriter(path)
+    w = bag_writer.BagWriter(path)
     w.add_topic("/odometry", "nav_msgs/msg/Odometry",
-                [bag_io.qos_to_dict(topics.REALTIME_QOS)])
+                [bag_qos.qos_to_dict(topics.REALTIME_QOS)])
     for t_ns in (0, 60 * 10 ** 9):
         w.write("/odometry", serialize_message(codecs.encode_odometry(np.zeros(12), t_ns)),
                 10 ** 18 + t_ns)
@@ -170,7 +170,7 @@ def test_each_executable_stops_cleanly_while_waiting(tmp_path, exe):
         for variant in VARIANTS:
             rec = tmp_path / variant / "rec"
             assert (rec / "metadata.yaml").is_file(), variant
-            bag_io.topics_of(rec)       # reads the MCAP summary: BagError if it is incomplete
+            bag_reader.topics_of(rec)       # reads the MCAP summary: BagError if it is incomplete
 
 
 def _importing_with_signals_caught(pid: int) -> bool:

@@ -125,9 +125,9 @@ def recorded(tmp_path_factory):
 
 @pytest.mark.ros
 def test_bag_holds_one_transform_per_odometry_sample(recorded):
-    from heli_control.recording import bag_io
+    from heli_control.recording import bag_reader
     bag = recorded / "bag"
-    tf_topic = bag_io.topics_of(bag)[topics.TF]
+    tf_topic = bag_reader.topics_of(bag)[topics.TF]
     assert tf_topic.msgtype == "tf2_msgs/msg/TFMessage"
     assert tf_topic.type_hash == TF_TYPE_HASH
     # as discovered: DDS does not tell a publisher's history (keep last 100) to the others

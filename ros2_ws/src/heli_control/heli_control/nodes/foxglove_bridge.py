@@ -38,7 +38,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from heli_control.recording import bag_io, foxglove_channels
+from heli_control.recording import bag_format, foxglove_channels
 from heli_msgs_py.params.param_file import ParameterError
 from heli_msgs_py.runtime.node_runtime import StopSignals, shutdown, start_node, wall_timer
 from heli_msgs_py.runtime.taking import take_waiting
@@ -147,7 +147,7 @@ class FoxgloveBridgeNode(Node):
             return
         try:
             spec = foxglove_channels.channel_spec(topic, msgtype)
-        except bag_io.BagError as exc:
+        except bag_format.BagError as exc:
             self.refused.add((topic, msgtype))
             self.get_logger().warn(f"not forwarding {topic}: {exc}")
             return

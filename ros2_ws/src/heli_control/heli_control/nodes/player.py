@@ -28,7 +28,7 @@ import argparse
 import sys
 import time
 
-from heli_control.recording import bag_io
+from heli_control.recording import bag_format, bag_qos, bag_reader, bag_schemas
 from heli_msgs_py.runtime import exit_status
 from heli_msgs_py.wire import topics
 
@@ -125,9 +125,9 @@ class Pacer:
         ti = info[self.reply]
         # As recorded (a transient-local reply reaches us even if its writer matched our reader
         # only after its first answers), but keep-all: replies wait here while we publish.
-        qos = bag_io.qos_from_dict(ti.qos[0] if ti.qos else {})
+        qos = bag_qos.qos_from_dict(ti.qos[0] if ti.qos else {})
         qos.history = HistoryPolicy.KEEP_ALL
-        self.sub = node.create_subscription(bag_io.message_class(ti.msgtype), self.reply,
+        self.sub = node.create_subscription(bag_schemas.message_class(ti.msgtype), self.reply,
                                             self._on_reply, qos, raw=True)
 
     def _on_reply(self, _msg: bytes) -> None:
@@ -142,7 +142,7 @@ class Pacer:
             if self.answered != last[0]:
                 last = (self.answered, time.monotonic())
             elif time.monotonic() - last[1] > self.timeout_s:
-                raise bag_io.BagError(
+                raise bag_format.BagError(
                     f"--pace: no reply on {self.reply} for {self.timeout_s:g} s; {self.answered} "
                     f"of {self.sent} {self.trigger} messages answered")
 
@@ -160,15 +160,15 @@ def _sleep(seconds: float, stops) -> None:
 
 
 def play(args, node, stops) -> int:
-    info = bag_io.topics_of(args.bag)
+    info = bag_reader.topics_of(args.bag)
     chosen = select_topics(sorted(info), args.topics, args.exclude, args.no_clock)
     if not chosen:
         raise ArgumentError("no topic to play")
     pubs = {}
     for t in chosen:
         ti = info[t]
-        qos = bag_io.qos_from_dict(ti.qos[0] if ti.qos else {}, min_depth=args.qos_depth)
-        pubs[t] = node.create_publisher(bag_io.message_class(ti.msgtype), t, qos)
+        qos = bag_qos.qos_from_dict(ti.qos[0] if ti.qos else {}, min_depth=args.qos_depth)
+        pubs[t] = node.create_publisher(bag_schemas.message_class(ti.msgtype), t, qos)
     waits = []
     for w in args.wait_for:
         name, _, n = w.partition(":")
@@ -194,8 +194,8 @@ def play(args, node, stops) -> int:
 
     while unmatched():
         if time.monotonic() > deadline:
-            raise bag_io.BagError(f"not matched within {args.wait_timeout:g} s: "
-                                  f"{', '.join(unmatched())}")
+            raise bag_format.BagError(f"not matched within {args.wait_timeout:g} s: "
+                                      f"{', '.join(unmatched())}")
         if stops:
             return STOPPED_EXIT_CODE
         _sleep(0.01, stops)
@@ -207,7 +207,7 @@ def play(args, node, stops) -> int:
         t_bag0 = None
         wall0 = time.monotonic()
         n = 0
-        for topic, _, msg in bag_io.iter_messages(args.bag, chosen):
+        for topic, _, msg in bag_reader.iter_messages(args.bag, chosen):
             if t_bag0 is None:
                 t_bag0 = msg.log_time + int(args.start_offset * 1e9)
             if msg.log_time < t_bag0:
@@ -263,7 +263,7 @@ def main(argv: list[str] | None = None) -> int:
     except ArgumentError as exc:
         print(f"player: error: {exc}", file=sys.stderr)
         return exit_status.BAD_ARGUMENTS
-    except bag_io.BagError as exc:
+    except bag_format.BagError as exc:
         print(f"player: error: {exc}", file=sys.stderr)
         return exit_status.FAILED
     finally:

@@ -1,7 +1,7 @@
 """``ros2 run heli_control recorder``: records every topic of a run into a rosbag2 MCAP bag.
 
 Writes ``bag_path``/metadata.yaml and ``bag_path``/<name>_0.mcap with
-:class:`heli_control.recording.bag_io.BagWriter` (what is recorded:
+:class:`heli_control.recording.bag_writer.BagWriter` (what is recorded:
 :mod:`heli_control.recording.topic_recording`).
 
 Readiness: odometry is subscribed *last*, once every other topic has a publisher matched (or
@@ -29,7 +29,7 @@ from std_msgs.msg import String
 from heli_control.nodes.batch_spin import spin_in_batches
 from heli_control.nodes.common import declare_run_parameters
 from heli_control.nodes.recorder_params import declare_recorder_parameters
-from heli_control.recording import bag_io
+from heli_control.recording import bag_format
 from heli_control.recording.topic_recording import (
     RECORDED,
     RECORDED_TRUTH,
@@ -169,7 +169,7 @@ class RecorderNode(Node):
         try:
             doc = self.recording.close(list(self.subs),
                                        lambda topic: self.count_publishers(topic) > 0)
-        except (OSError, bag_io.BagError) as exc:
+        except (OSError, bag_format.BagError) as exc:
             self.get_logger().error(f"finishing {self.bag.path} failed: {exc}")
             return exit_status.FAILED
         info = doc["rosbag2_bagfile_information"]

@@ -15,13 +15,13 @@ from dataclasses import dataclass
 
 from rcl_interfaces.msg import ParameterDescriptor
 
-from heli_control.recording import bag_io
+from heli_control.recording import bag_writer
 from heli_msgs_py.params.param_file import ParameterError
 
 #: Name -> (default, description).
 PARAMETERS = {
     "bag_path": ("", "bag directory to create (required)"),
-    "chunk_size": (bag_io.DEFAULT_CHUNK_SIZE,
+    "chunk_size": (bag_writer.DEFAULT_CHUNK_SIZE,
                    "uncompressed bytes per MCAP chunk (what a crash can lose)"),
     "compression": ("zstd", "chunk compression: zstd | lz4 | none"),
     "flush_period_s": (1.0, "close the open chunk and hand it to the kernel at least this "

@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from heli_control.recording import bag_io
+from heli_control.recording import bag_format, bag_reader, bag_schemas
 from heli_control.recording.run_record import NoCompleteSample, rebuild_run
 from heli_control.recording.sample_spool import Series
 from heli_control.sim.config import RunConfig, default_parameter_files
@@ -126,20 +126,20 @@ def _params_from(bag: Path, first_run_params: str | None) -> tuple[dict, str]:
     if first_run_params:
         info = json.loads(first_run_params)
         return info["parameters"], info.get("namespace", "/")
-    meta = bag_io.run_metadata(bag)
+    meta = bag_reader.run_metadata(bag)
     if "run_params" in meta:
         return json.loads(meta["run_params"]), meta.get("namespace", "/")
     side = Path(bag).parent / "run_params.yaml"
     if side.is_file():
         return merge_parameter_files([*default_parameter_files(), side]), "/"
-    raise bag_io.BagError(f"{bag}: no run parameters (no run/params topic, no heli_sil metadata, "
-                          f"no run_params.yaml beside it)")
+    raise bag_format.BagError(f"{bag}: no run parameters (no run/params topic, no heli_sil "
+                              f"metadata, no run_params.yaml beside it)")
 
 
 def load_bag(bag: str | Path, label: str | None = None) -> BagRun:
     """Decode a bag and rebuild the run's series and metrics from its messages alone."""
     bag = Path(bag)
-    info = bag_io.topics_of(bag)
+    info = bag_reader.topics_of(bag)
     params, namespace = _params_from(bag, _run_params_text(bag, info))
     cfg = RunConfig.from_parameters(params)
     mode = str(params.get("timing.mode", "lockstep"))
@@ -148,10 +148,10 @@ def load_bag(bag: str | Path, label: str | None = None) -> BagRun:
               topics.DISTURBANCE_ESTIMATE, topics.REFERENCE, topics.PLANT_STATUS,
               topics.CONTROLLER_STATUS, topics.CLOCK, topics.TF)}
     if names[topics.ODOMETRY] is None or names[topics.COMMAND] is None:
-        raise bag_io.BagError(f"{bag}: no odometry/command topics "
-                              f"(it has {', '.join(sorted(info))})")
+        raise bag_format.BagError(f"{bag}: no odometry/command topics "
+                                  f"(it has {', '.join(sorted(info))})")
     got = _BagContents(info, names)
-    for topic, _, m in bag_io.iter_messages(bag, log_time_order=False):   # reception order
+    for topic, _, m in bag_reader.iter_messages(bag, log_time_order=False):   # reception order
         got.take(topic, m)
     odom_log = got.times[names[topics.ODOMETRY]].log
     wall = (odom_log[-1] - odom_log[0]) * 1e-9 if len(odom_log) > 1 else 0.0
@@ -161,7 +161,7 @@ def load_bag(bag: str | Path, label: str | None = None) -> BagRun:
                                     Series.from_dict(got.d_hat, 6), got.plant_final,
                                     got.controller_status, wall)
     except NoCompleteSample as exc:
-        raise bag_io.BagError(f"{exc} in {bag}") from exc
+        raise bag_format.BagError(f"{exc} in {bag}") from exc
     metrics = run_metrics(result, mode)
     metrics.update(extra)
     rx = np.array([got.ref_rx.get(s, np.full(12, np.nan))
@@ -178,7 +178,7 @@ def _run_params_text(bag: Path, info: dict) -> str | None:
     from std_msgs.msg import String
     rp_topic = next((t for t in info if t.endswith("/" + RUN_PARAMS)), None)
     if rp_topic:
-        for _, _, m in bag_io.iter_messages(bag, [rp_topic]):
+        for _, _, m in bag_reader.iter_messages(bag, [rp_topic]):
             return deserialize_message(m.data, String).data
     return None
 
@@ -190,7 +190,7 @@ class _BagContents:
     def __init__(self, info: dict, names: dict) -> None:
         self.names = names
         self.by_topic = {v: k for k, v in names.items() if v is not None}
-        self.classes = {t: bag_io.message_class(ti.msgtype) for t, ti in info.items()}
+        self.classes = {t: bag_schemas.message_class(ti.msgtype) for t, ti in info.items()}
         self.x: dict[int, np.ndarray] = {}
         self.u: dict[int, np.ndarray] = {}
         self.d_true: dict[int, np.ndarray] = {}
@@ -474,7 +474,7 @@ def write_report(runs: list[BagRun], out: Path, figures: list[Path], seconds: fl
 def _labels(bags: list[Path], runs_meta: list[dict], given: list[str] | None) -> list[str]:
     if given:
         if len(given) != len(bags):
-            raise bag_io.BagError(f"{len(given)} label(s) for {len(bags)} bag(s)")
+            raise bag_format.BagError(f"{len(given)} label(s) for {len(bags)} bag(s)")
         return given
     labels = [m.get("controller", "run") for m in runs_meta]
     if len(set(labels)) < len(labels):

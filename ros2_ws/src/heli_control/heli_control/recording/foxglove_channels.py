@@ -4,7 +4,7 @@ them with.
 A channel carries its topic as it is on the wire: message encoding ``cdr`` (the serialized
 bytes as received), schema name ``pkg/msg/Name`` and schema encoding ``ros2msg`` with the full
 concatenated message definition. These are the schemas the bags carry
-(:func:`heli_control.recording.bag_io.message_definition`), so a Foxglove layout reads a live
+(:func:`heli_control.recording.bag_schemas.message_definition`), so a Foxglove layout reads a live
 run and a bag alike.
 """
 
@@ -15,7 +15,7 @@ from typing import Callable
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from heli_control.recording import bag_io
+from heli_control.recording import bag_schemas
 from heli_control.recording.topic_recording import RECORDED, RECORDED_TRUTH
 from heli_msgs_py.wire import topics
 
@@ -49,14 +49,14 @@ def stack_topics(resolve: Callable[[str], str]) -> dict[str, str]:
 
     ``resolve`` is the node's ``resolve_topic_name`` (relative names in its namespace).
     """
-    return {resolve(name): bag_io.type_name_of(cls)
+    return {resolve(name): bag_schemas.type_name_of(cls)
             for name, cls, _ in [*RECORDED, RECORDED_TRUTH]}
 
 
 def channel_spec(topic: str, msgtype: str) -> ChannelSpec:
     """The channel of ``topic`` of type ``msgtype``; BagError if the type is not installed."""
-    return ChannelSpec(topic, msgtype, bag_io.message_class(msgtype),
-                       bag_io.message_definition(msgtype))
+    return ChannelSpec(topic, msgtype, bag_schemas.message_class(msgtype),
+                       bag_schemas.message_definition(msgtype))
 
 
 def subscription_qos(offered: list[QoSProfile]) -> QoSProfile:

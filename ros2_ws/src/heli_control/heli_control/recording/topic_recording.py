@@ -2,9 +2,9 @@
 
 :data:`RECORDED` lists every topic of a run with its QoS class; :func:`subscription_qos` gives
 the recorder's deep-history subscription for a class. A :class:`TopicRecording` writes the raw
-messages into a :class:`~heli_control.recording.bag_io.BagWriter`: one channel per topic, opened
-at its first message with the QoS its publishers offer, the message counts and the periodic
-flush.
+messages into a :class:`~heli_control.recording.bag_writer.BagWriter`: one channel per topic,
+opened at its first message with the QoS its publishers offer, the message counts and the
+periodic flush.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from heli_control.recording import bag_io
+from heli_control.recording import bag_format, bag_qos, bag_schemas, bag_writer
 from heli_msgs_py.params.param_file import ParameterError
 from heli_msgs_py.wire import topics
 
@@ -80,16 +80,16 @@ def subscription_qos(kind: str, mode: str) -> QoSProfile:
 
 
 def open_bag(path: str, chunk_size: int, compression: str, overwrite: bool, params: dict,
-             run: dict) -> bag_io.BagWriter:
+             run: dict) -> bag_writer.BagWriter:
     """Create the bag at ``path`` with the run's metadata (its parameters and ``run``, a flat
     dict of the run's identity); ParameterError if it cannot be created."""
     try:
-        bag = bag_io.BagWriter(path, chunk_size=chunk_size, compression=compression,
-                               overwrite=overwrite)
-    except bag_io.BagError as exc:
+        bag = bag_writer.BagWriter(path, chunk_size=chunk_size, compression=compression,
+                                   overwrite=overwrite)
+    except bag_format.BagError as exc:
         raise ParameterError(str(exc)) from exc
     try:
-        bag.add_metadata(bag_io.RUN_METADATA, {
+        bag.add_metadata(bag_format.RUN_METADATA, {
             "run_params": json.dumps(params, sort_keys=True),
             **{k: str(v) for k, v in run.items()}, "started_at_ns": str(time.time_ns())})
     except OSError as exc:
@@ -105,7 +105,7 @@ class TopicRecording:
     none is discovered yet. Writing and flushing raise OSError (the caller stops recording).
     """
 
-    def __init__(self, bag: bag_io.BagWriter, mode: str,
+    def __init__(self, bag: bag_writer.BagWriter, mode: str,
                  publishers_info: Callable[[str], list]) -> None:
         self.bag = bag
         self.mode = mode
@@ -118,7 +118,7 @@ class TopicRecording:
 
     def add(self, topic: str, cls: type, kind: str) -> None:
         """Record ``topic`` (full name) of message class ``cls`` and QoS class ``kind``."""
-        self.types[topic] = (bag_io.type_name_of(cls), cls, kind)
+        self.types[topic] = (bag_schemas.type_name_of(cls), cls, kind)
 
     def kind(self, topic: str) -> str:
         """The QoS class of a recorded topic."""
@@ -134,13 +134,13 @@ class TopicRecording:
             infos = self.publishers_info(topic)
         except Exception:  # pragma: no cover
             infos = []
-        profiles = [bag_io.qos_to_dict(i.qos_profile) for i in infos]
+        profiles = [bag_qos.qos_to_dict(i.qos_profile) for i in infos]
         if not profiles:  # not discovered yet: what the stack offers on this topic
             kind = self.kind(topic)
             q = subscription_qos(kind, self.mode)
             q.depth = (topics.LOCKSTEP_QOS.depth if kind == "data"
                        else topics.TF_QOS.depth if kind == "tf" else 10)
-            profiles = [bag_io.qos_to_dict(q)]
+            profiles = [bag_qos.qos_to_dict(q)]
         return profiles
 
     def write(self, topic: str, data: bytes, info: dict) -> None:

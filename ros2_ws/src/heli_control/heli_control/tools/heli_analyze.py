@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from heli_control.recording import bag_io
+from heli_control.recording import bag_format
 from heli_control.recording.analysis import analyze
 
 
@@ -25,7 +25,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         res = analyze(args.bags, args.out, args.labels)
-    except bag_io.BagError as exc:
+    except bag_format.BagError as exc:
         print(f"analyze: error: {exc}", file=sys.stderr)
         return 1
     for r in res.runs:

@@ -6,13 +6,10 @@ import argparse
 from pathlib import Path
 import sys
 
-from heli_control.recording.bag_io import (
-    BagError,
-    mcap_path_of,
-    parse_qos_yaml,
-    read_summary,
-    repair,
-)
+from heli_control.recording.bag_format import BagError, mcap_path_of
+from heli_control.recording.bag_qos import parse_qos_yaml
+from heli_control.recording.bag_reader import read_summary
+from heli_control.recording.bag_repair import repair
 
 
 def _cmd_info(args) -> int:

@@ -138,10 +138,10 @@ def loop_minutes(loop: dict | None) -> dict:
 
 def bag_check(bag: Path) -> dict:
     """Reads the whole bag back: messages per topic, or the error that stopped the reading."""
-    from heli_control.recording import bag_io
+    from heli_control.recording import bag_reader
     counts: dict[str, int] = {}
     try:
-        for topic, _type, _msg in bag_io.iter_messages(bag, log_time_order=False):
+        for topic, _type, _msg in bag_reader.iter_messages(bag, log_time_order=False):
             counts[topic] = counts.get(topic, 0) + 1
     except Exception as exc:  # reported, the soak's verdict says so
         return {"readable": False, "error": f"{type(exc).__name__}: {exc}", "counts": counts}
