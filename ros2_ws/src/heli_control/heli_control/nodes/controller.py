@@ -117,7 +117,8 @@ class ControllerNode(Node):
             self.latest_dhat_wall = time.monotonic()
 
     def _on_odometry(self, msg) -> None:  # raw bytes: codecs.decode_odometry_cdr
-        got = self.health.accept_odometry(msg, None if self.lockstep else self._odom_guard)
+        got = self.health.accept(topics.ODOMETRY, codecs.decode_odometry_any, msg,
+                                 None if self.lockstep else self._odom_guard)
         if got is None:
             return
         stamp, x = got

@@ -83,7 +83,8 @@ class ObserverNode(Node):
             self._on_trim = False
 
     def _on_odometry(self, msg: bytes) -> None:  # raw: codecs.decode_odometry_cdr
-        got = self.health.accept_odometry(msg, None if self.lockstep else self._odom_guard)
+        got = self.health.accept(topics.ODOMETRY, codecs.decode_odometry_any, msg,
+                                 None if self.lockstep else self._odom_guard)
         if got is None:
             return
         stamp, x = got

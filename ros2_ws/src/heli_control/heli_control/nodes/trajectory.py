@@ -90,7 +90,7 @@ class TrajectoryNode(Node):
 
     def _on_odometry(self, msg: bytes) -> None:  # raw: codecs.decode_odometry_cdr
         if self.planner is None:
-            got = self.health.accept_odometry(msg)
+            got = self.health.accept(topics.ODOMETRY, codecs.decode_odometry_any, msg)
             if got is None:
                 return
             stamp, x = got

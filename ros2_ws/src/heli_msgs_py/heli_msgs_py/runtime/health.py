@@ -68,20 +68,21 @@ class NodeHealth:
         self.node.get_logger().warn(f"{topic} rejected ({self.rejected[topic]} so far): {reason}",
                                     throttle_duration_sec=1.0)
 
-    def accept_odometry(self, msg, guard: StampGuard | None = None):
-        """(stamp ns, state) of an odometry message or raw bytes, or None if it is rejected
-        (counted and logged): undecodable, or refused by the stamp ``guard`` (realtime)."""
-        from heli_msgs_py.wire import codecs, topics
+    def accept(self, topic: str, decode, msg, guard: StampGuard | None = None):
+        """``decode(msg)``, a codec's (stamp ns, value), or None if the message on ``topic`` is
+        rejected (counted and logged): the codec raises MessageError, or the stamp ``guard``
+        refuses the stamp (realtime)."""
+        from heli_msgs_py.wire.codecs import MessageError
         try:
-            stamp, x = codecs.decode_odometry_any(msg)
-        except codecs.MessageError as exc:
-            self.reject(topics.ODOMETRY, str(exc))
+            stamp, value = decode(msg)
+        except MessageError as exc:
+            self.reject(topic, str(exc))
             return None
         bad = guard.check(stamp) if guard is not None else None
         if bad:
-            self.reject(topics.ODOMETRY, bad)
+            self.reject(topic, bad)
             return None
-        return stamp, x
+        return stamp, value
 
     def set(self, **values: Any) -> None:
         self.values.update(values)
