@@ -15,7 +15,14 @@ import time
 
 import pytest
 
-from heli_control.tools import bench
+from heli_control.tools import (
+    bench,
+    bench_cpu,
+    bench_cpus_awake,
+    bench_measure_floors,
+    bench_measure_graph,
+    bench_rounds,
+)
 
 HEADLINE_KEYS = ("lockstep_rtf", "lockstep_step_us", "floor_step_us", "lockstep_over_floor",
                  "offline_rtf_1khz", "campaign_runs_per_s", "realtime_jitter_p99_frac", "machine")
@@ -28,21 +35,21 @@ def _number(v) -> bool:
 def test_cpu_seconds_agrees_with_process_time():
     # /proc/<pid>/stat, read as the bench reads the nodes', against Python's own count
     # (10 ms ticks).
-    before, t0 = bench.cpu_seconds(os.getpid()), time.process_time()
+    before, t0 = bench_cpu.cpu_seconds(os.getpid()), time.process_time()
     end = time.perf_counter() + 0.3
     while time.perf_counter() < end:
         pass
     used = time.process_time() - t0
-    assert abs((bench.cpu_seconds(os.getpid()) - before) - used) < 0.05
-    assert bench.cpu_seconds(2 ** 22 + 12345) is None   # no such process: None, not an error
+    assert abs((bench_cpu.cpu_seconds(os.getpid()) - before) - used) < 0.05
+    assert bench_cpu.cpu_seconds(2 ** 22 + 12345) is None   # no such process: None, not an error
 
 
 def test_median_round_is_a_whole_round():
     rounds = [{"ratio": r, "id": i} for i, r in enumerate([1.9, 1.2, 1.4, 3.0, 1.3])]
-    assert bench.median_round(rounds, lambda r: r["ratio"]) == {"ratio": 1.4, "id": 2}
+    assert bench_rounds.median_round(rounds, lambda r: r["ratio"]) == {"ratio": 1.4, "id": 2}
     # an even count: the lower of the two middle rounds
-    assert bench.median_round(rounds[:4], lambda r: r["ratio"])["ratio"] == 1.4
-    assert bench.median_round(rounds[:1], lambda r: r["ratio"])["ratio"] == 1.9
+    assert bench_rounds.median_round(rounds[:4], lambda r: r["ratio"])["ratio"] == 1.4
+    assert bench_rounds.median_round(rounds[:1], lambda r: r["ratio"])["ratio"] == 1.9
 
 
 def test_floors_between_are_the_means_of_the_runs_around():
@@ -50,14 +57,14 @@ def test_floors_between_are_the_means_of_the_runs_around():
               "cpu_us_per_step": {"plant": 200.0, "observer": 300.0}}
     after = {"step_us": 700.0, "steps": 300,
              "cpu_us_per_step": {"plant": 260.0, "observer": 340.0}}
-    f = bench.floor_between(before, after)
+    f = bench_rounds.floor_between(before, after)
     assert f["step_us"] == 650.0 and f["runs_step_us"] == [600.0, 700.0]
     assert f["cpu_us_per_step"] == {"plant": 230.0, "observer": 320.0} and f["steps"] == 300
     a = {"plant_loop": {"nominal_rate_hz": 1000.0, "ticks": 5000, "jitter_p50_s": 4e-6,
                         "jitter_p99_s": 40e-6, "jitter_max_s": 300e-6, "jitter_p99_frac": 0.04}}
     b = {"plant_loop": {"nominal_rate_hz": 1000.0, "ticks": 5000, "jitter_p50_s": 6e-6,
                         "jitter_p99_s": 60e-6, "jitter_max_s": 100e-6, "jitter_p99_frac": 0.06}}
-    j = bench.jitter_floor_between(a, b)["plant_loop"]
+    j = bench_rounds.jitter_floor_between(a, b)["plant_loop"]
     assert j["jitter_p99_s"] == pytest.approx(50e-6)
     assert j["jitter_p99_frac"] == pytest.approx(0.05)
     assert j["jitter_max_s"] == pytest.approx(200e-6) and j["nominal_rate_hz"] == 1000.0
@@ -89,23 +96,23 @@ def test_the_soak_samples_the_host_minute_by_minute():
 
 
 def test_cpus_kept_awake_are_busy_at_the_lowest_priority_and_gone_after():
-    with bench.CpusKeptAwake(2) as awake:
+    with bench_cpus_awake.CpusKeptAwake(2) as awake:
         pids = [p.pid for p in awake.procs]
         assert len(pids) == 2
         deadline = time.monotonic() + 10
-        while time.monotonic() < deadline and not all(bench.cpu_seconds(p) for p in pids):
+        while time.monotonic() < deadline and not all(bench_cpu.cpu_seconds(p) for p in pids):
             time.sleep(0.05)
         for pid in pids:
             assert os.sched_getscheduler(pid) == os.SCHED_IDLE
-            assert bench.cpu_seconds(pid) > 0          # spinning, not sleeping
+            assert bench_cpu.cpu_seconds(pid) > 0          # spinning, not sleeping
     assert awake.procs == []
-    assert all(bench.cpu_seconds(p) is None for p in pids)   # reaped: no /proc entry
+    assert all(bench_cpu.cpu_seconds(p) is None for p in pids)   # reaped: no /proc entry
 
 
 @pytest.mark.ros   # the bare rclpy chain over DDS
 def test_floor_chain_round_trips(tmp_path):
     t0 = time.perf_counter()
-    f = bench.floor_figures(steps=300, warmup=50, workdir=tmp_path, timeout_s=30.0)
+    f = bench_measure_floors.floor_figures(steps=300, warmup=50, workdir=tmp_path, timeout_s=30.0)
     elapsed = time.perf_counter() - t0
     assert f["steps"] == 300
     assert _number(f["step_us"]) and f["step_us"] > 0
@@ -219,7 +226,7 @@ def test_soak_reports_every_node_each_loop_and_reads_the_bag(tmp_path):
     machine flies reliably, as the realtime tests of tests/test_fault_injection.py): every node's
     memory, each loop's minutes, the bag read back."""
     from heli_control.tools import soak
-    fig = soak.soak_figures(12.0, tmp_path, bench.ros_env(88),
+    fig = soak.soak_figures(12.0, tmp_path, bench_measure_graph.ros_env(88),
                             ("--control-rate-hz", "100", "--no-visualization",
                              "--no-disturbance"))
     assert fig["end_reason"] == "completed", fig["end_reason"]

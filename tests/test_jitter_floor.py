@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from heli_control.tools import bench, jitter_floor
+from heli_control.tools import bench_targets, jitter_floor
 from heli_control.tools.jitter_floor import measure
 
 
@@ -81,4 +81,4 @@ def _loop(rate_hz: float, p99_frac: float, achieved_frac: float = 1.0) -> dict:
     (_loop(1000, 0.20), _loop(1000, 0.12), False),         # 1.67x: too far above the floor
 ])
 def test_the_jitter_target(loop, floor, met):
-    assert bench.jitter_target_met(loop, floor) is met
+    assert bench_targets.jitter_target_met(loop, floor) is met

@@ -250,7 +250,7 @@ def faults_block(results: dict[str, dict]) -> str:
 
 def performance_block(bench: dict) -> str:
     """The figures of one ``scripts/bench.sh --json`` run as one table."""
-    from heli_control.tools import bench as targets  # the bench's own targets, stated in the table
+    from heli_control.tools import bench_targets as targets  # stated in the table
     rows = []
 
     def row(what: str, measured: str, target: str = "", met: bool | None = None) -> None:

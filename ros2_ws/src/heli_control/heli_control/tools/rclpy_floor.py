@@ -20,7 +20,7 @@ The plant role times ``--steps`` round trips after ``--warmup`` (discovery and t
 first deliveries are not counted) and writes FILE (JSON: steps, wall_s, step_us,
 the wall-clock window as time.time(), its own CPU s) and exits; it gives up
 (exit code 3) after ``--timeout`` s without traffic, so it never hangs. The
-relays spin until SIGINT (heli_control.tools.bench stops them with
+relays spin until SIGINT (heli_control.tools.bench_measure_floors stops them with
 heli_control.graph.processes.stop_all, the graph's own stop).
 """
 
