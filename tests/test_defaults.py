@@ -56,6 +56,7 @@ RUN_CONFIG_NOT_PARAMETERS = {
 
 RUN_CONFIG = {
     "controller": "controller_type", "variant": "controller.variant",
+    "discretization": "controller.discretization",
     "actuator_limit_rad": "controller.actuator_limit_rad",
     "scenario": "reference.scenario", "reference_blend_width_s": "reference.blend_width_s",
     "reference_start_blend_s": "reference.start_blend_s",

@@ -137,6 +137,9 @@ class BacksteppingController:
     horizontal_thrust : "commanded" | "equivalent"
         Which δ_col forms the thrust T of (68)/(73): the full command (paper) or
         its equivalent part δ_col,equ (for discontinuous sliding laws).
+    implicit_differentiators : bool
+        Discretise the differentiators (89) by backward Euler in their signs
+        (heli_control.control.super_twisting).
 
     The law itself is :meth:`compute_columns`, written once on columns: the
     scalar :meth:`compute` calls it on floats, :mod:`heli_control.sim.batch` on
@@ -146,7 +149,7 @@ class BacksteppingController:
     def __init__(self, params: HelicopterParams, gains, altitude_law, yaw_law, omega1_law,
                  period_s: float, corrections: Corrections | None = None,
                  guards: GuardRails | None = None, actuator_limit_rad: float | None = None,
-                 horizontal_thrust: str = "commanded"):
+                 horizontal_thrust: str = "commanded", implicit_differentiators: bool = False):
         if horizontal_thrust not in ("commanded", "equivalent"):
             raise ValueError("horizontal_thrust must be 'commanded' or 'equivalent', "
                              f"got {horizontal_thrust!r}")
@@ -159,8 +162,9 @@ class BacksteppingController:
         self.k_v1 = np.asarray(gains.k_v1, dtype=float)
         self.k_r1 = np.asarray(gains.k_r1, dtype=float)
         self.altitude_law, self.yaw_law, self.omega1_law = altitude_law, yaw_law, omega1_law
-        self.diff_r1d = StaDifferentiator(2, gains.k1_68, gains.k2_68)      # Ṙ_1d of (68)
-        self.diff_omega1d = StaDifferentiator(2, gains.k1_73, gains.k2_73)  # Ω̇_1d of (73)
+        implicit = implicit_differentiators
+        self.diff_r1d = StaDifferentiator(2, gains.k1_68, gains.k2_68, implicit)      # (68)
+        self.diff_omega1d = StaDifferentiator(2, gains.k1_73, gains.k2_73, implicit)  # (73)
         self.corrections = corrections or Corrections()
         self.guards = guards or GuardRails()
         self.actuator_limit_rad = actuator_limit_rad

@@ -36,12 +36,15 @@ class BsmcGains:
 
 def make_bsmc(params: HelicopterParams, backstepping: DobcGains, gains: BsmcGains, period_s: float,
               corrections: Corrections | None = None, guards: GuardRails | None = None,
-              actuator_limit_rad: float | None = None) -> BacksteppingController:
-    """The BSMC: sign laws in the three sliding channels; call it with d̂ = 0."""
+              actuator_limit_rad: float | None = None,
+              implicit: bool = False) -> BacksteppingController:
+    """The BSMC: sign laws in the three sliding channels; call it with d̂ = 0. ``implicit``
+    discretises its differentiators (89) as the DOBC's (the sign laws stay the baseline)."""
     corrections = corrections or Corrections()
     return BacksteppingController(
         params, backstepping,
         altitude_law=SignLaw(1, gains.k_sw_w), yaw_law=SignLaw(1, gains.k_sw_r),
         omega1_law=SignLaw(2, gains.k_sw_omega1, corrections.omega1_linear_gain),
         period_s=period_s, corrections=corrections, guards=guards,
-        actuator_limit_rad=actuator_limit_rad, horizontal_thrust="equivalent")
+        actuator_limit_rad=actuator_limit_rad, horizontal_thrust="equivalent",
+        implicit_differentiators=implicit)

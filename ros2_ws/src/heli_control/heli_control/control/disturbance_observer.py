@@ -23,16 +23,17 @@ from heli_sim.physics.model import (
 
 
 class DisturbanceObserver:
-    """d̂_V from (31) (λ_V, α_V) and d̂_Ω from (32) (λ_Ω, α_Ω), at period ``h``."""
+    """d̂_V from (31) (λ_V, α_V) and d̂_Ω from (32) (λ_Ω, α_Ω), at period ``h``; ``implicit``
+    discretises both by backward Euler in their signs (heli_control.control.super_twisting)."""
 
     def __init__(self, params: HelicopterParams, lam_v: float, alpha_v: float,
-                 lam_omega: float, alpha_omega: float, period_s: float):
+                 lam_omega: float, alpha_omega: float, period_s: float, implicit: bool = False):
         if not period_s > 0:
             raise ValueError(f"observer period must be > 0, got {period_s}")
         self.params = params
         self.h = period_s
-        self.obs_v = SuperTwistingObserver(3, lam_v, alpha_v)
-        self.obs_omega = SuperTwistingObserver(3, lam_omega, alpha_omega)
+        self.obs_v = SuperTwistingObserver(3, lam_v, alpha_v, implicit)
+        self.obs_omega = SuperTwistingObserver(3, lam_omega, alpha_omega, implicit)
         self._state = self.initial_state()
         self._u = np.zeros(4)
 
@@ -52,7 +53,7 @@ class DisturbanceObserver:
         """(d̂ columns (6), state') for the measured state columns x(t_k).
 
         ``state`` is None before the first sample, else
-        (x(t_{k-1}), V̂, z_V, e_V, d̂_V, Ω̂, z_Ω, e_Ω, d̂_Ω);
+        (x(t_{k-1}), V̂, z_V, n_V, d̂_V, Ω̂, z_Ω, n_Ω, d̂_Ω), n the signs z moves along;
         ``u_prev`` is the command held over [t_{k-1}, t_k].
         """
         ov, oo = self.obs_v, self.obs_omega
@@ -67,8 +68,8 @@ class DisturbanceObserver:
                 self.h)
             xo_hat, zo = oo.propagate_columns(xp, angular_accel_columns(c, x_prev, u_prev),
                                               xo_hat, zo, eo, do, self.h)
-        ev, dv = ov.estimate_columns(xp, x[3:6], xv_hat, zv)
-        eo, do = oo.estimate_columns(xp, x[9:12], xo_hat, zo)
+        ev, dv = ov.estimate_columns(xp, x[3:6], xv_hat, zv, self.h)
+        eo, do = oo.estimate_columns(xp, x[9:12], xo_hat, zo, self.h)
         return [*dv, *do], (list(x), xv_hat, zv, ev, dv, xo_hat, zo, eo, do)
 
     def update(self, x: np.ndarray) -> np.ndarray:

@@ -46,14 +46,16 @@ class DobcGains:
 
 def make_dobc(params: HelicopterParams, gains: DobcGains, period_s: float,
               corrections: Corrections | None = None, guards: GuardRails | None = None,
-              actuator_limit_rad: float | None = None) -> BacksteppingController:
-    """The DOBC: super-twisting laws (85) in the altitude, yaw and Ω1 channels."""
+              actuator_limit_rad: float | None = None,
+              implicit: bool = False) -> BacksteppingController:
+    """The DOBC: super-twisting laws (85) in the altitude, yaw and Ω1 channels; ``implicit``
+    discretises them and the differentiators (89) by backward Euler in their signs."""
     corrections = corrections or Corrections()
     return BacksteppingController(
         params, gains,
-        altitude_law=SuperTwistingLaw(1, gains.lam_w, gains.alpha_w),
-        yaw_law=SuperTwistingLaw(1, gains.lam_r, gains.alpha_r),
+        altitude_law=SuperTwistingLaw(1, gains.lam_w, gains.alpha_w, implicit=implicit),
+        yaw_law=SuperTwistingLaw(1, gains.lam_r, gains.alpha_r, implicit=implicit),
         omega1_law=SuperTwistingLaw(2, gains.lam_omega1, gains.alpha_omega1,
-                                    corrections.omega1_linear_gain),
+                                    corrections.omega1_linear_gain, implicit),
         period_s=period_s, corrections=corrections, guards=guards,
-        actuator_limit_rad=actuator_limit_rad)
+        actuator_limit_rad=actuator_limit_rad, implicit_differentiators=implicit)

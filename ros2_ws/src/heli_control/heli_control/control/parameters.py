@@ -17,6 +17,7 @@ from heli_sim.physics.safety import MAX_TILT_RAD
 
 CONTROLLERS = ("dobc", "bsmc")
 VARIANTS = ("paper", "corrected")
+DISCRETIZATIONS = ("explicit", "implicit")
 SCENARIOS = ("slalom", "hover", "step", "circle", "figure8", "waypoints", "external")
 
 #: A gain of Table 2 or of the baseline.
@@ -121,6 +122,10 @@ CONTROLLER = Schema(
     [Parameter("controller_type", "dobc", "the controller flown", choices=CONTROLLERS),
      Parameter("controller.variant", "corrected", "paper: the equations exactly as written; "
                "corrected: with corrections.* (docs/paper-study.md)", choices=VARIANTS),
+     Parameter("controller.discretization", "explicit", "explicit: forward Euler (chatters "
+               "at the sample rate); implicit: backward Euler in the signs of the laws, the "
+               "observers and the differentiators (docs/paper-study.md)",
+               equation="(31)-(32), (85), (89)", choices=DISCRETIZATIONS),
      Parameter("controller.actuator_limit_rad", 0.0, "|delta| limit on every input the "
                "controller gives (0 = none, as in the paper)", "rad", Range(0.0, 10.0)),
      *_table2(), *_baseline_and_corrections(), *_reference_safety_setpoints()],

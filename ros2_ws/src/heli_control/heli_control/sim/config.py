@@ -24,7 +24,13 @@ from heli_control.control.backstepping import Corrections, GuardRails
 from heli_control.control.bsmc import BsmcGains, make_bsmc
 from heli_control.control.disturbance_observer import DisturbanceObserver
 from heli_control.control.dobc import DobcGains, make_dobc
-from heli_control.control.parameters import CONTROLLER, CONTROLLERS, SCENARIOS, VARIANTS
+from heli_control.control.parameters import (
+    CONTROLLER,
+    CONTROLLERS,
+    DISCRETIZATIONS,
+    SCENARIOS,
+    VARIANTS,
+)
 from heli_control.control.setpoint_planner import SetpointLimits
 from heli_control.control.trajectories import Hover, PaperSlalom, Trajectory, smooth_slalom
 from heli_msgs_py.params.param_file import (
@@ -70,6 +76,7 @@ class RunConfig:
 
     controller: str = _YAML["controller_type"]
     variant: str = _YAML["controller.variant"]
+    discretization: str = _YAML["controller.discretization"]   # explicit | implicit
     scenario: str = _YAML["reference.scenario"]
     seed: int = PlantConfig.seed
     duration_s: float = TimingConfig.duration_s
@@ -119,6 +126,7 @@ class RunConfig:
     def __post_init__(self) -> None:
         as_choice("controller", self.controller, CONTROLLERS)
         as_choice("variant", self.variant, VARIANTS)
+        as_choice("discretization", self.discretization, DISCRETIZATIONS)
         as_choice("scenario", self.scenario, SCENARIOS)
         for name, allowed in self.RANGES.items():
             allowed.check(name, getattr(self, name))
@@ -198,10 +206,12 @@ class RunConfig:
         model = self.model_params or self.plant_params
         limit = self.actuator_limit_rad if self.actuator_limit_rad > 0 else None
         guards = GuardRails(max_abs_tilt_rad=min(self.divergence_tilt_rad, MAX_TILT_RAD))
+        implicit = self.discretization == "implicit"
         if self.controller == "dobc":
-            return make_dobc(model, self.dobc_gains, h, self.active_corrections, guards, limit)
+            return make_dobc(model, self.dobc_gains, h, self.active_corrections, guards, limit,
+                             implicit)
         return make_bsmc(model, self.dobc_gains, self.bsmc_gains, h, self.active_corrections,
-                         guards, limit)
+                         guards, limit, implicit)
 
     def build_observer(self) -> DisturbanceObserver | None:
         """The observers (31)-(32) for the DOBC; None for the BSMC (d̂ = 0)."""
@@ -209,7 +219,8 @@ class RunConfig:
             return None
         g = self.dobc_gains
         return DisturbanceObserver(self.model_params or self.plant_params, g.lam_v, g.alpha_v,
-                                   g.lam_omega, g.alpha_omega, self.control_period_s)
+                                   g.lam_omega, g.alpha_omega, self.control_period_s,
+                                   self.discretization == "implicit")
 
     def build(self) -> "RunParts":
         return RunParts(self.plant_config().build(), self.build_observer(),
