@@ -51,6 +51,12 @@ CASES = {
                                                             lam_omega1=0.8, k1_68=25.0,
                                                             alpha_v=4.0)),
     "no-wire-slalom-5s": BASE.with_(seed=0, duration_s=5.0, wire_roundtrip=False),
+    # the implicit discretization of the laws, observers and differentiators
+    "implicit-slalom-25s-200Hz": BASE.with_(seed=0, control_rate_hz=200.0,
+                                            discretization="implicit"),
+    "implicit-dobc-1kHz": BASE.with_(seed=2, duration_s=2.0, discretization="implicit"),
+    "implicit-bsmc": BASE.with_(controller="bsmc", seed=1, duration_s=3.0,
+                                discretization="implicit"),
     "no-wire-bsmc": BASE.with_(controller="bsmc", seed=1, duration_s=4.0, wire_roundtrip=False),
 }
 

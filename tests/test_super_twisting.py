@@ -18,9 +18,11 @@ from heli_control.control.super_twisting import (
     StaDifferentiator,
     SuperTwistingLaw,
     SuperTwistingObserver,
+    implicit_step_columns,
     sqrt_unit,
     unit,
 )
+from heli_sim.numerics.columns import SCALAR
 
 # ---------------------------------------------------------------------------
 # unit vectors
@@ -323,3 +325,94 @@ def test_differentiator_rate_of_change_is_bounded_by_k2():
 def test_sign_law():
     law = SignLaw(3, 2.0, 0.5)
     np.testing.assert_allclose(law(np.array([0.1, -3.0, 0.0]), 1e-3), [-2.05, 3.5, 0.0])
+
+
+# ---------------------------------------------------------------------------
+# Implicit (backward Euler) discretisation
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_the_implicit_step_solves_its_generalized_equation(dim):
+    """a·s + b·s/‖s‖^½ + c·n = w with n ∈ Sgn(s): on the sliding set (‖w‖ <= c) s = 0 and
+    ‖n‖ <= 1, elsewhere n = s/‖s‖; the residual is round-off."""
+    rng = np.random.default_rng(dim)
+    for _ in range(500):
+        w = list(rng.normal(scale=10.0 ** rng.uniform(-6, 1), size=dim))
+        a, b, c = 1.0 + rng.uniform(0, 0.5), 10.0 ** rng.uniform(-5, -1), 10.0 ** rng.uniform(-8, -2)
+        root, n = implicit_step_columns(SCALAR, w, a, b, c)
+        s = root * root * np.array(n)
+        resid = a * s + b * root * np.array(n) + c * np.array(n) - np.array(w)
+        assert np.linalg.norm(resid) <= 1e-12 * (np.linalg.norm(w) + c)
+        if np.linalg.norm(w) <= c:
+            assert root == 0.0 and np.linalg.norm(n) <= 1.0 + 1e-15
+        else:
+            assert root > 0.0 and np.linalg.norm(n) == pytest.approx(1.0, abs=1e-15)
+
+
+def _law_loop(implicit, h=1e-3, duration=3.0):
+    """ṡ = v + ρ(t) integrated exactly over each held v: (s, v) rows."""
+    law = SuperTwistingLaw(2, LAM, ALPHA, implicit=implicit)
+    s = np.array([1.0, -0.5])
+    rows_s, rows_v = [], []
+    for k in range(int(round(duration / h))):
+        t = k * h
+        v = law(s, h)
+        # ∫ ρ over [t, t + h] of ρ = 0.3 sin(t + φ)
+        drift = RHO_AMP * np.array([math.cos(t) - math.cos(t + h),
+                                    math.cos(t + 1.0) - math.cos(t + h + 1.0)])
+        s = s + h * v + drift
+        rows_s.append(s)
+        rows_v.append(v)
+    return np.array(rows_s), np.array(rows_v)
+
+
+def test_the_implicit_law_slides_without_numerical_chattering():
+    """At h = 1 ms the explicit law chatters on the sliding set (v jumps by up to ~hα a step);
+    the implicit one reaches the set and stays with v ≈ -ρ, its increments those of ρ itself
+    (the same sign from step to step). Its price: it is deadbeat on s, so the perturbation
+    leaves s at h·ρ after each period (O(h)), where the explicit law's chatter keeps it at
+    O(h²)."""
+    h = 1e-3
+    s_exp, v_exp = _law_loop(False, h)
+    s_imp, v_imp = _law_loop(True, h)
+    tail = slice(int(2.0 / h), None)
+    t = np.arange(len(v_imp))[tail] * h
+    rho = RHO_AMP * np.stack([np.sin(t), np.sin(t + 1.0)], axis=1)
+    dv_imp, dv_exp = np.diff(v_imp[tail, 0]), np.diff(v_exp[tail, 0])
+    lag1 = lambda d: np.corrcoef(d[:-1], d[1:])[0, 1]  # noqa: E731
+    assert lag1(dv_imp) > 0.99 > lag1(dv_exp)
+    assert np.max(np.abs(dv_imp)) < 1.01 * RHO_AMP * h     # |dρ/dt| h at most: no switching
+    assert np.max(np.abs(dv_exp)) > 5 * np.max(np.abs(dv_imp))
+    assert np.max(np.linalg.norm(v_imp[tail] + rho, axis=1)) < 2 * RHO_AMP * h
+    s_tail = np.linalg.norm(s_imp[tail], axis=1)
+    assert np.max(s_tail) == pytest.approx(RHO_AMP * h, rel=0.1)   # ‖ρ‖ <= 0.3 (two phases)
+    assert np.max(np.linalg.norm(s_exp[tail], axis=1)) < 0.1 * RHO_AMP * h
+
+
+def test_the_implicit_observer_and_differentiator_converge_without_chattering():
+    h = 1e-3
+    obs = SuperTwistingObserver(3, 3.0, 6.0, implicit=True)
+    with pytest.raises(ValueError, match="period"):
+        obs.estimate(_x(0.0))
+    err = []
+    for k in range(int(4.0 / h)):
+        t = k * h
+        err.append(np.linalg.norm(obs.estimate(_x(t), h) - _d(t)))
+        obs.propagate(_f(t), h)
+    explicit_tail = _run_observer(3.0, 6.0, h, 4.0)[int(2.0 / h):]
+    assert max(err[int(2.0 / h):]) < 0.5 * explicit_tail.max()
+
+    dif, dif_exp = StaDifferentiator(1, 20.0, 30.0, implicit=True), StaDifferentiator(1, 20, 30)
+    est, est_exp, truth = [], [], []
+    for k in range(int(3.0 / h)):
+        t = k * h
+        x = np.array([math.sin(2 * t) + 0.5 * t])
+        est.append(dif(x, h)[0])
+        est_exp.append(dif_exp(x, h)[0])
+        truth.append(2 * math.cos(2 * t) + 0.5)
+    tail = slice(int(1.0 / h), None)
+    e_imp = np.array(est)[tail] - np.array(truth)[tail]
+    e_exp = np.array(est_exp)[tail] - np.array(truth)[tail]
+    # v̂ trails ẋ by about half a step (x̂ sees the sample of the step's start): O(h) accuracy,
+    # without the explicit one's ±k2 h switching.
+    assert np.max(np.abs(e_imp)) < 0.5 * np.max(np.abs(e_exp))
+    assert np.max(np.abs(np.diff(est[int(1.0 / h):]))) < 5 * 4.0 * h

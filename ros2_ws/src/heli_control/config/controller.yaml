@@ -59,3 +59,6 @@
       max_tilt_rad: 0.35                     # thrust tilt atan2(|a_xy|, g - a_z) the reference may ask (20 deg) (rad)
       max_yaw_rate_rad_s: 0.5                # yaw rate limit (rad/s)
       min_segment_s: 1.0                     # shortest segment (and settle) duration (s)
+    metrics:                                 # read by the run monitor and the offline tools
+      chatter_cutoff_hz: 20.0                # inputs' power above this frequency is chattering (control_hf_power_share of metrics.json) (Hz)
+      chatter_window_s: 0.05                 # window of the moving mean the inputs' chattering std is taken about (s)

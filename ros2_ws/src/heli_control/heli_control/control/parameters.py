@@ -77,7 +77,8 @@ def _baseline_and_corrections() -> list[Parameter]:
 
 
 def _reference_safety_setpoints() -> list[Parameter]:
-    """``reference.*``, ``safety.*`` and ``setpoints.*`` (the external setpoints' planner)."""
+    """``reference.*``, ``safety.*``, ``setpoints.*`` (the external setpoints' planner) and
+    ``metrics.*`` (what the metrics call chattering)."""
     return [
         Parameter("reference.scenario", "slalom", "the reference flown; external: hold the "
                   "start until a setpoint arrives", choices=SCENARIOS, equation="slalom: (95)"),
@@ -112,6 +113,11 @@ def _reference_safety_setpoints() -> list[Parameter]:
         Parameter("setpoints.max_yaw_rate_rad_s", 0.5, "yaw rate limit", "rad/s", LIMIT),
         Parameter("setpoints.min_segment_s", 1.0, "shortest segment (and settle) duration", "s",
                   Range(1e-3, 1e4)),
+        Parameter("metrics.chatter_cutoff_hz", 20.0, "inputs' power above this frequency is "
+                  "chattering (control_hf_power_share of metrics.json)", "Hz",
+                  Range(0.01, 1e5)),
+        Parameter("metrics.chatter_window_s", 0.05, "window of the moving mean the inputs' "
+                  "chattering std is taken about", "s", Range(1e-4, 100.0)),
     ]
 
 
@@ -132,4 +138,4 @@ CONTROLLER = Schema(
     notes={"dobc": "Table 2", "bsmc": "baseline: v = -k sign(s) (- k_lin s in the Omega1 "
            "channel when corrected)", "corrections": "variant corrected only, each one "
            "switchable", "setpoints": "external setpoints (command/pose, command/path, "
-           "command/trajectory)"})
+           "command/trajectory)", "metrics": "read by the run monitor and the offline tools"})

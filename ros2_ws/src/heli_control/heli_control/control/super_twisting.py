@@ -133,8 +133,9 @@ class SuperTwistingLaw:
 
     def _advance_implicit(self, xp, s, z, h):
         """(85) by backward Euler on ṡ = v (Brogliato et al. 2020, Section III): the v that
-        takes s to s̃ in one period, with s̃ = s + h(-λ s̃/‖s̃‖^{1/2} - k_lin s̃ + z'),
-        z' = z - hα n, n ∈ Sgn(s̃); on the sliding set (s̃ = 0) v = -s/h exactly."""
+        takes s to s̃ in one period, s̃ = s + h(-λ s̃/‖s̃‖^{1/2} - k_lin s̃ + z'), z' = z - hα n,
+        n ∈ Sgn(s̃). On the sliding set (s̃ = 0) v = -s/h: a perturbation δ of ṡ = v + δ leaves
+        s at h·δ after each period, with v ≈ -δ and no switching."""
         ha = h * self.alpha
         root, n = implicit_step_columns(xp, [si + h * zi for si, zi in zip(s, z)],
                                         1.0 + h * self.k_lin, h * self.lam, h * ha)

@@ -50,7 +50,7 @@ from heli_sim.physics.plant_config import PLANT_PREFIXES, PlantConfig
 from heli_sim.physics.safety import MAX_TILT_RAD
 
 CONTROL_PREFIXES = ("controller.", "dobc.", "bsmc.", "corrections.", "reference.", "safety.",
-                    "setpoints.")
+                    "setpoints.", "metrics.")
 
 #: The controller's parameters: the defaults of everything RunConfig adds to the plant.
 _YAML = CONTROLLER.defaults()
@@ -106,6 +106,8 @@ class RunConfig:
     feasibility_check: bool = _YAML["safety.feasibility_check"]
     feasibility_max_tilt_rad: float = _YAML["safety.feasibility_max_tilt_rad"]
     metrics_from_s: float = 5.0        # not a parameter: metrics after the start transient
+    chatter_cutoff_hz: float = _YAML["metrics.chatter_cutoff_hz"]
+    chatter_window_s: float = _YAML["metrics.chatter_window_s"]
     setpoint_limits: SetpointLimits = field(default_factory=SetpointLimits)   # setpoints.*
     wire_roundtrip: bool = True        # not a parameter: signals through the ROS frame conversions
     plant_actuator_limits_enabled: bool = PlantConfig.actuator_limits_enabled   # heli_sim plant.*
@@ -334,5 +336,5 @@ def _reference_fields(params: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _safety_fields(params: Mapping[str, Any]) -> dict[str, Any]:
-    """RunConfig's fields from safety.*."""
-    return CONTROLLER.checked(params, "safety.")
+    """RunConfig's fields from safety.* and metrics.*."""
+    return {**CONTROLLER.checked(params, "safety."), **CONTROLLER.checked(params, "metrics.")}

@@ -38,16 +38,52 @@ def _max(v: np.ndarray) -> float | None:
     return float(np.max(v)) if v.size else None
 
 
+def chattering_metrics(t: np.ndarray, u: np.ndarray, cutoff_hz: float,
+                       window_s: float) -> dict[str, dict[str, float | None]]:
+    """How much each input chatters over the samples ``t``, ``u`` (n, 4) given (the metrics
+    window), per channel:
+
+    * ``control_hf_power_share``: the share of its power (mean removed) above ``cutoff_hz``,
+      from its discrete Fourier transform on the control grid (the median sample spacing);
+    * ``control_std_about_moving_mean_rad``: its standard deviation about its centred moving
+      mean over ``window_s`` (what a servo too slow to follow the chatter would not see).
+
+    None where there are too few samples or the channel is constant.
+    """
+    out: dict[str, dict[str, float | None]] = {"control_hf_power_share": {},
+                                               "control_std_about_moving_mean_rad": {}}
+    n = len(t)
+    dt = float(np.median(np.diff(t))) if n > 2 else 0.0
+    width = max(1, int(round(window_s / dt))) if dt > 0 else 0
+    for i, c in enumerate(CHANNELS):
+        share = std = None
+        if dt > 0 and np.all(np.isfinite(u[:, i])):
+            v = u[:, i] - np.mean(u[:, i])
+            power = np.abs(np.fft.rfft(v)) ** 2
+            total = float(power.sum())
+            if total > 0.0:
+                share = float(power[np.fft.rfftfreq(n, dt) > cutoff_hz].sum()) / total
+            if n >= width:
+                mean = np.convolve(u[:, i], np.full(width, 1.0 / width), mode="valid")
+                lead = (width - 1) // 2
+                std = float(np.sqrt(np.mean((u[lead:lead + len(mean), i] - mean) ** 2)))
+        out["control_hf_power_share"][c] = share
+        out["control_std_about_moving_mean_rad"][c] = std
+    return out
+
+
 def compute_metrics(t: np.ndarray, x: np.ndarray, u: np.ndarray, ref: np.ndarray,
                     ref_paper: np.ndarray, d_true: np.ndarray | None, d_hat: np.ndarray | None,
-                    *, metrics_from_s: float = 5.0) -> dict[str, Any]:
-    """Tracking, attitude, control and observer metrics.
+                    *, metrics_from_s: float = 5.0, chatter_cutoff_hz: float = 20.0,
+                    chatter_window_s: float = 0.05) -> dict[str, Any]:
+    """Tracking, attitude, control, chattering and observer metrics.
 
     Parameters
     ----------
     t : (n,) s; x : (n, 12) state; u : (n, 4) commands;
     ref, ref_paper : (n, 12) ReferenceSample arrays (given to the controller / raw scenario);
-    d_true, d_hat : (n, 6) or None (no observer).
+    d_true, d_hat : (n, 6) or None (no observer);
+    chatter_cutoff_hz, chatter_window_s : see :func:`chattering_metrics`.
     """
     t = np.asarray(t, dtype=float)
     win = t >= metrics_from_s
@@ -66,6 +102,7 @@ def compute_metrics(t: np.ndarray, x: np.ndarray, u: np.ndarray, ref: np.ndarray
         "control_total_variation": {c: float(du[:, i].sum()) for i, c in enumerate(CHANNELS)},
         "max_abs_control": {c: float(np.max(np.abs(u[:, i]))) for i, c in enumerate(CHANNELS)},
         "observer_rms_error": None,
+        **chattering_metrics(t[win], u[win], chatter_cutoff_hz, chatter_window_s),
     }
     if d_hat is not None and d_true is not None:
         m["observer_rms_error"] = {"dV": _rms(row_distances(d_hat, d_true, 0)[win]),

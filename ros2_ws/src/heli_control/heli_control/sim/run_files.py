@@ -23,7 +23,9 @@ def run_metrics(result: RunResult, mode: str = "offline") -> dict:
     cfg = result.config
     m = compute_metrics(result.t, result.x, result.u, result.ref, result.ref_paper, result.d_true,
                         result.d_hat if cfg.controller == "dobc" else None,
-                        metrics_from_s=cfg.metrics_from_s)
+                        metrics_from_s=cfg.metrics_from_s,
+                        chatter_cutoff_hz=cfg.chatter_cutoff_hz,
+                        chatter_window_s=cfg.chatter_window_s)
     sim_time = float(result.t[-1]) if len(result.t) else 0.0
     m.update({
         "variant": cfg.variant, "controller": cfg.controller, "mode": mode,

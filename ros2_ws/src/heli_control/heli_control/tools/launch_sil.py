@@ -63,8 +63,10 @@ def overrides_from(args) -> dict:
     o: dict = {}
     if args.controller:
         o["controller_type"] = args.controller
-    if args.variant:
-        o["controller"] = {"variant": args.variant}
+    controller = {k: v for k, v in (("variant", args.variant),
+                                    ("discretization", args.discretization)) if v}
+    if controller:
+        o["controller"] = controller
     if args.scenario:
         o["reference"] = {"scenario": args.scenario}
     dist = {}

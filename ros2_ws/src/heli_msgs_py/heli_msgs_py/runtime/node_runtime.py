@@ -98,12 +98,6 @@ def make_executor():
         return SingleThreadedExecutor()
 
 
-#: Sections of the stack's parameter files: a key in one of them that no file
-#: declares is a typo, refused at start whichever node reads it.
-STACK_SECTIONS = ("timing", "helicopter", "plant", "disturbance", "initial_state", "faults",
-                  "controller", "dobc", "bsmc", "corrections", "reference", "safety", "setpoints")
-
-
 def params_files_in(argv) -> list[str]:
     """The ``--params-file`` arguments of a ROS command line."""
     argv = list(argv or [])
@@ -124,10 +118,12 @@ def where_defined(name: str, files: list[str], node_name: str | None) -> str:
 
 
 def check_overrides(node, files: list[str]) -> None:
-    """Refuse keys of the stack's sections that no parameter file of the stack declares."""
+    """Refuse keys of the stack's sections (``dobc.*``, ...) that no parameter file of the stack
+    declares: a typo, refused at start whichever node reads it."""
     known = set(defaults_from(STACK_FILES))
+    sections = {k.split(".", 1)[0] for k in known if "." in k}
     overrides = getattr(node, "_parameter_overrides", {}) or {}
-    bad = sorted(k for k in overrides if k.split(".", 1)[0] in STACK_SECTIONS and k not in known
+    bad = sorted(k for k in overrides if k.split(".", 1)[0] in sections and k not in known
                  and not node.has_parameter(k))
     if bad:
         where = where_defined(bad[0], files, node.get_name())
