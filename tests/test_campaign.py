@@ -6,7 +6,8 @@ import json
 import numpy as np
 import pytest
 
-from heli_control.sim.campaign import MASS_RANGE, WIND_RANGE, draws, run_campaign, run_chunk
+from heli_control.campaigns.runner import run_campaign
+from heli_control.sim.campaign import MASS_RANGE, WIND_RANGE, draws, run_chunk
 from heli_control.sim.config import RunConfig
 from heli_control.sim.engines import simulate
 from heli_control.sim.run_files import run_metrics
@@ -111,9 +112,9 @@ def test_cli_writes_table_summary_and_plot(tmp_path, capsys, monkeypatch):
 
 
 def test_rows_pass_on_in_job_order_whatever_the_completion_order():
-    from heli_control.sim.campaign import _InOrder
+    from heli_control.campaigns.executors import InJobOrder
     got = []
-    ordered = _InOrder(got.append)
+    ordered = InJobOrder(got.append)
     ordered.put(2, ["c1", "c2"])
     ordered.put(1, ["b"])
     assert got == [] and len(ordered.waiting) == 2      # job 0 not in yet: nothing passes

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 # The campaign entry point, re-exported.
-from heli_control.sim.campaign import run_campaign as campaign  # noqa: F401
+from heli_control.campaigns.runner import run_campaign as campaign  # noqa: F401
 from heli_control.sim.config import RunConfig, default_parameter_files
 from heli_control.sim.engines import simulate
 from heli_control.sim.run_files import run_metrics, write_outputs

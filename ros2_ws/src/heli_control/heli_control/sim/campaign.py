@@ -1,6 +1,4 @@
-"""Monte Carlo campaigns: many offline runs, vectorised or compiled, on all cores or on Dask.
-
-``scripts/campaign.sh --runs N --controller dobc,bsmc --vary seed,wind,mass --out DIR``
+"""A Monte Carlo campaign's computation: the draws, a chunk of them flown, the rows, the summary.
 
 Run i of the campaign is flown by every listed controller with the same
 draw, so DOBC and BSMC are compared run by run. What ``--vary`` draws, from
@@ -22,26 +20,14 @@ every draw is also flown with each fault, and the rows say which (column ``fault
 for the fault-free runs, which ``--fault none`` keeps among them). Faults fly on the compiled
 loop.
 
-Outputs in DIR: ``results.csv`` (one row per run, written as the chunks finish, in
-run order), ``summary.json`` (distribution figures per controller, throughput,
-peak memory) and ``errors.png`` (position RMS distributions, DOBC vs BSMC run by
-run, control total variation). With DIR the rows are not held in memory: the
-summary and the figure keep eight values per run.
+A row is one run's table line (keys :data:`COLUMNS`); :class:`Tally` keeps the eight values
+per row that the summary and the figure need. The chunks are run on worker processes, and the
+rows written, by :mod:`heli_control.campaigns.runner`.
 """
 
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from contextlib import ExitStack, contextmanager
-import csv
-from dataclasses import dataclass
-import json
 import math
-import os
-from pathlib import Path
-from resource import RUSAGE_SELF, getrusage
-import sys
-import time
 from typing import Any, Sequence
 
 import numpy as np
@@ -50,7 +36,6 @@ from heli_control.control.trajectories import MAX_ORDER, Trajectory
 from heli_control.sim.batch import simulate_batch
 from heli_control.sim.config import CONTROLLERS, RunConfig
 from heli_control.sim.fault_catalogue import FAULTS, fault_config
-from heli_control.sim.process_memory import retain_freed_memory
 from heli_msgs_py.params.param_file import ParameterError
 
 VARY = ("seed", "wind", "mass")
@@ -100,7 +85,8 @@ ENGINES = ("compiled", "batch")
 COMPILED_CHUNK_RUNS = 20
 
 
-def _check_engine(engine: str) -> None:
+def check_engine(engine: str) -> None:
+    """ParameterError unless ``engine`` is one of :data:`ENGINES`."""
     if engine not in ENGINES:
         raise ParameterError(f"--engine: unknown '{engine}' (choose from {', '.join(ENGINES)})")
 
@@ -146,7 +132,7 @@ def run_chunk(base: RunConfig, controller: str, rows: list[dict],
               engine: str = "compiled", fault: str = "none") -> list[dict]:
     """One chunk: the table rows of ``rows`` flown by ``controller`` with the catalogue's
     ``fault`` (a worker's job), on ``engine``."""
-    _check_engine(engine)
+    check_engine(engine)
     out = []
     for r, (end_reason, diverged, t_end, m) in zip(
             rows, _outcomes(_configs(base, controller, rows, fault), engine)):
@@ -160,14 +146,6 @@ def run_chunk(base: RunConfig, controller: str, rows: list[dict],
     return out
 
 
-def _job(base: RunConfig, controller: str, fault: str, rows: list[dict],
-         engine: str) -> tuple[list[dict], float]:
-    """A worker's job: :func:`run_chunk`'s rows, and the worker process's peak resident memory
-    so far (MiB). The process keeps freed memory for its next runs (process_memory)."""
-    retain_freed_memory()
-    return run_chunk(base, controller, rows, engine, fault), _peak_rss_mib(RUSAGE_SELF)
-
-
 def _chunks(rows: list[dict], n: int, max_size: int | None = None) -> list[list[dict]]:
     """``rows`` in order, in about ``n`` chunks of at most ``max_size`` rows."""
     size = max(1, math.ceil(len(rows) / n))
@@ -176,92 +154,31 @@ def _chunks(rows: list[dict], n: int, max_size: int | None = None) -> list[list[
     return [rows[i:i + size] for i in range(0, len(rows), size)]
 
 
-class _Bar:
-    """tqdm progress bar over runs (stderr), or nothing."""
-
-    def __init__(self, total: int, enabled: bool):
-        self.bar = None
-        if enabled:
-            from tqdm import tqdm
-            self.bar = tqdm(total=total, unit="run", desc="campaign", file=sys.stderr,
-                            smoothing=0.0)
-
-    def update(self, n: int) -> None:
-        if self.bar is not None:
-            self.bar.update(n)
-
-    def write(self, line: str) -> None:
-        """A line of news above the bar (stderr), shown whether or not the bar is."""
-        if self.bar is not None:
-            self.bar.write(line, file=sys.stderr)
-        else:
-            print(line, file=sys.stderr)
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
+def check_campaign(controllers: Sequence[str], faults: Sequence[str], engine: str) -> None:
+    """ParameterError for a controller, a fault or an engine a campaign cannot fly."""
+    check_engine(engine)
+    for c in controllers:
+        if c not in CONTROLLERS:
+            raise ParameterError(f"--controller: unknown '{c}' "
+                                 f"(choose from {', '.join(CONTROLLERS)})")
+    for f in faults:
+        if f not in FAULTS:
+            raise ParameterError(f"--fault: unknown '{f}' (choose from {', '.join(FAULTS)})")
+    if engine == "batch" and any(f != "none" for f in faults):
+        raise ParameterError("--engine batch flies no faults: use --engine compiled")
 
 
-#: ``scheduler`` value for a Dask LocalCluster of ``workers`` processes on this machine.
-LOCAL_SCHEDULER = "local"
-#: How long a campaign waits for the first worker of a Dask scheduler before it gives up (s).
-WORKER_TIMEOUT_S = 60.0
+def plan_jobs(draws_: list[dict], controllers: Sequence[str], faults: Sequence[str],
+              engine: str, chunks: int) -> list[tuple[str, str, list[dict]]]:
+    """The campaign's jobs (controller, fault, chunk of draws), in run order: for each
+    controller and fault, the draws in about ``chunks`` chunks (at most
+    :data:`COMPILED_CHUNK_RUNS` runs each on the compiled engine)."""
+    max_size = COMPILED_CHUNK_RUNS if engine == "compiled" else None
+    return [(c, f, ch) for c in controllers for f in faults
+            for ch in _chunks(draws_, chunks, max_size)]
 
 
-class SchedulerError(RuntimeError):
-    """A Dask scheduler that cannot run the campaign (unreachable, or no worker joined)."""
-
-
-@contextmanager
-def _dask_client(scheduler: str, workers: int, worker_timeout_s: float, say):
-    """A connected Dask client with at least one worker, or SchedulerError.
-
-    ``scheduler``: an address (``tcp://host:8786``) or :data:`LOCAL_SCHEDULER` (a LocalCluster of
-    ``workers`` single-threaded processes, on 127.0.0.1, without dashboards)."""
-    from dask.distributed import Client, LocalCluster
-    with ExitStack() as stack:
-        if scheduler == LOCAL_SCHEDULER:
-            cluster = stack.enter_context(LocalCluster(
-                n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                dashboard_address=None, worker_dashboard_address=None))
-            client = stack.enter_context(Client(cluster))
-        else:
-            try:
-                client = stack.enter_context(Client(scheduler, timeout=worker_timeout_s))
-            except (OSError, TimeoutError) as exc:
-                raise SchedulerError(f"--scheduler {scheduler}: cannot connect within "
-                                     f"{worker_timeout_s:g} s ({exc})") from None
-        if not client.scheduler_info().get("workers"):
-            say(f"waiting up to {worker_timeout_s:g} s for workers at {client.scheduler.address}")
-            try:
-                client.wait_for_workers(1, timeout=worker_timeout_s)
-            except TimeoutError:
-                raise SchedulerError(f"--scheduler {scheduler}: no worker joined "
-                                     f"{client.scheduler.address} within {worker_timeout_s:g} s"
-                                     f" (start one: dask worker {client.scheduler.address})"
-                                     ) from None
-        yield client
-
-
-@dataclass
-class CampaignResult:
-    """What a campaign gives back: per-controller summary, throughput, peak memory, and the
-    rows (only when they were not streamed to an output directory)."""
-
-    summary: dict[str, Any]
-    runs: int                   # table rows: draws x controllers x faults
-    wall_time_s: float
-    #: peak resident set size, MiB: "main" (this process, over its whole life), "worker" (the
-    #: largest any worker process reached, as the workers report it with their rows)
-    peak_rss_mib: dict[str, float]
-    rows: list[dict] | None
-
-    @property
-    def runs_per_s(self) -> float:
-        return self.runs / self.wall_time_s if self.wall_time_s > 0 else math.inf
-
-
-class _Tally:
+class Tally:
     """What the summary and the figure need of each row (eight values), row by row."""
 
     def __init__(self):
@@ -298,196 +215,3 @@ class _Tally:
                           ({f"p{q}": float(np.percentile(rms, q)) for q in (5, 50, 95)}
                            | {"mean": float(rms.mean())}) if rms.size else None)}
         return out
-
-
-class _InOrder:
-    """Rows of finished jobs passed on in job order: a job that finishes before an earlier one
-    waits here (so results.csv is in run order whatever the completion order)."""
-
-    def __init__(self, sink):
-        self.sink, self.next, self.waiting = sink, 0, {}
-
-    def put(self, job: int, rows: list[dict]) -> None:
-        self.waiting[job] = rows
-        while self.next in self.waiting:
-            for r in self.waiting.pop(self.next):
-                self.sink(r)
-            self.next += 1
-
-
-def _csv_value(v) -> Any:
-    return "" if v is None else v
-
-
-def _peak_rss_mib(who: int) -> float:
-    return getrusage(who).ru_maxrss / 1024.0     # Linux: KiB
-
-
-def run_campaign(runs: int, controllers: Sequence[str] = CONTROLLERS,
-                 vary: Sequence[str] = VARY, duration_s: float = 25.0,
-                 control_rate_hz: float = 1000.0, workers: int | None = None,
-                 scheduler: str | None = None, out: str | Path | None = None,
-                 campaign_seed: int = 0, chunks_per_worker: int = 2, progress: bool = True,
-                 base: RunConfig | None = None, engine: str = "compiled",
-                 worker_timeout_s: float = WORKER_TIMEOUT_S,
-                 faults: Sequence[str] = ("none",)) -> CampaignResult:
-    """Run the campaign; its rows (one dict per run, keys :data:`COLUMNS`) in run order.
-
-    ``workers``: processes on this machine (default: all cores); ``scheduler``: a Dask
-    distributed scheduler address (``tcp://host:8786``) to run the chunks on instead, or
-    ``"local"`` for a Dask LocalCluster of ``workers`` processes here; a scheduler without a
-    worker after ``worker_timeout_s`` raises :class:`SchedulerError`. With ``out``, the rows go
-    to results.csv there as they come (not kept: ``rows`` is None), then summary.json and
-    errors.png; without it they are returned. ``engine``: see the module docstring.
-    ``faults``: the catalogue's faults every draw is flown with (``none``: fault-free).
-    """
-    _check_engine(engine)
-    for c in controllers:
-        if c not in CONTROLLERS:
-            raise ParameterError(f"--controller: unknown '{c}' "
-                                 f"(choose from {', '.join(CONTROLLERS)})")
-    for f in faults:
-        if f not in FAULTS:
-            raise ParameterError(f"--fault: unknown '{f}' (choose from {', '.join(FAULTS)})")
-    if engine == "batch" and any(f != "none" for f in faults):
-        raise ParameterError("--engine batch flies no faults: use --engine compiled")
-    base = base or RunConfig.from_files(duration_s=duration_s, control_rate_hz=control_rate_hz)
-    draws_ = draws(runs, vary, campaign_seed)
-    workers = workers or os.cpu_count() or 1
-    max_size = COMPILED_CHUNK_RUNS if engine == "compiled" else None
-    jobs = [(c, f, ch) for c in controllers for f in faults
-            for ch in _chunks(draws_, workers * chunks_per_worker, max_size)]
-    flown = runs * len(controllers) * len(faults)
-    bar = _Bar(flown, progress)
-    wall0 = time.perf_counter()
-    with ExitStack() as stack:
-        rows_out = _RowSink(out, stack)
-        ordered = _InOrder(rows_out.take)
-        worker_rss = 0.0
-
-        def done(job: int, result: tuple[list[dict], float]) -> None:
-            nonlocal worker_rss
-            rows, rss = result
-            worker_rss = max(worker_rss, rss)
-            ordered.put(job, rows)
-            bar.update(len(rows))
-
-        stack.callback(bar.close)
-        _execute(jobs, base, engine, scheduler, workers, worker_timeout_s, done, stack, bar)
-    wall = time.perf_counter() - wall0
-    tally = rows_out.tally
-    result = CampaignResult(tally.summary(), flown, wall,
-                            {"main": _peak_rss_mib(RUSAGE_SELF), "worker": worker_rss},
-                            rows_out.kept)
-    if out is not None:
-        out = Path(out)
-        (out / "summary.json").write_text(json.dumps({
-            "runs": runs, "controllers": list(controllers), "faults": list(faults),
-            "vary": list(vary),
-            "duration_s": base.duration_s, "control_rate_hz": base.control_rate_hz,
-            "workers": workers, "scheduler": scheduler, "engine": engine,
-            "wall_time_s": wall, "runs_per_s": result.runs_per_s,
-            "peak_rss_mib": result.peak_rss_mib, "summary": result.summary}, indent=1) + "\n")
-        plot_summary(tally, out / "errors.png")
-    return result
-
-
-class _RowSink:
-    """Where a campaign's rows go, in run order: tallied, then kept (no ``out``) or written to
-    results.csv in ``out``, the file opened with the first row (a campaign that never ran
-    writes none)."""
-
-    def __init__(self, out: str | Path | None, stack: ExitStack) -> None:
-        self.out, self.stack = out, stack
-        self.tally = _Tally()
-        self.kept: list[dict] | None = [] if out is None else None
-        self.writer: csv.DictWriter | None = None
-
-    def take(self, row: dict) -> None:
-        self.tally.add(row)
-        if self.kept is not None:
-            self.kept.append(row)
-            return
-        if self.writer is None:
-            out_dir = Path(self.out)
-            out_dir.mkdir(parents=True, exist_ok=True)
-            fh = self.stack.enter_context(open(out_dir / "results.csv", "w", newline=""))
-            self.writer = csv.DictWriter(fh, fieldnames=COLUMNS)
-            self.writer.writeheader()
-        self.writer.writerow({k: _csv_value(row.get(k)) for k in COLUMNS})
-
-
-def _execute(jobs, base: RunConfig, engine: str, scheduler: str | None, workers: int,
-             worker_timeout_s: float, done, stack: ExitStack, bar) -> None:
-    """Run every job (controller, chunk of draws), on Dask, in this process or on a pool of
-    ``workers`` processes; ``done(job index, result)`` as each finishes."""
-    if scheduler:
-        from dask.distributed import as_completed as dask_completed
-        client = stack.enter_context(
-            _dask_client(scheduler, workers, worker_timeout_s, bar.write))
-        futures = {client.submit(_job, base, c, f, ch, engine, pure=False): i
-                   for i, (c, f, ch) in enumerate(jobs)}
-        for fut in dask_completed(futures):
-            done(futures[fut], fut.result())
-            fut.release()
-    elif workers == 1:
-        for i, (c, f, ch) in enumerate(jobs):
-            done(i, _job(base, c, f, ch, engine))
-    else:
-        with ProcessPoolExecutor(workers) as pool:
-            futures = {pool.submit(_job, base, c, f, ch, engine): i
-                       for i, (c, f, ch) in enumerate(jobs)}
-            for fut in as_completed(futures):
-                done(futures.pop(fut), fut.result())
-
-
-def plot_summary(tally: _Tally, path: Path) -> None:
-    """Position RMS histograms per controller (and fault), DOBC vs BSMC (or each fault against
-    none) run by run, and control total variation."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    by = tally.by
-    ctrls = sorted(by)
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
-    for c in ctrls:
-        v = [r for r in by[c]["rms"] if r is not None]
-        axes[0].hist(v, bins=40, alpha=0.6, label=f"{c.upper()} (n={len(v)})")
-    axes[0].set(xlabel="position RMS error (m), t >= 5 s", ylabel="runs",
-                title="Error distributions")
-    axes[0].legend()
-    # run by run, the same draw: DOBC against BSMC, or else each fault against no fault
-    pairs = ([("bsmc", "dobc")] if {"dobc", "bsmc"} <= set(ctrls)
-             else [(c.split("+")[0], c) for c in ctrls if "+" in c and c.split("+")[0] in by])
-    hi = 0.0
-    for x_group, y_group in pairs:
-        rms = {c: dict(zip(by[c]["run"], by[c]["rms"])) for c in (x_group, y_group)}
-        common = [i for i, v in rms[y_group].items()
-                  if v is not None and rms[x_group].get(i) is not None]
-        xs, ys = [rms[x_group][i] for i in common], [rms[y_group][i] for i in common]
-        axes[1].scatter(xs, ys, s=6, label=y_group.upper())
-        hi = max([hi, *xs, *ys])
-    if pairs:
-        axes[1].plot([0, hi or 1.0], [0, hi or 1.0], "k--", lw=0.8)
-        faults = pairs[0] != ("bsmc", "dobc")
-        axes[1].set(xlabel=f"{'without the fault' if faults else 'BSMC'}: position RMS (m)",
-                    ylabel=f"{'with the fault' if faults else 'DOBC'}: position RMS (m)",
-                    title="Same draw: " + ("with and without each fault" if faults
-                                           else "DOBC vs BSMC"))
-        if faults:
-            axes[1].legend()
-    else:
-        axes[1].set_axis_off()
-    width = 0.8 / max(len(ctrls), 1)
-    for k, c in enumerate(ctrls):
-        med = [np.nanmedian([np.nan if v is None else v for v in by[c][col]])
-               for col in TV_COLUMNS]
-        axes[2].bar(np.arange(4) + width * k, med, width=width, label=c.upper())
-    axes[2].set_xticks(np.arange(4) + 0.4 - width / 2, [col[3:] for col in TV_COLUMNS])
-    axes[2].set(yscale="log", ylabel="median total variation (rad)",
-                title="Control activity (chattering)")
-    axes[2].legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)

@@ -16,7 +16,7 @@
   (heli_control.tools.jitter_floor) at the same rate, with the same scheduling,
   no ROS and no work;
 * Monte Carlo throughput (runs per second) of
-  :func:`heli_control.sim.campaign.run_campaign` at N = 1, 1000, 10 000 runs (DOBC
+  :func:`heli_control.campaigns.runner.run_campaign` at N = 1, 1000, 10 000 runs (DOBC
   slalom, seed/wind/mass varied, all cores).
 
 The graphs are measured in rounds (``--rounds``): floor, graph, floor, graph, ..., floor, each
@@ -96,7 +96,7 @@ def campaign_figures(sizes: list[int], duration_s: float) -> dict:
     results.csv (in a temporary directory), all cores."""
     import tempfile
 
-    from heli_control.sim.campaign import run_campaign
+    from heli_control.campaigns.runner import run_campaign
     out: dict = {}
     for n in sizes:
         with tempfile.TemporaryDirectory(prefix="heli_bench_campaign_") as tmp:
@@ -743,7 +743,7 @@ def measure_fault_campaign(runs: int, duration_s: float, figures: dict) -> None:
     FAULT_CAMPAIGN_FAULT, on the compiled engine: each one's rate and their ratio."""
     import tempfile
 
-    from heli_control.sim.campaign import run_campaign
+    from heli_control.campaigns.runner import run_campaign
     print(f"Monte Carlo campaign with a fault, {runs} runs of the DOBC slalom {duration_s:g} s, "
           f"--vary seed,wind, without and with {FAULT_CAMPAIGN_FAULT}:")
     rates = {}

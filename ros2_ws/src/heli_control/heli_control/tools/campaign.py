@@ -1,25 +1,19 @@
 """``scripts/campaign.sh``: the Monte Carlo campaign command line (runs
-:func:`heli_control.sim.campaign.run_campaign`)."""
+:func:`heli_control.campaigns.runner.run_campaign`)."""
 
 from __future__ import annotations
 
 import argparse
 import sys
 
-from heli_control.sim.campaign import (
-    ENGINES,
-    LOCAL_SCHEDULER,
-    MASS_RANGE,
-    WIND_RANGE,
-    WORKER_TIMEOUT_S,
-    SchedulerError,
-    run_campaign,
-)
+from heli_control.campaigns.executors import LOCAL_SCHEDULER, WORKER_TIMEOUT_S, SchedulerError
+from heli_control.campaigns.runner import CampaignResult, run_campaign
+from heli_control.sim.campaign import ENGINES, MASS_RANGE, WIND_RANGE
 from heli_control.sim.fault_catalogue import FAULTS
 from heli_msgs_py.params.param_file import ParameterError
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         description="Monte Carlo campaign of offline runs, vectorised over runs (numpy) or "
                     "compiled, on all cores or Dask.",
@@ -55,7 +49,25 @@ def main(argv: list[str] | None = None) -> int:
                          "(heli_control/sim/fault_catalogue.py; repeatable; 'none': the "
                          f"fault-free runs): {', '.join(FAULTS)} (default: none)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def _report(result: CampaignResult, out: str) -> None:
+    """The campaign's last lines: throughput, peak memory, the files, each group's figures."""
+    rss = result.peak_rss_mib
+    print(f"{result.runs} runs in {result.wall_time_s:.1f} s ({result.runs_per_s:.2f} runs/s; "
+          f"peak RSS {rss['main']:.0f} MiB main, {rss['worker']:.0f} MiB largest worker); "
+          f"wrote {out}/results.csv, summary.json, errors.png")
+    for c, s in result.summary.items():
+        r = s["rms_pos_error_m"] or {}
+        print(f"  {c.upper()}: {s['completed']}/{s['runs']} completed, {s['diverged']} diverged, "
+              f"{s['infeasible']} infeasible; "
+              f"position RMS median {r.get('p50', float('nan')):.3f} m, "
+              f"p95 {r.get('p95', float('nan')):.3f} m")
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
     try:
         controllers = [c for c in args.controller.split(",") if c]
         vary = [v for v in args.vary.split(",") if v]
@@ -70,16 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     except SchedulerError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
-    rss = result.peak_rss_mib
-    print(f"{result.runs} runs in {result.wall_time_s:.1f} s ({result.runs_per_s:.2f} runs/s; "
-          f"peak RSS {rss['main']:.0f} MiB main, {rss['worker']:.0f} MiB largest worker); "
-          f"wrote {args.out}/results.csv, summary.json, errors.png")
-    for c, s in result.summary.items():
-        r = s["rms_pos_error_m"] or {}
-        print(f"  {c.upper()}: {s['completed']}/{s['runs']} completed, {s['diverged']} diverged, "
-              f"{s['infeasible']} infeasible; "
-              f"position RMS median {r.get('p50', float('nan')):.3f} m, "
-              f"p95 {r.get('p95', float('nan')):.3f} m")
+    _report(result, args.out)
     return 0
 
 
