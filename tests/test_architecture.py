@@ -19,11 +19,12 @@ PACKAGES = ("heli_msgs_py", "heli_sim", "heli_control")
 #: the parameter files they read. No rclpy, no ROS message package, no node, tool or bag code.
 PURE = ("heli_control.control", "heli_control.sim", "heli_sim.physics", "heli_sim.numerics",
         "heli_msgs_py.params")
-#: What pure code may never depend on (ROS-side folders of the project).
+#: What pure code may never depend on (ROS-side folders of the project, and the campaigns'
+#: executors and runner, which write through recording).
 ROS_SIDE = ("heli_control.nodes", "heli_control.tools", "heli_control.recording",
-            "heli_control.graph", "heli_sim.nodes", "heli_msgs_py.runtime",
-            "heli_msgs_py.wire.codecs", "heli_msgs_py.wire.setpoint_codecs",
-            "heli_msgs_py.wire.markers")
+            "heli_control.graph", "heli_control.campaigns", "heli_sim.nodes",
+            "heli_msgs_py.runtime", "heli_msgs_py.wire.codecs",
+            "heli_msgs_py.wire.setpoint_codecs", "heli_msgs_py.wire.markers")
 #: Top-level names of ROS client libraries and message packages.
 ROS_MODULES = ("rclpy", "rosidl_runtime_py", "rosidl_parser", "rpyutils", "std_msgs",
                "geometry_msgs", "nav_msgs", "sensor_msgs", "trajectory_msgs", "rosgraph_msgs",

@@ -248,14 +248,18 @@ def faults_block(results: dict[str, dict]) -> str:
                  rows)
 
 
-def performance_block(bench: dict) -> str:
-    """The figures of one ``scripts/bench.sh --json`` run as one table."""
-    from heli_control.tools import bench as targets  # the bench's own targets, stated in the table
-    rows = []
+class _PerformanceRows:
+    """The rows of the performance table: what, measured, target, whether it was met."""
 
-    def row(what: str, measured: str, target: str = "", met: bool | None = None) -> None:
-        rows.append([what, measured, target, "" if met is None else ("yes" if met else "no")])
+    def __init__(self) -> None:
+        self.rows: list[list[str]] = []
 
+    def row(self, what: str, measured: str, target: str = "", met: bool | None = None) -> None:
+        self.rows.append([what, measured, target, "" if met is None else ("yes" if met else "no")])
+
+
+def _lockstep_rows(bench: dict, row, targets) -> None:
+    """The lockstep graph's step, its bare rclpy floor's, and their ratio."""
     ls, fl = bench.get("lockstep"), bench.get("floor")
     if ls:
         row(f"lockstep node graph, {ls['sim_s']:g} s slalom at {ls['control_rate_hz']:g} Hz",
@@ -269,6 +273,10 @@ def performance_block(bench: dict) -> str:
             f", the median of {len(rounds)} rounds ("
             + ", ".join(f"{r['ratio']:.2f}" for r in rounds) + ")" if len(rounds) > 1 else ""),
             f"≤ {targets.FLOOR_RATIO_TARGET:g}x", ratio <= targets.FLOOR_RATIO_TARGET)
+
+
+def _offline_rows(bench: dict, row, targets) -> None:
+    """Each offline loop's step at each control rate (the target: the compiled one at 1 kHz)."""
     for engine, by_rate in ((e, (bench.get("offline") or {}).get(e, {}))
                             for e in ("compiled", "python")):
         for rate, f in by_rate.items():
@@ -277,6 +285,10 @@ def performance_block(bench: dict) -> str:
                 f"{sig(f['us_per_step'])} µs per step, real-time factor {sig(f['rtf'])}x",
                 f"≥ {targets.OFFLINE_RTF_TARGET:g}x real time" if first else "",
                 f["rtf"] >= targets.OFFLINE_RTF_TARGET if first else None)
+
+
+def _realtime_rows(bench: dict, row, targets) -> None:
+    """The realtime loops' rates and period errors against their floors, and the latency."""
     rt = bench.get("realtime") or {}
     floors = rt.get("jitter_floor") or {}
     if rt and bench.get("realtime_cpus_kept_awake"):
@@ -305,6 +317,10 @@ def performance_block(bench: dict) -> str:
     if lat.get("count"):
         row("realtime odometry → command latency",
             f"p50 {1e3 * lat['p50_s']:.2f} ms, p99 {1e3 * lat['p99_s']:.2f} ms")
+
+
+def _campaign_rows(bench: dict, row, targets) -> None:
+    """Each campaign size's wall time, throughput and peak memory (the target: N = 10 000)."""
     for n, f in (bench.get("campaign") or {}).items():
         row(f"Monte Carlo campaign of the slalom, N = {n} runs",
             f"{f['wall_s']:.1f} s wall, {f['runs_per_s']:.1f} runs/s"
@@ -314,16 +330,28 @@ def performance_block(bench: dict) -> str:
             *((f"≥ {targets.CAMPAIGN_RUNS_PER_S_TARGET:g} runs/s",
                f["runs_per_s"] >= targets.CAMPAIGN_RUNS_PER_S_TARGET)
               if n == "10000" else ("", None)))
-    mach = bench["machine"]
+
+
+def _machine_note(mach: dict) -> str:
+    """The line under the table: the machine, its load and host probe at the start and end."""
     load = " ".join(f"{v:.1f}" for v in mach["load_average"])
     end = " ".join(f"{v:.1f}" for v in mach.get("load_average_end", []))
     probe = [f"{v:.0f}" for v in (mach.get("probe_ns_per_iteration"),
                                    mach.get("probe_ns_per_iteration_end")) if v]
-    note = (f"Machine: {mach['cpus']} cores ({mach['processor']}, Python {mach['python']}), "
+    return (f"Machine: {mach['cpus']} cores ({mach['processor']}, Python {mach['python']}), "
             f"load average {load} at the start" + (f", {end} at the end" if end else "")
             + (f"; host probe {' and '.join(probe)} ns per Python loop iteration"
                if probe else "") + ".")
-    return table(["what", "measured", "target", "met"], rows) + "\n\n" + note
+
+
+def performance_block(bench: dict) -> str:
+    """The figures of one ``scripts/bench.sh --json`` run as one table."""
+    from heli_control.tools import bench as targets  # the bench's own targets, stated in the table
+    rows = _PerformanceRows()
+    for part in (_lockstep_rows, _offline_rows, _realtime_rows, _campaign_rows):
+        part(bench, rows.row, targets)
+    return (table(["what", "measured", "target", "met"], rows.rows) + "\n\n"
+            + _machine_note(bench["machine"]))
 
 
 def _summary(doc: str | None) -> str:
