@@ -16,7 +16,7 @@
   (heli_control.tools.jitter_floor) at the same rate, with the same scheduling,
   no ROS and no work;
 * Monte Carlo throughput (runs per second) of
-  :func:`heli_control.sim.campaign.run_campaign` at N = 1, 1000, 10 000 runs (DOBC
+  :func:`heli_control.campaigns.runner.run_campaign` at N = 1, 1000, 10 000 runs (DOBC
   slalom, seed/wind/mass varied, all cores).
 
 The graphs are measured in rounds (``--rounds``): floor, graph, floor, graph, ..., floor, each

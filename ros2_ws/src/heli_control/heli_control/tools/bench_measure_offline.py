@@ -55,7 +55,7 @@ def campaign_figures(sizes: list[int], duration_s: float) -> dict:
     results.csv (in a temporary directory), all cores."""
     import tempfile
 
-    from heli_control.sim.campaign import run_campaign
+    from heli_control.campaigns.runner import run_campaign
     out: dict = {}
     for n in sizes:
         with tempfile.TemporaryDirectory(prefix="heli_bench_campaign_") as tmp:
@@ -74,7 +74,7 @@ def fault_campaign_rate(runs: int, duration_s: float, fault: str) -> float:
     without), rows streamed to a results.csv (in a temporary directory), all cores."""
     import tempfile
 
-    from heli_control.sim.campaign import run_campaign
+    from heli_control.campaigns.runner import run_campaign
     with tempfile.TemporaryDirectory(prefix="heli_bench_campaign_") as tmp:
         t0 = time.perf_counter()
         res = run_campaign(runs, ["dobc"], ["seed", "wind"], duration_s=duration_s,
