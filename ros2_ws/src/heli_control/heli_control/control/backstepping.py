@@ -28,6 +28,7 @@ from typing import Any, NamedTuple, Sequence
 
 import numpy as np
 
+from heli_control.control.step_guard import any_nonfinite, guarded_step_columns, held
 from heli_control.control.super_twisting import StaDifferentiator
 from heli_control.control.trajectories import ReferenceSample
 from heli_sim.numerics.columns import SCALAR
@@ -38,7 +39,7 @@ from heli_sim.physics.model import (
     euler_rate_columns,
     rotation_columns,
 )
-from heli_sim.physics.safety import MAX_TILT_RAD, all_finite
+from heli_sim.physics.safety import MAX_TILT_RAD
 
 
 @dataclass
@@ -138,9 +139,10 @@ class BacksteppingController:
         Which δ_col forms the thrust T of (68)/(73): the full command (paper) or
         its equivalent part δ_col,equ (for discontinuous sliding laws).
 
-    The law itself is :meth:`compute_columns`, written once on columns: the
-    scalar :meth:`compute` calls it on floats, :mod:`heli_control.sim.batch` on
-    (N,) arrays of N runs.
+    The law itself is :meth:`compute_columns`, written once on columns; every caller reaches it
+    through :func:`heli_control.control.step_guard.guarded_step_columns` (non-finite inputs):
+    the scalar :meth:`compute` on floats, :mod:`heli_control.sim.batch` on (N,) arrays of N
+    runs, the compiled loop on traced symbols.
     """
 
     def __init__(self, params: HelicopterParams, gains, altitude_law, yaw_law, omega1_law,
@@ -190,16 +192,11 @@ class BacksteppingController:
         self.u_prev = np.zeros(4)
 
     def compute(self, x: np.ndarray, ref: ReferenceSample, d_hat: np.ndarray) -> np.ndarray:
-        ref_a = ref.as_array()
         xs, ds = np.asarray(x, dtype=float).tolist(), np.asarray(d_hat, dtype=float).tolist()
-        rs = ref_a.tolist()
-        if not all_finite(xs + ds + rs):
-            # Never let a NaN into the laws' or differentiators' states (it would stay
-            # there for good): hold the last command and report it.
-            self.status = ControllerStatus(saturated=["non_finite_input"])
-            return self.u_prev.copy()
-        u, self._state, flags, r1d, omega1d = self.compute_columns(
-            SCALAR, self.coefficients, self._state, xs, rs, ds, self.u_prev.tolist())
+        # a non-finite input: the last command held, the states kept (step_guard)
+        u, self._state, flags, r1d, omega1d = guarded_step_columns(
+            SCALAR, self, self.coefficients, self._state, xs, ref.as_array().tolist(), ds,
+            self.u_prev.tolist())
         self.status = ControllerStatus([name for name, f in flags if f], np.array(r1d),
                                        np.array(omega1d))
         self.u_prev = np.array(u)
@@ -333,9 +330,9 @@ class BacksteppingController:
     def _command_guards(self, xp, u, u_prev, flags):
         """u (88) = [δ_col δ_lon δ_lat δ_ped], never NaN (the last command held, and said), held
         to the controller's actuator limit when it has one."""
-        bad = xp.nonfinite(u[0]) | xp.nonfinite(u[1]) | xp.nonfinite(u[2]) | xp.nonfinite(u[3])
+        bad = any_nonfinite(xp, u)
         flags.append(("non_finite_command", bad))
-        u = [xp.where(bad, a, b) for a, b in zip(u_prev, u)]
+        u = held(xp, bad, u, u_prev)
         lim_u = self.actuator_limit_rad
         if lim_u is not None:
             clipped = [xp.clip(v, -lim_u, lim_u) for v in u]

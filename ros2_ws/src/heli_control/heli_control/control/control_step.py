@@ -50,7 +50,8 @@ class ControlStep:
     def compute(self, t_s: float, x: np.ndarray, ref_row: np.ndarray,
                 d_hat: np.ndarray) -> np.ndarray:
         """The command for the sample at ``t_s``: state ``x``, reference row ``ref_row``
-        (:meth:`ReferenceSample.as_array`), disturbance estimate ``d_hat``."""
+        (:meth:`ReferenceSample.as_array`), disturbance estimate ``d_hat``; a non-finite input
+        holds the last command (the law's :mod:`heli_control.control.step_guard`)."""
         if self._pending is not None:
             self.cfg, self._pending = self._pending, None
             self.law = self.cfg.build_controller()

@@ -19,6 +19,7 @@ from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from heli_control.control.control_step import ControlStep
+from heli_control.control.step_guard import any_nonfinite
 from heli_control.control.trajectories import reference_at
 from heli_control.nodes.common import declare_run_parameters
 from heli_control.nodes.stamp_join import StampJoin
@@ -27,7 +28,7 @@ from heli_msgs_py.runtime.health import ERROR, OK, WARN, NodeHealth, StampGuard
 from heli_msgs_py.runtime.jitter import PeriodStats
 from heli_msgs_py.runtime.node_runtime import run_node, wall_timer
 from heli_msgs_py.wire import codecs, topics
-from heli_sim.physics.safety import all_finite
+from heli_sim.numerics.columns import SCALAR
 
 #: Lockstep: wall time without a complete set of inputs before the missing one is named (s).
 NAME_MISSING_AFTER_S = 2.0
@@ -175,7 +176,7 @@ class ControllerNode(Node):
                                    f"rejoining it over {started.rejoin.width:.1f} s")
             self.health.set(rejoined_at_s=started.t_s)
         self.ticks.add(time.monotonic())
-        if not all_finite(u):
+        if any_nonfinite(SCALAR, u.tolist()):
             # Never send a NaN to the plant: say so and stay silent (the plant holds, then trims).
             self.get_logger().error(f"t={stamp * 1e-9:.3f} s: the control law gave a non-finite "
                                     f"command {u}: not sent", throttle_duration_sec=1.0)

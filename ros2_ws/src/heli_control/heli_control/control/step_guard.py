@@ -1,0 +1,47 @@
+"""What the controller does with numbers that are not finite: one rule on columns, for every
+engine and the controller node.
+
+A sample whose state, reference or disturbance estimate has a non-finite entry is not used:
+the last command is held, the laws' and differentiators' states are kept (a NaN in them would
+stay there for good), the sample is flagged ``non_finite_input`` with every other flag off, and
+R_1d, Ω_1d are 0. The law is evaluated on zeros in its place (so that no function of
+:mod:`math` on floats meets an infinity) and that result is discarded. A command the law
+computes non-finite holds the last one too (its ``non_finite_command`` guard, in
+``BacksteppingController``); the node never sends a non-finite command (:func:`any_nonfinite`).
+
+Written on columns (:mod:`heli_sim.numerics.columns`), like the law: floats for
+``BacksteppingController.compute`` (the Python loop, ``ControlStep`` and the node), (N,) arrays
+for the batch, symbols for the compiled loop, which traces it together with the law.
+"""
+
+from __future__ import annotations
+
+
+def any_nonfinite(xp, values):
+    """True where an entry of ``values`` (columns) is not finite."""
+    bad = xp.nonfinite(values[0])
+    for v in values[1:]:
+        bad = bad | xp.nonfinite(v)
+    return bad
+
+
+def held(xp, bad, new, old):
+    """``new`` where not ``bad``, else ``old``, leaf by leaf of a state tree; a part ``old``
+    does not have yet (None, before the law's first sample) is ``new``'s."""
+    if old is None:
+        return new
+    if isinstance(new, (list, tuple)):
+        return type(new)(held(xp, bad, n, o) for n, o in zip(new, old))
+    return xp.where(bad, old, new)
+
+
+def guarded_step_columns(xp, controller, c, state, x, ref, d_hat, u_prev):
+    """``controller.compute_columns(xp, c, state, x, ref, d_hat, u_prev)`` under the rule above:
+    (u, state', [(flag name, flag)], R_1d, Ω_1d), ``non_finite_input`` the first flag."""
+    bad = any_nonfinite(xp, [*x, *ref, *d_hat])
+    x, ref, d_hat = ([xp.where(bad, 0.0, v) for v in vs] for vs in (x, ref, d_hat))
+    u, state2, flags, r1d, om1d = controller.compute_columns(xp, c, state, x, ref, d_hat,
+                                                             u_prev)
+    return (held(xp, bad, u, u_prev), held(xp, bad, state2, state),
+            [("non_finite_input", bad)] + [(n, xp.where(bad, False, f)) for n, f in flags],
+            [xp.where(bad, 0.0, v) for v in r1d], [xp.where(bad, 0.0, v) for v in om1d])
