@@ -4,8 +4,10 @@ The batch calls the same column equations as the scalar classes, on (N,)
 arrays; each of its runs must equal ``engines.simulate`` of the same
 configuration (without the wire round trip, which the batch does not do) to
 1e-9 on the state and command series, and end at the same sample for the
-same reason.
+same reason; with faults (each of the catalogue's), to the last bit.
 """
+
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -13,8 +15,11 @@ import pytest
 from heli_control.sim.batch import group_key, simulate_batch
 from heli_control.sim.config import RunConfig
 from heli_control.sim.engines import simulate
+from heli_control.sim.fault_catalogue import FAULTS, config_for
 from heli_control.sim.metrics import compute_metrics
+from heli_control.sim.run_result import SIGNALS
 from heli_sim.numerics.columns import BATCH, SCALAR
+from heli_sim.physics.faults import FaultConfig
 from heli_sim.physics.model import (
     HelicopterParams,
     ModelCoefficients,
@@ -132,8 +137,73 @@ def test_mass_factor_scales_per_unit_mass_coefficients():
         p.with_mass_factor(0.0)
 
 
-def test_the_batch_refuses_faults_by_name():
-    from heli_sim.physics.faults import FaultConfig
-    cfg = RunConfig.from_files(duration_s=0.1, faults=FaultConfig(odometry_drop_rate=0.1))
-    with pytest.raises(ValueError, match=r"faults \(odometry.*engines.simulate"):
-        simulate_batch([cfg])
+#: Each catalogue fault 0.6 s at 500 Hz, onsets moved into the run and a saturation that bites
+#: in it (as tests/test_compiled_loop.py flies them, shorter).
+FAULT_ONSETS = {"gust_start_s": 0.3, "actuator_stuck_at_s": 0.3, "actuator_saturation_rad": 0.005}
+
+
+@pytest.mark.parametrize("fault", [f for f in FAULTS if f != "none"])
+def test_every_catalogue_fault_flies_in_the_batch_as_in_python_bit_for_bit(fault):
+    cfg = config_for(fault, "dobc", seed=1, duration_s=0.6, control_rate_hz=500.0,
+                     wire_roundtrip=False)
+    params, _ = FAULTS[fault]
+    moved = {k: v for k, v in FAULT_ONSETS.items() if k in params or k == "gust_start_s"}
+    cfg = cfg.with_(faults=replace(cfg.faults, **moved))
+    cfgs = [cfg, cfg.with_(seed=2, wind_scale=3.0)]     # one group, two runs
+    for b, py in zip(simulate_batch(cfgs), [simulate(c, engine="python") for c in cfgs]):
+        assert (b.end_reason, b.diverged) == (py.end_reason, py.diverged)
+        for signal in SIGNALS:
+            np.testing.assert_array_equal(getattr(b, signal), getattr(py, signal),
+                                          err_msg=f"{fault}: {signal}")
+        assert b.fault_counts == py.fault_counts and b.saturation_counts == py.saturation_counts
+        assert py.fault_counts["active"], fault
+
+
+def test_faulted_groups_an_early_end_and_streamed_counts_as_in_python():
+    base = RunConfig.from_files(duration_s=1.0, control_rate_hz=500.0, wire_roundtrip=False)
+    drops = FaultConfig(seed=3, command_drop_rate=0.2, odometry_drop_rate=0.1,
+                        odometry_delay_s=0.01)
+    stuck = FaultConfig(command_delay_s=0.01, actuator_stuck_channel="delta_col",
+                        actuator_stuck_at_s=0.5, actuator_saturated_channel="delta_col",
+                        actuator_saturation_rad=0.01)
+    cfgs = [base.with_(seed=5, wind_scale=200.0, faults=drops), base.with_(seed=1, faults=drops),
+            base.with_(controller="bsmc", faults=stuck), base, base.with_(seed=2, faults=stuck)]
+    py = [simulate(c, engine="python") for c in cfgs]
+    for b, o, p in zip(simulate_batch(cfgs), simulate_batch(cfgs, record=False), py):
+        assert b.end_reason == o.end_reason == p.end_reason
+        for signal in SIGNALS:
+            np.testing.assert_array_equal(getattr(b, signal), getattr(p, signal), err_msg=signal)
+        assert b.fault_counts == o.fault_counts == p.fault_counts
+        assert b.saturation_counts == p.saturation_counts
+    # the first run diverged early: its drops are counted to its end, not to the group's
+    assert py[0].diverged and py[0].t[-1] < 0.9
+    assert 0 < py[0].fault_counts["commands_dropped"] < py[1].fault_counts["commands_dropped"]
+
+
+def test_step_guard_holds_a_non_finite_sample_on_floats_and_on_columns():
+    from heli_control.control.backstepping import BacksteppingCoefficients
+    from heli_control.control.step_guard import guarded_step_columns
+    cfg = RunConfig.from_files()
+    one, cols = cfg.build_controller(), cfg.build_controller()
+    x, ref, zero = cfg.x0(), cfg.trajectory().sample(0.0), np.zeros(6)
+    u0 = one.compute(x, ref, zero)
+    state0 = one._state
+    bad = x.copy()
+    bad[4] = np.nan
+    # floats: the command held, the laws' states kept, only non_finite_input said
+    np.testing.assert_array_equal(one.compute(bad, ref, zero), u0)
+    assert one._state == state0 and one.status.saturated == ["non_finite_input"]
+    assert not one.status.r1d.any() and not one.status.omega1d.any()
+    # columns: a finite run and a non-finite one, from the same first step
+    c = BacksteppingCoefficients.stack([cfg.plant_params] * 2)
+    u, state, _, _, _ = guarded_step_columns(BATCH, cols, c, cols.initial_state(np.zeros(2)),
+                                             [np.array([v, v]) for v in x],
+                                             ref.as_array().tolist(), [np.zeros(2)] * 6,
+                                             [np.zeros(2)] * 4)
+    x2 = [np.array([v, w]) for v, w in zip(x, bad)]
+    u2, _, flags, r1d, _ = guarded_step_columns(BATCH, cols, c, state, x2,
+                                                ref.as_array().tolist(), [np.zeros(2)] * 6, u)
+    np.testing.assert_array_equal([v[1] for v in u2], u0)
+    assert dict(flags)["non_finite_input"].tolist() == [False, True]
+    assert not any(f[1] for name, f in flags if name != "non_finite_input")
+    assert [v[1] for v in r1d] == [0.0, 0.0]

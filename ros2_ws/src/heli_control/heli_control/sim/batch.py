@@ -10,8 +10,11 @@ The loop is :func:`heli_control.sim.engines.simulate`'s, in the same order.
 
 Runs may differ by seed (Δ), uncertainty and wind scales and by the plant's
 and model's Table 1 (mass studies); runs that differ otherwise (controller,
-scenario, rate, gains, ...) are grouped and each group is run vectorised. The
-reference is the same for a group, so it is sampled once per step.
+scenario, rate, gains, faults, ...) are grouped and each group is run vectorised. The
+reference is the same for a group, so it is sampled once per step. The faults are the
+Python loop's: one FaultConfig per group, so one set of seeded draws, the first sample
+measured by its FaultInjector, the rest by faults.measure_into, actuate_into and gust_add
+on its arrays with the runs as columns (FaultArrays.for_runs).
 
 Each run ends on its own, at the sample :func:`run_result.end_condition`
 would end it (the candidates from :func:`run_result.end_candidates_columns`, the
@@ -34,12 +37,12 @@ import time
 import numpy as np
 
 from heli_control.control.backstepping import BacksteppingCoefficients
+from heli_control.control.step_guard import guarded_step_columns
 from heli_control.control.trajectories import ReferenceSample
 from heli_control.sim.config import RunConfig
 from heli_control.sim.metrics import SUMS, metrics_of_sums, metrics_step_columns
 from heli_control.sim.run_result import (
     RunResult,
-    batch_unsupported,
     end_candidates_columns,
     end_condition,
     end_limits,
@@ -49,11 +52,12 @@ from heli_control.sim.run_result import (
 from heli_msgs_py.wire.frames import INPUT_NAMES
 from heli_sim.numerics.columns import BATCH
 from heli_sim.numerics.integrator import integrate_held
+from heli_sim.physics import faults
 from heli_sim.physics.command_gate import clamp_columns, gate_columns
 from heli_sim.physics.disturbance import uncertainty_product, wind
-from heli_sim.physics.faults import FaultCounters
 from heli_sim.physics.model import HelicopterParams, ModelCoefficients, derivative_columns
 
+_SATURATED = np.frompyfunc(faults.saturated, 2, 1)    # faults.saturated over a column
 #: RunConfig fields that may differ between the runs of one vectorised group.
 PER_RUN_FIELDS = ("seed", "uncertainty_scale", "wind_scale", "plant_params", "model_params")
 
@@ -72,20 +76,25 @@ class BatchDisturbance:
     delta: np.ndarray              # (N, 6, 12)
     uncertainty_scale: np.ndarray  # (N,); 0 where the disturbance is off
     wind_scale: np.ndarray         # (N,)
+    gust: tuple                    # the group's gust (faults.Gust.as_arrays)
 
     @classmethod
     def of(cls, cfgs: Sequence[RunConfig]) -> "BatchDisturbance":
-        ds = [c.plant_config().disturbance() for c in cfgs]
+        ds = [getattr(d, "base", d) for d in (c.plant_config().disturbance() for c in cfgs)]
         on = np.array([1.0 if d.enabled else 0.0 for d in ds])
         return cls(np.stack([d.delta for d in ds]),
                    on * np.array([d.uncertainty_scale for d in ds]),
-                   on * np.array([d.wind_scale for d in ds]))
+                   on * np.array([d.wind_scale for d in ds]),
+                   faults.Gust(cfgs[0].faults).as_arrays())
 
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
-        """(6, N) for states x (12, N)."""
+        """(6, N) for states x (12, N), the gust added as faults.DisturbanceWithGust adds it."""
         # per run Δx, the same sums in the same order as a single run's
         dx = uncertainty_product(self.delta, x.T).T
-        return self.uncertainty_scale * dx + self.wind_scale * wind(t)[:, None]
+        d = self.uncertainty_scale * dx + self.wind_scale * wind(t)[:, None]
+        if self.gust[0][0] != 0.0:
+            faults.gust_add(t, *self.gust, d)
+        return d
 
 
 @dataclass
@@ -110,11 +119,6 @@ def simulate_batch(cfgs: Sequence[RunConfig], record: bool = True,
     independent of the duration). ``progress(k)`` is called with the number of runs just
     finished.
     """
-    for c in cfgs:
-        why = batch_unsupported(c)
-        if why is not None:
-            raise ValueError(f"simulate_batch runs the fault-free plant; for {why} use "
-                             "engines.simulate")
     cfgs = [c.with_(wire_roundtrip=False) for c in cfgs]
     groups: dict[str, list[int]] = {}
     for i, c in enumerate(cfgs):
@@ -135,14 +139,14 @@ def _run_group(cfgs: list[RunConfig], record: bool, progress) -> list:
         for k in range(n):
             t = (k * group.period_ns) * 1e-9
             ref = group.traj.sample(t)
-            u, d_true, d_hat = group.control(t, ref)
+            u, d_true, d_hat = group.control(k, t, ref)
             group.keep_sample(k, t, ref, u, d_true, d_hat)
             for _ in range(group.end_runs(k, t, ref)):
                 if progress is not None:
                     progress(1)
             if not group.active.any():
                 break
-            group.fly(u, last=k == n - 1)
+            group.fly(k, t, u, last=k == n - 1)
     wall = time.perf_counter() - wall0
     if progress is not None and group.active.any():
         progress(int(group.active.sum()))
@@ -158,11 +162,19 @@ class _Group:
         self.cfg0, n_runs = cfg0, len(cfgs)
         self.controller, self.observer = cfg0.build_controller(), cfg0.build_observer()
         self.cc = BacksteppingCoefficients.stack([c.model_params or c.plant_params for c in cfgs])
-        self.pc = ModelCoefficients.stack([c.plant_params for c in cfgs])
+        self.pc = ModelCoefficients.stack([c.plant_config().true_params for c in cfgs])
         self.dist = BatchDisturbance.of(cfgs)
         self.scalar_dist = [c.plant_config().disturbance() for c in cfgs]
         plant0 = cfg0.plant_config().build()
-        self.traj, self.paper_traj = cfg0.trajectory(plant0.x), cfg0.paper_trajectory()
+        # The group's faults (one FaultConfig, so one set of draws): the first sample measured
+        # by its FaultInjector, then faults.measure_into and actuate_into on its arrays per run
+        injector = faults.FaultInjector(cfg0.faults, cfg0.control_period_s)
+        x_first = injector.measure(plant0.x)
+        self.fa = injector.as_arrays(cfg0.sample_count).for_runs(n_runs)
+        self.act_params = self.fa.params.copy()     # the saturation after actuate_into
+        self.act_params[faults.P_SATURATED] = -1.0
+        self.x_first, self.drops = np.repeat(x_first[:, None], n_runs, axis=1), [None] * n_runs
+        self.traj, self.paper_traj = cfg0.trajectory(x_first), cfg0.paper_trajectory()
         self.period_ns, self.h = cfg0.control_period_ns, cfg0.control_period_s
         self.substeps, self.n = plant0.substeps_for(self.h), cfg0.sample_count
         self.zeros = zeros = np.zeros(n_runs)
@@ -187,23 +199,27 @@ class _Group:
         # record=False: each run's metrics as it flies (metrics.metrics_step_columns)
         self.sums = [zeros] * len(SUMS)
 
-    def control(self, t: float, ref: ReferenceSample):
-        """The observer (31)-(32) and the controller at sample t: (u, d(t, x), d̂) columns."""
-        xs, zeros = list(self.X), self.zeros
+    def control(self, k: int, t: float, ref: ReferenceSample):
+        """The odometry through the faults, the observer (31)-(32) and the controller at sample
+        k: (u, d(t, x), d̂) columns."""
+        a, x_meas, i = self.fa, self.x_first if k == 0 else self.X, k - 1
+        if k > 0 and a.params[faults.P_MEASURED] != 0.0:   # with sample k's draws
+            x_meas = np.empty_like(self.X)
+            faults.measure_into(self.X, a.params, a.noise_model, a.noise[min(i, len(a.noise) - 1)],
+                                a.odometry_drops[min(i, len(a.odometry_drops) - 1)],
+                                a.odometry_line, a.state, a.last_delivered, x_meas)
+        xs, zeros = list(x_meas), self.zeros
         d_true = self.dist(t, self.X)
         if self.observer is not None:
             d_hat, self.o_state = self.observer.update_columns(BATCH, self.cc.model, self.o_state,
                                                                xs, self.u_valid)
         else:
             d_hat = [zeros] * 6
-        u, self.c_state, flags, r1d, om1d = self.controller.compute_columns(
-            BATCH, self.cc, self.c_state, xs, ref.as_array().tolist(), d_hat, self.u_prev)
+        u, self.c_state, flags, r1d, om1d = guarded_step_columns(
+            BATCH, self.controller, self.cc, self.c_state, xs, ref.as_array().tolist(), d_hat,
+            self.u_prev)
         self.virtual = [*r1d, *om1d]
-        # The controller's non-finite-input guard: hold the last command.
-        bad_in = ~(np.isfinite(self.X).all(axis=0) & np.isfinite(np.array(d_hat)).all(axis=0))
-        u = [np.where(bad_in, a, b) for a, b in zip(self.u_prev, u)]
-        for name, f in ([("non_finite_input", bad_in)]
-                        + [(nm, np.asarray(f) & ~bad_in) for nm, f in flags]):
+        for name, f in flags:
             for i in np.flatnonzero(np.asarray(f) & self.active):
                 self.sat[i][name] = self.sat[i].get(name, 0) + 1
         return u, d_true, d_hat
@@ -241,19 +257,34 @@ class _Group:
             why = end_condition(self.cfgs[i], t, self.X[:, i].copy(), ref, self.scalar_dist[i])
             if why is not None:
                 self.end[i], self.active[i], self.last_k[i] = why, False, k
+                self.drops[i] = self._drops()
                 ended += 1
         return ended
 
-    def fly(self, u, last: bool) -> None:
+    def _drops(self) -> faults.FaultCounters:
+        s = self.fa.state
+        return faults.FaultCounters(int(s[faults.S_ODOM_DROPPED]), int(s[faults.S_CMD_DROPPED]))
+
+    def fly(self, k: int, t: float, u, last: bool) -> None:
         """The plant's gate on the commands u, then (but after the last sample) the plant
-        integrated over the period with what it flies."""
+        integrated over the period with what it flies: through the link and actuator faults,
+        held to the actuator limits."""
         self.u_valid, accepted = gate_columns(BATCH, u, self.u_valid)
         self.refused += self.active & ~accepted
         if last:
             return
-        u_held = self.u_valid
+        u_held, a, j = self.u_valid, self.fa, int(self.fa.params[faults.P_SATURATED])
+        if a.params[faults.P_ACTUATED] != 0.0:
+            # a new array each sample, never written after: a stuck channel's value is its row
+            u_act = np.empty((4, len(self.cfgs)))
+            faults.actuate_into(t, self.u_valid, self.act_params,
+                                a.command_drops[min(k, len(a.command_drops) - 1)],
+                                a.command_line, a.state, a.last_applied, u_act)
+            u_held = list(u_act)
+            if j >= 0:
+                u_held[j] = _SATURATED(u_held[j], a.params[faults.P_SATURATION]).astype(float)
         if self.act_limits is not None:
-            u_held, hits = clamp_columns(BATCH, self.u_valid, self.act_limits.tolist())
+            u_held, hits = clamp_columns(BATCH, u_held, self.act_limits.tolist())
             self.clamped += np.array(hits) & self.active
         pc, dist = self.pc, self.dist
 
@@ -271,7 +302,7 @@ class _Group:
             reason, diverged = self.end[i]
             m = self.last_k[i] + 1
             counts = fault_counts(
-                cfg.faults, FaultCounters(),
+                cfg.faults, self.drops[i] or self._drops(),
                 {c: int(v) for c, v in zip(INPUT_NAMES, self.clamped[:, i]) if v},
                 int(self.refused[i]))
             if self.record:

@@ -349,8 +349,6 @@ def run_campaign(runs: int, controllers: Sequence[str] = CONTROLLERS,
     for f in faults:
         if f not in FAULTS:
             raise ParameterError(f"--fault: unknown '{f}' (choose from {', '.join(FAULTS)})")
-    if engine == "batch" and any(f != "none" for f in faults):
-        raise ParameterError("--engine batch flies no faults: use --engine compiled")
     base = base or RunConfig.from_files(duration_s=duration_s, control_rate_hz=control_rate_hz)
     draws_ = draws(runs, vary, campaign_seed)
     workers = workers or os.cpu_count() or 1

@@ -24,12 +24,10 @@ import time
 
 import numpy as np
 
-from heli_control.control.disturbance_observer import DisturbanceObserver
 from heli_control.control.trajectories import ReferenceSample, Trajectory
 from heli_control.sim.config import RunConfig
 from heli_control.sim.run_result import SIGNALS, RunResult, end_condition, fault_counts
 from heli_msgs_py.wire import frames
-from heli_sim.numerics.integrator import HelicopterPlant
 from heli_sim.physics.command_gate import CommandGate
 from heli_sim.physics.faults import FaultInjector
 
@@ -40,14 +38,11 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
     """The offline loop in Python (:func:`heli_control.sim.engines.simulate` with
     ``engine="python"``)."""
     parts = cfg.build()
-    plant: HelicopterPlant = parts.plant
-    observer: DisturbanceObserver | None = parts.observer
-    controller = parts.controller
+    plant, observer, controller = parts.plant, parts.observer, parts.controller
     # Faults act where the plant node applies them: on the odometry it
     # publishes and on the command it integrates (heli_sim.physics.faults).
-    pcfg = cfg.plant_config()
     injector = FaultInjector(cfg.faults, cfg.control_period_s)
-    gate = CommandGate(pcfg.actuator_limits)
+    gate = CommandGate(cfg.plant_config().actuator_limits)
     x_first = injector.measure(plant.x)
     x_meas0 = frames.state_through_wire(x_first) if cfg.wire_roundtrip else x_first
     # The corrected reference starts at the state as the trajectory node decodes it.
@@ -77,10 +72,7 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
             ref_in = ReferenceSample.from_array(t, frames.reference_through_wire(ref_rows[k]))
         else:
             x_meas, ref_in = x_out, ref
-        if observer is not None:
-            d_hat = observer.update(x_meas)
-        else:
-            d_hat = np.zeros(6)
+        d_hat = observer.update(x_meas) if observer is not None else np.zeros(6)
         u = controller.compute(x_meas, ref_in, d_hat)
         for name in controller.status.saturated:
             sat[name] = sat.get(name, 0) + 1

@@ -6,8 +6,8 @@ with the loop itself in machine code:
 
 * the observer (31)-(32), the DOBC/BSMC step (40)-(89) and the plant's
   right-hand side (12)-(15) are the core's own column functions
-  (:meth:`DisturbanceObserver.update_columns`,
-  :meth:`BacksteppingController.compute_columns`,
+  (:meth:`DisturbanceObserver.update_columns`, :meth:`BacksteppingController.compute_columns`
+  behind :func:`heli_control.control.step_guard.guarded_step_columns`,
   :func:`heli_sim.physics.model.derivative_columns`), traced into straight-line
   programs by :mod:`heli_sim.numerics.column_compiler`;
 * the loop below (:func:`run_steps`) and its RK4 (:func:`rk4_held`) are the
@@ -52,6 +52,7 @@ import time
 
 import numpy as np
 
+from heli_control.control.step_guard import guarded_step_columns
 from heli_control.control.trajectories import ReferenceSample
 from heli_control.sim.config import RunConfig
 from heli_control.sim.metrics import SUMS, metrics_of_sums, metrics_step_columns
@@ -72,15 +73,7 @@ from heli_sim.numerics import column_compiler
 from heli_sim.physics import faults
 from heli_sim.physics.command_gate import clamp_columns, gate_columns
 from heli_sim.physics.disturbance import WIND_AMPLITUDE, WIND_OMEGA_RAD_S
-from heli_sim.physics.faults import (  # the loop calls the last three (compiled copies)
-    P_ACTUATED,
-    DisturbanceWithGust,
-    FaultCounters,
-    FaultInjector,
-    actuate_into,
-    gust_add,
-    measure_into,
-)
+from heli_sim.physics.faults import P_ACTUATED, actuate_into, gust_add, measure_into  # copied
 from heli_sim.physics.model import derivative_columns
 
 # Index of the scalars the loop keeps between calls (array ``scal``): the plant's time, the
@@ -217,8 +210,8 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
                 x_in, ref_in = x_wire, ref_wire
             else:
                 x_in, ref_in = x_meas, ref
-            finite = control_sample(k, p_ctrl, p_obs, has_observer, x_in, ref_in, u, u_valid,
-                                    u_prev, o_state, c_state, d_hat, flags, virt, flag_counts)
+            control_sample(k, p_ctrl, p_obs, has_observer, x_in, ref_in, u, u_valid, u_prev,
+                           o_state, c_state, d_hat, flags, virt, flag_counts)
             if not record:   # row 0 still holds sample k-1's command
                 m_flags[0] = 1.0 if k > 0 else 0.0
                 m_flags[1] = 1.0 if k >= k_from else 0.0
@@ -229,8 +222,8 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
             copy_into(out_dhat[row], d_hat)
             copy_into(out_virt[row], virt)
             # run_result.end_condition may fire here (end_candidates): let it decide
-            if not finite or may_end_at(t, x, ref, delta, us, ws, amp, omega, gust, gust_tab,
-                                        ends, x_path, d_path, may_end):
+            if may_end_at(t, x, ref, delta, us, ws, amp, omega, gust, gust_tab, ends, x_path,
+                          d_path, may_end):
                 return MAY_END, k
         # the plant's gate: a refused command leaves the last valid one flying
         command_gate(u, u_valid, u_valid, accepted)
@@ -254,37 +247,21 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
 
 def control_sample(k, p_ctrl, p_obs, has_observer, x_in, ref_in, u, u_valid, u_prev, o_state,
                    c_state, d_hat, flags, virt, flag_counts):
-    """The observer and the controller at sample k (u, d_hat, virt and the states in place);
-    False when an input is not finite (the command is then held, BacksteppingController.compute's
-    guard)."""
-    n_flags = flag_counts.shape[0] - 1  # the last entry counts non_finite_input
+    """The observer and the controller (behind step_guard's rule, traced with it) at sample k:
+    u, d_hat, virt and the states in place."""
     if has_observer:
         if k == 0:
             observer_first(p_obs, x_in, u_valid, d_hat, o_state)
         else:
             observer_next(p_obs, o_state, x_in, u_valid, d_hat, o_state)
-    finite = True
-    for i in range(12):
-        finite = finite and math.isfinite(x_in[i])
-    for i in range(6):
-        finite = finite and math.isfinite(d_hat[i])
-    for i in range(12):
-        finite = finite and math.isfinite(ref_in[i])
-    if not finite:
-        flag_counts[n_flags] += 1
-        copy_into(u, u_prev)
-        for i in range(4):
-            virt[i] = 0.0
-        return False
     if k == 0:
         controller_first(p_ctrl, x_in, ref_in, d_hat, u_prev, u, c_state, flags, virt)
     else:
         controller_next(p_ctrl, c_state, x_in, ref_in, d_hat, u_prev, u, c_state, flags, virt)
-    for i in range(n_flags):
+    for i in range(flags.shape[0]):
         if flags[i] != 0.0:
             flag_counts[i] += 1
     copy_into(u_prev, u)
-    return True
 
 
 def may_end_at(t, x, ref, delta, us, ws, amp, omega, gust, gust_tab, ends, x_path, d_path,
@@ -304,11 +281,11 @@ def may_end_at(t, x, ref, delta, us, ws, amp, omega, gust, gust_tab, ends, x_pat
 
 
 LOOP_FUNCTIONS = (copy_into, disturbance_into, gust_add, measure_into, actuate_into,
-                  plant_f_into, rk4_held, control_sample, may_end_at, run_steps)
+                  faults.saturated, plant_f_into, rk4_held, control_sample, may_end_at, run_steps)
 #: Small functions called in the hot loop, inlined by numba.
-INLINED = ("copy_into", "disturbance_into", "gust_add", "plant_f_into", "command_gate",
-           "actuator_clamp",
-           "end_candidates", "metrics_step", "control_sample", "may_end_at")
+INLINED = ("copy_into", "disturbance_into", "gust_add", "saturated", "plant_f_into",
+           "command_gate", "actuator_clamp", "end_candidates", "metrics_step", "control_sample",
+           "may_end_at")
 #: The ROS wire conversions the loop calls, heli_msgs_py.wire.frames' own functions (copied
 #: into the module): on scalars, so a step allocates no array for them.
 FRAME_FUNCTIONS = ("rotation_of_euler_zyx_scalars", "euler_zyx_of_matrix_scalars",
@@ -469,8 +446,8 @@ def _trace_controller(controller) -> tuple[list[str], list[float], list[str], in
         ctrl = with_symbols(controller, c_paths, p[:n_c])
         coeff = column_compiler.rebuild(c_coeff, p[n_c:])[0]
         state = ctrl.initial_state(0.0) if state is None else state
-        u, state2, flags, r1d, om1d = ctrl.compute_columns(xp, coeff, state, list(x), list(ref),
-                                                           list(d_hat), list(u_prev))
+        u, state2, flags, r1d, om1d = guarded_step_columns(xp, ctrl, coeff, state, list(x),
+                                                           list(ref), list(d_hat), list(u_prev))
         names[:] = [nm for nm, _ in flags]
         return u, state2, [f for _, f in flags], [*r1d, *om1d]
 
@@ -612,11 +589,11 @@ class _CompiledRun:
         self.out = out_x, out_u, out_d, out_dhat, out_virt = (
             np.zeros((rows, 12)), np.zeros((rows, 4)), np.zeros((rows, 6)), np.zeros((rows, 6)),
             np.zeros((rows, 4)))
-        self.flag_counts = flag_counts = np.zeros(len(loop.flag_names) + 1, dtype=np.int64)
+        self.flag_counts = flag_counts = np.zeros(len(loop.flag_names), dtype=np.int64)
         substeps = plant.substeps_for(h)
         room = np.zeros((ROOM_ROWS, 12))
         room[13] = x_first    # the first sample's odometry, as the faults deliver it
-        flags = np.zeros(max(len(loop.flag_names), 1))
+        flags = np.zeros(len(loop.flag_names))
         self.acc = acc = np.zeros(len(SUMS))
         # compute_metrics' window t >= metrics_from_s, on the same sample times
         k_from = int(np.searchsorted(ts, cfg.metrics_from_s, side="left"))
@@ -669,13 +646,14 @@ class _CompiledRun:
 
     def saturation_counts(self) -> dict[str, int]:
         return {name: int(c) for name, c in
-                zip([*self.loop.flag_names, "non_finite_input"], self.flag_counts) if c}
+                zip(self.loop.flag_names, self.flag_counts) if c}
 
     def fault_counts(self) -> dict:
         scal = self.scal
         clamped = {name: int(c) for name, c in zip(INPUT_NAMES, scal[CLAMPED:CLAMPED + 4]) if c}
         fs = self.fault_state
-        counters = FaultCounters(int(fs[faults.S_ODOM_DROPPED]), int(fs[faults.S_CMD_DROPPED]))
+        counters = faults.FaultCounters(int(fs[faults.S_ODOM_DROPPED]),
+                                        int(fs[faults.S_CMD_DROPPED]))
         return fault_counts(self.cfg.faults, counters, clamped, int(scal[REJECTED]))
 
 
@@ -683,12 +661,11 @@ def _fault_inputs(cfg: RunConfig, plant, samples: int):
     """The faults of ``cfg`` as the loop takes them: (the first sample's odometry, measured by
     the run's FaultInjector, the gust's arrays, the injector's arrays after that measurement:
     faults.FaultArrays' fields in order)."""
-    injector = FaultInjector(cfg.faults, cfg.control_period_s)
+    injector = faults.FaultInjector(cfg.faults, cfg.control_period_s)
     x_first = injector.measure(plant.x)
     dist = plant.disturbance
-    gust, gust_tab = (dist.gust.as_arrays() if isinstance(dist, DisturbanceWithGust)
+    gust, gust_tab = (dist.gust.as_arrays() if isinstance(dist, faults.DisturbanceWithGust)
                       else (np.zeros(7), np.zeros((2, 3))))
     a = injector.as_arrays(samples)
-    fa = (a.params, a.noise_model, a.noise, a.odometry_drops, a.command_drops, a.odometry_line,
-          a.command_line, a.state, a.last_delivered, a.last_applied)
+    fa = tuple(getattr(a, f.name) for f in dataclasses.fields(a))
     return np.array(x_first, dtype=float), gust, gust_tab, fa

@@ -124,14 +124,6 @@ def path_state(ref) -> np.ndarray:
     return x_path
 
 
-def batch_unsupported(cfg: RunConfig) -> str | None:
-    """What of ``cfg`` the batch engine does not model (faults: the Python and the compiled
-    loop do), or None."""
-    if cfg.faults.active():
-        return f"faults ({', '.join(cfg.faults.active())})"
-    return None
-
-
 def fault_counts(faults: FaultConfig, c: FaultCounters, clamped: dict[str, int],
                  rejected: int) -> dict[str, object]:
     """What the faults ``faults`` (counted in ``c``) and the plant's limits did in a run (the

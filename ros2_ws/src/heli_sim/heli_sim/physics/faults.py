@@ -33,7 +33,7 @@ Nothing here imports ROS.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 from typing import Any, Callable, Mapping
 
@@ -337,9 +337,14 @@ def actuate_into(t, u, params, drop_draw, line, state, last_applied, out):
         out[j] = state[S_STUCK_VALUE]
     j = int(params[P_SATURATED])
     if j >= 0:
-        lim = params[P_SATURATION]
-        v = out[j] if out[j] > -lim else -lim       # min(lim, max(-lim, v))
-        out[j] = v if v < lim else lim
+        out[j] = saturated(out[j], params[P_SATURATION])
+
+
+def saturated(v, lim):
+    """v held to ±lim, min(lim, max(-lim, v)): the saturated actuator's rule (actuate_into's last
+    step; the batch maps it over its runs)."""
+    v = v if v > -lim else -lim
+    return v if v < lim else lim
 
 
 @dataclass
@@ -359,6 +364,18 @@ class FaultArrays:
     state: np.ndarray
     last_delivered: np.ndarray
     last_applied: np.ndarray
+
+    def for_runs(self, n_runs: int) -> "FaultArrays":
+        """These arrays for ``n_runs`` runs with these faults, so these draws (the batch): the
+        delay lines and last samples with a trailing run axis, the state's slots Python objects
+        (a stuck channel's value is then a column of the runs' own). measure_into and
+        actuate_into take them so, but for the saturation, a ternary on one float."""
+        def per_run(a):
+            return np.repeat(a[..., None], n_runs, axis=-1)
+        return replace(self, odometry_line=per_run(self.odometry_line),
+                       command_line=per_run(self.command_line), state=self.state.astype(object),
+                       last_delivered=per_run(self.last_delivered),
+                       last_applied=per_run(self.last_applied))
 
 
 class FaultInjector:
