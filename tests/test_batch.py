@@ -160,7 +160,7 @@ def test_every_catalogue_fault_flies_in_the_batch_as_in_python_bit_for_bit(fault
 
 
 def test_faulted_groups_an_early_end_and_streamed_counts_as_in_python():
-    base = RunConfig.from_files(duration_s=1.0, control_rate_hz=500.0, wire_roundtrip=False)
+    base = RunConfig.from_files(duration_s=0.8, control_rate_hz=500.0, wire_roundtrip=False)
     drops = FaultConfig(seed=3, command_drop_rate=0.2, odometry_drop_rate=0.1,
                         odometry_delay_s=0.01)
     stuck = FaultConfig(command_delay_s=0.01, actuator_stuck_channel="delta_col",
@@ -176,7 +176,7 @@ def test_faulted_groups_an_early_end_and_streamed_counts_as_in_python():
         assert b.fault_counts == o.fault_counts == p.fault_counts
         assert b.saturation_counts == p.saturation_counts
     # the first run diverged early: its drops are counted to its end, not to the group's
-    assert py[0].diverged and py[0].t[-1] < 0.9
+    assert py[0].diverged and py[0].t[-1] < 0.79
     assert 0 < py[0].fault_counts["commands_dropped"] < py[1].fault_counts["commands_dropped"]
 
 

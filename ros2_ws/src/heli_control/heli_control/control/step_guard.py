@@ -39,9 +39,14 @@ def guarded_step_columns(xp, controller, c, state, x, ref, d_hat, u_prev):
     """``controller.compute_columns(xp, c, state, x, ref, d_hat, u_prev)`` under the rule above:
     (u, state', [(flag name, flag)], R_1d, Ω_1d), ``non_finite_input`` the first flag."""
     bad = any_nonfinite(xp, [*x, *ref, *d_hat])
-    x, ref, d_hat = ([xp.where(bad, 0.0, v) for v in vs] for vs in (x, ref, d_hat))
+    # On floats all finite (the nodes' and the Python loop's every sample) each where below
+    # gives the law's own value: they are skipped there, a third of the step's time.
+    if bad is not False:
+        x, ref, d_hat = ([xp.where(bad, 0.0, v) for v in vs] for vs in (x, ref, d_hat))
     u, state2, flags, r1d, om1d = controller.compute_columns(xp, c, state, x, ref, d_hat,
                                                              u_prev)
+    if bad is False:
+        return u, state2, [("non_finite_input", False), *flags], r1d, om1d
     return (held(xp, bad, u, u_prev), held(xp, bad, state2, state),
             [("non_finite_input", bad)] + [(n, xp.where(bad, False, f)) for n, f in flags],
             [xp.where(bad, 0.0, v) for v in r1d], [xp.where(bad, 0.0, v) for v in om1d])
