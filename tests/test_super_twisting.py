@@ -337,7 +337,8 @@ def test_the_implicit_step_solves_its_generalized_equation(dim):
     rng = np.random.default_rng(dim)
     for _ in range(500):
         w = list(rng.normal(scale=10.0 ** rng.uniform(-6, 1), size=dim))
-        a, b, c = 1.0 + rng.uniform(0, 0.5), 10.0 ** rng.uniform(-5, -1), 10.0 ** rng.uniform(-8, -2)
+        a, b = 1.0 + rng.uniform(0, 0.5), 10.0 ** rng.uniform(-5, -1)
+        c = 10.0 ** rng.uniform(-8, -2)
         root, n = implicit_step_columns(SCALAR, w, a, b, c)
         s = root * root * np.array(n)
         resid = a * s + b * root * np.array(n) + c * np.array(n) - np.array(w)

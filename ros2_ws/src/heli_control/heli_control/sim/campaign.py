@@ -164,8 +164,6 @@ def check_campaign(controllers: Sequence[str], faults: Sequence[str], engine: st
     for f in faults:
         if f not in FAULTS:
             raise ParameterError(f"--fault: unknown '{f}' (choose from {', '.join(FAULTS)})")
-    if engine == "batch" and any(f != "none" for f in faults):
-        raise ParameterError("--engine batch flies no faults: use --engine compiled")
 
 
 def plan_jobs(draws_: list[dict], controllers: Sequence[str], faults: Sequence[str],
