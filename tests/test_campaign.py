@@ -83,6 +83,22 @@ def test_a_fault_flies_every_draw_and_its_rows_say_so():
         run_campaign(1, ["dobc"], ["seed"], faults=("hail",))
 
 
+def test_a_measurement_fault_starts_each_runs_reference_where_the_python_loop_does():
+    """With a biased odometry the corrected reference starts at the measured state: a chunk's
+    rows equal the Python loop's runs (which the batch and the compiled loop match)."""
+    from heli_control.sim.fault_catalogue import fault_config
+    base = TABLE_BASE.with_(duration_s=6.0)
+    rows = run_chunk(base, "dobc", TABLE_ROWS[:2], "compiled", "odometry_bias")
+    nom = base.plant_params
+    for t, r in zip(rows, TABLE_ROWS[:2], strict=True):
+        single = run_metrics(simulate(base.with_(
+            seed=r["seed"], wind_scale=r["wind_scale"], faults=fault_config("odometry_bias"),
+            plant_params=nom.with_mass_factor(r["mass_factor"]), model_params=nom,
+            wire_roundtrip=False), engine="python"))
+        assert t["rms_pos_error_m"] == pytest.approx(single["rms_pos_error_m"], rel=1e-12)
+        assert t["max_pos_error_m"] == single["max_pos_error_m"]
+
+
 def test_cli_writes_table_summary_and_plot(tmp_path, capsys, monkeypatch):
     from heli_control.sim import campaign
     monkeypatch.setattr(campaign, "COMPILED_CHUNK_RUNS", 2)     # several chunks per controller

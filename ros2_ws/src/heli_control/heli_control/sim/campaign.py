@@ -119,8 +119,10 @@ def _outcomes(cfgs: list[RunConfig], engine: str = "compiled"):
         return
     from heli_control.sim.compiled_loop import fly_for_metrics  # numba: only for this engine
     # The draws change neither the start nor the scenario: every run of the chunk flies the
-    # same reference and is compared with the same raw one, each sampled once.
-    reference = _SampledOnce(cfgs[0].trajectory()) if cfgs else None
+    # same reference and is compared with the same raw one, each sampled once; unless a fault
+    # changes what is measured, and so where the corrected reference starts (each run's own).
+    shared = cfgs and not cfgs[0].faults.affects_measurement
+    reference = _SampledOnce(cfgs[0].trajectory()) if shared else None
     paper = _SampledOnce(cfgs[0].paper_trajectory()) if cfgs else None
     for cfg in cfgs:
         # reduced to its metrics as it flies: no time series kept (compiled_loop)
