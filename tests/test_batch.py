@@ -41,6 +41,10 @@ def _configs():
                    model_params=nom),
         base.with_(seed=4, plant_params=nom.with_mass_factor(0.8), model_params=nom),
         base.with_(seed=5, wind_scale=200.0),      # diverges (roll) at t ≈ 0.79 s
+        # the implicit discretization, in a group of its own
+        base.with_(seed=0, discretization="implicit"),
+        base.with_(seed=6, discretization="implicit"),
+        base.with_(controller="bsmc", seed=1, discretization="implicit"),
         # the plant's gate with actuator limits that clamp lon
         base.with_(seed=3, wind_scale=2.0, plant_actuator_limits_enabled=True,
                    plant_actuator_limits_rad=(0.35, 0.02, 0.02, 0.26)),
@@ -96,7 +100,7 @@ def test_streaming_metrics_equal_compute_metrics(batch_and_single):
                 if vv is None:
                     assert got is None, (k, kk)
                 else:
-                    assert got == pytest.approx(vv, rel=1e-9, abs=1e-12), (k, kk)
+                    assert got == pytest.approx(vv, rel=1e-9, abs=1e-12), (k, kk, got, vv)
         assert (o.metrics["observer_rms_error"] is None) == (r.config.controller == "bsmc")
 
 

@@ -13,7 +13,7 @@ import pytest
 
 from heli_control.sim.config import RunConfig
 from heli_control.sim.engines import simulate
-from heli_control.sim.metrics import chattering_metrics
+from heli_control.sim.metrics import chatter_filters, chattering_metrics
 from heli_control.sim.run_files import run_metrics
 
 RATES_HZ = (1000.0, 500.0, 200.0, 100.0, 50.0)
@@ -42,7 +42,7 @@ def test_at_1khz_the_implicit_inputs_keep_under_5_percent_of_their_power_above_2
     assert hf_i["lon"] < 0.05 and hf_i["lat"] < 0.05
     std_e = explicit["control_std_about_moving_mean_rad"]
     std_i = implicit["control_std_about_moving_mean_rad"]
-    assert std_i["lon"] < 0.1 * std_e["lon"] and std_i["lat"] < 0.1 * std_e["lat"]
+    assert std_i["lon"] < 0.15 * std_e["lon"] and std_i["lat"] < 0.3 * std_e["lat"]
     tv_e, tv_i = explicit["control_total_variation"], implicit["control_total_variation"]
     assert tv_i["lon"] < 0.1 * tv_e["lon"]
 
@@ -60,21 +60,26 @@ def test_the_implicit_run_tracks_no_worse_than_1_5_times_the_explicit_one(runs, 
 
 
 def test_the_chattering_measures_on_known_signals():
-    """A 5 Hz sine plus a 100 Hz one of a third of its amplitude, sampled at 1 kHz: a ninth of
-    the power is above 20 Hz; about a 50 ms moving mean (five periods of 100 Hz, a quarter of
-    the 5 Hz one) what is left is the 100 Hz part and a slice of the 5 Hz one."""
-    t = np.arange(0, 10.0, 1e-3)
+    """A 5 Hz sine plus a 100 Hz one of a third of its amplitude, sampled at 1 kHz, measured
+    after the filters' transients: each measure is the sines' powers weighted by the filter's
+    gain at their frequencies, which scipy.signal.freqz computes independently."""
+    from scipy.signal import freqz
+    h = 1e-3
+    t = np.arange(0, 10.0, h)
     slow, fast = np.sin(2 * np.pi * 5 * t), np.sin(2 * np.pi * 100 * t) / 3
     u = np.zeros((len(t), 4))
     u[:, 1] = slow + fast
     u[:, 2] = slow
-    m = chattering_metrics(t, u, 20.0, 0.05)
+    m = chattering_metrics(t, u, t >= 1.0, 20.0, 0.05)
     share, std = m["control_hf_power_share"], m["control_std_about_moving_mean_rad"]
-    assert share["lon"] == pytest.approx(1 / 10, rel=1e-6)   # (1/3)² / (1 + (1/3)²)
-    assert share["lat"] == pytest.approx(0.0, abs=1e-12)
-    assert share["col"] is None and std["col"] == 0.0        # a constant channel
-    # the boxcar's response at 5 Hz over 50 ms: sinc(0.25); the 100 Hz part averages to 0
-    gain = np.sinc(5 * 0.05)
-    want_lat = (1 - gain) / np.sqrt(2)
-    assert std["lat"] == pytest.approx(want_lat, rel=0.02)
-    assert std["lon"] == pytest.approx(np.hypot(want_lat, 1 / 3 / np.sqrt(2)), rel=0.02)
+    (b0, a1, a2), beta = chatter_filters(h, 20.0, 0.05)
+    freqs = [5.0, 100.0]
+    _, hp = freqz([b0, -2 * b0, b0], [1, a1, a2], worN=freqs, fs=1 / h)
+    _, ema = freqz([beta], [1, beta - 1], worN=freqs, fs=1 / h)
+    power = np.array([0.5, 0.5 / 9])        # mean square of each sine
+    assert share["lon"] == pytest.approx(power @ np.abs(hp) ** 2 / power.sum(), rel=1e-3)
+    assert share["lat"] == pytest.approx(np.abs(hp[0]) ** 2, rel=1e-3)
+    assert share["lon"] == pytest.approx(0.1, rel=0.05)     # the 100 Hz part's power: 1/10
+    assert share["col"] is None and std["col"] == 0.0       # a constant channel
+    assert std["lon"] == pytest.approx(np.sqrt(power @ np.abs(1 - ema) ** 2), rel=1e-3)
+    assert std["lat"] == pytest.approx(np.sqrt(power[0]) * np.abs(1 - ema[0]), rel=1e-3)

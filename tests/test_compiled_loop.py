@@ -198,7 +198,9 @@ def test_a_run_reduced_as_it_flies_gives_the_recorded_runs_metrics(pair):
     """fly_for_metrics (a campaign's run: no time series kept) against compute_metrics of the
     Python loop's recorded run: the end, the maxima and the final error exactly; the sums of the
     RMS errors and of the total variation, taken in time order instead of numpy's pairwise
-    order, within the bound of a sum of n positive terms (n x 2^-52, n samples)."""
+    order, within the bound of a sum of n positive terms (n x 2^-52, n samples); the chattering
+    measures, whose power about the mean is a difference of such sums, within 1e-10 (scipy's
+    filters against the same recurrences in time order)."""
     from heli_control.sim.compiled_loop import fly_for_metrics
     from heli_control.sim.metrics import compute_metrics
     name, py, _ = pair
@@ -208,11 +210,14 @@ def test_a_run_reduced_as_it_flies_gives_the_recorded_runs_metrics(pair):
     assert o.saturation_counts == py.saturation_counts and o.fault_counts == py.fault_counts
     m = compute_metrics(py.t, py.x, py.u, py.ref, py.ref_paper, py.d_true,
                         py.d_hat if cfg.controller == "dobc" else None,
-                        metrics_from_s=cfg.metrics_from_s)
+                        metrics_from_s=cfg.metrics_from_s, chatter_cutoff_hz=cfg.chatter_cutoff_hz,
+                        chatter_window_s=cfg.chatter_window_s)
     assert o.metrics.keys() == m.keys()
     summed = ("rms_pos_error_m", "rms_pos_error_vs_paper_m", "rms_yaw_error_rad",
               "control_total_variation", "observer_rms_error")
+    chatter = ("control_hf_power_share", "control_std_about_moving_mean_rad")
     for k in m:
-        _agree(o.metrics[k], m[k], len(py.t) * 2.0 ** -52 if k in summed else 0, k)
+        _agree(o.metrics[k], m[k], 1e-10 if k in chatter else
+               len(py.t) * 2.0 ** -52 if k in summed else 0, k)
     if name == "paper-diverges":   # ended before the window (t >= 5 s): no RMS, as recorded
         assert m["rms_pos_error_m"] is None and m["max_pos_error_m"] is None

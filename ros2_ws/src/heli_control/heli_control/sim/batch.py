@@ -40,7 +40,7 @@ from heli_control.control.backstepping import BacksteppingCoefficients
 from heli_control.control.step_guard import guarded_step_columns
 from heli_control.control.trajectories import ReferenceSample
 from heli_control.sim.config import RunConfig
-from heli_control.sim.metrics import SUMS, metrics_of_sums, metrics_step_columns
+from heli_control.sim.metrics import initial_sums, metrics_of_sums, metrics_step_columns
 from heli_control.sim.run_result import (
     RunResult,
     end_candidates_columns,
@@ -197,7 +197,9 @@ class _Group:
                        else None)
         self.shared: dict[str, list] = {"t": [], "ref": [], "ref_paper": []}
         # record=False: each run's metrics as it flies (metrics.metrics_step_columns)
-        self.sums = [zeros] * len(SUMS)
+        c0 = cfgs[0]
+        self.sums = initial_sums(zeros, c0.control_period_s, c0.chatter_cutoff_hz,
+                                 c0.chatter_window_s)
 
     def control(self, k: int, t: float, ref: ReferenceSample):
         """The odometry through the faults, the observer (31)-(32) and the controller at sample

@@ -55,7 +55,7 @@ import numpy as np
 from heli_control.control.step_guard import guarded_step_columns
 from heli_control.control.trajectories import ReferenceSample
 from heli_control.sim.config import RunConfig
-from heli_control.sim.metrics import SUMS, metrics_of_sums, metrics_step_columns
+from heli_control.sim.metrics import SUMS, initial_sums, metrics_of_sums, metrics_step_columns
 from heli_control.sim.run_result import (
     RunResult,
     end_candidates_columns,
@@ -595,7 +595,8 @@ class _CompiledRun:
         room = np.zeros((ROOM_ROWS, 12))
         room[13] = x_first    # the first sample's odometry, as the faults deliver it
         flags = np.zeros(len(loop.flag_names))
-        self.acc = acc = np.zeros(len(SUMS))
+        self.acc = acc = np.array(initial_sums(0.0, h, cfg.chatter_cutoff_hz,
+                                               cfg.chatter_window_s))
         # compute_metrics' window t >= metrics_from_s, on the same sample times
         k_from = int(np.searchsorted(ts, cfg.metrics_from_s, side="left"))
         m = loop.module

@@ -38,35 +38,53 @@ def _max(v: np.ndarray) -> float | None:
     return float(np.max(v)) if v.size else None
 
 
-def chattering_metrics(t: np.ndarray, u: np.ndarray, cutoff_hz: float,
-                       window_s: float) -> dict[str, dict[str, float | None]]:
-    """How much each input chatters over the samples ``t``, ``u`` (n, 4) given (the metrics
-    window), per channel:
+def chatter_filters(period_s: float, cutoff_hz: float, window_s: float):
+    """The two filters the chattering metrics run on each input, sampled at ``period_s``:
 
-    * ``control_hf_power_share``: the share of its power (mean removed) above ``cutoff_hz``,
-      from its discrete Fourier transform on the control grid (the median sample spacing);
-    * ``control_std_about_moving_mean_rad``: its standard deviation about its centred moving
-      mean over ``window_s`` (what a servo too slow to follow the chatter would not see).
-
-    None where there are too few samples or the channel is constant.
+    * ``highpass`` (b0, a1, a2): a 2nd-order Butterworth high-pass at ``cutoff_hz``
+      (bilinear transform, scipy.signal.butter), b = b0·[1, -2, 1], a = [1, a1, a2]; all zero
+      when the cutoff is at or above the Nyquist frequency (nothing of the input is above it);
+    * ``beta``: the moving mean m_k = m_{k-1} + β (u_k - m_{k-1}), an exponential window of
+      time constant window_s / 2 (the delay of a ``window_s`` boxcar), β = 1 - exp(-2h/w).
     """
+    from scipy.signal import butter
+    beta = -math.expm1(-2.0 * period_s / window_s)
+    if cutoff_hz >= 0.5 / period_s:
+        return (0.0, 0.0, 0.0), beta
+    b, a = butter(2, cutoff_hz, btype="highpass", fs=1.0 / period_s)
+    return (float(b[0]), float(a[1]), float(a[2])), beta
+
+
+def chattering_metrics(t: np.ndarray, u: np.ndarray, window: np.ndarray, cutoff_hz: float,
+                       window_s: float) -> dict[str, dict[str, float | None]]:
+    """How much each input of the series ``t``, ``u`` (n, 4) chatters over the samples
+    ``window`` (a mask: the metrics' window), per channel:
+
+    * ``control_hf_power_share``: the power of the input through the high-pass at
+      ``cutoff_hz`` over its power about its mean (:func:`chatter_filters`);
+    * ``control_std_about_moving_mean_rad``: its RMS about its moving mean over ``window_s``
+      (the chatter a servo too slow to follow it would not see).
+
+    The filters run from the first sample; the sums over the window only. The same definition
+    as the runs reduced as they fly (:func:`metrics_step_columns`). None where undefined.
+    """
+    from scipy.signal import lfilter
     out: dict[str, dict[str, float | None]] = {"control_hf_power_share": {},
                                                "control_std_about_moving_mean_rad": {}}
-    n = len(t)
-    dt = float(np.median(np.diff(t))) if n > 2 else 0.0
-    width = max(1, int(round(window_s / dt))) if dt > 0 else 0
+    n, count = len(t), int(np.count_nonzero(window))
+    period = float(np.median(np.diff(t))) if n > 1 else 0.0
+    (b0, a1, a2), beta = (chatter_filters(period, cutoff_hz, window_s) if period > 0
+                          else ((0.0, 0.0, 0.0), 0.0))
     for i, c in enumerate(CHANNELS):
+        v = u[:, i]
         share = std = None
-        if dt > 0 and np.all(np.isfinite(u[:, i])):
-            v = u[:, i] - np.mean(u[:, i])
-            power = np.abs(np.fft.rfft(v)) ** 2
-            total = float(power.sum())
-            if total > 0.0:
-                share = float(power[np.fft.rfftfreq(n, dt) > cutoff_hz].sum()) / total
-            if n >= width:
-                mean = np.convolve(u[:, i], np.full(width, 1.0 / width), mode="valid")
-                lead = (width - 1) // 2
-                std = float(np.sqrt(np.mean((u[lead:lead + len(mean), i] - mean) ** 2)))
+        if count and period > 0:
+            y = lfilter([b0, -2.0 * b0, b0], [1.0, a1, a2], v)
+            mean = lfilter([beta], [1.0, beta - 1.0], v, zi=[(1.0 - beta) * v[0]])[0]
+            w = v[window]
+            spread = float(np.sum(w * w) - np.sum(w) ** 2 / count)
+            share = float(np.sum(y[window] ** 2)) / spread if spread > 0 else None
+            std = math.sqrt(float(np.sum((w - mean[window]) ** 2)) / count)
         out["control_hf_power_share"][c] = share
         out["control_std_about_moving_mean_rad"][c] = std
     return out
@@ -102,7 +120,7 @@ def compute_metrics(t: np.ndarray, x: np.ndarray, u: np.ndarray, ref: np.ndarray
         "control_total_variation": {c: float(du[:, i].sum()) for i, c in enumerate(CHANNELS)},
         "max_abs_control": {c: float(np.max(np.abs(u[:, i]))) for i, c in enumerate(CHANNELS)},
         "observer_rms_error": None,
-        **chattering_metrics(t[win], u[win], chatter_cutoff_hz, chatter_window_s),
+        **chattering_metrics(t, u, win, chatter_cutoff_hz, chatter_window_s),
     }
     if d_hat is not None and d_true is not None:
         m["observer_rms_error"] = {"dV": _rms(row_distances(d_hat, d_true, 0)[win]),
@@ -123,8 +141,44 @@ def finite_or_none(v):
 #: accumulator, one column each.
 SUMS = ("count", "sq_pos", "max_pos", "final_pos", "sq_paper", "sq_yaw", "max_roll", "max_pitch",
         *(f"tv_{c}" for c in CHANNELS), *(f"max_u_{c}" for c in CHANNELS), "sq_obs_v",
-        "sq_obs_w")
+        "sq_obs_w",
+        # the chattering filters' coefficients (constant: initial_sums), then per channel the
+        # filters' states and the sums of u, u², high-passed u² and (u - moving mean)²
+        "hp_b0", "hp_a1", "hp_a2", "mean_beta",
+        *(f"{slot}_{c}" for c in CHANNELS
+          for slot in ("hp_s1", "hp_s2", "mean", "sum_u", "sq_u", "sq_hp", "sq_about_mean")))
 SUM = {name: i for i, name in enumerate(SUMS)}
+
+
+def initial_sums(zero, period_s: float, cutoff_hz: float, window_s: float) -> list:
+    """The accumulator of :func:`metrics_step_columns` before the first sample: zeros (``zero``
+    is 0.0 or a column of zeros) and the chattering filters' coefficients."""
+    (b0, a1, a2), beta = chatter_filters(period_s, cutoff_hz, window_s)
+    acc = [zero] * len(SUMS)
+    for slot, value in (("hp_b0", b0), ("hp_a1", a1), ("hp_a2", a2), ("mean_beta", beta)):
+        acc[SUM[slot]] = zero + value
+    return acc
+
+
+def _chatter_step(xp, acc, out, u, record, not_first, windowed):
+    """The chattering filters and sums of :func:`chattering_metrics` after one more sample."""
+    b0, a1, a2, beta = (acc[SUM[s]] for s in ("hp_b0", "hp_a1", "hp_a2", "mean_beta"))
+    for i, c in enumerate(CHANNELS):
+        def slot(name):
+            return SUM[f"{name}_{c}"]
+        v, s1, s2, mean = u[i], acc[slot("hp_s1")], acc[slot("hp_s2")], acc[slot("mean")]
+        y = b0 * v + s1                          # direct form II transposed, as lfilter
+        new_s1, new_s2 = (-2.0 * b0) * v + s2 - a1 * y, b0 * v - a2 * y
+        new_mean = xp.where(not_first, beta * v + (1.0 - beta) * mean, v)
+        r = v - new_mean
+        for name, value, when in (("hp_s1", new_s1, record), ("hp_s2", new_s2, record),
+                                  ("mean", new_mean, record),
+                                  ("sum_u", acc[slot("sum_u")] + v, windowed),
+                                  ("sq_u", acc[slot("sq_u")] + v * v, windowed),
+                                  ("sq_hp", acc[slot("sq_hp")] + y * y, windowed),
+                                  ("sq_about_mean", acc[slot("sq_about_mean")] + r * r,
+                                   windowed)):
+            out[slot(name)] = xp.where(when, value, acc[slot(name)])
 
 
 def _max_keeping_nan(xp, m, v):
@@ -180,6 +234,7 @@ def metrics_step_columns(xp, acc, x, ref, paper, u, u_before, d_true, d_hat, fla
         ev, ew = _distance(xp, d_hat, d_true, 0), _distance(xp, d_hat, d_true, 3)
         add("sq_obs_v", ev * ev, windowed)
         add("sq_obs_w", ew * ew, windowed)
+    _chatter_step(xp, acc, out, u, record, not_first, windowed)
     return out
 
 
@@ -203,5 +258,11 @@ def metrics_of_sums(acc, has_observer: bool) -> dict[str, Any]:
         "max_abs_control": {c: acc[SUM[f"max_u_{c}"]] for c in CHANNELS},
         "observer_rms_error": ({"dV": rms("sq_obs_v"), "dOmega": rms("sq_obs_w")}
                                if has_observer else None),
+        "control_hf_power_share": {}, "control_std_about_moving_mean_rad": {},
     }
+    for c in CHANNELS:
+        spread = acc[SUM[f"sq_u_{c}"]] - acc[SUM[f"sum_u_{c}"]] ** 2 / n if n > 0 else 0.0
+        m["control_hf_power_share"][c] = (acc[SUM[f"sq_hp_{c}"]] / spread if spread > 0
+                                          else None)
+        m["control_std_about_moving_mean_rad"][c] = rms(f"sq_about_mean_{c}")
     return finite_or_none(m)
