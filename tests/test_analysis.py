@@ -134,15 +134,24 @@ def test_figures_one_curve_per_bag_with_units_and_legends(analysed):
         for ax in drawn["axes"]:
             assert "[" in ax["ylabel"] and ax["ylabel"].endswith("]"), (f.name, ax)
             joined = " ".join(ax["legend"])
-            assert "dobc" in joined and "bsmc" in joined, (f.name, ax["legend"])
-        assert drawn["axes"][-1]["xlabel"] == "time t [s]"
+            # (the offline BSMC has no observer: Figure 6 draws the DOBC's estimate only)
+            assert "dobc" in joined and ("bsmc" in joined) != (f.name == "fig6_disturbance.png"), (
+                f.name, ax["legend"])
+        assert drawn["axes"][-1]["xlabel"] == ("frequency f [Hz]" if f.name == "fig5_inputs.png"
+                                               else "time t [s]")
     fig3 = figures.DRAWN["fig3_position.png"]["axes"]
     assert [a["ylabel"] for a in fig3] == ["x (north) [m]", "y (east) [m]", "z (down) [m]"]
     assert all("reference" in a["legend"] and "eq. (95)" in a["legend"] for a in fig3)
+    fig5 = figures.DRAWN["fig5_inputs.png"]["axes"]
+    assert [a["ylabel"] for a in fig5[1::2]] == [
+        "|δ_col(f)| [rad]", "|δ_lon(f)| [rad]", "|δ_lat(f)| [rad]", "|δ_ped(f)| [rad]"]
+    assert all("20 Hz (chattering above)" in a["legend"] for a in fig5[1::2])
     fig6 = figures.DRAWN["fig6_disturbance.png"]["axes"]
-    # (the offline BSMC has no observer: its all-zero "estimate" is not drawn)
-    assert all({"estimated (dobc)", "true (dobc)", "true (bsmc)"} <= set(a["legend"])
-               and "estimated (bsmc)" not in a["legend"] for a in fig6)
+    # each component: the DOBC's estimate over the truth, then the estimate's error
+    signal = [a for i, a in enumerate(fig6) if (i // 2) % 2 == 0]
+    error = [a for i, a in enumerate(fig6) if (i // 2) % 2 == 1]
+    assert all(a["legend"] == ["estimated (dobc)", "true (dobc)"] for a in signal)
+    assert all(a["legend"] == ["estimated - true (dobc)"] for a in error)
 
 
 def test_report_has_metrics_table_figures_and_timing(analysed, bags):

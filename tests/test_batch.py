@@ -40,11 +40,11 @@ def _configs():
         base.with_(controller="bsmc", seed=2, plant_params=nom.with_mass_factor(1.2),
                    model_params=nom),
         base.with_(seed=4, plant_params=nom.with_mass_factor(0.8), model_params=nom),
-        base.with_(seed=5, wind_scale=200.0),      # diverges (roll) at t ≈ 0.79 s
-        # the implicit discretization, in a group of its own
-        base.with_(seed=0, discretization="implicit"),
-        base.with_(seed=6, discretization="implicit"),
-        base.with_(controller="bsmc", seed=1, discretization="implicit"),
+        base.with_(seed=5, wind_scale=200.0),      # diverges (roll) at t ≈ 0.68 s
+        # the explicit discretization (the others: the default, implicit), a group of its own
+        base.with_(seed=0, discretization="explicit"),
+        base.with_(seed=6, discretization="explicit"),
+        base.with_(controller="bsmc", seed=1, discretization="explicit"),
         # the plant's gate with actuator limits that clamp lon
         base.with_(seed=3, wind_scale=2.0, plant_actuator_limits_enabled=True,
                    plant_actuator_limits_rad=(0.35, 0.02, 0.02, 0.26)),
@@ -77,7 +77,7 @@ def test_batch_covers_both_controllers_and_an_early_end(batch_and_single):
     assert {c.controller for c in cfgs} == {"dobc", "bsmc"}
     ended = [r for r in batch if r.end_reason != "completed"]
     assert len(ended) == 1 and ended[0].end_reason.startswith("diverged")
-    assert ended[0].t[-1] == pytest.approx(0.79, abs=0.01)    # the roll limit, as above
+    assert ended[0].t[-1] == pytest.approx(0.68, abs=0.01)    # the roll limit, as above
     # the others ran the full duration
     assert all(len(r.t) == int(DURATION_S * 1000) + 1
                for r in batch if r.end_reason == "completed")

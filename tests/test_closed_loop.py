@@ -433,7 +433,10 @@ def test_equivalent_controls_cancel_the_model(controller, variant, case):
     )
 
     rng = np.random.default_rng(100 + case)
-    cfg = RunConfig(controller=controller, variant=variant, duration_s=1.0)
+    # the laws' first output as (85) writes it: the explicit discretization (the implicit one's
+    # first v also reaches ahead to the end of the period, tested in test_super_twisting.py)
+    cfg = RunConfig(controller=controller, variant=variant, duration_s=1.0,
+                    discretization="explicit")
     ctrl = cfg.build_controller()
     p = HelicopterParams()
     x = np.concatenate([rng.uniform(-3, 3, 3), rng.uniform(-2, 2, 3),

@@ -51,12 +51,13 @@ CASES = {
                                                             lam_omega1=0.8, k1_68=25.0,
                                                             alpha_v=4.0)),
     "no-wire-slalom-5s": BASE.with_(seed=0, duration_s=5.0, wire_roundtrip=False),
-    # the implicit discretization of the laws, observers and differentiators
-    "implicit-slalom-25s-200Hz": BASE.with_(seed=0, control_rate_hz=200.0,
-                                            discretization="implicit"),
-    "implicit-dobc-1kHz": BASE.with_(seed=2, duration_s=2.0, discretization="implicit"),
-    "implicit-bsmc": BASE.with_(controller="bsmc", seed=1, duration_s=3.0,
-                                discretization="implicit"),
+    # the explicit discretization of the laws, observers and differentiators (the others fly
+    # the default, implicit)
+    "explicit-slalom-25s-200Hz": BASE.with_(seed=0, control_rate_hz=200.0,
+                                            discretization="explicit"),
+    "explicit-dobc-1kHz": BASE.with_(seed=2, duration_s=2.0, discretization="explicit"),
+    "explicit-bsmc": BASE.with_(controller="bsmc", seed=1, duration_s=3.0,
+                                discretization="explicit"),
     "no-wire-bsmc": BASE.with_(controller="bsmc", seed=1, duration_s=4.0, wire_roundtrip=False),
 }
 
@@ -167,17 +168,19 @@ def test_one_module_serves_every_gain_rate_and_mass():
         return compiled_loop.build(cfg)
 
     same = [BASE, CASES["dobc-slalom-25s-200Hz"], CASES["other-gains-and-guards"],
-            CASES["paper-diverges"], BASE.with_(plant_params=NOMINAL.with_mass_factor(1.3))]
+            BASE.with_(plant_params=NOMINAL.with_mass_factor(1.3))]
     assert len({id(build(c).module) for c in same}) == 1
+    # the paper variant flies explicit: the explicit runs' module
+    assert build(CASES["paper-diverges"]).module is build(CASES["explicit-dobc-1kHz"]).module
     # the plant's Table 1 reaches the cached loop as its input p_plant
     heavy = BASE.with_(plant_params=NOMINAL.with_mass_factor(1.3), model_params=NOMINAL)
     np.testing.assert_array_equal(compiled_loop.build(heavy).p_plant,
                                   build(heavy).p_plant)
     assert not np.array_equal(compiled_loop.build(heavy).p_plant, build(BASE).p_plant)
-    # the structure decides: another law (BSMC) or an extra guard (actuator limit) is another
-    # module
-    others = [CASES["bsmc"], CASES["heavier-plant-actuator-limit"]]
-    assert len({id(build(c).module) for c in others + same[:1]}) == 3
+    # the structure decides: another law (BSMC), an extra guard (actuator limit) or the other
+    # discretization is another module
+    others = [CASES["bsmc"], CASES["heavier-plant-actuator-limit"], CASES["explicit-dobc-1kHz"]]
+    assert len({id(build(c).module) for c in others + same[:1]}) == 4
 
 
 def _agree(streamed, recorded, rel, path="metrics"):

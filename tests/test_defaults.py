@@ -57,6 +57,8 @@ RUN_CONFIG_NOT_PARAMETERS = {
 RUN_CONFIG = {
     "controller": "controller_type", "variant": "controller.variant",
     "discretization": "controller.discretization",
+    "chatter_cutoff_hz": "metrics.chatter_cutoff_hz",
+    "chatter_window_s": "metrics.chatter_window_s",
     "actuator_limit_rad": "controller.actuator_limit_rad",
     "scenario": "reference.scenario", "reference_blend_width_s": "reference.blend_width_s",
     "reference_start_blend_s": "reference.start_blend_s",

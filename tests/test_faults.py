@@ -326,8 +326,13 @@ def test_each_fault_in_the_closed_loop_does_what_it_is_defined_to_do(fault, monk
         np.testing.assert_array_equal(_replay(cfg, x, applied), x)
     elif fault == "lateral_cyclic_stuck":
         k0 = int(round(c.actuator_stuck_at_s / H))
-        applied = u.copy()
-        applied[k0:, 2] = u[k0, 2]                        # delta_lat frozen from t = 1 s
+        # the controller winds delta_lat up past pi/2: the plant's gate refuses those commands
+        # and keeps the last valid one, before the fault freezes delta_lat from t = 1 s
+        gate = CommandGate()
+        applied = np.array([gate.admit(uk)[0] for uk in u])
+        assert res.fault_counts["rejected_commands"] == sum(
+            np.max(np.abs(uk)) > math.pi / 2 for uk in u)
+        applied[k0:, 2] = applied[k0, 2]
         np.testing.assert_array_equal(_replay(cfg, x, applied), x)
         assert np.ptp(u[k0:, 2]) > 1e-3                    # the controller asked for more
     elif fault == "collective_saturated":

@@ -86,7 +86,7 @@ EQUAL_RUNS = {
     # the equations as printed tip over within 1.5 s (docs/paper-study.md): equal to the end
     "paper-variant": ({"variant": "paper"}, 3.0, "diverged"),
     "dobc-circle": ({"scenario": "circle"}, 4.0, "completed"),
-    "dobc-implicit": ({"discretization": "implicit"}, 4.0, "completed"),
+    "dobc-explicit": ({"discretization": "explicit"}, 4.0, "completed"),
 }
 
 

@@ -128,9 +128,10 @@ CONTROLLER = Schema(
     [Parameter("controller_type", "dobc", "the controller flown", choices=CONTROLLERS),
      Parameter("controller.variant", "corrected", "paper: the equations exactly as written; "
                "corrected: with corrections.* (docs/paper-study.md)", choices=VARIANTS),
-     Parameter("controller.discretization", "explicit", "explicit: forward Euler (chatters "
-               "at the sample rate); implicit: backward Euler in the signs of the laws, the "
-               "observers and the differentiators (docs/paper-study.md)",
+     Parameter("controller.discretization", "implicit", "implicit: backward Euler in the signs "
+               "of the laws, the observers and the differentiators, no numerical chattering; "
+               "explicit: forward Euler, which chatters at the sample rate; the paper variant "
+               "is always explicit (docs/paper-study.md)",
                equation="(31)-(32), (85), (89)", choices=DISCRETIZATIONS),
      Parameter("controller.actuator_limit_rad", 0.0, "|delta| limit on every input the "
                "controller gives (0 = none, as in the paper)", "rad", Range(0.0, 10.0)),

@@ -362,6 +362,10 @@ _METRIC_ROWS = [
     ("max_abs_control.lon", "max \\|δ_lon\\| (rad)"),
     ("max_abs_control.lat", "max \\|δ_lat\\| (rad)"),
     ("max_abs_control.ped", "max \\|δ_ped\\| (rad)"),
+    *((f"control_hf_power_share.{c}", f"power share above the chattering cutoff, δ_{c}")
+      for c in ("col", "lon", "lat", "ped")),
+    *((f"control_std_about_moving_mean_rad.{c}", f"RMS about the moving mean, δ_{c} (rad)")
+      for c in ("col", "lon", "lat", "ped")),
     ("observer_rms_error.dV", "observer RMS error d_V (m/s²)"),
     ("observer_rms_error.dOmega", "observer RMS error d_Ω (rad/s²)"),
     ("t_end_s", "simulated time (s)"),
@@ -427,7 +431,7 @@ def write_report(runs: list[BagRun], out: Path, figures: list[Path], seconds: fl
         lines.append(f"| {desc} | " + " | ".join(_fmt(v) for v in vals) + " |")
     lines += ["", "## Figures", ""]
     captions = {"fig3": "Figure 3: position tracking", "fig4": "Figure 4: Euler angles",
-                "fig5": "Figure 5: control inputs",
+                "fig5": "Figure 5: control inputs and their spectra",
                 "fig6": "Figure 6: estimated and true disturbances"}
     for f in figures:
         cap = captions.get(f.name[:4], f.stem)
@@ -496,7 +500,7 @@ def analyze(bags: list[str | Path], out: str | Path,
         safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in r.label)
         (out / f"metrics_{safe}.json").write_text(json.dumps(r.metrics, indent=2, sort_keys=True))
         (out / f"timing_{safe}.json").write_text(json.dumps(r.timing, indent=2, sort_keys=True))
-    figures = figs.draw_all(runs, out)
+    figures = figs.draw_all(runs, out, runs[0].cfg.chatter_cutoff_hz)
     seconds = time.perf_counter() - t0
     report = write_report(runs, out, figures, seconds)
     return Analysis(runs, report, figures, seconds)

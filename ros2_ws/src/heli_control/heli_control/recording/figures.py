@@ -2,7 +2,9 @@
 
 One colour per bag (e.g. DOBC and BSMC side by side); the reference the
 controller was given (as recorded on the ``reference`` topic) dashed black,
-the raw eq. (95) path dotted grey. Paper frames: NED world (x north, y east,
+the raw eq. (95) path dotted grey; the true disturbance dashed black under the
+estimates, with the estimates' errors below; the inputs' amplitude spectra
+beside them. Paper frames: NED world (x north, y east,
 z down), FRD body; SI units, Euler angles in degrees.
 """
 
@@ -35,14 +37,15 @@ def _style(i: int, n: int) -> dict:
 DRAWN: dict[str, dict] = {}
 
 
-def _finish(fig, axes, title: str, path: Path) -> Path:
+def _finish(fig, axes, title: str, path: Path,
+            bottom_labels: tuple[str, ...] = ("time t [s]", "time t [s]")) -> Path:
     flat = list(np.ravel(axes))
     bottom = flat[-2:] if np.ndim(axes) > 1 else flat[-1:]
     for ax in flat:
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize=7)
-    for ax in bottom:
-        ax.set_xlabel("time t [s]")
+    for ax, label in zip(bottom, bottom_labels[-len(bottom):]):
+        ax.set_xlabel(label)
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=DPI)
@@ -101,39 +104,74 @@ def fig4_euler(runs, out: Path) -> Path:
     return _finish(fig, axes, "Figure 4: Euler angles", out / "fig4_euler.png")
 
 
-def fig5_inputs(runs, out: Path) -> Path:
-    fig, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
+#: Where the inputs' spectra start (s): after the start transient, as the metrics.
+SPECTRUM_FROM_S = 5.0
+
+
+def amplitude_spectrum(t: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(f, |U(f)|): the one-sided amplitude spectrum of ``u`` (mean removed, Hann window) on
+    the samples' median spacing; a sine of amplitude A shows as a peak of height about A."""
+    dt = float(np.median(np.diff(t)))
+    v = (u - np.mean(u)) * np.hanning(len(u))
+    amp = 2.0 * np.abs(np.fft.rfft(v)) / max(np.sum(np.hanning(len(u))), 1e-300)
+    return np.fft.rfftfreq(len(u), dt), amp
+
+
+def fig5_inputs(runs, out: Path, cutoff_hz: float | None = None) -> Path:
+    """The inputs over time (left) and their amplitude spectra after the start transient
+    (right, log-log), the metrics' chattering cutoff marked."""
+    fig, axes = plt.subplots(4, 2, figsize=(12, 9), gridspec_kw={"width_ratios": (3, 2)})
     names = ("δ_col [rad]", "δ_lon [rad]", "δ_lat [rad]", "δ_ped [rad]")
-    for k, ax in enumerate(axes):
+    for k in range(4):
+        ax, spec = axes[k, 0], axes[k, 1]
         for i, r in enumerate(runs):
-            ax.plot(r.result.t, r.result.u[:, k], lw=0.8, label=r.label, **_style(i, len(runs)))
+            style = _style(i, len(runs))
+            ax.plot(r.result.t, r.result.u[:, k], lw=0.8, label=r.label, **style)
+            keep = r.result.t >= SPECTRUM_FROM_S
+            if np.count_nonzero(keep) > 8 and np.all(np.isfinite(r.result.u[keep, k])):
+                f, amp = amplitude_spectrum(r.result.t[keep], r.result.u[keep, k])
+                spec.loglog(f[1:], np.maximum(amp[1:], 1e-12), lw=0.7, label=r.label, **style)
+        if cutoff_hz:
+            spec.axvline(cutoff_hz, color="black", ls=":", lw=1.0,
+                         label=f"{cutoff_hz:g} Hz (chattering above)")
         ax.set_ylabel(names[k])
-    return _finish(fig, axes, "Figure 5: control inputs", out / "fig5_inputs.png")
+        spec.set_ylabel(f"|{names[k].split(' ')[0]}(f)| [rad]")
+        ax.sharex(axes[0, 0])
+        spec.sharex(axes[0, 1])
+    return _finish(fig, axes, "Figure 5: control inputs and their spectra",
+                   out / "fig5_inputs.png", ("time t [s]", "frequency f [Hz]"))
 
 
 def fig6_disturbance(runs, out: Path) -> Path:
-    fig, axes = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
+    """Each run's estimate d̂ in its colour over the truth d (black dashed), and below each
+    component the estimate's error d̂ - d. A run without an observer (BSMC) is left out; if no
+    run has one, the first run's truth alone."""
+    observed = [(i, r) for i, r in enumerate(runs)
+                if np.isfinite(r.result.d_hat).any() and np.any(r.result.d_hat != 0)]
+    fig, axes = plt.subplots(6, 2, figsize=(11, 12), sharex=True,
+                             gridspec_kw={"height_ratios": (2, 1) * 3})
     names = (("d_V,x [m/s²]", "d_V,y [m/s²]", "d_V,z [m/s²]"),
              ("d_Ω,x [rad/s²]", "d_Ω,y [rad/s²]", "d_Ω,z [rad/s²]"))
     for col in range(2):
         for row in range(3):
-            ax = axes[row, col]
+            ax, err = axes[2 * row, col], axes[2 * row + 1, col]
             j = 3 * col + row
-            for i, r in enumerate(runs):
-                t = r.result.t
-                est = r.result.d_hat[:, j]
-                # (an offline BSMC run has no observer)
-                if np.isfinite(est).any() and np.any(est != 0):
-                    ax.plot(t, est, lw=1.2, label=f"estimated ({r.label})",
-                            **_style(i, len(runs)))
-                ax.plot(t, r.result.d_true[:, j], ls="--", lw=1.0, label=f"true ({r.label})",
-                        **{**_style(i, len(runs)), "zorder": 10 + len(runs) - i})
+            for i, r in observed:
+                t, style = r.result.t, _style(i, len(runs))
+                ax.plot(t, r.result.d_hat[:, j], lw=1.2, label=f"estimated ({r.label})", **style)
+                err.plot(t, r.result.d_hat[:, j] - r.result.d_true[:, j], lw=0.8,
+                         label=f"estimated - true ({r.label})", **style)
+            for i, r in observed or [(0, runs[0])]:
+                ax.plot(r.result.t, r.result.d_true[:, j], color="black", ls="--", lw=1.0,
+                        label=f"true ({r.label})", zorder=20)
             ax.set_ylabel(names[col][row])
+            unit = names[col][row].split(" ")[1]
+            err.set_ylabel(f"error {unit}")
     return _finish(fig, axes, "Figure 6: estimated and true compounded disturbances",
                    out / "fig6_disturbance.png")
 
 
-def draw_all(runs, out: Path) -> list[Path]:
+def draw_all(runs, out: Path, cutoff_hz: float | None = None) -> list[Path]:
     out = Path(out)
-    return [fig3_position(runs, out), fig4_euler(runs, out), fig5_inputs(runs, out),
+    return [fig3_position(runs, out), fig4_euler(runs, out), fig5_inputs(runs, out, cutoff_hz),
             fig6_disturbance(runs, out)]

@@ -403,9 +403,8 @@ def build(cfg: RunConfig, jit: bool = True) -> CompiledLoop:
     # The plant's Table 1 is not in the key: its coefficients are inputs of plant_rhs (p_plant,
     # read below for every call), so runs that differ only in the plant (a campaign's mass
     # draws) share one loop (tests/test_compiled_loop.py checks the module is the same).
-    key = repr((cfg.controller, cfg.variant, cfg.discretization, cfg.control_period_ns,
-                cfg.dobc_gains,
-                cfg.bsmc_gains, cfg.active_corrections, cfg.actuator_limit_rad,
+    key = repr((cfg.controller, cfg.variant, cfg.active_discretization, cfg.control_period_ns,
+                cfg.dobc_gains, cfg.bsmc_gains, cfg.active_corrections, cfg.actuator_limit_rad,
                 cfg.divergence_tilt_rad, cfg.model_params or cfg.plant_params, jit))
     p_plant = np.array(flatten_plant(cfg))
     if key in _CACHE:

@@ -165,6 +165,12 @@ class RunConfig:
         return self.corrections if self.variant == "corrected" else Corrections()
 
     @property
+    def active_discretization(self) -> str:
+        """The laws' discretization flown: ``discretization``, but the paper variant's equations
+        are integrated as a plain sampled loop would, explicitly."""
+        return "explicit" if self.variant == "paper" else self.discretization
+
+    @property
     def uses_smooth_reference(self) -> bool:
         return self.variant == "corrected" and self.smooth_reference
 
@@ -208,7 +214,7 @@ class RunConfig:
         model = self.model_params or self.plant_params
         limit = self.actuator_limit_rad if self.actuator_limit_rad > 0 else None
         guards = GuardRails(max_abs_tilt_rad=min(self.divergence_tilt_rad, MAX_TILT_RAD))
-        implicit = self.discretization == "implicit"
+        implicit = self.active_discretization == "implicit"
         if self.controller == "dobc":
             return make_dobc(model, self.dobc_gains, h, self.active_corrections, guards, limit,
                              implicit)
@@ -222,7 +228,7 @@ class RunConfig:
         g = self.dobc_gains
         return DisturbanceObserver(self.model_params or self.plant_params, g.lam_v, g.alpha_v,
                                    g.lam_omega, g.alpha_omega, self.control_period_s,
-                                   self.discretization == "implicit")
+                                   self.active_discretization == "implicit")
 
     def build(self) -> "RunParts":
         return RunParts(self.plant_config().build(), self.build_observer(),

@@ -14,6 +14,12 @@ from heli_control.sim.engines import simulate
 from heli_control.sim.run_files import run_metrics
 
 SEEDS = tuple(range(10))
+DISCRETIZATIONS = ("explicit", "implicit")
+#: The rates of the discretization study.
+DISCRETIZATION_RATES_HZ = (1000.0, 500.0, 200.0, 100.0, 50.0)
+#: The seeds and control periods of the precision study: 1 ms changed by k ns (k·1e-6).
+PRECISION_SEEDS = (0, 1, 3)
+PRECISION_OFFSETS_NS = (-3, -2, -1, 0, 1, 2, 3)
 
 
 def run_job(job: tuple[str, dict]) -> tuple[str, dict]:
@@ -54,6 +60,20 @@ def jobs_for(what: set[str]) -> list[tuple[str, dict]]:
         for name, kw in variants.items():
             for s in (0, 1, 9):
                 jobs.append((f"ablation/{name}/{s}", {"controller": "dobc", "seed": s, **kw}))
+    if "discretization" in what:
+        for disc in DISCRETIZATIONS:
+            for rate in DISCRETIZATION_RATES_HZ:
+                for s in SEEDS:
+                    jobs.append((f"discretization/{disc}/{rate:g}/{s}",
+                                 {"controller": "dobc", "seed": s, "control_rate_hz": rate,
+                                  "discretization": disc}))
+    if "precision" in what:
+        for disc in DISCRETIZATIONS:
+            for s in PRECISION_SEEDS:
+                for k in PRECISION_OFFSETS_NS:
+                    jobs.append((f"precision/{disc}/{s}/{k}",
+                                 {"controller": "dobc", "seed": s, "discretization": disc,
+                                  "control_rate_hz": 1e9 / (1_000_000 + k)}))
     if "rates" in what:
         for rate in (500.0, 200.0, 100.0, 50.0, 20.0):
             for s in SEEDS:

@@ -27,10 +27,21 @@ import re
 import sys
 from typing import Callable, Iterable
 
+import numpy as np
+
 from heli_control.sim.engines import simulate
 from heli_control.sim.fault_catalogue import FAULTS, config_for
+from heli_control.sim.metrics import CHANNELS
 from heli_control.sim.run_files import run_metrics
-from heli_control.sim.studies import SEEDS, jobs_for, run_job
+from heli_control.sim.studies import (
+    DISCRETIZATION_RATES_HZ,
+    DISCRETIZATIONS,
+    PRECISION_OFFSETS_NS,
+    PRECISION_SEEDS,
+    SEEDS,
+    jobs_for,
+    run_job,
+)
 from heli_control.tools.parameter_files import SCHEMAS, parameter_table
 
 REPO = Path(__file__).resolve().parents[5]
@@ -202,7 +213,7 @@ def infeasible_block(results: dict[str, dict]) -> str:
     return table(["seed", "ends at", "why (the run's end_reason)"], rows)
 
 
-CROSS_TERM_RATES_HZ = (500.0, 200.0)
+CROSS_TERM_RATES_HZ = (500.0, 200.0, 100.0, 50.0)
 
 
 def cross_term_jobs() -> list[tuple[str, dict]]:
@@ -237,6 +248,63 @@ def scenarios_block(results: dict[str, dict]) -> str:
                  [["end", *(ending(m) for m in ms)],
                   ["position RMS", *(length(m["rms_pos_error_m"]) for m in ms)],
                   ["max position error", *(length(m["max_pos_error_m"]) for m in ms)]])
+
+
+def _median(values) -> float | None:
+    values = [v for v in values if v is not None]
+    return float(np.median(values)) if values else None
+
+
+def discretization_block(results: dict[str, dict]) -> str:
+    """Explicit against implicit, per control rate, over seeds 0-9 (the flyable ones for the
+    errors: those that complete)."""
+    rows = []
+    for rate in DISCRETIZATION_RATES_HZ:
+        for disc in DISCRETIZATIONS:
+            ms = [results[f"discretization/{disc}/{rate:g}/{s}"] for s in SEEDS]
+            done = [m for m in ms if m["end_reason"] == "completed"]
+            rms = [m["rms_pos_error_m"] for m in done]
+            hf = [_median(m["control_hf_power_share"][c] for m in done) for c in CHANNELS]
+            tv = [_median(m["control_total_variation"][c] for m in done) for c in CHANNELS]
+            obs = [_median((m["observer_rms_error"] or {}).get(k) for m in done)
+                   for k in ("dV", "dOmega")]
+            rows.append([f"{rate:g} Hz", disc, f"{len(done)}/{len(ms)}",
+                         f"{length(_median(rms))} ({length(min(rms))}-{length(max(rms))})"
+                         if rms else "n/a",
+                         length(max(m["max_pos_error_m"] for m in done)) if done else "n/a",
+                         " / ".join(f"{100 * v:.1f}" if v is not None else "n/a" for v in hf),
+                         " / ".join(sig(v) for v in tv),
+                         f"{sig(obs[0], 2)} / {sig(obs[1], 2)}"])
+    return table(["rate", "discretization", "completed", "RMS median (range)",
+                  "worst max error", "power above 20 Hz, % col / lon / lat / ped",
+                  "TV col / lon / lat / ped (rad)", "observer RMS d_V / d_Ω"], rows)
+
+
+def precision_block(results: dict[str, dict]) -> str:
+    """A run's position RMS at 1 kHz, and its range when the control period moves by up to
+    3 ns (3e-6 of it)."""
+    rows = []
+    for s in PRECISION_SEEDS:
+        row = [str(s)]
+        for disc in DISCRETIZATIONS:
+            rms = [results[f"precision/{disc}/{s}/{k}"]["rms_pos_error_m"]
+                   for k in PRECISION_OFFSETS_NS]
+            row += [length(rms[PRECISION_OFFSETS_NS.index(0)]),
+                    f"{length(min(rms))}-{length(max(rms))}"]
+        rows.append(row)
+    return table(["seed", "explicit, 1 ms", "explicit, 1 ms ± 3 ns", "implicit, 1 ms",
+                  "implicit, 1 ms ± 3 ns"], rows)
+
+
+def precision_brief_block(results: dict[str, dict]) -> str:
+    """Seed 0's line of :func:`precision_block`, as a sentence."""
+    def spread(disc):
+        rms = [results[f"precision/{disc}/0/{k}"]["rms_pos_error_m"] for k in PRECISION_OFFSETS_NS]
+        return (length(rms[PRECISION_OFFSETS_NS.index(0)]),
+                f"{length(min(rms))}-{length(max(rms))}")
+    (imp, imp_range), (exp, exp_range) = spread("implicit"), spread("explicit")
+    return (f"Seed 0 at 1 kHz: {imp} ({imp_range} when the control period moves by up to 3 ns), "
+            f"against the explicit loops' {exp} ({exp_range}).")
 
 
 def faults_block(results: dict[str, dict]) -> str:
@@ -403,6 +471,9 @@ BLOCKS: dict[str, tuple[Callable[[], list], Callable[[dict], str]]] = {
     "rates": (lambda: seed_jobs() + jobs_for({"rates"}), rates_block),
     "scenarios": (scenario_jobs, scenarios_block),
     "faults": (fault_jobs, faults_block),
+    "discretization": (lambda: jobs_for({"discretization"}), discretization_block),
+    "precision": (lambda: jobs_for({"precision"}), precision_block),
+    "precision-brief": (lambda: jobs_for({"precision"}), precision_brief_block),
     **{f"modules-{p}": (list, lambda _r, p=p: modules_block(p)) for p in PACKAGES},
     "exit-statuses": (list, lambda _r: exit_status_block()),
     **{f"parameters-{name.removesuffix('.yaml')}": (list, lambda _r, k=(package, name):
