@@ -56,6 +56,10 @@ def test_table_rows_equal_single_runs(engine, single_runs):
             assert t["end_reason"] == m["end_reason"]
             assert t["rms_pos_error_m"] == pytest.approx(m["rms_pos_error_m"], rel=1e-9)
             assert t["tv_lon"] == pytest.approx(m["control_total_variation"]["lon"], rel=1e-9)
+            assert t["hf_share_lon"] == pytest.approx(m["control_hf_power_share"]["lon"],
+                                                      rel=1e-9)
+            assert t["std_about_mean_lat"] == pytest.approx(
+                m["control_std_about_moving_mean_rad"]["lat"], rel=1e-9)
 
 
 def test_a_fault_flies_every_draw_and_its_rows_say_so():

@@ -44,9 +44,14 @@ MASS_RANGE = (0.8, 1.2)
 COLUMNS = ("run", "controller", "fault", "seed", "wind_scale", "mass_factor", "end_reason",
            "diverged", "t_end_s", "rms_pos_error_m", "max_pos_error_m", "final_pos_error_m",
            "rms_pos_error_vs_paper_m", "rms_yaw_error_rad", "max_abs_roll_rad",
-           "max_abs_pitch_rad", "tv_col", "tv_lon", "tv_lat", "tv_ped", "observer_rms_dV",
-           "observer_rms_dOmega")
+           "max_abs_pitch_rad", "tv_col", "tv_lon", "tv_lat", "tv_ped",
+           "hf_share_col", "hf_share_lon", "hf_share_lat", "hf_share_ped",
+           "std_about_mean_col", "std_about_mean_lon", "std_about_mean_lat", "std_about_mean_ped",
+           "observer_rms_dV", "observer_rms_dOmega")
 TV_COLUMNS = ("tv_col", "tv_lon", "tv_lat", "tv_ped")
+#: The chattering measures of each input (metrics.chattering_metrics): column prefix -> key.
+CHATTER_COLUMNS = {"hf_share_": "control_hf_power_share",
+                   "std_about_mean_": "control_std_about_moving_mean_rad"}
 
 
 def draws(runs: int, vary: Sequence[str], campaign_seed: int = 0) -> list[dict]:
@@ -143,6 +148,8 @@ def run_chunk(base: RunConfig, controller: str, rows: list[dict],
                     "fault": fault,
                     "end_reason": end_reason, "diverged": diverged, "t_end_s": t_end,
                     **{col: tv[col[3:]] for col in TV_COLUMNS},
+                    **{prefix + c: v for prefix, key in CHATTER_COLUMNS.items()
+                       for c, v in m[key].items()},
                     "observer_rms_dV": obs.get("dV"),
                     "observer_rms_dOmega": obs.get("dOmega")})
     return out

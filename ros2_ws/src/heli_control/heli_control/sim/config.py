@@ -13,7 +13,6 @@ are theirs, and the parameter files generated from them (heli_msgs_py.params.sta
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, replace
-import math
 from pathlib import Path
 from typing import Any, ClassVar, Mapping
 
@@ -33,10 +32,10 @@ from heli_control.control.parameters import (
 )
 from heli_control.control.setpoint_planner import SetpointLimits
 from heli_control.control.trajectories import Hover, PaperSlalom, Trajectory, smooth_slalom
+from heli_control.sim.waypoint_file import load_waypoints
 from heli_msgs_py.params.param_file import (
     ParameterError,
     as_choice,
-    as_vector,
     merge_parameter_files,
 )
 from heli_msgs_py.params.ranges import Range
@@ -257,32 +256,6 @@ class RunConfig:
 
     def with_(self, **changes: Any) -> "RunConfig":
         return replace(self, **changes)
-
-
-def load_waypoints(path: str) -> list[tuple[float, float, float, float, float]]:
-    """A waypoint mission: YAML ``waypoints: [[t, east, north, up, yaw_enu], ...]`` (REP 103
-    ENU, s, m, rad), returned as (t, x, y, z, ψ) in the core's NED."""
-    import yaml
-    if not path:
-        raise ParameterError("parameter 'reference.waypoints_file': required for scenario "
-                             "'waypoints'")
-    try:
-        doc = yaml.safe_load(Path(path).read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ParameterError(f"parameter 'reference.waypoints_file': cannot read {path}: "
-                             f"{exc}") from exc
-    pts = doc.get("waypoints") if isinstance(doc, dict) else None
-    if not isinstance(pts, list) or not pts:
-        raise ParameterError(f"{path}: expected 'waypoints: [[t, east, north, up, yaw], ...]'")
-    out = []
-    for i, p in enumerate(pts):
-        v = as_vector(f"{path}: waypoints[{i}]", p, 5)
-        out.append((v[0], v[2], v[1], -v[3], math.pi / 2 - v[4]))
-    try:
-        trajectories.waypoints(out)
-    except ValueError as exc:
-        raise ParameterError(f"{path}: {exc}") from exc
-    return out
 
 
 @dataclass
