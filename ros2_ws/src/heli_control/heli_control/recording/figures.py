@@ -143,9 +143,10 @@ def fig5_inputs(runs, out: Path, cutoff_hz: float | None = None) -> Path:
 
 
 def fig6_disturbance(runs, out: Path) -> Path:
-    """Each run's estimate d̂ in its colour over the truth d (black dashed), and below each
-    component the estimate's error d̂ - d. A run without an observer (BSMC) is left out; if no
-    run has one, the first run's truth alone."""
+    """Each run's estimate d̂ in its colour over the truth d (the first run's black dashed, the
+    others' grey dotted), and below each component the estimate's error d̂ - d. A run without
+    an observer (an offline BSMC) is left out; if no run has one, the first run's truth
+    alone."""
     observed = [(i, r) for i, r in enumerate(runs)
                 if np.isfinite(r.result.d_hat).any() and np.any(r.result.d_hat != 0)]
     fig, axes = plt.subplots(6, 2, figsize=(11, 12), sharex=True,
@@ -161,9 +162,11 @@ def fig6_disturbance(runs, out: Path) -> Path:
                 ax.plot(t, r.result.d_hat[:, j], lw=1.2, label=f"estimated ({r.label})", **style)
                 err.plot(t, r.result.d_hat[:, j] - r.result.d_true[:, j], lw=0.8,
                          label=f"estimated - true ({r.label})", **style)
-            for i, r in observed or [(0, runs[0])]:
-                ax.plot(r.result.t, r.result.d_true[:, j], color="black", ls="--", lw=1.0,
-                        label=f"true ({r.label})", zorder=20)
+            for n, (i, r) in enumerate(observed or [(0, runs[0])]):
+                # the first run's truth black dashed, the others' (their own paths') grey dotted
+                ax.plot(r.result.t, r.result.d_true[:, j], color="black" if n == 0 else "0.45",
+                        ls="--" if n == 0 else ":", lw=1.0, label=f"true ({r.label})",
+                        zorder=20 - n)
             ax.set_ylabel(names[col][row])
             unit = names[col][row].split(" ")[1]
             err.set_ylabel(f"error {unit}")
