@@ -278,59 +278,15 @@ def _stats_ms(v: np.ndarray) -> dict | None:
 
 
 def timing_analysis(run: BagRun, names: dict[str, str | None]) -> dict[str, Any]:
-    period = run.cfg.control_period_ns
+    """The run's timing (timing_<label>.json): per topic, per hop from the odometry, the /tf
+    count and the real-time factor."""
     odom = names.get(topics.ODOMETRY)
     ot = run.times[odom]
-    o_st = [(s, lg) for s, lg in zip(ot.stamp, ot.log) if s is not None]
-    offset = min(o_st)[1] - min(o_st)[0] if o_st else None
-    odom_log = {}
-    for s, lg in o_st:
-        odom_log.setdefault(s, lg)
-    per_topic = {}
-    for topic, tt in sorted(run.times.items()):
-        log = np.asarray(tt.log, dtype=np.int64)
-        order = np.argsort(log, kind="stable")
-        log = log[order]
-        pub = np.asarray(tt.pub, dtype=np.int64)[order]
-        d: dict[str, Any] = {"messages": int(log.size)}
-        if log.size > 1:
-            span = (log[-1] - log[0]) * 1e-9
-            gaps = np.diff(log) * 1e-6
-            med = float(np.median(gaps))
-            d.update({"wall_span_s": span,
-                      "rate_hz": (log.size - 1) / span if span > 0 else None,
-                      "gap_ms": _stats_ms(gaps),
-                      "gaps_over_3x_median": int(np.sum(gaps > 3 * med)) if med > 0 else 0})
-        d["transport_latency_ms"] = _stats_ms((log - pub) * 1e-6)
-        st = np.array([s for s in tt.stamp if s is not None], dtype=np.int64)
-        if st.size > 1:
-            sst = np.unique(st)
-            sim_span = (sst[-1] - sst[0]) * 1e-9
-            d["sim_span_s"] = sim_span
-            d["sim_rate_hz"] = (sst.size - 1) / sim_span if sim_span > 0 else None
-            on_grid = bool(np.all(sst % period == 0))
-            horizon = topic == names.get(topics.REFERENCE)
-            if on_grid and not horizon:
-                d["stamps_missing"] = int((sst[-1] - sst[0]) // period + 1 - sst.size)
-            lg_st = np.array([lg for s, lg in zip(tt.stamp, tt.log) if s is not None],
-                             dtype=np.int64)
-            if offset is not None:
-                d["stamp_lag_ms"] = _stats_ms((lg_st - st - offset) * 1e-6)
-        per_topic[topic] = d
-    hops = {}
-    for rel in ANSWERS:
-        t = names.get(rel)
-        if t is None or t == odom:
-            continue
-        tt = run.times[t]
-        # first arrival per stamp (a realtime horizon repeats its stamp)
-        first: dict[int, int] = {}
-        for s, lg in zip(tt.stamp, tt.log):
-            if s is not None and s in odom_log and (s not in first or lg < first[s]):
-                first[s] = lg
-        lat = [lg - odom_log[s] for s, lg in first.items()]
-        hops[f"odometry -> {rel}"] = _stats_ms(np.asarray(lat, dtype=float) * 1e-6)
-    out = {"per_topic": per_topic, "odometry_to": hops}
+    offset, odom_log = _odometry_log_times(ot)
+    per_topic = {topic: _topic_timing(tt, run.cfg.control_period_ns,
+                                      topic == names.get(topics.REFERENCE), offset)
+                 for topic, tt in sorted(run.times.items())}
+    out = {"per_topic": per_topic, "odometry_to": _hop_latencies(run, names, odom_log)}
     tf = names.get(topics.TF)
     if tf is not None:
         n_tf, n_odom = len(run.times[tf].log), len(ot.log)
@@ -341,6 +297,70 @@ def timing_analysis(run: BagRun, names: dict[str, str | None]) -> dict[str, Any]
         out["real_time_factor"] = (float(run.result.t[-1] - run.result.t[0]) / wall
                                    if wall > 0 else None)
     return out
+
+
+def _odometry_log_times(ot: TopicTimes) -> tuple[int | None, dict[int, int]]:
+    """(log time - stamp of the earliest odometry stamp, or None without stamps; the first log
+    time of each odometry stamp)."""
+    o_st = [(s, lg) for s, lg in zip(ot.stamp, ot.log) if s is not None]
+    offset = min(o_st)[1] - min(o_st)[0] if o_st else None
+    odom_log = {}
+    for s, lg in o_st:
+        odom_log.setdefault(s, lg)
+    return offset, odom_log
+
+
+def _topic_timing(tt: TopicTimes, period: int, horizon: bool,
+                  offset: int | None) -> dict[str, Any]:
+    """One topic's messages, rates, gaps, missing stamps, transport latency and stamp lag
+    (``horizon``: the reference, whose stamps are not one per control period)."""
+    log = np.asarray(tt.log, dtype=np.int64)
+    order = np.argsort(log, kind="stable")
+    log = log[order]
+    pub = np.asarray(tt.pub, dtype=np.int64)[order]
+    d: dict[str, Any] = {"messages": int(log.size)}
+    if log.size > 1:
+        span = (log[-1] - log[0]) * 1e-9
+        gaps = np.diff(log) * 1e-6
+        med = float(np.median(gaps))
+        d.update({"wall_span_s": span,
+                  "rate_hz": (log.size - 1) / span if span > 0 else None,
+                  "gap_ms": _stats_ms(gaps),
+                  "gaps_over_3x_median": int(np.sum(gaps > 3 * med)) if med > 0 else 0})
+    d["transport_latency_ms"] = _stats_ms((log - pub) * 1e-6)
+    st = np.array([s for s in tt.stamp if s is not None], dtype=np.int64)
+    if st.size > 1:
+        sst = np.unique(st)
+        sim_span = (sst[-1] - sst[0]) * 1e-9
+        d["sim_span_s"] = sim_span
+        d["sim_rate_hz"] = (sst.size - 1) / sim_span if sim_span > 0 else None
+        on_grid = bool(np.all(sst % period == 0))
+        if on_grid and not horizon:
+            d["stamps_missing"] = int((sst[-1] - sst[0]) // period + 1 - sst.size)
+        lg_st = np.array([lg for s, lg in zip(tt.stamp, tt.log) if s is not None],
+                         dtype=np.int64)
+        if offset is not None:
+            d["stamp_lag_ms"] = _stats_ms((lg_st - st - offset) * 1e-6)
+    return d
+
+
+def _hop_latencies(run: BagRun, names: dict[str, str | None],
+                   odom_log: dict[int, int]) -> dict[str, dict | None]:
+    """Per answering topic: odometry(t_k) to its first message stamped t_k (ms)."""
+    hops = {}
+    for rel in ANSWERS:
+        t = names.get(rel)
+        if t is None or t == names.get(topics.ODOMETRY):
+            continue
+        tt = run.times[t]
+        # first arrival per stamp (a realtime horizon repeats its stamp)
+        first: dict[int, int] = {}
+        for s, lg in zip(tt.stamp, tt.log):
+            if s is not None and s in odom_log and (s not in first or lg < first[s]):
+                first[s] = lg
+        lat = [lg - odom_log[s] for s, lg in first.items()]
+        hops[f"odometry -> {rel}"] = _stats_ms(np.asarray(lat, dtype=float) * 1e-6)
+    return hops
 
 
 # --------------------------------------------------------------------------
@@ -399,6 +419,7 @@ def _stat(d: dict | None, key: str = "median") -> str:
 
 
 def write_report(runs: list[BagRun], out: Path, figures: list[Path], seconds: float) -> Path:
+    """OUT/report.md: the bags, the faults injected, the metrics, the figures and the timing."""
     lines = ["# Run analysis", "",
              f"Computed from the bag(s) alone by `scripts/analyze.sh` ({seconds:.1f} s). "
              "Frames and units are the paper's: NED world, FRD body, SI units, angles in rad "
@@ -409,70 +430,95 @@ def write_report(runs: list[BagRun], out: Path, figures: list[Path], seconds: fl
         m = r.metrics
         lines.append(f"| {r.label} (`{r.path}`) | {m['controller']} | {m['variant']} "
                      f"| {m['mode']} | {m['scenario']} | {m['seed']} | {m['end_reason']} |")
-    faulty = [r for r in runs if (r.metrics.get("faults") or {}).get("active")]
-    if faulty:
-        # What was injected (heli_sim/physics/faults.py), as the plant reported it in the bag.
-        lines += ["", "## Faults injected", "",
-                  "| bag | fault | what | odometry dropped | commands dropped | "
-                  "commands clamped |", "|---|---|---|---|---|---|"]
-        for r in faulty:
-            f = r.metrics["faults"]
-            for name, what in f["active"].items():
-                lines.append(f"| {r.label} | {name} | {what} | {f.get('odometry_dropped')} | "
-                             f"{f.get('commands_dropped')} | {f.get('commands_clamped') or '-'} |")
-    lines += ["", "## Metrics", "", f"Errors over t ≥ {runs[0].cfg.metrics_from_s:g} s "
-              "(the keys of metrics.json; per bag also in `metrics_<label>.json`).", "",
-              "| metric | " + " | ".join(r.label for r in runs) + " |",
-              "|---|" + "---|" * len(runs)]
-    for key, desc in _METRIC_ROWS:
-        vals = [(r.timing.get("real_time_factor") if key == "real_time_factor"
-                 else _get(r.metrics, key))
-                for r in runs]
-        lines.append(f"| {desc} | " + " | ".join(_fmt(v) for v in vals) + " |")
-    lines += ["", "## Figures", ""]
-    captions = {"fig3": "Figure 3: position tracking", "fig4": "Figure 4: Euler angles",
-                "fig5": "Figure 5: control inputs and their spectra",
-                "fig6": "Figure 6: estimated and true disturbances"}
-    for f in figures:
-        cap = captions.get(f.name[:4], f.stem)
-        lines += [f"### {cap}", "", f"![{cap}]({f.name})", ""]
+    lines += _faults_section(runs)
+    lines += _metrics_section(runs)
+    lines += _figures_section(figures)
     lines += ["## Timing", "",
               "Log time = DDS reception at the recorder, publish time = DDS source timestamp "
               "(same host clock); stamps are simulated time. *Stamp lag*: log time − header "
               "stamp, aligned at the first odometry sample (in lockstep it grows with the "
               "real-time factor). Gaps and latencies in ms (median / p99 / max).", ""]
     for r in runs:
-        tm = r.timing
-        tf = tm.get("tf")
-        tf_line = (f" /tf: {tf['messages']} transforms for {tf['odometry_messages']} odometry "
-                   f"samples ({'one each' if tf['one_per_odometry'] else 'MISMATCH'})."
-                   if tf else "")
-        lines += [f"### {r.label}", "",
-                  f"Real-time factor {_fmt(tm.get('real_time_factor'))}.{tf_line}", "",
-                  "| topic | msgs | rate (Hz, wall) | rate (Hz, sim) | gap ms med/p99/max "
-                  "| gaps > 3×med | stamps missing | transport ms med/p99/max "
-                  "| stamp lag ms med/max |",
-                  "|---|---|---|---|---|---|---|---|---|"]
-        for t, d in tm["per_topic"].items():
-            g, tl, sl = d.get("gap_ms"), d.get("transport_latency_ms"), d.get("stamp_lag_ms")
-            lines.append(
-                f"| `{t}` | {d['messages']} | {_fmt(d.get('rate_hz'))} "
-                f"| {_fmt(d.get('sim_rate_hz'))} "
-                f"| {_stat(g)} / {_stat(g, 'p99')} / {_stat(g, 'max')} "
-                f"| {d.get('gaps_over_3x_median', 'n/a')} "
-                f"| {d.get('stamps_missing', 'n/a')} "
-                f"| {_stat(tl)} / {_stat(tl, 'p99')} / {_stat(tl, 'max')} "
-                f"| {_stat(sl)} / {_stat(sl, 'max')} |")
-        lines += ["", "| hop (same stamp) | median ms | p99 ms | max ms |", "|---|---|---|---|"]
-        for hop, s in tm["odometry_to"].items():
-            lines.append(f"| {hop} | {_stat(s)} | {_stat(s, 'p99')} | {_stat(s, 'max')} |")
-        if r.decode_errors:
-            lines += ["", "Messages that could not be used: " +
-                      ", ".join(f"`{t}` {n}" for t, n in r.decode_errors.items())]
-        lines.append("")
+        lines += _timing_section(r)
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def _faults_section(runs: list[BagRun]) -> list[str]:
+    """The report's table of the faults injected (none: no section)."""
+    faulty = [r for r in runs if (r.metrics.get("faults") or {}).get("active")]
+    if not faulty:
+        return []
+    # What was injected (heli_sim/physics/faults.py), as the plant reported it in the bag.
+    lines = ["", "## Faults injected", "",
+             "| bag | fault | what | odometry dropped | commands dropped | "
+             "commands clamped |", "|---|---|---|---|---|---|"]
+    for r in faulty:
+        f = r.metrics["faults"]
+        for name, what in f["active"].items():
+            lines.append(f"| {r.label} | {name} | {what} | {f.get('odometry_dropped')} | "
+                         f"{f.get('commands_dropped')} | {f.get('commands_clamped') or '-'} |")
+    return lines
+
+
+def _metrics_section(runs: list[BagRun]) -> list[str]:
+    """The report's table of the metrics, one column per bag."""
+    lines = ["", "## Metrics", "", f"Errors over t ≥ {runs[0].cfg.metrics_from_s:g} s "
+             "(the keys of metrics.json; per bag also in `metrics_<label>.json`).", "",
+             "| metric | " + " | ".join(r.label for r in runs) + " |",
+             "|---|" + "---|" * len(runs)]
+    for key, desc in _METRIC_ROWS:
+        vals = [(r.timing.get("real_time_factor") if key == "real_time_factor"
+                 else _get(r.metrics, key))
+                for r in runs]
+        lines.append(f"| {desc} | " + " | ".join(_fmt(v) for v in vals) + " |")
+    return lines
+
+
+def _figures_section(figures: list[Path]) -> list[str]:
+    """The report's figures, each under its caption."""
+    lines = ["", "## Figures", ""]
+    captions = {"fig3": "Figure 3: position tracking", "fig4": "Figure 4: Euler angles",
+                "fig5": "Figure 5: control inputs and their spectra",
+                "fig6": "Figure 6: estimated and true disturbances"}
+    for f in figures:
+        cap = captions.get(f.name[:4], f.stem)
+        lines += [f"### {cap}", "", f"![{cap}]({f.name})", ""]
+    return lines
+
+
+def _timing_section(r: BagRun) -> list[str]:
+    """One bag's timing in the report: per topic, per hop, and the messages not used."""
+    tm = r.timing
+    tf = tm.get("tf")
+    tf_line = (f" /tf: {tf['messages']} transforms for {tf['odometry_messages']} odometry "
+               f"samples ({'one each' if tf['one_per_odometry'] else 'MISMATCH'})."
+               if tf else "")
+    lines = [f"### {r.label}", "",
+             f"Real-time factor {_fmt(tm.get('real_time_factor'))}.{tf_line}", "",
+             "| topic | msgs | rate (Hz, wall) | rate (Hz, sim) | gap ms med/p99/max "
+             "| gaps > 3×med | stamps missing | transport ms med/p99/max "
+             "| stamp lag ms med/max |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for t, d in tm["per_topic"].items():
+        g, tl, sl = d.get("gap_ms"), d.get("transport_latency_ms"), d.get("stamp_lag_ms")
+        lines.append(
+            f"| `{t}` | {d['messages']} | {_fmt(d.get('rate_hz'))} "
+            f"| {_fmt(d.get('sim_rate_hz'))} "
+            f"| {_stat(g)} / {_stat(g, 'p99')} / {_stat(g, 'max')} "
+            f"| {d.get('gaps_over_3x_median', 'n/a')} "
+            f"| {d.get('stamps_missing', 'n/a')} "
+            f"| {_stat(tl)} / {_stat(tl, 'p99')} / {_stat(tl, 'max')} "
+            f"| {_stat(sl)} / {_stat(sl, 'max')} |")
+    lines += ["", "| hop (same stamp) | median ms | p99 ms | max ms |", "|---|---|---|---|"]
+    for hop, s in tm["odometry_to"].items():
+        lines.append(f"| {hop} | {_stat(s)} | {_stat(s, 'p99')} | {_stat(s, 'max')} |")
+    if r.decode_errors:
+        lines += ["", "Messages that could not be used: " +
+                  ", ".join(f"`{t}` {n}" for t, n in r.decode_errors.items())]
+    lines.append("")
+    return lines
 
 
 def _labels(bags: list[Path], runs_meta: list[dict], given: list[str] | None) -> list[str]:
