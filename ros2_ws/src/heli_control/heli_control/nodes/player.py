@@ -160,24 +160,62 @@ def _sleep(seconds: float, stops) -> None:
 
 
 def play(args, node, stops) -> int:
+    """Play the bag of ``args`` on ``node``: 0 at its end, STOPPED_EXIT_CODE when ``stops``
+    asked before."""
     info = bag_reader.topics_of(args.bag)
     chosen = select_topics(sorted(info), args.topics, args.exclude, args.no_clock)
     if not chosen:
         raise ArgumentError("no topic to play")
+    pubs = _publishers(node, info, chosen, args.qos_depth)
+    waits = _wait_targets(args.wait_for, chosen)
+    pacer = (Pacer(node, info, chosen, args.pace, args.pace_window, args.wait_timeout)
+             if args.pace else None)
+    if not _wait_for_matches(args, pubs, waits, pacer, stops):
+        return STOPPED_EXIT_CODE
+    if not args.quiet:
+        print(f"playing {len(chosen)} topic(s) of {args.bag} at rate {args.rate:g}: "
+              f"{', '.join(chosen)}", file=sys.stderr)
+    played = _publish_messages(args, chosen, pubs, pacer, stops)
+    if played is None:
+        return STOPPED_EXIT_CODE
+    total, wall0 = played
+    if pacer is not None:
+        pacer.wait(0, stops)
+        if stops:
+            return STOPPED_EXIT_CODE
+    _wait_for_acks(pubs)
+    if not args.quiet:
+        print(f"published {total} messages in {time.monotonic() - wall0:.2f} s", file=sys.stderr)
+    return 0
+
+
+def _publishers(node, info: dict, chosen: list[str], qos_depth: int) -> dict:
+    """A publisher per played topic: its recorded type, its recorded QoS, at least
+    ``qos_depth`` deep."""
     pubs = {}
     for t in chosen:
         ti = info[t]
-        qos = bag_qos.qos_from_dict(ti.qos[0] if ti.qos else {}, min_depth=args.qos_depth)
+        qos = bag_qos.qos_from_dict(ti.qos[0] if ti.qos else {}, min_depth=qos_depth)
         pubs[t] = node.create_publisher(bag_schemas.message_class(ti.msgtype), t, qos)
+    return pubs
+
+
+def _wait_targets(wait_for: list[str], chosen: list[str]) -> list[tuple[str, int]]:
+    """``--wait-for TOPIC[:N]``: (played topic, subscriptions it needs) pairs."""
     waits = []
-    for w in args.wait_for:
+    for w in wait_for:
         name, _, n = w.partition(":")
         targets = [t for t in chosen if _matches(name, t)]
         if not targets:
             raise ArgumentError(f"--wait-for {name}: not a played topic ({', '.join(chosen)})")
         waits += [(t, int(n or 1)) for t in targets]
-    pacer = (Pacer(node, info, chosen, args.pace, args.pace_window, args.wait_timeout)
-             if args.pace else None)
+    return waits
+
+
+def _wait_for_matches(args, pubs: dict, waits: list[tuple[str, int]], pacer: Pacer | None,
+                      stops) -> bool:
+    """Wait (up to ``--wait-timeout``) for the subscribers of ``waits`` and the pacer's reply
+    publisher; False when ``stops`` asked first."""
     deadline = time.monotonic() + args.wait_timeout
     awaited = [f"subscribers on {', '.join(sorted({t for t, _ in waits}))}"] if waits else []
     awaited += [f"a publisher on {pacer.reply}"] if pacer else []
@@ -197,11 +235,16 @@ def play(args, node, stops) -> int:
             raise bag_format.BagError(f"not matched within {args.wait_timeout:g} s: "
                                       f"{', '.join(unmatched())}")
         if stops:
-            return STOPPED_EXIT_CODE
+            return False
         _sleep(0.01, stops)
-    if not args.quiet:
-        print(f"playing {len(chosen)} topic(s) of {args.bag} at rate {args.rate:g}: "
-              f"{', '.join(chosen)}", file=sys.stderr)
+    return True
+
+
+def _publish_messages(args, chosen: list[str], pubs: dict, pacer: Pacer | None,
+                      stops) -> tuple[int, float] | None:
+    """Publish the bag's messages at their log-time offsets over ``--rate`` (again while
+    ``--loop``): (messages published, monotonic start of the last pass), None when ``stops``
+    asked before the end."""
     total = 0
     while True:
         t_bag0 = None
@@ -217,25 +260,22 @@ def play(args, node, stops) -> int:
             if pacer is not None:
                 pacer.before_publish(topic, stops)
             if stops:
-                return STOPPED_EXIT_CODE
+                return None
             pubs[topic].publish(msg.data)
             n += 1
         total += n
         if not args.loop or n == 0:
-            break
-    if pacer is not None:
-        pacer.wait(0, stops)
-        if stops:
-            return STOPPED_EXIT_CODE
+            return total, wall0
+
+
+def _wait_for_acks(pubs: dict) -> None:
+    """Let reliable subscribers get the tail before the player goes (up to 5 s a publisher)."""
     from rclpy.duration import Duration
-    for p in pubs.values():  # let reliable subscribers get the tail before we go
+    for p in pubs.values():
         try:
             p.wait_for_all_acked(Duration(seconds=5.0))
         except Exception:
             pass
-    if not args.quiet:
-        print(f"published {total} messages in {time.monotonic() - wall0:.2f} s", file=sys.stderr)
-    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
