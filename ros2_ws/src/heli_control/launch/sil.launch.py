@@ -119,16 +119,8 @@ def _graph(context):
     shown = arg('visualization')
     visualization = mode == 'realtime' if shown == 'auto' else _flag('visualization', shown)
     namespace = arg('namespace').strip('/')
-    out = arg('out') or (f'runs/{mode}-{controller}-seed{seed}'
-                         + (f"-{namespace.replace('/', '_')}" if namespace else ''))
-    out = Path(out).resolve()
-    out.mkdir(parents=True, exist_ok=True)
-    (out / 'metrics.json').unlink(missing_ok=True)   # the monitor writes it at the end
-
-    files = [_config(package, name) for package, name in PARAMETER_FILES]
-    if mode == 'realtime':
-        files.append(_config(*REALTIME_FILE))
-    files += [str(Path(f).resolve()) for f in shlex.split(arg('params_file'))]
+    out = _output_directory(arg('out'), mode, controller, seed, namespace)
+    files = _parameter_files(mode, arg('params_file'))
     overrides = run_parameters(mode, controller, arg('variant'), arg('scenario'), seed,
                                float(arg('duration')), None if rate == 'auto' else float(rate),
                                record, visualization, sim_time)
@@ -142,6 +134,34 @@ def _graph(context):
                 'output': 'screen', 'emulate_tty': True,
                 'prefix': _scheduling_prefix(exe, mode, rt_priority)}
 
+    graph = _nodes(vehicle, files, overrides, out, record, visualization)
+    return [*_dds_environment(), *graph]
+
+
+def _output_directory(given, mode, controller, seed, namespace):
+    """OUT: ``given``, else runs/<mode>-<controller>-seed<N>[-<namespace>]; made, and without
+    a previous run's metrics.json."""
+    out = given or (f'runs/{mode}-{controller}-seed{seed}'
+                    + (f"-{namespace.replace('/', '_')}" if namespace else ''))
+    out = Path(out).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    (out / 'metrics.json').unlink(missing_ok=True)   # the monitor writes it at the end
+    return out
+
+
+def _parameter_files(mode, params_file):
+    """The files every node merges, in order: the packages', realtime.yaml in realtime, then
+    ``params_file``'s (space-separated)."""
+    files = [_config(package, name) for package, name in PARAMETER_FILES]
+    if mode == 'realtime':
+        files.append(_config(*REALTIME_FILE))
+    files += [str(Path(f).resolve()) for f in shlex.split(params_file)]
+    return files
+
+
+def _nodes(vehicle, files, overrides, out, record, visualization):
+    """The run's nodes (the recorder and the visualization node if asked), then the handlers
+    of their exits that end the run."""
     monitor = Node(package='heli_control', executable='monitor', **vehicle('monitor'),
                    parameters=[*files, overrides, {'output_dir': str(out)}])
     nodes = [
@@ -160,36 +180,54 @@ def _graph(context):
                                     {'bag_path': str(out / 'bag'), 'overwrite': True}],
                         sigterm_timeout=str(RECORDER_FINISH_S))
         nodes.append(recorder)
-        # Exit code 2: it could not start recording (e.g. an unwritable bag path), and the
-        # plant would wait for it. Any other exit: the run goes on unrecorded.
-        handlers.append(RegisterEventHandler(OnProcessExit(
-            target_action=recorder,
-            on_exit=lambda event, _: [Shutdown(
-                reason='the recorder failed at start (record:=false runs without it)')]
-            if event.returncode == 2 else None)))
+        handlers.append(_on_recorder_start_failure(recorder))
     if visualization:
         nodes.append(Node(package='heli_control', executable='visualization',
                           **vehicle('visualization'), parameters=[*files, overrides]))
     plant = Node(package='heli_sim', executable='plant', **vehicle('plant'),
                  parameters=[*files, overrides])
     nodes.append(plant)
+    handlers += _run_end(plant, monitor, out)
+    return [*nodes, *handlers]
+
+
+def _on_recorder_start_failure(recorder):
+    """Shut the launch down when the recorder could not start recording."""
+    # Exit code 2: it could not start recording (e.g. an unwritable bag path), and the
+    # plant would wait for it. Any other exit: the run goes on unrecorded.
+    return RegisterEventHandler(OnProcessExit(
+        target_action=recorder,
+        on_exit=lambda event, _: [Shutdown(
+            reason='the recorder failed at start (record:=false runs without it)')]
+        if event.returncode == 2 else None))
+
+
+def _run_end(plant, monitor, out):
+    """What ends the run: a failed plant (after the monitor's time to write), the monitor's
+    exit."""
     # A plant that failed (e.g. its subscribers did not come up in time) ends the run, after
     # the monitor has had the time to write what it has: nothing else would end it.
-    handlers.append(RegisterEventHandler(OnProcessExit(
+    plant_failed = RegisterEventHandler(OnProcessExit(
         target_action=plant,
         on_exit=lambda event, _: [TimerAction(period=MONITOR_FINISH_S, actions=[Shutdown(
             reason=f'the plant exited with code {event.returncode}')])]
-        if event.returncode else None)))
+        if event.returncode else None))
     # The monitor exits once it has written metrics.json (or the run failed): the run is over.
-    handlers.append(RegisterEventHandler(OnProcessExit(
+    monitor_done = RegisterEventHandler(OnProcessExit(
         target_action=monitor,
-        on_exit=[Shutdown(reason=f'the run monitor finished (results in {out})')])))
-    return [*_dds_environment(), *nodes, *handlers]
+        on_exit=[Shutdown(reason=f'the run monitor finished (results in {out})')]))
+    return [plant_failed, monitor_done]
 
 
 def generate_launch_description():
     """The launch arguments (``--show-args``) and the run's node graph."""
-    return LaunchDescription([
+    return LaunchDescription([*_run_arguments(), *_graph_arguments(),
+                              OpaqueFunction(function=_graph)])
+
+
+def _run_arguments():
+    """The run's options, as the launcher's: mode, controller, flight and rate."""
+    return [
         DeclareLaunchArgument(
             'mode', default_value='lockstep', choices=['lockstep', 'realtime'],
             description='lockstep: the nodes step together, deterministic, on simulated time '
@@ -218,6 +256,13 @@ def generate_launch_description():
             'control_rate_hz', default_value='auto',
             description='observer and controller rate in Hz; auto: the parameter files\' '
                         '(1000 Hz; realtime 200 Hz, realtime.yaml) (timing.control_rate_hz)'),
+    ]
+
+
+def _graph_arguments():
+    """Where and how the graph runs: namespace, the optional nodes, clocks, output, extra
+    parameter files, scheduling."""
+    return [
         DeclareLaunchArgument(
             'namespace', default_value='',
             description='ROS namespace of the vehicle, e.g. heli1 (/clock is remapped into it); '
@@ -250,5 +295,4 @@ def generate_launch_description():
             description='SCHED_FIFO priority of plant, observer and controller (1-99; the '
                         'plant one above in realtime); 0, or without CAP_SYS_NICE or an '
                         'rtprio limit: normal scheduling'),
-        OpaqueFunction(function=_graph),
-    ])
+    ]
