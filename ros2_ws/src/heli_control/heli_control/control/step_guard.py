@@ -4,8 +4,8 @@ engine and the controller node.
 A sample whose state, reference or disturbance estimate has a non-finite entry is not used:
 the last command is held, the laws' and differentiators' states are kept (a NaN in them would
 stay there for good), the sample is flagged ``non_finite_input`` with every other flag off, and
-R_1d, Ω_1d are 0. The law is evaluated on zeros in its place (so that no function of
-:mod:`math` on floats meets an infinity) and that result is discarded. A command the law
+R_1d, Ω_1d are 0. The law's result for that sample is discarded (on floats the law runs on
+zeros instead, so that no function of :mod:`math` meets an infinity). A command the law
 computes non-finite holds the last one too (its ``non_finite_command`` guard, in
 ``BacksteppingController``); the node never sends a non-finite command (:func:`any_nonfinite`).
 
@@ -39,10 +39,11 @@ def guarded_step_columns(xp, controller, c, state, x, ref, d_hat, u_prev):
     """``controller.compute_columns(xp, c, state, x, ref, d_hat, u_prev)`` under the rule above:
     (u, state', [(flag name, flag)], R_1d, Ω_1d), ``non_finite_input`` the first flag."""
     bad = any_nonfinite(xp, [*x, *ref, *d_hat])
-    # On floats all finite (the nodes' and the Python loop's every sample) each where below
-    # gives the law's own value: they are skipped there, a third of the step's time.
-    if bad is not False:
-        x, ref, d_hat = ([xp.where(bad, 0.0, v) for v in vs] for vs in (x, ref, d_hat))
+    # On floats, math raises on an infinity: a bad sample runs the law on zeros. On arrays and
+    # in the compiled loop a non-finite entry only makes the discarded result non-finite, so
+    # the inputs go in as they are (thirty selects fewer per step in the compiled loop).
+    if bad is True:
+        x, ref, d_hat = ([0.0 for _ in vs] for vs in (x, ref, d_hat))
     u, state2, flags, r1d, om1d = controller.compute_columns(xp, c, state, x, ref, d_hat,
                                                              u_prev)
     if bad is False:
