@@ -92,7 +92,7 @@ def test_corrected_dobc_tracks(dobc_run):
     assert np.all(np.isfinite(r.x)) and np.all(np.isfinite(r.u))
     win = r.t >= 5.0
     err = np.linalg.norm(r.x[win, 0:3] - r.ref[win, 0:3], axis=1)
-    assert _rms(err) < 0.0045          # measured 1.3 mm
+    assert _rms(err) < 0.0012          # measured 0.38 mm
     # The reference it tracks is the slalom: by t = 8 s it has travelled tens of metres.
     assert r.ref[-1, 0] > 25.0
     # It starts at the vehicle (corrected reference) and stays level within Assumption 5.

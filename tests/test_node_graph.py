@@ -115,7 +115,7 @@ def test_lockstep_equals_offline(tmp_path, name):
     for c in ("col", "lon", "lat", "ped"):
         assert m["control_total_variation"][c] == off.metrics["control_total_variation"][c]
     if name == "dobc-slalom":
-        assert m["rms_pos_error_m"] < 0.006  # and it tracks the slalom: measured 1.98 mm
+        assert m["rms_pos_error_m"] < 0.0025  # and it tracks the slalom: measured 0.81 mm
     assert_no_orphans(out)
 
 

@@ -65,7 +65,7 @@ def test_the_dobc_beats_the_bsmc_on_every_flyable_seed(seeds):
     """Tracking (millimetres against tenths of a metre) and the total variation of every input."""
     for s in FLYABLE:
         d, b = seeds["dobc", s], seeds["bsmc", s]
-        assert d["rms_pos_error_m"] < 0.015, (s, d["rms_pos_error_m"])   # measured <= 10.2 mm
+        assert d["rms_pos_error_m"] < 0.003, (s, d["rms_pos_error_m"])   # measured <= 1.5 mm
         assert b["rms_pos_error_m"] > 0.1, (s, b["rms_pos_error_m"])     # measured >= 0.13 m
         for ch in CHANNELS:
             assert d["control_total_variation"][ch] < b["control_total_variation"][ch], (s, ch)
@@ -98,9 +98,9 @@ def test_the_flyable_seeds_need_less_than_56_degrees_of_tilt():
         assert tilts[s] > 80.0, (s, tilts[s])     # the simulator's feasibility limit
 
 
-#: The largest RMS position error over the flyable seeds at each control rate (measured: 9.6 mm
-#: at 500 Hz, 30 mm at 200 Hz, 82 mm at 100 Hz, 0.157 m at 50 Hz), three times over.
-RMS_BOUND_M = {500.0: 0.03, 200.0: 0.09, 100.0: 0.25, 50.0: 0.47}
+#: The largest RMS position error over the flyable seeds at each control rate (measured: 1.5 mm
+#: at 500 Hz, 2.0 mm at 200 Hz, 3.7 mm at 100 Hz, 8.6 mm at 50 Hz, all seed 2), three times over.
+RMS_BOUND_M = {500.0: 0.0046, 200.0: 0.006, 100.0: 0.011, 50.0: 0.026}
 
 
 @pytest.mark.parametrize("rate_hz", list(RMS_BOUND_M))

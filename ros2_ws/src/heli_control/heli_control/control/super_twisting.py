@@ -12,7 +12,7 @@ of two ways (``controller.discretization``):
   discrete time the loop then chatters at the sample rate (numerical chattering);
 * ``implicit`` — backward Euler in the discontinuous terms (Brogliato, Polyakov and
   Efimov, "The implicit discretization of the super-twisting sliding-mode control
-  algorithm", IEEE TAC 65(8), 2020; for the differentiator, Mojallizadeh, Brogliato and
+  algorithm", IEEE TAC, 2020; for the differentiator, Mojallizadeh, Brogliato and
   Acary, "Discrete-time differentiators: design and comparative analysis", 2021): the
   sign is the one of the state at the end of the step, found by solving the step's
   generalized equation exactly (:func:`implicit_step_columns`), which removes the
@@ -56,8 +56,8 @@ def implicit_step_columns(xp, w, a, b, c):
     """The solution s of  a·s + b·s/‖s‖^{1/2} + c·Sgn(s) ∋ w  (a, b, c > 0) over the columns
     w, as (‖s‖^{1/2}, n) with s = ‖s‖·n and n ∈ Sgn(s) the selected unit vector.
 
-    Every implicit step of this module is this equation (Brogliato et al. 2020, eq. (9)-(11),
-    written for the multivariable sign s/‖s‖, which keeps it radial): for ‖w‖ <= c the step
+    Every implicit step of this module is this equation (Brogliato et al. 2020's, written for
+    the multivariable sign s/‖s‖, which keeps it radial): for ‖w‖ <= c the step
     ends on the sliding set, s = 0 and n = w/c (‖n‖ <= 1); otherwise n = w/‖w‖ and
     ρ = ‖s‖^{1/2} is the positive root of a ρ² + b ρ + c = ‖w‖, taken in the form that loses
     no digits when ‖w‖ - c is small against b²/a.
@@ -132,7 +132,7 @@ class SuperTwistingLaw:
         return v, [zi - ha * b for zi, b in zip(z, un)]
 
     def _advance_implicit(self, xp, s, z, h):
-        """(85) by backward Euler on ṡ = v (Brogliato et al. 2020, Section III): the v that
+        """(85) by backward Euler on ṡ = v (Brogliato et al. 2020): the v that
         takes s to s̃ in one period, s̃ = s + h(-λ s̃/‖s̃‖^{1/2} - k_lin s̃ + z'), z' = z - hα n,
         n ∈ Sgn(s̃). On the sliding set (s̃ = 0) v = -s/h: a perturbation δ of ṡ = v + δ leaves
         s at h·δ after each period, with v ≈ -δ and no switching."""

@@ -197,9 +197,7 @@ class _Group:
                        else None)
         self.shared: dict[str, list] = {"t": [], "ref": [], "ref_paper": []}
         # record=False: each run's metrics as it flies (metrics.metrics_step_columns)
-        c0 = cfgs[0]
-        self.sums = initial_sums(zeros, c0.control_period_s, c0.chatter_cutoff_hz,
-                                 c0.chatter_window_s)
+        self.sums = initial_sums(zeros, cfgs[0])
 
     def control(self, k: int, t: float, ref: ReferenceSample):
         """The odometry through the faults, the observer (31)-(32) and the controller at sample

@@ -594,8 +594,7 @@ class _CompiledRun:
         room = np.zeros((ROOM_ROWS, 12))
         room[13] = x_first    # the first sample's odometry, as the faults deliver it
         flags = np.zeros(len(loop.flag_names))
-        self.acc = acc = np.array(initial_sums(0.0, h, cfg.chatter_cutoff_hz,
-                                               cfg.chatter_window_s))
+        self.acc = acc = np.array(initial_sums(0.0, cfg))
         # compute_metrics' window t >= metrics_from_s, on the same sample times
         k_from = int(np.searchsorted(ts, cfg.metrics_from_s, side="left"))
         m = loop.module

@@ -150,10 +150,12 @@ SUMS = ("count", "sq_pos", "max_pos", "final_pos", "sq_paper", "sq_yaw", "max_ro
 SUM = {name: i for i, name in enumerate(SUMS)}
 
 
-def initial_sums(zero, period_s: float, cutoff_hz: float, window_s: float) -> list:
+def initial_sums(zero, cfg) -> list:
     """The accumulator of :func:`metrics_step_columns` before the first sample: zeros (``zero``
-    is 0.0 or a column of zeros) and the chattering filters' coefficients."""
-    (b0, a1, a2), beta = chatter_filters(period_s, cutoff_hz, window_s)
+    is 0.0 or a column of zeros) and the chattering filters' coefficients for ``cfg``'s control
+    period and ``chatter_*`` parameters (a RunConfig)."""
+    (b0, a1, a2), beta = chatter_filters(cfg.control_period_s, cfg.chatter_cutoff_hz,
+                                         cfg.chatter_window_s)
     acc = [zero] * len(SUMS)
     for slot, value in (("hp_b0", b0), ("hp_a1", a1), ("hp_a2", a2), ("mean_beta", beta)):
         acc[SUM[slot]] = zero + value
