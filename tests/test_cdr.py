@@ -15,7 +15,7 @@ import math
 import struct
 
 from geometry_msgs.msg import AccelStamped
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -184,6 +184,9 @@ def test_malformed_joint_states_give_the_same_error_from_bytes(names, values, fr
 @settings(max_examples=200, deadline=None)
 @given(vals=st.lists(any_float, min_size=19, max_size=19), frame=st.sampled_from(["odom", "map"]),
        n_tf=st.integers(0, 2))
+# finite quaternion components whose squares overflow: a NaN heading, refused by both paths
+@example(vals=[0.0] * 3 + [4.2e204, -4.3e103, -5.7e293, -3.2e14] + [0.0] * 12, frame="odom",
+         n_tf=1)
 def test_malformed_references_give_the_same_error_from_bytes(vals, frame, n_tf):
     from geometry_msgs.msg import Transform, Twist
     from trajectory_msgs.msg import MultiDOFJointTrajectoryPoint

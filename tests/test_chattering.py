@@ -59,6 +59,16 @@ def test_the_implicit_run_tracks_no_worse_than_1_5_times_the_explicit_one(runs, 
     assert implicit["rms_pos_error_m"] <= 1.5 * explicit["rms_pos_error_m"]
 
 
+@pytest.mark.parametrize("rate_hz", [1000.0, 200.0, 50.0])
+def test_the_high_pass_is_scipys_butterworth(rate_hz):
+    from scipy.signal import butter
+    (b0, a1, a2), beta = chatter_filters(1.0 / rate_hz, 20.0, 0.05)
+    b, a = butter(2, 20.0, btype="highpass", fs=rate_hz)
+    np.testing.assert_allclose([b0, -2 * b0, b0, a1, a2], [*b, *a[1:]], rtol=1e-12, atol=1e-15)
+    assert beta == pytest.approx(1 - np.exp(-2 / rate_hz / 0.05), rel=1e-15)
+    assert chatter_filters(1 / 20.0, 20.0, 0.05)[0] == (0.0, 0.0, 0.0)   # above Nyquist
+
+
 def test_the_chattering_measures_on_known_signals():
     """A 5 Hz sine plus a 100 Hz one of a third of its amplitude, sampled at 1 kHz, measured
     after the filters' transients: each measure is the sines' powers weighted by the filter's

@@ -136,11 +136,14 @@ def test_each_fault_over_dds(tmp_path, fault):
     # the same flight: states up to the wire's round-off, commands to the bit
     ts = np.load(out / "timeseries.npz")
     assert ts["x"].shape == off.x.shape
-    assert np.max(np.abs(ts["x"] - off.x)) < 1e-9
+    error = ts["x"] - off.x
+    # the monitor's Euler angles come from the wire's quaternion, in (-pi, pi]; the plant's own
+    # yaw is continuous (a vehicle spinning on its stuck cyclic passes pi)
+    error[:, 6:9] = np.angle(np.exp(1j * error[:, 6:9]))
+    assert np.max(np.abs(error)) < 1e-9
     assert np.array_equal(ts["u"], off.u)
     if fault in DIVERGING:
-        # docs/faults.md at 1 kHz: the DOBC diverged at 14.27 s (stuck), 20.17 s (saturated);
-        # at 200 Hz at 14.70 s and 20.16 s
+        # docs/faults.md at 1 kHz: the DOBC diverges at 17.84 s (stuck), 20.17 s (saturated)
         assert m["end_reason"].startswith("diverged: "), m["end_reason"]
         assert m["plant_end"]["state"] in ("done", "lost"), text
     else:

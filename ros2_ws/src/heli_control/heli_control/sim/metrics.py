@@ -41,18 +41,33 @@ def _max(v: np.ndarray) -> float | None:
 def chatter_filters(period_s: float, cutoff_hz: float, window_s: float):
     """The two filters the chattering metrics run on each input, sampled at ``period_s``:
 
-    * ``highpass`` (b0, a1, a2): a 2nd-order Butterworth high-pass at ``cutoff_hz``
-      (bilinear transform, scipy.signal.butter), b = b0·[1, -2, 1], a = [1, a1, a2]; all zero
+    * ``highpass`` (b0, a1, a2): a 2nd-order Butterworth high-pass at ``cutoff_hz`` by the
+      bilinear transform with the cutoff prewarped (K = tan(π f_c h); scipy.signal.butter's
+      coefficients, tests/test_chattering.py), b = b0·[1, -2, 1], a = [1, a1, a2]; all zero
       when the cutoff is at or above the Nyquist frequency (nothing of the input is above it);
     * ``beta``: the moving mean m_k = m_{k-1} + β (u_k - m_{k-1}), an exponential window of
       time constant window_s / 2 (the delay of a ``window_s`` boxcar), β = 1 - exp(-2h/w).
     """
-    from scipy.signal import butter
     beta = -math.expm1(-2.0 * period_s / window_s)
     if cutoff_hz >= 0.5 / period_s:
         return (0.0, 0.0, 0.0), beta
-    b, a = butter(2, cutoff_hz, btype="highpass", fs=1.0 / period_s)
-    return (float(b[0]), float(a[1]), float(a[2])), beta
+    k = math.tan(math.pi * cutoff_hz * period_s)
+    norm = 1.0 / (1.0 + math.sqrt(2.0) * k + k * k)
+    return (norm, 2.0 * (k * k - 1.0) * norm, (1.0 - math.sqrt(2.0) * k + k * k) * norm), beta
+
+
+def _chatter_filtered(v: list[float], b0: float, a1: float, a2: float, beta: float):
+    """The high-passed input and its moving mean, sample by sample: the recurrences of
+    :func:`metrics_step_columns` (direct form II transposed), on the whole series."""
+    y, mean = [0.0] * len(v), [0.0] * len(v)
+    s1 = s2 = 0.0
+    m = v[0] if v else 0.0
+    for k, x in enumerate(v):
+        out = b0 * x + s1
+        s1, s2 = (-2.0 * b0) * x + s2 - a1 * out, b0 * x - a2 * out
+        m = beta * x + (1.0 - beta) * m if k else x
+        y[k], mean[k] = out, m
+    return np.array(y), np.array(mean)
 
 
 def chattering_metrics(t: np.ndarray, u: np.ndarray, window: np.ndarray, cutoff_hz: float,
@@ -65,10 +80,10 @@ def chattering_metrics(t: np.ndarray, u: np.ndarray, window: np.ndarray, cutoff_
     * ``control_std_about_moving_mean_rad``: its RMS about its moving mean over ``window_s``
       (the chatter a servo too slow to follow it would not see).
 
-    The filters run from the first sample; the sums over the window only. The same definition
-    as the runs reduced as they fly (:func:`metrics_step_columns`). None where undefined.
+    The filters run from the first sample; the sums over the window only. The same
+    recurrences as the runs reduced as they fly (:func:`metrics_step_columns`). None where
+    undefined.
     """
-    from scipy.signal import lfilter
     out: dict[str, dict[str, float | None]] = {"control_hf_power_share": {},
                                                "control_std_about_moving_mean_rad": {}}
     n, count = len(t), int(np.count_nonzero(window))
@@ -79,8 +94,7 @@ def chattering_metrics(t: np.ndarray, u: np.ndarray, window: np.ndarray, cutoff_
         v = u[:, i]
         share = std = None
         if count and period > 0:
-            y = lfilter([b0, -2.0 * b0, b0], [1.0, a1, a2], v)
-            mean = lfilter([beta], [1.0, beta - 1.0], v, zi=[(1.0 - beta) * v[0]])[0]
+            y, mean = _chatter_filtered(v.tolist(), b0, a1, a2, beta)
             w = v[window]
             spread = float(np.sum(w * w) - np.sum(w) ** 2 / count)
             share = float(np.sum(y[window] ** 2)) / spread if spread > 0 else None
@@ -169,7 +183,7 @@ def _chatter_step(xp, acc, out, u, record, not_first, windowed):
         def slot(name):
             return SUM[f"{name}_{c}"]
         v, s1, s2, mean = u[i], acc[slot("hp_s1")], acc[slot("hp_s2")], acc[slot("mean")]
-        y = b0 * v + s1                          # direct form II transposed, as lfilter
+        y = b0 * v + s1                          # direct form II transposed
         new_s1, new_s2 = (-2.0 * b0) * v + s2 - a1 * y, b0 * v - a2 * y
         new_mean = xp.where(not_first, beta * v + (1.0 - beta) * mean, v)
         r = v - new_mean

@@ -427,8 +427,10 @@ def decode_reference(msg, world_frame: str = WORLD_FRAME) -> list[tuple[int, np.
             _finite(f"reference point {i} acceleration", ac[0:3])
             _finite(f"reference point {i} yaw rate/acc", [tw[5], ac[5]])
         q = [float(c) for c in tf[3:7]]
-        if not math.sqrt(sum(c * c for c in q)) > 0.5:
-            raise MessageError(f"reference point {i} rotation is not a unit quaternion")
+        norm = math.sqrt(sum(c * c for c in q))
+        if not 0.5 < norm < 2.0:   # (finite components can still square to infinity)
+            raise MessageError(f"reference point {i} rotation is not a unit quaternion "
+                               f"(norm {norm:.6g})")
         ref = frames.wire_to_reference(tf[0:3], tw[0:3], ac[0:3], q, float(tw[5]), float(ac[5]))
         out.append((base + dt_ns, ref))
     if any(b[0] < a[0] for a, b in zip(out, out[1:])):
