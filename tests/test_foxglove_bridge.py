@@ -230,9 +230,10 @@ def test_lockstep_run_is_live_on_foxglove(tmp_path):
     out, result, port = tmp_path / "run", tmp_path / "seen.json", free_port()
     url = f"ws://127.0.0.1:{port}"
     t0 = time.time_ns()
+    # --wait-for-viewer: the plant starts once the bridge subscribes odometry for the client
     run = _Output(_popen([REPO / "scripts" / "run_sil.sh", "--mode", "lockstep", "--duration",
-                          "2", "--foxglove", port, "--no-record", "--no-analysis", "--out", out],
-                         env))
+                          "2", "--foxglove", port, "--wait-for-viewer", "--no-record",
+                          "--no-analysis", "--out", out], env))
     client = None
     try:
         # Connecting while the graph starts, to see (nearly) all of the run.
@@ -278,10 +279,10 @@ def test_lockstep_run_is_live_on_foxglove(tmp_path):
     # machine may skip some, by design.)
     compared, recorded = _as_recorded(out, odometry)
     assert compared == len(odometry) and recorded >= compared, (compared, recorded)
-    # On the wire in ENU (REP 103): the first message received, decoded by hand, is the
-    # monitor's NED record at its stamp with x and y swapped and z negated. (The run does not
-    # wait for the viewer: the bridge's subscription matches at about the plant's first step,
-    # measured 0-16 ms into the run, so the first message received need not be t = 0.)
+    # The run waited for the viewer: its first sample, t = 0, is the first one received. On the
+    # wire in ENU (REP 103): decoded by hand, it is the monitor's NED record at its stamp with x
+    # and y swapped and z negated.
+    assert stamps[0] == 0, stamps[:3]
     first = deserialize_message(_payloads(seen, "/odometry")[0][1], Odometry)
     ts = np.load(out / "timeseries.npz")
     north, east, down = ts["x"][int(np.flatnonzero(np.round(ts["t"] * 1e9) == stamps[0])[0]), :3]
@@ -415,11 +416,17 @@ def test_the_foxglove_option(tmp_path, capsys):
     assert parse("--foxglove").foxglove == run_options.FOXGLOVE_PORT == PARAMETERS["port"][0]
     assert parse("--foxglove", "0", "--seed", "2").foxglove == 0
     assert parse("--mode", "realtime", "--foxglove", "9000").foxglove == 9000
-    # The run does not wait for a viewer: the nodes' parameters are the same with it.
+    # The run does not wait for a viewer unless told: the nodes' parameters are the same with
+    # it; --wait-for-viewer counts the bridge among the odometry subscribers the plant awaits.
     assert (launch_sil.overrides_from(parse("--foxglove"))
             == launch_sil.overrides_from(parse()))
+    def awaited(*argv):
+        return launch_sil.overrides_from(parse(*argv))["/**"]["ros__parameters"]["timing"][
+            "expected_subscribers"]
+    assert awaited("--foxglove", "--wait-for-viewer") == awaited("--foxglove") + 1
     for tool, argv, words in [(launch_sil, ["--foxglove", "70000"], "0 to 65535"),
-                              (offline_sim, ["--foxglove"], "lockstep|realtime")]:
+                              (offline_sim, ["--foxglove"], "lockstep|realtime"),
+                              (launch_sil, ["--wait-for-viewer"], "only with --foxglove")]:
         with pytest.raises(SystemExit) as exc:
             tool.main([*argv, "--out", str(tmp_path / "out")])
         assert exc.value.code == 2

@@ -217,6 +217,10 @@ def _add_graph_options(p: RunArgumentParser, realtime_priority_default: int) -> 
                            "connection, Foxglove WebSocket; layout docs/foxglove/); PORT "
                            f"{_range_words(PORT_RANGE)}, {FOXGLOVE_PORT} if not given, 0: any "
                            "free port (default: off)")
+    p.add_mode_option(graph, "--wait-for-viewer", ("lockstep",), action="store_true",
+                      help="with --foxglove: the flight starts once a Foxglove client has "
+                           "subscribed to odometry, so the viewer sees it from its first sample "
+                           "(without one the plant gives up after timing.lockstep_timeout_s)")
     rt = REALTIME_PRIORITY_RANGE
     p.add_mode_option(graph, "--realtime-priority", GRAPH_MODES, realtime_priority_default,
                       type=number(rt), metavar="N",

@@ -84,6 +84,8 @@ def overrides_from(args) -> dict:
                     "wait_for_monitor": True}
     if visualization_wanted(args):
         timing["expected_subscribers"] += 1   # the visualization node
+    if getattr(args, "wait_for_viewer", False):
+        timing["expected_subscribers"] += 1   # the bridge, once a viewer subscribes odometry
     if args.duration is not None:
         timing["duration_s"] = float(args.duration)
     if args.control_rate_hz is not None:
@@ -121,7 +123,10 @@ def foxglove_news(proc: subprocess.Popen, log: Path) -> str | None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = run_options.parse_args(build_parser(), argv, run_options.GRAPH_MODES)
+    parser = build_parser()
+    args = run_options.parse_args(parser, argv, run_options.GRAPH_MODES)
+    if args.wait_for_viewer and args.foxglove is None:
+        parser.error("argument --wait-for-viewer: only with --foxglove")
     if args.mode == "realtime" and args.control_rate_hz is None:
         args.control_rate_hz = run_options.REALTIME_CONTROL_RATE_HZ
     keep_dds_local()  # for the child processes, as scripts/_env.sh does
