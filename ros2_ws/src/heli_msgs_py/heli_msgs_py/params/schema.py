@@ -25,14 +25,12 @@ from heli_msgs_py.params.param_file import (
 )
 from heli_msgs_py.params.ranges import Range
 
-#: ROS parameter types of the defaults this stack declares.
-KINDS = {bool: "bool", int: "integer", float: "double", str: "string"}
-
 
 @dataclass(frozen=True)
 class Parameter:
     """One ROS parameter: ``name`` (dotted, as ``ros2 param list`` shows it) and its ``default``
-    (bool, int, float, str, or a tuple of floats: a double_array of that length).
+    (bool, int, float, str, or a tuple of floats: a double_array of that length), which gives
+    its ROS type.
 
     ``allowed`` bounds a number (each entry of an array alike); ``choices`` lists a string's
     values; ``read_only`` parameters are fixed for a run (structure), the others may change while
@@ -54,17 +52,6 @@ class Parameter:
         if self.choices and not isinstance(self.default, str):
             raise ValueError(f"parameter {self.name}: only a string has choices")
         self.check(self.default)   # a schema whose default it would refuse is a bug
-
-    @property
-    def kind(self) -> str:
-        """The ROS type: bool, integer, double, string or double_array."""
-        if isinstance(self.default, tuple):
-            return "double_array"
-        return KINDS[type(self.default)]
-
-    @property
-    def short_name(self) -> str:
-        return self.name.rsplit(".", 1)[-1]
 
     def constraints(self) -> str:
         """The allowed values in words: ``> 0``, ``0 to 10``, ``one of: none, step``,
@@ -198,11 +185,3 @@ def yaml_value(value: Any) -> str:
     if value == "" or yaml.safe_load(value) != value:   # "", "on", "1.0", "a: b"
         return json.dumps(value)
     return value
-
-
-def merged(*schemas: Schema) -> dict[str, Parameter]:
-    """``{name: Parameter}`` of several schemas (a node declaring several files)."""
-    out: dict[str, Parameter] = {}
-    for schema in schemas:
-        out.update(schema.parameters)
-    return out

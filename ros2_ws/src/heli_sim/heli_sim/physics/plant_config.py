@@ -13,7 +13,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from heli_msgs_py.params.param_file import ParameterError, check_unknown
+from heli_msgs_py.params.param_file import ParameterError
 from heli_sim.numerics.integrator import HelicopterPlant
 from heli_sim.physics.disturbance import CompoundedDisturbance
 from heli_sim.physics.faults import DisturbanceWithGust, FaultConfig, Gust
@@ -29,13 +29,6 @@ from heli_sim.physics.safety import DEFAULT_MAX_DISTANCE_M, DEFAULT_MAX_SPEED_M_
 PLANT_PREFIXES = ("helicopter.", "plant.", "disturbance.", "initial_state.", "faults.")
 
 _DEFAULTS = HELICOPTER.defaults()
-
-
-def section(params: Mapping[str, Any], prefix: str, known) -> dict[str, Any]:
-    """The ``prefix.*`` entries without the prefix; unknown names are refused."""
-    sec = {k[len(prefix):]: v for k, v in params.items() if k.startswith(prefix)}
-    check_unknown(sec, set(known), where=f"'{prefix}*': ")
-    return sec
 
 
 @dataclass(frozen=True)
