@@ -83,7 +83,7 @@ def test_a_fault_flies_every_draw_and_its_rows_say_so():
     result = run_campaign(2, ["dobc"], ["seed"], workers=1, progress=False,
                           faults=("none", "gust_1_cos"), base=TABLE_BASE)
     assert set(result.summary) == {"dobc", "dobc+gust_1_cos"} and result.runs == 4
-    with pytest.raises(ParameterError, match="--fault: unknown 'hail'"):
+    with pytest.raises(ParameterError, match="--fault: unknown fault 'hail'"):
         run_campaign(1, ["dobc"], ["seed"], faults=("hail",))
 
 

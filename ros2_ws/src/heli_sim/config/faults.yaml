@@ -26,3 +26,4 @@
       gust_airspeed_m_s: 5.0                 # dryden: airspeed V (m/s)
       plant_mass_factor: 1.0                 # plant mass = factor x Table 1 (the controller keeps Table 1)
       plant_inertia_factor: 1.0              # plant inertia = factor x Table 1
+      schedule: ""                           # catalogue faults on for windows of time, entries NAME[@START[-END]] (s) separated by spaces or commas; each on over the rest of faults.* while its window lasts

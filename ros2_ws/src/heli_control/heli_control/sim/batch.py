@@ -55,6 +55,7 @@ from heli_sim.numerics.integrator import integrate_held
 from heli_sim.physics import faults
 from heli_sim.physics.command_gate import clamp_columns, gate_columns
 from heli_sim.physics.disturbance import uncertainty_product, wind
+from heli_sim.physics.fault_schedule import FaultTimeline, initial_faults
 from heli_sim.physics.model import HelicopterParams, ModelCoefficients, derivative_columns
 
 _SATURATED = np.frompyfunc(faults.saturated, 2, 1)    # faults.saturated over a column
@@ -85,7 +86,7 @@ class BatchDisturbance:
         return cls(np.stack([d.delta for d in ds]),
                    on * np.array([d.uncertainty_scale for d in ds]),
                    on * np.array([d.wind_scale for d in ds]),
-                   faults.Gust(cfgs[0].faults).as_arrays())
+                   faults.Gust(initial_faults(cfgs[0].faults)).as_arrays())
 
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
         """(6, N) for states x (12, N), the gust added as faults.DisturbanceWithGust adds it."""
@@ -138,6 +139,8 @@ def _run_group(cfgs: list[RunConfig], record: bool, progress) -> list:
     with np.errstate(all="ignore"):   # runs that have ended keep being integrated, unrecorded
         for k in range(n):
             t = (k * group.period_ns) * 1e-9
+            if k in group.changes:
+                group.switch_faults(group.changes[k])
             ref = group.traj.sample(t)
             u, d_true, d_hat = group.control(k, t, ref)
             group.keep_sample(k, t, ref, u, d_true, d_hat)
@@ -167,8 +170,13 @@ class _Group:
         self.scalar_dist = [c.plant_config().disturbance() for c in cfgs]
         plant0 = cfg0.plant_config().build()
         # The group's faults (one FaultConfig, so one set of draws): the first sample measured
-        # by its FaultInjector, then faults.measure_into and actuate_into on its arrays per run
-        injector = faults.FaultInjector(cfg0.faults, cfg0.control_period_s)
+        # by its FaultInjector, then faults.measure_into and actuate_into on its arrays per run,
+        # switched at the samples of its timeline
+        timeline = FaultTimeline(cfg0.faults, cfg0.control_period_ns)
+        self.changes = {c.k: c.config for c in timeline.changes}
+        self.events = timeline.events_until
+        self.injector = injector = faults.FaultInjector(timeline.initial, cfg0.control_period_s,
+                                                        timeline.draws)
         x_first = injector.measure(plant0.x)
         self.fa = injector.as_arrays(cfg0.sample_count).for_runs(n_runs)
         self.act_params = self.fa.params.copy()     # the saturation after actuate_into
@@ -199,11 +207,28 @@ class _Group:
         # record=False: each run's metrics as it flies (metrics.metrics_step_columns)
         self.sums = initial_sums(zeros, cfgs[0])
 
+    def switch_faults(self, config: faults.FaultConfig) -> None:
+        """From this sample on, the faults ``config`` (a timeline's change), with the group's
+        draws: the injector goes on from the runs' fault state; the plants from their Table 1
+        and gust under ``config``."""
+        old = self.fa
+        self.injector.take_state(old)
+        self.injector.reconfigure(config)
+        self.fa = replace(self.injector.as_arrays(0), noise=old.noise,
+                          odometry_drops=old.odometry_drops, command_drops=old.command_drops)
+        self.act_params = self.fa.params.copy()
+        self.act_params[faults.P_SATURATED] = -1.0
+        plants = [replace(c.plant_config(), faults=config) for c in self.cfgs]
+        self.pc = ModelCoefficients.stack([p.true_params for p in plants])
+        self.scalar_dist = [p.disturbance() for p in plants]
+        self.dist.gust = faults.Gust(config).as_arrays()
+
     def control(self, k: int, t: float, ref: ReferenceSample):
         """The odometry through the faults, the observer (31)-(32) and the controller at sample
         k: (u, d(t, x), d̂) columns."""
         a, x_meas, i = self.fa, self.x_first if k == 0 else self.X, k - 1
-        if k > 0 and a.params[faults.P_MEASURED] != 0.0:   # with sample k's draws
+        # with sample k's draws; a group whose faults change keeps the last delivered always
+        if k > 0 and (a.params[faults.P_MEASURED] != 0.0 or self.changes):
             x_meas = np.empty_like(self.X)
             faults.measure_into(self.X, a.params, a.noise_model, a.noise[min(i, len(a.noise) - 1)],
                                 a.odometry_drops[min(i, len(a.odometry_drops) - 1)],
@@ -312,7 +337,8 @@ class _Group:
                     cfg, np.asarray(shared["t"][:m]), run("x"), run("u"), run("d_true"),
                     run("d_hat"), np.asarray(shared["ref"][:m]),
                     np.asarray(shared["ref_paper"][:m]), run("virtual"), reason, diverged,
-                    wall / n_runs, self.sat[i], counts, engine="batch"))
+                    wall / n_runs, self.sat[i], counts, engine="batch",
+                    fault_events=[e.as_dict() for e in self.events(int(self.last_k[i]))]))
             else:
                 out.append(BatchOutcome(
                     cfg, reason, diverged, float(shared["t"][m - 1]),

@@ -15,10 +15,10 @@ same numbers (tests/test_batch.py, tests/test_compiled_loop.py): the compiled lo
 one run after another (:mod:`heli_control.sim.compiled_loop`, the default and the
 faster) or the vectorised batch (:mod:`heli_control.sim.batch`, numpy across the runs).
 
-With ``--fault NAME`` (repeatable, the catalogue's names, heli_control/sim/fault_catalogue.py)
-every draw is also flown with each fault, and the rows say which (column ``fault``; ``none``
-for the fault-free runs, which ``--fault none`` keeps among them). Faults fly on the compiled
-loop.
+With ``--fault NAME`` (repeatable, the catalogue's names, heli_sim/physics/fault_catalogue.py;
+``NAME@START[-END]`` for a window of time, several entries separated by commas) every draw is
+also flown with each fault, and the rows say which (column ``fault``; ``none`` for the
+fault-free runs, which ``--fault none`` keeps among them). Faults fly on the compiled loop.
 
 A row is one run's table line (keys :data:`COLUMNS`); :class:`Tally` keeps the eight values
 per row that the summary and the figure need. The chunks are run on worker processes, and the
@@ -35,8 +35,9 @@ import numpy as np
 from heli_control.control.trajectories import MAX_ORDER, Trajectory
 from heli_control.sim.batch import simulate_batch
 from heli_control.sim.config import CONTROLLERS, RunConfig
-from heli_control.sim.fault_catalogue import FAULTS, fault_config
+from heli_control.sim.fault_catalogue import fault_config
 from heli_msgs_py.params.param_file import ParameterError
+from heli_sim.physics.fault_schedule import measurement_faulted
 
 VARY = ("seed", "wind", "mass")
 WIND_RANGE = (0.5, 2.0)
@@ -126,7 +127,7 @@ def _outcomes(cfgs: list[RunConfig], engine: str = "compiled"):
     # The draws change neither the start nor the scenario: every run of the chunk flies the
     # same reference and is compared with the same raw one, each sampled once; unless a fault
     # changes what is measured, and so where the corrected reference starts (each run's own).
-    shared = cfgs and not cfgs[0].faults.affects_measurement
+    shared = cfgs and not measurement_faulted(cfgs[0].faults)
     reference = _SampledOnce(cfgs[0].trajectory()) if shared else None
     paper = _SampledOnce(cfgs[0].paper_trajectory()) if cfgs else None
     for cfg in cfgs:
@@ -171,8 +172,10 @@ def check_campaign(controllers: Sequence[str], faults: Sequence[str], engine: st
             raise ParameterError(f"--controller: unknown '{c}' "
                                  f"(choose from {', '.join(CONTROLLERS)})")
     for f in faults:
-        if f not in FAULTS:
-            raise ParameterError(f"--fault: unknown '{f}' (choose from {', '.join(FAULTS)})")
+        try:
+            fault_config(f)
+        except ValueError as exc:
+            raise ParameterError(f"--fault: {exc}") from None
 
 
 def plan_jobs(draws_: list[dict], controllers: Sequence[str], faults: Sequence[str],

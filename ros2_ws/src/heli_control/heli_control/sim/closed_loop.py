@@ -29,6 +29,7 @@ from heli_control.sim.config import RunConfig
 from heli_control.sim.run_result import SIGNALS, RunResult, end_condition, fault_counts
 from heli_msgs_py.wire import frames
 from heli_sim.physics.command_gate import CommandGate
+from heli_sim.physics.fault_schedule import FaultTimeline
 from heli_sim.physics.faults import FaultInjector
 
 
@@ -39,10 +40,13 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
     ``engine="python"``)."""
     parts = cfg.build()
     plant, observer, controller = parts.plant, parts.observer, parts.controller
-    # Faults act where the plant node applies them: on the odometry it
-    # publishes and on the command it integrates (heli_sim.physics.faults).
-    injector = FaultInjector(cfg.faults, cfg.control_period_s)
-    gate = CommandGate(cfg.plant_config().actuator_limits)
+    # Faults act where the plant node applies them: on the odometry it publishes and on the
+    # command it integrates (heli_sim.physics.faults), switched at the timeline's samples.
+    timeline = FaultTimeline(cfg.faults, cfg.control_period_ns)
+    changes = {c.k: c.config for c in timeline.changes}
+    injector = FaultInjector(timeline.initial, cfg.control_period_s, timeline.draws)
+    plant_cfg = cfg.plant_config()
+    gate = CommandGate(plant_cfg.actuator_limits)
     x_first = injector.measure(plant.x)
     x_meas0 = frames.state_through_wire(x_first) if cfg.wire_roundtrip else x_first
     # The corrected reference starts at the state as the trajectory node decodes it.
@@ -61,6 +65,9 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
     every = max(1, int(round(1e9 / period_ns)))
     for k in range(n):
         t = (k * period_ns) * 1e-9  # the sample's stamp, as the nodes read it
+        if k in changes:
+            injector.reconfigure(changes[k])
+            plant_cfg.switch_faults(plant, changes[k])
         x = plant.x
         d_true = plant.disturbance(t, x)
         ref = ReferenceSample.from_array(t, ref_rows[k])
@@ -100,4 +107,5 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
     wall = time.perf_counter() - wall0
     return RunResult(cfg, arr["t"], arr["x"], arr["u"], arr["d_true"], arr["d_hat"], arr["ref"],
                      arr["ref_paper"], arr["virtual"], end_reason, diverged, wall, sat,
-                     fault_counts(cfg.faults, injector.counters, gate.clamped, gate.refused))
+                     fault_counts(cfg.faults, injector.counters, gate.clamped, gate.refused),
+                     fault_events=[e.as_dict() for e in timeline.events_until(count - 1)])

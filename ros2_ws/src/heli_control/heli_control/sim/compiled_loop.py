@@ -73,6 +73,7 @@ from heli_sim.numerics import column_compiler
 from heli_sim.physics import faults
 from heli_sim.physics.command_gate import clamp_columns, gate_columns
 from heli_sim.physics.disturbance import WIND_AMPLITUDE, WIND_OMEGA_RAD_S
+from heli_sim.physics.fault_schedule import FaultTimeline
 from heli_sim.physics.faults import P_ACTUATED, actuate_into, gust_add, measure_into  # copied
 from heli_sim.physics.model import derivative_columns
 
@@ -519,7 +520,8 @@ def simulate_compiled(cfg: RunConfig, trajectory=None,
     out_x, out_u, out_d, out_dhat, out_virt = run.out
     return RunResult(cfg, run.ts[:m_].copy(), out_x[:m_], out_u[:m_], out_d[:m_], out_dhat[:m_],
                      run.ref_tab[:m_], run.paper_tab[:m_], out_virt[:m_], end_reason, diverged,
-                     wall, run.saturation_counts(), run.fault_counts(), engine="compiled")
+                     wall, run.saturation_counts(), run.fault_counts(), engine="compiled",
+                     fault_events=run.fault_events())
 
 
 @dataclass(frozen=True)
@@ -562,8 +564,12 @@ class _CompiledRun:
         plant = cfg.plant_config().build()
         self.dist = plant.disturbance
         n = cfg.sample_count
-        x_first, gust, gust_tab, fa = _fault_inputs(cfg, plant, n)
-        self.fault_state = fa[7]
+        self.timeline = FaultTimeline(cfg.faults, cfg.control_period_ns)
+        self.injector = faults.FaultInjector(self.timeline.initial, cfg.control_period_s,
+                                             self.timeline.draws)
+        x_first, gust, gust_tab, fa = _fault_inputs(self.injector, plant, n)
+        #: what run_steps takes that a fault timeline's change replaces
+        self.live = live = [fa, gust, gust_tab, loop.p_plant]
         dist = plant.disturbance.base if gust[0] != 0.0 else plant.disturbance
         # The corrected reference starts at the state as the trajectory node decodes it.
         traj = trajectory or cfg.trajectory(frames.state_through_wire(x_first)
@@ -602,9 +608,10 @@ class _CompiledRun:
         # a closure of the locals, not of self (a cycle would keep a run's arrays until the
         # garbage collector's next full pass)
         def steps(k0: int, k_stop: int, resume: bool):
+            fa, gust, gust_tab, p_plant = live
             return m.run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid,
                                u_prev, o_state, c_state, scal, loop.p_controller,
-                               loop.p_observer, loop.p_plant, cfg.wire_roundtrip, ref_tab,
+                               loop.p_observer, p_plant, cfg.wire_roundtrip, ref_tab,
                                delta, us, ws, amp, WIND_OMEGA_RAD_S, gust, gust_tab, fa,
                                loop.has_observer, ends,
                                act_limits, out_x, out_u, out_d, out_dhat, out_virt,
@@ -623,10 +630,14 @@ class _CompiledRun:
         every = max(1, int(round(1e9 / cfg.control_period_ns)))
         end_reason, diverged, k_end = "completed", False, n - 1
         k, resume = 0, False
+        changes = [c for c in self.timeline.changes if c.k < n]
         while k < n:
+            if changes and changes[0].k == k and not resume:
+                self._switch_faults(changes.pop(0).config)
             # with progress: stop after each sample k % every == 0, where
-            # closed_loop.simulate_python reports
+            # closed_loop.simulate_python reports; and before each change of the faults
             k_stop = min(n, -(-k // every) * every + 1) if progress is not None else n
+            k_stop = min(k_stop, changes[0].k) if changes else k_stop
             status, k = steps(k, k_stop, resume)
             resume = False
             if status == MAY_END:
@@ -642,7 +653,24 @@ class _CompiledRun:
             if progress is not None and (k - 1) % every == 0:
                 progress(float(ts[k - 1]))
         wall = time.perf_counter() - self.wall0 - load_s
+        self.k_end = k_end
         return end_reason, diverged, k_end + 1, wall
+
+    def _switch_faults(self, config) -> None:
+        """From this sample on, the faults ``config`` (a timeline's change): the injector goes
+        on from the loop's fault state, and the loop from its new arrays, with the run's draws;
+        the plant from its new Table 1 and gust."""
+        fa, _, _, _ = self.live
+        self.injector.take_state(faults.FaultArrays(*fa))
+        self.injector.reconfigure(config)
+        a = self.injector.as_arrays(0)   # draws none: the run's are in fa
+        new_fa = (a.params, a.noise_model, *fa[2:5], a.odometry_line, a.command_line, a.state,
+                  a.last_delivered, a.last_applied)
+        plant_cfg = dataclasses.replace(self.cfg.plant_config(), faults=config)
+        self.dist = plant_cfg.disturbance()
+        gust, gust_tab = _gust_arrays(self.dist)
+        self.live[:] = [new_fa, gust, gust_tab,
+                        np.array(column_compiler.flatten(plant_cfg.true_params.coefficients))]
 
     def saturation_counts(self) -> dict[str, int]:
         return {name: int(c) for name, c in
@@ -651,21 +679,29 @@ class _CompiledRun:
     def fault_counts(self) -> dict:
         scal = self.scal
         clamped = {name: int(c) for name, c in zip(INPUT_NAMES, scal[CLAMPED:CLAMPED + 4]) if c}
-        fs = self.fault_state
+        fs = self.live[0][7]
         counters = faults.FaultCounters(int(fs[faults.S_ODOM_DROPPED]),
                                         int(fs[faults.S_CMD_DROPPED]))
         return fault_counts(self.cfg.faults, counters, clamped, int(scal[REJECTED]))
 
+    def fault_events(self) -> list[dict]:
+        """The fault timeline's events up to the run's last sample."""
+        return [e.as_dict() for e in self.timeline.events_until(self.k_end)]
 
-def _fault_inputs(cfg: RunConfig, plant, samples: int):
-    """The faults of ``cfg`` as the loop takes them: (the first sample's odometry, measured by
+
+def _gust_arrays(dist) -> tuple[np.ndarray, np.ndarray]:
+    """The gust of the plant's d(t, x) as the loop takes it (faults.Gust.as_arrays), or
+    zeros."""
+    return (dist.gust.as_arrays() if isinstance(dist, faults.DisturbanceWithGust)
+            else (np.zeros(7), np.zeros((2, 3))))
+
+
+def _fault_inputs(injector, plant, samples: int):
+    """The faults of sample 0 as the loop takes them: (the first sample's odometry, measured by
     the run's FaultInjector, the gust's arrays, the injector's arrays after that measurement:
     faults.FaultArrays' fields in order)."""
-    injector = faults.FaultInjector(cfg.faults, cfg.control_period_s)
     x_first = injector.measure(plant.x)
-    dist = plant.disturbance
-    gust, gust_tab = (dist.gust.as_arrays() if isinstance(dist, faults.DisturbanceWithGust)
-                      else (np.zeros(7), np.zeros((2, 3))))
+    gust, gust_tab = _gust_arrays(plant.disturbance)
     a = injector.as_arrays(samples)
     fa = tuple(getattr(a, f.name) for f in dataclasses.fields(a))
     return np.array(x_first, dtype=float), gust, gust_tab, fa

@@ -36,6 +36,7 @@ def run_metrics(result: RunResult, mode: str = "offline") -> dict:
         "real_time_factor": sim_time / result.wall_time_s if result.wall_time_s > 0 else None,
         "saturation_counts": result.saturation_counts,
         "faults": result.fault_counts, "engine": result.engine,
+        "fault_events": result.fault_events,
     })
     return dict(sorted(m.items()))
 

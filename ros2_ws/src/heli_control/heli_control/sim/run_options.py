@@ -24,6 +24,7 @@ from heli_control.sim.fault_catalogue import FAULTS
 from heli_msgs_py.params.ranges import POSITIVE, Range
 from heli_msgs_py.params.timing import MODES as GRAPH_MODES
 from heli_msgs_py.params.timing import REALTIME, TimingConfig
+from heli_sim.physics.fault_catalogue import parse_schedule
 from heli_sim.physics.plant_config import PlantConfig
 
 #: offline: one process, no DDS; lockstep, realtime: the ROS 2 node graph (timing.mode).
@@ -156,15 +157,27 @@ def _add_common_options(p: RunArgumentParser, default_mode: str) -> None:
                         "realtime.yaml)")
     p.add_argument("--no-disturbance", action="store_true",
                    help="switch the disturbance d = Delta x + d_wind off")
-    p.add_argument("--fault", choices=FAULT_NAMES, metavar="NAME",
-                   help="inject one fault of the catalogue (heli_control/sim/"
-                        f"fault_catalogue.py): {', '.join(FAULT_NAMES)}; any faults.* "
-                        "parameter can also be set with --params-file (default: none)")
+    p.add_argument("--fault", action="append", type=fault_entry, metavar="NAME[@START[-END]]",
+                   help="inject a fault of the catalogue (heli_sim/physics/fault_catalogue.py, "
+                        f"repeatable): {', '.join(FAULT_NAMES)}. NAME: for the whole run "
+                        "(a gust or a stuck actuator at its own times); NAME@START[-END]: "
+                        "switched on at START s and off at END s (open-ended without END), "
+                        "recorded as fault events; any faults.* parameter can also be set "
+                        "with --params-file (default: none)")
     p.add_argument("--params-file", action="append", default=[], metavar="YAML",
                    help="extra ROS parameter file applied over the packages' defaults, for "
                         "every node (repeatable)")
     p.add_argument("--out", metavar="DIR",
                    help="output directory (default: runs/<mode>-<controller>-seed<N>)")
+
+
+def fault_entry(text: str) -> str:
+    """``--fault``'s type: a catalogue entry NAME[@START[-END]], refused with the reason."""
+    try:
+        parse_schedule(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
 
 
 def _add_offline_options(p: RunArgumentParser) -> None:

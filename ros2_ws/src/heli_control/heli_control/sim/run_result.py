@@ -37,6 +37,8 @@ class RunResult:
     fault_counts: dict[str, object] = field(default_factory=dict)
     # what ran the loop: python, compiled (heli_control.sim.compiled_loop), batch, graph
     engine: str = "python"
+    # the faults switched during the run (heli_sim.physics.fault_schedule.FaultEvent.as_dict)
+    fault_events: list[dict] = field(default_factory=list)
 
 
 def required_thrust_tilt(ref_acc: np.ndarray, d_v: np.ndarray, g: float) -> tuple[float, float]:
@@ -127,7 +129,11 @@ def path_state(ref) -> np.ndarray:
 def fault_counts(faults: FaultConfig, c: FaultCounters, clamped: dict[str, int],
                  rejected: int) -> dict[str, object]:
     """What the faults ``faults`` (counted in ``c``) and the plant's limits did in a run (the
-    plant node reports the same)."""
-    return {"active": faults.active(), "odometry_dropped": c.odometry_dropped,
+    plant node reports the same). ``active``: the faults on for the whole run, and the
+    schedule's windows."""
+    active = faults.active()
+    if faults.schedule:
+        active["schedule"] = faults.schedule
+    return {"active": active, "odometry_dropped": c.odometry_dropped,
             "commands_dropped": c.commands_dropped, "commands_clamped": dict(clamped),
             "rejected_commands": rejected}

@@ -44,10 +44,12 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--engine", choices=ENGINES, default=ENGINES[0],
                     help="compiled (default): the compiled loop run by run; batch: numpy "
                          "across the runs of a chunk (the same numbers, slower)")
-    ap.add_argument("--fault", action="append", choices=list(FAULTS), metavar="NAME",
+    ap.add_argument("--fault", action="append", metavar="NAME[@START[-END]]",
                     help="fly every draw with this fault of the catalogue too "
-                         "(heli_control/sim/fault_catalogue.py; repeatable; 'none': the "
-                         f"fault-free runs): {', '.join(FAULTS)} (default: none)")
+                         "(heli_sim/physics/fault_catalogue.py; repeatable; 'none': the "
+                         f"fault-free runs): {', '.join(FAULTS)}; NAME@START[-END] switches "
+                         "it on at START s and off at END s; several entries in one "
+                         "--fault, separated by commas, fly together (default: none)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     return ap
 

@@ -48,7 +48,7 @@ from heli_control.graph.processes import (
     stop_all,
 )
 from heli_control.sim import run_options
-from heli_control.sim.fault_catalogue import FAULTS
+from heli_control.sim.fault_catalogue import fault_parameters
 from heli_msgs_py.params.param_file import config_dir
 from heli_msgs_py.params.stack_files import REALTIME_FILE
 from heli_msgs_py.runtime import early_stops, exit_status
@@ -77,7 +77,7 @@ def overrides_from(args) -> dict:
     if dist:
         o["disturbance"] = dist
     if getattr(args, "fault", None):
-        o["faults"] = dict(FAULTS[args.fault][0])
+        o["faults"] = fault_parameters(args.fault)
     # observer, trajectory, controller, monitor (+ the recorder, which subscribes odometry last)
     recording = not getattr(args, "no_record", False)
     timing: dict = {"mode": args.mode, "expected_subscribers": 5 if recording else 4,

@@ -18,7 +18,7 @@ from heli_control.graph.processes import DEFAULT_RT_PRIORITY
 from heli_control.sim import run_options
 from heli_control.sim.config import RunConfig, default_parameter_files
 from heli_control.sim.engines import simulate
-from heli_control.sim.fault_catalogue import FAULTS, fault_config
+from heli_control.sim.fault_catalogue import fault_parameters
 from heli_control.sim.run_files import write_outputs
 from heli_msgs_py.params.param_file import ParameterError
 
@@ -44,9 +44,9 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
         overrides["disturbance_enabled"] = False
     cfg = RunConfig.from_files([*default_parameter_files(), *args.params_file], **overrides)
     if args.fault:      # the catalogue's faults.* over the files', as the node graph takes them
-        params, _ = FAULTS[args.fault]
         cfg = cfg.with_(faults=replace(cfg.faults, **{
-            k: getattr(fault_config(args.fault), k) for k in params}))
+            k: tuple(v) if isinstance(v, list) else v
+            for k, v in fault_parameters(args.fault).items()}))
     return cfg
 
 

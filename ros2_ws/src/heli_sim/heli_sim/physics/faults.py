@@ -39,6 +39,8 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from heli_msgs_py.params.param_file import ParameterError
+from heli_sim.physics.fault_catalogue import parse_schedule
 from heli_sim.physics.parameters import CHANNELS, FAULTS, GUST_TYPES
 
 NOISE_GROUPS = ("position_m", "velocity_m_s", "attitude_rad", "rate_rad_s")
@@ -77,11 +79,18 @@ class FaultConfig:
     gust_airspeed_m_s: float = _DEFAULTS["gust_airspeed_m_s"]
     plant_mass_factor: float = _DEFAULTS["plant_mass_factor"]
     plant_inertia_factor: float = _DEFAULTS["plant_inertia_factor"]
+    #: catalogue faults on for windows of time (heli_sim.physics.fault_schedule)
+    schedule: str = _DEFAULTS["schedule"]
 
     @classmethod
     def from_parameters(cls, params: Mapping[str, Any]) -> "FaultConfig":
         """From flattened parameters (``faults.*``; other names are ignored), each checked."""
-        return cls(**FAULTS.checked(params, "faults."))
+        cfg = cls(**FAULTS.checked(params, "faults."))
+        try:
+            parse_schedule(cfg.schedule)
+        except ValueError as exc:
+            raise ParameterError(f"parameter 'faults.schedule': {exc}") from None
+        return cfg
 
     # -- what is on ----------------------------------------------------------
     def active(self) -> dict[str, str]:
@@ -114,6 +123,13 @@ class FaultConfig:
             on["model_mismatch"] = (f"plant mass x{self.plant_mass_factor:g}, "
                                     f"inertia x{self.plant_inertia_factor:g}")
         return on
+
+    @property
+    def draws(self) -> tuple[bool, bool, bool]:
+        """Which random streams these faults use: (odometry noise, odometry drop, command
+        drop)."""
+        noisy = any(self.odometry_noise_std) or any(self.odometry_bias)
+        return noisy, self.odometry_drop_rate > 0, self.command_drop_rate > 0
 
     @property
     def affects_measurement(self) -> bool:
@@ -235,9 +251,10 @@ def measure_into(x, params, model, z, drop_draw, line, state, last, out):
     (``model`` (2, 12) bias and std, ``z`` this sample's 12 normal draws), through the delay
     line, and lost (the last delivered kept) when this sample's uniform ``drop_draw`` is under
     the drop rate."""
-    if params[P_MEASURED] == 0.0:
+    if params[P_MEASURED] == 0.0:      # delivered as it is (the last one delivered)
         for i in range(12):
             out[i] = x[i]
+            last[i] = x[i]
         return
     size = line.shape[0]
     m = line[int(state[S_ODOM_COUNT]) % size]
@@ -330,19 +347,41 @@ class FaultInjector:
     publishes), and :meth:`actuate` with the command answering sample k
     (what the plant integrates over [t_k, t_k+1]). Both take this sample's draws from their
     seeded streams and call the array functions above.
+
+    ``draws`` (odometry noise, odometry drop, command drop; default: the streams ``cfg``
+    uses) says which streams are drawn once per sample, used or not: a run whose faults
+    change (:meth:`reconfigure`) draws every stream any of its faults uses, so that the draw
+    of sample k is the same whenever the fault comes on.
     """
 
-    def __init__(self, cfg: FaultConfig, period_s: float):
-        self.cfg = cfg
+    def __init__(self, cfg: FaultConfig, period_s: float,
+                 draws: tuple[bool, bool, bool] | None = None):
         self.period_s = period_s
         self.counters = FaultCounters()
+        self.draws = tuple(bool(d) for d in (cfg.draws if draws is None else draws))
+        self._rng_noise = np.random.default_rng([cfg.seed, _STREAM_NOISE])
+        self._rng_odom_drop = np.random.default_rng([cfg.seed, _STREAM_ODOM_DROP])
+        self._rng_cmd_drop = np.random.default_rng([cfg.seed, _STREAM_CMD_DROP])
+        self._state = np.zeros(7)
+        self._last_delivered, self._last_applied = np.zeros(12), np.zeros(4)
+        self._no_draws = np.zeros(12)
+        self.cfg = None
+        self.reconfigure(cfg)
+
+    def reconfigure(self, cfg: FaultConfig) -> None:
+        """Apply ``cfg`` from the next call on, keeping the streams, the counts, the last
+        odometry delivered and command applied. A delay line whose length changes starts
+        again: the odometry's delivers its first sample until the new delay has passed, the
+        command's the last command applied. A stuck actuator whose channel or onset changes
+        takes its value again."""
+        old, period_s = self.cfg, self.period_s
+        if old is not None and old.seed != cfg.seed:
+            raise ValueError("faults.seed cannot change during a run")
+        self.cfg = cfg
         noise_std = np.repeat(np.asarray(cfg.odometry_noise_std, dtype=float), 3)
         bias = np.asarray(cfg.odometry_bias, dtype=float)
         self._noisy = bool(np.any(noise_std)) or bool(np.any(bias))
         self._model = np.stack([bias, noise_std])
-        self._rng_noise = np.random.default_rng([cfg.seed, _STREAM_NOISE])
-        self._rng_odom_drop = np.random.default_rng([cfg.seed, _STREAM_ODOM_DROP])
-        self._rng_cmd_drop = np.random.default_rng([cfg.seed, _STREAM_CMD_DROP])
         n_od = cfg.delay_steps(cfg.odometry_delay_s, period_s)
         n_cd = cfg.delay_steps(cfg.command_delay_s, period_s)
         stuck = CHANNELS.index(cfg.actuator_stuck_channel) - 1
@@ -354,32 +393,41 @@ class FaultInjector:
             float(saturated), cfg.actuator_saturation_rad,
             1.0 if (cfg.command_drop_rate > 0 or n_cd > 0 or stuck >= 0 or saturated >= 0)
             else 0.0])
-        # the delay lines: n + 1 samples, the command's filled with n trims
-        self._odom_line, self._cmd_line = np.zeros((n_od + 1, 12)), np.zeros((n_cd + 1, 4))
-        self._state = np.zeros(7)
-        self._state[S_CMD_COUNT] = n_cd
-        self._last_delivered, self._last_applied = np.zeros(12), np.zeros(4)
-        self._no_draws = np.zeros(12)
+        # the delay lines: n + 1 samples, the command's filled with n of the last applied
+        # (trims at the start)
+        # (the last samples may have a trailing run axis: FaultArrays.for_runs, take_state)
+        if old is None or self._odom_line.shape[0] != n_od + 1:
+            self._odom_line = np.repeat(self._last_delivered[None], n_od + 1, axis=0)
+            self._state[S_ODOM_COUNT] = 0.0
+        if old is None or self._cmd_line.shape[0] != n_cd + 1:
+            self._cmd_line = np.repeat(self._last_applied[None], n_cd + 1, axis=0)
+            self._state[S_CMD_COUNT] = n_cd
+        if old is not None and (old.actuator_stuck_channel, old.actuator_stuck_at_s) != (
+                cfg.actuator_stuck_channel, cfg.actuator_stuck_at_s):
+            self._state[S_STUCK_SET] = 0.0
+
+    def take_state(self, arrays: "FaultArrays") -> None:
+        """Go on from the state the compiled loop left in ``arrays`` (from :meth:`as_arrays`)."""
+        self._odom_line, self._cmd_line = arrays.odometry_line, arrays.command_line
+        self._state = arrays.state
+        self._last_delivered, self._last_applied = arrays.last_delivered, arrays.last_applied
 
     def as_arrays(self, samples: int) -> FaultArrays:
         """Its arrays and state, and the next ``samples`` samples' draws of each stream, taken
         from the same generators (a block of draws equals the same draws one at a time)."""
-        c = self.cfg
-        noise = (self._rng_noise.standard_normal((samples, 12)) if self._noisy
-                 else np.zeros((1, 12)))
-        odom_drops = (self._rng_odom_drop.random(samples) if c.odometry_drop_rate > 0
-                      else np.zeros(1))
-        cmd_drops = self._rng_cmd_drop.random(samples) if c.command_drop_rate > 0 else np.zeros(1)
+        noisy, odom_drop, cmd_drop = self.draws
+        noise = self._rng_noise.standard_normal((samples, 12)) if noisy else np.zeros((1, 12))
+        odom_drops = self._rng_odom_drop.random(samples) if odom_drop else np.zeros(1)
+        cmd_drops = self._rng_cmd_drop.random(samples) if cmd_drop else np.zeros(1)
         return FaultArrays(self.params, self._model, noise, odom_drops, cmd_drops,
                            self._odom_line.copy(), self._cmd_line.copy(), self._state.copy(),
                            self._last_delivered.copy(), self._last_applied.copy())
 
     def measure(self, x: np.ndarray) -> np.ndarray:
         """The state delivered as odometry for this sample."""
-        if not self.cfg.affects_measurement:
-            return x
-        z = self._rng_noise.standard_normal(12) if self._noisy else self._no_draws
-        drop = self._rng_odom_drop.random() if self.cfg.odometry_drop_rate > 0 else 1.0
+        noisy, odom_drop, _ = self.draws
+        z = self._rng_noise.standard_normal(12) if noisy else self._no_draws
+        drop = self._rng_odom_drop.random() if odom_drop else 1.0
         out = np.empty(12)
         measure_into(np.asarray(x, dtype=float), self.params, self._model, z, drop,
                      self._odom_line, self._state, self._last_delivered, out)
@@ -388,10 +436,9 @@ class FaultInjector:
 
     def actuate(self, t: float, u: np.ndarray) -> np.ndarray:
         """The command the rotor actually gets over the next period."""
-        c = self.cfg
+        drop = self._rng_cmd_drop.random() if self.draws[2] else 1.0
         if self.params[P_ACTUATED] == 0.0:
             return np.array(u, dtype=float)
-        drop = self._rng_cmd_drop.random() if c.command_drop_rate > 0 else 1.0
         out = np.empty(4)
         actuate_into(t, np.asarray(u, dtype=float), self.params, drop, self._cmd_line,
                      self._state, self._last_applied, out)

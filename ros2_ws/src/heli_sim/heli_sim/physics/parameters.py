@@ -103,4 +103,7 @@ FAULTS = Schema(
      Parameter("faults.plant_mass_factor", 1.0, "plant mass = factor x Table 1 (the "
                "controller keeps Table 1)", "", Range(0.01, 100.0)),
      Parameter("faults.plant_inertia_factor", 1.0, "plant inertia = factor x Table 1", "",
-               Range(0.01, 100.0))])
+               Range(0.01, 100.0)),
+     Parameter("faults.schedule", "", "catalogue faults on for windows of time, entries "
+               "NAME[@START[-END]] (s) separated by spaces or commas; each on over the rest "
+               "of faults.* while its window lasts")])

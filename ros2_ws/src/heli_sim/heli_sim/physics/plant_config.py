@@ -7,7 +7,7 @@ from the same file.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 from typing import Any, Mapping
 
@@ -16,6 +16,7 @@ import numpy as np
 from heli_msgs_py.params.param_file import ParameterError
 from heli_sim.numerics.integrator import HelicopterPlant
 from heli_sim.physics.disturbance import CompoundedDisturbance
+from heli_sim.physics.fault_schedule import initial_faults
 from heli_sim.physics.faults import DisturbanceWithGust, FaultConfig, Gust
 from heli_sim.physics.model import (
     INITIAL_EULER_RAD,
@@ -79,9 +80,10 @@ class PlantConfig:
         on."""
         base = CompoundedDisturbance.from_seed(self.seed, self.disturbance_enabled,
                                                self.uncertainty_scale, self.wind_scale)
-        if self.faults.gust_type == "none":
+        faults = initial_faults(self.faults)
+        if faults.gust_type == "none":
             return base
-        return DisturbanceWithGust(base, Gust(self.faults))
+        return DisturbanceWithGust(base, Gust(faults))
 
     @property
     def actuator_limits(self) -> np.ndarray | None:
@@ -99,13 +101,21 @@ class PlantConfig:
 
     @property
     def true_params(self) -> HelicopterParams:
-        """The plant's own Table 1: the nominal one scaled by the model-mismatch fault."""
-        f = self.faults
+        """The plant's own Table 1: the nominal one scaled by the model-mismatch fault (at
+        sample 0 of the fault schedule)."""
+        f = initial_faults(self.faults)
         if f.plant_mass_factor == 1.0 and f.plant_inertia_factor == 1.0:
             return self.params
         return self.params.scaled(f.plant_mass_factor, f.plant_inertia_factor)
 
     def build(self) -> HelicopterPlant:
-        """The plant: its own Table 1 (model mismatch), d(t, x) with the gust, x0, RK4 step."""
+        """The plant: its own Table 1 (model mismatch), d(t, x) with the gust, x0, RK4 step,
+        with the faults of sample 0 of its schedule."""
         return HelicopterPlant(self.true_params, self.disturbance(), self.x0(),
                                self.integration_step_s)
+
+    def switch_faults(self, plant: HelicopterPlant, faults: FaultConfig) -> None:
+        """``plant`` flies with ``faults`` from now on: its Table 1 (model mismatch) and
+        d(t, x) with the gust (a fault timeline's change)."""
+        now = replace(self, faults=faults)
+        plant.params, plant.disturbance = now.true_params, now.disturbance()
