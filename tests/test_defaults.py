@@ -16,7 +16,7 @@ from heli_control.control.backstepping import Corrections, GuardRails
 from heli_control.control.bsmc import BsmcGains
 from heli_control.control.dobc import DobcGains
 from heli_control.control.setpoint_planner import SetpointLimits
-from heli_control.sim.config import RunConfig, default_parameter_files
+from heli_control.sim.config import SERVO_FIELDS, RunConfig, default_parameter_files
 from heli_msgs_py.params.param_file import merge_parameter_files
 from heli_msgs_py.params.stack_files import PLANT_FILES, STACK_FILES, stack_file_paths
 from heli_msgs_py.params.timing import TimingConfig
@@ -41,6 +41,7 @@ PLANT_CONFIG = {
     "actuator_limits_enabled": "plant.actuator_limits_enabled",
     "actuator_limits_rad": "plant.actuator_limits_rad",
     "lost_speed_m_s": "plant.lost_speed_m_s", "lost_distance_m": "plant.lost_distance_m",
+    **{f: f"plant.{f}" for f in SERVO_FIELDS},
     "disturbance_enabled": "disturbance.enabled", "seed": "disturbance.seed",
     "uncertainty_scale": "disturbance.uncertainty_scale",
     "wind_scale": "disturbance.wind_scale",
@@ -78,6 +79,7 @@ RUN_CONFIG = {
     "plant_actuator_limits_enabled": "plant.actuator_limits_enabled",
     "plant_actuator_limits_rad": "plant.actuator_limits_rad",
     "lost_speed_m_s": "plant.lost_speed_m_s", "lost_distance_m": "plant.lost_distance_m",
+    **{f"plant_{f}": f"plant.{f}" for f in SERVO_FIELDS},
     "plant_params": NESTED, "dobc_gains": NESTED, "bsmc_gains": NESTED,
     "corrections": NESTED, "setpoint_limits": NESTED, "faults": NESTED,
 }

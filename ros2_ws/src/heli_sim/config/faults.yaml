@@ -18,6 +18,9 @@
       actuator_stuck_at_s: 0.0               # time the stuck channel freezes (s)
       actuator_saturated_channel: none       # channel limited to +-actuator_saturation_rad
       actuator_saturation_rad: 0.0           # limit of the saturated channel (rad)
+      servo_time_constant_factor: 1.0        # servo time constants = factor x plant.servo_time_constant_s; != 1 switches the servo model on
+      servo_runaway_channel: none            # servo driven to its +travel at its rate limit whatever is commanded; switches the servo model on
+      tail_rotor_effectiveness: 1.0          # scale of the pedal channel's effect on the rotor (0: tail rotor ineffective)
       gust_type: none                        # gust added to d_V
       gust_start_s: 0.0                      # gust start (s)
       gust_duration_s: 1.0                   # gust duration (s)

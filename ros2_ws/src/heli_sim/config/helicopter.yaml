@@ -16,6 +16,10 @@
       integration_step_s: 0.001              # RK4 step; the command is held between control samples (s)
       actuator_limits_enabled: false         # clamp commands to plant.actuator_limits_rad (the paper has no limits)
       actuator_limits_rad: [0.35, 0.26, 0.26, 0.26] # |delta| limits [col lon lat ped]: a small helicopter's blade-pitch travel, about +-20 deg collective, +-15 deg cyclic and pedal (rad)
+      servo_enabled: false                   # servo dynamics between the command and the rotor (heli_sim/physics/servos.py; the paper's plant has none): per channel a first-order lag, a rate limit and a travel limit, stepped at the control rate
+      servo_time_constant_s: [0.02, 0.02, 0.02, 0.01] # servo first-order lag time constant [col lon lat ped] (s)
+      servo_rate_limit_rad_s: [4.0, 4.0, 4.0, 8.0] # servo blade-angle rate limit [col lon lat ped] (rad/s)
+      servo_travel_rad: [0.35, 0.26, 0.26, 0.26] # servo travel limits |s| [col lon lat ped] (rad)
       lost_speed_m_s: 50.0                   # the run ends 'vehicle lost' beyond this speed (m/s)
       lost_distance_m: 1000.0                # ... or beyond this distance from the origin (or |roll|, |pitch| > 85 deg: heli_sim/physics/safety.py MAX_TILT_RAD) (m)
     disturbance:                             # d = uncertainty_scale*Delta*x + wind_scale*d_wind(t), Section 5

@@ -32,6 +32,7 @@ from heli_control.nodes.recorder_params import declare_recorder_parameters
 from heli_control.recording import bag_format
 from heli_control.recording.topic_recording import (
     RECORDED,
+    RECORDED_SERVO,
     RECORDED_TRUTH,
     RUN_PARAMS,
     TopicRecording,
@@ -79,6 +80,8 @@ class RecorderNode(Node):
         recorded = list(RECORDED)
         if self.cfg.faults.affects_measurement:
             recorded.append(RECORDED_TRUTH)
+        if self.cfg.plant_config().servos_on:
+            recorded.append(RECORDED_SERVO)
         for name, cls, kind in recorded:
             full = self.resolve_topic_name(name)
             self.recording.add(full, cls, kind)

@@ -16,7 +16,7 @@ from typing import Callable
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from heli_control.recording import bag_schemas
-from heli_control.recording.topic_recording import RECORDED, RECORDED_TRUTH
+from heli_control.recording.topic_recording import RECORDED, RECORDED_SERVO, RECORDED_TRUTH
 from heli_msgs_py.wire import topics
 
 MESSAGE_ENCODING = "cdr"
@@ -45,12 +45,13 @@ class ChannelSpec:
 
 
 def stack_topics(resolve: Callable[[str], str]) -> dict[str, str]:
-    """Full name -> type name ('pkg/msg/Name') of the run's topics, the truth's included.
+    """Full name -> type name ('pkg/msg/Name') of the run's topics, the truth's and the servos'
+    included.
 
     ``resolve`` is the node's ``resolve_topic_name`` (relative names in its namespace).
     """
     return {resolve(name): bag_schemas.type_name_of(cls)
-            for name, cls, _ in [*RECORDED, RECORDED_TRUTH]}
+            for name, cls, _ in [*RECORDED, RECORDED_TRUTH, RECORDED_SERVO]}
 
 
 def channel_spec(topic: str, msgtype: str) -> ChannelSpec:

@@ -60,6 +60,8 @@ if TFMessage is not None:
     RECORDED.append((topics.TF, TFMessage, "tf"))
 #: Recorded too when sensor faults make the odometry differ from the truth.
 RECORDED_TRUTH = (topics.ODOMETRY_TRUE, Odometry, "data")
+#: Recorded too when the plant's servos move as servos (it publishes their positions then).
+RECORDED_SERVO = (topics.SERVO_POSITIONS, JointState, "data")
 
 #: Deep reader histories: the recorder must not lose a sample while it is busy.
 RECORDER_DEPTH = 2000

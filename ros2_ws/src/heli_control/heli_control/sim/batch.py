@@ -14,7 +14,8 @@ scenario, rate, gains, faults, ...) are grouped and each group is run vectorised
 reference is the same for a group, so it is sampled once per step. The faults are the
 Python loop's: one FaultConfig per group, so one set of seeded draws, the first sample
 measured by its FaultInjector, the rest by faults.measure_into, actuate_into and gust_add
-on its arrays with the runs as columns (FaultArrays.for_runs).
+on its arrays with the runs as columns (FaultArrays.for_runs); then the servos
+(heli_sim.physics.servos.servo_columns, positions per run).
 
 Each run ends on its own, at the sample :func:`run_result.end_condition`
 would end it (the candidates from :func:`run_result.end_candidates_columns`, the
@@ -56,6 +57,7 @@ from heli_sim.physics import faults
 from heli_sim.physics.command_gate import clamp_columns, gate_columns
 from heli_sim.physics.disturbance import uncertainty_product, wind
 from heli_sim.physics.model import HelicopterParams, ModelCoefficients, derivative_columns
+from heli_sim.physics.servos import ServoModel, servo_columns
 
 _SATURATED = np.frompyfunc(faults.saturated, 2, 1)    # faults.saturated over a column
 #: RunConfig fields that may differ between the runs of one vectorised group.
@@ -183,6 +185,10 @@ class _Group:
         # what the plant applies: the last command its gate accepted (trim before the first)
         self.u_valid = [zeros] * 4
         self.act_limits = cfg0.plant_config().actuator_limits
+        # the servos after the faults (their positions as columns), before the limits
+        servos = ServoModel.of(cfg0.plant_config(), self.h)
+        self.servo_p = servos.params.tolist() if servos.active else None
+        self.servo_s, self.servo_dynamic = [zeros] * 4, servos.dynamic
         self.refused, self.clamped = np.zeros(n_runs, dtype=int), np.zeros((4, n_runs), dtype=int)
         self.c_state = self.controller.initial_state(zeros)
         self.o_state = self.observer.initial_state() if self.observer is not None else None
@@ -193,8 +199,8 @@ class _Group:
         # end_condition's thresholds, g per run (the plants' Table 1 may differ)
         self.ends = end_limits(cfg0)
         self.ends[4] = np.array([c.plant_params.gravity_m_s2 for c in cfgs])
-        self.series = ({k: [] for k in ("x", "u", "d_true", "d_hat", "virtual")} if record
-                       else None)
+        self.series = ({k: [] for k in ("x", "u", "d_true", "d_hat", "virtual", "servo")}
+                       if record else None)
         self.shared: dict[str, list] = {"t": [], "ref": [], "ref_paper": []}
         # record=False: each run's metrics as it flies (metrics.metrics_step_columns)
         self.sums = initial_sums(zeros, cfgs[0])
@@ -238,6 +244,7 @@ class _Group:
             series["d_true"].append(d_true.T)
             series["d_hat"].append(np.array(d_hat).T)
             series["virtual"].append(np.array(self.virtual).T)
+            series["servo"].append(np.array(self.servo_s).T)
         else:
             self.sums = metrics_step_columns(
                 BATCH, self.sums, list(self.X), ref_arr.tolist(), ref_paper.tolist(), u,
@@ -283,6 +290,8 @@ class _Group:
             u_held = list(u_act)
             if j >= 0:
                 u_held[j] = _SATURATED(u_held[j], a.params[faults.P_SATURATION]).astype(float)
+        if self.servo_p is not None:
+            self.servo_s, u_held = servo_columns(BATCH, self.servo_p, self.servo_s, u_held)
         if self.act_limits is not None:
             u_held, hits = clamp_columns(BATCH, u_held, self.act_limits.tolist())
             self.clamped += np.array(hits) & self.active
@@ -312,7 +321,8 @@ class _Group:
                     cfg, np.asarray(shared["t"][:m]), run("x"), run("u"), run("d_true"),
                     run("d_hat"), np.asarray(shared["ref"][:m]),
                     np.asarray(shared["ref_paper"][:m]), run("virtual"), reason, diverged,
-                    wall / n_runs, self.sat[i], counts, engine="batch"))
+                    wall / n_runs, self.sat[i], counts, engine="batch",
+                    servo=run("servo") if self.servo_dynamic else None))
             else:
                 out.append(BatchOutcome(
                     cfg, reason, diverged, float(shared["t"][m - 1]),

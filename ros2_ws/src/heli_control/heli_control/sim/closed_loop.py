@@ -30,6 +30,7 @@ from heli_control.sim.run_result import SIGNALS, RunResult, end_condition, fault
 from heli_msgs_py.wire import frames
 from heli_sim.physics.command_gate import CommandGate
 from heli_sim.physics.faults import FaultInjector
+from heli_sim.physics.servos import ServoModel
 
 
 def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
@@ -43,6 +44,7 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
     # publishes and on the command it integrates (heli_sim.physics.faults).
     injector = FaultInjector(cfg.faults, cfg.control_period_s)
     gate = CommandGate(cfg.plant_config().actuator_limits)
+    servos = ServoModel.of(cfg.plant_config(), cfg.control_period_s)    # after the faults
     x_first = injector.measure(plant.x)
     x_meas0 = frames.state_through_wire(x_first) if cfg.wire_roundtrip else x_first
     # The corrected reference starts at the state as the trajectory node decodes it.
@@ -82,6 +84,7 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
         out["d_true"].append(d_true)
         out["d_hat"].append(d_hat.copy())
         out["virtual"].append(np.concatenate([controller.status.r1d, controller.status.omega1d]))
+        out["servo"].append(servos.positions)
         ended = end_condition(cfg, t, x, ref, plant.disturbance)
         if ended is not None:
             end_reason, diverged = ended
@@ -92,7 +95,7 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
         if observer is not None:        # the observer's model of the input: what the plant applies
             observer.set_command(u_plant)
         if k < n - 1:
-            plant.step(gate.clamp(injector.actuate(t, u_plant)), h)
+            plant.step(gate.clamp(servos.step(injector.actuate(t, u_plant))), h)
     arr = {k: np.asarray(v) for k, v in out.items()}
     count = len(arr["t"])
     arr["ref"] = ref_rows[:count]
@@ -100,4 +103,5 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
     wall = time.perf_counter() - wall0
     return RunResult(cfg, arr["t"], arr["x"], arr["u"], arr["d_true"], arr["d_hat"], arr["ref"],
                      arr["ref_paper"], arr["virtual"], end_reason, diverged, wall, sat,
-                     fault_counts(cfg.faults, injector.counters, gate.clamped, gate.refused))
+                     fault_counts(cfg.faults, injector.counters, gate.clamped, gate.refused),
+                     servo=arr["servo"] if servos.dynamic else None)

@@ -14,7 +14,8 @@ with the loop itself in machine code:
   closed loop's and :mod:`heli_sim.numerics.integrator`'s, written on arrays;
   numba compiles them together with the traced programs in one cached module;
 * the command gate (a refused command leaves the last valid one flying; the plant's actuator
-  limits) is :mod:`heli_sim.physics.command_gate`'s, traced as well;
+  limits) is :mod:`heli_sim.physics.command_gate`'s, and the servos
+  :mod:`heli_sim.physics.servos`', traced as well;
 * the disturbance d = Δx + d_wind is :class:`CompoundedDisturbance`'s
   expression, Δx summed in its fixed order (no BLAS call, whose order is its own);
 * the reference and the paper's reference are sampled by the trajectory
@@ -75,6 +76,7 @@ from heli_sim.physics.command_gate import clamp_columns, gate_columns
 from heli_sim.physics.disturbance import WIND_AMPLITUDE, WIND_OMEGA_RAD_S
 from heli_sim.physics.faults import P_ACTUATED, actuate_into, gust_add, measure_into  # copied
 from heli_sim.physics.model import derivative_columns
+from heli_sim.physics.servos import SV_ACTIVE, SV_SIZE, ServoModel, servo_columns
 
 # Index of the scalars the loop keeps between calls (array ``scal``): the plant's time, the
 # commands refused, the samples clamped to the actuator limits per channel (4).
@@ -102,6 +104,7 @@ observer_first, observer_next = _traced("observer_first"), _traced("observer_nex
 controller_first, controller_next = _traced("controller_first"), _traced("controller_next")
 plant_rhs = _traced("plant_rhs")
 command_gate, actuator_clamp = _traced("command_gate"), _traced("actuator_clamp")
+servo_step = _traced("servo_step")
 end_candidates, metrics_step = _traced("end_candidates"), _traced("metrics_step")
 
 
@@ -166,8 +169,8 @@ def rk4_held(t0, x, u, period_s, substeps, p, delta, us, ws, amp, omega, gust, g
 
 def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_prev, o_state,
               c_state, scal, p_ctrl, p_obs, p_plant, wire, ref_tab, delta, us, ws, amp, omega,
-              gust, gust_tab, fa, has_observer, ends, act_limits,
-              out_x, out_u, out_d, out_dhat, out_virt, flag_counts, room, flags,
+              gust, gust_tab, fa, servo, has_observer, ends, act_limits,
+              out_x, out_u, out_d, out_dhat, out_virt, out_servo, flag_counts, room, flags,
               record, paper_tab, k_from, acc):
     """Samples k0 .. k_stop-1 of closed_loop.simulate_python's loop; returns (status, k).
 
@@ -177,7 +180,8 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
     plant's actuator limits (4,), +inf where off; ``gust``, ``gust_tab``: the gust
     (faults.Gust.as_arrays); ``fa``: the sensor, link and actuator faults
     (faults.FaultArrays' fields, after the first sample's measurement, whose result the caller
-    leaves in room[13]); ``wire``:
+    leaves in room[13]); ``servo``: the servos' parameters and positions
+    (servos.ServoModel.as_arrays); ``wire``:
     observer and controller see the state and reference through the ROS frame
     conversions (heli_msgs_py.wire.frames). ``room`` (ROOM_ROWS, 12) and ``flags`` are the
     loop's scratch, allocated by the caller: the module is compiled without numba's runtime
@@ -221,6 +225,7 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
             copy_into(out_u[row], u)
             copy_into(out_dhat[row], d_hat)
             copy_into(out_virt[row], virt)
+            copy_into(out_servo[row], servo[1])
             # run_result.end_condition may fire here (end_candidates): let it decide
             if may_end_at(t, x, ref, delta, us, ws, amp, omega, gust, gust_tab, ends, x_path,
                           d_path, may_end):
@@ -230,19 +235,30 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
         if accepted[0] == 0.0:
             scal[REJECTED] += 1.0
         if k < n - 1:
-            if fa[0][P_ACTUATED] != 0.0:    # the link and actuator faults, then the limits
-                fp, _, _, _, cmd_drops, _, cmd_line, f_state, _, last_applied = fa
-                actuate_into(t, u_valid, fp, cmd_drops[min(k, cmd_drops.shape[0] - 1)],
-                             cmd_line, f_state, last_applied, u_act)
-                actuator_clamp(u_act, act_limits, u_fly, clamped)
-            else:
-                actuator_clamp(u_valid, act_limits, u_fly, clamped)
-            for i in range(4):
-                if clamped[i] != 0.0:
-                    scal[CLAMPED + i] += 1.0
+            plant_input(k, t, u_valid, fa, servo, act_limits, u_act, u_fly, clamped, scal)
             scal[T_PLANT] = rk4_held(scal[T_PLANT], x, u_fly, h, substeps, p_plant, delta,
                                      us, ws, amp, omega, gust, gust_tab, work)
     return DONE, k_stop
+
+
+def plant_input(k, t, u_valid, fa, servo, act_limits, u_act, u_fly, clamped, scal):
+    """u_fly = what the rotor flies over the period after sample k for the command u_valid:
+    through the link and actuator faults (faults.actuate_into, with sample k's draw), the
+    servos (servos.servo_columns, traced) and the actuator limits, each clamped channel
+    counted. ``u_act``: room for the command between them."""
+    u_in = u_valid
+    if fa[0][P_ACTUATED] != 0.0:
+        fp, _, _, _, cmd_drops, _, cmd_line, f_state, _, last_applied = fa
+        actuate_into(t, u_valid, fp, cmd_drops[min(k, cmd_drops.shape[0] - 1)], cmd_line,
+                     f_state, last_applied, u_act)
+        u_in = u_act
+    if servo[0][SV_ACTIVE] != 0.0:
+        servo_step(servo[0], servo[1], u_in, servo[1], u_act)
+        u_in = u_act
+    actuator_clamp(u_in, act_limits, u_fly, clamped)
+    for i in range(4):
+        if clamped[i] != 0.0:
+            scal[CLAMPED + i] += 1.0
 
 
 def control_sample(k, p_ctrl, p_obs, has_observer, x_in, ref_in, u, u_valid, u_prev, o_state,
@@ -281,11 +297,12 @@ def may_end_at(t, x, ref, delta, us, ws, amp, omega, gust, gust_tab, ends, x_pat
 
 
 LOOP_FUNCTIONS = (copy_into, disturbance_into, gust_add, measure_into, actuate_into,
-                  faults.saturated, plant_f_into, rk4_held, control_sample, may_end_at, run_steps)
+                  faults.saturated, plant_f_into, rk4_held, control_sample, may_end_at,
+                  plant_input, run_steps)
 #: Small functions called in the hot loop, inlined by numba.
 INLINED = ("copy_into", "disturbance_into", "gust_add", "saturated", "plant_f_into",
-           "command_gate", "actuator_clamp", "end_candidates", "metrics_step", "control_sample",
-           "may_end_at")
+           "command_gate", "actuator_clamp", "servo_step", "end_candidates", "metrics_step",
+           "control_sample", "may_end_at", "plant_input")
 #: The ROS wire conversions the loop calls, heli_msgs_py.wire.frames' own functions (copied
 #: into the module): on scalars, so a step allocates no array for them.
 FRAME_FUNCTIONS = ("rotation_of_euler_zyx_scalars", "euler_zyx_of_matrix_scalars",
@@ -303,7 +320,7 @@ def _frames_source() -> list[str]:
 
 
 LOOP_CONSTANTS = {"T_PLANT": T_PLANT, "REJECTED": REJECTED, "CLAMPED": CLAMPED, "DONE": DONE,
-                  "MAY_END": MAY_END,
+                  "MAY_END": MAY_END, "SV_ACTIVE": SV_ACTIVE,
                   # the slots faults.measure_into and actuate_into read and write
                   **{name: getattr(faults, name) for name in dir(faults)
                      if name[:2] in ("P_", "S_") and name[2:].isupper()}}
@@ -427,7 +444,7 @@ def build(cfg: RunConfig, jit: bool = True) -> CompiledLoop:
 
 #: The traced programs of a module, by name.
 TRACED_PROGRAMS = ("controller_first", "controller_next", "observer_first", "observer_next",
-                   "plant_rhs", "command_gate", "actuator_clamp", "end_candidates",
+                   "plant_rhs", "command_gate", "actuator_clamp", "servo_step", "end_candidates",
                    "metrics_step")
 X12, R12, D6, U4 = [0.0] * 12, [0.0] * 12, [0.0] * 6, [0.0] * 4
 
@@ -500,6 +517,7 @@ def _trace_step_rules(cfg: RunConfig, with_observer: bool) -> list[str]:
     return [trace(rhs, (column_compiler.flatten(p_coeff), X12, U4, D6), "plant_rhs").source,
             trace(gate_columns, (U4, U4), "command_gate", flag_results=(1,)).source,
             trace(clamp_columns, (U4, U4), "actuator_clamp", flag_results=(1,)).source,
+            trace(servo_columns, ([0.0] * SV_SIZE, U4, U4), "servo_step").source,
             trace(lambda *a: (end_candidates_columns(*a),), (X12, R12, D6, [0.0] * 7),
                   "end_candidates", flag_results=(0,)).source,
             trace(m_step, ([0.0] * len(SUMS), X12, R12, R12, U4, U4, D6, D6, [0.0] * 2),
@@ -516,10 +534,11 @@ def simulate_compiled(cfg: RunConfig, trajectory=None,
     """
     run = _CompiledRun(cfg, trajectory, paper_trajectory, jit, record=True)
     end_reason, diverged, m_, wall = run.fly(progress)
-    out_x, out_u, out_d, out_dhat, out_virt = run.out
+    out_x, out_u, out_d, out_dhat, out_virt, out_servo = run.out
     return RunResult(cfg, run.ts[:m_].copy(), out_x[:m_], out_u[:m_], out_d[:m_], out_dhat[:m_],
                      run.ref_tab[:m_], run.paper_tab[:m_], out_virt[:m_], end_reason, diverged,
-                     wall, run.saturation_counts(), run.fault_counts(), engine="compiled")
+                     wall, run.saturation_counts(), run.fault_counts(), engine="compiled",
+                     servo=out_servo[:m_] if run.servos.dynamic else None)
 
 
 @dataclass(frozen=True)
@@ -586,9 +605,11 @@ class _CompiledRun:
             act_limits[:] = cfg.plant_config().actuator_limits
         ends = np.array(end_limits(cfg))
         rows = n if record else 1
-        self.out = out_x, out_u, out_d, out_dhat, out_virt = (
+        self.out = out_x, out_u, out_d, out_dhat, out_virt, out_servo = (
             np.zeros((rows, 12)), np.zeros((rows, 4)), np.zeros((rows, 6)), np.zeros((rows, 6)),
-            np.zeros((rows, 4)))
+            np.zeros((rows, 4)), np.zeros((rows, 4)))
+        self.servos = ServoModel.of(cfg.plant_config(), h)     # after the faults
+        servo = self.servos.as_arrays()
         self.flag_counts = flag_counts = np.zeros(len(loop.flag_names), dtype=np.int64)
         substeps = plant.substeps_for(h)
         room = np.zeros((ROOM_ROWS, 12))
@@ -606,8 +627,8 @@ class _CompiledRun:
                                u_prev, o_state, c_state, scal, loop.p_controller,
                                loop.p_observer, loop.p_plant, cfg.wire_roundtrip, ref_tab,
                                delta, us, ws, amp, WIND_OMEGA_RAD_S, gust, gust_tab, fa,
-                               loop.has_observer, ends,
-                               act_limits, out_x, out_u, out_d, out_dhat, out_virt,
+                               servo, loop.has_observer, ends,
+                               act_limits, out_x, out_u, out_d, out_dhat, out_virt, out_servo,
                                flag_counts, room, flags, record, paper_tab, k_from, acc)
         self.steps = steps
 

@@ -48,6 +48,9 @@ from heli_sim.physics.parameters import HELICOPTER
 from heli_sim.physics.plant_config import PLANT_PREFIXES, PlantConfig
 from heli_sim.physics.safety import MAX_TILT_RAD
 
+#: PlantConfig's servo fields, RunConfig's with the prefix ``plant_``.
+SERVO_FIELDS = ("servo_enabled", "servo_time_constant_s", "servo_rate_limit_rad_s",
+                "servo_travel_rad")
 CONTROL_PREFIXES = ("controller.", "dobc.", "bsmc.", "corrections.", "reference.", "safety.",
                     "setpoints.", "metrics.")
 
@@ -114,6 +117,12 @@ class RunConfig:
     faults: FaultConfig = field(default_factory=FaultConfig)   # heli_sim/config/faults.yaml
     lost_speed_m_s: float = PlantConfig.lost_speed_m_s
     lost_distance_m: float = PlantConfig.lost_distance_m
+    plant_servo_enabled: bool = PlantConfig.servo_enabled      # heli_sim/physics/servos.py
+    plant_servo_time_constant_s: tuple[float, float, float, float] = (
+        PlantConfig.servo_time_constant_s)
+    plant_servo_rate_limit_rad_s: tuple[float, float, float, float] = (
+        PlantConfig.servo_rate_limit_rad_s)
+    plant_servo_travel_rad: tuple[float, float, float, float] = PlantConfig.servo_travel_rad
 
     #: Allowed values of the numeric settings: their parameters' (the command line checks the
     #: same).
@@ -157,7 +166,9 @@ class RunConfig:
                            self.seed, self.uncertainty_scale, self.wind_scale, self.x0_position_m,
                            self.x0_euler_rad, self.plant_actuator_limits_enabled,
                            self.plant_actuator_limits_rad, self.faults, self.lost_speed_m_s,
-                           self.lost_distance_m)
+                           self.lost_distance_m, self.plant_servo_enabled,
+                           self.plant_servo_time_constant_s, self.plant_servo_rate_limit_rad_s,
+                           self.plant_servo_travel_rad)
 
     @property
     def active_corrections(self) -> Corrections:
@@ -284,7 +295,8 @@ def _plant_fields(params: Mapping[str, Any]) -> dict[str, Any]:
         "x0_position_m": plant.x0_position_m, "x0_euler_rad": plant.x0_euler_rad,
         "plant_actuator_limits_enabled": plant.actuator_limits_enabled,
         "plant_actuator_limits_rad": plant.actuator_limits_rad, "faults": plant.faults,
-        "lost_speed_m_s": plant.lost_speed_m_s, "lost_distance_m": plant.lost_distance_m}
+        "lost_speed_m_s": plant.lost_speed_m_s, "lost_distance_m": plant.lost_distance_m,
+        **{f"plant_{k}": getattr(plant, k) for k in SERVO_FIELDS}}
     timing = TimingConfig.from_parameters(params)
     kw["control_rate_hz"], kw["duration_s"] = timing.control_rate_hz, timing.duration_s
     return kw

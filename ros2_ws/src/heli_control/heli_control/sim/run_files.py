@@ -46,7 +46,9 @@ def write_outputs(result: RunResult, out: Path, mode: str = "offline",
     metrics = run_metrics(result, mode)
     if extra:
         metrics.update(extra)
-    np.savez_compressed(out / "timeseries.npz", t=result.t, x=result.x, u=result.u,
+    # servo: the servos' positions, only for a run with servo dynamics (readers check for it)
+    servo = {} if result.servo is None else {"servo": result.servo}
+    np.savez_compressed(out / "timeseries.npz", **servo, t=result.t, x=result.x, u=result.u,
                         d_true=result.d_true, d_hat=result.d_hat, ref=result.ref,
                         ref_paper=result.ref_paper, virtual=result.virtual,
                         state_columns=np.array(STATE_COLUMNS), ref_columns=np.array(REF_COLUMNS),

@@ -13,7 +13,8 @@ from heli_sim.physics.faults import FaultConfig, FaultCounters
 from heli_sim.physics.model import POS, VEL
 from heli_sim.physics.safety import vehicle_lost
 
-SIGNALS = ("t", "x", "u", "d_true", "d_hat", "ref", "ref_paper", "virtual")
+#: RunResult's time series; ``servo`` is None when the run has no servo dynamics.
+SIGNALS = ("t", "x", "u", "d_true", "d_hat", "ref", "ref_paper", "virtual", "servo")
 
 
 @dataclass
@@ -37,6 +38,9 @@ class RunResult:
     fault_counts: dict[str, object] = field(default_factory=dict)
     # what ran the loop: python, compiled (heli_control.sim.compiled_loop), batch, graph
     engine: str = "python"
+    # (n, 4) the servos' positions at t_k (heli_sim.physics.servos), or None without servo
+    # dynamics
+    servo: np.ndarray | None = None
 
 
 def required_thrust_tilt(ref_acc: np.ndarray, d_v: np.ndarray, g: float) -> tuple[float, float]:

@@ -469,6 +469,13 @@ def encode_command_cdr(u: np.ndarray, stamp_ns: int, frame: str = BODY_FRAME) ->
 _POSITIONS = cdr.doubles(len(INPUT_NAMES))
 
 
+def encode_servo_positions_cdr(s: np.ndarray, stamp_ns: int, frame: str = BODY_FRAME) -> bytes:
+    """The servos' positions [col lon lat ped] (rad) at a sample, serialized as a command is
+    (:func:`encode_command_cdr`: JointState named INPUT_NAMES, stamped as the sample);
+    :func:`decode_command` reads them back."""
+    return encode_command_cdr(s, stamp_ns, frame)
+
+
 @functools.lru_cache(maxsize=16)
 def _command_layout(frame_field: bytes) -> tuple[bytes, bytes]:
     """The bytes of our JointState between the stamp and the positions (frame_id, the

@@ -19,6 +19,9 @@ DISTURBANCE_ESTIMATE = "disturbance/estimate"
 DISTURBANCE_TRUE = "disturbance/true"
 #: sensor_msgs/JointState (stamped, named), controller → plant.
 COMMAND = "command/actuators"
+#: sensor_msgs/JointState (stamped as the odometry sample, named as the command), plant →
+#: recorder: the servos' positions reached (only with servo dynamics on).
+SERVO_POSITIONS = "servo/positions"
 #: std_msgs/Float64MultiArray (the design card's form).
 COMMAND_ARRAY = "command/actuators_array"
 #: std_msgs/String (JSON), plant → run supervisor.

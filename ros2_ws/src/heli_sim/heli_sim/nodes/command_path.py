@@ -1,9 +1,10 @@
-"""What the plant node does to a command before it flies: decode, gate, faults, limits.
+"""What the plant node does to a command before it flies: decode, gate, faults, servos, limits.
 
 A command is decoded, then passed through the plant's command gate
 (:class:`heli_sim.physics.command_gate.CommandGate`: a refused command is counted on the node's
 health and the last valid one keeps flying); what flies goes through the injected command-link and
-actuator faults, then the actuator limits, each clamped channel reported once.
+actuator faults, the servos (:class:`heli_sim.physics.servos.ServoModel`), then the actuator
+limits, each clamped channel reported once.
 """
 
 from __future__ import annotations
@@ -16,14 +17,16 @@ from heli_msgs_py.runtime.health import NodeHealth
 from heli_msgs_py.wire import codecs, topics
 from heli_sim.physics.command_gate import CommandGate
 from heli_sim.physics.faults import FaultInjector
+from heli_sim.physics.servos import ServoModel
 
 
 class CommandPath:
     """Decodes, gates and actuates the plant's commands; counts what it refuses and clamps."""
 
     def __init__(self, faults: FaultInjector, limits: np.ndarray | None, health: NodeHealth,
-                 logger) -> None:
+                 logger, servos: ServoModel) -> None:
         self.faults = faults
+        self.servos = servos
         self.gate = CommandGate(limits)
         self.health = health
         self.logger = logger
@@ -48,9 +51,9 @@ class CommandPath:
         return stamp, flies
 
     def actuate(self, t: float, u: np.ndarray) -> np.ndarray:
-        """Command-link and actuator faults, then the actuator limits (counted, reported once
-        per channel)."""
-        u = self.faults.actuate(t, u)
+        """Command-link and actuator faults, the servos, then the actuator limits (counted,
+        reported once per channel)."""
+        u = self.servos.step(self.faults.actuate(t, u))
         before = set(self.clamped)
         u = self.gate.clamp(u)
         for name in set(self.clamped) - before:

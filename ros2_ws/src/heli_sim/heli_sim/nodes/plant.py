@@ -35,6 +35,7 @@ from heli_sim.nodes.realtime_stepper import RealtimeStepper
 from heli_sim.nodes.start_gate import StartGate
 from heli_sim.physics.faults import FaultInjector
 from heli_sim.physics.plant_config import PlantConfig
+from heli_sim.physics.servos import ServoModel
 
 try:   # built into the venv by scripts/build_tf2_msgs.sh (not on PyPI); without it, no /tf
     from tf2_msgs.msg import TFMessage
@@ -51,7 +52,8 @@ class PlantNode(Node):
     """Subscribes command/actuators (sensor_msgs/JointState) and, with ``timing.wait_for_monitor``,
     monitor/status and run/progress; publishes per sample odometry (nav_msgs/Odometry) and its
     odom → base_link transform on /tf (tf2_msgs/TFMessage, frames under ``frame_prefix``),
-    ground_truth/odometry (with measurement faults), disturbance/true (geometry_msgs/AccelStamped)
+    ground_truth/odometry (with measurement faults), disturbance/true (geometry_msgs/AccelStamped),
+    servo/positions (sensor_msgs/JointState, with servo dynamics on)
     and /clock (while someone listens), and plant/status (std_msgs/String, JSON: waiting, running,
     then the end and its reason).
 
@@ -73,7 +75,9 @@ class PlantNode(Node):
         self.health = NodeHealth(self)
         self.health.set(faults=json.dumps(self.cfg.faults.active()),
                         actuator_limits=str(list(limits)) if limits is not None else "off")
-        self.commands = CommandPath(self.faults, limits, self.health, self.get_logger())
+        self.servos = ServoModel.of(self.cfg, self.period_ns * 1e-9)
+        self.commands = CommandPath(self.faults, limits, self.health, self.get_logger(),
+                                    self.servos)
         self.newest_odom_ns = 0
         prefix = str(params[FRAME_PREFIX.name])
         self.world_frame = topics.prefixed_frame(prefix, topics.WORLD_FRAME)
@@ -86,6 +90,8 @@ class PlantNode(Node):
         self.pub_tf = (self.create_publisher(TFMessage, topics.TF, topics.TF_QOS)
                        if TFMessage is not None else None)
         self.pub_dist = self.create_publisher(AccelStamped, topics.DISTURBANCE_TRUE, qos)
+        self.pub_servo = (self.create_publisher(JointState, topics.SERVO_POSITIONS, qos)
+                          if self.servos.dynamic else None)
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK, topics.CLOCK_QOS)
         self.pub_status = self.create_publisher(String, topics.PLANT_STATUS, topics.STATUS_QOS)
         self.sub_command = self.create_subscription(JointState, topics.COMMAND, self._on_command,
@@ -158,6 +164,9 @@ class PlantNode(Node):
         self.newest_odom_ns = stamp_ns
         d = self.plant.disturbance(stamp_ns * 1e-9, x)
         self.pub_dist.publish(codecs.encode_disturbance_cdr(d, stamp_ns))
+        if self.pub_servo is not None:    # the positions reached at this sample
+            self.pub_servo.publish(codecs.encode_servo_positions_cdr(
+                self.servos.positions, stamp_ns, self.body_frame))
         # /clock is volatile: a subscriber matched later never gets earlier samples, so skipping
         # them while nobody listens changes nothing for anyone and saves an encoding and a send
         # per sample (docs/performance.md, "The measurements behind the code").

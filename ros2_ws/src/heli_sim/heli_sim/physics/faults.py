@@ -24,6 +24,9 @@ and the actuators):
   first-order Dryden-like shaping filter with time constant L/V per axis, RMS
   ``amplitude`` per axis, precomputed on a grid and interpolated linearly so RK4
   sees a continuous d(t));
+* servo (:mod:`heli_sim.physics.servos`, applied after the actuator faults): the servos'
+  time constants scaled, one servo running away to its +travel, the tail rotor's
+  effectiveness scaled; a servo fault switches the servo model on;
 * model mismatch: the plant's mass and inertia are scaled by ``plant_mass_factor``
   and ``plant_inertia_factor``; the controller and observer keep the nominal
   Table 1 (helicopter.yaml).
@@ -69,6 +72,9 @@ class FaultConfig:
     actuator_stuck_at_s: float = _DEFAULTS["actuator_stuck_at_s"]
     actuator_saturated_channel: str = _DEFAULTS["actuator_saturated_channel"]
     actuator_saturation_rad: float = _DEFAULTS["actuator_saturation_rad"]
+    servo_time_constant_factor: float = _DEFAULTS["servo_time_constant_factor"]
+    servo_runaway_channel: str = _DEFAULTS["servo_runaway_channel"]
+    tail_rotor_effectiveness: float = _DEFAULTS["tail_rotor_effectiveness"]
     gust_type: str = _DEFAULTS["gust_type"]
     gust_start_s: float = _DEFAULTS["gust_start_s"]
     gust_duration_s: float = _DEFAULTS["gust_duration_s"]
@@ -106,6 +112,12 @@ class FaultConfig:
         if self.actuator_saturated_channel != "none":
             on["actuator_saturated"] = (f"{self.actuator_saturated_channel} "
                                         f"at +-{self.actuator_saturation_rad:g} rad")
+        if self.servo_time_constant_factor != 1.0:
+            on["servo_slow"] = f"servo time constants x{self.servo_time_constant_factor:g}"
+        if self.servo_runaway_channel != "none":
+            on["servo_runaway"] = f"{self.servo_runaway_channel} servo runs to its +travel"
+        if self.tail_rotor_effectiveness != 1.0:
+            on["tail_rotor"] = f"pedal effectiveness x{self.tail_rotor_effectiveness:g}"
         if self.gust_type != "none":
             on["gust"] = (f"{self.gust_type}, "
                           f"amplitude NED {list(self.gust_amplitude_m_s2)} m/s^2, "

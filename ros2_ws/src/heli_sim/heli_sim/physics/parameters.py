@@ -42,6 +42,16 @@ HELICOPTER = Schema(
                "[col lon lat ped]: a small helicopter's blade-pitch travel, about +-20 deg "
                "collective, +-15 deg cyclic and pedal", "rad",
                Range(0.0, 10.0, exclusive_minimum=True)),
+     Parameter("plant.servo_enabled", False, "servo dynamics between the command and the rotor "
+               "(heli_sim/physics/servos.py; the paper's plant has none): per channel a "
+               "first-order lag, a rate limit and a travel limit, stepped at the control rate"),
+     Parameter("plant.servo_time_constant_s", (0.02, 0.02, 0.02, 0.01), "servo first-order "
+               "lag time constant [col lon lat ped]", "s",
+               Range(0.0, 10.0, exclusive_minimum=True)),
+     Parameter("plant.servo_rate_limit_rad_s", (4.0, 4.0, 4.0, 8.0), "servo blade-angle rate "
+               "limit [col lon lat ped]", "rad/s", Range(0.0, 1e4, exclusive_minimum=True)),
+     Parameter("plant.servo_travel_rad", (0.35, 0.26, 0.26, 0.26), "servo travel limits "
+               "|s| [col lon lat ped]", "rad", Range(0.0, 10.0, exclusive_minimum=True)),
      Parameter("plant.lost_speed_m_s", 50.0, "the run ends 'vehicle lost' beyond this speed",
                "m/s", Range(0.1, 1e4)),
      Parameter("plant.lost_distance_m", 1000.0, "... or beyond this distance from the origin "
@@ -91,6 +101,14 @@ FAULTS = Schema(
                "+-actuator_saturation_rad", choices=CHANNELS),
      Parameter("faults.actuator_saturation_rad", 0.0, "limit of the saturated channel", "rad",
                Range(0.0, 10.0)),
+     Parameter("faults.servo_time_constant_factor", 1.0, "servo time constants = factor x "
+               "plant.servo_time_constant_s; != 1 switches the servo model on", "",
+               Range(0.01, 1000.0)),
+     Parameter("faults.servo_runaway_channel", "none", "servo driven to its +travel at its "
+               "rate limit whatever is commanded; switches the servo model on",
+               choices=CHANNELS),
+     Parameter("faults.tail_rotor_effectiveness", 1.0, "scale of the pedal channel's effect "
+               "on the rotor (0: tail rotor ineffective)", "", Range(0.0, 1.0)),
      Parameter("faults.gust_type", "none", "gust added to d_V", choices=GUST_TYPES),
      Parameter("faults.gust_start_s", 0.0, "gust start", "s", Range(0.0, 1e6)),
      Parameter("faults.gust_duration_s", 1.0, "gust duration", "s", Range(1e-3, 1e6)),

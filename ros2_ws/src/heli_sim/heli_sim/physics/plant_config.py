@@ -25,6 +25,7 @@ from heli_sim.physics.model import (
 )
 from heli_sim.physics.parameters import HELICOPTER
 from heli_sim.physics.safety import DEFAULT_MAX_DISTANCE_M, DEFAULT_MAX_SPEED_M_S, vehicle_lost
+from heli_sim.physics.servos import servo_dynamics_on
 
 PLANT_PREFIXES = ("helicopter.", "plant.", "disturbance.", "initial_state.", "faults.")
 
@@ -53,6 +54,12 @@ class PlantConfig:
     faults: FaultConfig = field(default_factory=FaultConfig)
     lost_speed_m_s: float = DEFAULT_MAX_SPEED_M_S       # vehicle lost beyond this speed
     lost_distance_m: float = DEFAULT_MAX_DISTANCE_M     # ... or this distance from the origin
+    servo_enabled: bool = _DEFAULTS["plant.servo_enabled"]     # heli_sim/physics/servos.py
+    servo_time_constant_s: tuple[float, float, float, float] = (
+        _DEFAULTS["plant.servo_time_constant_s"])
+    servo_rate_limit_rad_s: tuple[float, float, float, float] = (
+        _DEFAULTS["plant.servo_rate_limit_rad_s"])
+    servo_travel_rad: tuple[float, float, float, float] = _DEFAULTS["plant.servo_travel_rad"]
 
     @classmethod
     def from_parameters(cls, params: Mapping[str, Any]) -> "PlantConfig":
@@ -82,6 +89,12 @@ class PlantConfig:
         if self.faults.gust_type == "none":
             return base
         return DisturbanceWithGust(base, Gust(self.faults))
+
+    @property
+    def servos_on(self) -> bool:
+        """True when the plant's servos move as servos (``plant.servo_enabled`` or a servo
+        fault): their positions are then published and recorded."""
+        return servo_dynamics_on(self.servo_enabled, self.faults)
 
     @property
     def actuator_limits(self) -> np.ndarray | None:
