@@ -114,7 +114,7 @@ def test_lockstep_with_faults_equals_offline(tmp_path):
 
 #: The faults neither controller survives (docs/faults.md): flown as documented (seed 1, the 25 s
 #: slalom, the fault as catalogued) to their end, at 200 Hz as the other faults here.
-DIVERGING = ("lateral_cyclic_stuck", "collective_saturated")
+DIVERGING = ("lateral_cyclic_stuck", "collective_saturated", "servo_runaway")
 
 
 @pytest.mark.parametrize("fault", [f for f in FAULTS if f != "none"])

@@ -23,6 +23,7 @@ from heli_sim.physics.faults import (
 )
 from heli_sim.physics.model import HelicopterParams, derivatives, initial_state
 from heli_sim.physics.plant_config import PlantConfig
+from heli_sim.physics.servos import ServoModel
 from heli_sim.physics.safety import command_problem, vehicle_lost
 
 
@@ -279,7 +280,9 @@ def test_each_fault_in_the_closed_loop_does_what_it_is_defined_to_do(fault, monk
     cfg, res, got = _fly(fault, monkeypatch)
     c, x, u = cfg.faults, res.x, res.u
     n = len(x)
-    assert n == N, res.end_reason      # every fault of the catalogue is flown for 3 s
+    # every fault of the catalogue is flown for 3 s, but the runaway servo, which rolls the
+    # vehicle over at once
+    assert n == N or fault == "servo_runaway", res.end_reason
     truth = _wire(x)
     if fault == "odometry_noise":
         e = (got - truth).reshape(n, 4, 3)
@@ -362,8 +365,34 @@ def test_each_fault_in_the_closed_loop_does_what_it_is_defined_to_do(fault, monk
         np.testing.assert_array_equal(_replay(cfg, x, u), x)
         nominal = _replay(cfg, x, u, plant_mass_factor=1.0, plant_inertia_factor=1.0)
         assert np.linalg.norm(nominal[-1, :3] - x[-1, :3]) > 0.1
+    elif fault in ("servo_slow", "servo_runaway", "tail_rotor_loss"):
+        # the servos fed the commands the gate let through; their positions (row k + 1: after
+        # sample k's period), the pedal scaled, reproduce the run
+        gate, model = CommandGate(), ServoModel.of(cfg.plant_config(), H)
+        rotor = np.array([model.step(gate.admit(uk)[0]) for uk in u])
+        if fault == "tail_rotor_loss":
+            assert res.servo is None
+            np.testing.assert_array_equal(rotor[:, :3], u[:, :3])
+            np.testing.assert_array_equal(rotor[:, 3], 0.0)
+        else:
+            np.testing.assert_array_equal(res.servo, _servo_positions(cfg, u))
+        if fault == "servo_runaway":    # delta_lat at the rate limit up to its +travel
+            top, travel = 4.0 * H, cfg.plant_servo_travel_rad[2]
+            want = np.minimum(top * np.arange(n), travel)
+            np.testing.assert_allclose(res.servo[:, 2], want, rtol=1e-9, atol=1e-15)
+        np.testing.assert_array_equal(_replay(cfg, x, rotor), x)
     else:
         pytest.fail(f"no check for fault {fault!r}")
+
+
+def _servo_positions(cfg: RunConfig, u: np.ndarray) -> np.ndarray:
+    """The servos' positions at each sample for the commands u, gated as the plant does."""
+    gate, model = CommandGate(), ServoModel.of(cfg.plant_config(), H)
+    out = []
+    for uk in u:
+        out.append(model.positions)
+        model.step(gate.admit(uk)[0])
+    return np.array(out)
 
 
 def test_violent_gust_ends_the_run_with_a_report_not_nan():
