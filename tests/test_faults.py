@@ -23,8 +23,8 @@ from heli_sim.physics.faults import (
 )
 from heli_sim.physics.model import HelicopterParams, derivatives, initial_state
 from heli_sim.physics.plant_config import PlantConfig
-from heli_sim.physics.servos import ServoModel
 from heli_sim.physics.safety import command_problem, vehicle_lost
+from heli_sim.physics.servos import ServoModel
 
 
 def faults(**kw) -> FaultConfig:
