@@ -143,7 +143,8 @@ def test_each_fault_over_dds(tmp_path, fault):
     assert np.max(np.abs(error)) < 1e-9
     assert np.array_equal(ts["u"], off.u)
     if fault in DIVERGING:
-        # docs/faults.md at 1 kHz: the DOBC diverges at 17.84 s (stuck), 20.17 s (saturated)
+        # docs/faults.md at 1 kHz: the DOBC diverges at 17.84 s (stuck), 20.17 s (saturated),
+        # 0.22 s (runaway servo)
         assert m["end_reason"].startswith("diverged: "), m["end_reason"]
         assert m["plant_end"]["state"] in ("done", "lost"), text
     else:
