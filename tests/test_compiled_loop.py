@@ -73,7 +73,7 @@ def test_compiled_run_equals_python_run_bit_for_bit(pair):
     assert jit.end_reason == py.end_reason and jit.diverged == py.diverged
     for signal in SIGNALS:
         a, b = getattr(py, signal), getattr(jit, signal)
-        assert a.shape == b.shape, (signal, a.shape, b.shape)
+        assert np.shape(a) == np.shape(b), (signal, np.shape(a), np.shape(b))
         np.testing.assert_array_equal(b, a, err_msg=f"{name}: {signal}")
     assert jit.saturation_counts == py.saturation_counts
     assert jit.fault_counts == py.fault_counts
