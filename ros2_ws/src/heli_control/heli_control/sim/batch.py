@@ -14,7 +14,8 @@ scenario, rate, gains, faults, ...) are grouped and each group is run vectorised
 reference is the same for a group, so it is sampled once per step. The faults are the
 Python loop's: one FaultConfig per group, so one set of seeded draws, the first sample
 measured by its FaultInjector, the rest by faults.measure_into, actuate_into and gust_add
-on its arrays with the runs as columns (FaultArrays.for_runs).
+on its arrays with the runs as columns (FaultArrays.for_runs); then the servos
+(heli_sim.physics.servos.servo_columns, positions per run).
 
 Each run ends on its own, at the sample :func:`run_result.end_condition`
 would end it (the candidates from :func:`run_result.end_candidates_columns`, the
@@ -57,6 +58,7 @@ from heli_sim.physics.command_gate import clamp_columns, gate_columns
 from heli_sim.physics.disturbance import uncertainty_product, wind
 from heli_sim.physics.fault_schedule import FaultTimeline, initial_faults
 from heli_sim.physics.model import HelicopterParams, ModelCoefficients, derivative_columns
+from heli_sim.physics.servos import ServoModel, servo_columns, servos_move_in
 
 _SATURATED = np.frompyfunc(faults.saturated, 2, 1)    # faults.saturated over a column
 #: RunConfig fields that may differ between the runs of one vectorised group.
@@ -191,6 +193,11 @@ class _Group:
         # what the plant applies: the last command its gate accepted (trim before the first)
         self.u_valid = [zeros] * 4
         self.act_limits = cfg0.plant_config().actuator_limits
+        # the servos after the faults (their positions as columns), before the limits
+        servos = ServoModel.of(cfg0.plant_config(), self.h, timeline.initial)
+        self.servo_p = servos.params.tolist() if servos.active else None
+        self.servo_s = [zeros] * 4
+        self.servo_dynamic = servos_move_in(cfg0.plant_config(), timeline.configs)
         self.refused, self.clamped = np.zeros(n_runs, dtype=int), np.zeros((4, n_runs), dtype=int)
         self.c_state = self.controller.initial_state(zeros)
         self.o_state = self.observer.initial_state() if self.observer is not None else None
@@ -201,8 +208,8 @@ class _Group:
         # end_condition's thresholds, g per run (the plants' Table 1 may differ)
         self.ends = end_limits(cfg0)
         self.ends[4] = np.array([c.plant_params.gravity_m_s2 for c in cfgs])
-        self.series = ({k: [] for k in ("x", "u", "d_true", "d_hat", "virtual")} if record
-                       else None)
+        self.series = ({k: [] for k in ("x", "u", "d_true", "d_hat", "virtual", "servo")}
+                       if record else None)
         self.shared: dict[str, list] = {"t": [], "ref": [], "ref_paper": []}
         # record=False: each run's metrics as it flies (metrics.metrics_step_columns)
         self.sums = initial_sums(zeros, cfgs[0])
@@ -222,6 +229,8 @@ class _Group:
         self.pc = ModelCoefficients.stack([p.true_params for p in plants])
         self.scalar_dist = [p.disturbance() for p in plants]
         self.dist.gust = faults.Gust(config).as_arrays()
+        servos = ServoModel.of(self.cfg0.plant_config(), self.h, config)
+        self.servo_p = servos.params.tolist() if servos.active else None
 
     def control(self, k: int, t: float, ref: ReferenceSample):
         """The odometry through the faults, the observer (31)-(32) and the controller at sample
@@ -263,6 +272,7 @@ class _Group:
             series["d_true"].append(d_true.T)
             series["d_hat"].append(np.array(d_hat).T)
             series["virtual"].append(np.array(self.virtual).T)
+            series["servo"].append(np.array(self.servo_s).T)
         else:
             self.sums = metrics_step_columns(
                 BATCH, self.sums, list(self.X), ref_arr.tolist(), ref_paper.tolist(), u,
@@ -308,6 +318,10 @@ class _Group:
             u_held = list(u_act)
             if j >= 0:
                 u_held[j] = _SATURATED(u_held[j], a.params[faults.P_SATURATION]).astype(float)
+        if self.servo_p is not None:
+            self.servo_s, u_held = servo_columns(BATCH, self.servo_p, self.servo_s, u_held)
+        else:     # the positions follow the command (a fault timeline may switch servos on)
+            self.servo_s = list(u_held)
         if self.act_limits is not None:
             u_held, hits = clamp_columns(BATCH, u_held, self.act_limits.tolist())
             self.clamped += np.array(hits) & self.active
@@ -338,7 +352,8 @@ class _Group:
                     run("d_hat"), np.asarray(shared["ref"][:m]),
                     np.asarray(shared["ref_paper"][:m]), run("virtual"), reason, diverged,
                     wall / n_runs, self.sat[i], counts, engine="batch",
-                    fault_events=[e.as_dict() for e in self.events(int(self.last_k[i]))]))
+                    fault_events=[e.as_dict() for e in self.events(int(self.last_k[i]))],
+                    servo=run("servo") if self.servo_dynamic else None))
             else:
                 out.append(BatchOutcome(
                     cfg, reason, diverged, float(shared["t"][m - 1]),

@@ -31,6 +31,7 @@ from heli_msgs_py.wire import frames
 from heli_sim.physics.command_gate import CommandGate
 from heli_sim.physics.fault_schedule import FaultTimeline
 from heli_sim.physics.faults import FaultInjector
+from heli_sim.physics.servos import ServoModel, servos_move_in
 
 
 def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
@@ -47,6 +48,7 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
     injector = FaultInjector(timeline.initial, cfg.control_period_s, timeline.draws)
     plant_cfg = cfg.plant_config()
     gate = CommandGate(plant_cfg.actuator_limits)
+    servos = ServoModel.of(plant_cfg, cfg.control_period_s, timeline.initial)  # after faults
     x_first = injector.measure(plant.x)
     x_meas0 = frames.state_through_wire(x_first) if cfg.wire_roundtrip else x_first
     # The corrected reference starts at the state as the trajectory node decodes it.
@@ -68,6 +70,7 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
         if k in changes:
             injector.reconfigure(changes[k])
             plant_cfg.switch_faults(plant, changes[k])
+            servos.switch_faults(plant_cfg, h, changes[k])
         x = plant.x
         d_true = plant.disturbance(t, x)
         ref = ReferenceSample.from_array(t, ref_rows[k])
@@ -89,6 +92,7 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
         out["d_true"].append(d_true)
         out["d_hat"].append(d_hat.copy())
         out["virtual"].append(np.concatenate([controller.status.r1d, controller.status.omega1d]))
+        out["servo"].append(servos.positions)
         ended = end_condition(cfg, t, x, ref, plant.disturbance)
         if ended is not None:
             end_reason, diverged = ended
@@ -99,7 +103,7 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
         if observer is not None:        # the observer's model of the input: what the plant applies
             observer.set_command(u_plant)
         if k < n - 1:
-            plant.step(gate.clamp(injector.actuate(t, u_plant)), h)
+            plant.step(gate.clamp(servos.step(injector.actuate(t, u_plant))), h)
     arr = {k: np.asarray(v) for k, v in out.items()}
     count = len(arr["t"])
     arr["ref"] = ref_rows[:count]
@@ -108,4 +112,5 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
     return RunResult(cfg, arr["t"], arr["x"], arr["u"], arr["d_true"], arr["d_hat"], arr["ref"],
                      arr["ref_paper"], arr["virtual"], end_reason, diverged, wall, sat,
                      fault_counts(cfg.faults, injector.counters, gate.clamped, gate.refused),
-                     fault_events=[e.as_dict() for e in timeline.events_until(count - 1)])
+                     fault_events=[e.as_dict() for e in timeline.events_until(count - 1)],
+                     servo=arr["servo"] if servos_move_in(plant_cfg, timeline.configs) else None)

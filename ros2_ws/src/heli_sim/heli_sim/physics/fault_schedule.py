@@ -85,12 +85,17 @@ def initial_faults(faults: FaultConfig) -> FaultConfig:
                          [w for w in parse_schedule(faults.schedule) if w.start_s <= 1e-12])
 
 
+def fault_sets(faults: FaultConfig) -> list[FaultConfig]:
+    """``faults.*`` alone and with each window of its schedule: what a run may fly with, for
+    questions asked before it starts (which topics it needs)."""
+    base = replace(faults, schedule="")
+    return [base, *(_with_windows(base, [w]) for w in parse_schedule(faults.schedule))]
+
+
 def measurement_faulted(faults: FaultConfig) -> bool:
     """True if the odometry differs from the truth at some time of the run (``faults.*`` or a
     window of the schedule)."""
-    base = replace(faults, schedule="")
-    return base.affects_measurement or any(
-        _with_windows(base, [w]).affects_measurement for w in parse_schedule(faults.schedule))
+    return any(f.affects_measurement for f in fault_sets(faults))
 
 
 class FaultTimeline:

@@ -16,7 +16,7 @@ import numpy as np
 from heli_msgs_py.params.param_file import ParameterError
 from heli_sim.numerics.integrator import HelicopterPlant
 from heli_sim.physics.disturbance import CompoundedDisturbance
-from heli_sim.physics.fault_schedule import initial_faults
+from heli_sim.physics.fault_schedule import fault_sets, initial_faults
 from heli_sim.physics.faults import DisturbanceWithGust, FaultConfig, Gust
 from heli_sim.physics.model import (
     INITIAL_EULER_RAD,
@@ -26,6 +26,7 @@ from heli_sim.physics.model import (
 )
 from heli_sim.physics.parameters import HELICOPTER
 from heli_sim.physics.safety import DEFAULT_MAX_DISTANCE_M, DEFAULT_MAX_SPEED_M_S, vehicle_lost
+from heli_sim.physics.servos import servos_move_in
 
 PLANT_PREFIXES = ("helicopter.", "plant.", "disturbance.", "initial_state.", "faults.")
 
@@ -54,6 +55,12 @@ class PlantConfig:
     faults: FaultConfig = field(default_factory=FaultConfig)
     lost_speed_m_s: float = DEFAULT_MAX_SPEED_M_S       # vehicle lost beyond this speed
     lost_distance_m: float = DEFAULT_MAX_DISTANCE_M     # ... or this distance from the origin
+    servo_enabled: bool = _DEFAULTS["plant.servo_enabled"]     # heli_sim/physics/servos.py
+    servo_time_constant_s: tuple[float, float, float, float] = (
+        _DEFAULTS["plant.servo_time_constant_s"])
+    servo_rate_limit_rad_s: tuple[float, float, float, float] = (
+        _DEFAULTS["plant.servo_rate_limit_rad_s"])
+    servo_travel_rad: tuple[float, float, float, float] = _DEFAULTS["plant.servo_travel_rad"]
 
     @classmethod
     def from_parameters(cls, params: Mapping[str, Any]) -> "PlantConfig":
@@ -84,6 +91,13 @@ class PlantConfig:
         if faults.gust_type == "none":
             return base
         return DisturbanceWithGust(base, Gust(faults))
+
+    @property
+    def servos_on(self) -> bool:
+        """True when the plant's servos move as servos (``plant.servo_enabled`` or a servo
+        fault, at some time of the fault schedule): their positions are then published and
+        recorded."""
+        return servos_move_in(self, fault_sets(self.faults))
 
     @property
     def actuator_limits(self) -> np.ndarray | None:
