@@ -318,6 +318,8 @@ class _Group:
             u_held = list(u_act)
             if j >= 0:
                 u_held[j] = _SATURATED(u_held[j], a.params[faults.P_SATURATION]).astype(float)
+        elif self.changes:    # applied as it is: the last one applied, for a change to come
+            a.last_applied[:] = np.array(self.u_valid)
         if self.servo_p is not None:
             self.servo_s, u_held = servo_columns(BATCH, self.servo_p, self.servo_s, u_held)
         else:     # the positions follow the command (a fault timeline may switch servos on)

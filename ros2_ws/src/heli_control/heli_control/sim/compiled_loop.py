@@ -260,11 +260,15 @@ def plant_input(k, t, u_valid, fa, servo, act_limits, u_act, u_fly, clamped, sca
         actuate_into(t, u_valid, fp, cmd_drops[min(k, cmd_drops.shape[0] - 1)], cmd_line,
                      f_state, last_applied, u_act)
         u_in = u_act
+    else:     # applied as it is: the last one applied (a fault timeline may delay it next)
+        for i in range(4):
+            fa[9][i] = u_valid[i]
     if servo[0][SV_ACTIVE] != 0.0:
         servo_step(servo[0], servo[1], u_in, servo[1], u_act)
         u_in = u_act
     else:     # the positions follow the command (a fault timeline may switch servos on)
-        copy_into(servo[1], u_in)
+        for i in range(4):
+            servo[1][i] = u_in[i]
     actuator_clamp(u_in, act_limits, u_fly, clamped)
     for i in range(4):
         if clamped[i] != 0.0:

@@ -449,7 +449,8 @@ class FaultInjector:
     def actuate(self, t: float, u: np.ndarray) -> np.ndarray:
         """The command the rotor actually gets over the next period."""
         drop = self._rng_cmd_drop.random() if self.draws[2] else 1.0
-        if self.params[P_ACTUATED] == 0.0:
+        if self.params[P_ACTUATED] == 0.0:     # applied as it is (the last one applied)
+            self._last_applied = np.array(u, dtype=float)
             return np.array(u, dtype=float)
         out = np.empty(4)
         actuate_into(t, np.asarray(u, dtype=float), self.params, drop, self._cmd_line,
