@@ -30,3 +30,4 @@
       plant_mass_factor: 1.0                 # plant mass = factor x Table 1 (the controller keeps Table 1)
       plant_inertia_factor: 1.0              # plant inertia = factor x Table 1
       schedule: ""                           # catalogue faults on for windows of time, entries NAME[@START[-END]] (s) separated by spaces or commas; each on over the rest of faults.* while its window lasts
+      publish_truth: false                   # publish ground_truth/odometry and take the metrics on it even without a measurement fault configured, so that one may be commanded while flying (ros2 param set /plant faults.*)

@@ -22,6 +22,7 @@ from heli_control.sim.run_files import write_outputs
 from heli_msgs_py.runtime import exit_status
 from heli_msgs_py.runtime.node_runtime import run_node, wall_timer
 from heli_msgs_py.wire import codecs, topics
+from heli_sim.physics.fault_schedule import measurement_faulted
 
 #: Unmatched odometry stamps or commands kept before the run counts as incomplete (10 s at 1 kHz).
 UNMATCHED_KEPT = 10_000
@@ -90,7 +91,7 @@ class MonitorNode(Node):
         self.plant_final: dict | None = None
         self.controller_status: dict = {}
         # With sensor faults the odometry is what the controller sees; metrics are on the truth.
-        odometry = (topics.ODOMETRY_TRUE if self.cfg.faults.affects_measurement
+        odometry = (topics.ODOMETRY_TRUE if measurement_faulted(self.cfg.faults)
                     else topics.ODOMETRY)
         self.subs = [
             self.create_subscription(Odometry, odometry, self._on_odom, qos, raw=True),

@@ -42,6 +42,7 @@ from heli_msgs_py.runtime import exit_status
 from heli_msgs_py.runtime.node_params import current_values
 from heli_msgs_py.runtime.node_runtime import StopSignals, shutdown, start_node, wall_timer
 from heli_msgs_py.wire import codecs, topics
+from heli_sim.physics.fault_schedule import measurement_faulted
 
 
 class RecorderNode(Node):
@@ -78,7 +79,7 @@ class RecorderNode(Node):
         self.pub_params = self.create_publisher(String, RUN_PARAMS, topics.STATUS_QOS)
         self.pub_params.publish(String(data=json.dumps(self.run_info, sort_keys=True)))
         recorded = list(RECORDED)
-        if self.cfg.faults.affects_measurement:
+        if measurement_faulted(self.cfg.faults):
             recorded.append(RECORDED_TRUTH)
         if self.cfg.plant_config().servos_on:
             recorded.append(RECORDED_SERVO)

@@ -67,7 +67,8 @@ def rebuild_run(cfg: RunConfig, mode: str, x: Series, u: Series, d_true: Series,
               "rejected_commands": pf.get("rejected_commands")}
     result = RunResult(cfg, arr["t"], arr["x"], arr["u"], arr["d_true"], arr["d_hat"], arr["ref"],
                        arr["ref_paper"], np.zeros((len(arr["t"]), 4)), end_reason, diverged,
-                       wall_s, fault_counts=faults, engine="graph")
+                       wall_s, fault_counts=faults, engine="graph",
+                       fault_events=list(pf.get("fault_events") or []))
     extra: dict[str, Any] = {"samples_recorded": len(stamps), "samples_published": len(x)}
     if mode == "realtime":
         extra["plant_loop"] = pf.get("plant_loop")

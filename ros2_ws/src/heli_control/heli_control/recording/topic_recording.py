@@ -48,6 +48,7 @@ RECORDED = [
     (topics.CONTROLLER_STATUS, String, "status"),
     (topics.RUN_PROGRESS, String, "status"),
     (topics.DIAGNOSTICS, DiagnosticArray, "status"),
+    (topics.FAULT_EVENTS, DiagnosticArray, "status"),
     (topics.CLOCK, Clock, "clock"),
     (RUN_PARAMS, String, "status"),
     (topics.MARKERS, MarkerArray, "data"),

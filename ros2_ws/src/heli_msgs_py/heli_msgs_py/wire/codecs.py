@@ -1,4 +1,5 @@
-"""numpy ↔ the standard ROS messages of the node graph (odometry, disturbance, reference, command).
+"""numpy ↔ the standard ROS messages of the node graph (odometry, disturbance, reference, command,
+fault events).
 
 The frame conventions are those of :mod:`heli_msgs_py.wire.frames`; external setpoints are
 decoded in :mod:`heli_msgs_py.wire.setpoint_codecs`. Decoders validate what they read and raise
@@ -19,6 +20,7 @@ import functools
 import math
 
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import AccelStamped, Transform, Twist
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -579,3 +581,39 @@ def encode_clock_cdr(stamp_ns: int) -> bytes:
     w = cdr.Writer()
     w.time(stamp_ns)
     return w.bytes()
+
+
+#: The values of a fault event's DiagnosticStatus, besides its name (the fault) and message.
+FAULT_EVENT_VALUES = ("k", "t_s", "kind", "cause")
+
+
+def encode_fault_events(events: list[dict], stamp_ns: int) -> DiagnosticArray:
+    """The fault events of one sample (FaultEvent.as_dict() dicts) stamped ``stamp_ns``: one
+    DiagnosticStatus each, name the fault, message the detail, WARN for an onset or a change,
+    OK for a clearance, values k, t_s, kind and cause."""
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp_from_ns(stamp_ns)
+    msg.status = [DiagnosticStatus(
+        level=DiagnosticStatus.OK if e["kind"] == "clear" else DiagnosticStatus.WARN,
+        name=str(e["fault"]), message=str(e["detail"]), hardware_id="heli_sil",
+        values=[KeyValue(key=k, value=repr(e[k]) if k == "t_s" else str(e[k]))
+                for k in FAULT_EVENT_VALUES]) for e in events]
+    return msg
+
+
+def decode_fault_events(msg) -> tuple[int, list[dict]]:
+    """(stamp ns, the events as FaultEvent.as_dict() dicts) of :func:`encode_fault_events`'s
+    message; MessageError if a status lacks a value or has one that is not a number."""
+    events = []
+    for s in msg.status:
+        values = {kv.key: kv.value for kv in s.values}
+        missing = [k for k in FAULT_EVENT_VALUES if k not in values]
+        if missing:
+            raise MessageError(f"fault event '{s.name}' has no {', '.join(missing)}")
+        try:
+            k, t_s = int(values["k"]), float(values["t_s"])
+        except ValueError:
+            raise MessageError(f"fault event '{s.name}': k and t_s must be numbers") from None
+        events.append({"k": k, "t_s": t_s, "fault": s.name, "kind": values["kind"],
+                       "cause": values["cause"], "detail": s.message})
+    return ns_from_stamp(msg.header.stamp), events

@@ -34,6 +34,9 @@ MONITOR_STATUS = "monitor/status"
 CONTROLLER_STATUS = "controller/status"
 #: diagnostic_msgs/DiagnosticArray, every node: rejections, modes, faults.
 DIAGNOSTICS = "diagnostics"
+#: diagnostic_msgs/DiagnosticArray, plant → recorder/anyone (latched, EVENTS_QOS): the fault
+#: events, one message per sample that has some, stamped with the sample's stamp.
+FAULT_EVENTS = "events"
 #: std_msgs/String (JSON), recording consumers → plant (lockstep flow control).
 RUN_PROGRESS = "run/progress"
 # External setpoints (REP 147 names; another stack → trajectory node), frame ``odom`` (ENU):
@@ -105,6 +108,10 @@ STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
+#: Fault events: every one of a run kept for a late joiner (and re-latched by ``ros2 bag play``).
+EVENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 #: External setpoints: reliable and volatile, the default QoS of rclpy/rclcpp publishers and of
 #: ``ros2 topic pub`` (a volatile subscription also matches transient-local publishers).

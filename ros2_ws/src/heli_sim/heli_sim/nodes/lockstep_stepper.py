@@ -51,6 +51,7 @@ class LockstepStepper:
     def start(self) -> None:
         """t = 0: publish the first sample and start the silence watchdog."""
         self.wait_since = time.monotonic()
+        self.node.switch.begin_sample(0)
         self.node.publish_sample(0)
         self.watchdog = wall_timer(self.node, 0.1, self._check_timeout)
 
@@ -111,6 +112,7 @@ class LockstepStepper:
             node.get_logger().info("commands arriving: flying on them")
         lost = node.cfg.lost(plant.x)
         self.wait_since = time.monotonic()
+        node.switch.begin_sample(self.k)     # a fault change due at k, before its odometry
         node.publish_sample(self.k * self.period_ns)
         if lost:
             node.finish("lost", f"vehicle lost at t={plant.t:.3f} s: {lost}", 0)

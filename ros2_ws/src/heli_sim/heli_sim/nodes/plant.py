@@ -7,6 +7,7 @@ Parameter ``timing.mode`` picks how simulated time advances: ``lockstep``
 
 from __future__ import annotations
 
+from dataclasses import replace
 import json
 import time
 
@@ -18,6 +19,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
+from heli_msgs_py.params.param_file import ParameterError
 from heli_msgs_py.params.timing import TimingConfig
 from heli_msgs_py.runtime import exit_status
 from heli_msgs_py.runtime.health import ERROR, NodeHealth
@@ -29,10 +31,12 @@ from heli_msgs_py.runtime.node_params import (
 from heli_msgs_py.runtime.node_runtime import run_node, wall_timer
 from heli_msgs_py.wire import codecs, topics
 from heli_sim.nodes.command_path import CommandPath
+from heli_sim.nodes.fault_switch import FaultSwitch
 from heli_sim.nodes.lockstep_stepper import LockstepStepper
 from heli_sim.nodes.plant_params import FRAME_PREFIX, PARAMETERS
 from heli_sim.nodes.realtime_stepper import RealtimeStepper
 from heli_sim.nodes.start_gate import StartGate
+from heli_sim.physics.fault_schedule import initial_faults, measurement_faulted
 from heli_sim.physics.faults import FaultInjector
 from heli_sim.physics.plant_config import PlantConfig
 from heli_sim.physics.servos import ServoModel
@@ -46,6 +50,10 @@ except ImportError:
 def _plant_parameters(params: dict) -> dict:
     return {k: v for k, v in params.items()
             if not k.startswith("timing.") and k != FRAME_PREFIX.name}
+
+
+def _disturbance_of(cfg: PlantConfig) -> tuple:
+    return cfg.disturbance_enabled, cfg.seed, cfg.uncertainty_scale, cfg.wind_scale
 
 
 class PlantNode(Node):
@@ -70,12 +78,20 @@ class PlantNode(Node):
         install_validator(self, self._names, self._validate, self._apply)
         self.plant = self.cfg.build()
         self.period_ns = self.timing.control_period_ns
-        self.faults = FaultInjector(self.cfg.faults, self.period_ns * 1e-9)
+        # Every stream drawn at every sample: the faults may change at any sample (a command),
+        # and the draws of sample k are then those of an offline run with the same timeline.
+        self.faults = FaultInjector(initial_faults(self.cfg.faults), self.period_ns * 1e-9,
+                                    draws=(True, True, True))
         limits = self.cfg.actuator_limits
         self.health = NodeHealth(self)
         self.health.set(faults=json.dumps(self.cfg.faults.active()),
                         actuator_limits=str(list(limits)) if limits is not None else "off")
         self.servos = ServoModel.of(self.cfg, self.period_ns * 1e-9)
+        #: The schedule's and the commanded fault changes, applied sample by sample.
+        self.switch = FaultSwitch(self, self.cfg.faults, self.period_ns)
+        #: True when the truth is published: a measurement fault may then be commanded.
+        self.truth_published = measurement_faulted(self.cfg.faults)
+        self.health.set(fault_events=0, faults_active=json.dumps(self.switch.active.active()))
         self.commands = CommandPath(self.faults, limits, self.health, self.get_logger(),
                                     self.servos)
         self.newest_odom_ns = 0
@@ -86,7 +102,7 @@ class PlantNode(Node):
         qos = topics.data_qos(mode)
         self.pub_odom = self.create_publisher(Odometry, topics.ODOMETRY, qos)
         self.pub_truth = (self.create_publisher(Odometry, topics.ODOMETRY_TRUE, qos)
-                          if self.cfg.faults.affects_measurement else None)
+                          if self.truth_published else None)
         self.pub_tf = (self.create_publisher(TFMessage, topics.TF, topics.TF_QOS)
                        if TFMessage is not None else None)
         self.pub_dist = self.create_publisher(AccelStamped, topics.DISTURBANCE_TRUE, qos)
@@ -130,13 +146,31 @@ class PlantNode(Node):
 
     # -- parameters ----------------------------------------------------------
     def _validate(self, merged):
-        PlantConfig.from_parameters(_plant_parameters(merged))
+        cfg = PlantConfig.from_parameters(_plant_parameters(merged))
         TimingConfig.from_parameters(merged)
+        # without the truth published, no window of the schedule faults the measurement: the
+        # commanded faults.* alone may
+        if (not self.truth_published and cfg.faults != self.cfg.faults
+                and cfg.faults.affects_measurement):
+            raise ParameterError(
+                "a measurement fault (odometry noise, bias, drop, delay) needs the truth for "
+                "the metrics, which this run does not publish: launch it with "
+                "faults.publish_truth true to command one while flying")
 
     def _apply(self, merged):
-        # Only disturbance.* is writable at run time: rebuild d(t, x) in place.
-        self.cfg = PlantConfig.from_parameters(_plant_parameters(merged))
-        self.plant.disturbance = self.cfg.disturbance()
+        # disturbance.* rebuilds d(t, x) in place (with the faults in effect now); faults.* are
+        # queued for the next sample (FaultSwitch).
+        cfg = PlantConfig.from_parameters(_plant_parameters(merged))
+        old, self.cfg = self.cfg, cfg
+        if cfg.faults != old.faults:
+            k = self.switch.command(cfg.faults)
+            changed = [f"faults.{n}" for n in cfg.faults.__dataclass_fields__
+                       if getattr(cfg.faults, n) != getattr(old.faults, n)]
+            self.health.set(fault_command_accepted_at_k=k)
+            self.get_logger().info(f"faults commanded at sample {k}: {', '.join(changed)}; "
+                                   f"applied from sample {k + 1}")
+        if _disturbance_of(cfg) != _disturbance_of(old):
+            self.plant.disturbance = replace(cfg, faults=self.switch.active).disturbance()
 
     # -- for the steppers and the start gate ------------------------------------
     def status(self, info: dict) -> None:
@@ -175,7 +209,10 @@ class PlantNode(Node):
 
     def _fault_report(self) -> dict:
         c = self.faults.counters
-        return {"faults": self.cfg.faults.active(), "odometry_dropped": c.odometry_dropped,
+        faults = self.cfg.faults.active()    # as the offline loop's fault_counts
+        if self.cfg.faults.schedule:
+            faults["schedule"] = self.cfg.faults.schedule
+        return {"faults": faults, "odometry_dropped": c.odometry_dropped,
                 "commands_dropped": c.commands_dropped,
                 "commands_clamped": dict(self.commands.clamped)}
 
@@ -183,7 +220,8 @@ class PlantNode(Node):
         """End the run: the final status and health, logged; ``code`` is the exit code."""
         report = self._fault_report()
         self.status({"state": state, "reason": reason, "t_s": self.plant.t, "k": self.stepper.k,
-                     "rejected_commands": self.health.total_rejected, **report, **extra})
+                     "rejected_commands": self.health.total_rejected, **report,
+                     "fault_events": self.switch.event_dicts(), **extra})
         self.health.set(state=state, end_reason=reason,
                         **{k: json.dumps(v) if isinstance(v, dict) else v
                            for k, v in report.items()})

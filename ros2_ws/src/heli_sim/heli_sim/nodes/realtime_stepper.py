@@ -72,6 +72,7 @@ class RealtimeStepper:
             self.node.commands.decode(msg)
         self.t0_wall = time.monotonic()
         self.sent_wall = {0: time.time()}
+        self.node.switch.begin_sample(0)
         self.node.publish_sample(0)
         self.loop.start(self.t0_wall)
         self.status_timer = wall_timer(self.node, 1.0, self._status)
@@ -142,6 +143,8 @@ class RealtimeStepper:
                 self.sent_wall[stamp] = time.time()
                 if len(self.sent_wall) > SENT_TIMES_KEPT:
                     self.sent_wall.pop(next(iter(self.sent_wall)))
+                # a fault change due at this sample, before its odometry (as in lockstep)
+                node.switch.begin_sample(self.tick // self.odom_every)
                 node.publish_sample(stamp)
         t = node.plant.t
         lost = node.cfg.lost(node.plant.x)

@@ -93,9 +93,10 @@ def fault_sets(faults: FaultConfig) -> list[FaultConfig]:
 
 
 def measurement_faulted(faults: FaultConfig) -> bool:
-    """True if the odometry differs from the truth at some time of the run (``faults.*`` or a
-    window of the schedule)."""
-    return any(f.affects_measurement for f in fault_sets(faults))
+    """True if the odometry may differ from the truth at some time of the run (``faults.*``, a
+    window of the schedule, or ``faults.publish_truth``: a measurement fault may be commanded
+    while flying): then the plant publishes the truth and the metrics are taken on it."""
+    return faults.publish_truth or any(f.affects_measurement for f in fault_sets(faults))
 
 
 class FaultTimeline:
@@ -106,8 +107,8 @@ class FaultTimeline:
         self.period_ns = period_ns
         self.windows: tuple[FaultWindow, ...] = parse_schedule(faults.schedule)
         base = replace(faults, schedule="")
-        spans = [(sample_at(w.start_s, period_ns), sample_at(w.end_s, period_ns))
-                 for w in self.windows]
+        self.spans = spans = [(sample_at(w.start_s, period_ns), sample_at(w.end_s, period_ns))
+                              for w in self.windows]
         edges = sorted({0, *(a for a, _ in spans), *(b for _, b in spans if b >= 0)})
         self.changes: list[FaultChange] = []
         self.events: list[FaultEvent] = []
@@ -143,6 +144,13 @@ class FaultTimeline:
     def affects_measurement(self) -> bool:
         """True if the odometry differs from the truth at some sample."""
         return any(c.affects_measurement for c in self.configs)
+
+    def faults_at(self, k: int, base: FaultConfig) -> FaultConfig:
+        """The faults at sample k over ``base`` (the ``faults.*`` commanded while flying): base
+        with the windows on at k over it."""
+        return _with_windows(replace(base, schedule=""),
+                             [w for w, (a, b) in zip(self.windows, self.spans)
+                              if a <= k and (b < 0 or k < b)])
 
     def events_until(self, k_last: int) -> list[FaultEvent]:
         """The events of samples 0 .. k_last (a run that ended early)."""

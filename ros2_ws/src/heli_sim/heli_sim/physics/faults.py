@@ -87,6 +87,8 @@ class FaultConfig:
     plant_inertia_factor: float = _DEFAULTS["plant_inertia_factor"]
     #: catalogue faults on for windows of time (heli_sim.physics.fault_schedule)
     schedule: str = _DEFAULTS["schedule"]
+    #: the truth published (and the metrics on it) whatever the faults: one may be commanded
+    publish_truth: bool = _DEFAULTS["publish_truth"]
 
     @classmethod
     def from_parameters(cls, params: Mapping[str, Any]) -> "FaultConfig":

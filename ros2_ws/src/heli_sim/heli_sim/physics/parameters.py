@@ -9,6 +9,8 @@ Frames and units are the core's: NED world, FRD body, m, m/s, rad, rad/s, m/s².
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from heli_msgs_py.params.ranges import POSITIVE, SEED, Range
 from heli_msgs_py.params.schema import Parameter, Schema
 from heli_msgs_py.wire.frames import INPUT_NAMES
@@ -74,12 +76,22 @@ HELICOPTER = Schema(
            "disturbance": "d = uncertainty_scale*Delta*x + wind_scale*d_wind(t), Section 5",
            "initial_state": "Section 5: at rest"})
 
+#: The faults fixed for a run; the plant may be commanded every other ``faults.*`` while flying
+#: (``ros2 param set /plant faults.command_drop_rate 0.2``: from its next sample on).
+FIXED_FAULTS = ("faults.seed", "faults.schedule", "faults.publish_truth")
+
+
+def _writable(parameters: list[Parameter]) -> list[Parameter]:
+    return [p if p.name in FIXED_FAULTS else replace(p, read_only=False) for p in parameters]
+
+
 FAULTS = Schema(
     "Fault injection (heli_sim/physics/faults.py): all off by default. Read by the plant (which\n"
     "applies them) and by every other node and the offline simulator (so analysis knows what\n"
     "was on). Lockstep: drops and delays are emulated at the plant with stamps on the control\n"
     "grid (the receiver keeps the last delivered sample), so runs stay deterministic.",
-    [Parameter("faults.seed", 0, "seed of every random fault draw (one stream per fault)",
+    _writable([
+     Parameter("faults.seed", 0, "seed of every random fault draw (one stream per fault)",
                allowed=SEED),
      Parameter("faults.odometry_noise_std", (0.0, 0.0, 0.0, 0.0), "odometry white noise std "
                "[position m, velocity m/s, attitude rad, rate rad/s]", "", Range(0.0, 100.0)),
@@ -124,4 +136,7 @@ FAULTS = Schema(
                Range(0.01, 100.0)),
      Parameter("faults.schedule", "", "catalogue faults on for windows of time, entries "
                "NAME[@START[-END]] (s) separated by spaces or commas; each on over the rest "
-               "of faults.* while its window lasts")])
+               "of faults.* while its window lasts"),
+     Parameter("faults.publish_truth", False, "publish ground_truth/odometry and take the "
+               "metrics on it even without a measurement fault configured, so that one may "
+               "be commanded while flying (ros2 param set /plant faults.*)")]))
