@@ -24,6 +24,7 @@ from ros_env import isolated_env
 # Built into the venv by the set-up (scripts/build_tf2_msgs.sh): not importing it is a failure.
 from tf2_msgs.msg import TFMessage
 
+from heli_msgs_py.runtime.vehicle_frames import frame_prefix_for
 from heli_msgs_py.wire import codecs, topics
 
 #: REP 2011 type hash of tf2_msgs/msg/TFMessage (Jazzy).
@@ -76,6 +77,16 @@ def test_prefixed_frames():
         codecs.decode_odometry_cdr(codecs.encode_odometry_cdr(x, 0, "heli1/map"))
     with pytest.raises(codecs.MessageError):
         codecs.decode_odometry_cdr(codecs.encode_odometry_cdr(x, 0, "myodom"))
+
+
+def test_a_namespaced_vehicle_names_its_frames_after_its_namespace_unless_told():
+    assert frame_prefix_for("", "/heli1") == "heli1"
+    assert frame_prefix_for("", "/fleet/heli2") == "fleet/heli2"
+    assert frame_prefix_for("", "/") == ""              # the root namespace: odom, base_link
+    assert frame_prefix_for("/", "/heli1") == ""        # no prefix, said so
+    assert frame_prefix_for("uav7/", "/heli1") == "uav7"
+    assert topics.prefixed_frame(frame_prefix_for("", "/heli1"), topics.WORLD_FRAME) == (
+        "heli1/odom")
 
 
 def test_without_tf_no_second_message():
@@ -180,8 +191,7 @@ def test_two_vehicles_share_one_tf_tree(tmp_path):
         # two graphs start at once on a shared 2-core machine: a node can take over 10 s to
         # come up, so each waits longer for the others
         params.write_text("/**:\n  ros__parameters:\n    timing:\n"
-                          "      lockstep_timeout_s: 60.0\n"
-                          f"/**/plant:\n  ros__parameters:\n    frame_prefix: {name}/\n")
+                          "      lockstep_timeout_s: 60.0\n")
         runs[name] = tmp_path / name
     listener = subprocess.Popen([sys.executable, "-c", _LISTENER, "300"], env=env,
                                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,

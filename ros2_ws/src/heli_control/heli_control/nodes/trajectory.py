@@ -17,6 +17,7 @@ from heli_control.control.setpoint_planner import SetpointPlanner, Waypoint
 from heli_control.nodes.common import declare_run_parameters
 from heli_msgs_py.runtime.health import NodeHealth
 from heli_msgs_py.runtime.node_runtime import run_node, wall_timer
+from heli_msgs_py.runtime.vehicle_frames import vehicle_frames
 from heli_msgs_py.wire import codecs, frames, setpoint_codecs, topics
 
 DECODERS = {"pose": setpoint_codecs.decode_pose_setpoint,
@@ -57,6 +58,7 @@ class TrajectoryNode(Node):
         self.period_ns = self.cfg.control_period_ns
         self.lockstep = self.timing.mode == "lockstep"
         qos = topics.data_qos(self.timing.mode)
+        self.frame, _ = vehicle_frames(self)    # the vehicle's odom (frame_prefix)
         self.pub = self.create_publisher(MultiDOFJointTrajectory, topics.REFERENCE, qos)
         self.pub_status = self.create_publisher(String, topics.SETPOINT_STATUS,
                                                 topics.STATUS_QOS)
@@ -168,7 +170,7 @@ class TrajectoryNode(Node):
     def _publish(self, stamps: list[int], header_stamp: int) -> None:
         samples = [(s, self.planner.sample(s * 1e-9).as_array()) for s in stamps]
         if rclpy.ok():
-            self.pub.publish(codecs.encode_reference_cdr(samples, header_stamp))
+            self.pub.publish(codecs.encode_reference_cdr(samples, header_stamp, self.frame))
 
     def _publish_ahead(self, stamp: int) -> None:
         """Lockstep: keep the reference published one chunk beyond the chunk of ``stamp``."""

@@ -34,6 +34,7 @@ from heli_control.control.trajectories import reference_at
 from heli_control.nodes.common import declare_run_parameters
 from heli_msgs_py.params.param_file import ParameterError
 from heli_msgs_py.runtime.node_runtime import run_node
+from heli_msgs_py.runtime.vehicle_frames import vehicle_frames
 from heli_msgs_py.wire import codecs, frames, topics
 from heli_msgs_py.wire.markers import MarkerShape, marker_array, marker_array_cdr
 
@@ -98,6 +99,7 @@ class VisualizationNode(Node):
                                  f"got {keep!r}")
         self.period_ns = int(round(period * 1e9))
         qos = topics.data_qos(self.timing.mode)
+        self.frame, _ = vehicle_frames(self)    # the vehicle's odom (frame_prefix)
         self.pub = self.create_publisher(MarkerArray, topics.MARKERS, qos)
         self.create_subscription(Odometry, topics.ODOMETRY, self._on_odometry, qos, raw=True)
         self.create_subscription(MultiDOFJointTrajectory, topics.REFERENCE, self._on_reference,
@@ -155,7 +157,7 @@ class VisualizationNode(Node):
             self.reference.append(frames.ned_to_enu(ref[0:3]))
         if rclpy.ok():
             self.pub.publish(build_markers_cdr(stamp, pos, q, self.flown, self.reference,
-                                               self.goals))
+                                               self.goals, self.frame))
             self.published += 1
 
 

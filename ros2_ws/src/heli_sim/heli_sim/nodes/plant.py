@@ -29,6 +29,7 @@ from heli_msgs_py.runtime.node_params import (
     install_validator,
 )
 from heli_msgs_py.runtime.node_runtime import run_node, wall_timer
+from heli_msgs_py.runtime.vehicle_frames import vehicle_frames
 from heli_msgs_py.wire import codecs, topics
 from heli_sim.nodes.command_path import CommandPath
 from heli_sim.nodes.fault_switch import FaultSwitch
@@ -95,9 +96,7 @@ class PlantNode(Node):
         self.commands = CommandPath(self.faults, limits, self.health, self.get_logger(),
                                     self.servos)
         self.newest_odom_ns = 0
-        prefix = str(params[FRAME_PREFIX.name])
-        self.world_frame = topics.prefixed_frame(prefix, topics.WORLD_FRAME)
-        self.body_frame = topics.prefixed_frame(prefix, topics.BODY_FRAME)
+        self.world_frame, self.body_frame = vehicle_frames(self)
         mode = self.timing.mode
         qos = topics.data_qos(mode)
         self.pub_odom = self.create_publisher(Odometry, topics.ODOMETRY, qos)
@@ -197,7 +196,7 @@ class PlantNode(Node):
                                                               self.body_frame))
         self.newest_odom_ns = stamp_ns
         d = self.plant.disturbance(stamp_ns * 1e-9, x)
-        self.pub_dist.publish(codecs.encode_disturbance_cdr(d, stamp_ns))
+        self.pub_dist.publish(codecs.encode_disturbance_cdr(d, stamp_ns, self.world_frame))
         if self.pub_servo is not None:    # the positions reached at this sample
             self.pub_servo.publish(codecs.encode_servo_positions_cdr(
                 self.servos.positions, stamp_ns, self.body_frame))
