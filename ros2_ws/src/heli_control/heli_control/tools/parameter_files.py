@@ -1,9 +1,10 @@
 """Generates the packages' parameter files (config/*.yaml) from their schemas.
 
 Run ``python -m heli_control.tools.parameter_files`` after editing a schema. Each YAML file
-under a package's ``config`` folder that the stack declares (heli_msgs_py.params.stack_files)
-is generated from one schema; ``--check`` compares instead (exit 1 if a committed file
-differs), and :func:`parameter_table` gives the docs' table of a file's parameters.
+under a package's ``config`` folder that the stack declares (heli_msgs_py.params.stack_files),
+and the sensor models' sensors.yaml, is generated from one schema; ``--check`` compares
+instead (exit 1 if a committed file differs), and :func:`parameter_table` gives the docs'
+table of a file's parameters.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from heli_control.control.parameters import CONTROLLER
 from heli_msgs_py.params.schema import Schema
 from heli_msgs_py.params.stack_files import REALTIME_FILE, STACK_FILES
 from heli_msgs_py.params.timing import REALTIME, REALTIME_TITLE, TIMING
-from heli_sim.physics.parameters import FAULTS, HELICOPTER
+from heli_sim.physics.parameters import FAULTS, HELICOPTER, SENSORS
 
 SRC = Path(__file__).resolve().parents[3]
 
@@ -27,6 +28,10 @@ SCHEMAS: dict[tuple[str, str], tuple[Schema, str]] = dict(zip(STACK_FILES, (
     (FAULTS, "heli_sim/physics/parameters.py"),
     (CONTROLLER, "heli_control/control/parameters.py"),
 ), strict=True))
+#: The sensor models' file: generated and checked here, not one of STACK_FILES (no node or
+#: engine reads the sensors yet).
+SENSORS_FILE = ("heli_sim", "sensors.yaml")
+SCHEMAS[SENSORS_FILE] = (SENSORS, "heli_sim/physics/parameters.py")
 
 
 def source_path(package: str, name: str) -> Path:

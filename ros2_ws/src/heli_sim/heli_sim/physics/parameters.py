@@ -1,9 +1,10 @@
-"""The plant's parameter schema: Table 1, integration, Section 5's disturbance, the initial state
-and the faults.
+"""The plant's parameter schema: Table 1, integration, Section 5's disturbance, the initial state,
+the faults and the sensors.
 
 Each parameter is declared here once (type, default, unit, range, meaning, equation);
-heli_sim/config/helicopter.yaml and faults.yaml are generated from :data:`HELICOPTER` and
-:data:`FAULTS`, and the dataclasses of the plant take their defaults and checks from them.
+heli_sim/config/helicopter.yaml, faults.yaml and sensors.yaml are generated from
+:data:`HELICOPTER`, :data:`FAULTS` and :data:`SENSORS`, and the dataclasses of the plant take
+their defaults and checks from them.
 Frames and units are the core's: NED world, FRD body, m, m/s, rad, rad/s, m/s².
 """
 
@@ -125,3 +126,58 @@ FAULTS = Schema(
      Parameter("faults.schedule", "", "catalogue faults on for windows of time, entries "
                "NAME[@START[-END]] (s) separated by spaces or commas; each on over the rest "
                "of faults.* while its window lasts")])
+
+#: A sensor's sample rate: a divisor of the control rate (heli_sim.physics.sensors.rate_divisor).
+SENSOR_RATE = Range(0.0, 1e5, exclusive_minimum=True)
+#: A noise density, a random walk or a standard deviation.
+NOISE = Range(0.0, 1e6)
+
+SENSORS = Schema(
+    "Sensor models (heli_sim/physics/sensors.py): IMU, GNSS, barometer, magnetometer, sampled\n"
+    "from the true state and its derivative at sensor rates dividing timing.control_rate_hz.\n"
+    "Each sensor draws from its own stream default_rng([sensors.seed, stream]).",
+    [Parameter("sensors.seed", 0, "seed of the sensors' noise (one stream per sensor)",
+               allowed=SEED),
+     Parameter("sensors.imu.enabled", True, "IMU on: body rates and specific force"),
+     Parameter("sensors.imu.rate_hz", 200.0, "IMU sample rate, a divisor of the control rate",
+               "Hz", SENSOR_RATE),
+     Parameter("sensors.imu.gyroscope_noise_density", 0.0003394, "gyroscope white noise "
+               "density (std per sample = density / sqrt(period))", "rad/s/sqrt(Hz)", NOISE),
+     Parameter("sensors.imu.gyroscope_random_walk", 3.8785e-5, "gyroscope bias random walk "
+               "(bias step std = random_walk * sqrt(period))", "rad/s^2/sqrt(Hz)", NOISE),
+     Parameter("sensors.imu.accelerometer_noise_density", 0.004, "accelerometer white noise "
+               "density", "m/s^2/sqrt(Hz)", NOISE),
+     Parameter("sensors.imu.accelerometer_random_walk", 0.006, "accelerometer bias random "
+               "walk", "m/s^3/sqrt(Hz)", NOISE),
+     Parameter("sensors.gnss.enabled", True, "GNSS receiver on: geodetic fix and velocity"),
+     Parameter("sensors.gnss.rate_hz", 10.0, "GNSS fix rate, a divisor of the control rate",
+               "Hz", SENSOR_RATE),
+     Parameter("sensors.gnss.origin", (47.3977, 8.5456, 488.0), "geodetic origin of the NED "
+               "world [latitude deg, longitude deg, altitude m] (WGS-84; the barometer takes "
+               "the altitude as height above sea level)", "", Range(-1e4, 1e5)),
+     Parameter("sensors.gnss.horizontal_noise_std", 1.0, "fix white noise std, east and north",
+               "m", NOISE),
+     Parameter("sensors.gnss.vertical_noise_std", 2.0, "fix white noise std, up", "m", NOISE),
+     Parameter("sensors.gnss.velocity_noise_std", 0.1, "velocity white noise std, each ENU "
+               "axis", "m/s", NOISE),
+     Parameter("sensors.gnss.latency_s", 0.1, "a fix is delivered this long after it was "
+               "measured, a whole number of GNSS periods", "s", Range(0.0, 10.0)),
+     Parameter("sensors.barometer.enabled", True, "barometer on: ISA static pressure"),
+     Parameter("sensors.barometer.rate_hz", 50.0, "barometer sample rate, a divisor of the "
+               "control rate", "Hz", SENSOR_RATE),
+     Parameter("sensors.barometer.noise_std", 2.0, "pressure white noise std", "Pa", NOISE),
+     Parameter("sensors.barometer.drift_random_walk", 0.1, "pressure drift random walk (drift "
+               "step std = random_walk * sqrt(period))", "Pa/sqrt(s)", NOISE),
+     Parameter("sensors.magnetometer.enabled", True, "magnetometer on: the Earth's field in "
+               "the body"),
+     Parameter("sensors.magnetometer.rate_hz", 50.0, "magnetometer sample rate, a divisor of "
+               "the control rate", "Hz", SENSOR_RATE),
+     Parameter("sensors.magnetometer.field_ned", (2.16e-5, 0.14e-5, 4.25e-5), "Earth's "
+               "magnetic field at the origin [north, east, down] (WMM near the default origin)",
+               "T", Range(-1e-3, 1e-3)),
+     Parameter("sensors.magnetometer.noise_std", 4e-7, "field white noise std, each axis",
+               "T", NOISE)],
+    notes={"sensors.imu": "body rates and specific force, FRD (Kalibr/RotorS noise model)",
+           "sensors.gnss": "geodetic fix and ENU velocity (pymap3d, WGS-84)",
+           "sensors.barometer": "ISA troposphere static pressure",
+           "sensors.magnetometer": "constant field rotated into the body, FRD"})
