@@ -9,6 +9,7 @@ drawn at once (Imu.static_record) or kept short, so every test takes about a sec
 
 from dataclasses import replace
 import math
+import re
 
 import numpy as np
 import pymap3d
@@ -67,6 +68,17 @@ def test_the_defaults_are_the_schemas_and_parameters_are_checked():
         S.SensorsConfig.from_parameters({"sensors.imu.typo": 1.0})
     with pytest.raises(ParameterError, match="latitude"):
         S.SensorsConfig.from_parameters({"sensors.gnss.origin": [95.0, 0.0, 0.0]})
+
+
+@pytest.mark.parametrize("p", [p for p in SENSORS if p.allowed is not None],
+                         ids=lambda p: p.name)
+def test_a_value_outside_a_range_is_refused_in_its_words(p):
+    bad = float(p.allowed.maximum) * 2 + 1
+    value = [bad, *p.default[1:]] if isinstance(p.default, tuple) else (
+        int(bad) if p.allowed.integer else bad)
+    name = f"{p.name}[0]" if isinstance(p.default, tuple) else p.name
+    with pytest.raises(ParameterError, match=rf"parameter '{re.escape(name)}': must be "):
+        S.SensorsConfig.from_parameters({p.name: value})
 
 
 def test_a_rate_must_divide_the_control_rate():
@@ -212,7 +224,7 @@ def test_integrating_the_noiseless_gyro_reproduces_the_plants_attitude():
         theta = theta + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
         worst = max(worst, float(np.max(np.abs(theta - run.x[ks[i + 1], 6:9]))))
     assert np.ptp(run.x[:, 6:9], axis=0).max() > 0.05             # the attitude moved
-    assert worst < 1e-3, worst
+    assert worst < 2e-4, worst
 
 
 def test_imu_covariances_are_the_white_noise_variances():
