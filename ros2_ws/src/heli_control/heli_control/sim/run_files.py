@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from heli_control.sim.metrics import compute_metrics
+from heli_control.sim.fault_windows import fault_windows
+from heli_control.sim.metrics import compute_metrics, row_distances
 from heli_control.sim.run_result import RunResult
 from heli_msgs_py.wire.frames import INPUT_NAMES
 
@@ -19,7 +20,8 @@ REF_COLUMNS = ("x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az", "yaw", "yaw_ra
 
 
 def run_metrics(result: RunResult, mode: str = "offline") -> dict:
-    """metrics.json content for a finished run."""
+    """metrics.json content for a finished run; with fault events, ``fault_windows`` too
+    (heli_control.sim.fault_windows, on the recorded series)."""
     cfg = result.config
     m = compute_metrics(result.t, result.x, result.u, result.ref, result.ref_paper, result.d_true,
                         result.d_hat if cfg.controller == "dobc" else None,
@@ -38,6 +40,10 @@ def run_metrics(result: RunResult, mode: str = "offline") -> dict:
         "faults": result.fault_counts, "engine": result.engine,
         "fault_events": result.fault_events,
     })
+    if result.fault_events:
+        m["fault_windows"] = fault_windows(result.fault_events, result.t,
+                                           row_distances(result.x, result.ref, 0),
+                                           cfg.metrics_from_s)
     return dict(sorted(m.items()))
 
 
