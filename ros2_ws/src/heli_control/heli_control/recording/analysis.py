@@ -24,8 +24,9 @@ stamps (simulated time):
   them.
 
 Writes DIR/report.md, DIR/fig3_position.png ... fig6_disturbance.png (paper
-Figures 3-6, one curve per bag), DIR/metrics_<label>.json and
-DIR/timing_<label>.json.
+Figures 3-6, one curve per bag, each fault window shaded), DIR/metrics_<label>.json and
+DIR/timing_<label>.json. A run's fault windows are its metrics' ``fault_windows`` (from the
+fault events the plant recorded), else those of the ``metrics.json`` beside the bag.
 """
 
 from __future__ import annotations
@@ -87,6 +88,8 @@ class BagRun:
     ref_rx: np.ndarray
     timing: dict[str, Any] = field(default_factory=dict)
     decode_errors: dict[str, int] = field(default_factory=dict)
+    # the run's fault windows (heli_control.sim.fault_windows), shaded on the figures
+    fault_windows: list[dict] = field(default_factory=list)
 
 
 @dataclass
@@ -167,9 +170,21 @@ def load_bag(bag: str | Path, label: str | None = None) -> BagRun:
     rx = np.array([got.ref_rx.get(s, np.full(12, np.nan))
                    for s in _stamps_of(result, cfg)]).reshape(-1, 12)
     run = BagRun(bag, label or "", params, cfg, mode, namespace, result, metrics, got.times, rx,
-                 decode_errors=got.errors)
+                 decode_errors=got.errors,
+                 fault_windows=metrics.get("fault_windows") or _windows_beside(bag))
     run.timing = timing_analysis(run, names)
     return run
+
+
+def _windows_beside(bag: Path) -> list[dict]:
+    """The ``fault_windows`` of the metrics.json beside the bag (a run directory's), for a bag
+    whose plant recorded no fault events; [] if there is none."""
+    side = Path(bag).parent / "metrics.json"
+    try:
+        windows = json.loads(side.read_text()).get("fault_windows") or []
+    except (OSError, ValueError, AttributeError):
+        return []
+    return [w for w in windows if isinstance(w, dict) and "start_s" in w and "fault" in w]
 
 
 def _run_params_text(bag: Path, info: dict) -> str | None:
@@ -431,6 +446,7 @@ def write_report(runs: list[BagRun], out: Path, figures: list[Path], seconds: fl
         lines.append(f"| {r.label} (`{r.path}`) | {m['controller']} | {m['variant']} "
                      f"| {m['mode']} | {m['scenario']} | {m['seed']} | {m['end_reason']} |")
     lines += _faults_section(runs)
+    lines += _windows_section(runs)
     lines += _metrics_section(runs)
     lines += _figures_section(figures)
     lines += ["## Timing", "",
@@ -459,6 +475,26 @@ def _faults_section(runs: list[BagRun]) -> list[str]:
         for name, what in f["active"].items():
             lines.append(f"| {r.label} | {name} | {what} | {f.get('odometry_dropped')} | "
                          f"{f.get('commands_dropped')} | {f.get('commands_clamped') or '-'} |")
+    return lines
+
+
+def _windows_section(runs: list[BagRun]) -> list[str]:
+    """The report's table of the fault windows (shaded on the figures; none: no section)."""
+    if not any(r.fault_windows for r in runs):
+        return []
+    lines = ["", "## Fault windows", "",
+             "Position error |P - P_ref| over each window [start, end); recovery: from the "
+             "window's end until the error stays within 2x the pre-fault RMS for 1 s.", "",
+             "| bag | fault | cause | start (s) | end (s) | RMS (m) | max (m) "
+             "| pre-fault RMS (m) | recovery (s) |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in runs:
+        for w in r.fault_windows:
+            lines.append(f"| {r.label} | {w['fault']} | {w.get('cause')} | {_fmt(w['start_s'])} "
+                         f"| {'open' if w.get('end_s') is None else _fmt(w['end_s'])} "
+                         f"| {_fmt(w.get('rms_pos_error_m'))} "
+                         f"| {_fmt(w.get('max_pos_error_m'))} "
+                         f"| {_fmt(w.get('pre_fault_rms_pos_error_m'))} "
+                         f"| {_fmt(w.get('recovery_s'))} |")
     return lines
 
 

@@ -4,8 +4,9 @@ One colour per bag (e.g. DOBC and BSMC side by side); the reference the
 controller was given (as recorded on the ``reference`` topic) dashed black,
 the raw eq. (95) path dotted grey; the true disturbance dashed black under the
 estimates, with the estimates' errors below; the inputs' amplitude spectra
-beside them. Paper frames: NED world (x north, y east,
-z down), FRD body; SI units, Euler angles in degrees.
+beside them. Each fault window of the runs (their ``fault_windows``) is a light shaded span
+on every time axis, named once in the top axis' legend. Paper frames: NED world (x north,
+y east, z down), FRD body; SI units, Euler angles in degrees.
 """
 
 from __future__ import annotations
@@ -22,6 +23,12 @@ COLORS = ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:b
 DPI = 120
 
 
+#: The fault windows' shades, one per fault name (light: the curves stay readable over them).
+WINDOW_COLORS = ("#fdb863", "#b2abd2", "#a6dba0", "#f4a6a6", "#92c5de", "#dfc27d")
+#: The gid of a fault window's span (to find them among an axis' patches).
+WINDOW_GID = "fault_window"
+
+
 def _color(i: int) -> str:
     return COLORS[i % len(COLORS)]
 
@@ -35,6 +42,39 @@ def _style(i: int, n: int) -> dict:
 #: What the last drawing of each file shows, per axis: title, axis labels, legend entries
 #: (for tests and for anyone checking a figure without looking at it).
 DRAWN: dict[str, dict] = {}
+
+
+def _windows(runs) -> list[dict]:
+    """The runs' fault windows, each (fault, cause, start, end) once, open ones ended at the
+    last sample drawn."""
+    t_end = max((float(r.result.t[-1]) for r in runs if len(r.result.t)), default=0.0)
+    seen, out = set(), []
+    for r in runs:
+        for w in getattr(r, "fault_windows", None) or []:
+            end = t_end if w.get("end_s") is None else float(w["end_s"])
+            key = (w["fault"], w.get("cause"), float(w["start_s"]), end)
+            if key not in seen and end > key[2]:
+                seen.add(key)
+                out.append({"fault": w["fault"], "start_s": key[2], "end_s": end})
+    return out
+
+
+def _shade_windows(runs, time_axes) -> None:
+    """Each fault window of ``runs`` shaded on every axis of ``time_axes`` (a time axis each),
+    behind the curves; the first axis' legend names each fault once."""
+    windows = _windows(runs)
+    shades = {}
+    for w in windows:
+        shades.setdefault(w["fault"], WINDOW_COLORS[len(shades) % len(WINDOW_COLORS)])
+    for n, ax in enumerate(time_axes):
+        named = set()
+        for w in windows:
+            label = None
+            if n == 0 and w["fault"] not in named:
+                named.add(w["fault"])
+                label = f"fault: {w['fault']}"
+            ax.axvspan(w["start_s"], w["end_s"], color=shades[w["fault"]], alpha=0.35, lw=0,
+                       zorder=0, label=label, gid=WINDOW_GID)
 
 
 def _finish(fig, axes, title: str, path: Path,
@@ -53,7 +93,8 @@ def _finish(fig, axes, title: str, path: Path,
         {"xlabel": ax.get_xlabel(), "ylabel": ax.get_ylabel(),
          "legend": ([t.get_text() for t in ax.get_legend().get_texts()]
                     if ax.get_legend() else []),
-         "lines": len(ax.get_lines())} for ax in flat]}
+         "lines": len(ax.get_lines()),
+         "fault_spans": sum(p.get_gid() == WINDOW_GID for p in ax.patches)} for ax in flat]}
     plt.close(fig)
     return path
 
@@ -85,6 +126,7 @@ def fig3_position(runs, out: Path) -> Path:
         ax.plot(r0.result.t, r0.result.ref_paper[:, k], color="0.5", ls=":", lw=1.0,
                 label="eq. (95)")
         ax.set_ylabel(names[k])
+    _shade_windows(runs, axes)
     return _finish(fig, axes, "Figure 3: position tracking", out / "fig3_position.png")
 
 
@@ -101,6 +143,7 @@ def fig4_euler(runs, out: Path) -> Path:
             ax.plot(r0.result.t, np.degrees(yaw), color="black", ls="--", lw=1.0,
                     label="reference ψ_d")
         ax.set_ylabel(names[k])
+    _shade_windows(runs, axes)
     return _finish(fig, axes, "Figure 4: Euler angles", out / "fig4_euler.png")
 
 
@@ -138,6 +181,7 @@ def fig5_inputs(runs, out: Path, cutoff_hz: float | None = None) -> Path:
         spec.set_ylabel(f"|{names[k].split(' ')[0]}(f)| [rad]")
         ax.sharex(axes[0, 0])
         spec.sharex(axes[0, 1])
+    _shade_windows(runs, axes[:, 0])    # the time axes (not the spectra)
     return _finish(fig, axes, "Figure 5: control inputs and their spectra",
                    out / "fig5_inputs.png", ("time t [s]", "frequency f [Hz]"))
 
@@ -170,6 +214,7 @@ def fig6_disturbance(runs, out: Path) -> Path:
             ax.set_ylabel(names[col][row])
             unit = names[col][row].split(" ")[1]
             err.set_ylabel(f"error {unit}")
+    _shade_windows(runs, np.ravel(axes))
     return _finish(fig, axes, "Figure 6: estimated and true compounded disturbances",
                    out / "fig6_disturbance.png")
 
