@@ -24,6 +24,7 @@ from heli_sim.physics.faults import FaultConfig
 from heli_sim.physics.model import HelicopterParams, initial_state
 from heli_sim.physics.plant_config import PlantConfig
 from heli_sim.physics.safety import MAX_TILT_RAD, vehicle_lost
+from heli_sim.physics.sensors import SENSOR_NAMES, SensorsConfig
 
 SRC = Path(__file__).resolve().parents[1] / "ros2_ws" / "src"
 YAML = merge_parameter_files(stack_file_paths())
@@ -36,7 +37,7 @@ SECTIONS = [(HelicopterParams, "helicopter."), (TimingConfig, "timing."), (DobcG
 NESTED = "nested"
 
 PLANT_CONFIG = {
-    "params": NESTED, "faults": NESTED,
+    "params": NESTED, "faults": NESTED, "sensors": NESTED,
     "integration_step_s": "plant.integration_step_s",
     "actuator_limits_enabled": "plant.actuator_limits_enabled",
     "actuator_limits_rad": "plant.actuator_limits_rad",
@@ -81,7 +82,7 @@ RUN_CONFIG = {
     "lost_speed_m_s": "plant.lost_speed_m_s", "lost_distance_m": "plant.lost_distance_m",
     **{f"plant_{f}": f"plant.{f}" for f in SERVO_FIELDS},
     "plant_params": NESTED, "dobc_gains": NESTED, "bsmc_gains": NESTED,
-    "corrections": NESTED, "setpoint_limits": NESTED, "faults": NESTED,
+    "corrections": NESTED, "setpoint_limits": NESTED, "faults": NESTED, "sensors": NESTED,
 }
 
 
@@ -138,7 +139,10 @@ def test_every_yaml_parameter_reaches_the_run_config():
     covered = {prefix + f.name for cls, prefix in SECTIONS for f in fields(cls) if f.init}
     covered |= {k for k in RUN_CONFIG.values() if k != NESTED}
     covered |= {"corrections." + f.name for f in fields(Corrections)}
+    covered |= {"sensors.seed"} | {f"sensors.{name}.{f.name}" for name in SENSOR_NAMES
+                                   for f in fields(getattr(SensorsConfig(), name))}
     assert sorted(set(YAML) - covered) == []
+    assert SensorsConfig() == SensorsConfig.from_parameters(YAML)
 
 
 def test_runconfig_defaults_equal_the_files():

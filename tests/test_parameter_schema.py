@@ -16,7 +16,7 @@ from heli_msgs_py.params.param_file import ParameterError, load_parameter_file
 from heli_msgs_py.params.ranges import Range
 from heli_msgs_py.params.schema import Parameter, Schema, yaml_value
 from heli_msgs_py.params.timing import TIMING
-from heli_sim.physics.parameters import FAULTS, HELICOPTER
+from heli_sim.physics.parameters import FAULTS, HELICOPTER, SENSORS
 
 SCHEMAS = (TIMING, HELICOPTER, FAULTS, CONTROLLER)
 EVERY = [p for schema in SCHEMAS for p in schema]
@@ -125,7 +125,7 @@ def test_the_nodes_declare_the_schema_and_ros_refuses_what_it_refuses():
     try:
         node = Node("schema_probe", context=ctx)
         cfg, _, names = declare_run_parameters(node)
-        assert names == [p.name for p in (*TIMING, *HELICOPTER, *FAULTS, *CONTROLLER)]
+        assert names == [p.name for p in (*TIMING, *HELICOPTER, *FAULTS, *SENSORS, *CONTROLLER)]
         assert cfg.dobc_gains.k_z == CONTROLLER["dobc.k_z"].default
         d = node.describe_parameter("dobc.k_z")
         assert (d.description, d.additional_constraints, d.read_only) == (

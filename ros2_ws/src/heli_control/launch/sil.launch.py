@@ -7,8 +7,8 @@
 Starts the run monitor, observer, trajectory, controller and plant (the graph of
 heli_control.tools.launch_sil), the recorder unless ``record:=false`` and the visualization
 node in realtime (in lockstep with ``visualization:=true``). Every node gets the packages'
-parameter files (timing.yaml, helicopter.yaml, faults.yaml, controller.yaml; realtime.yaml
-after them in realtime), then ``params_file``, then the run's overrides
+parameter files (timing.yaml, helicopter.yaml, faults.yaml, sensors.yaml, controller.yaml;
+realtime.yaml after them in realtime), then ``params_file``, then the run's overrides
 (:func:`run_parameters`). With a namespace, every node runs in it and /clock (absolute by ROS
 design) is remapped into it, so vehicles in different namespaces keep their lockstep clocks
 apart (vehicle.launch.py).
@@ -44,7 +44,8 @@ from heli_control.graph import processes
 
 #: The packages' parameter files, in the order the nodes merge them.
 PARAMETER_FILES = (('heli_msgs_py', 'timing.yaml'), ('heli_sim', 'helicopter.yaml'),
-                   ('heli_sim', 'faults.yaml'), ('heli_control', 'controller.yaml'))
+                   ('heli_sim', 'faults.yaml'), ('heli_sim', 'sensors.yaml'),
+                   ('heli_control', 'controller.yaml'))
 REALTIME_FILE = ('heli_msgs_py', 'realtime.yaml')
 #: The recorder finishes the bag on SIGINT: what is still queued, then the MCAP summary.
 RECORDER_FINISH_S = 15.0

@@ -47,6 +47,7 @@ from heli_sim.physics.model import HelicopterParams
 from heli_sim.physics.parameters import HELICOPTER
 from heli_sim.physics.plant_config import PLANT_PREFIXES, PlantConfig
 from heli_sim.physics.safety import MAX_TILT_RAD
+from heli_sim.physics.sensors import SensorsConfig
 
 #: PlantConfig's servo fields, RunConfig's with the prefix ``plant_``.
 SERVO_FIELDS = ("servo_enabled", "servo_time_constant_s", "servo_rate_limit_rad_s",
@@ -123,6 +124,7 @@ class RunConfig:
     plant_servo_rate_limit_rad_s: tuple[float, float, float, float] = (
         PlantConfig.servo_rate_limit_rad_s)
     plant_servo_travel_rad: tuple[float, float, float, float] = PlantConfig.servo_travel_rad
+    sensors: SensorsConfig = field(default_factory=SensorsConfig)   # heli_sim/config/sensors.yaml
 
     #: Allowed values of the numeric settings: their parameters' (the command line checks the
     #: same).
@@ -168,7 +170,7 @@ class RunConfig:
                            self.plant_actuator_limits_rad, self.faults, self.lost_speed_m_s,
                            self.lost_distance_m, self.plant_servo_enabled,
                            self.plant_servo_time_constant_s, self.plant_servo_rate_limit_rad_s,
-                           self.plant_servo_travel_rad)
+                           self.plant_servo_travel_rad, self.sensors)
 
     @property
     def active_corrections(self) -> Corrections:
@@ -296,7 +298,7 @@ def _plant_fields(params: Mapping[str, Any]) -> dict[str, Any]:
         "plant_actuator_limits_enabled": plant.actuator_limits_enabled,
         "plant_actuator_limits_rad": plant.actuator_limits_rad, "faults": plant.faults,
         "lost_speed_m_s": plant.lost_speed_m_s, "lost_distance_m": plant.lost_distance_m,
-        **{f"plant_{k}": getattr(plant, k) for k in SERVO_FIELDS}}
+        **{f"plant_{k}": getattr(plant, k) for k in SERVO_FIELDS}, "sensors": plant.sensors}
     timing = TimingConfig.from_parameters(params)
     kw["control_rate_hz"], kw["duration_s"] = timing.control_rate_hz, timing.duration_s
     return kw

@@ -26,12 +26,9 @@ SCHEMAS: dict[tuple[str, str], tuple[Schema, str]] = dict(zip(STACK_FILES, (
     (TIMING, "heli_msgs_py/params/timing.py"),
     (HELICOPTER, "heli_sim/physics/parameters.py"),
     (FAULTS, "heli_sim/physics/parameters.py"),
+    (SENSORS, "heli_sim/physics/parameters.py"),
     (CONTROLLER, "heli_control/control/parameters.py"),
 ), strict=True))
-#: The sensor models' file: generated and checked here, not one of STACK_FILES (no node or
-#: engine reads the sensors yet).
-SENSORS_FILE = ("heli_sim", "sensors.yaml")
-SCHEMAS[SENSORS_FILE] = (SENSORS, "heli_sim/physics/parameters.py")
 
 
 def source_path(package: str, name: str) -> Path:

@@ -17,11 +17,12 @@ STACK_FILES: tuple[tuple[str, str], ...] = (
     ("heli_msgs_py", "timing.yaml"),
     ("heli_sim", "helicopter.yaml"),
     ("heli_sim", "faults.yaml"),
+    ("heli_sim", "sensors.yaml"),
     ("heli_control", "controller.yaml"),
 )
 
-#: The plant node's subset: timing, Table 1, plant, disturbance, initial state, faults.
-PLANT_FILES: tuple[tuple[str, str], ...] = STACK_FILES[:3]
+#: The plant node's subset: timing, Table 1, plant, disturbance, initial state, faults, sensors.
+PLANT_FILES: tuple[tuple[str, str], ...] = STACK_FILES[:4]
 
 #: The realtime overrides of timing.yaml (passed after it by the launcher in realtime mode).
 REALTIME_FILE: tuple[str, str] = ("heli_msgs_py", "realtime.yaml")

@@ -26,9 +26,11 @@ from heli_sim.physics.model import (
 )
 from heli_sim.physics.parameters import HELICOPTER
 from heli_sim.physics.safety import DEFAULT_MAX_DISTANCE_M, DEFAULT_MAX_SPEED_M_S, vehicle_lost
+from heli_sim.physics.sensors import SensorsConfig
 from heli_sim.physics.servos import servos_move_in
 
-PLANT_PREFIXES = ("helicopter.", "plant.", "disturbance.", "initial_state.", "faults.")
+PLANT_PREFIXES = ("helicopter.", "plant.", "disturbance.", "initial_state.", "faults.",
+                  "sensors.")
 
 _DEFAULTS = HELICOPTER.defaults()
 
@@ -61,6 +63,8 @@ class PlantConfig:
     servo_rate_limit_rad_s: tuple[float, float, float, float] = (
         _DEFAULTS["plant.servo_rate_limit_rad_s"])
     servo_travel_rad: tuple[float, float, float, float] = _DEFAULTS["plant.servo_travel_rad"]
+    #: the vehicle's sensors (sensors.yaml; heli_sim/physics/sensors.py)
+    sensors: SensorsConfig = field(default_factory=SensorsConfig)
 
     @classmethod
     def from_parameters(cls, params: Mapping[str, Any]) -> "PlantConfig":
@@ -77,6 +81,7 @@ class PlantConfig:
                    "euler_rad": "x0_euler_rad"}
         return cls(params=HelicopterParams.from_parameters(params),
                    faults=FaultConfig.from_parameters(params),
+                   sensors=SensorsConfig.from_parameters(params),
                    **{renamed.get(k, k): v for k, v in {**plant, **disturbance, **x0}.items()})
 
     def x0(self):

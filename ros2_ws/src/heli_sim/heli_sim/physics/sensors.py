@@ -42,7 +42,7 @@ import pymap3d
 
 from heli_msgs_py.params.param_file import ParameterError
 from heli_msgs_py.wire.frames import frd_to_flu, ned_to_enu
-from heli_sim.physics.model import rotation_matrix
+from heli_sim.physics.model import derivatives, rotation_matrix
 from heli_sim.physics.parameters import HELICOPTER, SENSORS
 
 #: The sensors in the order the suite samples them.
@@ -404,3 +404,43 @@ class SensorSuite:
             if value is not None:
                 out[name] = value
         return out
+
+    def stamp_ns(self, name: str, k: int, period_ns: int) -> int:
+        """The stamp of ``name``'s output at control sample k: the time it was measured (a
+        GNSS fix's, its latency earlier; ROS stamps a message with its measurement's time)."""
+        if name == "gnss":
+            k -= self.sensors[name].delay_samples * self.divisors[name]
+        return k * period_ns
+
+
+def sensor_state_derivative(params, x: np.ndarray, u_before: np.ndarray,
+                            d: np.ndarray) -> np.ndarray:
+    """ẋ the sensors read at sample k: eqs (12)-(15) at x_k with the input the rotor flew over
+    the period that ends there (trim, zeros, at k = 0) and d(t_k, x_k); ``params``: the plant's
+    own Table 1 at k. The plant node and the offline runs call this one rule."""
+    return derivatives(params, x, u_before, d)
+
+
+#: The width of each sensor's output (its columns after the stamp).
+SENSOR_WIDTHS = {"imu": 6, "gnss": 6, "barometer": 1, "magnetometer": 3}
+
+
+class SensorRecord:
+    """A run's sensor outputs as arrays: name -> (m, 1 + width) rows [stamp s, values], the
+    values as the models give them (IMU, magnetometer FRD; GNSS lat, lon, alt, ENU velocity;
+    pressure Pa). timeseries.npz keeps them as ``sensor_<name>``."""
+
+    def __init__(self) -> None:
+        self.rows: dict[str, list[np.ndarray]] = {name: [] for name in SENSOR_NAMES}
+
+    def add(self, suite: SensorSuite, k: int, period_ns: int,
+            outputs: Mapping[str, np.ndarray]) -> None:
+        for name, values in outputs.items():
+            stamp_s = suite.stamp_ns(name, k, period_ns) * 1e-9
+            self.rows[name].append(np.concatenate(([stamp_s], values)))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """``sensor_<name>`` -> its rows (empty (0, 1 + width) when it gave none)."""
+        return {f"sensor_{name}": (np.array(rows) if rows
+                                   else np.zeros((0, 1 + SENSOR_WIDTHS[name])))
+                for name, rows in self.rows.items()}
