@@ -208,7 +208,9 @@ class _Group:
         # end_condition's thresholds, g per run (the plants' Table 1 may differ)
         self.ends = end_limits(cfg0)
         self.ends[4] = np.array([c.plant_params.gravity_m_s2 for c in cfgs])
-        self.series = ({k: [] for k in ("x", "u", "d_true", "d_hat", "virtual", "servo")}
+        self.u_flown = [zeros] * 4    # what the rotor flew over the period before
+        self.series = ({k: [] for k in ("x", "u", "d_true", "d_hat", "virtual", "servo",
+                                        "u_flown")}
                        if record else None)
         self.shared: dict[str, list] = {"t": [], "ref": [], "ref_paper": []}
         # record=False: each run's metrics as it flies (metrics.metrics_step_columns)
@@ -273,6 +275,7 @@ class _Group:
             series["d_hat"].append(np.array(d_hat).T)
             series["virtual"].append(np.array(self.virtual).T)
             series["servo"].append(np.array(self.servo_s).T)
+            series["u_flown"].append(np.array(self.u_flown).T)
         else:
             self.sums = metrics_step_columns(
                 BATCH, self.sums, list(self.X), ref_arr.tolist(), ref_paper.tolist(), u,
@@ -328,6 +331,8 @@ class _Group:
             u_held, hits = clamp_columns(BATCH, u_held, self.act_limits.tolist())
             self.clamped += np.array(hits) & self.active
         pc, dist = self.pc, self.dist
+        self.u_flown = [np.broadcast_to(np.asarray(c, dtype=float), self.zeros.shape)
+                        for c in u_held]
 
         def f(tt, xx):
             return np.array(derivative_columns(BATCH, pc, list(xx), u_held, dist(tt, xx)))
@@ -355,7 +360,8 @@ class _Group:
                     np.asarray(shared["ref_paper"][:m]), run("virtual"), reason, diverged,
                     wall / n_runs, self.sat[i], counts, engine="batch",
                     fault_events=[e.as_dict() for e in self.events(int(self.last_k[i]))],
-                    servo=run("servo") if self.servo_dynamic else None))
+                    servo=run("servo") if self.servo_dynamic else None,
+                    u_flown=run("u_flown")))
             else:
                 out.append(BatchOutcome(
                     cfg, reason, diverged, float(shared["t"][m - 1]),

@@ -65,6 +65,7 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
     end_reason, diverged = "completed", False
     sat: dict[str, int] = {}
     every = max(1, int(round(1e9 / period_ns)))
+    u_flown = np.zeros(4)     # what the rotor flew over the period before (trim before t = 0)
     for k in range(n):
         t = (k * period_ns) * 1e-9  # the sample's stamp, as the nodes read it
         if k in changes:
@@ -93,6 +94,7 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
         out["d_hat"].append(d_hat.copy())
         out["virtual"].append(np.concatenate([controller.status.r1d, controller.status.omega1d]))
         out["servo"].append(servos.positions)
+        out["u_flown"].append(u_flown)
         ended = end_condition(cfg, t, x, ref, plant.disturbance)
         if ended is not None:
             end_reason, diverged = ended
@@ -103,7 +105,8 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
         if observer is not None:        # the observer's model of the input: what the plant applies
             observer.set_command(u_plant)
         if k < n - 1:
-            plant.step(gate.clamp(servos.step(injector.actuate(t, u_plant))), h)
+            u_flown = gate.clamp(servos.step(injector.actuate(t, u_plant)))
+            plant.step(u_flown, h)
     arr = {k: np.asarray(v) for k, v in out.items()}
     count = len(arr["t"])
     arr["ref"] = ref_rows[:count]
@@ -113,4 +116,5 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
                      arr["ref_paper"], arr["virtual"], end_reason, diverged, wall, sat,
                      fault_counts(cfg.faults, injector.counters, gate.clamped, gate.refused),
                      fault_events=[e.as_dict() for e in timeline.events_until(count - 1)],
-                     servo=arr["servo"] if servos_move_in(plant_cfg, timeline.configs) else None)
+                     servo=arr["servo"] if servos_move_in(plant_cfg, timeline.configs) else None,
+                     u_flown=arr["u_flown"])

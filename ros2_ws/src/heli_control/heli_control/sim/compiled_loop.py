@@ -178,7 +178,8 @@ def rk4_held(t0, x, u, period_s, substeps, p, delta, us, ws, amp, omega, gust, g
 def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_prev, o_state,
               c_state, scal, p_ctrl, p_obs, p_plant, wire, ref_tab, delta, us, ws, amp, omega,
               gust, gust_tab, fa, servo, has_observer, ends, act_limits,
-              out_x, out_u, out_d, out_dhat, out_virt, out_servo, flag_counts, room, flags,
+              out_x, out_u, out_d, out_dhat, out_virt, out_servo, out_flown, flag_counts, room,
+              flags,
               record, paper_tab, k_from, acc):
     """Samples k0 .. k_stop-1 of closed_loop.simulate_python's loop; returns (status, k).
 
@@ -234,6 +235,8 @@ def run_steps(k0, k_stop, resume, n, period_ns, h, substeps, x, u, u_valid, u_pr
             copy_into(out_dhat[row], d_hat)
             copy_into(out_virt[row], virt)
             copy_into(out_servo[row], servo[1])
+            for i in range(4):     # what the rotor flew over the period ending here
+                out_flown[row, i] = u_fly[i]
             # run_result.end_condition may fire here (end_candidates): let it decide
             if may_end_at(t, x, ref, delta, us, ws, amp, omega, gust, gust_tab, ends, x_path,
                           d_path, may_end):
@@ -548,13 +551,14 @@ def simulate_compiled(cfg: RunConfig, trajectory=None,
     """
     run = _CompiledRun(cfg, trajectory, paper_trajectory, jit, record=True)
     end_reason, diverged, m_, wall = run.fly(progress)
-    out_x, out_u, out_d, out_dhat, out_virt, out_servo = run.out
+    out_x, out_u, out_d, out_dhat, out_virt, out_servo, out_flown = run.out
     return RunResult(cfg, run.ts[:m_].copy(), out_x[:m_], out_u[:m_], out_d[:m_], out_dhat[:m_],
                      run.ref_tab[:m_], run.paper_tab[:m_], out_virt[:m_], end_reason, diverged,
                      wall, run.saturation_counts(), run.fault_counts(), engine="compiled",
                      fault_events=run.fault_events(),
                      servo=out_servo[:m_] if servos_move_in(cfg.plant_config(),
-                                                            run.timeline.configs) else None)
+                                                            run.timeline.configs) else None,
+                     u_flown=out_flown[:m_])
 
 
 @dataclass(frozen=True)
@@ -625,9 +629,9 @@ class _CompiledRun:
             act_limits[:] = cfg.plant_config().actuator_limits
         ends = np.array(end_limits(cfg))
         rows = n if record else 1
-        self.out = out_x, out_u, out_d, out_dhat, out_virt, out_servo = (
+        self.out = out_x, out_u, out_d, out_dhat, out_virt, out_servo, out_flown = (
             np.zeros((rows, 12)), np.zeros((rows, 4)), np.zeros((rows, 6)), np.zeros((rows, 6)),
-            np.zeros((rows, 4)), np.zeros((rows, 4)))
+            np.zeros((rows, 4)), np.zeros((rows, 4)), np.zeros((rows, 4)))
         self.servos = ServoModel.of(cfg.plant_config(), h, self.timeline.initial)
         live.append(self.servos.as_arrays())     # after the faults
         self.flag_counts = flag_counts = np.zeros(len(loop.flag_names), dtype=np.int64)
@@ -650,6 +654,7 @@ class _CompiledRun:
                                delta, us, ws, amp, WIND_OMEGA_RAD_S, gust, gust_tab, fa,
                                servo, loop.has_observer, ends,
                                act_limits, out_x, out_u, out_d, out_dhat, out_virt, out_servo,
+                               out_flown,
                                flag_counts, room, flags, record, paper_tab, k_from, acc)
         self.steps = steps
 

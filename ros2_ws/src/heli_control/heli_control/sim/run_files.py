@@ -11,6 +11,7 @@ import numpy as np
 from heli_control.sim.fault_windows import fault_windows
 from heli_control.sim.metrics import compute_metrics, row_distances
 from heli_control.sim.run_result import RunResult
+from heli_control.sim.sensor_run import sensor_columns
 from heli_msgs_py.wire.frames import INPUT_NAMES
 
 STATE_COLUMNS = ("x", "y", "z", "u", "v", "w", "phi", "theta", "psi", "p", "q", "r")
@@ -53,9 +54,13 @@ def write_outputs(result: RunResult, out: Path, mode: str = "offline",
     metrics = run_metrics(result, mode)
     if extra:
         metrics.update(extra)
-    # servo: the servos' positions, only for a run with servo dynamics (readers check for it)
-    servo = {} if result.servo is None else {"servo": result.servo}
-    np.savez_compressed(out / "timeseries.npz", **servo, t=result.t, x=result.x, u=result.u,
+    # servo: the servos' positions, only for a run with servo dynamics (readers check for it);
+    # an offline run's input flown and its sensors' samples (a graph run's are in its bag)
+    extra_series = {} if result.servo is None else {"servo": result.servo}
+    if result.u_flown is not None:
+        extra_series.update(u_flown=result.u_flown, **sensor_columns(result))
+    np.savez_compressed(out / "timeseries.npz", **extra_series, t=result.t, x=result.x,
+                        u=result.u,
                         d_true=result.d_true, d_hat=result.d_hat, ref=result.ref,
                         ref_paper=result.ref_paper, virtual=result.virtual,
                         state_columns=np.array(STATE_COLUMNS), ref_columns=np.array(REF_COLUMNS),
