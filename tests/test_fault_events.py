@@ -12,7 +12,7 @@ import re
 import subprocess
 import sys
 
-from graph_run import assert_no_orphans, finish, wait_for_line
+from graph_run import assert_no_orphans, finish, rosbags_messages, wait_for_line
 import numpy as np
 import pytest
 from ros_env import isolated_env
@@ -131,4 +131,11 @@ def test_commanded_fault_in_realtime(tmp_path):
         assert e["k"] == k + 1, (e, k)     # within one control period of the acceptance
     m = json.loads((out / "metrics.json").read_text())
     assert m["fault_events"] == events
+    # and in the bag, stamped with their samples (read with rosbags, apart from rclpy)
+    in_bag = [(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec,
+               {kv.key: kv.value for kv in status.values})
+              for topic, _, msg in rosbags_messages(out / "bag") if topic == "/events"
+              for status in msg.status]
+    assert [(int(v["k"]), v["kind"], stamp) for stamp, v in in_bag] == [
+        (e["k"], e["kind"], e["k"] * 5_000_000) for e in events]     # 200 Hz realtime
     assert_no_orphans(out)
