@@ -18,6 +18,7 @@ from heli_sim.physics.safety import MAX_TILT_RAD
 CONTROLLERS = ("dobc", "bsmc")
 VARIANTS = ("paper", "corrected")
 DISCRETIZATIONS = ("explicit", "implicit")
+STATE_SOURCES = ("truth", "estimate")
 SCENARIOS = ("slalom", "hover", "step", "circle", "figure8", "waypoints", "external")
 
 #: A gain of Table 2 or of the baseline.
@@ -133,6 +134,10 @@ CONTROLLER = Schema(
                "explicit: forward Euler, which chatters at the sample rate; the paper variant "
                "is always explicit (docs/paper-study.md)",
                equation="(31)-(32), (85), (89)", choices=DISCRETIZATIONS),
+     Parameter("controller.state_source", "truth", "what the observer and the controller fly "
+               "on: truth, the plant's odometry; estimate, the EKF's estimate from the "
+               "sensors (heli_control/estimation; offline, on the Python loop)",
+               choices=STATE_SOURCES),
      Parameter("controller.actuator_limit_rad", 0.0, "|delta| limit on every input the "
                "controller gives (0 = none, as in the paper)", "rad", Range(0.0, 10.0)),
      *_table2(), *_baseline_and_corrections(), *_reference_safety_setpoints()],

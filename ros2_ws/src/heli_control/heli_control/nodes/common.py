@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from heli_control.control.parameters import CONTROLLER
 from heli_control.sim.config import RunConfig
+from heli_msgs_py.params.param_file import ParameterError
 from heli_msgs_py.params.timing import TimingConfig
 from heli_msgs_py.runtime.node_params import (
     current_values,
@@ -30,6 +31,9 @@ def declare_run_parameters(node, on_accept=None) -> tuple[RunConfig, TimingConfi
     names = declare_parameters(node, (*RUN_PARAMETERS, *CONTROLLER), own=CONTROLLER)
     params = current_values(node, names)
     cfg = validate(params)
+    if cfg.state_source != "truth":
+        raise ParameterError("parameter 'controller.state_source': estimate flies offline only "
+                             "(the Python loop); the node graph flies on the plant's odometry")
     timing = TimingConfig.from_parameters(params)
     install_validator(node, names, validate, on_accept)
     return cfg, timing, names

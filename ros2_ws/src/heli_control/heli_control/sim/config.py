@@ -28,6 +28,7 @@ from heli_control.control.parameters import (
     CONTROLLERS,
     DISCRETIZATIONS,
     SCENARIOS,
+    STATE_SOURCES,
     VARIANTS,
 )
 from heli_control.control.setpoint_planner import SetpointLimits
@@ -80,6 +81,7 @@ class RunConfig:
     controller: str = _YAML["controller_type"]
     variant: str = _YAML["controller.variant"]
     discretization: str = _YAML["controller.discretization"]   # explicit | implicit
+    state_source: str = _YAML["controller.state_source"]       # truth | estimate
     scenario: str = _YAML["reference.scenario"]
     seed: int = PlantConfig.seed
     duration_s: float = TimingConfig.duration_s
@@ -139,6 +141,7 @@ class RunConfig:
         as_choice("controller", self.controller, CONTROLLERS)
         as_choice("variant", self.variant, VARIANTS)
         as_choice("discretization", self.discretization, DISCRETIZATIONS)
+        as_choice("state_source", self.state_source, STATE_SOURCES)
         as_choice("scenario", self.scenario, SCENARIOS)
         for name, allowed in self.RANGES.items():
             allowed.check(name, getattr(self, name))

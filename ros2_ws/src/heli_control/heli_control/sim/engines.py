@@ -8,6 +8,7 @@ from heli_control.control.trajectories import Trajectory
 from heli_control.sim.closed_loop import simulate_python
 from heli_control.sim.config import RunConfig
 from heli_control.sim.run_result import RunResult
+from heli_msgs_py.params.param_file import ParameterError
 
 ENGINES = ("auto", "compiled", "python")
 
@@ -26,10 +27,16 @@ def simulate(cfg: RunConfig, trajectory: Trajectory | None = None,
     equations compiled (:mod:`heli_control.sim.compiled_loop`: the same RunResult to
     the last bit, many times faster; the first run on a machine compiles it, docs/performance.md
     says how long); "auto" (default) is the compiled one, which flies every configuration the
-    Python loop flies (faults and actuator limits included).
+    Python loop flies (faults and actuator limits included), but a run on the state estimate
+    (``state_source`` estimate: the estimator flies in the Python loop only).
     """
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    if cfg.state_source == "estimate":     # the estimator flies in the Python loop only
+        if engine == "compiled":
+            raise ParameterError("state_source estimate flies on the Python loop "
+                                 "(engine python or auto), not the compiled one")
+        engine = "python"
     if engine != "python":
         from heli_control.sim import compiled_loop  # numba is imported only for this
         return compiled_loop.simulate_compiled(cfg, trajectory, progress,

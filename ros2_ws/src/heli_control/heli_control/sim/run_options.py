@@ -17,7 +17,7 @@ import argparse
 import inspect
 from typing import Any, Sequence
 
-from heli_control.control.parameters import DISCRETIZATIONS
+from heli_control.control.parameters import DISCRETIZATIONS, STATE_SOURCES
 from heli_control.sim.config import CONTROLLERS, SCENARIOS, VARIANTS, RunConfig
 from heli_control.sim.engines import ENGINES, simulate
 from heli_control.sim.fault_catalogue import FAULTS
@@ -138,6 +138,10 @@ def _add_common_options(p: RunArgumentParser, default_mode: str) -> None:
     p.add_argument("--variant", choices=VARIANTS,
                    help="paper: the equations exactly as written; corrected: with controller."
                         f"yaml's corrections.* (default: {RunConfig.variant})")
+    p.add_argument("--state-source", choices=STATE_SOURCES,
+                   help="what the observer and the controller fly on: truth (the plant's "
+                        "odometry) or estimate (the EKF's, from the sensors; offline only, on "
+                        f"the Python loop) (default: {RunConfig.state_source})")
     p.add_argument("--discretization", choices=DISCRETIZATIONS,
                    help="explicit: forward Euler; implicit: backward Euler in the signs of the "
                         "super-twisting laws, observers and differentiators (no numerical "

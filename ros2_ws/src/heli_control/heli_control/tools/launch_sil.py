@@ -64,7 +64,9 @@ def overrides_from(args) -> dict:
     if args.controller:
         o["controller_type"] = args.controller
     controller = {k: v for k, v in (("variant", args.variant),
-                                    ("discretization", args.discretization)) if v}
+                                    ("discretization", args.discretization),
+                                    ("state_source", getattr(args, "state_source", None)))
+                  if v}
     if controller:
         o["controller"] = controller
     if args.scenario:
@@ -127,6 +129,9 @@ def main(argv: list[str] | None = None) -> int:
     args = run_options.parse_args(parser, argv, run_options.GRAPH_MODES)
     if args.wait_for_viewer and args.foxglove is None:
         parser.error("argument --wait-for-viewer: only with --foxglove")
+    if getattr(args, "state_source", None) == "estimate":
+        parser.error(f"argument --state-source: estimate flies offline only (--mode offline); "
+                     f"the {args.mode} node graph flies on the plant's odometry")
     if args.mode == "realtime" and args.control_rate_hz is None:
         args.control_rate_hz = run_options.REALTIME_CONTROL_RATE_HZ
     keep_dds_local()  # for the child processes, as scripts/_env.sh does

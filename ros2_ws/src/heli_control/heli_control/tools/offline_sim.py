@@ -33,7 +33,7 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
     """The packages' parameter files, then ``--params-file``, then the options given."""
     overrides = {}
     for attr, key in (("controller", "controller"), ("variant", "variant"),
-                      ("discretization", "discretization"),
+                      ("discretization", "discretization"), ("state_source", "state_source"),
                       ("scenario", "scenario"), ("seed", "seed"), ("duration", "duration_s"),
                       ("control_rate_hz", "control_rate_hz"),
                       ("integration_step", "integration_step_s")):
