@@ -17,8 +17,8 @@ PACKAGES = ("heli_msgs_py", "heli_sim", "heli_control")
 
 #: Folders of pure code: the paper's mathematics, the plant, the numerics, the offline engines and
 #: the parameter files they read. No rclpy, no ROS message package, no node, tool or bag code.
-PURE = ("heli_control.control", "heli_control.sim", "heli_sim.physics", "heli_sim.numerics",
-        "heli_msgs_py.params")
+PURE = ("heli_control.control", "heli_control.estimation", "heli_control.sim",
+        "heli_sim.physics", "heli_sim.numerics", "heli_msgs_py.params")
 #: What pure code may never depend on (ROS-side folders of the project, and the campaigns'
 #: executors and runner, which write through recording).
 ROS_SIDE = ("heli_control.nodes", "heli_control.tools", "heli_control.recording",
