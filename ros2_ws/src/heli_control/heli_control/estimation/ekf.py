@@ -287,7 +287,9 @@ class Ekf:
 
     def _apply(self, k_stamp: int, name: str, z: np.ndarray) -> None:
         """Apply a measurement taken at ``k_stamp``: at the last IMU step at or before it,
-        re-propagating the later steps (their IMU samples and measurements) to now."""
+        re-propagating the later steps (their IMU samples and measurements) to now. The
+        history spans the GNSS latency and two IMU periods more, so a stamp older than it
+        (applied at its oldest step) does not come from the suite."""
         steps = self._history
         i = len(steps) - 1
         while i > 0 and steps[i].k > k_stamp:
