@@ -37,6 +37,7 @@ from heli_control.recording.topic_recording import (
     RUN_PARAMS,
     TopicRecording,
     open_bag,
+    recorded_sensors,
 )
 from heli_msgs_py.runtime import exit_status
 from heli_msgs_py.runtime.node_params import current_values
@@ -83,6 +84,7 @@ class RecorderNode(Node):
             recorded.append(RECORDED_TRUTH)
         if self.cfg.plant_config().servos_on:
             recorded.append(RECORDED_SERVO)
+        recorded.extend(recorded_sensors(self.cfg.sensors))
         for name, cls, kind in recorded:
             full = self.resolve_topic_name(name)
             self.recording.add(full, cls, kind)

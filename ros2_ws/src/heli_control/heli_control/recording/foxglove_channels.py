@@ -16,7 +16,12 @@ from typing import Callable
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from heli_control.recording import bag_schemas
-from heli_control.recording.topic_recording import RECORDED, RECORDED_SERVO, RECORDED_TRUTH
+from heli_control.recording.topic_recording import (
+    RECORDED,
+    RECORDED_SENSORS,
+    RECORDED_SERVO,
+    RECORDED_TRUTH,
+)
 from heli_msgs_py.wire import topics
 
 MESSAGE_ENCODING = "cdr"
@@ -45,13 +50,14 @@ class ChannelSpec:
 
 
 def stack_topics(resolve: Callable[[str], str]) -> dict[str, str]:
-    """Full name -> type name ('pkg/msg/Name') of the run's topics, the truth's and the servos'
-    included.
+    """Full name -> type name ('pkg/msg/Name') of the run's topics, the truth's, the servos'
+    and every sensor's included.
 
     ``resolve`` is the node's ``resolve_topic_name`` (relative names in its namespace).
     """
     return {resolve(name): bag_schemas.type_name_of(cls)
-            for name, cls, _ in [*RECORDED, RECORDED_TRUTH, RECORDED_SERVO]}
+            for name, cls, _ in [*RECORDED, RECORDED_TRUTH, RECORDED_SERVO,
+                                 *(e for es in RECORDED_SENSORS.values() for e in es)]}
 
 
 def channel_spec(topic: str, msgtype: str) -> ChannelSpec:

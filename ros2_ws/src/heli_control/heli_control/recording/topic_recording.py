@@ -14,11 +14,11 @@ import time
 from typing import Callable
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import AccelStamped, PoseStamped
+from geometry_msgs.msg import AccelStamped, PoseStamped, TwistWithCovarianceStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import FluidPressure, Imu, JointState, MagneticField, NavSatFix
 from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
@@ -63,6 +63,23 @@ if TFMessage is not None:
 RECORDED_TRUTH = (topics.ODOMETRY_TRUE, Odometry, "data")
 #: Recorded too when the plant's servos move as servos (it publishes their positions then).
 RECORDED_SERVO = (topics.SERVO_POSITIONS, JointState, "data")
+
+#: Recorded too for each sensor the plant has on (``sensors.<name>.enabled``): its topics.
+RECORDED_SENSORS = {
+    "imu": [(topics.IMU, Imu, "data")],
+    "gnss": [(topics.GNSS_FIX, NavSatFix, "data"),
+             (topics.GNSS_VELOCITY, TwistWithCovarianceStamped, "data")],
+    "barometer": [(topics.BAROMETER, FluidPressure, "data")],
+    "magnetometer": [(topics.MAGNETOMETER, MagneticField, "data")],
+}
+
+
+def recorded_sensors(sensors) -> list[tuple[str, type, str]]:
+    """The sensor topics of a ``SensorsConfig`` (heli_sim/physics/sensors.py): those of the
+    enabled sensors, which the plant publishes."""
+    return [entry for name, entries in RECORDED_SENSORS.items()
+            if getattr(sensors, name).enabled for entry in entries]
+
 
 #: Deep reader histories: the recorder must not lose a sample while it is busy.
 RECORDER_DEPTH = 2000

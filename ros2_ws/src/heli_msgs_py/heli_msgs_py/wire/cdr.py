@@ -18,6 +18,7 @@ import struct
 ENCAPSULATION = b"\x00\x01\x00\x00"   # CDR_LE, no options: what rmw_fastrtps writes
 
 _U32 = struct.Struct("<I")
+_U16 = struct.Struct("<H")
 _TIME = struct.Struct("<iI")
 _DOUBLES = {}
 
@@ -78,6 +79,14 @@ class Writer:
         if pad:
             self.buf += b"\x00" * pad
 
+    def octet(self, v: int) -> None:
+        """An int8 or uint8 (``v`` of either sign, written as its byte)."""
+        self.buf.append(v & 0xFF)
+
+    def u16(self, v: int) -> None:
+        self.align(2)
+        self.buf += _U16.pack(v)
+
     def u32(self, v: int) -> None:
         self.align(4)
         self.buf += _U32.pack(v)
@@ -130,6 +139,16 @@ class Reader:
             raise CdrError(f"{self.what}: truncated serialized message")
         self.off = off + size
         return off
+
+    def u8(self) -> int:
+        return self.data[self._need(1, 1)]
+
+    def i8(self) -> int:
+        v = self.u8()
+        return v - 256 if v > 127 else v
+
+    def u16(self) -> int:
+        return _U16.unpack_from(self.data, self._need(2, 2))[0]
 
     def u32(self) -> int:
         return read_u32(self.data, self._need(4, 4))

@@ -22,6 +22,21 @@ COMMAND = "command/actuators"
 #: sensor_msgs/JointState (stamped as the odometry sample, named as the command), plant →
 #: recorder: the servos' positions reached (only with servo dynamics on).
 SERVO_POSITIONS = "servo/positions"
+# Sensors (heli_sim/physics/sensors.py), plant → estimator/recorder, data QoS of the mode, each
+# stamped with its measurement's time, in the vehicle's frames (heli_msgs_py.wire.sensor_codecs):
+#: sensor_msgs/Imu in base_link (REP 145: FLU, +g up at rest, no orientation).
+IMU = "imu/data"
+#: sensor_msgs/NavSatFix (WGS-84, ENU covariance), frame base_link (the antenna at its origin).
+GNSS_FIX = "gnss/fix"
+#: geometry_msgs/TwistWithCovarianceStamped: the GNSS velocity, ENU, in odom.
+GNSS_VELOCITY = "gnss/velocity"
+#: sensor_msgs/FluidPressure (Pa) in base_link.
+BAROMETER = "barometer/pressure"
+#: sensor_msgs/MagneticField (T) in base_link (FLU).
+MAGNETOMETER = "magnetometer"
+#: The sensor topics of each sensor of the suite (SENSOR_NAMES order).
+SENSOR_TOPICS = {"imu": (IMU,), "gnss": (GNSS_FIX, GNSS_VELOCITY), "barometer": (BAROMETER,),
+                 "magnetometer": (MAGNETOMETER,)}
 #: std_msgs/Float64MultiArray (the design card's form).
 COMMAND_ARRAY = "command/actuators_array"
 #: std_msgs/String (JSON), plant → run supervisor.
@@ -121,4 +136,6 @@ SETPOINT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 
 
 def data_qos(mode: str) -> QoSProfile:
+    """The QoS of a mode's data topics (odometry, sensors, ...): lockstep's keeps every sample
+    for the recording, realtime's the newest."""
     return LOCKSTEP_QOS if mode == "lockstep" else REALTIME_QOS

@@ -52,7 +52,7 @@ class LockstepStepper:
         """t = 0: publish the first sample and start the silence watchdog."""
         self.wait_since = time.monotonic()
         self.node.switch.begin_sample(0)
-        self.node.publish_sample(0)
+        self.node.publish_sample(0, 0)
         self.watchdog = wall_timer(self.node, 0.1, self._check_timeout)
 
     def stop(self) -> None:
@@ -105,7 +105,9 @@ class LockstepStepper:
     def _step(self, u: np.ndarray) -> None:
         node = self.node
         plant = node.plant
-        plant.step(node.commands.actuate(plant.t, u), self.period_ns * 1e-9)
+        flown = node.commands.actuate(plant.t, u)
+        plant.step(flown, self.period_ns * 1e-9)
+        node.sensors.u_flown = flown    # what the sensors' derivative at k + 1 flies on
         self.k += 1
         if self.k == 1:
             # as the realtime plant says it: the moment the flight starts, for whoever watches
@@ -113,7 +115,7 @@ class LockstepStepper:
         lost = node.cfg.lost(plant.x)
         self.wait_since = time.monotonic()
         node.switch.begin_sample(self.k)     # a fault change due at k, before its odometry
-        node.publish_sample(self.k * self.period_ns)
+        node.publish_sample(self.k * self.period_ns, self.k)
         if lost:
             node.finish("lost", f"vehicle lost at t={plant.t:.3f} s: {lost}", 0)
 

@@ -36,6 +36,7 @@ from heli_sim.nodes.fault_switch import FaultSwitch
 from heli_sim.nodes.lockstep_stepper import LockstepStepper
 from heli_sim.nodes.plant_params import FRAME_PREFIX, PARAMETERS
 from heli_sim.nodes.realtime_stepper import RealtimeStepper
+from heli_sim.nodes.sensor_publishing import SensorPublishing
 from heli_sim.nodes.start_gate import StartGate
 from heli_sim.physics.fault_schedule import initial_faults, measurement_faulted
 from heli_sim.physics.faults import FaultInjector
@@ -62,7 +63,8 @@ class PlantNode(Node):
     monitor/status and run/progress; publishes per sample odometry (nav_msgs/Odometry) and its
     odom → base_link transform on /tf (tf2_msgs/TFMessage, frames under ``frame_prefix``),
     ground_truth/odometry (with measurement faults), disturbance/true (geometry_msgs/AccelStamped),
-    servo/positions (sensor_msgs/JointState, with servo dynamics on)
+    servo/positions (sensor_msgs/JointState, with servo dynamics on), the enabled sensors
+    (imu/data, gnss/fix, gnss/velocity, barometer/pressure, magnetometer)
     and /clock (while someone listens), and plant/status (std_msgs/String, JSON: waiting, running,
     then the end and its reason).
 
@@ -108,6 +110,9 @@ class PlantNode(Node):
         self.pub_servo = (self.create_publisher(JointState, topics.SERVO_POSITIONS, qos)
                           if self.servos.dynamic else None)
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK, topics.CLOCK_QOS)
+        #: sensors.* (read-only): the suite and its publishers, sampled in publish_sample.
+        self.sensors = SensorPublishing(self, self.cfg.sensors, self.timing.control_rate_hz,
+                                        self.cfg.params.gravity_m_s2, self.period_ns, qos)
         self.pub_status = self.create_publisher(String, topics.PLANT_STATUS, topics.STATUS_QOS)
         self.sub_command = self.create_subscription(JointState, topics.COMMAND, self._on_command,
                                                     qos, raw=True)
@@ -177,9 +182,9 @@ class PlantNode(Node):
         if rclpy.ok():
             self.pub_status.publish(String(data=json.dumps(info)))
 
-    def publish_sample(self, stamp_ns: int) -> None:
-        """Odometry (as measured) and its /tf, the truth, the true disturbance and /clock at
-        ``stamp_ns``."""
+    def publish_sample(self, stamp_ns: int, k: int) -> None:
+        """Odometry (as measured) and its /tf, the truth, the true disturbance, the sensors due
+        and /clock at sample ``k``, stamped ``stamp_ns``."""
         x = self.plant.x
         # Sensor and odometry-link faults act on what is published, not on the truth: the
         # transform is the published odometry's pose, encoded with it. /tf is volatile, as
@@ -197,6 +202,7 @@ class PlantNode(Node):
         self.newest_odom_ns = stamp_ns
         d = self.plant.disturbance(stamp_ns * 1e-9, x)
         self.pub_dist.publish(codecs.encode_disturbance_cdr(d, stamp_ns, self.world_frame))
+        self.sensors.publish(k, self.plant, x, d)
         if self.pub_servo is not None:    # the positions reached at this sample
             self.pub_servo.publish(codecs.encode_servo_positions_cdr(
                 self.servos.positions, stamp_ns, self.body_frame))

@@ -73,7 +73,7 @@ class RealtimeStepper:
         self.t0_wall = time.monotonic()
         self.sent_wall = {0: time.time()}
         self.node.switch.begin_sample(0)
-        self.node.publish_sample(0)
+        self.node.publish_sample(0, 0)
         self.loop.start(self.t0_wall)
         self.status_timer = wall_timer(self.node, 1.0, self._status)
 
@@ -137,6 +137,7 @@ class RealtimeStepper:
         due = min(int((now - self.t0_wall) / self.sub_dt), self.tick + MAX_CATCH_UP_SUBSTEPS)
         while self.tick < due:
             node.plant.step(u, self.sub_dt)
+            node.sensors.u_flown = u      # the input over the substep ending at the sample
             self.tick += 1
             if self.tick % self.odom_every == 0:
                 stamp = int(round(self.tick * self.sub_dt * 1e9))
@@ -144,8 +145,9 @@ class RealtimeStepper:
                 if len(self.sent_wall) > SENT_TIMES_KEPT:
                     self.sent_wall.pop(next(iter(self.sent_wall)))
                 # a fault change due at this sample, before its odometry (as in lockstep)
-                node.switch.begin_sample(self.tick // self.odom_every)
-                node.publish_sample(stamp)
+                k = self.tick // self.odom_every
+                node.switch.begin_sample(k)
+                node.publish_sample(stamp, k)
         t = node.plant.t
         lost = node.cfg.lost(node.plant.x)
         if lost:
