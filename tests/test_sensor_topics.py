@@ -4,7 +4,7 @@ recorded lockstep run whose bag holds them at their rates, equal to an offline r
 The codecs' round trip is exact: FRD ↔ FLU only changes signs, and the GNSS values travel as
 they are. The recorded run (2 s at 200 Hz, every sensor on at IMU 200, GNSS 10, barometer 50
 and magnetometer 50 Hz, the defaults) is read back with rosbags, which shares no code with the
-recorder or the codecs.
+recorder or the codecs, and equals the offline run's ``sensor_columns`` bit for bit.
 """
 
 from __future__ import annotations
@@ -30,10 +30,6 @@ RATE_HZ = 200.0
 N_SAMPLES = int(DURATION_S * RATE_HZ) + 1
 BODY, WORLD = "heli1/base_link", "heli1/odom"
 
-#: The bag's values against the offline run's, per value: the codecs add no round-off (sign
-#: changes only), so what is left is the node's flight against the offline one, which the
-#: other node-versus-offline tests hold to 1e-9 on the state.
-TOLERANCE = 1e-9
 
 
 def _rest_sample():
@@ -217,6 +213,19 @@ def test_the_bag_equals_the_offline_runs_sensor_samples(recorded):
     assert set(offline) == set(bag)
     for name, rows in offline.items():
         assert bag[name].shape == rows.shape, name
-        np.testing.assert_array_equal(bag[name][:, 0], rows[:, 0])    # the stamps, exactly
-        np.testing.assert_allclose(bag[name][:, 1:], rows[:, 1:], rtol=0, atol=TOLERANCE,
-                                   err_msg=name)
+        # exactly: the codecs add no round-off (FRD ↔ FLU changes signs, the GNSS values
+        # travel as they are) and the lockstep flight is the offline one, bit for bit
+        np.testing.assert_array_equal(bag[name], rows, err_msg=name)
+
+
+@pytest.mark.ros
+def test_the_plant_refuses_a_sensor_rate_that_does_not_divide_the_control_rate(tmp_path):
+    from heli_control.graph.processes import node_command
+    f = tmp_path / "sensors_bad.yaml"
+    f.write_text("/**:\n  ros__parameters:\n    timing:\n      control_rate_hz: 1000.0\n"
+                 "    sensors:\n      imu:\n        rate_hz: 300.0\n")
+    r = subprocess.run([*node_command("heli_sim", "plant"), "--ros-args", "--params-file",
+                        str(f)], env=isolated_env(84), capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    assert "sensors.imu.rate_hz" in r.stderr and "must divide the control rate" in r.stderr

@@ -24,10 +24,11 @@ the bias steps.
 :class:`SensorSuite` holds the enabled ones and samples those due at a control sample k.
 The models give FRD/NED values; the wire takes FLU (REP 103, ``base_link``) and ENU
 (REP 105) through ``heli_msgs_py.wire.frames`` (:func:`imu_to_flu`, :func:`body_to_flu`).
-The planned wire names: ``imu/data`` (sensor_msgs/Imu), ``gnss/fix`` (sensor_msgs/NavSatFix),
-``gnss/velocity`` (geometry_msgs/TwistWithCovarianceStamped), ``barometer/pressure``
-(sensor_msgs/FluidPressure), ``magnetometer`` (sensor_msgs/MagneticField); the covariances
-those messages carry are given by each model.
+The plant node publishes them (heli_sim.nodes.sensor_publishing) on ``imu/data``
+(sensor_msgs/Imu), ``gnss/fix`` (sensor_msgs/NavSatFix), ``gnss/velocity``
+(geometry_msgs/TwistWithCovarianceStamped), ``barometer/pressure`` (sensor_msgs/FluidPressure)
+and ``magnetometer`` (sensor_msgs/MagneticField); the covariances those messages carry are
+given by each model.
 """
 
 from __future__ import annotations
