@@ -27,6 +27,7 @@ import numpy as np
 from heli_control.control.trajectories import ReferenceSample, Trajectory
 from heli_control.sim.config import RunConfig
 from heli_control.sim.run_result import SIGNALS, RunResult, end_condition, fault_counts
+from heli_control.sim.state_estimate import OnboardEstimate
 from heli_msgs_py.wire import frames
 from heli_sim.physics.command_gate import CommandGate
 from heli_sim.physics.fault_schedule import FaultTimeline
@@ -50,6 +51,8 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
     gate = CommandGate(plant_cfg.actuator_limits)
     servos = ServoModel.of(plant_cfg, cfg.control_period_s, timeline.initial)  # after faults
     x_first = injector.measure(plant.x)
+    # state_source estimate: the observer and the controller fly on the EKF's estimate
+    onboard = OnboardEstimate(cfg, plant.x) if cfg.state_source == "estimate" else None
     x_meas0 = frames.state_through_wire(x_first) if cfg.wire_roundtrip else x_first
     # The corrected reference starts at the state as the trajectory node decodes it.
     traj = trajectory or cfg.trajectory(x_meas0)
@@ -76,6 +79,9 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
         d_true = plant.disturbance(t, x)
         ref = ReferenceSample.from_array(t, ref_rows[k])
         x_out = x_first if k == 0 else injector.measure(x)
+        if onboard is not None:
+            x_out = onboard.at(k, x, u_flown, d_true, plant.params)
+            out["x_estimate"].append(x_out)
         if cfg.wire_roundtrip:
             # What the nodes decode from Odometry and MultiDOFJointTrajectory
             # (ENU/FLU on the wire): same numbers, same round-off.
@@ -117,4 +123,5 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
                      fault_counts(cfg.faults, injector.counters, gate.clamped, gate.refused),
                      fault_events=[e.as_dict() for e in timeline.events_until(count - 1)],
                      servo=arr["servo"] if servos_move_in(plant_cfg, timeline.configs) else None,
-                     u_flown=arr["u_flown"])
+                     u_flown=arr["u_flown"],
+                     x_estimate=arr["x_estimate"] if onboard is not None else None)

@@ -12,6 +12,7 @@ from heli_control.sim.fault_windows import fault_windows
 from heli_control.sim.metrics import compute_metrics, row_distances
 from heli_control.sim.run_result import RunResult
 from heli_control.sim.sensor_run import sensor_columns
+from heli_control.sim.state_estimate import estimate_errors
 from heli_msgs_py.wire.frames import INPUT_NAMES
 
 STATE_COLUMNS = ("x", "y", "z", "u", "v", "w", "phi", "theta", "psi", "p", "q", "r")
@@ -41,6 +42,9 @@ def run_metrics(result: RunResult, mode: str = "offline") -> dict:
         "faults": result.fault_counts, "engine": result.engine,
         "fault_events": result.fault_events,
     })
+    if result.x_estimate is not None:     # flown on the EKF's estimate: its errors
+        m["state_source"] = "estimate"
+        m.update(estimate_errors(result.t, result.x, result.x_estimate, cfg.metrics_from_s))
     if result.fault_events:
         m["fault_windows"] = fault_windows(result.fault_events, result.t,
                                            row_distances(result.x, result.ref, 0),
@@ -59,6 +63,8 @@ def write_outputs(result: RunResult, out: Path, mode: str = "offline",
     extra_series = {} if result.servo is None else {"servo": result.servo}
     if result.u_flown is not None:
         extra_series.update(u_flown=result.u_flown, **sensor_columns(result))
+    if result.x_estimate is not None:
+        extra_series["x_estimate"] = result.x_estimate
     np.savez_compressed(out / "timeseries.npz", **extra_series, t=result.t, x=result.x,
                         u=result.u,
                         d_true=result.d_true, d_hat=result.d_hat, ref=result.ref,

@@ -14,7 +14,8 @@ from heli_sim.physics.model import POS, VEL
 from heli_sim.physics.safety import vehicle_lost
 
 #: RunResult's time series; ``servo`` is None when the run has no servo dynamics.
-SIGNALS = ("t", "x", "u", "d_true", "d_hat", "ref", "ref_paper", "virtual", "servo", "u_flown")
+SIGNALS = ("t", "x", "u", "d_true", "d_hat", "ref", "ref_paper", "virtual", "servo", "u_flown",
+           "x_estimate")
 
 
 @dataclass
@@ -46,6 +47,9 @@ class RunResult:
     # (n, 4) the input the rotor flew over the period that ends at t_k, after the faults, the
     # servos and the limits (zeros at k = 0): what the sensors read (heli_sim.physics.sensors)
     u_flown: np.ndarray | None = None
+    # (n, 12) the state estimate the observer and the controller flew on (state_source
+    # estimate, heli_control.sim.state_estimate), or None when they flew on the odometry
+    x_estimate: np.ndarray | None = None
 
 
 def required_thrust_tilt(ref_acc: np.ndarray, d_v: np.ndarray, g: float) -> tuple[float, float]:
