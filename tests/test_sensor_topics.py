@@ -160,7 +160,7 @@ def recorded(tmp_path_factory):
     messages: dict[str, list] = {}
     for topic, _t, msg in rosbags_messages(bag):
         messages.setdefault(topic, []).append(msg)
-    return {"types": types, "messages": messages, "log": log}
+    return {"types": types, "messages": messages, "log": log, "bag": bag}
 
 
 @pytest.mark.ros
@@ -206,9 +206,9 @@ def _bag_columns(messages: dict) -> dict[str, np.ndarray]:
 
 @pytest.mark.ros
 def test_the_bag_equals_the_offline_runs_sensor_samples(recorded):
-    sensor_run = pytest.importorskip("heli_control.sim.sensor_run")
     from heli_control.sim.engines import simulate
-    offline = sensor_run.sensor_columns(simulate(_offline_config(), engine="python"))
+    from heli_control.sim.sensor_run import sensor_columns
+    offline = sensor_columns(simulate(_offline_config(), engine="python"))
     bag = _bag_columns(recorded["messages"])
     assert set(offline) == set(bag)
     for name, rows in offline.items():
@@ -229,3 +229,23 @@ def test_the_plant_refuses_a_sensor_rate_that_does_not_divide_the_control_rate(t
                        timeout=60)
     assert r.returncode == 2, (r.stdout, r.stderr)
     assert "sensors.imu.rate_hz" in r.stderr and "must divide the control rate" in r.stderr
+
+
+@pytest.mark.ros
+def test_the_report_draws_the_bags_sensors_against_the_truth(recorded, tmp_path):
+    from heli_control.recording import analysis, figures
+    from heli_control.sim.engines import simulate
+    from heli_control.sim.sensor_run import sensor_columns
+    run = analysis.load_bag(recorded["bag"])
+    offline = sensor_columns(simulate(_offline_config(), engine="python"))
+    for name, rows in (("imu", "sensor_imu"), ("barometer", "sensor_barometer"),
+                       ("magnetometer", "sensor_magnetometer")):
+        np.testing.assert_array_equal(run.sensors[name], offline[rows], err_msg=name)
+    np.testing.assert_array_equal(run.sensors["gnss_fix"], offline["sensor_gnss"][:, :4])
+    path = figures.fig7_sensors(run, tmp_path)
+    axes = figures.DRAWN[path.name]["axes"]
+    assert [a["ylabel"] for a in axes] == ["body rates FRD [rad/s]", "height above origin [m]",
+                                           "field FRD [µT]"]
+    # each sensor's samples over the truth: three rates, GNSS and barometer over the height,
+    # three field components
+    assert [a["lines"] for a in axes] == [6, 3, 6]

@@ -47,7 +47,7 @@ from heli_control.sim.config import RunConfig, default_parameter_files
 from heli_control.sim.run_files import run_metrics
 from heli_control.sim.run_result import RunResult
 from heli_msgs_py.params.param_file import merge_parameter_files
-from heli_msgs_py.wire import cdr, codecs, topics
+from heli_msgs_py.wire import cdr, codecs, sensor_codecs, topics
 
 RUN_PARAMS = "run/params"
 #: Topics decoded from their serialized bytes, as the nodes' raw subscriptions read them
@@ -59,6 +59,15 @@ RAW_DECODED = (topics.ODOMETRY, topics.ODOMETRY_TRUE, topics.COMMAND, topics.DIS
 #: it is a horizon of future points (chunks ahead in lockstep, a rolling horizon in realtime),
 #: published ahead of the odometry.
 ANSWERS = (topics.DISTURBANCE_ESTIMATE, topics.COMMAND, topics.DISTURBANCE_TRUE)
+
+
+#: The sensor topics the report draws (Figure 7), by the name of their rows in BagRun.sensors.
+SENSOR_DECODERS = {topics.IMU: "imu", topics.GNSS_FIX: "gnss_fix",
+                   topics.BAROMETER: "barometer", topics.MAGNETOMETER: "magnetometer"}
+SENSOR_DECODE = {topics.IMU: sensor_codecs.decode_imu,
+                 topics.GNSS_FIX: sensor_codecs.decode_navsatfix,
+                 topics.BAROMETER: sensor_codecs.decode_fluid_pressure,
+                 topics.MAGNETOMETER: sensor_codecs.decode_magnetic_field}
 
 
 @dataclass
@@ -90,6 +99,8 @@ class BagRun:
     decode_errors: dict[str, int] = field(default_factory=dict)
     # the run's fault windows (heli_control.sim.fault_windows), shaded on the figures
     fault_windows: list[dict] = field(default_factory=list)
+    # each sensor's messages: name -> rows [stamp s, values as the models give them]
+    sensors: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 @dataclass
@@ -149,7 +160,7 @@ def load_bag(bag: str | Path, label: str | None = None) -> BagRun:
     names = {rel: _find(info, namespace, rel) for rel in
              (topics.ODOMETRY, topics.ODOMETRY_TRUE, topics.COMMAND, topics.DISTURBANCE_TRUE,
               topics.DISTURBANCE_ESTIMATE, topics.REFERENCE, topics.PLANT_STATUS,
-              topics.CONTROLLER_STATUS, topics.CLOCK, topics.TF)}
+              topics.CONTROLLER_STATUS, topics.CLOCK, topics.TF, *SENSOR_DECODERS)}
     if names[topics.ODOMETRY] is None or names[topics.COMMAND] is None:
         raise bag_format.BagError(f"{bag}: no odometry/command topics "
                                   f"(it has {', '.join(sorted(info))})")
@@ -171,7 +182,8 @@ def load_bag(bag: str | Path, label: str | None = None) -> BagRun:
                    for s in _stamps_of(result, cfg)]).reshape(-1, 12)
     run = BagRun(bag, label or "", params, cfg, mode, namespace, result, metrics, got.times, rx,
                  decode_errors=got.errors,
-                 fault_windows=metrics.get("fault_windows") or _windows_beside(bag))
+                 fault_windows=metrics.get("fault_windows") or _windows_beside(bag),
+                 sensors={name: np.array(rows) for name, rows in got.sensors.items() if rows})
     run.timing = timing_analysis(run, names)
     return run
 
@@ -213,6 +225,7 @@ class _BagContents:
         self.ref_rx: dict[int, np.ndarray] = {}
         self.plant_final = None
         self.controller_status: dict = {}
+        self.sensors: dict[str, list[np.ndarray]] = {n: [] for n in SENSOR_DECODERS.values()}
         self.times: dict[str, TopicTimes] = {t: TopicTimes() for t in info}
         self.errors: dict[str, int] = {}
         # counted, not decoded: /tf is one transform per odometry sample (tests/test_tf.py)
@@ -266,6 +279,11 @@ class _BagContents:
             return stamp
         if rel == topics.CLOCK:
             return codecs.ns_from_stamp(msg.clock)
+        if rel in SENSOR_DECODERS:
+            reading = SENSOR_DECODE[rel](msg)
+            self.sensors[SENSOR_DECODERS[rel]].append(
+                np.concatenate(([reading.stamp_ns * 1e-9], reading.values)))
+            return reading.stamp_ns
         if rel == topics.PLANT_STATUS:
             st = json.loads(msg.data)
             if st.get("state") in topics.PLANT_FINAL_STATES:
@@ -517,7 +535,8 @@ def _figures_section(figures: list[Path]) -> list[str]:
     lines = ["", "## Figures", ""]
     captions = {"fig3": "Figure 3: position tracking", "fig4": "Figure 4: Euler angles",
                 "fig5": "Figure 5: control inputs and their spectra",
-                "fig6": "Figure 6: estimated and true disturbances"}
+                "fig6": "Figure 6: estimated and true disturbances",
+                "fig7": "Figure 7: the sensors against the truth"}
     for f in figures:
         cap = captions.get(f.name[:4], f.stem)
         lines += [f"### {cap}", "", f"![{cap}]({f.name})", ""]

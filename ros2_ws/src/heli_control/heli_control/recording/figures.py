@@ -19,6 +19,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from heli_control.estimation.ekf import isa_altitude  # noqa: E402
+from heli_sim.physics.model import rotation_matrix  # noqa: E402
+
 COLORS = ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown")
 DPI = 120
 
@@ -219,7 +222,46 @@ def fig6_disturbance(runs, out: Path) -> Path:
                    out / "fig6_disturbance.png")
 
 
+def fig7_sensors(run, out: Path) -> Path:
+    """One run's sensors against its truth: the gyroscope's rates over the body rates, the GNSS
+    and barometric heights over the true height above the origin, the magnetometer's field
+    over the Earth's field rotated into the body by the true attitude (R^T m_NED, FRD)."""
+    s, x, t = run.sensors, run.result.x, run.result.t
+    origin_alt = run.cfg.sensors.gnss.origin[2]
+    fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
+    if "imu" in s:
+        for j, name in enumerate(("p", "q", "r")):
+            line, = axes[0].plot(t, x[:, 9 + j], lw=1.0, label=f"{name} true")
+            axes[0].plot(s["imu"][:, 0], s["imu"][:, 1 + j], ".", ms=1.5, color=line.get_color(),
+                         label=f"{name} gyroscope")
+    axes[0].set_ylabel("body rates FRD [rad/s]")
+    axes[1].plot(t, -x[:, 2], color="black", lw=1.0, label="true height")
+    if "gnss_fix" in s:
+        axes[1].plot(s["gnss_fix"][:, 0], s["gnss_fix"][:, 3] - origin_alt, ".", ms=3,
+                     label="GNSS")
+    if "barometer" in s:
+        heights = [isa_altitude(p) - origin_alt for p in s["barometer"][:, 1]]
+        axes[1].plot(s["barometer"][:, 0], heights, ".", ms=2, label="barometer (ISA)")
+    axes[1].set_ylabel("height above origin [m]")
+    if "magnetometer" in s:
+        field = np.asarray(run.cfg.sensors.magnetometer.field_ned)
+        expected = np.array([rotation_matrix(th).T @ field for th in x[:, 6:9]]) * 1e6
+        for j, name in enumerate(("x", "y", "z")):
+            line, = axes[2].plot(t, expected[:, j], lw=1.0, label=f"{name} true")
+            axes[2].plot(s["magnetometer"][:, 0], s["magnetometer"][:, 1 + j] * 1e6, ".", ms=1.5,
+                         color=line.get_color(), label=f"{name} magnetometer")
+    axes[2].set_ylabel("field FRD [µT]")
+    _shade_windows([run], axes)
+    return _finish(fig, axes, f"Figure 7: sensors against the truth ({run.label})",
+                   out / "fig7_sensors.png")
+
+
 def draw_all(runs, out: Path, cutoff_hz: float | None = None) -> list[Path]:
+    """Figures 3-6 of every run, and Figure 7 of the first run that recorded sensors."""
     out = Path(out)
-    return [fig3_position(runs, out), fig4_euler(runs, out), fig5_inputs(runs, out, cutoff_hz),
-            fig6_disturbance(runs, out)]
+    figures = [fig3_position(runs, out), fig4_euler(runs, out),
+               fig5_inputs(runs, out, cutoff_hz), fig6_disturbance(runs, out)]
+    with_sensors = [r for r in runs if getattr(r, "sensors", None)]
+    if with_sensors:
+        figures.append(fig7_sensors(with_sensors[0], out))
+    return figures
