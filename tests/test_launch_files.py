@@ -121,8 +121,10 @@ def test_every_executable_is_an_entry_point_of_its_package(monkeypatch):
             assert exe in _entry_points(package, monkeypatch), \
                 f"{path.name}:{call.lineno}: {package} has no executable {exe!r}"
             started.add((package, exe))
-    # sil.launch.py starts the launcher's graph: its nodes, the recorder and the visualization.
-    assert started == {*processes.NODES, processes.RECORDER, processes.VISUALIZATION}
+    # sil.launch.py starts the launcher's graph: its nodes, the recorder, the visualization and
+    # the estimator.
+    assert started == {*processes.NODES, processes.RECORDER, processes.VISUALIZATION,
+                       processes.ESTIMATOR}
 
 
 def test_every_parameter_set_is_a_parameter_files_or_the_nodes_own():
@@ -203,6 +205,10 @@ def test_sil_launch_arguments_are_the_run_options_with_the_files_defaults():
      "circle", "--seed", "7", "--duration", "10", "--control-rate-hz", "200"],
     ["--mode", "realtime", "--controller", "bsmc", "--variant", "paper", "--scenario", "step",
      "--seed", "1", "--duration", "2", "--control-rate-hz", "250", "--no-visualization"],
+    ["--mode", "lockstep", "--controller", "dobc", "--variant", "corrected", "--scenario",
+     "slalom", "--seed", "0", "--duration", "2", "--state-source", "estimate"],
+    ["--mode", "lockstep", "--controller", "dobc", "--variant", "corrected", "--scenario",
+     "hover", "--seed", "0", "--duration", "2", "--state-source", "truth", "--no-record"],
 ])
 def test_run_parameters_are_the_launchers_overrides(argv):
     args = launch_sil.build_parser().parse_args(argv)
@@ -220,7 +226,7 @@ def test_run_parameters_are_the_launchers_overrides(argv):
     got = run_parameters(args.mode, args.controller, args.variant, args.scenario, args.seed,
                          float(args.duration), rate,
                          not args.no_record, launch_sil.visualization_wanted(args),
-                         args.use_sim_time)
+                         args.use_sim_time, args.state_source)
     assert got == expected
     # The nodes' clocks follow /clock only when asked (lockstep's --use-sim-time).
     assert got["use_sim_time"] is ("--use-sim-time" in argv)
@@ -239,7 +245,8 @@ def test_nodes_get_the_stacks_parameter_files_in_the_launchers_order(monkeypatch
 @pytest.mark.parametrize("rt_priority", [0, processes.DEFAULT_RT_PRIORITY])
 def test_scheduling_prefix_gives_the_launchers_scheduling_classes(mode, rt_priority):
     prefix = _function(SIL, "_scheduling_prefix", processes=processes)
-    for _, exe in [*processes.NODES, processes.RECORDER, processes.VISUALIZATION]:
+    for _, exe in [*processes.NODES, processes.RECORDER, processes.VISUALIZATION,
+                   processes.ESTIMATOR]:
         p = prefix(exe, mode, rt_priority)
         assert (p is None) == (processes.scheduling(exe, mode, rt_priority) is None), exe
         if p is not None and p.startswith("chrt"):

@@ -40,6 +40,7 @@ setup(
             'observer = heli_control.executables:observer',
             'trajectory = heli_control.executables:trajectory',
             'controller = heli_control.executables:controller',
+            'estimator = heli_control.executables:estimator',
             'monitor = heli_control.executables:monitor',
             'launch_sil = heli_control.executables:launch_sil',
             'recorder = heli_control.executables:recorder',

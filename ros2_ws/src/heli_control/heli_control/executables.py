@@ -30,6 +30,11 @@ def controller() -> int:
     return early_stops.run("heli_control.nodes.controller")
 
 
+def estimator() -> int:
+    """``ros2 run heli_control estimator``."""
+    return early_stops.run("heli_control.nodes.estimator")
+
+
 def monitor() -> int:
     """``ros2 run heli_control monitor``."""
     return early_stops.run("heli_control.nodes.monitor")
@@ -60,8 +65,8 @@ def launch_sil() -> int:
     return early_stops.run("heli_control.tools.launch_sil")
 
 
-ENTRY_POINTS = ("observer", "trajectory", "controller", "monitor", "recorder", "player",
-                "visualization", "foxglove_bridge", "launch_sil")
+ENTRY_POINTS = ("observer", "trajectory", "controller", "estimator", "monitor", "recorder",
+                "player", "visualization", "foxglove_bridge", "launch_sil")
 
 
 if __name__ == "__main__":

@@ -5,8 +5,9 @@
     ros2 launch heli_control sil.launch.py --show-args
 
 Starts the run monitor, observer, trajectory, controller and plant (the graph of
-heli_control.tools.launch_sil), the recorder unless ``record:=false`` and the visualization
-node in realtime (in lockstep with ``visualization:=true``). Every node gets the packages'
+heli_control.tools.launch_sil), the recorder unless ``record:=false``, the visualization
+node in realtime (in lockstep with ``visualization:=true``) and the estimator with
+``state_source:=estimate``. Every node gets the packages'
 parameter files (timing.yaml, helicopter.yaml, faults.yaml, sensors.yaml, controller.yaml;
 realtime.yaml after them in realtime), then ``params_file``, then the run's overrides
 (:func:`run_parameters`). With a namespace, every node runs in it and /clock (absolute by ROS
@@ -54,9 +55,11 @@ MONITOR_FINISH_S = 5.0
 
 
 def run_parameters(mode, controller, variant, scenario, seed, duration_s, control_rate_hz,
-                   record, visualization, use_sim_time=False):
+                   record, visualization, use_sim_time=False, state_source=None):
     """The run's overrides of the parameter files, for every node (launch_sil's
-    run_params.yaml). ``control_rate_hz`` None: the files' rate (1000 Hz, realtime 200 Hz)."""
+    run_params.yaml). ``control_rate_hz`` None: the files' rate (1000 Hz, realtime 200 Hz);
+    ``state_source`` None: the files' (truth)."""
+    estimate = state_source == 'estimate'
     params = {
         'controller_type': controller,
         'controller.variant': variant,
@@ -64,8 +67,10 @@ def run_parameters(mode, controller, variant, scenario, seed, duration_s, contro
         'disturbance.seed': seed,
         'timing.mode': mode,
         # Odometry subscribers the plant waits for before the first step: observer, trajectory,
-        # controller, monitor, and the recorder and the visualization node when they run.
-        'timing.expected_subscribers': 4 + int(record) + int(visualization),
+        # controller, monitor (on the estimate: estimator, trajectory, monitor; the observer and
+        # the controller subscribe odometry/filtered), and the recorder and the visualization
+        # node when they run.
+        'timing.expected_subscribers': (3 if estimate else 4) + int(record) + int(visualization),
         'timing.wait_for_monitor': True,
         'timing.duration_s': duration_s,
         # The nodes compute on their inputs' stamps; their clocks follow /clock only if asked.
@@ -73,6 +78,8 @@ def run_parameters(mode, controller, variant, scenario, seed, duration_s, contro
     }
     if control_rate_hz is not None:
         params['timing.control_rate_hz'] = control_rate_hz
+    if state_source is not None:
+        params['controller.state_source'] = state_source
     return params
 
 
@@ -115,6 +122,10 @@ def _graph(context):
 
     mode, controller, seed = arg('mode'), arg('controller'), int(arg('seed'))
     rate = arg('control_rate_hz')
+    source = None if arg('state_source') == 'auto' else arg('state_source')
+    if source == 'estimate' and mode != 'lockstep':
+        raise ValueError("launch argument 'state_source': the node graph flies on the estimate "
+                         'in lockstep only (mode:=lockstep)')
     record = _flag('record', arg('record'))
     sim_time = _flag('use_sim_time', arg('use_sim_time'))
     shown = arg('visualization')
@@ -124,7 +135,7 @@ def _graph(context):
     files = _parameter_files(mode, arg('params_file'))
     overrides = run_parameters(mode, controller, arg('variant'), arg('scenario'), seed,
                                float(arg('duration')), None if rate == 'auto' else float(rate),
-                               record, visualization, sim_time)
+                               record, visualization, sim_time, source)
     rt_priority = processes.realtime_priority_allowed(int(arg('realtime_priority')))
 
     def vehicle(exe):
@@ -135,7 +146,8 @@ def _graph(context):
                 'output': 'screen', 'emulate_tty': True,
                 'prefix': _scheduling_prefix(exe, mode, rt_priority)}
 
-    graph = _nodes(vehicle, files, overrides, out, record, visualization)
+    graph = _nodes(vehicle, files, overrides, out, record, visualization,
+                   estimator=source == 'estimate')
     return [*_dds_environment(), *graph]
 
 
@@ -160,9 +172,9 @@ def _parameter_files(mode, params_file):
     return files
 
 
-def _nodes(vehicle, files, overrides, out, record, visualization):
-    """The run's nodes (the recorder and the visualization node if asked), then the handlers
-    of their exits that end the run."""
+def _nodes(vehicle, files, overrides, out, record, visualization, estimator=False):
+    """The run's nodes (the recorder, the visualization node and the estimator if asked), then
+    the handlers of their exits that end the run."""
     monitor = Node(package='heli_control', executable='monitor', **vehicle('monitor'),
                    parameters=[*files, overrides, {'output_dir': str(out)}])
     nodes = [
@@ -174,6 +186,9 @@ def _nodes(vehicle, files, overrides, out, record, visualization):
         Node(package='heli_control', executable='controller', **vehicle('controller'),
              parameters=[*files, overrides]),
     ]
+    if estimator:
+        nodes.append(Node(package='heli_control', executable='estimator',
+                          **vehicle('estimator'), parameters=[*files, overrides]))
     handlers = []
     if record:
         recorder = Node(package='heli_control', executable='recorder', **vehicle('recorder'),
@@ -253,6 +268,12 @@ def _run_arguments():
         DeclareLaunchArgument(
             'duration', default_value='25.0',
             description='simulated seconds, > 0 (timing.duration_s)'),
+        DeclareLaunchArgument(
+            'state_source', default_value='auto', choices=['auto', 'truth', 'estimate'],
+            description="what the observer and the controller fly on: truth, the plant's "
+                        "odometry; estimate, the estimator node's EKF on the sensors "
+                        "(odometry/filtered; lockstep only); auto: the parameter files' "
+                        '(controller.state_source)'),
         DeclareLaunchArgument(
             'control_rate_hz', default_value='auto',
             description='observer and controller rate in Hz; auto: the parameter files\' '

@@ -11,10 +11,16 @@ import subprocess
 import sys
 import time
 
+from heli_control.executables import ENTRY_POINTS
 from heli_msgs_py.params.param_file import config_dir
 
 NODES = [("heli_control", "monitor"), ("heli_control", "observer"),
          ("heli_control", "trajectory"), ("heli_control", "controller"), ("heli_sim", "plant")]
+
+
+#: controller.state_source estimate: the EKF on the sensors, odometry/filtered for the observer
+#: and the controller (on the step's critical path then: plant -> estimator -> ...).
+ESTIMATOR = ("heli_control", "estimator")
 
 
 VISUALIZATION = ("heli_control", "visualization")   # markers (an odometry subscriber too)
@@ -43,6 +49,9 @@ def node_command(pkg: str, exe: str) -> list[str]:
     found = shutil.which(exe)
     if found:
         return [found]
+    if pkg == "heli_control" and exe in ENTRY_POINTS:
+        # an install older than the entry point: the same entry, through its module
+        return [sys.executable, "-m", "heli_control.executables", exe]
     raise FileNotFoundError(f"executable '{exe}' of package '{pkg}' not found "
                             "(is the workspace installed?)")
 
@@ -89,8 +98,9 @@ BACKGROUND_NICENESS = 10
 
 #: The step's critical path, run under SCHED_FIFO (--realtime-priority): in realtime it holds
 #: the rates; in lockstep the chain does not wait for a core behind the monitor and the
-#: trajectory (the figures with and without: docs/performance.md).
-CRITICAL_PATH = ("plant", "observer", "controller")
+#: trajectory (the figures with and without: docs/performance.md). The estimator is on it when the
+#: observer and the controller fly on its estimate.
+CRITICAL_PATH = ("plant", "estimator", "observer", "controller")
 
 
 DEFAULT_RT_PRIORITY = 50
@@ -121,7 +131,7 @@ def realtime_priority_allowed(priority: int) -> int:
 #: the sample, while the observer's estimate is only used at the next one, so when both wake on
 #: the same sample with one core free the controller goes first. (Lockstep: all three equal,
 #: each is on the path in turn; an order there made the steps 10-25 % slower.)
-REALTIME_PRIORITY_OFFSET = {"plant": 1, "controller": 0, "observer": -1}
+REALTIME_PRIORITY_OFFSET = {"plant": 1, "estimator": 0, "controller": 0, "observer": -1}
 
 
 def fifo_priority(exe: str, mode: str, rt_priority: int) -> int:

@@ -1,4 +1,4 @@
-"""Parameters shared by the observer, trajectory, controller and monitor nodes.
+"""Parameters shared by the observer, trajectory, controller, estimator and monitor nodes.
 
 They declare every parameter of the stack's schemas (timing, Table 1 and faults: the
 plant's, read-only here; Table 2, BSMC, corrections, reference, safety: the controller's),
@@ -16,6 +16,7 @@ from heli_msgs_py.runtime.node_params import (
     declare_parameters,
     install_validator,
 )
+from heli_msgs_py.wire import topics
 from heli_sim.nodes.plant_params import RUN_PARAMETERS
 
 
@@ -31,9 +32,15 @@ def declare_run_parameters(node, on_accept=None) -> tuple[RunConfig, TimingConfi
     names = declare_parameters(node, (*RUN_PARAMETERS, *CONTROLLER), own=CONTROLLER)
     params = current_values(node, names)
     cfg = validate(params)
-    if cfg.state_source != "truth":
-        raise ParameterError("parameter 'controller.state_source': estimate flies offline only "
-                             "(the Python loop); the node graph flies on the plant's odometry")
     timing = TimingConfig.from_parameters(params)
+    if cfg.state_source == "estimate" and timing.mode != "lockstep":
+        raise ParameterError("parameter 'controller.state_source': the node graph flies on the "
+                             "estimate in lockstep only (timing.mode lockstep)")
     install_validator(node, names, validate, on_accept)
     return cfg, timing, names
+
+
+def state_topic(cfg: RunConfig) -> str:
+    """The odometry the observer and the controller fly on: the plant's (``state_source``
+    truth) or the estimator's (estimate)."""
+    return topics.ODOMETRY_FILTERED if cfg.state_source == "estimate" else topics.ODOMETRY

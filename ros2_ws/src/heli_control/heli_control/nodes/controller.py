@@ -21,7 +21,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from heli_control.control.control_step import ControlStep
 from heli_control.control.step_guard import any_nonfinite
 from heli_control.control.trajectories import reference_at
-from heli_control.nodes.common import declare_run_parameters
+from heli_control.nodes.common import declare_run_parameters, state_topic
 from heli_control.nodes.stamp_join import StampJoin
 from heli_control.sim.config import RunConfig
 from heli_msgs_py.runtime.health import ERROR, OK, WARN, NodeHealth, StampGuard
@@ -35,7 +35,8 @@ NAME_MISSING_AFTER_S = 2.0
 
 
 class ControllerNode(Node):
-    """Subscribes odometry, reference and (DOBC) disturbance/estimate; publishes command/actuators
+    """Subscribes odometry (odometry/filtered, the estimator's, with ``controller.state_source``
+    estimate), reference and (DOBC) disturbance/estimate; publishes command/actuators
     (sensor_msgs/JointState: delta_col, delta_lon, delta_lat, delta_ped, rad) stamped with the
     odometry sample it answers, the same values on command/actuators_array
     (std_msgs/Float64MultiArray), and in realtime controller/status once a second.
@@ -58,14 +59,16 @@ class ControllerNode(Node):
         self.pub_array = self.create_publisher(Float64MultiArray, topics.COMMAND_ARRAY, qos)
         self.pub_status = self.create_publisher(String, topics.CONTROLLER_STATUS,
                                                 topics.STATUS_QOS)
-        self.create_subscription(Odometry, topics.ODOMETRY, self._on_odometry, qos, raw=True)
+        # the plant's odometry, or the estimator's (controller.state_source estimate)
+        self.state_topic = state_topic(self.cfg)
+        self.create_subscription(Odometry, self.state_topic, self._on_odometry, qos, raw=True)
         self.create_subscription(MultiDOFJointTrajectory, topics.REFERENCE, self._on_reference,
                                  qos, raw=True)
         if self.dobc:
             self.create_subscription(AccelStamped, topics.DISTURBANCE_ESTIMATE,
                                      self._on_estimate, qos, raw=True)
         # Lockstep: odometry, reference and (DOBC) d̂ of one stamp, joined.
-        inputs = [topics.ODOMETRY, topics.REFERENCE] + ([topics.DISTURBANCE_ESTIMATE]
+        inputs = [self.state_topic, topics.REFERENCE] + ([topics.DISTURBANCE_ESTIMATE]
                                                         if self.dobc else [])
         self.join = StampJoin(self.period_ns, dict.fromkeys(inputs, 0), self._on_joined)
         # Realtime: the newest reference horizon and d̂.
@@ -118,19 +121,19 @@ class ControllerNode(Node):
             self.latest_dhat_wall = time.monotonic()
 
     def _on_odometry(self, msg) -> None:  # raw bytes: codecs.decode_odometry_cdr
-        got = self.health.accept(topics.ODOMETRY, codecs.decode_odometry_any, msg,
+        got = self.health.accept(self.state_topic, codecs.decode_odometry_any, msg,
                                  None if self.lockstep else self._odom_guard)
         if got is None:
             return
         stamp, x = got
         if self.lockstep:
-            self.join.put(topics.ODOMETRY, stamp, x)
+            self.join.put(self.state_topic, stamp, x)
         elif self.horizon:
             self._command(stamp, x, reference_at(self.horizon, stamp), self._realtime_estimate())
 
     def _on_joined(self, stamp: int, inputs: dict) -> None:
         d_hat = inputs.get(topics.DISTURBANCE_ESTIMATE)
-        self._command(stamp, inputs[topics.ODOMETRY], inputs[topics.REFERENCE],
+        self._command(stamp, inputs[self.state_topic], inputs[topics.REFERENCE],
                       np.zeros(6) if d_hat is None else d_hat)
 
     def _realtime_estimate(self) -> np.ndarray:

@@ -11,7 +11,7 @@ import rclpy
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from heli_control.nodes.common import declare_run_parameters
+from heli_control.nodes.common import declare_run_parameters, state_topic
 from heli_control.nodes.stamp_join import StampJoin
 from heli_msgs_py.runtime.health import NodeHealth, StampGuard
 from heli_msgs_py.runtime.node_runtime import run_node
@@ -20,7 +20,8 @@ from heli_sim.physics.command_gate import CommandGate
 
 
 class ObserverNode(Node):
-    """Subscribes odometry and command/actuators; publishes disturbance/estimate
+    """Subscribes odometry (odometry/filtered, the estimator's, with ``controller.state_source``
+    estimate) and command/actuators; publishes disturbance/estimate
     (geometry_msgs/AccelStamped: linear d_V in odom ENU, angular d_Ω in base_link FLU) stamped
     with the odometry sample it estimates, one per odometry sample.
 
@@ -40,10 +41,12 @@ class ObserverNode(Node):
         self.lockstep = self.timing.mode == "lockstep"
         qos = topics.data_qos(self.timing.mode)
         self.pub = self.create_publisher(AccelStamped, topics.DISTURBANCE_ESTIMATE, qos)
-        self.create_subscription(Odometry, topics.ODOMETRY, self._on_odometry, qos, raw=True)
+        # the plant's odometry, or the estimator's (controller.state_source estimate)
+        self.state_topic = state_topic(self.cfg)
+        self.create_subscription(Odometry, self.state_topic, self._on_odometry, qos, raw=True)
         self.create_subscription(JointState, topics.COMMAND, self._on_command, qos, raw=True)
         # Lockstep: odometry(t_k) with the command stamped t_{k-1} (none before t_1).
-        self.join = StampJoin(self.period_ns, {topics.ODOMETRY: 0, topics.COMMAND: 1},
+        self.join = StampJoin(self.period_ns, {self.state_topic: 0, topics.COMMAND: 1},
                               self._on_joined)
         self.health = NodeHealth(self)
         self._odom_guard = StampGuard()
@@ -83,7 +86,7 @@ class ObserverNode(Node):
             self._on_trim = False
 
     def _on_odometry(self, msg: bytes) -> None:  # raw: codecs.decode_odometry_cdr
-        got = self.health.accept(topics.ODOMETRY, codecs.decode_odometry_any, msg,
+        got = self.health.accept(self.state_topic, codecs.decode_odometry_any, msg,
                                  None if self.lockstep else self._odom_guard)
         if got is None:
             return
@@ -92,7 +95,7 @@ class ObserverNode(Node):
             self._follow_plant_fallback()
             self._estimate(stamp, x)
             return
-        self.join.put(topics.ODOMETRY, stamp, x)
+        self.join.put(self.state_topic, stamp, x)
 
     def _follow_plant_fallback(self) -> None:
         """Realtime: without commands the plant holds trim after timing.fallback_after_s; so
@@ -111,7 +114,7 @@ class ObserverNode(Node):
         u_previous = inputs[topics.COMMAND]
         if u_previous is not None:
             self.observer.set_command(u_previous)
-        self._estimate(stamp, inputs[topics.ODOMETRY])
+        self._estimate(stamp, inputs[self.state_topic])
 
     def _estimate(self, stamp: int, x: np.ndarray) -> None:
         d_hat = self.observer.update(x)

@@ -1,8 +1,9 @@
 """``scripts/run_sil.sh --mode lockstep|realtime``: the node graph as separate processes.
 
-Starts plant, observer, trajectory, controller and the run monitor, each in its
-own process group: with ``ros2 run <pkg> <exe>`` when a ROS install providing
-the packages is sourced, else with the executables installed beside this
+Starts plant, observer, trajectory, controller and the run monitor (and, with
+``--state-source estimate``, the estimator), each in its own process group:
+with ``ros2 run <pkg> <exe>`` when a ROS install providing the packages is
+sourced, else with the executables installed beside this
 Python. Waits for the monitor to write DIR/metrics.json, then stops every
 process (SIGINT, then SIGTERM, then SIGKILL, per process group); Ctrl-C does
 the same. Logs go to DIR/logs/<node>.log.
@@ -36,6 +37,7 @@ import yaml
 
 from heli_control.graph.processes import (
     DEFAULT_RT_PRIORITY,
+    ESTIMATOR,
     FOXGLOVE_BRIDGE,
     NODES,
     RECORDER,
@@ -80,12 +82,8 @@ def overrides_from(args) -> dict:
         o["disturbance"] = dist
     if getattr(args, "fault", None):
         o["faults"] = fault_parameters(args.fault)
-    # observer, trajectory, controller, monitor (+ the recorder, which subscribes odometry last)
-    recording = not getattr(args, "no_record", False)
-    timing: dict = {"mode": args.mode, "expected_subscribers": 5 if recording else 4,
+    timing: dict = {"mode": args.mode, "expected_subscribers": odometry_subscribers(args),
                     "wait_for_monitor": True}
-    if visualization_wanted(args):
-        timing["expected_subscribers"] += 1   # the visualization node
     if getattr(args, "wait_for_viewer", False):
         timing["expected_subscribers"] += 1   # the bridge, once a viewer subscribes odometry
     if args.duration is not None:
@@ -96,6 +94,20 @@ def overrides_from(args) -> dict:
     # The nodes compute on their inputs' stamps; their clocks follow /clock only if asked.
     o["use_sim_time"] = bool(getattr(args, "use_sim_time", False))
     return {"/**": {"ros__parameters": o}}
+
+
+def flies_on_estimate(args) -> bool:
+    """``--state-source estimate``: the estimator node runs, the observer and the controller
+    fly on its odometry/filtered."""
+    return getattr(args, "state_source", None) == "estimate"
+
+
+def odometry_subscribers(args) -> int:
+    """The nodes that subscribe the plant's odometry (timing.expected_subscribers, before a
+    Foxglove viewer): observer, trajectory, controller and monitor, or with the estimate
+    estimator, trajectory and monitor; the recorder and the visualization node when they run."""
+    count = 3 if flies_on_estimate(args) else 4
+    return count + int(not getattr(args, "no_record", False)) + int(visualization_wanted(args))
 
 
 def default_out(args) -> str:
@@ -129,9 +141,9 @@ def main(argv: list[str] | None = None) -> int:
     args = run_options.parse_args(parser, argv, run_options.GRAPH_MODES)
     if args.wait_for_viewer and args.foxglove is None:
         parser.error("argument --wait-for-viewer: only with --foxglove")
-    if getattr(args, "state_source", None) == "estimate":
-        parser.error(f"argument --state-source: estimate flies offline only (--mode offline); "
-                     f"the {args.mode} node graph flies on the plant's odometry")
+    if flies_on_estimate(args) and args.mode != "lockstep":
+        parser.error(f"argument --state-source: the node graph flies on the estimate in "
+                     f"lockstep only (--mode lockstep or offline), not {args.mode}")
     if args.mode == "realtime" and args.control_rate_hz is None:
         args.control_rate_hz = run_options.REALTIME_CONTROL_RATE_HZ
     keep_dds_local()  # for the child processes, as scripts/_env.sh does
@@ -195,6 +207,8 @@ def _start_nodes(args, out: Path, ros_args: list[str], procs: dict) -> None:
     """Start the run's nodes into ``procs`` (so that those started are stopped if one fails to
     start), each in its own session with its scheduling; pids.json and commands.json."""
     nodes = NODES if args.no_record else [*NODES[:-1], RECORDER, NODES[-1]]
+    if flies_on_estimate(args):
+        nodes = [ESTIMATOR, *nodes]
     if visualization_wanted(args):
         nodes = [VISUALIZATION, *nodes]
     if args.foxglove is not None:  # first: listening before the flight starts

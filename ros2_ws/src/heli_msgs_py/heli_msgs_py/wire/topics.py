@@ -7,8 +7,12 @@ from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-#: nav_msgs/Odometry, plant → all.
+#: nav_msgs/Odometry, plant → all (with ``controller.state_source`` estimate: the estimator, the
+#: trajectory and the monitor).
 ODOMETRY = "odometry"
+#: nav_msgs/Odometry, estimator → observer and controller (``controller.state_source`` estimate):
+#: the EKF's estimate of each control sample, stamped with it.
+ODOMETRY_FILTERED = "odometry/filtered"
 #: nav_msgs/Odometry, plant → monitor/analysis (only when sensor faults are on).
 ODOMETRY_TRUE = "ground_truth/odometry"
 #: trajectory_msgs/MultiDOFJointTrajectory, trajectory → controller.
