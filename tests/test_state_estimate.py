@@ -70,7 +70,8 @@ def test_what_cannot_fly_on_the_estimate_says_so(tmp_path):
     with pytest.raises(ParameterError, match="needs the IMU and the GNSS"):
         simulate(gnss_off)
     graph = subprocess.run([sys.executable, "-m", "heli_control.tools.launch_sil",
-                            "--state-source", "estimate", "--out", str(tmp_path / "g")],
+                            "--mode", "realtime", "--state-source", "estimate",
+                            "--out", str(tmp_path / "g")],
                            capture_output=True, text=True, timeout=60)
     assert graph.returncode == 2
-    assert "estimate flies offline only (--mode offline)" in graph.stderr
+    assert "flies on the estimate in lockstep only" in graph.stderr

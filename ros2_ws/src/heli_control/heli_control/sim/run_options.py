@@ -140,8 +140,9 @@ def _add_common_options(p: RunArgumentParser, default_mode: str) -> None:
                         f"yaml's corrections.* (default: {RunConfig.variant})")
     p.add_argument("--state-source", choices=STATE_SOURCES,
                    help="what the observer and the controller fly on: truth (the plant's "
-                        "odometry) or estimate (the EKF's, from the sensors; offline only, on "
-                        f"the Python loop) (default: {RunConfig.state_source})")
+                        "odometry) or estimate (the EKF's, from the sensors; offline on the "
+                        "Python loop, lockstep with the estimator node) "
+                        f"(default: {RunConfig.state_source})")
     p.add_argument("--discretization", choices=DISCRETIZATIONS,
                    help="explicit: forward Euler; implicit: backward Euler in the signs of the "
                         "super-twisting laws, observers and differentiators (no numerical "
