@@ -32,6 +32,7 @@ from heli_control.nodes.recorder_params import declare_recorder_parameters
 from heli_control.recording import bag_format
 from heli_control.recording.topic_recording import (
     RECORDED,
+    RECORDED_ESTIMATE,
     RECORDED_SERVO,
     RECORDED_TRUTH,
     RUN_PARAMS,
@@ -84,6 +85,8 @@ class RecorderNode(Node):
             recorded.append(RECORDED_TRUTH)
         if self.cfg.plant_config().servos_on:
             recorded.append(RECORDED_SERVO)
+        if self.cfg.state_source == "estimate":
+            recorded.append(RECORDED_ESTIMATE)
         recorded.extend(recorded_sensors(self.cfg.sensors))
         for name, cls, kind in recorded:
             full = self.resolve_topic_name(name)

@@ -18,6 +18,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from heli_control.recording import bag_schemas
 from heli_control.recording.topic_recording import (
     RECORDED,
+    RECORDED_ESTIMATE,
     RECORDED_SENSORS,
     RECORDED_SERVO,
     RECORDED_TRUTH,
@@ -50,13 +51,13 @@ class ChannelSpec:
 
 
 def stack_topics(resolve: Callable[[str], str]) -> dict[str, str]:
-    """Full name -> type name ('pkg/msg/Name') of the run's topics, the truth's, the servos'
-    and every sensor's included.
+    """Full name -> type name ('pkg/msg/Name') of the run's topics, the truth's, the servos',
+    the estimator's and every sensor's included.
 
     ``resolve`` is the node's ``resolve_topic_name`` (relative names in its namespace).
     """
     return {resolve(name): bag_schemas.type_name_of(cls)
-            for name, cls, _ in [*RECORDED, RECORDED_TRUTH, RECORDED_SERVO,
+            for name, cls, _ in [*RECORDED, RECORDED_TRUTH, RECORDED_SERVO, RECORDED_ESTIMATE,
                                  *(e for es in RECORDED_SENSORS.values() for e in es)]}
 
 

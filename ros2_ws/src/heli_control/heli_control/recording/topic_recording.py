@@ -61,6 +61,8 @@ if TFMessage is not None:
     RECORDED.append((topics.TF, TFMessage, "tf"))
 #: Recorded too when sensor faults make the odometry differ from the truth.
 RECORDED_TRUTH = (topics.ODOMETRY_TRUE, Odometry, "data")
+#: Recorded too when the observer and the controller fly on the estimate (the estimator's).
+RECORDED_ESTIMATE = (topics.ODOMETRY_FILTERED, Odometry, "data")
 #: Recorded too when the plant's servos move as servos (it publishes their positions then).
 RECORDED_SERVO = (topics.SERVO_POSITIONS, JointState, "data")
 
