@@ -42,22 +42,14 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
     ``engine="python"``)."""
     parts = cfg.build()
     plant, observer, controller = parts.plant, parts.observer, parts.controller
-    # Faults act where the plant node applies them: on the odometry it publishes and on the
-    # command it integrates (heli_sim.physics.faults), switched at the timeline's samples.
-    timeline = FaultTimeline(cfg.faults, cfg.control_period_ns)
-    changes = {c.k: c.config for c in timeline.changes}
-    injector = FaultInjector(timeline.initial, cfg.control_period_s, timeline.draws)
-    plant_cfg = cfg.plant_config()
-    gate = CommandGate(plant_cfg.actuator_limits)
-    servos = ServoModel.of(plant_cfg, cfg.control_period_s, timeline.initial)  # after faults
-    x_first = injector.measure(plant.x)
+    side = _PlantSide(cfg, plant)
+    x_first = side.injector.measure(plant.x)
     # state_source estimate: the observer and the controller fly on the EKF's estimate
     onboard = OnboardEstimate(cfg, plant.x) if cfg.state_source == "estimate" else None
     x_meas0 = frames.state_through_wire(x_first) if cfg.wire_roundtrip else x_first
     # The corrected reference starts at the state as the trajectory node decodes it.
     traj = trajectory or cfg.trajectory(x_meas0)
     period_ns = cfg.control_period_ns
-    h = cfg.control_period_s
     n = cfg.sample_count
     wall0 = time.perf_counter()
     # The references at every stamp at once: row k of sample_array is traj.sample(t_k), what the
@@ -71,14 +63,11 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
     u_flown = np.zeros(4)     # what the rotor flew over the period before (trim before t = 0)
     for k in range(n):
         t = (k * period_ns) * 1e-9  # the sample's stamp, as the nodes read it
-        if k in changes:
-            injector.reconfigure(changes[k])
-            plant_cfg.switch_faults(plant, changes[k])
-            servos.switch_faults(plant_cfg, h, changes[k])
+        side.begin(k)
         x = plant.x
         d_true = plant.disturbance(t, x)
         ref = ReferenceSample.from_array(t, ref_rows[k])
-        x_out = x_first if k == 0 else injector.measure(x)
+        x_out = x_first if k == 0 else side.injector.measure(x)
         if onboard is not None:
             x_out = onboard.at(k, x, u_flown, d_true, plant.params)
             out["x_estimate"].append(x_out)
@@ -99,7 +88,7 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
         out["d_true"].append(d_true)
         out["d_hat"].append(d_hat.copy())
         out["virtual"].append(np.concatenate([controller.status.r1d, controller.status.omega1d]))
-        out["servo"].append(servos.positions)
+        out["servo"].append(side.servos.positions)
         out["u_flown"].append(u_flown)
         ended = end_condition(cfg, t, x, ref, plant.disturbance)
         if ended is not None:
@@ -107,12 +96,11 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
             break
         if progress is not None and k % every == 0:
             progress(t)
-        u_plant, _ = gate.admit(u)      # as the plant node: refused, the last valid one flies
+        u_plant, _ = side.gate.admit(u)  # as the plant node: refused, the last valid one flies
         if observer is not None:        # the observer's model of the input: what the plant applies
             observer.set_command(u_plant)
         if k < n - 1:
-            u_flown = gate.clamp(servos.step(injector.actuate(t, u_plant)))
-            plant.step(u_flown, h)
+            u_flown = side.fly(t, u_plant)
     arr = {k: np.asarray(v) for k, v in out.items()}
     count = len(arr["t"])
     arr["ref"] = ref_rows[:count]
@@ -120,8 +108,43 @@ def simulate_python(cfg: RunConfig, trajectory: Trajectory | None = None,
     wall = time.perf_counter() - wall0
     return RunResult(cfg, arr["t"], arr["x"], arr["u"], arr["d_true"], arr["d_hat"], arr["ref"],
                      arr["ref_paper"], arr["virtual"], end_reason, diverged, wall, sat,
-                     fault_counts(cfg.faults, injector.counters, gate.clamped, gate.refused),
-                     fault_events=[e.as_dict() for e in timeline.events_until(count - 1)],
-                     servo=arr["servo"] if servos_move_in(plant_cfg, timeline.configs) else None,
-                     u_flown=arr["u_flown"],
+                     **side.outcome(cfg, arr, count), u_flown=arr["u_flown"],
                      x_estimate=arr["x_estimate"] if onboard is not None else None)
+
+
+class _PlantSide:
+    """The plant node's part of a sample, as the offline loop flies it: the fault timeline's
+    switches, the faults on the odometry and the command (heli_sim.physics.faults), the gate,
+    the servos and the actuator limits, then the plant's step."""
+
+    def __init__(self, cfg: RunConfig, plant) -> None:
+        self.plant, self.plant_cfg, self.h = plant, cfg.plant_config(), cfg.control_period_s
+        self.timeline = FaultTimeline(cfg.faults, cfg.control_period_ns)
+        self.changes = {c.k: c.config for c in self.timeline.changes}
+        self.injector = FaultInjector(self.timeline.initial, self.h, self.timeline.draws)
+        self.gate = CommandGate(self.plant_cfg.actuator_limits)
+        self.servos = ServoModel.of(self.plant_cfg, self.h, self.timeline.initial)
+
+    def begin(self, k: int) -> None:
+        """Sample k begins: the faults the timeline switches there, first."""
+        if k in self.changes:
+            faults = self.changes[k]
+            self.injector.reconfigure(faults)
+            self.plant_cfg.switch_faults(self.plant, faults)
+            self.servos.switch_faults(self.plant_cfg, self.h, faults)
+
+    def fly(self, t: float, u_plant: np.ndarray) -> np.ndarray:
+        """The plant integrates the period after t with what the rotor gets for the command
+        u_plant (through the faults, the servos and the limits); returns that input."""
+        u_flown = self.gate.clamp(self.servos.step(self.injector.actuate(t, u_plant)))
+        self.plant.step(u_flown, self.h)
+        return u_flown
+
+    def outcome(self, cfg: RunConfig, arr: dict, count: int) -> dict:
+        """RunResult's fields of the plant's side: what the faults did, their events, the
+        servos' positions (when they moved as servos)."""
+        moved = servos_move_in(self.plant_cfg, self.timeline.configs)
+        return {"fault_counts": fault_counts(cfg.faults, self.injector.counters,
+                                             self.gate.clamped, self.gate.refused),
+                "fault_events": [e.as_dict() for e in self.timeline.events_until(count - 1)],
+                "servo": arr["servo"] if moved else None}
