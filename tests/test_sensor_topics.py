@@ -219,16 +219,18 @@ def test_the_bag_equals_the_offline_runs_sensor_samples(recorded):
 
 
 @pytest.mark.ros
-def test_the_plant_refuses_a_sensor_rate_that_does_not_divide_the_control_rate(tmp_path):
+def test_the_plant_says_at_which_rate_a_sensor_off_the_control_grid_samples(tmp_path):
     from heli_control.graph.processes import node_command
-    f = tmp_path / "sensors_bad.yaml"
+    f = tmp_path / "sensors_off_grid.yaml"
     f.write_text("/**:\n  ros__parameters:\n    timing:\n      control_rate_hz: 1000.0\n"
+                 "      lockstep_timeout_s: 1.0\n"
                  "    sensors:\n      imu:\n        rate_hz: 300.0\n")
+    # alone, the plant waits for its subscribers, then gives up after the lockstep timeout
     r = subprocess.run([*node_command("heli_sim", "plant"), "--ros-args", "--params-file",
                         str(f)], env=isolated_env(84), capture_output=True, text=True,
                        timeout=60)
-    assert r.returncode == 2, (r.stdout, r.stderr)
-    assert "sensors.imu.rate_hz" in r.stderr and "must divide the control rate" in r.stderr
+    assert ("sensors.imu.rate_hz: 300 Hz does not divide the control rate 1000 Hz: it samples "
+            "at 333.333 Hz") in r.stderr, (r.returncode, r.stderr)
 
 
 @pytest.mark.ros

@@ -81,15 +81,18 @@ def test_a_value_outside_a_range_is_refused_in_its_words(p):
         S.SensorsConfig.from_parameters({p.name: value})
 
 
-def test_a_rate_must_divide_the_control_rate():
+def test_a_rate_is_the_nearest_the_control_grid_allows():
     assert [S.rate_divisor(r, CONTROL_RATE_HZ) for r in (1000.0, 200.0, 50.0, 10.0, 0.5)] == [
         1, 5, 20, 100, 2000]
-    for bad in (300.0, 2000.0, 3.0):
-        with pytest.raises(ParameterError, match="must divide the control rate 1000 Hz"):
-            S.rate_divisor(bad, CONTROL_RATE_HZ)
+    # 300 Hz: every 3 samples (333 Hz); faster than the control rate: every sample
+    assert [S.rate_divisor(r, CONTROL_RATE_HZ) for r in (300.0, 2000.0, 3.0)] == [3, 1, 333]
+    assert S.effective_rate_hz(200.0, 500.0) == 250.0 and S.effective_rate_hz(200.0, 100.0) == 100
     cfg = replace(S.SensorsConfig(), barometer=S.BarometerConfig(rate_hz=300.0))
-    with pytest.raises(ParameterError, match="'sensors.barometer.rate_hz': 300 Hz"):
-        S.SensorSuite(cfg, CONTROL_RATE_HZ)
+    suite = S.SensorSuite(cfg, CONTROL_RATE_HZ)
+    assert suite.rates_hz["barometer"] == pytest.approx(1000.0 / 3, rel=1e-12)
+    assert suite.due(3) == ("barometer",) and suite.due(5) == ("imu",)
+    # the noise is the density over the period it samples at
+    assert suite.sensors["barometer"].period_s == pytest.approx(0.003, rel=1e-12)
     cfg = replace(S.SensorsConfig(), gnss=S.GnssConfig(latency_s=0.15))
     with pytest.raises(ParameterError, match="whole number of GNSS periods"):
         S.SensorSuite(cfg, CONTROL_RATE_HZ)

@@ -167,11 +167,10 @@ class Ekf:
         self.field_ned = np.array(sensors.magnetometer.field_ned) * _TESLA_TO_MICROTESLA
         self.gnss_delay_k = 0
         if sensors.gnss.enabled and compensate_latency:
-            divisor = rate_divisor(sensors.gnss.rate_hz, control_rate_hz,
-                                   "sensors.gnss.rate_hz")
+            divisor = rate_divisor(sensors.gnss.rate_hz, control_rate_hz)
             period = divisor / control_rate_hz
             self.gnss_delay_k = round(sensors.gnss.latency_s / period) * divisor
-        imu_divisor = rate_divisor(sensors.imu.rate_hz, control_rate_hz, "sensors.imu.rate_hz")
+        imu_divisor = rate_divisor(sensors.imu.rate_hz, control_rate_hz)
         self._history_k = self.gnss_delay_k + 2 * imu_divisor
         self._process_density = self._process_noise_density()
         x0 = np.zeros(12) if x0 is None else np.asarray(x0, dtype=float)

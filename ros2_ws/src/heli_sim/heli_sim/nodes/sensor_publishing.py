@@ -57,8 +57,9 @@ def sensor_encoders(suite: SensorSuite, world_frame: str, body_frame: str
 class SensorPublishing:
     """The plant node's sensor suite and its publishers (none when every sensor is off).
 
-    ``SensorSuite`` raises ParameterError for a sensor rate that does not divide the control
-    rate (the node refuses to start). ``node``: the plant node, its frames already read
+    A sensor whose rate does not divide the control rate samples at the nearest rate the
+    control grid allows (heli_sim.physics.sensors.rate_divisor), which the node logs at start.
+    ``node``: the plant node, its frames already read
     (``world_frame``, ``body_frame``). ``u_flown`` is the input the rotor flew over the last
     control period (zeros before the first), set by the steppers.
     """
@@ -69,6 +70,12 @@ class SensorPublishing:
         self.period_ns = period_ns
         self.u_flown = np.zeros(4)
         self.enabled = bool(self.suite.sensors)
+        for name, rate in self.suite.rates_hz.items():
+            asked = getattr(cfg, name).rate_hz
+            if abs(rate - asked) > 1e-9 * asked:
+                node.get_logger().warn(
+                    f"sensors.{name}.rate_hz: {asked:g} Hz does not divide the control rate "
+                    f"{control_rate_hz:g} Hz: it samples at {rate:g} Hz")
         self.publishers: dict[str, list] = {}
         encoders_of = sensor_encoders(self.suite, node.world_frame, node.body_frame)
         for name, encoders in encoders_of.items():

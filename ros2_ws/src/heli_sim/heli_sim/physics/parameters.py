@@ -142,7 +142,7 @@ FAULTS = Schema(
                "metrics on it even without a measurement fault configured, so that one may "
                "be commanded while flying (ros2 param set /plant faults.*)")]))
 
-#: A sensor's sample rate: a divisor of the control rate (heli_sim.physics.sensors.rate_divisor).
+#: A sensor's sample rate, on the control grid (heli_sim.physics.sensors.rate_divisor).
 SENSOR_RATE = Range(0.0, 1e5, exclusive_minimum=True)
 #: A noise density, a random walk or a standard deviation.
 NOISE = Range(0.0, 1e6)
@@ -154,7 +154,7 @@ SENSORS = Schema(
     [Parameter("sensors.seed", 0, "seed of the sensors' noise (one stream per sensor)",
                allowed=SEED),
      Parameter("sensors.imu.enabled", True, "IMU on: body rates and specific force"),
-     Parameter("sensors.imu.rate_hz", 200.0, "IMU sample rate, a divisor of the control rate",
+     Parameter("sensors.imu.rate_hz", 200.0, "IMU sample rate (on the control grid: the nearest rate dividing it)",
                "Hz", SENSOR_RATE),
      Parameter("sensors.imu.gyroscope_noise_density", 0.0003394, "gyroscope white noise "
                "density (std per sample = density / sqrt(period))", "rad/s/sqrt(Hz)", NOISE),
@@ -165,7 +165,7 @@ SENSORS = Schema(
      Parameter("sensors.imu.accelerometer_random_walk", 0.006, "accelerometer bias random "
                "walk", "m/s^3/sqrt(Hz)", NOISE),
      Parameter("sensors.gnss.enabled", True, "GNSS receiver on: geodetic fix and velocity"),
-     Parameter("sensors.gnss.rate_hz", 10.0, "GNSS fix rate, a divisor of the control rate",
+     Parameter("sensors.gnss.rate_hz", 10.0, "GNSS fix rate (on the control grid)",
                "Hz", SENSOR_RATE),
      Parameter("sensors.gnss.origin", (47.3977, 8.5456, 488.0), "geodetic origin of the NED "
                "world [latitude deg, longitude deg, altitude m] (WGS-84; the barometer takes "
@@ -178,15 +178,15 @@ SENSORS = Schema(
      Parameter("sensors.gnss.latency_s", 0.1, "a fix is delivered this long after it was "
                "measured, a whole number of GNSS periods", "s", Range(0.0, 10.0)),
      Parameter("sensors.barometer.enabled", True, "barometer on: ISA static pressure"),
-     Parameter("sensors.barometer.rate_hz", 50.0, "barometer sample rate, a divisor of the "
-               "control rate", "Hz", SENSOR_RATE),
+     Parameter("sensors.barometer.rate_hz", 50.0, "barometer sample rate (on the control "
+               "grid)", "Hz", SENSOR_RATE),
      Parameter("sensors.barometer.noise_std", 2.0, "pressure white noise std", "Pa", NOISE),
      Parameter("sensors.barometer.drift_random_walk", 0.1, "pressure drift random walk (drift "
                "step std = random_walk * sqrt(period))", "Pa/sqrt(s)", NOISE),
      Parameter("sensors.magnetometer.enabled", True, "magnetometer on: the Earth's field in "
                "the body"),
-     Parameter("sensors.magnetometer.rate_hz", 50.0, "magnetometer sample rate, a divisor of "
-               "the control rate", "Hz", SENSOR_RATE),
+     Parameter("sensors.magnetometer.rate_hz", 50.0, "magnetometer sample rate (on the control "
+               "grid)", "Hz", SENSOR_RATE),
      Parameter("sensors.magnetometer.field_ned", (2.16e-5, 0.14e-5, 4.25e-5), "Earth's "
                "magnetic field at the origin [north, east, down] (WMM near the default origin)",
                "T", Range(-1e-3, 1e-3)),

@@ -2,7 +2,7 @@
 
 Each model samples the true state ``x = [P V Θ Ω]`` (NED/FRD, SI) and its derivative ``ẋ``
 (:func:`heli_sim.physics.model.derivatives`, whose V̇ is the world acceleration including
-gravity and d_V, so the specific force is exact) at its own rate, a divisor of the control
+gravity and d_V, so the specific force is exact) at its own rate on the control
 rate, and draws its noise from a stream of its own, ``default_rng([sensors.seed, stream])``:
 switching one sensor on or off changes neither another sensor's draws nor the flight's. Each
 sample draws once (one call of ``standard_normal``).
@@ -78,17 +78,18 @@ _D = SENSORS.defaults("sensors.")
 _GRAVITY = HELICOPTER["helicopter.gravity_m_s2"].default
 
 
-def rate_divisor(rate_hz: float, control_rate_hz: float, name: str = "sensor rate") -> int:
-    """The number of control periods in one sensor period, or ParameterError if ``rate_hz``
-    does not divide ``control_rate_hz`` (a sensor samples at control samples only)."""
-    ratio = control_rate_hz / rate_hz
-    n = round(ratio)
-    if n < 1 or abs(ratio - n) > 1e-9 * ratio:
-        raise ParameterError(
-            f"parameter '{name}': {rate_hz:g} Hz must divide the control rate "
-            f"{control_rate_hz:g} Hz (control rate / sensor rate = {ratio:g} is not a whole "
-            "number >= 1)")
-    return n
+def rate_divisor(rate_hz: float, control_rate_hz: float) -> int:
+    """The number of control periods in one sensor period: a sensor samples at control samples
+    only, every round(control rate / rate) of them, at least every one. Its rate is then the
+    one asked when that divides the control rate (the defaults divide 1 kHz and 200 Hz), else
+    the nearest the control grid allows (an IMU of 200 Hz at a 500 Hz control rate samples at
+    250 Hz, at 100 Hz at 100 Hz): :func:`effective_rate_hz`."""
+    return max(1, round(control_rate_hz / rate_hz))
+
+
+def effective_rate_hz(rate_hz: float, control_rate_hz: float) -> float:
+    """The rate a sensor asked ``rate_hz`` samples at on a ``control_rate_hz`` grid."""
+    return control_rate_hz / rate_divisor(rate_hz, control_rate_hz)
 
 
 def isa_pressure(altitude_m: float) -> float:
@@ -379,7 +380,7 @@ class SensorSuite:
             sub = getattr(cfg, name)
             if not sub.enabled:
                 continue
-            divisor = rate_divisor(sub.rate_hz, control_rate_hz, f"sensors.{name}.rate_hz")
+            divisor = rate_divisor(sub.rate_hz, control_rate_hz)
             period = divisor / control_rate_hz
             self.divisors[name] = divisor
             if name == "imu":
@@ -390,6 +391,11 @@ class SensorSuite:
                 self.sensors[name] = Barometer(sub, period, cfg.seed, cfg.gnss.origin[2])
             else:
                 self.sensors[name] = Magnetometer(sub, period, cfg.seed)
+
+    @property
+    def rates_hz(self) -> dict[str, float]:
+        """Each enabled sensor's rate on the control grid (Hz): its divisor's."""
+        return {name: 1.0 / (d * self.control_period_s) for name, d in self.divisors.items()}
 
     def due(self, k: int) -> tuple[str, ...]:
         """The sensors that sample at control sample ``k``."""
