@@ -9,7 +9,7 @@
       seed: 0                                # seed of the sensors' noise (one stream per sensor)
       imu:                                   # body rates and specific force, FRD (Kalibr/RotorS noise model)
         enabled: true                        # IMU on: body rates and specific force
-        rate_hz: 200.0                       # IMU sample rate (on the control grid: the nearest rate dividing it) (Hz)
+        rate_hz: 200.0                       # IMU sample rate (on the control grid) (Hz)
         gyroscope_noise_density: 0.0003394   # gyroscope white noise density (std per sample = density / sqrt(period)) (rad/s/sqrt(Hz))
         gyroscope_random_walk: 3.8785e-05    # gyroscope bias random walk (bias step std = random_walk * sqrt(period)) (rad/s^2/sqrt(Hz))
         accelerometer_noise_density: 0.004   # accelerometer white noise density (m/s^2/sqrt(Hz))

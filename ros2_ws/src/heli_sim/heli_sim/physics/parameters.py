@@ -154,7 +154,7 @@ SENSORS = Schema(
     [Parameter("sensors.seed", 0, "seed of the sensors' noise (one stream per sensor)",
                allowed=SEED),
      Parameter("sensors.imu.enabled", True, "IMU on: body rates and specific force"),
-     Parameter("sensors.imu.rate_hz", 200.0, "IMU sample rate (on the control grid: the nearest rate dividing it)",
+     Parameter("sensors.imu.rate_hz", 200.0, "IMU sample rate (on the control grid)",
                "Hz", SENSOR_RATE),
      Parameter("sensors.imu.gyroscope_noise_density", 0.0003394, "gyroscope white noise "
                "density (std per sample = density / sqrt(period))", "rad/s/sqrt(Hz)", NOISE),

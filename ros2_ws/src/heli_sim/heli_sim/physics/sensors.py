@@ -3,7 +3,7 @@
 Each model samples the true state ``x = [P V Θ Ω]`` (NED/FRD, SI) and its derivative ``ẋ``
 (:func:`heli_sim.physics.model.derivatives`, whose V̇ is the world acceleration including
 gravity and d_V, so the specific force is exact) at its own rate on the control
-rate, and draws its noise from a stream of its own, ``default_rng([sensors.seed, stream])``:
+grid, and draws its noise from a stream of its own, ``default_rng([sensors.seed, stream])``:
 switching one sensor on or off changes neither another sensor's draws nor the flight's. Each
 sample draws once (one call of ``standard_normal``).
 
