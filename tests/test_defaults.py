@@ -58,7 +58,7 @@ RUN_CONFIG_NOT_PARAMETERS = {
 
 RUN_CONFIG = {
     "controller": "controller_type", "variant": "controller.variant",
-    "discretization": "controller.discretization",
+    "discretization": "controller.discretization", "state_source": "controller.state_source",
     "chatter_cutoff_hz": "metrics.chatter_cutoff_hz",
     "chatter_window_s": "metrics.chatter_window_s",
     "actuator_limit_rad": "controller.actuator_limit_rad",
