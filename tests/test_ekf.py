@@ -15,7 +15,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from heli_control.estimation.ekf import ERROR_STATE, Ekf, isa_altitude, so3_exp, so3_log
+from heli_control.estimation.ekf import ERROR_STATE, Ekf, so3_exp, so3_log
 from heli_control.sim.config import RunConfig
 from heli_control.sim.engines import simulate
 from heli_sim.physics import sensors as S
@@ -131,7 +131,7 @@ def test_a_gyroscope_bias_is_estimated(flight, noisy):
 
 def test_the_isa_inversion_and_the_rotation_maps():
     for h in (0.0, 488.0, 1000.0, 3000.0):
-        assert isa_altitude(S.isa_pressure(h)) == pytest.approx(h, abs=1e-6)
+        assert S.isa_altitude(S.isa_pressure(h)) == pytest.approx(h, abs=1e-6)
     phi = np.array([0.3, -0.2, 0.5])
     assert np.allclose(so3_log(so3_exp(phi)), phi, atol=1e-12)
     assert np.allclose(so3_exp(phi) @ so3_exp(phi).T, np.eye(3), atol=1e-12)

@@ -44,6 +44,7 @@ from heli_sim.physics.sensors import (
     ISA_P0_PA,
     ISA_T0_K,
     SensorsConfig,
+    isa_altitude,
     rate_divisor,
 )
 
@@ -83,12 +84,6 @@ def so3_log(R: np.ndarray) -> np.ndarray:
     if angle < 1e-9:
         return w
     return angle / math.sin(angle) * w
-
-
-def isa_altitude(pressure_pa: float) -> float:
-    """The ISA troposphere altitude (m above sea level) of a static pressure: the inverse of
-    :func:`heli_sim.physics.sensors.isa_pressure`."""
-    return ISA_T0_K / ISA_LAPSE_K_M * (1.0 - (pressure_pa / ISA_P0_PA) ** (1.0 / ISA_EXPONENT))
 
 
 def isa_altitude_slope(pressure_pa: float) -> float:

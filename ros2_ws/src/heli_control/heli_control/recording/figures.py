@@ -19,8 +19,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from heli_control.estimation.ekf import isa_altitude  # noqa: E402
 from heli_sim.physics.model import rotation_matrix  # noqa: E402
+from heli_sim.physics.sensors import isa_altitude  # noqa: E402
 
 COLORS = ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown")
 DPI = 120

@@ -98,6 +98,12 @@ def isa_pressure(altitude_m: float) -> float:
     return ISA_P0_PA * (1.0 - ISA_LAPSE_K_M * altitude_m / ISA_T0_K) ** ISA_EXPONENT
 
 
+def isa_altitude(pressure_pa: float) -> float:
+    """The ISA troposphere altitude (m above sea level) of a static pressure: the inverse of
+    :func:`isa_pressure`."""
+    return ISA_T0_K / ISA_LAPSE_K_M * (1.0 - (pressure_pa / ISA_P0_PA) ** (1.0 / ISA_EXPONENT))
+
+
 def _diagonal(v0: float, v1: float, v2: float) -> tuple[float, ...]:
     """A 3x3 diagonal covariance, row-major (a ROS message's float64[9])."""
     return (v0, 0.0, 0.0, 0.0, v1, 0.0, 0.0, 0.0, v2)
