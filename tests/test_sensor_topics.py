@@ -9,13 +9,11 @@ recorder or the codecs, and equals the offline run's ``sensor_columns`` bit for 
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
-import signal
 import subprocess
 import sys
 
-from graph_run import rosbags_messages
+from graph_run import finish, rosbags_messages
 import numpy as np
 import pytest
 from ros_env import isolated_env
@@ -146,13 +144,7 @@ def recorded(tmp_path_factory):
            "--no-analysis"]
     p = subprocess.Popen(cmd, env=isolated_env(83), stdout=subprocess.PIPE,
                          stderr=subprocess.STDOUT, text=True, start_new_session=True)
-    try:
-        log, _ = p.communicate(timeout=240)
-    except subprocess.TimeoutExpired:
-        os.killpg(p.pid, signal.SIGKILL)
-        log, _ = p.communicate()
-        pytest.fail(f"recorded run did not finish:\n{log}")
-    assert p.returncode == 0, log
+    log = finish(p, 240)
     bag = Path(out) / "bag"
     from rosbags.rosbag2 import Reader
     with Reader(bag) as r:
