@@ -3,8 +3,6 @@ sensors, the estimate is the EKF's of the run's own sensor samples, and whatever
 says so."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -61,7 +59,7 @@ def test_the_estimate_is_the_ekf_of_the_runs_own_sensor_samples(run):
         assert np.array_equal(ekf.state(), run.x_estimate[k]), k
 
 
-def test_what_cannot_fly_on_the_estimate_says_so(tmp_path):
+def test_what_cannot_fly_on_the_estimate_says_so():
     cfg = RunConfig.from_files(duration_s=0.1, state_source="estimate")
     with pytest.raises(ParameterError, match="estimate flies on the Python loop"):
         simulate(cfg, engine="compiled")
@@ -69,9 +67,3 @@ def test_what_cannot_fly_on_the_estimate_says_so(tmp_path):
         seed=0, imu=cfg.sensors.imu, gnss=cfg.sensors.gnss.__class__(enabled=False)))
     with pytest.raises(ParameterError, match="needs the IMU and the GNSS"):
         simulate(gnss_off)
-    graph = subprocess.run([sys.executable, "-m", "heli_control.tools.launch_sil",
-                            "--mode", "realtime", "--state-source", "estimate",
-                            "--out", str(tmp_path / "g")],
-                           capture_output=True, text=True, timeout=60)
-    assert graph.returncode == 2
-    assert "flies on the estimate in lockstep only" in graph.stderr

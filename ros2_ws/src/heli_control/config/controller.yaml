@@ -9,7 +9,7 @@
     controller:
       variant: corrected                     # paper: the equations exactly as written; corrected: with corrections.* (docs/paper-study.md)
       discretization: implicit               # implicit: backward Euler in the signs of the laws, the observers and the differentiators, no numerical chattering; explicit: forward Euler, which chatters at the sample rate; the paper variant is always explicit (docs/paper-study.md); eq. (31)-(32), (85), (89)
-      state_source: truth                    # what the observer and the controller fly on: truth, the plant's odometry; estimate, the EKF's estimate from the sensors (heli_control/estimation; offline on the Python loop, in lockstep the estimator node)
+      state_source: truth                    # what the observer and the controller fly on: truth, the plant's odometry; estimate, the EKF's estimate from the sensors (heli_control/estimation; offline on the Python loop, in the node graph the estimator node)
       actuator_limit_rad: 0.0                # |delta| limit on every input the controller gives (0 = none, as in the paper) (rad)
     dobc:                                    # Table 2
       k_z: 1.0                               # k_z (1/s); eq. (44)

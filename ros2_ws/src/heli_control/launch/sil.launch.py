@@ -6,8 +6,9 @@
 
 Starts the run monitor, observer, trajectory, controller and plant (the graph of
 heli_control.tools.launch_sil), the recorder unless ``record:=false``, the visualization
-node in realtime (in lockstep with ``visualization:=true``) and the estimator with
-``state_source:=estimate``. Every node gets the packages'
+node in realtime (in lockstep with ``visualization:=true``) and the estimator when the run
+flies on the estimate (``state_source:=estimate``, or ``controller.state_source: estimate`` in
+a parameter file). Every node gets the packages'
 parameter files (timing.yaml, helicopter.yaml, faults.yaml, sensors.yaml, controller.yaml;
 realtime.yaml after them in realtime), then ``params_file``, then the run's overrides
 (:func:`run_parameters`). With a namespace, every node runs in it and /clock (absolute by ROS
@@ -122,10 +123,6 @@ def _graph(context):
 
     mode, controller, seed = arg('mode'), arg('controller'), int(arg('seed'))
     rate = arg('control_rate_hz')
-    source = None if arg('state_source') == 'auto' else arg('state_source')
-    if source == 'estimate' and mode != 'lockstep':
-        raise ValueError("launch argument 'state_source': the node graph flies on the estimate "
-                         'in lockstep only (mode:=lockstep)')
     record = _flag('record', arg('record'))
     sim_time = _flag('use_sim_time', arg('use_sim_time'))
     shown = arg('visualization')
@@ -133,6 +130,9 @@ def _graph(context):
     namespace = arg('namespace').strip('/')
     out = _output_directory(arg('out'), mode, controller, seed, namespace)
     files = _parameter_files(mode, arg('params_file'))
+    # auto: the files' controller.state_source, which also says whether the estimator runs
+    given = None if arg('state_source') == 'auto' else arg('state_source')
+    source = processes.state_source(files, given)
     overrides = run_parameters(mode, controller, arg('variant'), arg('scenario'), seed,
                                float(arg('duration')), None if rate == 'auto' else float(rate),
                                record, visualization, sim_time, source)
@@ -272,7 +272,7 @@ def _run_arguments():
             'state_source', default_value='auto', choices=['auto', 'truth', 'estimate'],
             description="what the observer and the controller fly on: truth, the plant's "
                         "odometry; estimate, the estimator node's EKF on the sensors "
-                        "(odometry/filtered; lockstep only); auto: the parameter files' "
+                        "(odometry/filtered); auto: the parameter files' "
                         '(controller.state_source)'),
         DeclareLaunchArgument(
             'control_rate_hz', default_value='auto',

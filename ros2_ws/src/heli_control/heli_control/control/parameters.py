@@ -136,8 +136,8 @@ CONTROLLER = Schema(
                equation="(31)-(32), (85), (89)", choices=DISCRETIZATIONS),
      Parameter("controller.state_source", "truth", "what the observer and the controller fly "
                "on: truth, the plant's odometry; estimate, the EKF's estimate from the "
-               "sensors (heli_control/estimation; offline on the Python loop, in lockstep the "
-               "estimator node)",
+               "sensors (heli_control/estimation; offline on the Python loop, in the node graph "
+               "the estimator node)",
                choices=STATE_SOURCES),
      Parameter("controller.actuator_limit_rad", 0.0, "|delta| limit on every input the "
                "controller gives (0 = none, as in the paper)", "rad", Range(0.0, 10.0)),

@@ -11,8 +11,9 @@ import subprocess
 import sys
 import time
 
+from heli_control.control.parameters import CONTROLLER
 from heli_control.executables import ENTRY_POINTS
-from heli_msgs_py.params.param_file import config_dir
+from heli_msgs_py.params.param_file import config_dir, merge_parameter_files
 
 NODES = [("heli_control", "monitor"), ("heli_control", "observer"),
          ("heli_control", "trajectory"), ("heli_control", "controller"), ("heli_sim", "plant")]
@@ -21,6 +22,18 @@ NODES = [("heli_control", "monitor"), ("heli_control", "observer"),
 #: controller.state_source estimate: the EKF on the sensors, odometry/filtered for the observer
 #: and the controller (on the step's critical path then: plant -> estimator -> ...).
 ESTIMATOR = ("heli_control", "estimator")
+
+
+def state_source(parameter_files, given: str | None) -> str:
+    """What the observer and the controller fly on, so the launchers know whether to start the
+    estimator: ``given`` (``--state-source``, ``state_source:=``), else
+    ``controller.state_source`` of the parameter files as the controller node merges them,
+    else the schema's default (ParameterError if a file cannot be read)."""
+    if given:
+        return given
+    merged = merge_parameter_files(parameter_files, node_name="controller")
+    return str(merged.get("controller.state_source",
+                          CONTROLLER.defaults()["controller.state_source"]))
 
 
 VISUALIZATION = ("heli_control", "visualization")   # markers (an odometry subscriber too)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from heli_control.control.parameters import CONTROLLER
 from heli_control.sim.config import RunConfig
-from heli_msgs_py.params.param_file import ParameterError
 from heli_msgs_py.params.timing import TimingConfig
 from heli_msgs_py.runtime.node_params import (
     current_values,
@@ -33,9 +32,6 @@ def declare_run_parameters(node, on_accept=None) -> tuple[RunConfig, TimingConfi
     params = current_values(node, names)
     cfg = validate(params)
     timing = TimingConfig.from_parameters(params)
-    if cfg.state_source == "estimate" and timing.mode != "lockstep":
-        raise ParameterError("parameter 'controller.state_source': the node graph flies on the "
-                             "estimate in lockstep only (timing.mode lockstep)")
     install_validator(node, names, validate, on_accept)
     return cfg, timing, names
 

@@ -1,5 +1,5 @@
 """``ros2 run heli_control estimator``: the EKF on the sensor topics, publishing
-odometry/filtered (``controller.state_source`` estimate, lockstep)."""
+odometry/filtered (``controller.state_source`` estimate; lockstep and realtime)."""
 
 from __future__ import annotations
 
@@ -37,7 +37,9 @@ class EstimatorNode(Node):
     are in (:class:`SensorJoin`): the EKF (:class:`heli_control.estimation.ekf.Ekf`, started at
     the plant's initial state) takes the outputs of k as the offline loop gives them
     (:class:`heli_control.sim.state_estimate.OnboardEstimate`), so the estimate published is
-    the offline one to the last bit.
+    the offline one to the last bit. Realtime: a sample is processed once complete or once a
+    later sample's odometry is in, with what it has (:class:`SensorJoin`'s realtime mode); its
+    diagnostics count the late messages and the incomplete samples.
     """
 
     def __init__(self):
@@ -48,7 +50,9 @@ class EstimatorNode(Node):
         self.period_ns = self.cfg.control_period_ns
         qos = topics.data_qos(self.timing.mode)
         self.pub = self.create_publisher(Odometry, topics.ODOMETRY_FILTERED, qos)
-        self.join = SensorJoin(self.onboard.suite, self.period_ns, self._on_sample)
+        self.lockstep = self.timing.mode == "lockstep"
+        self.join = SensorJoin(self.onboard.suite, self.period_ns, self._on_sample,
+                               realtime=not self.lockstep)
         self.create_subscription(Odometry, topics.ODOMETRY, self._on_odometry, qos, raw=True)
         for topic in self.join.sensor_of:
             self.create_subscription(SENSOR_TYPES[topic], topic,
@@ -89,7 +93,11 @@ class EstimatorNode(Node):
 
     def _check_inputs(self) -> None:
         """Lockstep: name the input that keeps the estimator from publishing (the observer and
-        the controller only see silence)."""
+        the controller only see silence). Realtime: count what came late or not at all."""
+        if not self.lockstep:
+            self.health.set(late_messages=self.join.late,
+                            incomplete_samples=self.join.incomplete)
+            return
         since = self.join.waiting_since
         if since is None or time.monotonic() - since < NAME_MISSING_AFTER_S:
             return

@@ -1,10 +1,14 @@
-"""Lockstep sensor messages joined by control sample: what the estimator takes at each sample.
+"""Sensor messages joined by control sample: what the estimator takes at each sample.
 
 The plant publishes the odometry (the estimator's tick) and the sensor topics from different
 publishers, so the messages of one sample arrive in any order. A :class:`SensorJoin` keeps them
 by the control sample they are delivered at (a GNSS fix, stamped with its measurement, is
 delivered its latency later) and hands each sample on, in order, once its tick and every sensor
 message due there are in: the outputs ``SensorSuite.sample`` gives offline at that sample.
+
+In lockstep nothing is lost, so a sample waits for all of them. In realtime a message can be
+lost or late, so the tick of a later sample also hands on every earlier sample still waiting,
+with what it has; a message for a sample already handed on is counted late and dropped.
 """
 
 from __future__ import annotations
@@ -24,12 +28,18 @@ class SensorJoin:
     velocity concatenated, as the suite gives them), empty where none is.
 
     ``tick(stamp_ns)`` and ``put(topic, stamp_ns, values)`` return None, or why a stamp was
-    refused (not on the control grid).
+    refused (not on the control grid). ``realtime``: see the module's docstring; ``late``
+    counts the messages dropped for coming after their sample, ``incomplete`` the samples
+    handed on without some of theirs.
     """
 
     def __init__(self, suite: SensorSuite, period_ns: int,
-                 on_complete: Callable[[int, dict[str, np.ndarray]], None]) -> None:
+                 on_complete: Callable[[int, dict[str, np.ndarray]], None],
+                 realtime: bool = False) -> None:
         self.suite = suite
+        self.realtime = realtime
+        self.late = 0
+        self.incomplete = 0
         self.period_ns = period_ns
         self.on_complete = on_complete
         #: control samples between a sensor's measurement and its delivery (its stamp and k)
@@ -53,6 +63,8 @@ class SensorJoin:
             return f"stamp {stamp_ns} ns not on the control grid"
         if k >= self.next_k:
             self.ticks.add(k)
+            if self.realtime:
+                self._flush_before(k)
             self.drain()
         return None
 
@@ -65,6 +77,8 @@ class SensorJoin:
         if k >= self.next_k:
             self.messages.setdefault(k, {})[topic] = values
             self.drain()
+        elif self.realtime:
+            self.late += 1
         return None
 
     def expected(self, k: int) -> list[str]:
@@ -81,17 +95,30 @@ class SensorJoin:
     def drain(self) -> None:
         """Hand on every complete sample from the next one on."""
         while not self.missing():
-            k = self.next_k
-            self.ticks.discard(k)
-            have = self.messages.pop(k, {})
-            outputs = {}
-            for name in self.suite.due(k):
-                if k >= self.delay[name]:
-                    parts = [have[t] for t in topics.SENSOR_TOPICS[name]]
-                    outputs[name] = parts[0] if len(parts) == 1 else np.concatenate(parts)
-            self.next_k = k + 1
-            self.waiting_since = None
-            self.on_complete(k, outputs)
+            self._hand_on(self.next_k)
         if self.waiting_since is None and (self.next_k in self.ticks
                                            or self.next_k in self.messages):
             self.waiting_since = time.monotonic()
+
+    def _flush_before(self, k: int) -> None:
+        """Realtime: hand on every sample before k that has a tick or a message, with what it
+        has (a sensor whose messages are not all in is left out of it); skip the others."""
+        waiting = sorted(j for j in {*self.ticks, *self.messages} if j < k)
+        for j in waiting:
+            self.incomplete += 1
+            self._hand_on(j)
+        self.next_k = max(self.next_k, k)
+
+    def _hand_on(self, k: int) -> None:
+        """Give sample k's outputs to ``on_complete``; the next sample is k + 1."""
+        self.ticks.discard(k)
+        have = self.messages.pop(k, {})
+        outputs = {}
+        for name in self.suite.due(k):
+            if k >= self.delay[name]:
+                parts = [have.get(t) for t in topics.SENSOR_TOPICS[name]]
+                if all(part is not None for part in parts):
+                    outputs[name] = parts[0] if len(parts) == 1 else np.concatenate(parts)
+        self.next_k = k + 1
+        self.waiting_since = None
+        self.on_complete(k, outputs)

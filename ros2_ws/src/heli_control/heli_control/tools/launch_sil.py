@@ -1,7 +1,8 @@
 """``scripts/run_sil.sh --mode lockstep|realtime``: the node graph as separate processes.
 
-Starts plant, observer, trajectory, controller and the run monitor (and, with
-``--state-source estimate``, the estimator), each in its own process group:
+Starts plant, observer, trajectory, controller and the run monitor (and, flying on the
+estimate, by ``--state-source estimate`` or a parameter file's ``controller.state_source``,
+the estimator), each in its own process group:
 with ``ros2 run <pkg> <exe>`` when a ROS install providing the packages is
 sourced, else with the executables installed beside this
 Python. Waits for the monitor to write DIR/metrics.json, then stops every
@@ -47,11 +48,12 @@ from heli_control.graph.processes import (
     realtime_priority_allowed,
     ros2_available,
     scheduling,
+    state_source,
     stop_all,
 )
 from heli_control.sim import run_options
 from heli_control.sim.fault_catalogue import fault_parameters
-from heli_msgs_py.params.param_file import config_dir
+from heli_msgs_py.params.param_file import ParameterError, config_dir
 from heli_msgs_py.params.stack_files import REALTIME_FILE
 from heli_msgs_py.runtime import early_stops, exit_status
 
@@ -97,8 +99,9 @@ def overrides_from(args) -> dict:
 
 
 def flies_on_estimate(args) -> bool:
-    """``--state-source estimate``: the estimator node runs, the observer and the controller
-    fly on its odometry/filtered."""
+    """``--state-source estimate`` (or, once :func:`main` has read them, the parameter files'
+    ``controller.state_source``): the estimator node runs, the observer and the controller fly
+    on its odometry/filtered."""
     return getattr(args, "state_source", None) == "estimate"
 
 
@@ -141,9 +144,10 @@ def main(argv: list[str] | None = None) -> int:
     args = run_options.parse_args(parser, argv, run_options.GRAPH_MODES)
     if args.wait_for_viewer and args.foxglove is None:
         parser.error("argument --wait-for-viewer: only with --foxglove")
-    if flies_on_estimate(args) and args.mode != "lockstep":
-        parser.error(f"argument --state-source: the node graph flies on the estimate in "
-                     f"lockstep only (--mode lockstep or offline), not {args.mode}")
+    try:   # a parameter file's controller.state_source starts the estimator too
+        args.state_source = state_source(args.params_file, getattr(args, "state_source", None))
+    except ParameterError as exc:
+        parser.error(f"argument --params-file: {exc}")
     if args.mode == "realtime" and args.control_rate_hz is None:
         args.control_rate_hz = run_options.REALTIME_CONTROL_RATE_HZ
     keep_dds_local()  # for the child processes, as scripts/_env.sh does
