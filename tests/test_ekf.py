@@ -140,3 +140,42 @@ def test_the_isa_inversion_and_the_rotation_maps():
 def test_the_filter_needs_the_imu():
     with pytest.raises(ValueError, match="imu"):
         Ekf(S.SensorsConfig(imu=S.ImuConfig(enabled=False)), 1000.0)
+
+
+@pytest.mark.parametrize("rate, force", [
+    (np.array([0.3, -0.2, 0.5]), None),                   # turning in place: attitude exact
+    (np.zeros(3), np.array([1.0, 0.5, -11.81])),           # not turning: accelerating, exact
+])
+def test_between_imu_samples_the_estimate_is_predicted_to_the_sample(rate, force):
+    """Noiseless IMU samples of a constant body rate (specific force: gravity's reaction,
+    rotated) or of a constant specific force (level, not turning): the strapdown step is exact
+    for both, so the estimate at every control sample, between the IMU's too, is the motion's
+    closed form; held, it would lag by up to an IMU period."""
+    g = 9.81
+    sensors = quiet(RunConfig.from_files().sensors)
+    control_hz, n = 1000.0, 200                         # IMU at 200 Hz: every 5th sample
+    divisor = S.rate_divisor(sensors.imu.rate_hz, control_hz)
+    ekf = Ekf(sensors, control_hz, g, x0=np.concatenate((np.zeros(6), np.zeros(3), rate)))
+    theta0, v0 = np.zeros(3), np.array([2.0, -1.0, 0.5])
+    ekf.nominal.v = v0.copy()
+    for k in range(n):
+        t = k / control_hz
+        R = rotation_matrix(theta0) @ so3_exp(rate * t)
+        f = R.T @ np.array([0.0, 0.0, -g]) if force is None else force
+        if k % divisor == 0:
+            ekf.update(k, {"imu": np.concatenate((rate, f))})
+        x_hat = ekf.state(k)
+        if force is None:
+            assert np.max(np.abs(so3_log(rotation_matrix(x_hat[6:9]).T @ R))) < 1e-9, k
+            # the specific force held over tau turns with the body: V is off by about
+            # g |w| tau^2 / 2, second order in the time since the IMU sample
+            tau = (k % divisor) / control_hz
+            bound = 0.5 * g * np.linalg.norm(rate) * tau * tau
+            assert np.linalg.norm(x_hat[3:6] - v0) <= bound + 1e-12, k
+        else:
+            a = rotation_matrix(theta0) @ force + np.array([0.0, 0.0, g])
+            assert np.max(np.abs(x_hat[0:3] - (v0 * t + 0.5 * a * t * t))) < 1e-9, k
+            assert np.max(np.abs(x_hat[3:6] - (v0 + a * t))) < 1e-9, k
+        assert np.array_equal(x_hat[9:12], rate), k
+        if k % divisor == 0:        # at an IMU sample: the filter's own state
+            assert np.array_equal(x_hat, ekf.state()), k

@@ -56,7 +56,7 @@ def test_the_estimate_is_the_ekf_of_the_runs_own_sensor_samples(run):
         if k in by_k:
             ekf.update(k, {n: by_k[k][n] for n in ("imu", "barometer", "magnetometer", "gnss")
                            if n in by_k[k]})
-        assert np.array_equal(ekf.state(), run.x_estimate[k]), k
+        assert np.array_equal(ekf.state(k), run.x_estimate[k]), k
 
 
 def test_what_cannot_fly_on_the_estimate_says_so():

@@ -21,6 +21,9 @@ barometer's altitude bias b_h (m). The error state (:data:`ERROR_STATE`, 16) is
 * Magnetometer: the full field vector, Rᵀ m_NED (FRD), measures the attitude (heading and,
   with the field's dip, the tilt).
 
+Output: :meth:`Ekf.state` at a control sample between IMU samples predicts the state from the
+last IMU sample to it, that sample held (an output predictor; the filter is not changed).
+
 Initialisation: from a given state ``x0`` (a vehicle on the ground knows where it starts),
 with the standard deviations of :class:`InitialStd`; the biases start at zero. The filter's
 time starts at the first IMU sample it is given.
@@ -218,10 +221,18 @@ class Ekf:
         if "gnss" in outputs:
             self._apply(k - self.gnss_delay_k, "gnss", np.asarray(outputs["gnss"], dtype=float))
 
-    def state(self) -> np.ndarray:
+    def state(self, k: int | None = None) -> np.ndarray:
         """x̂ = [P V Θ Ω] (12,), NED/FRD: Θ the Z-Y-X Euler angles of R, Ω the last gyro sample
-        less the estimated bias."""
+        less the estimated bias.
+
+        At control sample ``k`` (None: at the last IMU sample), the state predicted from the
+        last IMU sample to t_k with that sample held (:meth:`_predict_output`); the filter's
+        own state is not changed. Between IMU samples this is what a vehicle's output
+        predictor gives its controller; held instead, the estimate lags by up to an IMU
+        period."""
         s = self.nominal
+        if k is not None and self._history and k != self._history[-1].k:
+            return self._predict_output(k)
         return np.concatenate((s.p, s.v, matrix_to_euler_zyx(s.R), self._omega - s.bg))
 
     def covariance(self) -> np.ndarray:
@@ -257,6 +268,19 @@ class Ekf:
         while self._history and self._history[0].k < k - self._history_k:
             self._history.pop(0)
         self._omega = imu[0:3].copy()
+
+    def _predict_output(self, k: int) -> np.ndarray:
+        """[P V Θ Ω] at sample k after the last IMU sample: the strapdown step of
+        :meth:`_predict` over t_k - t_imu with the last sample's rate and specific force
+        held."""
+        s, last = self.nominal, self._history[-1]
+        tau = (k - last.k) / self.control_rate_hz
+        w = last.imu[0:3] - s.bg
+        f = last.imu[3:6] - s.ba
+        R1 = s.R @ so3_exp(w * tau)
+        a = 0.5 * (s.R @ f + R1 @ f) + np.array([0.0, 0.0, self.gravity])
+        return np.concatenate((s.p + s.v * tau + 0.5 * a * tau * tau, s.v + a * tau,
+                               matrix_to_euler_zyx(R1), w))
 
     def _predict(self, s: Nominal, P: np.ndarray, imu0: np.ndarray, imu1: np.ndarray,
                  dt: float) -> tuple[Nominal, np.ndarray]:

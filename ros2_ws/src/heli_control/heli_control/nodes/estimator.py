@@ -88,7 +88,7 @@ class EstimatorNode(Node):
         if self.onboard.suite.due(k):       # as OnboardEstimate.at
             ekf.update(k, outputs)
         if rclpy.ok():
-            self.pub.publish(codecs.encode_odometry_cdr(ekf.state(), k * self.period_ns,
+            self.pub.publish(codecs.encode_odometry_cdr(ekf.state(k), k * self.period_ns,
                                                         self.world_frame, self.body_frame))
 
     def _check_inputs(self) -> None:

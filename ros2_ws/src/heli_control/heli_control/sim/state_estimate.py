@@ -48,8 +48,9 @@ class OnboardEstimate:
     def at(self, k: int, x: np.ndarray, u_before: np.ndarray, d: np.ndarray,
            params) -> np.ndarray:
         """The estimate at sample k, after the sensors due at k (true state x, the input flown
-        over the period before, d(t_k, x_k), the plant's Table 1 ``params``)."""
+        over the period before, d(t_k, x_k), the plant's Table 1 ``params``), predicted to t_k
+        from the last IMU sample."""
         if self.suite.due(k):
             xdot = sensor_state_derivative(params, x, u_before, d)
             self.ekf.update(k, self.suite.sample(k, x, xdot))
-        return self.ekf.state()
+        return self.ekf.state(k)
