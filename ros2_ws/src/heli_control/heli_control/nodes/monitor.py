@@ -50,7 +50,8 @@ class _Series:
 
 class MonitorNode(Node):
     """Subscribes odometry (the truth, ground_truth/odometry, with measurement faults), commands,
-    reference, the true and (DOBC) estimated disturbance, plant/status and controller/status;
+    reference, the true and (DOBC) estimated disturbance, (flying on the estimate) the
+    estimator's odometry/filtered, plant/status and controller/status;
     publishes monitor/status ("ready" once all its subscriptions are matched, "done" once the
     files are written) and run/progress every 10 commands (the lockstep plant's flow control).
 
@@ -80,6 +81,8 @@ class MonitorNode(Node):
             "true disturbance": _Series(codecs.decode_disturbance, 6),
             "disturbance estimate": _Series(codecs.decode_disturbance, 6),
         }
+        if self.cfg.state_source == "estimate":   # the state estimate flown: its errors
+            self.series["state estimate"] = _Series(codecs.decode_odometry_any, 12)
         # Odometry stamps still waiting for their command and commands still waiting for their
         # odometry: the end waits for them. Past UNMATCHED_KEPT of either, some will never come
         # (a silent controller, dropped commands): the run is incomplete, and stays so.
@@ -105,6 +108,9 @@ class MonitorNode(Node):
         if self.cfg.controller == "dobc":
             self.subs.append(self.create_subscription(
                 AccelStamped, topics.DISTURBANCE_ESTIMATE, self._on_dhat, qos, raw=True))
+        if "state estimate" in self.series:
+            self.subs.append(self.create_subscription(
+                Odometry, topics.ODOMETRY_FILTERED, self._on_estimate, qos, raw=True))
         self.create_subscription(String, topics.PLANT_STATUS, self._on_plant_status,
                                  topics.STATUS_QOS)
         self.create_subscription(String, topics.CONTROLLER_STATUS, self._on_controller_status,
@@ -165,6 +171,9 @@ class MonitorNode(Node):
     def _on_dtrue(self, msg):
         self._keep("true disturbance", msg)
 
+    def _on_estimate(self, msg):
+        self._keep("state estimate", msg)
+
     def _decoded(self, what: str) -> Series:
         """The samples of one topic by stamp; how many of its messages did not decode, said."""
         series = self.series[what]
@@ -204,11 +213,13 @@ class MonitorNode(Node):
 
     def _write(self, interrupted: bool = False):
         wall = (self.last_wall - self.first_wall) if self.first_wall else 0.0
+        decoded = {what: self._decoded(what) for what in self.series}
         try:
             result, extra = rebuild_run(
-                self.cfg, self.timing.mode,
-                *(self._decoded(what) for what in self.series),
-                self.plant_final, self.controller_status, wall, interrupted)
+                self.cfg, self.timing.mode, decoded["odometry"], decoded["command"],
+                decoded["true disturbance"], decoded["disturbance estimate"],
+                self.plant_final, self.controller_status, wall, interrupted,
+                x_estimate=decoded.get("state estimate"))
         except NoCompleteSample as exc:
             if interrupted:   # stopped before the flight: nothing is wrong
                 self.get_logger().info("stopped before a complete sample: no files written")

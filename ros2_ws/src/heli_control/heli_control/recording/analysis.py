@@ -24,7 +24,9 @@ stamps (simulated time):
   them.
 
 Writes DIR/report.md, DIR/fig3_position.png ... fig6_disturbance.png (paper
-Figures 3-6, one curve per bag, each fault window shaded), DIR/metrics_<label>.json and
+Figures 3-6, one curve per bag, each fault window shaded), fig7_sensors.png (a run's sensors
+against its truth) and, for runs flown on the state estimate, fig8_estimate_error.png (the
+estimate's error against the truth), DIR/metrics_<label>.json and
 DIR/timing_<label>.json. A run's fault windows are its metrics' ``fault_windows`` (from the
 fault events the plant recorded), else those of the ``metrics.json`` beside the bag.
 """
@@ -53,8 +55,8 @@ RUN_PARAMS = "run/params"
 #: Topics decoded from their serialized bytes, as the nodes' raw subscriptions read them
 #: (heli_msgs_py.wire.codecs: the same values and checks as from rclpy's messages,
 #: tests/test_cdr.py) rather than through rclpy's deserialisation, ~10x dearer per message.
-RAW_DECODED = (topics.ODOMETRY, topics.ODOMETRY_TRUE, topics.COMMAND, topics.DISTURBANCE_TRUE,
-               topics.DISTURBANCE_ESTIMATE, topics.REFERENCE)
+RAW_DECODED = (topics.ODOMETRY, topics.ODOMETRY_TRUE, topics.ODOMETRY_FILTERED, topics.COMMAND,
+               topics.DISTURBANCE_TRUE, topics.DISTURBANCE_ESTIMATE, topics.REFERENCE)
 #: Topics whose messages are stamped with the odometry sample they answer. Not the reference:
 #: it is a horizon of future points (chunks ahead in lockstep, a rolling horizon in realtime),
 #: published ahead of the odometry.
@@ -158,9 +160,10 @@ def load_bag(bag: str | Path, label: str | None = None) -> BagRun:
     cfg = RunConfig.from_parameters(params)
     mode = str(params.get("timing.mode", "lockstep"))
     names = {rel: _find(info, namespace, rel) for rel in
-             (topics.ODOMETRY, topics.ODOMETRY_TRUE, topics.COMMAND, topics.DISTURBANCE_TRUE,
-              topics.DISTURBANCE_ESTIMATE, topics.REFERENCE, topics.PLANT_STATUS,
-              topics.CONTROLLER_STATUS, topics.CLOCK, topics.TF, *SENSOR_DECODERS)}
+             (topics.ODOMETRY, topics.ODOMETRY_TRUE, topics.ODOMETRY_FILTERED, topics.COMMAND,
+              topics.DISTURBANCE_TRUE, topics.DISTURBANCE_ESTIMATE, topics.REFERENCE,
+              topics.PLANT_STATUS, topics.CONTROLLER_STATUS, topics.CLOCK, topics.TF,
+              *SENSOR_DECODERS)}
     if names[topics.ODOMETRY] is None or names[topics.COMMAND] is None:
         raise bag_format.BagError(f"{bag}: no odometry/command topics "
                                   f"(it has {', '.join(sorted(info))})")
@@ -169,11 +172,14 @@ def load_bag(bag: str | Path, label: str | None = None) -> BagRun:
         got.take(topic, m)
     odom_log = got.times[names[topics.ODOMETRY]].log
     wall = (odom_log[-1] - odom_log[0]) * 1e-9 if len(odom_log) > 1 else 0.0
+    # flown on the estimate: the estimator's odometry/filtered, its errors in the metrics
+    estimated = names[topics.ODOMETRY_FILTERED] is not None or cfg.state_source == "estimate"
     try:
-        result, extra = rebuild_run(cfg, mode, Series.from_dict(got.x, 12),
-                                    Series.from_dict(got.u, 4), Series.from_dict(got.d_true, 6),
-                                    Series.from_dict(got.d_hat, 6), got.plant_final,
-                                    got.controller_status, wall)
+        result, extra = rebuild_run(
+            cfg, mode, Series.from_dict(got.x, 12), Series.from_dict(got.u, 4),
+            Series.from_dict(got.d_true, 6), Series.from_dict(got.d_hat, 6), got.plant_final,
+            got.controller_status, wall,
+            x_estimate=Series.from_dict(got.x_estimate, 12) if estimated else None)
     except NoCompleteSample as exc:
         raise bag_format.BagError(f"{exc} in {bag}") from exc
     metrics = run_metrics(result, mode)
@@ -222,6 +228,7 @@ class _BagContents:
         self.u: dict[int, np.ndarray] = {}
         self.d_true: dict[int, np.ndarray] = {}
         self.d_hat: dict[int, np.ndarray] = {}
+        self.x_estimate: dict[int, np.ndarray] = {}
         self.ref_rx: dict[int, np.ndarray] = {}
         self.plant_final = None
         self.controller_status: dict = {}
@@ -263,6 +270,10 @@ class _BagContents:
             # sensors gave.
             if rel == topics.ODOMETRY_TRUE or self.names[topics.ODOMETRY_TRUE] is None:
                 self.x[stamp] = v
+            return stamp
+        if rel == topics.ODOMETRY_FILTERED:
+            stamp, v = codecs.decode_odometry_any(msg)
+            self.x_estimate[stamp] = v
             return stamp
         if rel == topics.COMMAND:
             stamp, v = codecs.decode_command(msg)
@@ -399,6 +410,15 @@ def _hop_latencies(run: BagRun, names: dict[str, str | None],
 # --------------------------------------------------------------------------
 # Report
 
+#: The state estimate's errors: rows of the report's metrics for a run flown on the estimate.
+_ESTIMATE_ROWS = (
+    ("estimate_rms_position_m", "state estimate RMS error, position (m)"),
+    ("estimate_rms_velocity_m_s", "state estimate RMS error, velocity (m/s)"),
+    ("estimate_rms_attitude_rad", "state estimate RMS error, attitude (rad)"),
+    ("estimate_rms_rate_rad_s", "state estimate RMS error, body rates (rad/s)"),
+    ("estimate_samples", "samples with a state estimate"),
+)
+
 _METRIC_ROWS = [
     ("rms_pos_error_m", "position RMS error (m)"),
     ("rms_pos_error_vs_paper_m", "position RMS error vs eq. (95) (m)"),
@@ -421,6 +441,7 @@ _METRIC_ROWS = [
       for c in ("col", "lon", "lat", "ped")),
     ("observer_rms_error.dV", "observer RMS error d_V (m/s²)"),
     ("observer_rms_error.dOmega", "observer RMS error d_Ω (rad/s²)"),
+    *_ESTIMATE_ROWS,
     ("t_end_s", "simulated time (s)"),
     ("samples_recorded", "samples"),
     ("real_time_factor", "real-time factor (bag)"),
@@ -522,7 +543,10 @@ def _metrics_section(runs: list[BagRun]) -> list[str]:
              "(the keys of metrics.json; per bag also in `metrics_<label>.json`).", "",
              "| metric | " + " | ".join(r.label for r in runs) + " |",
              "|---|" + "---|" * len(runs)]
+    estimated = any("estimate_samples" in r.metrics for r in runs)
     for key, desc in _METRIC_ROWS:
+        if not estimated and (key, desc) in _ESTIMATE_ROWS:
+            continue
         vals = [(r.timing.get("real_time_factor") if key == "real_time_factor"
                  else _get(r.metrics, key))
                 for r in runs]
@@ -536,7 +560,8 @@ def _figures_section(figures: list[Path]) -> list[str]:
     captions = {"fig3": "Figure 3: position tracking", "fig4": "Figure 4: Euler angles",
                 "fig5": "Figure 5: control inputs and their spectra",
                 "fig6": "Figure 6: estimated and true disturbances",
-                "fig7": "Figure 7: the sensors against the truth"}
+                "fig7": "Figure 7: the sensors against the truth",
+                "fig8": "Figure 8: the state estimate's error against the truth"}
     for f in figures:
         cap = captions.get(f.name[:4], f.stem)
         lines += [f"### {cap}", "", f"![{cap}]({f.name})", ""]

@@ -1,4 +1,5 @@
-"""The paper's Figures 3-6 from analysed bags (matplotlib, Agg backend, PNG).
+"""The paper's Figures 3-6 from analysed bags (matplotlib, Agg backend, PNG), and Figures 7
+(the sensors) and 8 (the state estimate's error) of the runs that have them.
 
 One colour per bag (e.g. DOBC and BSMC side by side); the reference the
 controller was given (as recorded on the ``reference`` topic) dashed black,
@@ -19,6 +20,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from heli_control.sim.state_estimate import estimate_error  # noqa: E402
 from heli_sim.physics.model import rotation_matrix  # noqa: E402
 from heli_sim.physics.sensors import isa_altitude  # noqa: E402
 
@@ -256,12 +258,42 @@ def fig7_sensors(run, out: Path) -> Path:
                    out / "fig7_sensors.png")
 
 
+def fig8_estimate_error(runs, out: Path) -> Path:
+    """Each run's state estimate (flown on: ``state_source`` estimate) against its truth: the
+    error estimate - true of the position (NED), the body velocity (FRD), the Euler angles
+    (wrapped, in degrees) and the body rates, a gap where a sample had no estimate. Runs without
+    an estimate are left out."""
+    names = (("x (north) [m]", "y (east) [m]", "z (down) [m]"),
+             ("u (forward) [m/s]", "v (right) [m/s]", "w (down) [m/s]"),
+             ("roll φ [deg]", "pitch θ [deg]", "yaw ψ [deg]"),
+             ("p [rad/s]", "q [rad/s]", "r [rad/s]"))
+    fig, axes = plt.subplots(4, 3, figsize=(13, 10), sharex=True)
+    estimated = [(i, r) for i, r in enumerate(runs)
+                 if getattr(r.result, "x_estimate", None) is not None]
+    for i, r in estimated:
+        err = estimate_error(r.result.x_estimate, r.result.x)
+        err[:, 6:9] = np.degrees(err[:, 6:9])
+        for j in range(12):
+            axes[j // 3, j % 3].plot(r.result.t, err[:, j], lw=0.9, label=r.label,
+                                     **_style(i, len(runs)))
+    for j in range(12):
+        axes[j // 3, j % 3].set_ylabel(f"error {names[j // 3][j % 3]}")
+    _shade_windows([r for _, r in estimated], np.ravel(axes))
+    axes[-1, 0].set_xlabel("time t [s]")
+    return _finish(fig, axes, "Figure 8: state estimate error (estimate - true)",
+                   out / "fig8_estimate_error.png")
+
+
 def draw_all(runs, out: Path, cutoff_hz: float | None = None) -> list[Path]:
-    """Figures 3-6 of every run, and Figure 7 of the first run that recorded sensors."""
+    """Figures 3-6 of every run, Figure 7 of the first run that recorded sensors, and Figure 8
+    of the runs flown on the state estimate."""
     out = Path(out)
     figures = [fig3_position(runs, out), fig4_euler(runs, out),
                fig5_inputs(runs, out, cutoff_hz), fig6_disturbance(runs, out)]
     with_sensors = [r for r in runs if getattr(r, "sensors", None)]
     if with_sensors:
         figures.append(fig7_sensors(with_sensors[0], out))
+    estimated = [r for r in runs if getattr(r.result, "x_estimate", None) is not None]
+    if estimated:
+        figures.append(fig8_estimate_error(runs, out))
     return figures

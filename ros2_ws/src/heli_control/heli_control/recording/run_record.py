@@ -23,17 +23,22 @@ class NoCompleteSample(ValueError):
 
 def rebuild_run(cfg: RunConfig, mode: str, x: Series, u: Series, d_true: Series, d_hat: Series,
                 plant_final: dict | None, controller_status: dict,
-                wall_s: float, interrupted: bool = False) -> tuple[RunResult, dict]:
+                wall_s: float, interrupted: bool = False, *,
+                x_estimate: Series | None = None) -> tuple[RunResult, dict]:
     """The run monitor's series and end conditions, from the samples of each topic by stamp.
 
     ``interrupted``: the run was stopped (SIGINT, SIGTERM) before the plant reported its end;
-    the series goes to its last complete sample, and the end reason says where it stopped."""
+    the series goes to its last complete sample, and the end reason says where it stopped.
+    ``x_estimate``: the estimator's odometry/filtered of a run flown on the estimate, or None;
+    it becomes RunResult.x_estimate at the run's stamps, a NaN row where a stamp has none."""
     stamps = np.intersect1d(np.intersect1d(x.stamps, u.stamps), d_true.stamps)
     if not len(stamps):
         raise NoCompleteSample(
             "no complete sample (odometry + command + true disturbance) recorded")
     arr = {"x": x.at(stamps)[0], "u": u.at(stamps)[0], "d_true": d_true.at(stamps)[0],
            "d_hat": d_hat.at(stamps)[0] if len(d_hat) else np.full((len(stamps), 6), np.nan)}
+    if x_estimate is not None:
+        arr["x_estimate"] = x_estimate.at(stamps)[0]
     arr["t"] = stamps * 1e-9
     traj, paper = cfg.trajectory(arr["x"][0]), cfg.paper_trajectory()
     dist = cfg.plant_config().disturbance()
@@ -68,7 +73,8 @@ def rebuild_run(cfg: RunConfig, mode: str, x: Series, u: Series, d_true: Series,
     result = RunResult(cfg, arr["t"], arr["x"], arr["u"], arr["d_true"], arr["d_hat"], arr["ref"],
                        arr["ref_paper"], np.zeros((len(arr["t"]), 4)), end_reason, diverged,
                        wall_s, fault_counts=faults, engine="graph",
-                       fault_events=list(pf.get("fault_events") or []))
+                       fault_events=list(pf.get("fault_events") or []),
+                       x_estimate=arr.get("x_estimate"))
     extra: dict[str, Any] = {"samples_recorded": len(stamps), "samples_published": len(x)}
     if mode == "realtime":
         extra["plant_loop"] = pf.get("plant_loop")

@@ -17,21 +17,32 @@ from heli_msgs_py.params.param_file import ParameterError
 from heli_sim.physics.sensors import SensorSuite, sensor_state_derivative
 
 
+def estimate_error(x_estimate: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The state estimate's error ``x_estimate - x`` (n, 12), the Euler angles' differences
+    wrapped to [-pi, pi); a row without an estimate (NaN) stays NaN."""
+    err = np.asarray(x_estimate, dtype=float) - x
+    err[:, 6:9] = (err[:, 6:9] + np.pi) % (2.0 * np.pi) - np.pi
+    return err
+
+
 def estimate_errors(t: np.ndarray, x: np.ndarray, x_estimate: np.ndarray,
-                    from_s: float) -> dict[str, float]:
+                    from_s: float) -> dict[str, float | int]:
     """The estimate's RMS errors against the truth over t >= ``from_s``: position (m), velocity
     (m/s), attitude (rad, the Euler angles' differences wrapped to [-pi, pi)) and body rates
-    (rad/s), each the RMS of the vector's norm."""
-    window = t >= from_s
-    err = (x_estimate - x)[window]
-    err[:, 6:9] = (err[:, 6:9] + np.pi) % (2.0 * np.pi) - np.pi
+    (rad/s), each the RMS of the vector's norm; ``estimate_samples``, how many samples they
+    are over. A row of ``x_estimate`` all NaN is a sample without an estimate (a graph run's
+    stamp the estimator's odometry/filtered did not reach the monitor for): left out."""
+    x_estimate = np.asarray(x_estimate, dtype=float)
+    estimated = ~np.all(np.isnan(x_estimate), axis=1)
+    err = estimate_error(x_estimate, x)[(t >= from_s) & estimated]
 
     def rms(cols: slice) -> float:
         return float(np.sqrt(np.mean(np.sum(err[:, cols] ** 2, axis=1)))) if len(err) else 0.0
     return {"estimate_rms_position_m": rms(slice(0, 3)),
             "estimate_rms_velocity_m_s": rms(slice(3, 6)),
             "estimate_rms_attitude_rad": rms(slice(6, 9)),
-            "estimate_rms_rate_rad_s": rms(slice(9, 12))}
+            "estimate_rms_rate_rad_s": rms(slice(9, 12)),
+            "estimate_samples": len(err)}
 
 
 class OnboardEstimate:
