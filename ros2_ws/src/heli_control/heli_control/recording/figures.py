@@ -260,11 +260,11 @@ def fig7_sensors(run, out: Path) -> Path:
 
 def fig8_estimate_error(runs, out: Path) -> Path:
     """Each run's state estimate (flown on: ``state_source`` estimate) against its truth: the
-    error estimate - true of the position (NED), the body velocity (FRD), the Euler angles
-    (wrapped, in degrees) and the body rates, a gap where a sample had no estimate. Runs without
-    an estimate are left out."""
+    error estimate - true of the position and the velocity (NED), the Euler angles (wrapped, in
+    degrees) and the body rates (FRD), a gap where a sample had no estimate. Runs without an
+    estimate are left out."""
     names = (("x (north) [m]", "y (east) [m]", "z (down) [m]"),
-             ("u (forward) [m/s]", "v (right) [m/s]", "w (down) [m/s]"),
+             ("u (north) [m/s]", "v (east) [m/s]", "w (down) [m/s]"),
              ("roll φ [deg]", "pitch θ [deg]", "yaw ψ [deg]"),
              ("p [rad/s]", "q [rad/s]", "r [rad/s]"))
     fig, axes = plt.subplots(4, 3, figsize=(13, 10), sharex=True)
