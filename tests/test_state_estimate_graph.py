@@ -170,8 +170,15 @@ def test_a_realtime_run_flies_on_the_estimate(tmp_path):
     # as offline at the same rate: two orders of magnitude above the truth-fed run's, so a
     # graph flying on the truth fails the lower bound.
     cfg = RunConfig.from_files(duration_s=7.0, control_rate_hz=200.0, state_source="estimate")
-    offline = run_metrics(simulate(cfg, engine="python"))["rms_pos_error_m"]
+    offline = run_metrics(simulate(cfg, engine="python"))
     truth = run_metrics(simulate(cfg.with_(state_source="truth")))["rms_pos_error_m"]
-    assert offline > 20 * truth
-    assert 0.5 * offline < metrics["rms_pos_error_m"] < 2.0 * offline
+    assert offline["rms_pos_error_m"] > 20 * truth
+    assert 0.5 * offline["rms_pos_error_m"] < metrics["rms_pos_error_m"] < (
+        2.0 * offline["rms_pos_error_m"])
+    # The estimate's own errors, from the estimates the monitor received: as offline's, over
+    # (nearly) every sample of the metrics window (t >= 5 s: 401 samples at 200 Hz).
+    assert offline["estimate_samples"] == 401
+    assert 0.95 * offline["estimate_samples"] <= metrics["estimate_samples"] <= 401
+    for key in ("estimate_rms_position_m", "estimate_rms_velocity_m_s"):
+        assert 0.5 * offline[key] < metrics[key] < 2.0 * offline[key], key
     assert_no_orphans(out)
