@@ -57,20 +57,10 @@ def test_a_lockstep_run_on_the_estimate_equals_offline(tmp_path):
 
 def test_the_sensor_join_gives_each_sample_the_suites_outputs_whatever_the_order():
     from heli_control.nodes.sensor_join import SensorJoin
-    from heli_msgs_py.wire import topics
     from heli_sim.physics.sensors import SensorSuite
     cfg = RunConfig.from_files(control_rate_hz=200.0, state_source="estimate")
     period = cfg.control_period_ns
-    suite = SensorSuite(cfg.sensors, cfg.control_rate_hz)
-    x, xdot = cfg.x0(), np.zeros(12)
-    expected, messages = {}, []
-    for k in range(80):           # past the GNSS latency (20 samples at 200 Hz)
-        expected[k] = suite.sample(k, x, xdot)
-        messages.append((None, k * period, None))
-        for name, values in expected[k].items():
-            stamp = suite.stamp_ns(name, k, period)
-            parts = (values[0:3], values[3:6]) if name == "gnss" else (values,)
-            messages += [(t, stamp, v) for t, v in zip(topics.SENSOR_TOPICS[name], parts)]
+    expected, messages = _sensor_messages(cfg, 80)   # past the GNSS latency (20 samples)
     np.random.default_rng(3).shuffle(messages)
     got = []
     join = SensorJoin(SensorSuite(cfg.sensors, cfg.control_rate_hz), period,
