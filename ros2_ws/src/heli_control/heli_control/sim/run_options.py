@@ -141,8 +141,9 @@ def _add_common_options(p: RunArgumentParser, default_mode: str) -> None:
     p.add_argument("--state-source", choices=STATE_SOURCES,
                    help="what the observer and the controller fly on: truth (the plant's "
                         "odometry) or estimate (the EKF's, from the sensors; offline on the "
-                        "Python loop, lockstep with the estimator node) "
-                        f"(default: {RunConfig.state_source})")
+                        "Python loop, lockstep and realtime with the estimator node) "
+                        f"(default: {RunConfig.state_source}, or a --params-file's "
+                        "controller.state_source)")
     p.add_argument("--discretization", choices=DISCRETIZATIONS,
                    help="explicit: forward Euler; implicit: backward Euler in the signs of the "
                         "super-twisting laws, observers and differentiators (no numerical "
