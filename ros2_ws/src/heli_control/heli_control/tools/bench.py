@@ -10,6 +10,13 @@
   (/proc/<pid>/stat), which says where the rest goes;
 * offline simulator: wall time per simulated second and real-time factor, at
   1 kHz and 200 Hz control (DOBC, slalom, disturbance on);
+* sensors (unless ``--no-sensor-comparison``): in each lockstep round the graph flies twice
+  between the same two floors, with the plant's sensors on (the default) and with every sensor
+  off (a ``--params-file`` setting ``sensors.<name>.enabled`` false), so both ratios to the
+  floor, their ratio and the plant's CPU per step come from one round; offline, the real-time
+  factor of what ``scripts/run_sil.sh --mode offline`` does (the flight and ``write_outputs``,
+  whose timeseries.npz holds the ``sensor_*`` columns) with the sensors on and off, and the
+  Python loop flying on the EKF's estimate (``state_source`` estimate) against the truth;
 * realtime: the graph at its default rates (200 Hz control, 1 kHz plant); CPU use
   per node (share of one core) and the loop period-error percentiles the plant
   and the controller report, each next to its *floor*: the same periodic loop
@@ -21,9 +28,12 @@
 
 The graphs are measured in rounds (``--rounds``): floor, graph, floor, graph, ..., floor, each
 graph run against the mean of the floor runs just before and after it, and the round with the
-median ratio is reported (every round is kept in the JSON). The machine is shared: another
-tenant's load changes what a step costs within minutes without showing in the load average, so
-each round also prints a host probe (a fixed pure-Python loop's time per iteration).
+median ratio is reported (every round is kept in the JSON). With the sensor comparison a
+lockstep round flies the graph twice between its floors, sensors on and off, each first in turn;
+the sensors' figures are those of the round with the median on / off ratio. The machine is
+shared: another tenant's load changes what a step costs within minutes without showing in the
+load average, so each round also prints a host probe (a fixed pure-Python loop's time per
+iteration).
 
 Every ROS process runs on loopback only
 (:func:`heli_control.graph.processes.keep_dds_local`) on a ROS_DOMAIN_ID of the
@@ -61,7 +71,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="scripts/bench.sh",
         description="Benchmarks (printed as ratios; not a test). Default run: about 10 minutes "
-                    "on 2 idle cores (3 rounds of each graph, then the 10 000-run campaign); "
+                    "on 2 idle cores (3 rounds of each graph, then the 10 000-run campaign), more "
+                    "with the sensor comparison (--no-sensor-comparison skips it); "
                     "shorter: --lockstep-duration 5 --campaign-sizes 1,100 --duration 5 "
                     "--rounds 1 --repeats 1.")
     ap.add_argument("--duration", type=float, default=25.0,
@@ -101,6 +112,14 @@ def build_parser() -> argparse.ArgumentParser:
                          "recorded) this long and report each node's RSS slope, each loop's "
                          "p99 in its first and last minute and whether the bag reads back "
                          "(heli_control.tools.soak; 1800 for the documented 30-minute soak)")
+    ap.add_argument("--no-sensor-comparison", dest="sensor_comparison", action="store_false",
+                    help="do not measure what the sensors cost: without it, each lockstep "
+                         "round also flies the graph with every sensor off (between the same "
+                         "floors: graph / floor with the sensors on and off, on / off, the "
+                         "plant's CPU per step in each), and the offline part times the run "
+                         "with its outputs (flight + write_outputs, as run_sil.sh --mode "
+                         "offline) with the sensors on and off and the Python loop flying on "
+                         "the EKF's estimate against the truth")
     ap.add_argument("--skip-offline", action="store_true",
                     help="do not measure the offline simulator")
     ap.add_argument("--workdir", metavar="DIR",

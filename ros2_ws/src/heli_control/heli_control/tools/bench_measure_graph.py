@@ -10,8 +10,11 @@ import os
 from pathlib import Path
 import time
 
+import yaml
+
 from heli_control.tools.bench_cpu import CpuSampler
 from heli_control.tools.soak import fly_graph, pids_of
+from heli_sim.physics.sensors import SENSOR_NAMES
 
 
 def ros_env(offset: int) -> dict:
@@ -29,28 +32,46 @@ def ros_env(offset: int) -> dict:
 
 def run_graph(mode: str, duration_s: float, workdir: Path, env: dict,
               extra: list[str] | None = None,
-              timeout_s: float | None = None) -> tuple[dict, dict[str, float], float]:
+              timeout_s: float | None = None,
+              name: str | None = None) -> tuple[dict, dict[str, float], float]:
     """Fly the node graph with heli_control.tools.launch_sil; (metrics.json, CPU share per node
-    during the run, wall of the run).
+    during the run, wall of the run). The run and its launcher's log go to ``workdir / name``
+    (``name``: the mode unless given).
 
     The run's window is the monitor's first to last odometry: it ends when metrics.json is
     written (its mtime) and lasts ``wall_time_s``; CPU is counted inside it only, so start-up is
     excluded.
     """
-    out = workdir / mode
+    name = name or mode
+    out = workdir / name
     sampler = CpuSampler(pids_of(out))
     options = ["--mode", mode, "--no-record", "--duration", f"{duration_s:g}", *(extra or [])]
     if timeout_s:
         options += ["--timeout", f"{timeout_s:g}"]
     t0 = time.time()
-    m = fly_graph(options, out, env, workdir / f"{mode}_launcher.log", [sampler])
+    m = fly_graph(options, out, env, workdir / f"{name}_launcher.log", [sampler])
     end = (out / "metrics.json").stat().st_mtime
     rates = sampler.rates(end - m["wall_time_s"], end)
     return m, rates, time.time() - t0
 
 
-def lockstep_figures(duration_s: float, workdir: Path) -> dict:
-    m, cpu_rate, total_wall = run_graph("lockstep", duration_s, workdir, ros_env(81))
+def sensors_off_file(workdir: Path) -> Path:
+    """A parameter file turning every sensor of the plant off (``sensors.<name>.enabled``
+    false), written into ``workdir``: the graph takes it as ``--params-file``, as does the
+    offline run (``scripts/run_sil.sh --mode offline --params-file``)."""
+    path = workdir / "sensors_off.yaml"
+    off = {"sensors": {name: {"enabled": False} for name in SENSOR_NAMES}}
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": off}}, sort_keys=False))
+    return path
+
+
+def lockstep_figures(duration_s: float, workdir: Path, params_files: tuple[Path, ...] = (),
+                     name: str = "lockstep") -> dict:
+    """The lockstep graph's wall and CPU time per control step, each ``params_files`` given to
+    the launcher (``--params-file``, after the stack's files), the run in ``workdir / name``."""
+    extra = [a for f in params_files for a in ("--params-file", str(f))]
+    m, cpu_rate, total_wall = run_graph("lockstep", duration_s, workdir, ros_env(81), extra,
+                                        name=name)
     steps = m["samples_recorded"] - 1   # round trips between the first and the last odometry
     step_us = 1e6 * m["wall_time_s"] / steps
     return {"sim_s": m["sim_time_s"], "wall_s": m["wall_time_s"], "steps": steps,

@@ -1,8 +1,9 @@
 """The bench's parts, run in turn: each measured, printed and put into the figures.
 
-The lockstep graph against its rclpy floor, the offline simulator, the realtime graph's loops
-against their floors and the Monte Carlo campaigns (or, instead of them all, the soak). A part
-whose ROS run fails says so on stderr and the others are still measured.
+The lockstep graph against its rclpy floor (with its sensors on and off), the offline simulator
+(and what the sensors cost it), the realtime graph's loops against their floors and the Monte
+Carlo campaigns (or, instead of them all, the soak). A part whose ROS run fails says so on
+stderr and the others are still measured.
 """
 
 from __future__ import annotations
@@ -16,20 +17,23 @@ import sys
 from heli_control.sim.campaign import COMPILED_CHUNK_RUNS
 from heli_control.tools.bench_cpus_awake import CpusKeptAwake
 from heli_control.tools.bench_measure_floors import floor_figures
-from heli_control.tools.bench_measure_graph import lockstep_figures, ros_env
+from heli_control.tools.bench_measure_graph import lockstep_figures, ros_env, sensors_off_file
 from heli_control.tools.bench_measure_offline import (
     FAULT_CAMPAIGN_FAULT,
     campaign_figures,
     fault_campaign_rate,
     offline_figures,
     offline_repeats,
+    sensor_offline_figures,
 )
 from heli_control.tools.bench_report import (
     print_campaigns,
     print_fault_campaign_ratio,
     print_lockstep,
     print_lockstep_rounds,
+    print_lockstep_sensors,
     print_offline,
+    print_offline_sensors,
     print_realtime,
     print_realtime_rounds,
 )
@@ -38,6 +42,7 @@ from heli_control.tools.bench_rounds import (
     median_round,
     realtime_rounds,
     realtime_summary,
+    sensor_summary,
 )
 
 
@@ -46,8 +51,9 @@ def measure(args, workdir: Path, figures: dict) -> int:
     measured)."""
     code = measure_lockstep(args, workdir, figures)
     if not args.skip_offline:
-        measure_offline(args, figures)
+        measure_offline(args, workdir, figures)
     figures.setdefault("offline_rtf_1khz", None)
+    figures.setdefault("offline_sensors", None)
     code = measure_realtime(args, workdir, figures) or code
     sizes = [int(v) for v in args.campaign_sizes.split(",") if v]
     if sizes:
@@ -75,20 +81,28 @@ def measure_soak(duration_s: float, workdir: Path, figures: dict) -> int:
 
 
 def measure_lockstep(args, workdir: Path, figures: dict) -> int:
-    """The lockstep graph against its rclpy floor, into ``figures``; 1 if a run failed."""
+    """The lockstep graph against its rclpy floor, into ``figures``; with the sensor comparison,
+    the graph with every sensor off beside it; 1 if a run failed."""
     code = 0
-    ls = fl = None
+    ls = fl = sensors = rounds = None
+    off_file = sensors_off_file(workdir) if args.sensor_comparison else None
     # --rounds rounds, each graph run between two floor runs; the headline is the round with the
     # median ratio, and every round is kept in the JSON. On a shared machine the host's own load
     # moves both within minutes: a ratio to a floor measured at once says what the stack adds,
     # and the median says it without picking the luckiest run.
     if args.lockstep_duration > 0 and args.floor_steps > 0:
-        print(f"lockstep graph and its floor, {args.rounds} rounds:")
+        print(f"lockstep graph and its floor, {args.rounds} rounds"
+              + (", the graph with its sensors on and with them off between the same floors"
+                 if off_file else "") + ":")
         try:
-            rounds = figures["lockstep_rounds"] = lockstep_rounds(args, workdir)
+            rounds = figures["lockstep_rounds"] = lockstep_rounds(args, workdir, off_file)
             mid = median_round(rounds, lambda r: r["ratio"])
             ls, fl = figures["lockstep"], figures["floor"] = mid["lockstep"], mid["floor"]
             print_lockstep_rounds(rounds)
+            if off_file:
+                s_mid = median_round(rounds, lambda r: r["sensors_on_over_off"])
+                sensors = sensor_summary(s_mid["lockstep"], s_mid["lockstep_sensors_off"],
+                                         s_mid["floor"])
         except RuntimeError as exc:
             print(f"lockstep: {exc}", file=sys.stderr)
             code = 1
@@ -99,19 +113,28 @@ def measure_lockstep(args, workdir: Path, figures: dict) -> int:
             if args.floor_steps > 0:
                 fl = figures["floor"] = floor_figures(args.floor_steps, args.floor_warmup,
                                                       workdir)
+            if ls and off_file:
+                off = lockstep_figures(args.lockstep_duration, workdir, (off_file,),
+                                       "lockstep_sensors_off")
+                sensors = sensor_summary(ls, off, fl)
         except RuntimeError as exc:
             print(f"lockstep or floor: {exc}", file=sys.stderr)
             code = 1
     print_lockstep(ls, fl)
+    if sensors:
+        print_lockstep_sensors(sensors, rounds)
     figures["lockstep_rtf"] = ls["rtf"] if ls else None
     figures["lockstep_step_us"] = ls["step_us"] if ls else None
     figures["floor_step_us"] = fl["step_us"] if fl else None
     figures["lockstep_over_floor"] = ls["step_us"] / fl["step_us"] if ls and fl else None
+    figures["lockstep_sensors"] = sensors
     return code
 
 
-def measure_offline(args, figures: dict) -> None:
-    """The offline loops' speed (compiled and Python, two rates), into ``figures``."""
+def measure_offline(args, workdir: Path, figures: dict) -> None:
+    """The offline loops' speed (compiled and Python, two rates), into ``figures``; with the
+    sensor comparison, what the sensors cost an offline run (its outputs with them on and off,
+    the Python loop on the estimate and on the truth)."""
     print(f"offline simulator, DOBC slalom {args.duration:g} s, best of "
           f"{offline_repeats('compiled', args.repeats)} (compiled) and "
           f"{offline_repeats('python', args.repeats)} (python):")
@@ -119,10 +142,16 @@ def measure_offline(args, figures: dict) -> None:
     # would otherwise stay in this one and count in the campaigns' peak memory below.
     with ProcessPoolExecutor(1) as pool:
         off = pool.submit(offline_figures, args.duration, args.repeats).result()
-    print_offline(off)
+        print_offline(off)
+        sensors = (pool.submit(sensor_offline_figures, args.duration, args.repeats,
+                               sensors_off_file(workdir)).result()
+                   if args.sensor_comparison else None)
+    if sensors:
+        print_offline_sensors(sensors, args.duration)
     figures["offline"] = off
     figures["offline_rtf_1khz"] = off["compiled"]["1000"]["rtf"]     # simulate()'s default engine
     figures["offline_rtf_1khz_python"] = off["python"]["1000"]["rtf"]
+    figures["offline_sensors"] = sensors
 
 
 def measure_realtime(args, workdir: Path, figures: dict) -> int:

@@ -45,6 +45,49 @@ def print_lockstep(ls: dict | None, fl: dict | None) -> None:
               + f"; sum {sum(cpu.values()):.0f} us on {os.cpu_count()} cores")
 
 
+def print_lockstep_sensors(sensors: dict, rounds: list[dict] | None = None) -> None:
+    """The lockstep graph with its sensors on next to the same graph with every sensor off: each
+    one's step and ratio to the floor, their ratio, and the plant's CPU time per step in each."""
+    print("lockstep node graph with every sensor off (sensors.<name>.enabled false, "
+          "--params-file), next to the default (IMU, GNSS, barometer, magnetometer on)"
+          + (", the round with the median on / off:" if rounds else ":"))
+    for which in ("on", "off"):
+        over = sensors[f"{which}_over_floor"]
+        print(f"  sensors {which:>3}: {sensors[f'{which}_step_us']:8.0f} us wall per control step"
+              + (f", {over:.2f}x the floor" if over is not None else ""))
+    plant = sensors["plant_cpu_us_per_step"]
+    cost = sensors["plant_cpu_on_minus_off_us"]
+    print(f"  on / off = {sensors['on_over_off']:.2f}x"
+          + (f"; plant CPU per step {plant['on']:.0f} us on, {plant['off']:.0f} us off "
+             f"(the sensors: {cost:+.0f} us)" if cost is not None else ""))
+    if rounds and len(rounds) > 1:
+        print("  by round (graph / floor, on and off; on / off): " + ", ".join(
+            f"{r['ratio']:.2f}x and {r['ratio_sensors_off']:.2f}x; "
+            f"{r['sensors_on_over_off']:.2f}x" for r in rounds))
+
+
+def print_offline_sensors(s: dict, duration_s: float) -> None:
+    """What the sensors cost an offline run: flight and outputs with them on and off, and the
+    Python loop flying on the EKF's estimate against the truth."""
+    out, est = s["outputs"], s["estimate"]
+    print(f"offline run with its outputs, as scripts/run_sil.sh --mode offline makes it (the "
+          f"flight on the {s['engine']} loop, then write_outputs: metrics.json and "
+          f"timeseries.npz, with the sensor_* columns when on), DOBC slalom {duration_s:g} s at "
+          f"{s['control_rate_hz']:g} Hz, best of {len(out['on']['walls_s'])}:")
+    for which in ("on", "off"):
+        f = out[which]
+        print(f"  sensors {which:>3}: {1e3 * f['flight_s']:7.1f} ms flight + "
+              f"{1e3 * f['outputs_s']:7.1f} ms outputs = real-time factor {f['rtf']:6.1f}x "
+              f"(the flight alone {f['flight_rtf']:.0f}x)")
+    print(f"  on / off = {out['on_over_off']:.2f}x the wall time")
+    t, e = est["truth"], est["estimate"]
+    print(f"python loop flying on the EKF's estimate (state_source estimate) and on the truth, "
+          f"the flight only, {duration_s:g} s, best of {len(t['walls_s'])}:")
+    print(f"  truth: real-time factor {t['rtf']:.2f}x ({t['us_per_step']:.0f} us per control "
+          f"step); estimate: {e['rtf']:.2f}x ({e['us_per_step']:.0f} us); estimate / truth = "
+          f"{est['estimate_over_truth']:.2f}x the wall time")
+
+
 def print_offline(off: dict) -> None:
     """The offline loops' speed per engine and rate, and the compiled one's against its target."""
     for engine in ("compiled", "python"):
