@@ -21,6 +21,7 @@ from heli_control.tools import (
     bench_cpus_awake,
     bench_measure_floors,
     bench_measure_graph,
+    bench_report,
     bench_rounds,
 )
 
@@ -189,6 +190,24 @@ def test_bench_json_has_every_headline_key(tmp_path, capsys):
         assert r["ratio"] == pytest.approx(r["lockstep"]["step_us"] / r["floor"]["step_us"])
         assert _number(r["host"]["probe_ns_per_iteration"])
     assert fig["lockstep_over_floor"] in [r["ratio"] for r in rounds]
+    # the sensors: each round also flies the graph with every sensor off, between the same
+    # floors, first in turn; the summary is one of the rounds
+    for r, order in zip(rounds, (["on", "off"], ["off", "on"])):
+        assert r["order"] == order and r["lockstep_sensors_off"]["steps"] == 500
+        assert r["ratio_sensors_off"] == pytest.approx(
+            r["lockstep_sensors_off"]["step_us"] / r["floor"]["step_us"])
+    sensors = fig["lockstep_sensors"]
+    assert sensors["on_over_off"] in [r["sensors_on_over_off"] for r in rounds]
+    assert all(_number(v) and v > 0 for v in sensors["plant_cpu_us_per_step"].values())
+    assert "sensors off:" in printed and "plant CPU per step" in printed
+    # offline: the run with its outputs, sensors on and off, and the Python loop on the estimate
+    off = fig["offline_sensors"]
+    assert off["engine"] == "compiled"
+    for which in ("on", "off"):
+        assert 0.5 / off["outputs"][which]["rtf"] < elapsed, which
+    assert {s: off["estimate"][s]["steps"] for s in ("truth", "estimate")} == {
+        "truth": 501, "estimate": 501}
+    assert "estimate / truth" in printed
     rt_rounds = fig["realtime_rounds"]
     assert len(rt_rounds) == 2
     assert (rt_rounds[0]["jitter_floor"]["plant_loop"]["runs_jitter_p99_frac"][1]
@@ -248,3 +267,106 @@ def test_soak_reports_every_node_each_loop_and_reads_the_bag(tmp_path):
     assert bag["counts"]["/odometry"] == 1201, bag["counts"]
     met = soak.targets_met(fig)
     assert set(met) == {"rss_slope", "loop_tails", "bag_readable"} and met["bag_readable"]
+
+
+def test_the_sensor_comparison_is_on_unless_skipped():
+    parser = bench.build_parser()
+    assert parser.parse_args([]).sensor_comparison is True
+    assert parser.parse_args(["--no-sensor-comparison"]).sensor_comparison is False
+    assert "--no-sensor-comparison" in parser.format_help()
+
+
+def test_the_sensors_off_file_turns_every_sensor_off(tmp_path):
+    """The file the graph takes as --params-file: after the stack's files, no sensor is left
+    (offline, RunConfig reads it as run_sil.sh --mode offline --params-file does)."""
+    from heli_control.sim.config import RunConfig, default_parameter_files
+    from heli_sim.physics.sensors import SENSOR_NAMES, SensorSuite
+    path = bench_measure_graph.sensors_off_file(tmp_path)
+    assert path.parent == tmp_path
+    on = RunConfig.from_files()
+    off = RunConfig.from_files([*default_parameter_files(), path])
+
+    def suite(cfg):
+        return SensorSuite(cfg.sensors, cfg.control_rate_hz, cfg.plant_params.gravity_m_s2)
+    assert set(suite(on).sensors) == set(SENSOR_NAMES)     # on by default
+    assert not suite(off).sensors
+    assert off.with_(sensors=on.sensors) == on              # nothing else changed
+
+
+def _graph_run(step_us: float, plant_us: float) -> dict:
+    return {"step_us": step_us, "cpu_us_per_step": {"plant": plant_us, "observer": 300.0}}
+
+
+def test_lockstep_rounds_fly_the_sensors_on_and_off_between_the_same_floors(monkeypatch,
+                                                                            tmp_path):
+    """floor, on, off, floor, off, on, floor: both graph runs of a round against the mean of its
+    two floors, the order turned round by round."""
+    floors = iter([600.0, 700.0, 800.0])
+    flown = []
+
+    def lockstep(duration_s, workdir, params_files=(), name="lockstep"):
+        flown.append("off" if params_files else "on")
+        return _graph_run(1300.0 if params_files else 1400.0, 400.0)
+    monkeypatch.setattr(bench_rounds, "floor_figures", lambda *a: _graph_run(next(floors), 1.0))
+    monkeypatch.setattr(bench_rounds, "lockstep_figures", lockstep)
+    monkeypatch.setattr(bench_rounds, "host_state",
+                        lambda: {"load_average": [0.0, 0.0, 0.0], "probe_ns_per_iteration": 50.0})
+    args = bench.build_parser().parse_args(["--rounds", "2", "--lockstep-duration", "1"])
+    rounds = bench_rounds.lockstep_rounds(args, tmp_path, tmp_path / "sensors_off.yaml")
+    assert flown == ["on", "off", "off", "on"]
+    assert [r["order"] for r in rounds] == [["on", "off"], ["off", "on"]]
+    assert [r["floor"]["runs_step_us"] for r in rounds] == [[600.0, 700.0], [700.0, 800.0]]
+    r = rounds[0]
+    assert r["ratio"] == pytest.approx(1400.0 / 650.0)
+    assert r["ratio_sensors_off"] == pytest.approx(1300.0 / 650.0)
+    assert r["sensors_on_over_off"] == pytest.approx(1400.0 / 1300.0)
+    # without the comparison: the graph once per round, the rounds as before
+    floors = iter([600.0, 700.0])
+    flown.clear()
+    args = bench.build_parser().parse_args(["--rounds", "1", "--no-sensor-comparison"])
+    (r,) = bench_rounds.lockstep_rounds(args, tmp_path)
+    assert flown == ["on"] and "lockstep_sensors_off" not in r and "order" not in r
+
+
+def test_the_sensor_summary_and_its_report(capsys):
+    on, off = _graph_run(1200.0, 450.0), _graph_run(1000.0, 400.0)
+    s = bench_rounds.sensor_summary(on, off, {"step_us": 500.0})
+    assert s["on_over_floor"] == 2.4 and s["off_over_floor"] == 2.0
+    assert s["on_over_off"] == pytest.approx(1.2)
+    assert s["plant_cpu_us_per_step"] == {"on": 450.0, "off": 400.0}
+    assert s["plant_cpu_on_minus_off_us"] == 50.0
+    rounds = [{"ratio": 2.4, "ratio_sensors_off": 2.0, "sensors_on_over_off": 1.2},
+              {"ratio": 2.2, "ratio_sensors_off": 2.1, "sensors_on_over_off": 1.05}]
+    bench_report.print_lockstep_sensors(s, rounds)
+    printed = capsys.readouterr().out
+    assert "sensors  on:     1200 us wall per control step, 2.40x the floor" in printed
+    assert "sensors off:     1000 us wall per control step, 2.00x the floor" in printed
+    assert "on / off = 1.20x; plant CPU per step 450 us on, 400 us off (the sensors: +50 us)" \
+        in printed
+    assert "2.40x and 2.00x; 1.20x, 2.20x and 2.10x; 1.05x" in printed
+    # no floor (--floor-steps 0): the steps and their ratio only
+    bench_report.print_lockstep_sensors(bench_rounds.sensor_summary(on, off))
+    printed = capsys.readouterr().out
+    assert "the floor" not in printed and "on / off = 1.20x" in printed
+
+
+def test_the_offline_sensor_report(capsys):
+    def run(flight_s, outputs_s):
+        return {"sim_s": 10.0, "flight_s": flight_s, "outputs_s": outputs_s,
+                "wall_s": flight_s + outputs_s, "rtf": 10.0 / (flight_s + outputs_s),
+                "flight_rtf": 10.0 / flight_s, "walls_s": [flight_s + outputs_s] * 10}
+    figures = {"engine": "compiled", "control_rate_hz": 1000.0,
+               "outputs": {"on": run(0.02, 0.23), "off": run(0.02, 0.08), "on_over_off": 2.5},
+               "estimate": {"truth": {"rtf": 4.0, "us_per_step": 250.0, "walls_s": [2.5, 2.6]},
+                            "estimate": {"rtf": 2.0, "us_per_step": 500.0,
+                                         "walls_s": [5.0, 5.1]},
+                            "estimate_over_truth": 2.0}}
+    bench_report.print_offline_sensors(figures, 10.0)
+    printed = capsys.readouterr().out
+    assert "scripts/run_sil.sh --mode offline" in printed and "best of 10:" in printed
+    assert ("sensors  on:    20.0 ms flight +   230.0 ms outputs = real-time factor   40.0x "
+            "(the flight alone 500x)") in printed
+    assert "real-time factor  100.0x" in printed and "on / off = 2.50x the wall time" in printed
+    assert "best of 2:" in printed
+    assert ("truth: real-time factor 4.00x (250 us per control step); estimate: 2.00x (500 us); "
+            "estimate / truth = 2.00x the wall time") in printed
