@@ -370,3 +370,21 @@ def test_the_offline_sensor_report(capsys):
     assert "best of 2:" in printed
     assert ("truth: real-time factor 4.00x (250 us per control step); estimate: 2.00x (500 us); "
             "estimate / truth = 2.00x the wall time") in printed
+
+
+def test_the_performance_table_has_the_sensors_rows_when_measured():
+    from heli_control.tools.docs_tables import performance_block
+    on, off = _graph_run(1200.0, 450.0), _graph_run(1000.0, 400.0)
+    est = {"truth": {"rtf": 4.0}, "estimate": {"rtf": 2.0}, "estimate_over_truth": 2.0}
+    fig = {"machine": {"cpus": 2, "processor": "x86_64", "python": "3.11",
+                       "load_average": [1.0, 1.0, 1.0]},
+           "lockstep_sensors": bench_rounds.sensor_summary(on, off, {"step_us": 500.0}),
+           "offline_sensors": {"engine": "compiled", "estimate": est, "outputs": {
+               "on": {"rtf": 40.0, "flight_rtf": 500.0}, "off": {"rtf": 100.0}}}}
+    text = performance_block(fig)
+    assert ("| lockstep graph, every sensor off | 1000 µs per step, 2.00x the floor; sensors "
+            "on / off 1.20x, the plant's CPU per step 450 µs on, 400 µs off |") in text
+    assert "real-time factor 40.0x sensors on, 100x off (the flight alone 500x)" in text
+    assert "real-time factor 2.00x, 4.00x on the truth (2.00x the wall time)" in text
+    # a bench run without the comparison: no such rows
+    assert "sensor" not in performance_block({"machine": fig["machine"]})

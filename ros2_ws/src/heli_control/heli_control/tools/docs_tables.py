@@ -356,6 +356,29 @@ def _offline_rows(bench: dict, row, targets) -> None:
                 f["rtf"] >= targets.OFFLINE_RTF_TARGET if first else None)
 
 
+def _sensor_rows(bench: dict, row, targets) -> None:
+    """The sensors' cost: the lockstep graph with them on and off, the offline run with its
+    outputs on and off, the Python loop on the estimate and on the truth (when measured)."""
+    ls = bench.get("lockstep_sensors")
+    if ls:
+        row("lockstep graph, every sensor off",
+            f"{ls['off_step_us']:.0f} µs per step"
+            + (f", {ls['off_over_floor']:.2f}x the floor" if ls["off_over_floor"] else "")
+            + f"; sensors on / off {ls['on_over_off']:.2f}x"
+            + (f", the plant's CPU per step {ls['plant_cpu_us_per_step']['on']:.0f} µs on, "
+               f"{ls['plant_cpu_us_per_step']['off']:.0f} µs off"
+               if ls["plant_cpu_on_minus_off_us"] is not None else ""))
+    off = bench.get("offline_sensors")
+    if off:
+        out, est = off["outputs"], off["estimate"]
+        row(f"offline run with its outputs (run_sil.sh --mode offline, {off['engine']} loop)",
+            f"real-time factor {sig(out['on']['rtf'])}x sensors on, {sig(out['off']['rtf'])}x "
+            f"off (the flight alone {sig(out['on']['flight_rtf'])}x)")
+        row("offline, python loop on the EKF's estimate",
+            f"real-time factor {sig(est['estimate']['rtf'])}x, {sig(est['truth']['rtf'])}x on "
+            f"the truth ({est['estimate_over_truth']:.2f}x the wall time)")
+
+
 def _realtime_rows(bench: dict, row, targets) -> None:
     """The realtime loops' rates and period errors against their floors, and the latency."""
     rt = bench.get("realtime") or {}
@@ -417,7 +440,7 @@ def performance_block(bench: dict) -> str:
     """The figures of one ``scripts/bench.sh --json`` run as one table."""
     from heli_control.tools import bench_targets as targets  # stated in the table
     rows = _PerformanceRows()
-    for part in (_lockstep_rows, _offline_rows, _realtime_rows, _campaign_rows):
+    for part in (_lockstep_rows, _offline_rows, _sensor_rows, _realtime_rows, _campaign_rows):
         part(bench, rows.row, targets)
     return (table(["what", "measured", "target", "met"], rows.rows) + "\n\n"
             + _machine_note(bench["machine"]))
