@@ -343,7 +343,7 @@ def test_the_sensor_summary_and_its_report(capsys):
     assert "sensors off:     1000 us wall per control step, 2.00x the floor" in printed
     assert "on / off = 1.20x; plant CPU per step 450 us on, 400 us off (the sensors: +50 us)" \
         in printed
-    assert "2.40x and 2.00x; 1.20x, 2.20x and 2.10x; 1.05x" in printed
+    assert "on / off: 2.40x, 2.00x, 1.20x; 2.20x, 2.10x, 1.05x" in printed
     # no floor (--floor-steps 0): the steps and their ratio only
     bench_report.print_lockstep_sensors(bench_rounds.sensor_summary(on, off))
     printed = capsys.readouterr().out

@@ -61,9 +61,9 @@ def print_lockstep_sensors(sensors: dict, rounds: list[dict] | None = None) -> N
           + (f"; plant CPU per step {plant['on']:.0f} us on, {plant['off']:.0f} us off "
              f"(the sensors: {cost:+.0f} us)" if cost is not None else ""))
     if rounds and len(rounds) > 1:
-        print("  by round (graph / floor, on and off; on / off): " + ", ".join(
-            f"{r['ratio']:.2f}x and {r['ratio_sensors_off']:.2f}x; "
-            f"{r['sensors_on_over_off']:.2f}x" for r in rounds))
+        print("  by round, graph / floor with the sensors on and off, and on / off: " + "; ".join(
+            f"{r['ratio']:.2f}x, {r['ratio_sensors_off']:.2f}x, {r['sensors_on_over_off']:.2f}x"
+            for r in rounds))
 
 
 def print_offline_sensors(s: dict, duration_s: float) -> None:
