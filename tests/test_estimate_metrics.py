@@ -161,6 +161,10 @@ def test_a_recorded_lockstep_run_on_the_estimate_has_the_offline_errors(offline,
     assert fig8 in report.figures and fig8.read_bytes()[:8] == PNG_SIGNATURE
     text = report.report.read_text()
     assert "Figure 8" in text and "state estimate RMS error, position (m)" in text
+    # the estimator's hop, from the plant's odometry to odometry/filtered, before the observer's
+    hops = report.runs[0].timing["odometry_to"]
+    estimator = hops["odometry -> odometry/filtered"]["median"]
+    assert 0 < estimator < hops["odometry -> command/actuators"]["median"]
     assert_no_orphans(out)
 
 

@@ -60,7 +60,8 @@ RAW_DECODED = (topics.ODOMETRY, topics.ODOMETRY_TRUE, topics.ODOMETRY_FILTERED, 
 #: Topics whose messages are stamped with the odometry sample they answer. Not the reference:
 #: it is a horizon of future points (chunks ahead in lockstep, a rolling horizon in realtime),
 #: published ahead of the odometry.
-ANSWERS = (topics.DISTURBANCE_ESTIMATE, topics.COMMAND, topics.DISTURBANCE_TRUE)
+ANSWERS = (topics.ODOMETRY_FILTERED, topics.DISTURBANCE_ESTIMATE, topics.COMMAND,
+           topics.DISTURBANCE_TRUE)
 
 
 #: The sensor topics the report draws (Figure 7), by the name of their rows in BagRun.sensors.
