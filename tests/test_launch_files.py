@@ -18,6 +18,7 @@ from heli_control.graph import processes
 from heli_control.sim.config import CONTROLLERS, SCENARIOS, VARIANTS
 from heli_control.tools import launch_sil
 from heli_msgs_py.params.param_file import ParameterError, load_parameter_file
+from heli_msgs_py.params.stack_files import stack_file_paths
 from heli_msgs_py.params.timing import MODES
 from heli_msgs_py.runtime.node_runtime import STACK_FILES
 
@@ -230,6 +231,22 @@ def test_run_parameters_are_the_launchers_overrides(argv):
     assert got == expected
     # The nodes' clocks follow /clock only when asked (lockstep's --use-sim-time).
     assert got["use_sim_time"] is ("--use-sim-time" in argv)
+
+
+def test_a_file_of_other_nodes_sections_leaves_the_state_source_to_the_others(tmp_path):
+    # sil.launch.py's state_source:=auto and launch_sil read the files through
+    # processes.state_source; the nodes accept a file with no section for the controller.
+    stack = [str(p) for p in stack_file_paths(STACK_FILES)]
+    plant_only = tmp_path / "plant.yaml"
+    plant_only.write_text("/plant:\n  ros__parameters:\n    sensors:\n      imu:\n"
+                          "        rate_hz: 500.0\n")
+    estimate = tmp_path / "estimate.yaml"
+    estimate.write_text("/**:\n  ros__parameters:\n    controller:\n"
+                        "      state_source: estimate\n")
+    assert processes.state_source([*stack, plant_only], None) == "truth"
+    assert processes.state_source([*stack, estimate, plant_only], None) == "estimate"
+    args = launch_sil.build_parser().parse_args(["--params-file", str(plant_only)])
+    assert processes.state_source(args.params_file, None) == "truth"
 
 
 def test_nodes_get_the_stacks_parameter_files_in_the_launchers_order(monkeypatch):

@@ -89,6 +89,21 @@ def test_only_node_section_requires_node_name(tmp_path):
         load_parameter_file(p)
 
 
+def test_missing_ok_reads_a_file_of_other_nodes_sections_as_empty(tmp_path):
+    p = _write(tmp_path, "e.yaml", """\
+        /plant:
+          ros__parameters: {a: 2}
+        """)
+    with pytest.raises(ParameterError, match="nor one for node 'ctl'"):
+        load_parameter_file(p, "ctl")
+    assert load_parameter_file(p, "ctl", missing_ok=True) == {}
+    w = _write(tmp_path, "w.yaml", "/**:\n  ros__parameters: {a: 1, b: 1}\n")
+    assert merge_parameter_files([w, p], "ctl", missing_ok=True) == {"a": 1, "b": 1}
+    assert merge_parameter_files([w, p], "plant", missing_ok=True) == {"a": 2, "b": 1}
+    with pytest.raises(ParameterError, match="cannot read"):   # unreadable is still refused
+        load_parameter_file(tmp_path / "nope.yaml", "ctl", missing_ok=True)
+
+
 def test_merge_later_files_win(tmp_path):
     a = _write(tmp_path, "a.yaml", "/**:\n  ros__parameters:\n    g: {x: 1, y: 2}\n")
     b = _write(tmp_path, "b.yaml", "/**:\n  ros__parameters:\n    g: {y: 20, z: 30}\n")

@@ -27,11 +27,12 @@ ESTIMATOR = ("heli_control", "estimator")
 def state_source(parameter_files, given: str | None) -> str:
     """What the observer and the controller fly on, so the launchers know whether to start the
     estimator: ``given`` (``--state-source``, ``state_source:=``), else
-    ``controller.state_source`` of the parameter files as the controller node merges them,
-    else the schema's default (ParameterError if a file cannot be read)."""
+    ``controller.state_source`` of the parameter files as the controller node merges them
+    (a file with other nodes' sections only sets nothing of the controller's), else the schema's
+    default (ParameterError if a file cannot be read)."""
     if given:
         return given
-    merged = merge_parameter_files(parameter_files, node_name="controller")
+    merged = merge_parameter_files(parameter_files, node_name="controller", missing_ok=True)
     return str(merged.get("controller.state_source",
                           CONTROLLER.defaults()["controller.state_source"]))
 

@@ -53,11 +53,14 @@ def _flatten(prefix: str, tree: Mapping[str, Any], out: dict[str, Any]) -> None:
             out[name] = value
 
 
-def load_parameter_file(path: str | Path, node_name: str | None = None) -> dict[str, Any]:
+def load_parameter_file(path: str | Path, node_name: str | None = None, *,
+                        missing_ok: bool = False) -> dict[str, Any]:
     """Return the flattened ``ros__parameters`` of ``path``.
 
     The ``/**`` section applies to every node; a section named after
     ``node_name`` (with or without leading slash) overrides it, as in ROS.
+    ``missing_ok``: a file with neither section gives ``{}`` (it sets nothing of that
+    node's, as ROS reads a file of other nodes' sections) instead of a ParameterError.
     """
     path = Path(path)
     try:
@@ -85,7 +88,7 @@ def load_parameter_file(path: str | Path, node_name: str | None = None) -> dict[
                 raise ParameterError(f"{path}: '{section}.ros__parameters' is not a mapping")
             _flatten("", body["ros__parameters"], params)
             found = True
-    if not found:
+    if not found and not missing_ok:
         raise ParameterError(f"{path}: no '/**' section (nor one for node '{node_name}')")
     return params
 
@@ -103,12 +106,13 @@ def config_dir(package: str) -> Path:
     return Path(__file__).resolve().parents[3] / package / "config"
 
 
-def merge_parameter_files(paths: Iterable[str | Path],
-                          node_name: str | None = None) -> dict[str, Any]:
-    """Later files override earlier ones, as repeated ``--params-file`` do."""
+def merge_parameter_files(paths: Iterable[str | Path], node_name: str | None = None, *,
+                          missing_ok: bool = False) -> dict[str, Any]:
+    """Later files override earlier ones, as repeated ``--params-file`` do (``missing_ok``:
+    as :func:`load_parameter_file`'s)."""
     merged: dict[str, Any] = {}
     for p in paths:
-        merged.update(load_parameter_file(p, node_name))
+        merged.update(load_parameter_file(p, node_name, missing_ok=missing_ok))
     return merged
 
 
