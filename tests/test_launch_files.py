@@ -33,7 +33,7 @@ ROS_PARAMETERS = {"use_sim_time"}
 #: Per-run parameters a node declares itself (not in the parameter files).
 NODE_OWN_PARAMETERS = {"monitor": {"output_dir"}, "recorder": {"bag_path", "overwrite"}}
 RUN_OPTIONS = {"mode", "controller", "variant", "scenario", "seed", "duration",
-               "control_rate_hz", "namespace", "record", "visualization"}
+               "control_rate_hz", "namespace", "record", "visualization", "estimator"}
 
 
 def _tree(path: Path) -> ast.Module:
@@ -210,6 +210,9 @@ def test_sil_launch_arguments_are_the_run_options_with_the_files_defaults():
      "slalom", "--seed", "0", "--duration", "2", "--state-source", "estimate"],
     ["--mode", "lockstep", "--controller", "dobc", "--variant", "corrected", "--scenario",
      "hover", "--seed", "0", "--duration", "2", "--state-source", "truth", "--no-record"],
+    ["--mode", "realtime", "--controller", "dobc", "--variant", "corrected", "--scenario",
+     "slalom", "--seed", "0", "--duration", "6", "--state-source", "estimate",
+     "--no-estimator"],
 ])
 def test_run_parameters_are_the_launchers_overrides(argv):
     args = launch_sil.build_parser().parse_args(argv)
@@ -227,7 +230,7 @@ def test_run_parameters_are_the_launchers_overrides(argv):
     got = run_parameters(args.mode, args.controller, args.variant, args.scenario, args.seed,
                          float(args.duration), rate,
                          not args.no_record, launch_sil.visualization_wanted(args),
-                         args.use_sim_time, args.state_source)
+                         args.use_sim_time, args.state_source, not args.no_estimator)
     assert got == expected
     # The nodes' clocks follow /clock only when asked (lockstep's --use-sim-time).
     assert got["use_sim_time"] is ("--use-sim-time" in argv)

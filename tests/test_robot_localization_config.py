@@ -1,8 +1,9 @@
 """The shipped robot_localization configuration (heli_control/config/robot_localization.yaml)
 stays true to the stack it is written for: its topics are the plant's sensor topics, its frames
 the vehicle's, its initial state the default plant start in ENU (REP 103/105), its rates and
-its gravity the sensors' and Table 1's, its lag history longer than the GNSS latency, and its
-vectors the length robot_localization's 15-element state needs (ros_filter.cpp's STATE_SIZE).
+its gravity the sensors' and Table 1's, its filter's rate the realtime control rate, its lag
+history longer than the GNSS latency, and its vectors the length robot_localization's 15-element
+state needs (ros_filter.cpp's STATE_SIZE).
 robot_localization itself is not on PyPI: these are the checks that need none of it."""
 
 from pathlib import Path
@@ -11,6 +12,7 @@ import numpy as np
 import yaml
 
 from heli_control.sim.config import RunConfig
+from heli_msgs_py.params.timing import REALTIME
 from heli_msgs_py.wire import frames, topics
 
 CONFIG = (Path(__file__).resolve().parents[1] / "ros2_ws" / "src" / "heli_control" / "config"
@@ -51,6 +53,9 @@ def test_the_initial_state_is_the_default_plant_start_in_enu():
 def test_rates_and_lag_follow_the_sensors():
     sensors = RunConfig.from_files().sensors
     nodes = _nodes()
+    # flown on in realtime: one estimate per control period (the observer steps once per
+    # estimate)
+    assert nodes["ekf_filter_node"]["frequency"] == REALTIME["timing.control_rate_hz"]
     assert nodes["navsat_transform_node"]["frequency"] == sensors.gnss.rate_hz
     assert nodes["ekf_filter_node"]["smooth_lagged_data"] is True
     assert nodes["ekf_filter_node"]["history_length"] > sensors.gnss.latency_s

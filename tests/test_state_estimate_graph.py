@@ -7,10 +7,11 @@ bit for bit in u, to the wire's round-off in x; a realtime run flies on it too."
 from __future__ import annotations
 
 import json
+from pathlib import Path
 import subprocess
 import sys
 
-from graph_run import assert_no_orphans, finish
+from graph_run import assert_no_orphans, finish, stop
 import numpy as np
 import pytest
 from ros_env import isolated_env
@@ -172,3 +173,47 @@ def test_a_realtime_run_flies_on_the_estimate(tmp_path):
     for key in ("estimate_rms_position_m", "estimate_rms_velocity_m_s"):
         assert 0.5 * offline[key] < metrics[key] < 2.0 * offline[key], key
     assert_no_orphans(out)
+
+
+def test_a_lockstep_run_on_another_stacks_perfect_estimate_flies_as_on_the_truth(tmp_path):
+    """``--no-estimator``: no estimator node of ours; tests/estimate_relay.py, another stack's
+    estimator in its own process, publishes each odometry message again on odometry/filtered.
+    The observer and the controller fly on it, and the commands are the truth-fed offline
+    run's to the bit."""
+    env = isolated_env(69)
+    relay = subprocess.Popen([sys.executable, str(Path(__file__).parent / "estimate_relay.py"),
+                              "lockstep"], env=env, stdout=subprocess.PIPE,
+                             stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    out = tmp_path / "ext"
+    try:
+        cmd = [sys.executable, "-m", "heli_control.tools.launch_sil", "--mode", "lockstep",
+               "--out", str(out), "--no-record", "--no-analysis", "--state-source", "estimate",
+               "--no-estimator", "--duration", "6", "--control-rate-hz", "200"]
+        text = finish(subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE,
+                                       stderr=subprocess.STDOUT, text=True,
+                                       start_new_session=True), 300)
+    finally:
+        stop(relay)
+    assert "estimator" not in json.loads((out / "pids.json").read_text()), text
+    off = simulate(RunConfig.from_files(duration_s=6.0, control_rate_hz=200.0), engine="python")
+    ts = np.load(out / "timeseries.npz")
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["end_reason"] == "completed", text
+    assert np.array_equal(ts["u"], off.u)
+    # what the monitor measured of the estimate it flew on: the truth through the wire
+    assert np.max(np.abs(ts["x_estimate"] - ts["x"])) < 1e-9
+    assert metrics["estimate_samples"] == 201 and metrics["estimate_rms_position_m"] == 0.0
+    assert_no_orphans(out)
+
+
+def test_no_estimator_is_for_flying_on_the_estimate_only(tmp_path):
+    refused = subprocess.run([sys.executable, "-m", "heli_control.tools.launch_sil",
+                              "--no-estimator", "--out", str(tmp_path / "g")],
+                             capture_output=True, text=True, timeout=60)
+    assert refused.returncode == 2
+    assert "--no-estimator: only when flying on the estimate" in refused.stderr
+    args = launch_sil.build_parser().parse_args(["--mode", "realtime", "--state-source",
+                                                 "estimate", "--no-estimator"])
+    # trajectory, monitor, recorder and visualization: another stack's estimator is not waited
+    # for (robot_localization subscribes the sensors, not the odometry)
+    assert launch_sil.odometry_subscribers(args) == 4

@@ -10,7 +10,9 @@
 # gyroscope; heli_control.estimation.ekf fuses all five topics.
 ekf_filter_node:
   ros__parameters:
-    frequency: 50.0                 # Hz, the rate odometry/filtered is published at
+    # Hz, the rate odometry/filtered is published at: the control rate in realtime
+    # (realtime.yaml's timing.control_rate_hz), as the observer steps once per estimate
+    frequency: 200.0
     sensor_timeout: 0.1
     two_d_mode: false               # a helicopter: full 3D
     publish_tf: false               # the plant already broadcasts odom -> base_link

@@ -8,7 +8,7 @@ Starts the run monitor, observer, trajectory, controller and plant (the graph of
 heli_control.tools.launch_sil), the recorder unless ``record:=false``, the visualization
 node in realtime (in lockstep with ``visualization:=true``) and the estimator when the run
 flies on the estimate (``state_source:=estimate``, or ``controller.state_source: estimate`` in
-a parameter file). Every node gets the packages'
+a parameter file) unless ``estimator:=false``. Every node gets the packages'
 parameter files (timing.yaml, helicopter.yaml, faults.yaml, sensors.yaml, controller.yaml;
 realtime.yaml after them in realtime), then ``params_file``, then the run's overrides
 (:func:`run_parameters`). With a namespace, every node runs in it and /clock (absolute by ROS
@@ -56,10 +56,12 @@ MONITOR_FINISH_S = 5.0
 
 
 def run_parameters(mode, controller, variant, scenario, seed, duration_s, control_rate_hz,
-                   record, visualization, use_sim_time=False, state_source=None):
+                   record, visualization, use_sim_time=False, state_source=None,
+                   estimator=True):
     """The run's overrides of the parameter files, for every node (launch_sil's
     run_params.yaml). ``control_rate_hz`` None: the files' rate (1000 Hz, realtime 200 Hz);
-    ``state_source`` None: the files' (truth)."""
+    ``state_source`` None: the files' (truth); ``estimator`` False: on the estimate, another
+    stack's estimator (not waited for)."""
     estimate = state_source == 'estimate'
     params = {
         'controller_type': controller,
@@ -68,10 +70,11 @@ def run_parameters(mode, controller, variant, scenario, seed, duration_s, contro
         'disturbance.seed': seed,
         'timing.mode': mode,
         # Odometry subscribers the plant waits for before the first step: observer, trajectory,
-        # controller, monitor (on the estimate: estimator, trajectory, monitor; the observer and
-        # the controller subscribe odometry/filtered), and the recorder and the visualization
-        # node when they run.
-        'timing.expected_subscribers': (3 if estimate else 4) + int(record) + int(visualization),
+        # controller, monitor (on the estimate: trajectory, monitor and the estimator if it
+        # runs; the observer and the controller subscribe odometry/filtered), and the recorder
+        # and the visualization node when they run.
+        'timing.expected_subscribers': ((2 + int(estimator) if estimate else 4)
+                                        + int(record) + int(visualization)),
         'timing.wait_for_monitor': True,
         'timing.duration_s': duration_s,
         # The nodes compute on their inputs' stamps; their clocks follow /clock only if asked.
@@ -133,9 +136,13 @@ def _graph(context):
     # auto: the files' controller.state_source, which also says whether the estimator runs
     given = None if arg('state_source') == 'auto' else arg('state_source')
     source = processes.state_source(files, given)
+    estimator = _flag('estimator', arg('estimator'))
+    if not estimator and source != 'estimate':
+        raise ValueError("launch argument 'estimator': false only when flying on the estimate "
+                         '(state_source:=estimate, or controller.state_source in params_file)')
     overrides = run_parameters(mode, controller, arg('variant'), arg('scenario'), seed,
                                float(arg('duration')), None if rate == 'auto' else float(rate),
-                               record, visualization, sim_time, source)
+                               record, visualization, sim_time, source, estimator)
     rt_priority = processes.realtime_priority_allowed(int(arg('realtime_priority')))
 
     def vehicle(exe):
@@ -147,7 +154,7 @@ def _graph(context):
                 'prefix': _scheduling_prefix(exe, mode, rt_priority)}
 
     graph = _nodes(vehicle, files, overrides, out, record, visualization,
-                   estimator=source == 'estimate')
+                   estimator=source == 'estimate' and estimator)
     return [*_dds_environment(), *graph]
 
 
@@ -292,6 +299,11 @@ def _graph_arguments():
         DeclareLaunchArgument(
             'record', default_value='true', choices=['true', 'false'],
             description='record every topic to the MCAP bag OUT/bag (the recorder node)'),
+        DeclareLaunchArgument(
+            'estimator', default_value='true', choices=['true', 'false'],
+            description="flying on the estimate, start the stack's estimator node; false: "
+                        "another stack's estimator publishes odometry/filtered (one per "
+                        'control period; in lockstep one per sample, stamped with it)'),
         DeclareLaunchArgument(
             'visualization', default_value='auto', choices=['auto', 'true', 'false'],
             description='start the visualization node (markers on visualization/markers); '

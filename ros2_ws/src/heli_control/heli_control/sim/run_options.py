@@ -216,6 +216,11 @@ def _add_graph_options(p: RunArgumentParser, realtime_priority_default: int) -> 
                       help="do not record the run to DIR/bag (MCAP)")
     p.add_mode_option(graph, "--no-analysis", GRAPH_MODES, action="store_true",
                       help="do not analyse the bag into DIR/analysis")
+    p.add_mode_option(graph, "--no-estimator", GRAPH_MODES, action="store_true",
+                      help="flying on the estimate, do not start the stack's estimator node: "
+                           "another stack's estimator publishes odometry/filtered (one per "
+                           "control period; in lockstep one per sample, stamped with it; "
+                           "docs/integration.md, \"Flying on another stack's estimator\")")
     p.add_mode_option(graph, "--no-visualization", GRAPH_MODES, action="store_true",
                       help="do not start the visualization node (markers on "
                            "visualization/markers); realtime starts it by default")

@@ -2,7 +2,7 @@
 
 Starts plant, observer, trajectory, controller and the run monitor (and, flying on the
 estimate, by ``--state-source estimate`` or a parameter file's ``controller.state_source``,
-the estimator), each in its own process group:
+the estimator unless ``--no-estimator``), each in its own process group:
 with ``ros2 run <pkg> <exe>`` when a ROS install providing the packages is
 sourced, else with the executables installed beside this
 Python. Waits for the monitor to write DIR/metrics.json, then stops every
@@ -105,11 +105,18 @@ def flies_on_estimate(args) -> bool:
     return getattr(args, "state_source", None) == "estimate"
 
 
+def estimator_wanted(args) -> bool:
+    """The stack's estimator node runs: flying on the estimate, unless ``--no-estimator``
+    (another stack's estimator publishes odometry/filtered)."""
+    return flies_on_estimate(args) and not getattr(args, "no_estimator", False)
+
+
 def odometry_subscribers(args) -> int:
     """The nodes that subscribe the plant's odometry (timing.expected_subscribers, before a
     Foxglove viewer): observer, trajectory, controller and monitor, or with the estimate
-    estimator, trajectory and monitor; the recorder and the visualization node when they run."""
-    count = 3 if flies_on_estimate(args) else 4
+    trajectory, monitor and the estimator if it runs (another stack's is not waited for); the
+    recorder and the visualization node when they run."""
+    count = 4 if not flies_on_estimate(args) else 2 + int(estimator_wanted(args))
     return count + int(not getattr(args, "no_record", False)) + int(visualization_wanted(args))
 
 
@@ -148,6 +155,9 @@ def main(argv: list[str] | None = None) -> int:
         args.state_source = state_source(args.params_file, getattr(args, "state_source", None))
     except ParameterError as exc:
         parser.error(f"argument --params-file: {exc}")
+    if getattr(args, "no_estimator", False) and not flies_on_estimate(args):
+        parser.error("argument --no-estimator: only when flying on the estimate "
+                     "(--state-source estimate, or controller.state_source in a --params-file)")
     if args.mode == "realtime" and args.control_rate_hz is None:
         args.control_rate_hz = run_options.REALTIME_CONTROL_RATE_HZ
     keep_dds_local()  # for the child processes, as scripts/_env.sh does
@@ -211,7 +221,7 @@ def _start_nodes(args, out: Path, ros_args: list[str], procs: dict) -> None:
     """Start the run's nodes into ``procs`` (so that those started are stopped if one fails to
     start), each in its own session with its scheduling; pids.json and commands.json."""
     nodes = NODES if args.no_record else [*NODES[:-1], RECORDER, NODES[-1]]
-    if flies_on_estimate(args):
+    if estimator_wanted(args):
         nodes = [ESTIMATOR, *nodes]
     if visualization_wanted(args):
         nodes = [VISUALIZATION, *nodes]
