@@ -73,6 +73,9 @@ def test_the_errors_leave_out_the_samples_without_an_estimate(offline):
     # without missing samples, every sample of the window counts
     full = estimate_errors(offline.t, offline.x, offline.x_estimate, 3.0)
     assert full["estimate_samples"] == np.count_nonzero(offline.t >= 3.0)
+    # a window without a sample: nothing to take an RMS over, null as every such metric
+    empty = estimate_errors(offline.t, offline.x, offline.x_estimate, offline.t[-1] + 1.0)
+    assert empty == {**dict.fromkeys(ESTIMATE_KEYS), "estimate_samples": 0}
 
 
 def _series(t: np.ndarray, values: np.ndarray, period_ns: int) -> Series:

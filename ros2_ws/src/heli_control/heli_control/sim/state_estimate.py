@@ -26,18 +26,19 @@ def estimate_error(x_estimate: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 
 def estimate_errors(t: np.ndarray, x: np.ndarray, x_estimate: np.ndarray,
-                    from_s: float) -> dict[str, float | int]:
+                    from_s: float) -> dict[str, float | int | None]:
     """The estimate's RMS errors against the truth over t >= ``from_s``: position (m), velocity
     (m/s), attitude (rad, the Euler angles' differences wrapped to [-pi, pi)) and body rates
     (rad/s), each the RMS of the vector's norm; ``estimate_samples``, how many samples they
-    are over. A row of ``x_estimate`` all NaN is a sample without an estimate (a graph run's
+    are over (none: the errors are None, as every metric that cannot be computed). A row of
+    ``x_estimate`` all NaN is a sample without an estimate (a graph run's
     stamp the estimator's odometry/filtered did not reach the monitor for): left out."""
     x_estimate = np.asarray(x_estimate, dtype=float)
     estimated = ~np.all(np.isnan(x_estimate), axis=1)
     err = estimate_error(x_estimate, x)[(t >= from_s) & estimated]
 
-    def rms(cols: slice) -> float:
-        return float(np.sqrt(np.mean(np.sum(err[:, cols] ** 2, axis=1)))) if len(err) else 0.0
+    def rms(cols: slice) -> float | None:     # None (null): no sample to take it over
+        return float(np.sqrt(np.mean(np.sum(err[:, cols] ** 2, axis=1)))) if len(err) else None
     return {"estimate_rms_position_m": rms(slice(0, 3)),
             "estimate_rms_velocity_m_s": rms(slice(3, 6)),
             "estimate_rms_attitude_rad": rms(slice(6, 9)),
